@@ -1,0 +1,109 @@
+"""The ``pde-granular`` command.
+
+    pde-granular list
+    pde-granular run SCENE [--set key=value ...] [--json] [--out FILE.h5] [--outdir DIR] [--quiet]
+    pde-granular reproduce [--quick] [--outdir DIR] [--only SCENE ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .errors import GranularError
+from .scenes import load_all, run_scene
+from .scenes.registry import RunContext, parse_assignment
+
+__all__ = ["main", "build_parser"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="pde-granular", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    sub.add_parser("list", help="list the scenes with one-line descriptions")
+
+    run = sub.add_parser("run", help="run one scene")
+    run.add_argument("scene")
+    run.add_argument("--set", dest="assign", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scene parameter (repeatable)")
+    run.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    run.add_argument("--out", type=Path, help="store the trajectory in this HDF5 file")
+    run.add_argument("--outdir", type=Path, default=Path("out"), help="folder for figures")
+    run.add_argument("--quick", action="store_true", help="use the scene's quick settings")
+    run.add_argument("--quiet", action="store_true", help="no progress output")
+    run.add_argument("--live", action="store_true", help="live plot (PNG frames when headless)")
+    run.add_argument("--movie", type=Path, help="write an mp4 of the live frames (needs ffmpeg)")
+
+    rep = sub.add_parser("reproduce", help="run every scene and write the reproduction report")
+    rep.add_argument("--quick", action="store_true", help="quick defaults (minutes on 2 cores)")
+    rep.add_argument("--outdir", type=Path, default=Path("reproduction"))
+    rep.add_argument("--only", nargs="*", help="restrict to these scenes")
+    rep.add_argument("--quiet", action="store_true")
+
+    # later commands (resume, show, plot, sweep) register themselves here
+    from . import cli_extra
+
+    cli_extra.add_commands(sub)
+    return ap
+
+
+def cmd_list(args) -> int:
+    scenes = load_all()
+    width = max(len(n) for n in scenes) if scenes else 0
+    for name in sorted(scenes):
+        sc = scenes[name]
+        fig = f"  [{sc.figure}]" if sc.figure else ""
+        print(f"{name:<{width}}  {sc.description}{fig}")
+    return 0
+
+
+def cmd_run(args) -> int:
+    overrides = dict(parse_assignment(a) for a in args.assign)
+    quiet = args.quiet or args.json
+    ctx = RunContext(outdir=args.outdir, out=args.out, quiet=quiet, live=args.live,
+                     movie=args.movie)
+    result = run_scene(args.scene, overrides, ctx, quick=args.quick)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(format_result(result))
+    return 0
+
+
+def format_result(result: dict, max_list: int = 8) -> str:
+    lines = [f"scene {result['scene']}"]
+    for key, value in result.items():
+        if key in ("scene",):
+            continue
+        if isinstance(value, list) and len(value) > max_list:
+            value = f"[{len(value)} values: {value[0]!r} … {value[-1]!r}]"
+        lines.append(f"  {key}: {value}")
+    return "\n".join(lines)
+
+
+def cmd_reproduce(args) -> int:
+    from .report import reproduce
+
+    return reproduce(outdir=args.outdir, quick=args.quick, only=args.only, quiet=args.quiet)
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    handlers = {"list": cmd_list, "run": cmd_run, "reproduce": cmd_reproduce}
+    from . import cli_extra
+
+    handlers.update(cli_extra.HANDLERS)
+    try:
+        return handlers[args.command](args)
+    except GranularError as err:
+        print(f"pde-granular: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,102 @@
+"""Errors and input validation shared by every model, theory function and scene.
+
+Every check names the parameter and the allowed range, so that bad input gives a clear
+message instead of a NaN, a hang or a half-written file.
+"""
+
+from __future__ import annotations
+
+import math
+from numbers import Real
+
+import numpy as np
+
+__all__ = [
+    "GranularError",
+    "ParameterError",
+    "SimulationBlowUp",
+    "check_finite",
+    "check_range",
+    "check_positive",
+    "check_grid_resolution",
+]
+
+
+class GranularError(Exception):
+    """Base class of all errors raised by pde-granular."""
+
+
+class ParameterError(GranularError, ValueError):
+    """A parameter is outside the range a model or theory function is valid for."""
+
+
+class SimulationBlowUp(GranularError, RuntimeError):
+    """A run produced a NaN/inf or left its physical range.
+
+    Attributes:
+        t: the time of the failure
+        last_good_state: the last state that passed the checks (a py-pde field)
+        t_last_good: its time
+    """
+
+    def __init__(self, message: str, *, t: float, last_good_state=None, t_last_good=None):
+        super().__init__(message)
+        self.t = t
+        self.last_good_state = last_good_state
+        self.t_last_good = t_last_good
+
+
+def check_finite(name: str, value) -> float:
+    """Return `value` as float, raising `ParameterError` if it is not a finite number."""
+    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
+        raise ParameterError(f"{name} must be a real number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ParameterError(f"{name} must be finite, got {value}")
+    return value
+
+
+def _fmt(x: float) -> str:
+    return "inf" if x == math.inf else ("-inf" if x == -math.inf else f"{x:g}")
+
+
+def check_range(
+    name: str,
+    value,
+    low: float = -math.inf,
+    high: float = math.inf,
+    *,
+    low_inclusive: bool = True,
+    high_inclusive: bool = True,
+    why: str = "",
+) -> float:
+    """Check `low <= value <= high` (inclusivity selectable) and return it as float."""
+    value = check_finite(name, value)
+    ok_low = value >= low if low_inclusive else value > low
+    ok_high = value <= high if high_inclusive else value < high
+    if not (ok_low and ok_high):
+        lb = "[" if low_inclusive else "("
+        hb = "]" if high_inclusive else ")"
+        extra = f" ({why})" if why else ""
+        raise ParameterError(
+            f"{name}={value:g} is outside the allowed range {lb}{_fmt(low)}, {_fmt(high)}{hb}{extra}"
+        )
+    return value
+
+
+def check_positive(name: str, value, *, allow_zero: bool = False, why: str = "") -> float:
+    """Check that `value` is > 0 (or >= 0 with `allow_zero`)."""
+    return check_range(name, value, 0.0, math.inf, low_inclusive=allow_zero, why=why)
+
+
+def check_grid_resolution(name: str, dx: float, length_scale: float, points: float = 4.0) -> None:
+    """Require at least `points` grid cells per physical `length_scale`.
+
+    Raises `ParameterError` naming the grid parameter when `dx > length_scale / points`.
+    """
+    if not dx <= length_scale / points:
+        raise ParameterError(
+            f"{name}: grid spacing dx={dx:g} is too coarse; the smallest length scale of "
+            f"the problem is {length_scale:g}, which needs dx <= {length_scale / points:g} "
+            f"({points:g} cells per length scale)"
+        )

@@ -1,0 +1,2 @@
+"""Order-parameter model (placeholder)."""
+class OrderParameterPDE: pass

@@ -1,0 +1,197 @@
+"""The scene registry: named, parameterised reproductions of the paper's results.
+
+A scene is a short function ``scene(p, ctx) -> dict`` that builds grid, state and PDE
+with only the terms it needs, runs it and returns the measured quantities together
+with their numerical error estimate. Register it with the :func:`scene` decorator:
+
+    @scene("front", "1D solid/fluid front of Eq. (op-eq1a) vs V=(1-2δ)/√2",
+           defaults=dict(delta=0.3, L=100.0, dz=0.25, t_end=60.0),
+           quick=dict(L=60.0), figure="Sec. II")
+    def front(p, ctx):
+        ...
+        return {"front_speed": v, "front_speed_theory": v0, "error_estimate": err}
+
+The registry validates parameters (unknown names and wrong types are errors naming the
+allowed keys), measures ``wall_time_s`` and checks that every result reports an
+``error_estimate``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from ..errors import ParameterError
+
+__all__ = ["Scene", "RunContext", "scene", "SCENES", "get_scene", "run_scene", "parse_assignment"]
+
+
+@dataclasses.dataclass
+class RunContext:
+    """What a scene needs to know about how it is run (not about the physics).
+
+    Attributes:
+        outdir: folder for figures (created on demand); None = write no figures
+        out: path of an HDF5 file to store the trajectory in (None = do not store)
+        quiet: suppress progress output
+        live: update a live figure during the run (see :mod:`pde_granular.runner`)
+        movie: path of an mp4 file to write from the live frames
+        extra_info: more attributes to store with the trajectory
+    """
+
+    outdir: Path | None = None
+    out: Path | None = None
+    quiet: bool = False
+    live: bool = False
+    movie: Path | None = None
+    extra_info: dict = dataclasses.field(default_factory=dict)
+    scene_name: str = ""
+    params: dict = dataclasses.field(default_factory=dict)
+
+    def figure_path(self, name: str) -> Path | None:
+        """Path for a figure file called `name` (None if figures are disabled)."""
+        if self.outdir is None:
+            return None
+        self.outdir = Path(self.outdir)
+        self.outdir.mkdir(parents=True, exist_ok=True)
+        return self.outdir / name
+
+
+@dataclasses.dataclass
+class Scene:
+    name: str
+    func: Callable[[dict, RunContext], dict]
+    description: str
+    defaults: dict
+    quick: dict
+    figure: str = ""
+    caption: str = ""
+    paper: str = ""  # what the paper reports, for the reproduction report
+    time_dependent: bool = True
+
+    def resolve(self, overrides: dict | None = None, *, quick: bool = False) -> dict:
+        """Defaults, then quick settings, then user overrides (validated)."""
+        p = dict(self.defaults)
+        if quick:
+            p.update(self.quick)
+        for key, value in (overrides or {}).items():
+            if key not in self.defaults:
+                allowed = ", ".join(sorted(self.defaults))
+                raise ParameterError(
+                    f"unknown parameter {key!r} for scene {self.name!r}; allowed: {allowed}"
+                )
+            p[key] = _coerce(self.name, key, value, self.defaults[key])
+        return p
+
+
+SCENES: dict[str, Scene] = {}
+
+
+def scene(name: str, description: str, *, defaults: dict, quick: dict | None = None,
+          figure: str = "", caption: str = "", paper: str = "", time_dependent: bool = True):
+    """Decorator registering a scene function under `name`."""
+
+    def register(func):
+        if name in SCENES:
+            raise RuntimeError(f"scene {name!r} registered twice")
+        for key in quick or {}:
+            if key not in defaults:
+                raise RuntimeError(f"scene {name!r}: quick key {key!r} not in defaults")
+        if time_dependent and "t_end" not in defaults:
+            raise RuntimeError(f"time-dependent scene {name!r} must accept t_end")
+        SCENES[name] = Scene(name, func, description, dict(defaults), dict(quick or {}),
+                             figure, caption, paper, time_dependent)
+        return func
+
+    return register
+
+
+def get_scene(name: str) -> Scene:
+    from . import load_all
+
+    load_all()
+    if name not in SCENES:
+        raise ParameterError(f"unknown scene {name!r}; available: {', '.join(sorted(SCENES))}")
+    return SCENES[name]
+
+
+def run_scene(name: str, overrides: dict | None = None, ctx: RunContext | None = None,
+              *, quick: bool = False) -> dict:
+    """Run scene `name` with parameter `overrides` and return its result dict.
+
+    The result always holds ``scene``, ``params``, ``wall_time_s`` and
+    ``error_estimate``.
+    """
+    sc = get_scene(name)
+    p = sc.resolve(overrides, quick=quick)
+    ctx = ctx or RunContext()
+    ctx.scene_name = name
+    ctx.params = dict(p)
+    t0 = time.perf_counter()
+    result = sc.func(p, ctx)
+    wall = time.perf_counter() - t0
+    if "error_estimate" not in result:
+        raise RuntimeError(f"scene {name!r} returned no error_estimate")
+    result.setdefault("wall_time_s", wall)
+    out = {"scene": name, "params": p}
+    out.update(result)
+    return _jsonable(out)
+
+
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """Parse ``key=value`` from the command line (value: int, float, bool or string)."""
+    if "=" not in text:
+        raise ParameterError(f"--set expects key=value, got {text!r}")
+    key, value = text.split("=", 1)
+    return key.strip(), value.strip()
+
+
+def _coerce(scene_name: str, key: str, value, default):
+    """Convert a (possibly string) value to the type of the default."""
+    if not isinstance(value, str):
+        if isinstance(default, bool) and not isinstance(value, (bool, int, np.integer)):
+            raise ParameterError(f"{scene_name}: parameter {key} must be a boolean, got {value!r}")
+        return value
+    text = value
+    try:
+        if isinstance(default, bool):
+            if text.lower() in ("1", "true", "yes", "on"):
+                return True
+            if text.lower() in ("0", "false", "no", "off"):
+                return False
+            raise ValueError
+        if isinstance(default, int):
+            return int(text)
+        if isinstance(default, float) or default is None:
+            return float(text)
+        if isinstance(default, (list, tuple)):
+            return [float(x) for x in text.split(",") if x]
+    except ValueError:
+        kind = type(default).__name__ if default is not None else "float"
+        raise ParameterError(f"{scene_name}: parameter {key} must be of type {kind}, got {text!r}") from None
+    return text
+
+
+def _jsonable(obj):
+    """Convert NumPy types and arrays to JSON-serialisable Python objects."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None if np.isnan(obj) else obj
+    return obj

@@ -1,0 +1,2 @@
+"""Stationary theory, Sec. II–III A (placeholder)."""
+__all__ = []
