@@ -152,6 +152,13 @@ def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float
     all_trackers = [guard, *trackers]
     store = None
     if storage is not None:
+        info = dict(info or {})
+        if hasattr(eq, "spec"):
+            info.setdefault("model", eq.spec())
+        info.setdefault("solver", {"name": solver, "dt": dt, "backend": backend,
+                                   "kwargs": {k: v for k, v in solver_kwargs.items()
+                                              if isinstance(v, (int, float, str, bool))}})
+        info.setdefault("t_range", [t_start, t_end])
         store = storage if isinstance(storage, SafeFileStorage) else SafeFileStorage(storage, info=info)
         if info and isinstance(storage, SafeFileStorage):
             store.info.update(info)
