@@ -1,0 +1,1 @@
+"""Scenes (placeholder: filled by its issue)."""
