@@ -1,2 +1,286 @@
-"""Order-parameter model (placeholder)."""
-class OrderParameterPDE: pass
+"""The order-parameter (OP) equation of partially fluidized granular flows.
+
+Aranson & Tsimring (2002), Eq. (op-eq1a) in scaled units (lengths in grain sizes l,
+times in τ):
+
+    Dρ/Dt = ∂t ρ + v·∇ρ = ∇²ρ + ρ(1−ρ)(ρ−δ)
+
+ρ = 1 is the solid, ρ = 0 the fluid phase; δ (Eq. delta00) measures the shear stress
+relative to the static and dynamic repose angles. For 0 < δ < 1 both phases are
+linearly stable and a front connects them, moving toward ρ = 0 with speed
+V = (1 − 2δ)/√2 (Sec. II).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from pde import CartesianGrid, FieldCollection, ScalarField, VectorField
+
+from .closures import op_reaction
+from .errors import ParameterError, check_finite
+from .model_base import GranularPDE
+
+__all__ = ["OrderParameterPDE", "front_profile", "FRONT_WIDTH"]
+
+#: width of the exact front ρ = ½(1 + tanh(z/√8)), Eq. (front10)
+FRONT_WIDTH = math.sqrt(8.0)
+
+
+def front_profile(x: np.ndarray, position: float, solid_side: str = "low") -> np.ndarray:
+    """Exact solid/fluid front ρ = ½[1 ± tanh((x − position)/√8)], Eq. (front10)."""
+    sign = -1.0 if solid_side == "low" else 1.0
+    return 0.5 * (1.0 + sign * np.tanh((x - position) / FRONT_WIDTH))
+
+
+# ----------------------------------------------------------------------------------
+# compiled kernels (module level, cached: compiled once per machine, not per solve)
+# ----------------------------------------------------------------------------------
+@numba.njit(cache=True)
+def _rhs_1d(full, delta, v, has_v, dx, out):
+    """∇²ρ + ρ(1−ρ)(ρ−δ) − v ∂xρ (first-order upwind) on a 1D array with ghost cells."""
+    n = out.shape[0]
+    inv2 = 1.0 / (dx * dx)
+    for i in range(n):
+        c = full[i + 1]
+        lap = (full[i] - 2.0 * c + full[i + 2]) * inv2
+        r = lap + op_reaction(c, delta[i])
+        if has_v:
+            vi = v[0, i]
+            if vi > 0.0:
+                r -= vi * (c - full[i]) / dx
+            else:
+                r -= vi * (full[i + 2] - c) / dx
+        out[i] = r
+    return out
+
+
+@numba.njit(cache=True)
+def _rhs_2d(full, delta, v, has_v, dx, dy, out):
+    """2D version of :func:`_rhs_1d` (axes x, z)."""
+    nx, ny = out.shape
+    ix2 = 1.0 / (dx * dx)
+    iy2 = 1.0 / (dy * dy)
+    for i in range(nx):
+        for j in range(ny):
+            c = full[i + 1, j + 1]
+            lap = (full[i, j + 1] - 2.0 * c + full[i + 2, j + 1]) * ix2 + (
+                full[i + 1, j] - 2.0 * c + full[i + 1, j + 2]) * iy2
+            r = lap + op_reaction(c, delta[i, j])
+            if has_v:
+                vx = v[0, i, j]
+                vz = v[1, i, j]
+                if vx > 0.0:
+                    r -= vx * (c - full[i, j + 1]) / dx
+                else:
+                    r -= vx * (full[i + 2, j + 1] - c) / dx
+                if vz > 0.0:
+                    r -= vz * (c - full[i + 1, j]) / dy
+                else:
+                    r -= vz * (full[i + 1, j + 2] - c) / dy
+            out[i, j] = r
+    return out
+
+
+class OrderParameterPDE(GranularPDE):
+    r"""Order-parameter equation, Eq. (op-eq1a):
+
+    .. math::
+        \partial_t \rho = \nabla^2 \rho + \rho(1-\rho)(\rho-\delta) - \mathbf{v}\cdot\nabla\rho
+
+    **State**: one :class:`~pde.fields.ScalarField` ρ on a 1D (z) or 2D (x, z)
+    :class:`~pde.grids.CartesianGrid`; in 2D the *second* axis is z (vertical).
+
+    **Boundary conditions** (default): ρ_z = 0 at the free surface (upper end of the z
+    axis, z = 0) and ρ = 1 at the bottom (lower end, z = −h); in 2D the x axis is
+    periodic if the grid is, else ρ_x = 0. Any py-pde BC specification is accepted
+    through `bc`.
+
+    Args:
+        delta: δ, a number or a ScalarField/array on the grid (Eq. delta00)
+        velocity: optional advection velocity v: a VectorField or a sequence of one
+            array per grid axis; the term −v·∇ρ is discretised with first-order
+            upwinding. Off (None) unless asked.
+        bc: py-pde boundary conditions, or "auto" for the defaults above
+        max_dx: finest length scale check: the grid spacing must not exceed this
+            (the front has width √8 ≈ 2.8; the default 1.0 keeps ≥ 3 cells in it)
+    """
+
+    field_names = ("rho",)
+
+    def __init__(self, delta=0.5, *, velocity=None, bc="auto", max_dx: float = 1.0):
+        super().__init__()
+        if isinstance(delta, (ScalarField, np.ndarray)):
+            arr = np.asarray(delta.data if isinstance(delta, ScalarField) else delta, float)
+            if not np.all(np.isfinite(arr)):
+                raise ParameterError("delta field must be finite everywhere")
+            self.delta = delta
+        else:
+            self.delta = check_finite("delta", delta)
+        self.velocity = velocity
+        self.bc_spec = bc
+        self.max_dx = float(max_dx)
+        self._store_spec(delta=delta, velocity=velocity, bc=bc, max_dx=max_dx)
+
+    # -- description -------------------------------------------------------------
+    @property
+    def expression(self) -> str:
+        d = "δ(x)" if not isinstance(self.delta, float) else f"{self.delta:g}"
+        adv = " - v·∇ρ" if self.velocity is not None else ""
+        return f"∇²ρ + ρ(1-ρ)(ρ-{d}){adv}"
+
+    # -- set-up helpers ----------------------------------------------------------
+    @staticmethod
+    def default_bc(grid: CartesianGrid):
+        """Default BCs: ρ = 1 at the bottom, ρ_z = 0 at the free surface (Sec. III)."""
+        if grid.num_axes == 1:
+            return {"x-": {"value": 1.0}, "x+": {"derivative": 0.0}}
+        x_bc = "periodic" if grid.periodic[0] else {"derivative": 0.0}
+        return {"x": x_bc, "y-": {"value": 1.0}, "y+": {"derivative": 0.0}}
+
+    def bc_for(self, grid):
+        return self.default_bc(grid) if self.bc_spec == "auto" else self.bc_spec
+
+    def validate_grid(self, grid) -> None:
+        if not isinstance(grid, CartesianGrid):
+            raise ParameterError(
+                f"OrderParameterPDE needs a CartesianGrid (1D z or 2D x,z), got {type(grid).__name__}")
+        if grid.num_axes not in (1, 2):
+            raise ParameterError(f"grid dimension {grid.num_axes} not supported; allowed: 1 (z) or 2 (x, z)")
+        for name, d in zip("xz" if grid.num_axes == 2 else "z", grid.discretization):
+            if d > self.max_dx:
+                raise ParameterError(
+                    f"grid spacing d{name}={d:g} too coarse: the solid/fluid front has width "
+                    f"√8≈2.83 and needs d{name} <= max_dx={self.max_dx:g}")
+
+    def stable_dt(self, grid, safety: float = 0.9) -> float:
+        """Largest explicit-Euler step: dt ≤ dx²/(2·dim) for diffusion (times `safety`),
+        also bounded by the advective CFL limit when a velocity is set."""
+        dx = min(grid.discretization)
+        dt = safety * dx * dx / (2 * grid.num_axes)
+        v = self._velocity_array(grid)
+        if v is not None and np.max(np.abs(v)) > 0:
+            dt = min(dt, safety * dx / float(np.max(np.abs(v))))
+        return dt
+
+    def check_dt(self, dt: float, grid) -> float:
+        """Raise ParameterError if `dt` exceeds the explicit stability limit."""
+        lim = self.stable_dt(grid, safety=1.0)
+        if not 0 < dt <= lim:
+            raise ParameterError(
+                f"dt={dt:g} outside the explicit stability range (0, {lim:g}] "
+                f"(dt <= dx²/(2·dim) for the diffusion term)")
+        return dt
+
+    def initial_state(self, grid, kind: str = "fluid", *, position: float | None = None,
+                      amplitude: float = 0.1, seed: int | None = None) -> ScalarField:
+        """A valid initial ρ on `grid`.
+
+        kind: "solid" (ρ = 1), "fluid" (ρ = 1 − e^{−(z−z_bottom)}: fluidized bulk that
+        satisfies ρ = 1 at the bottom), "mode" (ρ = 1 − a cos(πz/2h), the most dangerous
+        mode, Sec. III A), "front" (exact front at `position` along the last axis, solid
+        below), "noise" (solid plus noise of `amplitude`).
+        """
+        self.validate_grid(grid)
+        z = grid.cell_coords[..., -1]
+        zmin, zmax = grid.axes_bounds[-1]
+        h = zmax - zmin
+        if kind == "solid":
+            data = np.ones(grid.shape)
+        elif kind == "fluid":
+            data = 1.0 - np.exp(-(z - zmin))
+        elif kind == "mode":
+            data = 1.0 - amplitude * np.cos(0.5 * np.pi * (z - zmax) / h)
+        elif kind == "front":
+            pos = 0.5 * (zmin + zmax) if position is None else position
+            data = front_profile(z, pos, "low")
+        elif kind == "noise":
+            rng = np.random.default_rng(seed)
+            data = np.clip(1.0 - amplitude * rng.random(grid.shape), 0, 1)
+        else:
+            raise ParameterError(f"unknown initial state kind {kind!r}; allowed: solid, fluid, mode, front, noise")
+        return ScalarField(grid, data, label="rho")
+
+    def _delta_array(self, grid) -> np.ndarray:
+        if isinstance(self.delta, float):
+            return np.full(grid.shape, self.delta)
+        arr = np.asarray(self.delta.data if isinstance(self.delta, ScalarField) else self.delta, float)
+        if arr.shape != grid.shape:
+            raise ParameterError(f"delta field has shape {arr.shape}, grid has {grid.shape}")
+        return arr
+
+    def _velocity_array(self, grid):
+        if self.velocity is None:
+            return None
+        v = self.velocity.data if isinstance(self.velocity, VectorField) else np.asarray(self.velocity, float)
+        if v.shape != (grid.num_axes, *grid.shape):
+            raise ParameterError(f"velocity must have shape {(grid.num_axes, *grid.shape)}, got {v.shape}")
+        return np.ascontiguousarray(v, dtype=float)
+
+    def check_state(self, state) -> str | None:
+        data = state.data
+        lo, hi = float(data.min()), float(data.max())
+        if lo < -0.5 or hi > 1.5:
+            return f"order parameter left its range [0, 1] (min {lo:.3g}, max {hi:.3g})"
+        return None
+
+    # -- right-hand sides ----------------------------------------------------------
+    def evolution_rate(self, state: ScalarField, t: float = 0) -> ScalarField:
+        """NumPy reference implementation of Eq. (op-eq1a)."""
+        if isinstance(state, FieldCollection):
+            raise TypeError("OrderParameterPDE evolves a single ScalarField")
+        grid = state.grid
+        self.validate_grid(grid)
+        bc = self.bc_for(grid)
+        delta = self._delta_array(grid)
+        rho = state.data
+        rate = state.laplace(bc=bc, args={"t": t}).data + rho * (1 - rho) * (rho - delta)
+        v = self._velocity_array(grid)
+        if v is not None:
+            state = state.copy()
+            state.set_ghost_cells(bc=bc, args={"t": t})
+            full = state._data_full
+            for ax in range(grid.num_axes):
+                dx = grid.discretization[ax]
+                sl_c = [slice(1, -1)] * grid.num_axes
+                sl_m, sl_p = list(sl_c), list(sl_c)
+                sl_m[ax] = slice(0, -2)
+                sl_p[ax] = slice(2, None)
+                back = (full[tuple(sl_c)] - full[tuple(sl_m)]) / dx
+                fwd = (full[tuple(sl_p)] - full[tuple(sl_c)]) / dx
+                rate -= np.where(v[ax] > 0, v[ax] * back, v[ax] * fwd)
+        return ScalarField(grid, rate, label="evolution rate")
+
+    def make_evolution_rate(self, state: ScalarField, backend):
+        """Compiled right-hand side: ghost cells from py-pde's BC machinery, then a
+        hand-written stencil (Laplacian + reaction + upwind advection)."""
+        grid = state.grid
+        self.validate_grid(grid)
+        bcs = grid.get_boundary_conditions(self.bc_for(grid))
+        set_ghosts = backend.make_ghost_cell_setter(bcs)
+        delta = self._delta_array(grid)
+        v = self._velocity_array(grid)
+        has_v = v is not None
+        v = v if has_v else np.zeros((grid.num_axes,) + (1,) * grid.num_axes)
+        full_shape = tuple(n + 2 for n in grid.shape)
+        if grid.num_axes == 1:
+            dx = grid.discretization[0]
+
+            def rhs(state_data, t=0):
+                full = np.empty(full_shape)
+                full[1:-1] = state_data
+                set_ghosts(full, args={"t": t})
+                return _rhs_1d(full, delta, v, has_v, dx, np.empty_like(state_data))
+
+        else:
+            dx, dy = grid.discretization
+
+            def rhs(state_data, t=0):
+                full = np.empty(full_shape)
+                full[1:-1, 1:-1] = state_data
+                set_ghosts(full, args={"t": t})
+                return _rhs_2d(full, delta, v, has_v, dx, dy, np.empty_like(state_data))
+
+        return rhs
