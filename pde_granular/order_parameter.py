@@ -203,6 +203,25 @@ class OrderParameterPDE(GranularPDE):
             raise ParameterError(f"unknown initial state kind {kind!r}; allowed: solid, fluid, mode, front, noise")
         return ScalarField(grid, data, label="rho")
 
+    @staticmethod
+    def jacobian_sparsity(grid):
+        """Sparsity pattern of the Jacobian of the stencil (for SciPy's implicit solvers:
+        ``solver="scipy", method="BDF", jac_sparsity=eq.jacobian_sparsity(grid)``)."""
+        import scipy.sparse as sp
+
+        def axis_pattern(n, periodic):
+            m = sp.diags([1.0, 1.0, 1.0], [-1, 0, 1], shape=(n, n), format="lil")
+            if periodic and n > 2:
+                m[0, n - 1] = m[n - 1, 0] = 1
+            return m.tocsr()
+
+        if grid.num_axes == 1:
+            return axis_pattern(grid.shape[0], grid.periodic[0])
+        nx, nz = grid.shape
+        px = axis_pattern(nx, grid.periodic[0])
+        pz = axis_pattern(nz, grid.periodic[1])
+        return (sp.kron(px, sp.identity(nz)) + sp.kron(sp.identity(nx), pz)).tocsr()
+
     def _delta_array(self, grid) -> np.ndarray:
         if isinstance(self.delta, float):
             return np.full(grid.shape, self.delta)

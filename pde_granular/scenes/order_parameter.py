@@ -32,7 +32,8 @@ def _solver_args(name: str, eq, grid, dt: float, tol: float) -> dict:
         return {"solver": "euler", "dt": dt}
     if name == "runge-kutta":
         return {"solver": "runge-kutta", "dt": dt or eq.stable_dt(grid), "adaptive": True, "tolerance": tol}
-    return {"solver": "scipy", "dt": None, "method": "BDF", "rtol": tol, "atol": tol * 1e-2}
+    return {"solver": "scipy", "dt": None, "method": "BDF", "rtol": tol, "atol": tol * 1e-2,
+            "jac_sparsity": eq.jacobian_sparsity(grid)}
 
 
 def _storage(ctx, suffix=""):
