@@ -1,0 +1,157 @@
+"""DeepLayerPDE: Eqs. (z0) and (delta), the sub-cycled Euler solver, scene keys."""
+
+import math
+
+import numpy as np
+import pytest
+from pde import CartesianGrid, FieldCollection, ScalarField
+
+from pde_granular import DeepLayerPDE, ParameterError
+from pde_granular.closures import source_F
+from pde_granular.deep_layer import positivity_dt
+
+
+def _state(eq, n=64, L=64.0, seed=1):
+    rng = np.random.default_rng(seed)
+    grid = eq.make_grid(L, L / n)
+    x = grid.axes_coords[0]
+    z0 = 4 * np.exp(-((x - L / 2) / 6) ** 2) + rng.uniform(0, 1e-3, x.size)
+    z0[::7] = 0.0  # exact zeros (F/z0 limit)
+    d = 0.75 + 0.2 * np.sin(2 * np.pi * x / L)
+    return FieldCollection([ScalarField(grid, z0), ScalarField(grid, d)])
+
+
+@pytest.mark.parametrize("convection", ["G1", "definition", "none"])
+@pytest.mark.parametrize("bc", ["neumann", "periodic"])
+def test_rhs_numpy_matches_numba(convection, bc):
+    eq = DeepLayerPDE(convection=convection, bc=bc)
+    st = _state(eq)
+    eq.check_rhs_consistency(eq.make_pde_rhs(st, backend="numba"), st)
+
+
+def test_delta_equation_conserves_integral_closed_ends():
+    # flux form: with ∂x z0 = 0 = ∂x J at both ends, Σ δ dx is constant (round-off only)
+    eq = DeepLayerPDE()
+    st = _state(eq, n=128, L=128.0)
+    before = st[1].integral
+    final = eq.solve(st, t_range=20.0, dt=0.05, solver="deep-layer-euler", backend="numba",
+                     tracker=None)
+    assert abs(final[1].integral - before) < 1e-11 * abs(before)
+
+
+def test_quiescent_decay_keeps_relative_accuracy_at_1e20():
+    # uniform z0 = 1e-20, δ uniform: ∂x² f = 0, so δ stays and z0' = F(z0, δ) = (δ−1) z0 to
+    # relative 1e-20; exact z0(t) = 1e-20 e^{(δ−1)t}. The exponential-Euler reaction step
+    # is exact for this: measured relative error ~1e-15 (plain Euler at dt = 0.1 would be
+    # off by 25 %).
+    eq = DeepLayerPDE(bc="periodic")
+    grid = eq.make_grid(32.0, 1.0)
+    st = FieldCollection([ScalarField(grid, 1e-20), ScalarField(grid, 0.5)])
+    final = eq.solve(st, t_range=20.0, dt=0.1, solver="deep-layer-euler", backend="numba",
+                     tracker=None)
+    exact = 1e-20 * math.exp(-0.5 * 20.0)
+    assert np.all(final[0].data > 0)
+    assert np.max(np.abs(final[0].data / exact - 1)) < 1e-12
+
+
+def test_quiescent_mode_decay_converges_first_order():
+    # z0 = ε(1 + ½ cos kx), ε = 1e-20: linear problem; the cos mode decays at
+    # (δ − 1 − k_d²) with the discrete k_d² = (2 − 2 cos k dx)/dx². Error ∝ dt (the
+    # mean mode is exact, see above).
+    eq = DeepLayerPDE(bc="periodic")
+    grid = eq.make_grid(32.0, 1.0)
+    x = grid.axes_coords[0]
+    k = 2 * math.pi / 32.0
+    z0 = 1e-20 * (1 + 0.5 * np.cos(k * x))
+    st = FieldCollection([ScalarField(grid, z0), ScalarField(grid, 0.5)])
+    kd2 = 2 - 2 * math.cos(k)
+    T = 20.0
+    errs = []
+    for dt in (0.1, 0.05):  # both below the sub-step bound (≈0.108 here)
+        f = eq.solve(st, t_range=T, dt=dt, solver="deep-layer-euler", backend="numba",
+                     tracker=None)[0].data
+        amp = 2 * np.mean(f * np.cos(k * x))
+        exact = 0.5e-20 * math.exp((0.5 - 1 - kd2) * T)
+        errs.append(abs(amp / exact - 1))
+    # leading error of the split step: T·dt·k_d²·|δ−1| = 20·0.1·0.0384·0.5 ≈ 0.038
+    assert errs[0] < 1.2 * T * 0.1 * kd2 * 0.5
+    assert 1.7 < errs[0] / errs[1] < 2.3
+
+
+def test_positivity_without_clipping_in_a_hard_case():
+    # steep z0 step next to z0 = 0 and δ = −1 (strong decay, F/z0 ≈ −2): the sub-steps
+    # keep every update weight non-negative, so nothing is ever clipped
+    eq = DeepLayerPDE()
+    grid = eq.make_grid(40.0, 0.25)
+    x = grid.axes_coords[0]
+    z0 = np.where(np.abs(x - 20) < 3, 8.0, 0.0)
+    st = FieldCollection([ScalarField(grid, z0), ScalarField(grid, -1.0)])
+    final, info = eq.solve(st, t_range=15.0, dt=0.2, solver="deep-layer-euler", backend="numba",
+                           tracker=None, ret_info=True)
+    assert np.all(final[0].data >= 0)
+    assert info["solver"]["post_step_data"][0] == 0.0
+    assert final[0].data.max() < 1e-3  # decayed
+
+
+def test_plain_euler_too_large_dt_rejected_and_bound_formula():
+    eq = DeepLayerPDE()
+    bound = eq.max_dt(0.5, 8.0)
+    assert bound == pytest.approx(positivity_dt(0.5, 0.2, 3.15, 8.0, dirichlet=False))
+    # the δ bound dx²/(2 c f'(z0_max)) is the binding one here
+    c = 0.2 * 3.15 / 3
+    assert bound == pytest.approx(0.25 / (2 * c * (3 * 64 + 2 * math.pi**2)))
+    eq.check_dt(0.9 * bound, 0.5, 8.0)
+    with pytest.raises(ParameterError, match="dt"):
+        eq.check_dt(1.1 * bound, 0.5, 8.0)
+
+
+def test_source_matches_closure_in_uniform_state():
+    # no gradients: z0_t = F(z0, δ) exactly, δ_t = 0
+    eq = DeepLayerPDE(bc="periodic")
+    grid = CartesianGrid([[0, 10]], 10, periodic=True)
+    st = FieldCollection([ScalarField(grid, 2.5), ScalarField(grid, 0.8)])
+    r = eq.evolution_rate(st)
+    assert np.allclose(r[0].data, float(source_F(2.5, 0.8)), rtol=1e-14)
+    assert np.allclose(r[1].data, 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    (dict(mu=0.0), "mu"), (dict(mu=-1.0), "mu"), (dict(beta=0.0), "beta"),
+    (dict(beta=float("nan")), "beta"), (dict(convection="tanh"), "convection"),
+    (dict(bc="dirichlet"), "bc")])
+def test_bad_parameters(kwargs, name):
+    with pytest.raises(ParameterError, match=name):
+        DeepLayerPDE(**kwargs)
+
+
+def test_check_state_flags_negative_depth():
+    eq = DeepLayerPDE()
+    st = _state(eq)
+    assert eq.check_state(st) is None
+    st[0].data[3] = -1e-30
+    assert "negative" in eq.check_state(st)
+
+
+def test_deep_avalanche_scene_keys(tmp_path):
+    from pde_granular.scenes import RunContext, run_scene
+
+    res = run_scene("deep-avalanche", {"L": 500.0, "bump_x": 240.0, "t_end": 15.0},
+                    RunContext(outdir=tmp_path, quiet=True), quick=True)
+    for key in ("uphill_front_speed", "downhill_front_speed", "wake_delta", "error_estimate",
+                "wall_time_s"):
+        assert key in res
+    # both fronts move away from the perturbation; the wake slope is reduced below δ0
+    assert res["uphill_front_speed"] > 0 and res["downhill_front_speed"] > 0
+    assert 0.5 < res["wake_delta"] < 0.75
+    assert (tmp_path / "deep_aval.png").exists()
+    with pytest.raises(ParameterError, match="bump_x"):
+        run_scene("deep-avalanche", {"bump_x": -5.0}, RunContext(quiet=True), quick=True)
+
+
+def test_example_script_tiny(tmp_path):
+    import runpy
+
+    mod = runpy.run_path("scripts/example_deep_layer.py")
+    v_up, v_down = mod["main"](["--tiny", "--out", str(tmp_path)])
+    assert v_up > 0 and v_down > 0
+    assert (tmp_path / "deep_layer.png").exists() and (tmp_path / "deep_layer.h5").exists()
