@@ -3,6 +3,13 @@
     pde-granular list
     pde-granular run SCENE [--set key=value ...] [--json] [--out FILE.h5] [--outdir DIR] [--quiet]
     pde-granular reproduce [--quick] [--outdir DIR] [--only SCENE ...]
+    pde-granular resume FILE.h5 [--t-end T]
+    pde-granular show FILE.h5
+    pde-granular plot FILE.h5 [--out PNG]
+    pde-granular sweep SCENE --grid key=start:stop:num [...] [--continuation] [--scheduler ADDR]
+
+`run --live` updates a figure during the run (PNG frames in OUTDIR/live/ when there is no
+display); `run --movie FILE.mp4` also assembles them with ffmpeg (if installed).
 """
 
 from __future__ import annotations
@@ -13,7 +20,7 @@ import sys
 from pathlib import Path
 
 from .errors import GranularError
-from .scenes import load_all, run_scene
+from .scenes import load_all
 from .scenes.registry import RunContext, parse_assignment
 
 __all__ = ["main", "build_parser"]
@@ -43,6 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--outdir", type=Path, default=Path("reproduction"))
     rep.add_argument("--only", nargs="*", help="restrict to these scenes")
     rep.add_argument("--quiet", action="store_true")
+    rep.add_argument("--store", action=argparse.BooleanOptionalAction, default=None,
+                     help="store each scene's trajectory (default: only with --quick)")
 
     # later commands (resume, show, plot, sweep) register themselves here
     from . import cli_extra
@@ -66,7 +75,11 @@ def cmd_run(args) -> int:
     quiet = args.quiet or args.json
     ctx = RunContext(outdir=args.outdir, out=args.out, quiet=quiet, live=args.live,
                      movie=args.movie)
-    result = run_scene(args.scene, overrides, ctx, quick=args.quick)
+    from .runner import run_scene_recorded
+
+    frames = (Path(args.outdir) / "live") if args.live and not args.movie else None
+    result = run_scene_recorded(args.scene, overrides, ctx, quick=args.quick, live=args.live,
+                                movie=args.movie, frames_dir=frames)
     if args.json:
         print(json.dumps(result))
     else:
@@ -88,7 +101,8 @@ def format_result(result: dict, max_list: int = 8) -> str:
 def cmd_reproduce(args) -> int:
     from .report import reproduce
 
-    return reproduce(outdir=args.outdir, quick=args.quick, only=args.only, quiet=args.quiet)
+    return reproduce(outdir=args.outdir, quick=args.quick, only=args.only, quiet=args.quiet,
+                     store=args.store)
 
 
 def main(argv=None) -> int:
@@ -103,6 +117,9 @@ def main(argv=None) -> int:
     except GranularError as err:
         print(f"pde-granular: error: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # e.g. `pde-granular show F.h5 | head`
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -51,6 +51,11 @@ class RunContext:
     extra_info: dict = dataclasses.field(default_factory=dict)
     scene_name: str = ""
     params: dict = dataclasses.field(default_factory=dict)
+    #: continuation sweeps: the state to start from (a py-pde field) or a stored
+    #: trajectory (its last frame); scenes honour it with
+    #: ``state = pde_granular.runner.initial_state_or(ctx, default_state)``
+    initial_state: Any = None
+    initial_state_path: Path | None = None
 
     def figure_path(self, name: str) -> Path | None:
         """Path for a figure file called `name` (None if figures are disabled)."""
@@ -72,6 +77,7 @@ class Scene:
     caption: str = ""
     paper: str = ""  # what the paper reports, for the reproduction report
     time_dependent: bool = True
+    notes: tuple = ()  # items of the paper's NOTES.md (corrections) this scene relies on
 
     def resolve(self, overrides: dict | None = None, *, quick: bool = False) -> dict:
         """Defaults, then quick settings, then user overrides (validated)."""
@@ -92,7 +98,8 @@ SCENES: dict[str, Scene] = {}
 
 
 def scene(name: str, description: str, *, defaults: dict, quick: dict | None = None,
-          figure: str = "", caption: str = "", paper: str = "", time_dependent: bool = True):
+          figure: str = "", caption: str = "", paper: str = "", time_dependent: bool = True,
+          notes: tuple = ()):
     """Decorator registering a scene function under `name`."""
 
     def register(func):
@@ -104,7 +111,7 @@ def scene(name: str, description: str, *, defaults: dict, quick: dict | None = N
         if time_dependent and "t_end" not in defaults:
             raise RuntimeError(f"time-dependent scene {name!r} must accept t_end")
         SCENES[name] = Scene(name, func, description, dict(defaults), dict(quick or {}),
-                             figure, caption, paper, time_dependent)
+                             figure, caption, paper, time_dependent, tuple(notes))
         return func
 
     return register

@@ -1,0 +1,251 @@
+"""The command line of issue 6: show, plot, resume, sweep, run --live/--movie, progress."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pde
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+import infra_models  # noqa: E402,F401  (registers the scene infra_toy)
+from infra_models import ToyReactionPDE, make_grid, sigkill_when  # noqa: E402
+
+from pde_granular.cli import main  # noqa: E402
+from pde_granular.runner import open_trajectory, run_info, simulate  # noqa: E402
+from trackers import FrontTracker  # noqa: E402
+
+
+def _stored_run(path, t_end=1.0, trackers=()):
+    eq = ToyReactionPDE(seed=5)
+    state = eq.initial_state(make_grid())
+    return simulate(eq, state, t_end, dt=0.01, backend="numpy", storage=path,
+                    store_interval=0.1, trackers=list(trackers),
+                    info=run_info("toy", {"D": 1.0}, seed=5))
+
+
+def test_run_show_resume_plot(tmp_path, capsys):
+    out = tmp_path / "toy.h5"
+    assert main(["run", "infra_toy", "--set", "t_end=0.5", "--out", str(out), "--json",
+                 "--outdir", str(tmp_path)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["scene"] == "infra_toy" and res["params"]["t_end"] == 0.5
+    assert main(["show", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "5 frames" in text and "status finished" in text and "scene: infra_toy" in text
+    assert "field s" in text and "scalar variable" in text and "ToyReactionPDE" in text
+    assert main(["resume", str(out), "--t-end", "1.0", "--quiet"]) == 0
+    assert "up to t=1" in capsys.readouterr().out
+    # the resumed file equals a direct run to t=1 (same steps)
+    direct, _ = simulate(ToyReactionPDE(), ToyReactionPDE().initial_state(make_grid(16)), 1.0,
+                         dt=0.01, backend="numpy")
+    store = open_trajectory(out)
+    np.testing.assert_allclose(store[-1].data, direct.data, rtol=0, atol=1e-12)
+    assert main(["show", str(out), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["frames"] == 5 + 4 and d["resumed"][0]["t"] == 0.5 and d["seed"] == 0
+    assert main(["plot", str(out), "--out", str(tmp_path / "pics")]) == 0
+    files = [Path(p) for p in capsys.readouterr().out.split()]
+    assert {p.name for p in files} == {"toy_kymograph.png", "toy_scalars.png"}
+    assert all(p.stat().st_size > 5000 for p in files)
+
+
+def test_resume_check(tmp_path, capsys):
+    path = tmp_path / "c.h5"
+    _stored_run(path)
+    before = path.read_bytes()
+    assert main(["resume", str(path), "--check", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["frames"] == r["resumed_frames"] == 11 and r["max_abs_diff"] == 0.0
+    assert path.read_bytes() == before  # the original is untouched
+    # a model that breaks the contract (one random stream, restarted on resume) is caught
+    eq = ToyReactionPDE(noise=0.2, stream=True)
+    simulate(eq, eq.initial_state(make_grid()), 1.0, dt=0.01, backend="numpy",
+             storage=tmp_path / "bad.h5", store_interval=0.1)
+    assert main(["resume", str(tmp_path / "bad.h5"), "--check"]) == 1
+    assert "NOT RESUMABLE" in capsys.readouterr().out
+
+
+def test_plot_tracker_series_and_2d_snapshots(tmp_path):
+    from pde_granular.plotting import plot_trajectory
+
+    path = tmp_path / "front.h5"
+    _stored_run(path, trackers=[FrontTracker(0.5, field="u", interrupts=0.1)])
+    names = {p.name for p in plot_trajectory(path)}
+    assert names == {"front_kymograph.png", "front_scalars.png", "front_trackers.png"}
+    # a 2D run (NumPy path of the same model) gives snapshots
+    grid = pde.CartesianGrid([(0, 4), (0, 4)], [8, 8])
+    u = pde.ScalarField.from_expression(grid, "0.5 + 0.3*cos(x)*cos(y)", label="u")
+    s = pde.ScalarField(grid, 0.3, label="s")
+    simulate(ToyReactionPDE(), pde.FieldCollection([u, s]), 0.2, dt=0.01, backend="numpy",
+             storage=tmp_path / "two.h5", store_interval=0.05)
+    names = {p.name for p in plot_trajectory(tmp_path / "two.h5")}
+    assert names == {"two_snapshots.png", "two_scalars.png"}
+
+
+def test_show_errors(tmp_path, capsys):
+    assert main(["show", str(tmp_path / "missing.h5")]) == 2
+    assert "no such trajectory file" in capsys.readouterr().err
+    bad = tmp_path / "bad.h5"
+    with h5py.File(bad, "w") as f:
+        f["x"] = 1
+    assert main(["show", str(bad)]) == 2
+    assert "not a readable" in capsys.readouterr().err
+    plain = tmp_path / "plain.h5"  # a py-pde file without our attributes cannot be resumed
+    storage = pde.FileStorage(plain)
+    pde.DiffusionPDE().solve(pde.ScalarField(make_grid(), 1.0), 0.1, dt=0.01,
+                             tracker=storage.tracker(0.05), backend="numpy")
+    assert main(["resume", str(plain)]) == 2
+    assert "no model spec" in capsys.readouterr().err
+
+
+def test_progress_bar_and_quiet(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("PDE_GRANULAR_PROGRESS_DELAY", "0")
+    eq = ToyReactionPDE()
+    state = eq.initial_state(make_grid())
+    simulate(eq, state, 0.5, dt=0.01, backend="numpy", quiet=False)
+    assert "t=0.5/0.5" in capsys.readouterr().err
+    simulate(eq, state, 0.5, dt=0.01, backend="numpy", quiet=True)
+    assert capsys.readouterr().err == ""
+    assert main(["run", "infra_toy", "--set", "t_end=0.3", "--json", "--outdir", str(tmp_path)]) == 0
+    captured = capsys.readouterr()
+    json.loads(captured.out)  # --json: one JSON object, no progress output
+    assert "t=" not in captured.err
+
+
+def test_live_frames_headless_and_movie_message(tmp_path, capsys):
+    assert main(["run", "infra_toy", "--set", "t_end=0.1", "--live", "--quiet",
+                 "--outdir", str(tmp_path)]) == 0
+    frames = sorted((tmp_path / "live").glob("frame_*.png"))
+    assert len(frames) == 11  # every 1 % of the run, but at most once per step (dt = 0.01)
+    movie = tmp_path / "m.mp4"
+    assert main(["run", "infra_toy", "--set", "t_end=0.05", "--movie", str(movie), "--quiet",
+                 "--outdir", str(tmp_path)]) == 0
+    err = capsys.readouterr().err
+    from pde_granular.plotting import ffmpeg_executable
+
+    if ffmpeg_executable():
+        assert movie.stat().st_size > 0
+    else:  # no ffmpeg on this machine: a clear message, frames kept
+        assert "ffmpeg program is not installed" in err and "m_frames" in err
+        assert list((tmp_path / "m_frames").glob("frame_*.png"))
+
+
+def test_sweep_command_local_cluster(tmp_path, capsys):
+    out = tmp_path / "sw"
+    args = ["sweep", "infra_toy", "--grid", "D=0.5,1.0", "--set", "t_end=0.2", "--workers", "1",
+            "--import", "infra_models", "--out", str(out), "--json"]
+    assert main(args) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["points"] == 2 and s["ran"] == 2 and not s["failed"]
+    assert main(args) == 0  # restart: nothing left to do, no cluster started
+    s = json.loads(capsys.readouterr().out)
+    assert s["ran"] == 0 and s["skipped"] == 2
+    assert main(["show", str(out / "sweep.h5")]) == 0
+    text = capsys.readouterr().out
+    assert "sweep of scene infra_toy, 2 points (2 ok)" in text and "mean_u" in text
+    assert main(["plot", str(out / "sweep.h5"), "--out", str(tmp_path)]) == 0
+    png = Path(capsys.readouterr().out.strip())
+    assert png.name == "sweep_sweep.png" and png.stat().st_size > 5000
+    assert main(["sweep", "infra_toy", "--grid", "bogus=1,2", "--import", "infra_models",
+                 "--out", str(out)]) == 2
+    assert "unknown parameter 'bogus'" in capsys.readouterr().err
+
+
+def test_entry_point_installed():
+    exe = shutil.which("pde-granular")
+    if exe is None:
+        pytest.skip("pde-granular entry point not on PATH")
+    out = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0
+    for cmd in ("resume", "show", "plot", "sweep", "reproduce"):
+        assert cmd in out.stdout
+
+
+def test_reproduce_report(tmp_path, capsys):
+    from pde_granular.report import load_notes, notes_for_scene
+    from pde_granular.scenes import get_scene
+
+    out = tmp_path / "rep"
+    rc = main(["reproduce", "--quick", "--quiet", "--outdir", str(out), "--only", "infra_toy",
+               "no-such-scene"])
+    assert rc == 1  # one scene failed (unknown); the other is still reported
+    index = (out / "index.md").read_text()
+    assert "| [infra_toy](#infra_toy) | (test) | nothing (test) |" in index
+    assert "**Paper, (test):** no caption" in index
+    assert "| no-such-scene |  | **FAILED**: unknown scene" in index
+    assert "![infra_toy](infra_toy/trajectory_kymograph.png)" in index  # figure from the trajectory
+    assert (out / "infra_toy" / "trajectory_kymograph.png").stat().st_size > 5000
+    assert "| mean_u |" in index and "wall time" in index
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["results"]["infra_toy"]["params"]["t_end"] == 0.5  # the quick setting
+    notes = load_notes()
+    if notes:  # NOTES.md found: the corrections list has 11 items; drum scenes get item 2
+        assert len(notes) == 11 and "Rotating drum" in notes[2]
+    if "drum" in __import__("pde_granular.scenes", fromlist=["SCENES"]).SCENES:
+        assert notes_for_scene(get_scene("drum")) == [2]
+
+
+@pytest.mark.slow
+def test_front_scene_killed_then_resumed_from_the_command_line(tmp_path):
+    """End to end with the lead's `front` scene (OrderParameterPDE, numba): kill -9 the
+    `pde-granular run` process mid-run, resume the file, compare with an uninterrupted run."""
+    common = ["--set", "refine=false", "--set", "L=100", "--set", "t_end=40", "--set", "dz=0.02", "--quiet",
+              "--outdir", str(tmp_path)]
+    path = tmp_path / "front.h5"
+    proc = subprocess.Popen([sys.executable, "-m", "pde_granular.cli", "run", "front",
+                             "--out", str(path), *common])
+
+    def ten_frames():
+        try:
+            with h5py.File(path, "r") as f:
+                return len(f["times"]) >= 10
+        except (OSError, KeyError):
+            return False  # not created yet, or locked while a frame is written
+
+    sigkill_when(proc, ten_frames)
+    store = open_trajectory(path)
+    n_killed = len(store)
+    assert 10 <= n_killed < 101
+    store.close()
+    assert main(["resume", str(path), "--quiet"]) == 0
+    assert main(["run", "front", "--out", str(tmp_path / "full.h5"), *common]) == 0
+    a, b = open_trajectory(tmp_path / "full.h5"), open_trajectory(path)
+    assert len(a) == len(b) == 101
+    np.testing.assert_allclose(b.times[:], a.times[:], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.data[:], a.data[:], rtol=0, atol=1e-12)
+
+
+def test_movie_calls_ffmpeg_with_the_frames(tmp_path, monkeypatch):
+    """frames_to_movie hands the PNG frames to an ffmpeg on PATH (a stand-in script here,
+    since ffmpeg is not installed: it records its arguments and writes the output file)."""
+    from pde_granular.plotting import frames_to_movie
+
+    fake = tmp_path / "bin" / "ffmpeg"
+    fake.parent.mkdir()
+    fake.write_text('#!/bin/sh\necho "$@" > "$(dirname "$0")/args"\nfor a; do last="$a"; done\n'
+                    'echo movie > "$last"\n')
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{fake.parent}:" + __import__("os").environ["PATH"])
+    (tmp_path / "frames").mkdir()
+    movie = frames_to_movie(tmp_path / "frames", tmp_path / "out.mp4", fps=5)
+    assert movie == tmp_path / "out.mp4" and movie.read_text() == "movie\n"
+    args = (fake.parent / "args").read_text()
+    assert "-framerate 5" in args and "frame_%05d.png" in args and "yuv420p" in args
+
+
+def test_run_options_fill_attributes_of_scenes_that_pass_no_info(tmp_path):
+    from pde_granular.runner import read_attributes, run_options
+
+    eq = ToyReactionPDE()
+    with run_options(info=run_info("some-scene", {"a": 1}, seed=4)):
+        simulate(eq, eq.initial_state(make_grid()), 0.1, dt=0.01, backend="numpy",
+                 storage=tmp_path / "x.h5")
+    attrs = read_attributes(tmp_path / "x.h5")
+    assert attrs["scene"] == "some-scene" and attrs["params"] == {"a": 1} and attrs["seed"] == 4
