@@ -8,6 +8,7 @@ sides. Equation names refer to the ``\\label``s of Aranson & Tsimring, PRE 65, 0
 Contents
 --------
 op_reaction(rho, delta)          ρ(1−ρ)(ρ−δ)                         Eq. (op-eq1a)
+op_reaction_deficit(u, delta)    the same for u = 1−ρ, cancellation-free
 slope_delta(delta0, beta, h_x)   δ = δ0 − β ∂x h                     Eq. (beta)
 growth_rate(h, delta)            λ = δ − 1 − π²/(4h²)                Eq. (lambda0)
 quadratic_coefficient(delta)     8(2−δ)/(3π)                         Eq. (A1)
@@ -30,6 +31,7 @@ import numpy as np
 
 __all__ = [
     "op_reaction",
+    "op_reaction_deficit",
     "slope_delta",
     "growth_rate",
     "quadratic_coefficient",
@@ -58,6 +60,14 @@ _vec1 = numba.vectorize(["float64(float64)"], cache=True)
 def op_reaction(rho, delta):
     """Local term ρ(1−ρ)(ρ−δ) of the order-parameter equation, Eq. (op-eq1a)."""
     return rho * (1.0 - rho) * (rho - delta)
+
+
+@_vec2
+def op_reaction_deficit(u, delta):
+    """The OP reaction −ρ(1−ρ)(ρ−δ) for the solid deficit u = 1−ρ, written without
+    cancellation: −u(1−u)(1−u−δ). (``op_reaction(1−u, δ)`` would form 1−(1−u) and lose
+    every digit of a tiny u, e.g. the fluidity remnant of a Couette stick phase.)"""
+    return -u * (1.0 - u) * (1.0 - u - delta)
 
 
 @numba.vectorize(["float64(float64, float64, float64)"], cache=True)

@@ -16,7 +16,7 @@ from trackers.front import FrontTracker
 
 from ..errors import ParameterError, check_positive, check_range
 from ..order_parameter import FRONT_WIDTH, OrderParameterPDE
-from ..runner import run_info, simulate
+from ..runner import initial_state_or, run_info, simulate
 from .registry import scene
 
 SOLVERS = ("euler", "runge-kutta", "scipy")
@@ -44,7 +44,7 @@ def _storage(ctx, suffix=""):
 
 # ----------------------------------------------------------------------------------
 def run_front(delta: float, L: float, dz: float, t_end: float, *, solver="euler", dt=0.0,
-              tol=1e-6, quiet=True, storage=None, info=None):
+              tol=1e-6, quiet=True, storage=None, info=None, ctx=None):
     """Run one 1D front and return (speed, fit uncertainty, tracker, final state)."""
     V = (1 - 2 * delta) / math.sqrt(2)
     travel = abs(V) * t_end
@@ -58,6 +58,8 @@ def run_front(delta: float, L: float, dz: float, t_end: float, *, solver="euler"
     eq = OrderParameterPDE(delta=delta, bc={"x-": {"derivative": 0.0}, "x+": {"derivative": 0.0}})
     start = L / 4 if V >= 0 else 3 * L / 4
     state = eq.initial_state(grid, "front", position=start)
+    if ctx is not None:
+        state = initial_state_or(ctx, state)  # continuation sweeps
     tracker = FrontTracker(0.5, interrupts=t_end / 100)
     args = _solver_args(solver, eq, grid, dt, tol)
     final, _ = simulate(eq, state, t_end, trackers=[tracker], quiet=quiet, storage=storage,
@@ -82,7 +84,7 @@ def front_scene(p, ctx):
     info = run_info(ctx.scene_name, p)
     v, fit_err, tracker, final = run_front(delta, L, dz, t_end, solver=p["solver"], dt=p["dt"],
                                            tol=p["tol"], quiet=ctx.quiet, storage=_storage(ctx),
-                                           info=info)
+                                           info=info, ctx=ctx)
     theory = (1 - 2 * delta) / math.sqrt(2)
     result = {"front_speed": v, "front_speed_theory": theory}
     if p["refine"]:
@@ -122,12 +124,14 @@ def surface_value(rho: np.ndarray) -> float:
 
 
 def relax_layer(delta: float, h: float, dz: float, t_end: float, *, solver="euler", dt=0.0,
-                tol=1e-6, quiet=True, storage=None, info=None, initial="fluid"):
+                tol=1e-6, quiet=True, storage=None, info=None, initial="fluid", ctx=None):
     """Relax a 1D layer −h<z<0 (ρ(−h)=1, ρ_z(0)=0) in time; return (J/μ, ρ(0), final, track)."""
     n = int(round(h / dz))
     grid = pde.CartesianGrid([[-h, 0.0]], n)
     eq = OrderParameterPDE(delta=delta)
     state = eq.initial_state(grid, initial)
+    if ctx is not None:
+        state = initial_state_or(ctx, state)  # continuation sweeps
     z = grid.axes_coords[0]
     track = pde.trackers.CallbackTracker(
         lambda s, t: track_data.append((t, float(np.sum(z**2 * (1 - s.data)) * dz))),
@@ -165,7 +169,8 @@ def stationary_flow_scene(p, ctx):
     rho0_th = float(_get(stable[0], "rho_surface"))
     info = run_info(ctx.scene_name, p)
     J, rho0, final, track = relax_layer(delta, h, dz, t_end, solver=p["solver"], dt=p["dt"],
-                                        tol=p["tol"], quiet=ctx.quiet, storage=_storage(ctx), info=info)
+                                        tol=p["tol"], quiet=ctx.quiet, storage=_storage(ctx), info=info,
+                                        ctx=ctx)
     # relaxation error: change of J over the last fifth of the run
     Js = [j for t, j in track if t >= 0.8 * t_end]
     relax_err = (max(Js) - min(Js)) if len(Js) > 1 else math.inf

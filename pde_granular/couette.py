@@ -1,0 +1,472 @@
+"""Couette shear flow driven through a spring: the OP equation plus the boundary-stress ODE.
+
+Sec. V A of Aranson & Tsimring (2002), Eqs. (op-eq_couette1), (v1), (sigma3).
+
+CouettePDE     state (u = 1−ρ, S); any py-pde solver
+CouetteLogPDE  state (w = ln(1−ρ), S); same discrete model, fast with BDF at small Γ
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from pde import CartesianGrid
+
+from .closures import couette_delta, op_reaction_deficit
+from .errors import ParameterError, check_positive, check_range
+from .ode_coupling import ODECoupledPDE
+
+__all__ = ["CouettePDE", "CouetteLogPDE", "couette_grid", "BDF_ATOL"]
+
+#: Absolute tolerance for error-controlled solvers: effectively pure relative control.
+#: Each slip is triggered by the exponentially small remnant u = 1−ρ left by the
+#: previous one (≈1e−119 before a slip at Γ=1e−3, W=2). With a larger atol the solver
+#: does not see the growth of u once δ > 1 — an implicit method with large steps even
+#: damps the growing mode — and the solid never fails again (S then grows without
+#: bound; observed with atol=1e−30 at Γ=1e−3).
+BDF_ATOL = 1e-300
+
+
+@numba.njit(cache=True)
+def _u_rate(u, S, S0, eta, dz, out):
+    """u_zz − u(1−u)(1−u−δ) + η(1−u), δ=S²−S0²; u=0 at z=−L, u_z=0 at z=0."""
+    n = u.size
+    delta = couette_delta(S, S0)
+    inv = 1.0 / (dz * dz)
+    for i in range(n):
+        left = u[i - 1] if i > 0 else -u[0]
+        right = u[i + 1] if i < n - 1 else u[n - 1]
+        out[i] = (left - 2.0 * u[i] + right) * inv + op_reaction_deficit(u[i], delta) + eta * (1.0 - u[i])
+
+
+@numba.njit(cache=True)
+def _jacobian(y, n, S0, Gamma, eta, dz, jac):
+    """Exact Jacobian of the compiled right-hand side for the flattened state
+    y = [u_0..u_{n−1}, S_0..S_{n−1}] (S read from cell 0, as in ODECoupledPDE)."""
+    S = y[n]
+    delta = S * S - S0 * S0
+    inv = 1.0 / (dz * dz)
+    jac[:, :] = 0.0
+    I = 0.0
+    for i in range(n):
+        u = y[i]
+        I += u
+        jac[i, i] = -2.0 * inv - ((1.0 - 2.0 * u) * (1.0 - u - delta) - u * (1.0 - u)) - eta
+        if i > 0:
+            jac[i, i - 1] = inv
+        else:
+            jac[i, i] -= inv
+        if i < n - 1:
+            jac[i, i + 1] = inv
+        else:
+            jac[i, i] += inv
+        jac[i, n] = 2.0 * S * u * (1.0 - u)
+    I *= dz
+    for k in range(n):
+        for j in range(n):
+            jac[n + k, j] = -Gamma * S * dz
+        jac[n + k, n] = -Gamma * I
+
+
+@numba.njit(cache=True)
+def _deficit(u, dz):
+    """∫ u dz by the midpoint rule (= grid.integrate on the 1D Cartesian grid)."""
+    acc = 0.0
+    for i in range(u.size):
+        acc += u[i]
+    return acc * dz
+
+
+@numba.njit(cache=True)
+def _identity(a):
+    return a
+
+
+@numba.njit(cache=True)
+def _exp(a):
+    return np.exp(np.minimum(a, 700.0))
+
+
+def couette_grid(L: float, dz: float) -> CartesianGrid:
+    """Cell-centred grid on −L < z < 0 with spacing ≈ dz (N = round(L/dz) cells)."""
+    L = check_positive("L", L)
+    dz = check_positive("dz", dz)
+    n = max(int(round(L / dz)), 4)
+    return CartesianGrid([[-L, 0.0]], n)
+
+
+class CouettePDE(ODECoupledPDE):
+    r"""Couette flow below a plate pulled through a spring (Sec. V A).
+
+    .. math::
+        ρ_t &= ρ_{zz} + ρ(1−ρ)(ρ − S² + S_0²)            \quad\text{Eq. (op-eq\_couette1)}\\
+        V(z) &= S ∫_{−∞}^{z} (1−ρ)\,dz'                    \quad\text{Eq. (v1)}\\
+        \dot S &= Γ\,(W − V(0))                             \quad\text{Eq. (sigma3)}
+
+    on −L < z < 0 with ρ_z(0) = 0 at the plate and ρ = 1 at z = −L (the paper's ρ → 1
+    for z → −∞; L must exceed the fluidized depth plus several decay lengths
+    1/√(1−δ): :meth:`check_length`, :func:`~pde_granular.theory.couette.couette_required_length`).
+
+    State (``field_names``): ``u`` = 1 − ρ (the fluidity; ``rho(state)`` gives ρ) and
+    ``S`` (the scaled boundary stress, a global ODE variable carried as a uniform field,
+    :mod:`pde_granular.ode_coupling`). The state is u, not ρ, because the onset of each
+    slip is a delayed loss of stability of the solid ρ=1 (δ crosses 1 slowly): it is
+    controlled by an exponentially small remnant 1−ρ ~ e^{−∫(1−δ)dt} left from the
+    previous slip, which ρ stored in double precision rounds to exactly 1 below ~1e−16
+    (the solid then never fails again and S grows without bound) and which an
+    error-controlled solver with rtol on ρ ≈ 1 does not resolve. In u the remnant keeps
+    full relative precision, so the threshold is the model's own.
+    In u: u_t = u_zz − u(1−u)(1−u−δ) + η(1−u), u(−L)=0, u_z(0)=0, V(0) = S∫u dz.
+
+    The optional η ≥ 0 (default 0 = the paper's model) is a uniform background
+    fluidization source (ρ_t gets −ηρ): it keeps u ≥ η/(1−δ) in the solid and so
+    fixes the memory of the previous slip at that level (η ≈ 1e−16 mimics a ρ stored
+    in double precision).
+
+    Discretisation: second-order finite differences on cell centres (Dirichlet by the
+    antisymmetric ghost cell), midpoint rule for the integral. The stationary state is
+    Eq. (dip) with δ = S² − S0², W = √2 S arccosh[(2−δ)/√((δ+1)(δ−½))] (NOTES.md 1).
+
+    Args:
+        W: scaled pulling speed (≥ 0)
+        S0: φ1/√(φ2²−φ1²) (≥ 0)
+        Gamma: spring stiffness Γ = γη (> 0)
+        eta: background fluidization source η (≥ 0, default 0)
+    """
+
+    field_names = ("u", "S")
+    pde_fields = ("u",)
+    ode_scalars = ("S",)
+
+    def __init__(self, W: float = 5.0, S0: float = 0.1, Gamma: float = 0.01, eta: float = 0.0):
+        super().__init__()
+        self.W = check_positive("W", W, allow_zero=True)
+        self.S0 = check_positive("S0", S0, allow_zero=True)
+        self.Gamma = check_positive("Gamma", Gamma)
+        self.eta = check_range("eta", eta, 0.0, 1e-3)
+        self._store_spec(W=self.W, S0=self.S0, Gamma=self.Gamma, eta=self.eta)
+
+    @property
+    def expression(self) -> str:
+        return (f"d_t u = laplace(u) - u*(1-u)*(1-u - S**2 + {self.S0:g}**2) + {self.eta:g}*(1-u); "
+                f"d_t S = {self.Gamma:g}*({self.W:g} - S*integral(u));  u = 1 - rho")
+
+    # ------------------------------------------------------------------ grid & state
+    @staticmethod
+    def make_grid(L: float, dz: float) -> CartesianGrid:
+        return couette_grid(L, dz)
+
+    def required_length(self, tol: float = 1e-8, floor: float = 60.0) -> float:
+        """Layer depth for this W: where the stationary 1−ρ falls to `tol`, at least
+        `floor` (room for the slip fronts of the stick-slip regime: at S0=0.1, Γ=0.01,
+        W=2 the ρ=½ front reaches z≈−33 during a slip; L=40 changes the period by 6e-4
+        relative to L=60)."""
+        from .theory.couette import couette_required_length
+
+        return max(floor, couette_required_length(self.W, self.S0, tol) if self.W > 0 else 0.0)
+
+    def check_length(self, grid, tol: float = 1e-2) -> None:
+        """ParameterError if the layer is too short for the stationary state at W:
+        the exact 1−ρ must have decayed below `tol` at z = −L (and L ≥ 10)."""
+        L = -grid.axes_bounds[0][0]
+        need = self.required_length(tol, floor=10.0)
+        if L < need:
+            raise ParameterError(
+                f"L={L:g} is too short for W={self.W:g}, S0={self.S0:g}: the stationary "
+                f"fluidized layer needs L >= {need:.4g} (1-rho < {tol:g} at z=-L); "
+                f"use e.g. L={math.ceil(self.required_length()):d}")
+
+    def check_dt(self, dt: float, grid, solver: str = "euler") -> float:
+        """Explicit stability: dt <= dz²/2 for the fixed-step explicit solvers."""
+        dt = check_positive("dt", dt)
+        dz = grid.discretization[0]
+        if solver in ("euler", "runge-kutta", "rk", "explicit", "adams-bashforth"):
+            lim = dz * dz / 2.0
+            if dt > lim:
+                raise ParameterError(f"dt={dt:g} exceeds the explicit diffusion limit dz^2/2="
+                                     f"{lim:g} (dz={dz:g})")
+        return dt
+
+    def make_initial_state(self, grid, *, kind: str = "solid", S: float | None = None,
+                           seed: float = 1e-3):
+        """Initial state on `grid`.
+
+        kind="solid": 1−ρ = seed·exp(z) (a solid layer with a small fluidized seed at
+        the plate) and S = 0 unless given (the start-up: stress builds up);
+        kind="stationary": the exact stationary profile Eq. (dip) and S(W).
+        """
+        z = grid.axes_coords[0]
+        if kind == "solid":
+            u = check_range("seed", seed, 0.0, 1.0) * np.exp(z)
+            S = 0.0 if S is None else S
+        elif kind == "stationary":
+            from .theory.couette import couette_stationary_deficit, couette_stationary_stress
+
+            if self.W <= 0:
+                raise ParameterError("kind='stationary' needs W > 0")
+            S_st = couette_stationary_stress(self.W, self.S0)
+            u = couette_stationary_deficit(z, S_st, self.S0)
+            S = S_st if S is None else S
+        else:
+            raise ParameterError(f"kind={kind!r} must be 'solid' or 'stationary'")
+        return self.make_state(grid, [self._from_u(u)], {"S": check_positive("S", S, allow_zero=True)})
+
+    # the state field -> u = 1−ρ (overridden by the log form)
+    def _u(self, state) -> np.ndarray:
+        return state[0].data
+
+    def _from_u(self, u):
+        return u
+
+    # ------------------------------------------------------------------ observables
+    def rho(self, state) -> np.ndarray:
+        """The order parameter ρ = 1 − u."""
+        return 1.0 - self._u(state)
+
+    def deficit(self, state) -> float:
+        """∫_{−L}^0 (1−ρ) dz (the fluidized depth)."""
+        return float(state.grid.integrate(self._u(state)))
+
+    def surface_velocity(self, state) -> float:
+        """V(0) = S ∫ (1−ρ) dz, Eq. (v1)."""
+        return self.get_scalars(state)["S"] * self.deficit(state)
+
+    def velocity_profile(self, state) -> np.ndarray:
+        """V(z) at the cell centres (cumulative midpoint sums of 1−ρ)."""
+        u = self._u(state)
+        dz = state.grid.discretization[0]
+        return self.get_scalars(state)["S"] * (np.cumsum(u) - 0.5 * u) * dz
+
+    def check_state(self, state) -> str | None:
+        msg = super().check_state(state)
+        if msg:
+            return msg
+        u = self._u(state)
+        if u.min() < -1e-6 or u.max() > 1 + 1e-6:
+            return f"rho = 1-u left [0, 1] (u in [{u.min():.3g}, {u.max():.3g}])"
+        return None
+
+    # ------------------------------------------------------------------ rates (NumPy)
+    def field_rates(self, fields, scalars, t):
+        u = fields[0]
+        delta = couette_delta(scalars["S"], self.S0)
+        lap = u.laplace(bc={"x-": {"value": 0.0}, "x+": {"derivative": 0.0}})
+        return [lap - u.data * (1 - u.data) * (1 - u.data - delta) + self.eta * (1 - u.data)]
+
+    def scalar_rates(self, fields, scalars, t):
+        V0 = scalars["S"] * float(fields[0].grid.integrate(fields[0].data))
+        return [self.Gamma * (self.W - V0)]
+
+    # ------------------------------------------------------------------ rates (compiled)
+    # the field kernel and the deficit ∫u of the state variable (class-level, cached
+    # module kernels: CouetteLogPDE swaps them for the w = ln u versions)
+    @staticmethod
+    def _kernels():
+        return _u_rate, _deficit, _identity
+
+    def make_field_rates(self, state, backend):
+        S0, eta = self.S0, self.eta
+        dz = float(state.grid.discretization[0])
+        kernel = self._kernels()[0]
+
+        @numba.njit
+        def field_rates(field_data, scalars, t, out):
+            kernel(field_data[0], scalars[0], S0, eta, dz, out[0])
+
+        return field_rates
+
+    def make_scalar_rates(self, state, backend):
+        Gamma, W = self.Gamma, self.W
+        integrate = state.grid.make_integrator(backend=backend)  # all-reduced under MPI
+        to_u = self._kernels()[2]
+
+        @numba.njit
+        def scalar_rates(field_data, scalars, t):
+            r = np.empty(1)
+            r[0] = Gamma * (W - scalars[0] * integrate(to_u(field_data[0])))
+            return r
+
+        return scalar_rates
+
+    # ------------------------------------------------------------------ stiff solvers
+    def make_jacobian(self, state):
+        """Exact Jacobian ``jac(t, y)`` of the flattened state for SciPy's implicit
+        methods (``solver="scipy"|"scipy-continuous", method="BDF", jac=...``)."""
+        n = state.grid.shape[0]
+        dz = float(state.grid.discretization[0])
+        S0, Gamma, eta = self.S0, self.Gamma, self.eta
+        buf = np.zeros((2 * n, 2 * n))
+
+        def jac(t, y):
+            _jacobian(np.ascontiguousarray(y), n, S0, Gamma, eta, dz, buf)
+            return buf.copy()
+
+        return jac
+
+    def make_reduced_rhs(self, state):
+        """Right-hand side of y = [field_0..field_{n−1}, S] from the cached kernels (no
+        compile; used by ``solver="scipy-continuous"``)."""
+        n = state.grid.shape[0]
+        dz = float(state.grid.discretization[0])
+        S0, Gamma, W, eta = self.S0, self.Gamma, self.W, self.eta
+        kernel, deficit, _ = self._kernels()
+
+        def f(t, y):
+            out = np.empty(n + 1)
+            kernel(y[:n], y[n], S0, eta, dz, out[:n])
+            out[n] = Gamma * (W - y[n] * deficit(y[:n], dz))
+            return out
+
+        return f
+
+    def make_reduced_jacobian(self, state):
+        """Exact sparse Jacobian of the reduced system y = [field_0..field_{n−1}, S] (used
+        by ``solver="scipy-continuous"``): tridiagonal field block, dense S column/row."""
+        from scipy.sparse import csc_matrix
+
+        n = state.grid.shape[0]
+        dz = float(state.grid.discretization[0])
+        idx = np.arange(n)
+        rows = np.concatenate([idx, idx[1:], idx[:-1], idx, np.full(n, n), [n]])
+        cols = np.concatenate([idx, idx[:-1], idx[1:], np.full(n, n), idx, [n]])
+
+        def jac(t, y):
+            vals = np.concatenate(self._jacobian_values(y[:n], y[n], dz))
+            return csc_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
+
+        return jac
+
+    def _jacobian_values(self, u, S, dz):
+        """(diagonal, lower, upper, ∂/∂S column, S row, ∂Ṡ/∂S) of the reduced Jacobian."""
+        delta = S * S - self.S0**2
+        inv = 1.0 / (dz * dz)
+        d = np.full(u.size, -2.0 * inv)
+        d[0] -= inv
+        d[-1] += inv
+        d -= (1.0 - 2.0 * u) * (1.0 - u - delta) - u * (1.0 - u) + self.eta
+        off = np.full(u.size - 1, inv)
+        return (d, off, off, 2.0 * S * u * (1.0 - u), np.full(u.size, -self.Gamma * S * dz),
+                [-self.Gamma * u.sum() * dz])
+
+    def jac_sparsity(self, state):
+        """Structural nonzeros of the Jacobian (for SciPy's finite-difference Jacobian):
+        tridiagonal u block, u–S(cell 0) column, dense S–u block (the integral)."""
+        from scipy.sparse import lil_matrix
+
+        n = state.grid.shape[0]
+        pat = lil_matrix((2 * n, 2 * n), dtype=np.int8)
+        for i in range(n):
+            for j in (i - 1, i, i + 1):
+                if 0 <= j < n:
+                    pat[i, j] = 1
+            pat[i, n] = 1
+        pat[n:, :n] = 1
+        pat[n:, n] = 1
+        return pat.tocsc()
+
+
+# ------------------------------------------------------------------- log form, w = ln u
+@numba.njit(cache=True)
+def _w_rate(w, S, S0, eta, dz, out):
+    """w_t for w = ln u: (u_zz)/u − (1−u)(1−u−δ) + η(1−u)/u, the same finite
+    differences as `_u_rate` divided by u (ghost ratios −1 at z=−L, +1 at z=0)."""
+    n = w.size
+    delta = couette_delta(S, S0)
+    inv = 1.0 / (dz * dz)
+    for i in range(n):
+        # exponents clipped at 700: Newton trial iterates of implicit solvers may wander
+        # far; an overflow would abort the run instead of rejecting the trial step
+        u = math.exp(min(w[i], 700.0))
+        left = math.exp(min(w[i - 1] - w[i], 700.0)) if i > 0 else -1.0
+        right = math.exp(min(w[i + 1] - w[i], 700.0)) if i < n - 1 else 1.0
+        src = eta * (math.exp(min(-w[i], 700.0)) - 1.0) if eta > 0.0 else 0.0
+        out[i] = (left + right - 2.0) * inv - (1.0 - u) * (1.0 - u - delta) + src
+
+
+@numba.njit(cache=True)
+def _exp_deficit(w, dz):
+    acc = 0.0
+    for i in range(w.size):
+        acc += math.exp(min(w[i], 700.0))
+    return acc * dz
+
+
+class CouetteLogPDE(CouettePDE):
+    r"""The Couette model of :class:`CouettePDE` in the variable w = ln(1−ρ).
+
+    Same equations and the same finite differences (the u-scheme divided by u), so it
+    converges to the same discrete solution; only what an error-controlled solver sees
+    changes. In the stick phase u decays like e^{−∫(1−δ)dt}: its *relative* rate is
+    O(1), so BDF on u (which needs pure relative tolerance, `BDF_ATOL`) must take short
+    steps, while w is then a slowly and smoothly varying linear function of t and BDF
+    takes long steps. Measured at Γ=1e−3, W=2 (period 877.5): 0.3–0.5 s against 12–36 s
+    for u (scripts/work_precision_couette.py --stiff-only). Tolerances on w are absolute
+    (atol = rtol is fine).
+
+    .. math::  w_t = e^{−w} u_{zz} − (1−e^{w})(1−e^{w}−δ) + η(e^{−w}−1)
+
+    State (``field_names``): ``w`` = ln(1−ρ) and ``S``. u(−L)=0 is the ghost ratio
+    u_ghost/u_0 = −1; needs u > 0 everywhere (ρ < 1), which the dynamics keeps.
+    """
+
+    field_names = ("w", "S")
+    pde_fields = ("w",)
+
+    @property
+    def expression(self) -> str:
+        return ("d_t w = exp(-w)*laplace(exp(w)) - (1-exp(w))*(1-exp(w) - S**2 + "
+                f"{self.S0:g}**2) + {self.eta:g}*(exp(-w)-1); d_t S = {self.Gamma:g}*"
+                f"({self.W:g} - S*integral(exp(w)));  w = ln(1 - rho)")
+
+    def _u(self, state) -> np.ndarray:
+        return np.exp(state[0].data)
+
+    def _from_u(self, u):
+        u = np.asarray(u, float)
+        if np.any(u <= 0):
+            raise ParameterError("the log form needs 1-rho > 0 everywhere (seed > 0)")
+        return np.log(u)
+
+    def check_state(self, state) -> str | None:
+        msg = self.check_scalars_uniform(state)
+        if msg:
+            return msg
+        w = state[0].data
+        if w.max() > 1e-6:
+            return f"rho = 1-exp(w) became negative (max w = {w.max():.3g})"
+        return None
+
+    def field_rates(self, fields, scalars, t):
+        w = fields[0].data
+        out = np.empty_like(w)
+        _w_rate(np.ascontiguousarray(w), scalars["S"], self.S0, self.eta,
+                float(fields[0].grid.discretization[0]), out)
+        return [out]
+
+    def scalar_rates(self, fields, scalars, t):
+        V0 = scalars["S"] * float(fields[0].grid.integrate(np.exp(fields[0].data)))
+        return [self.Gamma * (self.W - V0)]
+
+    @staticmethod
+    def _kernels():
+        return _w_rate, _exp_deficit, _exp
+
+    def _jacobian_values(self, w, S, dz):
+        delta = S * S - self.S0**2
+        inv = 1.0 / (dz * dz)
+        u = np.exp(np.minimum(w, 700.0))
+        lo = np.exp(np.minimum(w[:-1] - w[1:], 700.0)) * inv  # ∂ rate_i/∂ w_{i−1}
+        up = np.exp(np.minimum(w[1:] - w[:-1], 700.0)) * inv  # ∂ rate_i/∂ w_{i+1}
+        d = np.zeros(w.size)
+        d[1:] -= lo
+        d[:-1] -= up
+        d += u * (2.0 - 2.0 * u - delta)
+        if self.eta > 0:
+            d -= self.eta * np.exp(np.minimum(-w, 700.0))
+        return (d, lo, up, 2.0 * S * (1.0 - u), -self.Gamma * S * u * dz,
+                [-self.Gamma * u.sum() * dz])
+
+    def make_jacobian(self, state):  # pragma: no cover - only the reduced form is provided
+        raise NotImplementedError("CouetteLogPDE provides make_reduced_jacobian only")

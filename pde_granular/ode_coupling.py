@@ -1,0 +1,309 @@
+"""A PDE coupled to global ODE variables, for every py-pde solver (reusable piece).
+
+py-pde has no scalar ODE variables evolved together with fields (upstream issue #533).
+:class:`ODECoupledPDE` carries each global scalar (e.g. the boundary stress S of
+Couette flow) as a *uniform* ``ScalarField`` in the state ``FieldCollection``:
+
+    state = [field_1, ..., field_nf, scalar_1, ..., scalar_ns]      (all on one grid)
+
+The rate of a scalar field is the same number in every cell, so the field stays uniform
+under every solver (Euler, fixed and adaptive Runge–Kutta, Adams–Bashforth, SciPy's
+BDF/Radau/LSODA), and the scalars are automatically part of what is stored by py-pde
+storages and restored when a run is resumed from a stored frame. Scalars are read from
+the first cell of their field; integrals over the grid use
+``grid.make_integrator(backend=...)`` (all-reduced under MPI).
+
+Keeping the scalar outside the state and updating it in a post-step hook is wrong with
+adaptive steps (the hook gets no dt), is skipped by the SciPy solver and is not stored
+(``shared/notes/pypde-0.59.md``) — hence this design.
+
+A subclass declares ``pde_fields`` and ``ode_scalars`` (names, in state order) and
+implements
+
+* ``field_rates(fields, scalars, t) -> list[ScalarField]`` and
+  ``scalar_rates(fields, scalars, t) -> sequence[float]`` (NumPy reference), and
+* ``make_field_rates(state, backend)`` returning a jitted
+  ``f(field_data, scalars, t, out)`` that writes the field rates into ``out``
+  (shape ``(nf, *grid.shape)``), and ``make_scalar_rates(state, backend)`` returning
+  a jitted ``g(field_data, scalars, t) -> ndarray(ns)``.
+
+:meth:`ODECoupledPDE.evolution_rate` and :meth:`ODECoupledPDE.make_evolution_rate`
+compose these into the rates of the whole collection.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import numba
+import numpy as np
+from pde import FieldCollection, ScalarField
+
+from .model_base import GranularPDE
+
+__all__ = ["ODECoupledPDE", "ContinuousScipySolver"]
+
+
+class ODECoupledPDE(GranularPDE):
+    """Base class of PDEs whose state also holds global ODE scalars (see module doc)."""
+
+    pde_fields: tuple[str, ...] = ()
+    ode_scalars: tuple[str, ...] = ()
+
+    # ----------------------------------------------------------------- state helpers
+    @property
+    def n_fields(self) -> int:
+        return len(self.pde_fields)
+
+    @property
+    def n_scalars(self) -> int:
+        return len(self.ode_scalars)
+
+    def make_state(self, grid, fields: Sequence, scalars: Mapping[str, float] | Sequence[float]
+                   ) -> FieldCollection:
+        """State collection from field data (fields, arrays or numbers) and scalar values."""
+        if len(fields) != self.n_fields:
+            raise ValueError(f"expected {self.n_fields} fields {self.pde_fields}, got {len(fields)}")
+        values = self._scalar_values(scalars)
+        out = []
+        for name, f in zip(self.pde_fields, fields):
+            data = f.data if isinstance(f, ScalarField) else f
+            out.append(ScalarField(grid, np.array(np.broadcast_to(data, grid.shape), float),
+                                   label=name))
+        for name, v in zip(self.ode_scalars, values):
+            out.append(ScalarField(grid, float(v), label=name))
+        return FieldCollection(out)
+
+    def _scalar_values(self, scalars) -> list[float]:
+        if isinstance(scalars, Mapping):
+            missing = [n for n in self.ode_scalars if n not in scalars]
+            if missing:
+                raise ValueError(f"missing ODE scalar value(s) {missing}")
+            return [float(scalars[n]) for n in self.ode_scalars]
+        values = [float(v) for v in scalars]
+        if len(values) != self.n_scalars:
+            raise ValueError(f"expected {self.n_scalars} scalars {self.ode_scalars}")
+        return values
+
+    def get_scalars(self, state) -> dict[str, float]:
+        """Values of the ODE scalars in `state` (a collection or its data array)."""
+        data = state.data if hasattr(state, "data") else np.asarray(state)
+        nf = self.n_fields
+        return {n: float(data[nf + k].flat[0]) for k, n in enumerate(self.ode_scalars)}
+
+    def set_scalars(self, state, **values) -> None:
+        """Overwrite ODE scalars in `state` in place (e.g. for continuation)."""
+        for k, n in enumerate(self.ode_scalars):
+            if n in values:
+                state.data[self.n_fields + k] = float(values[n])
+
+    def get_fields(self, state) -> list:
+        """The PDE fields of `state` (views)."""
+        return [state[i] for i in range(self.n_fields)]
+
+    def scalar_nonuniformity(self, state) -> float:
+        """Largest spread of a scalar field over the grid (0 for a valid state)."""
+        data = state.data
+        nf = self.n_fields
+        return max((float(np.ptp(data[nf + k])) for k in range(self.n_scalars)), default=0.0)
+
+    def check_scalars_uniform(self, state, tol: float = 1e-8) -> str | None:
+        spread = self.scalar_nonuniformity(state)
+        scale = 1.0 + max((abs(v) for v in self.get_scalars(state).values()), default=0.0)
+        if spread > tol * scale:
+            return f"ODE scalar fields are not uniform (spread {spread:.3g})"
+        return None
+
+    def check_state(self, state) -> str | None:
+        return self.check_scalars_uniform(state)
+
+    def compress(self, data: np.ndarray) -> np.ndarray:
+        """Reduced vector [field values..., one value per scalar] of a state array."""
+        nf = self.n_fields
+        return np.concatenate([data[:nf].ravel(), [data[nf + k].flat[0] for k in range(self.n_scalars)]])
+
+    def expand(self, y: np.ndarray, shape) -> np.ndarray:
+        """Inverse of :meth:`compress` (scalars broadcast to uniform fields)."""
+        nf, ns = self.n_fields, self.n_scalars
+        m = int(np.prod(shape[1:]))
+        out = np.empty(shape)
+        out[:nf] = y[: nf * m].reshape((nf,) + tuple(shape[1:]))
+        for k in range(ns):
+            out[nf + k] = y[nf * m + k]
+        return out
+
+    def make_reduced_rhs(self, state):
+        """Optional: a Python-level ``f(t, y_reduced)`` calling module-level cached
+        kernels; ``ContinuousScipySolver`` then skips py-pde's per-solve compilation
+        (the SciPy integrators call the right-hand side from Python anyway). None = use
+        the compiled rates of :meth:`make_evolution_rate`."""
+        return None
+
+    def make_reduced_jacobian(self, state):
+        """Optional: ``jac(t, y_reduced)`` (dense or sparse) of the reduced system
+        used by ``ContinuousScipySolver``; None = finite differences."""
+        return None
+
+    # -------------------------------------------------------------- subclass interface
+    def field_rates(self, fields: list, scalars: dict, t: float) -> list:  # pragma: no cover
+        raise NotImplementedError
+
+    def scalar_rates(self, fields: list, scalars: dict, t: float) -> Sequence[float]:  # pragma: no cover
+        raise NotImplementedError
+
+    def make_field_rates(self, state, backend):  # pragma: no cover
+        raise NotImplementedError
+
+    def make_scalar_rates(self, state, backend):  # pragma: no cover
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------- composition
+    def evolution_rate(self, state, t: float = 0):
+        fields = self.get_fields(state)
+        scalars = self.get_scalars(state)
+        frates = self.field_rates(fields, scalars, t)
+        srates = self.scalar_rates(fields, scalars, t)
+        grid = state.grid
+        out = [ScalarField(grid, np.asarray(r.data if hasattr(r, "data") else r, float)
+                           * np.ones(grid.shape), label=n)
+               for n, r in zip(self.pde_fields, frates)]
+        out += [ScalarField(grid, float(r), label=n) for n, r in zip(self.ode_scalars, srates)]
+        return FieldCollection(out)
+
+    def make_evolution_rate(self, state, backend):
+        nf, ns = self.n_fields, self.n_scalars
+        field_rates = _jit(self.make_field_rates(state, backend))
+        scalar_rates = _jit(self.make_scalar_rates(state, backend))
+
+        def rhs(state_data, t=0):
+            out = np.empty_like(state_data)
+            sc = np.empty(ns)
+            for k in range(ns):
+                sc[k] = state_data[nf + k].ravel()[0]
+            field_rates(state_data[:nf], sc, t, out[:nf])
+            r = scalar_rates(state_data[:nf], sc, t)
+            for k in range(ns):
+                out[nf + k][:] = r[k]
+            return out
+
+        return rhs
+
+
+def _jit(func):
+    """Jit `func` unless it already is a numba dispatcher."""
+    if isinstance(func, numba.core.registry.CPUDispatcher):
+        return func
+    return numba.njit(func)
+
+
+# ----------------------------------------------------------------------------- solver
+from pde.solvers.scipy import ScipySolver, ScipySolverError  # noqa: E402
+
+
+class ContinuousScipySolver(ScipySolver):
+    """SciPy ODE integrator that is *not restarted* at every tracker interrupt.
+
+    py-pde's ``"scipy"`` solver calls ``solve_ivp`` afresh between consecutive tracker
+    times, so an implicit method (BDF, Radau) rebuilds its Jacobian, its LU factors and
+    its step-size history after every interrupt; with trackers sampling a stick-slip
+    cycle every 0.25 time units this made BDF slower than explicit Runge–Kutta. This
+    solver (``solver="scipy-continuous"``, same keyword arguments as ``"scipy"``:
+    ``method``, ``rtol``, ``atol``, ``jac``, ``jac_sparsity``, ``max_step``, ...) keeps
+    one ``scipy.integrate`` stepper object for the whole run and returns the state at
+    each interrupt from its dense output. If the state was changed between calls (e.g.
+    a tracker or a continuation changed a scalar), the integrator is restarted from it.
+
+    For an :class:`ODECoupledPDE` it integrates the *reduced* system (the fields plus
+    one number per scalar, not the uniform copies), so the Jacobian has a dense row and
+    column instead of a dense block: with the model's ``make_reduced_jacobian`` (used
+    automatically unless ``jac``/``jac_sparsity`` is given) SuperLU factorises it in
+    O(N). ``reduced=False`` integrates the full collection instead.
+
+    ``info["steps"]`` counts accepted steps; ``info["nfev"]``, ``info["njev"]``,
+    ``info["nlu"]`` the right-hand-side, Jacobian and LU evaluations.
+    """
+
+    name = "scipy-continuous"
+
+    def make_stepper(self, state, dt=None):
+        from scipy import integrate
+
+        shape = state.data.shape
+        params = dict(self.solver_params)
+        method = params.pop("method", "BDF")
+        cls = integrate._ivp.ivp.METHODS[method] if isinstance(method, str) else method
+        self.info.update(dt=dt, steps=0, nfev=0, njev=0, nlu=0, restarts=0, stochastic=False,
+                         method=str(method))
+        self._select_backend(state)
+        backend = self.backend
+        eq = self.pde
+        reduced = isinstance(eq, ODECoupledPDE) and params.pop("reduced", True)
+        self.info["reduced"] = bool(reduced)
+        if reduced and "jac" not in params and "jac_sparsity" not in params:
+            jac = eq.make_reduced_jacobian(state)
+            if jac is not None:
+                params["jac"] = jac
+
+        fast = eq.make_reduced_rhs(state) if reduced else None
+        self.info["compiled_rhs"] = fast is None
+
+        def fun_fast(t, y):
+            # no NaN check here: a non-finite value at a Newton trial iterate makes the
+            # implicit method reject the step and retry with a smaller one; accepted
+            # states are checked by the run guard (runner.BlowUpGuard), and a collapse of
+            # the step size ends the run with "failed"
+            return fast(t, y)
+
+        def fun(t, y):
+            full = eq.expand(y, shape) if reduced else y.reshape(shape)
+            value = backend.native_to_numpy(rhs(backend.numpy_to_native(full), t))
+            value = np.broadcast_to(value, shape)
+            out = eq.compress(value) if reduced else np.ascontiguousarray(value).ravel()
+            if not np.all(np.isfinite(out)):
+                raise ScipySolverError("Encountered Not-A-Number (NaN) in evolution")
+            return out
+
+        if fast is None:
+            rhs = backend.make_pde_rhs(eq, state)
+        holder = {"integ": None, "last": None}
+
+        def start(data, t0):
+            kw = dict(params)
+            if dt is not None and "first_step" not in kw:
+                kw["first_step"] = dt
+            y0 = eq.compress(data) if reduced else np.array(data, float).ravel()
+            holder["integ"] = cls(fun if fast is None else fun_fast, t0, y0, np.inf, **kw)
+            self.info["restarts"] += 1
+
+        def stepper(state, t_start, t_end):
+            integ = holder["integ"]
+            if (integ is None or holder["last"] is None
+                    or not np.array_equal(state.data, holder["last"])):
+                if integ is not None:
+                    self._sync(integ)  # fold the old integrator's counts into the totals
+                start(state.data, t_start)
+                integ = holder["integ"]
+                self._base = (self.info["steps"], self.info["nfev"], self.info["njev"],
+                              self.info["nlu"])
+            while integ.t < t_end:
+                with np.errstate(over="ignore", invalid="ignore"):  # rejected trial iterates
+                    msg = integ.step()
+                if integ.status == "failed":
+                    raise ScipySolverError(f"{method} failed at t={integ.t:g}: {msg}")
+                self._live_steps += 1
+            y = integ.y if integ.t == t_end else integ.dense_output()(t_end)
+            state.data[:] = eq.expand(y, shape) if reduced else y.reshape(shape)
+            holder["last"] = state.data.copy()
+            self._sync(integ)
+            return t_end
+
+        self._base = (0, 0, 0, 0)
+        self._live_steps = 0
+        return stepper
+
+    def _sync(self, integ):
+        _, f0, j0, l0 = self._base
+        self.info["steps"] = self._live_steps
+        self.info["nfev"] = f0 + integ.nfev
+        self.info["njev"] = j0 + getattr(integ, "njev", 0)
+        self.info["nlu"] = l0 + getattr(integ, "nlu", 0)

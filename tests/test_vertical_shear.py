@@ -1,0 +1,102 @@
+"""3D vertical-plate shear (Sec. V B): Mohr–Coulomb δ(y), steady state, WKB tail."""
+
+import math
+
+import numpy as np
+import pytest
+
+from pde_granular.errors import ParameterError
+from pde_granular.theory.couette import wkb_gaussian_coefficient
+from pde_granular.vertical_shear import VerticalShearPDE
+
+
+def test_delta_matches_principal_stresses():
+    """Eq. (mcc) (closure) vs φ=(σ1−σ3)/(2√(σ1σ3)) from the eigenvalues of the stress
+    tensor with σxx=σyy=σzz=P, σxy, σyz=−g(y+L) (independent numpy eigvalsh)."""
+    eq = VerticalShearPDE(L=50.0, c0=2.5, sigma_xy=7.0, phi0=0.5, phi1=0.65, g=1.3)
+    for y in (-50.0, -30.0, -5.0, 0.0):
+        syz = -eq.g * (y + eq.L)
+        T = np.array([[eq.P, eq.sigma_xy, 0.0], [eq.sigma_xy, eq.P, syz], [0.0, syz, eq.P]])
+        lam = np.linalg.eigvalsh(T)
+        phi = (lam[-1] - lam[0]) / (2 * math.sqrt(lam[-1] * lam[0]))
+        delta = (phi**2 - eq.phi0**2) / (eq.phi1**2 - eq.phi0**2)
+        assert float(eq.delta(y)) == pytest.approx(delta, rel=1e-12)
+        h = 1e-5
+        fd = (eq.delta(y + h) - eq.delta(y - h)) / (2 * h)
+        assert float(eq.ddelta(y)) == pytest.approx(float(fd), rel=1e-6)
+
+
+def test_rhs_consistency():
+    eq = VerticalShearPDE(L=30.0, sigma_xy=3.0)
+    g = eq.make_grid(0.25)
+    st = eq.make_initial_state(g)
+    eq.check_rhs_consistency(eq.make_pde_rhs(st, backend="numba"), st, tol=1e-10)
+
+
+@pytest.fixture(scope="module")
+def steady():
+    eq = VerticalShearPDE()  # L=100, c0=2, σxy=10, φ0=0.5, φ1=0.6: δ(0)≈0.80
+    g = eq.make_grid(0.1)
+    st = eq.make_initial_state(g)
+    res = eq.solve(st, t_range=400, backend="numba", solver="scipy", method="BDF", rtol=1e-10,
+                   atol=1e-14, jac_sparsity=eq.jac_sparsity(st), tracker=None)
+    return eq, g, res
+
+
+def test_front_sits_where_delta_is_half(steady):
+    """The fluid/solid front stops where the front speed (1−2δ)/√2 vanishes (NOTES.md
+    item 9); measured δ(y_f) = 0.513 (curvature/gradient corrections), tolerance 0.03."""
+    from trackers.front import level_crossing
+
+    eq, g, res = steady
+    y = g.axes_coords[0]
+    assert np.abs(eq.evolution_rate(res).data).max() < 1e-8  # stationary
+    yf = level_crossing(y, res.data, 0.5, which="last")
+    assert -10 < yf < -1
+    assert float(eq.delta(yf)) == pytest.approx(0.5, abs=0.03)
+
+
+def test_tail_follows_wkb(steady):
+    """Deep in the solid, 1−ρ ∝ (1−δ)^{−1/4} exp(−∫√(1−δ)) (WKB for the linearised
+    equation for 1−ρ), so d ln(1−ρ)/dy = k + δ'/(4k²), k = √(1−δ(y)). Measured 12–21
+    units from the front: relative error 8e-4 with the amplitude term (9e-3 without it,
+    which is its size); tolerance 3e-3."""
+    eq, g, res = steady
+    y = g.axes_coords[0]
+    u = 1.0 - res.data
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = np.gradient(np.log(np.where(u > 0, u, np.nan)), y)
+    sel = (u < 1e-5) & (u > 1e-10)
+    assert sel.sum() > 20
+    k = np.sqrt(1.0 - eq.delta(y[sel]))
+    kk = k + eq.ddelta(y[sel]) / (4 * k**2)
+    assert np.abs(slope[sel] / kk - 1).max() < 3e-3
+    assert np.abs(slope[sel] / k - 1).max() > 3e-3  # the amplitude term is resolved
+    # the WKB Gaussian coefficient is positive (δ decreases into the bulk)
+    assert wkb_gaussian_coefficient(0.5, float(eq.ddelta(-3.0))) > 0
+
+
+def test_bad_parameters():
+    with pytest.raises(ParameterError, match="c0"):
+        VerticalShearPDE(c0=1.0)
+    with pytest.raises(ParameterError, match="phi1"):
+        VerticalShearPDE(phi0=0.6, phi1=0.5)
+    with pytest.raises(ParameterError, match="P="):
+        VerticalShearPDE(c0=1.001, sigma_xy=50.0)
+    with pytest.raises(ParameterError, match="L"):
+        VerticalShearPDE(L=-1.0)
+    with pytest.raises(ParameterError, match="delta_f"):
+        wkb_gaussian_coefficient(1.2, 0.1)
+
+
+def test_shear3d_scene_keys():
+    from pde_granular.scenes import run_scene
+
+    r = run_scene("shear-3d", {"t_end": 300.0}, quick=True)
+    for key in ("front_position", "gaussian_coefficient", "wkb_coefficient", "error_estimate"):
+        assert key in r, key
+    assert -10 < r["front_position"] < -1
+    # fitted Gaussian coefficient vs the WKB solution (with its (1−δ)^{−1/4} amplitude)
+    # fitted the same way over the same window: measured 0.011594 vs 0.011587 (6e-4)
+    assert r["gaussian_coefficient"] == pytest.approx(r["wkb_coefficient_fit_range"], rel=5e-3)
+    assert r["error_estimate"] < 1e-3
