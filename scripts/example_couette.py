@@ -15,7 +15,6 @@
 from __future__ import annotations
 
 import argparse
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -35,7 +34,7 @@ from trackers import StickSlipTracker  # noqa: E402
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--tiny", action="store_true")
-    ap.add_argument("--outdir", type=Path, default=Path("out/example_couette"))
+    ap.add_argument("--outdir", "--out", dest="outdir", type=Path, default=Path("out/example_couette"))
     args = ap.parse_args(argv)
     dz, t_end = (0.5, 250.0) if args.tiny else (0.25, 1500.0)
     args.outdir.mkdir(parents=True, exist_ok=True)
@@ -46,7 +45,7 @@ def main(argv=None):
     grid = eq.make_grid(eq.required_length(), dz)          # L from the decay length
     state = eq.make_initial_state(grid, S=1.0)              # solid, stress near threshold
     tracker = StickSlipTracker.for_model(eq, interrupts=0.25)
-    path = Path(tempfile.mkdtemp()) / "couette.h5"
+    path = args.outdir / "couette.h5"
     state, _ = simulate(eq, state, t_end=t_end / 2, trackers=[tracker], storage=path,
                         store_interval=5.0, **solver)
     # resume from the stored file: the model and S come back from the file
