@@ -1,1 +1,684 @@
-"""Scenes (placeholder: filled by its issue)."""
+"""Scenes of the shallow chute (Sec. III B–D): the A–h system of Eqs. (A1), (conser).
+
+chute-flux       1D chute fed by a fixed influx J: steady flow or periodic avalanches,
+                 with sweep=1 the hysteresis in J and T0(J)             Fig. aval_fl
+avalanche-1d     1D evolution of a localized perturbation: downhill or uphill avalanche,
+                 front speeds                                           Fig. 7
+velocity-gap     uphill front speed vs δ and its cutoff V0              Fig. 9
+avalanche-2d     2D triangular (preset triangular) or uphill (preset uphill) avalanche,
+                 opening angle, front speeds, grey-coded h snapshots    Figs. 4, 5
+opening-angle    ψ(δ) of triangular avalanches (β=0.25, α=0.015)        inset of Fig. stab
+transition-line  triangular/uphill boundary h(δ) from 1D runs vs the α→0 lines
+                 of App. B (Eqs. int6, hd), with h_c and h_s            Figs. stab, 8
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import numpy as np
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import pde  # noqa: E402
+from pde.trackers.interrupts import ConstantInterrupts  # noqa: E402
+
+from trackers import AvalancheTracker, FrontTracker  # noqa: E402
+from trackers.front import fit_speed  # noqa: E402
+
+from ..errors import ParameterError, SimulationBlowUp, check_positive, check_range  # noqa: E402
+from ..runner import run_info, simulate  # noqa: E402
+from ..shallow_chute import ShallowChutePDE  # noqa: E402
+from ..theory.chute import HD_DELTA_MIN, transition_thickness  # noqa: E402
+from .registry import scene  # noqa: E402
+
+PRESETS_2D = {
+    # dt at the paper's grid (dx = 1/3); the uphill avalanche piles up h ≈ 26 at its front,
+    # which needs half the step for the advective CFL condition
+    "triangular": dict(alpha=0.15, beta=0.25, delta=1.2, h0=3.0, t_end=250.0, dt=0.025,
+                       snapshots=(50.0, 200.0, 250.0)),  # Fig. 4, point A of Fig. stab
+    "uphill": dict(alpha=0.05, beta=0.25, delta=1.07, h0=5.5, t_end=180.0, dt=0.0125,
+                   snapshots=(40.0, 100.0, 180.0)),  # Fig. 5, point B of Fig. stab
+}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path, dpi=120):
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    _plt().close(fig)
+
+
+def _max_finite(values):
+    finite = [v for v in values if np.isfinite(v)]
+    return max(finite) if finite else math.nan
+
+
+def _safe_dt(dt, dx, dim, alpha=None, h_max=None):
+    """dt limited by 0.9 × the diffusion limit dx²/(2·dim). (The advective CFL condition is
+    checked during the run by ShallowChutePDE.check_state; see `_simulate_retry`.)"""
+    return min(dt, 0.9 * dx * dx / (2 * dim))
+
+
+def _simulate_retry(eq, state, t_end, *, dt, retries=3, **kw):
+    """`simulate`, retried with dt/2 (up to `retries` times) when the run stops with an
+    advective CFL violation or a NaN. Returns (final, info, dt_used)."""
+    for k in range(retries + 1):
+        try:
+            final, info = simulate(eq, state, t_end, dt=dt, **kw)
+            return final, info, dt
+        except SimulationBlowUp as err:
+            if k == retries or not ("CFL" in str(err) or "finite" in str(err)):
+                raise
+            dt /= 2
+            for tr in kw.get("trackers", ()):
+                _reset_tracker(tr)
+    raise AssertionError  # pragma: no cover
+
+
+def _reset_tracker(tr):
+    for name in ("times", "positions", "values", "events", "data"):
+        if isinstance(getattr(tr, name, None), list):
+            getattr(tr, name).clear()
+    if hasattr(tr, "open_event"):
+        tr.open_event = None
+        tr._last = None
+
+
+# --- 1D avalanche from a localized perturbation ---------------------------------------
+
+def _before_exit(t, xu, xd, L, margin):
+    """Mask of the samples before the downhill front leaves the chute: the first sample
+    with xd >= L − margin, or where xd jumps back from near the end (the last crossing of
+    the profile then is the rear edge), ends the valid track."""
+    ok = np.isfinite(xu) & np.isfinite(xd)
+    stop = len(t)
+    for i in range(len(t)):
+        if not np.isfinite(xd[i]):
+            continue
+        if xd[i] >= L - margin or (i > 0 and np.isfinite(xd[i - 1]) and xd[i] < xd[i - 1] - 2.0
+                                   and xd[i - 1] > L - 4 * margin):
+            stop = i
+            break
+    ok[stop:] = False
+    return ok
+
+
+def _front_run_1d(*, delta, h0, alpha, beta, alpha_bar, L, dx, dt, t_end, x0, bump, width,
+                  level, storage=None, info=None, quiet=True, n_snap=0):
+    """Run the 1D A–h system from a static layer with a bump of A at x0; measure fronts.
+
+    Returns dict: kind ('uphill' | 'downhill' | 'none'), uphill_front_speed (>0: the rear
+    edge of the fluidized region moves uphill), downhill_front_speed, their fit
+    uncertainties, snapshots (times, x, h profiles) and the model.
+    """
+    N = int(round(L / dx))
+    eq = ShallowChutePDE(alpha=alpha, beta=beta, delta0=delta, alpha_bar=alpha_bar)
+    grid = ShallowChutePDE.make_grid(L, N)
+    state = eq.initial_state(grid, h0, bump_amplitude=bump, bump_position=x0, bump_width=width)
+    dt = _safe_dt(dt, grid.discretization[0], 1)
+    interval = max(t_end / 200, dt)
+    up = FrontTracker(level, field=0, which="first", interrupts=interval)
+    dn = FrontTracker(level, field=0, which="last", interrupts=interval)
+    trackers = [up, dn]
+    snaps = None
+    if n_snap:
+        snaps = pde.trackers.DataTracker(lambda s: s[1].data.copy(),
+                                         interrupts=list(np.linspace(0, t_end, n_snap + 1)[1:]))
+        trackers.append(snaps)
+    _, _, dt = _simulate_retry(eq, state, t_end, dt=dt, trackers=trackers, storage=storage,
+                               info=info, quiet=quiet)
+    t = np.asarray(up.times)
+    xu = np.asarray(up.positions)
+    xd = np.asarray(dn.positions)
+    margin = max(20.0, 4 * width)
+    # the uphill edge is followed over the whole run; the downhill front until it leaves
+    ok_u = np.isfinite(xu) & (xu > margin) & (t > 0.2 * t_end)
+    ok_d = _before_exit(t, xu, xd, L, margin) & (t > 0.2 * t_end)
+    vu = vd = eu = ed = math.nan
+    if ok_u.sum() >= 8:
+        vu, eu = fit_speed(t[ok_u], -xu[ok_u], 0.5)
+    if ok_d.sum() >= 8:
+        vd, ed = fit_speed(t[ok_d], xd[ok_d], 0.5)
+    if ok_u.sum() < 8:
+        kind = "none"  # the perturbation decayed (no fluidized region left to follow)
+    else:
+        kind = "uphill" if np.isfinite(vu) and vu > max(0.05, 3 * eu) else "downhill"
+    out = dict(kind=kind, uphill_front_speed=vu, uphill_front_speed_error=eu,
+               downhill_front_speed=vd, downhill_front_speed_error=ed, dt=dt, dx=grid.discretization[0])
+    if snaps is not None:
+        out["snapshots"] = (list(snaps.times), grid.axes_coords[0], list(snaps.data))
+    return out
+
+
+_FRONT_DEFAULTS = dict(h0=5.5, alpha=0.05, beta=0.25, alpha_bar=0.0, L=800.0, dx=0.5, dt=0.01,
+                       t_end=200.0, x0=300.0, bump=1.0, bump_width=5.0, level=0.1)
+
+
+def _front_kwargs(p, **over):
+    kw = dict(delta=p.get("delta"), h0=p.get("h0"), alpha=p["alpha"], beta=p["beta"],
+              alpha_bar=p["alpha_bar"], L=p["L"], dx=p["dx"], dt=p["dt"], t_end=p["t_end"],
+              x0=p["x0"], bump=p["bump"], width=p["bump_width"], level=p["level"])
+    kw.update(over)
+    return kw
+
+
+@scene("avalanche-1d", "1D avalanche from a localized perturbation: downhill or uphill, front speeds",
+       defaults=dict(delta=1.07, **_FRONT_DEFAULTS),
+       quick=dict(L=600.0, dx=1.0, dt=0.02, t_end=150.0),
+       figure="Fig. 7",
+       caption="1D evolution of a localized perturbation in a long shallow chute for two values "
+               "of δ, (a) δ=1.02; (b) δ=1.07. Height profiles at 10 consecutive moments of time "
+               "for h0=5.5, α=0.05, β=0.25. Secondary avalanches are seen on panel (a).",
+       paper="δ=1.02: downhill avalanche (growing in height as it goes); δ=1.07: the fluidized "
+             "region also grows uphill; the uphill front is a travelling wave with V > V0 ≈ 0.35.")
+def avalanche_1d(p, ctx):
+    check_range("delta", p["delta"], 0.0, 3.0)
+    check_positive("h0", p["h0"])
+    res = _front_run_1d(**_front_kwargs(p), storage=ctx.out,
+                        info=run_info(ctx.scene_name, p), quiet=ctx.quiet, n_snap=10)
+    # error estimate: the same run at dx/2 (dt/4 keeps dt/dx² fixed)
+    fine = _front_run_1d(**_front_kwargs(p, dx=p["dx"] / 2, dt=res["dt"] / 4))
+    key = "uphill_front_speed" if res["kind"] == "uphill" else "downhill_front_speed"
+    err = abs(res[key] - fine[key])
+    path = ctx.figure_path("avalanche_1d.png")
+    if path is not None:
+        plt = _plt()
+        times, x, hs = res["snapshots"]
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for k, (t, h) in enumerate(zip(times, hs)):
+            ax.plot(x, h + 0.0 * k, lw=1, color=plt.cm.viridis(k / max(len(hs) - 1, 1)),
+                    label=f"t={t:.0f}" if k in (0, len(hs) - 1) else None)
+        ax.set_xlabel("x (downhill)")
+        ax.set_ylabel("h")
+        ax.set_title(f"δ={p['delta']:g}, h0={p['h0']:g}, α={p['alpha']:g}, β={p['beta']:g}: "
+                     f"{res['kind']} avalanche")
+        ax.legend()
+        _save(fig, path, 120)
+    return {"kind": res["kind"], "uphill_front_speed": res["uphill_front_speed"],
+            "downhill_front_speed": res["downhill_front_speed"],
+            "uphill_front_speed_fit_error": res["uphill_front_speed_error"],
+            "error_estimate": err, "error_estimate_of": key + " (run at dx/2, dt/4)",
+            "dx": res["dx"], "dt": res["dt"]}
+
+
+@scene("velocity-gap", "uphill front speed vs δ at h0=5.5, α=0.05, β=0.25; cutoff V0",
+       defaults=dict(deltas=[1.03, 1.04, 1.05, 1.06, 1.07, 1.08, 1.1, 1.12, 1.15], bisect=4,
+                     **{**_FRONT_DEFAULTS, "L": 1000.0, "x0": 750.0, "t_end": 400.0}),
+       quick=dict(deltas=[1.04, 1.06, 1.08, 1.1], bisect=2, dx=1.0, dt=0.02, t_end=300.0,
+                  L=800.0, x0=600.0),
+       figure="Fig. 9",
+       caption="The velocity of uphill front vs δ for h0=5.5, α=0.05, β=0.25. The cutoff value "
+               "of velocity V0 ≈ 0.35.",
+       paper="V0 ≈ 0.35 (the uphill front speed stays finite at the transition: a velocity gap)")
+def velocity_gap(p, ctx):
+    deltas = sorted(float(d) for d in p["deltas"])
+    if len(deltas) < 2:
+        raise ParameterError("deltas needs at least two values")
+    runs = {}
+
+    def run(d, **over):
+        r = _front_run_1d(**_front_kwargs(p, delta=d, **over))
+        return r
+
+    for d in deltas:
+        runs[d] = run(d)
+    up = [d for d in deltas if runs[d]["kind"] == "uphill"]
+    down = [d for d in deltas if runs[d]["kind"] != "uphill" and (not up or d < up[0])]
+    V0 = d_thr = d_err = math.nan
+    err = math.nan
+    if up and down:
+        lo, hi = max(down), min(up)
+        for _ in range(int(p["bisect"])):
+            mid = 0.5 * (lo + hi)
+            runs[mid] = run(mid)
+            if runs[mid]["kind"] == "uphill":
+                hi = mid
+            else:
+                lo = mid
+        d_thr, d_err = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        V0 = runs[hi]["uphill_front_speed"]
+        # error estimate: the same threshold search at dx/2, dt/4 (bracket widened until
+        # it brackets the fine-grid threshold)
+        fine = dict(dx=p["dx"] / 2, dt=runs[hi]["dt"] / 4)
+        flo, fhi = lo - 2 * d_err, hi + 2 * d_err
+        for _ in range(4):
+            if run(flo, **fine)["kind"] == "uphill":
+                flo -= 4 * d_err
+            elif run(fhi, **fine)["kind"] != "uphill":
+                fhi += 4 * d_err
+            else:
+                break
+        rf = None
+        for _ in range(int(p["bisect"]) + 1):
+            mid = 0.5 * (flo + fhi)
+            r = run(mid, **fine)
+            if r["kind"] == "uphill":
+                fhi, rf = mid, r
+            else:
+                flo = mid
+        if rf is None:
+            rf = run(fhi, **fine)
+        err = abs(rf["uphill_front_speed"] - V0) + abs(0.5 * (flo + fhi) - d_thr)
+    ds = sorted(runs)
+    speeds = [runs[d]["uphill_front_speed"] if runs[d]["kind"] == "uphill" else math.nan for d in ds]
+    path = ctx.figure_path("velocity_gap.png")
+    if path is not None:
+        plt = _plt()
+        fig, ax = plt.subplots(figsize=(5, 4))
+        ax.plot(ds, speeds, "o-")
+        if np.isfinite(V0):
+            ax.axhline(V0, ls=":", color="k", label=f"V0={V0:.3f}")
+            ax.axvline(d_thr, ls="--", color="gray", label=f"δ_thr={d_thr:.4f}")
+            ax.legend()
+        ax.set_xlabel("δ")
+        ax.set_ylabel("uphill front speed V")
+        ax.set_title(f"h0={p['h0']:g}, α={p['alpha']:g}, β={p['beta']:g}")
+        _save(fig, path, 120)
+    return {"delta": ds, "front_speed": speeds, "V0": V0, "delta_threshold": d_thr,
+            "delta_threshold_error": d_err, "error_estimate": err,
+            "error_estimate_of": "|ΔV0| + |Δδ_threshold| between the search at dx and at "
+                                 "dx/2, dt/4"}
+
+
+# --- chute fed with a fixed flux -------------------------------------------------------
+
+def _flux_eq(p, J):
+    return ShallowChutePDE(alpha=p["alpha"], beta=p["beta"], delta0=p["delta"], influx=J,
+                           source=p["source"])
+
+
+def _flux_run(p, J, state, t0, t1, dt, *, storage=None, info=None, quiet=True):
+    eq = _flux_eq(p, J)
+    tr = AvalancheTracker(eq.outflux, threshold=0.1 * J if J > 0 else 1e-3,
+                          off_threshold=0.05 * J if J > 0 else 5e-4, mass=eq.mass,
+                          interrupts=p["sample_interval"])
+    state, _ = simulate(eq, state, t1, t_start=t0, dt=dt, trackers=[tr], storage=storage,
+                        info=info, quiet=quiet)
+    return state, tr, eq
+
+
+def _balance(p, J, state, t0, dt, n_steps=200):
+    """Exact discrete mass balance over `n_steps` Euler steps sampled at every step:
+    |M_end − M_start − dt Σ_k (J − F_out,k)| / M_start (round-off for a conservative
+    scheme)."""
+    eq = _flux_eq(p, J)
+    fl = []
+    tr = pde.trackers.CallbackTracker(lambda s, t: fl.append(eq.outflux(s)),
+                                      interrupts=ConstantInterrupts(dt))
+    m0 = eq.mass(state)
+    Ly = 1.0
+    final = eq.solve(state, t_range=(t0, t0 + n_steps * dt), dt=dt, solver="euler",
+                     backend="numba", tracker=[tr])
+    fl = np.asarray(fl[:n_steps])
+    m1 = eq.mass(final)
+    return abs(m1 - m0 - dt * Ly * np.sum(J - fl)) / m0, len(fl)
+
+
+@scene("chute-flux", "1D chute with fixed influx J: steady flow or periodic avalanches (sweep=1: hysteresis, T0(J))",
+       defaults=dict(J=0.4, alpha=0.025, beta=3.15, delta=1.0, L=500.0, N=1000, h0=3.0, dt=0.05,
+                     t_end=3000.0, source=1e-6, sample_interval=0.5, sweep=False,
+                     J_min=0.1, J_max=0.7, n_J=7, t_per_J=2500.0),
+       quick=dict(t_end=1200.0, N=500, dt=0.1, n_J=4, t_per_J=1200.0, J_min=0.2),
+       figure="Fig. aval_fl",
+       caption="Space-time surfaces showing the 1D evolution of height h in a shallow chute for "
+               "two values of the fixed supplied flux J=0.6 (a) and J=0.4 (b); α=0.025, β=3.15, "
+               "δ=1, L=500, N=1000, initial A=0, h=3.",
+       paper="J=0.6: steady flow (after transients); J=0.4: periodic avalanches; T0 ∝ 1/J as "
+             "J→0; abrupt hysteretic transition from avalanches to steady flow as J increases.")
+def chute_flux(p, ctx):
+    check_positive("J", p["J"], allow_zero=True)
+    L, N = p["L"], int(p["N"])
+    grid = ShallowChutePDE.make_grid(L, N)
+    dx = grid.discretization[0]
+    dt = _safe_dt(p["dt"], dx, 1)
+    if p["sweep"]:
+        return _chute_flux_sweep(p, ctx, grid, dt)
+    J = p["J"]
+    eq = _flux_eq(p, J)
+    state = eq.initial_state(grid, p["h0"])
+    t_end = p["t_end"]
+    hist = pde.trackers.DataTracker(lambda s: s[1].data.copy(), interrupts=t_end / 300)
+    tr = AvalancheTracker(eq.outflux, threshold=0.1 * J, off_threshold=0.05 * J, mass=eq.mass,
+                          interrupts=p["sample_interval"])
+    m0 = eq.mass(state)
+    final, _ = simulate(eq, state, t_end, dt=dt, trackers=[tr, hist], storage=ctx.out,
+                        info=run_info(ctx.scene_name, p), quiet=ctx.quiet)
+    t_min = t_end / 3
+    T0, T0_std = tr.period(t_min)
+    regime = tr.regime(t_min)
+    n_av = int(tr.onsets(t_min).size)
+    # mass balance over the whole run from the sampled outflux (limited by the sampling)
+    tt = np.asarray(tr.times)
+    out = np.asarray(tr.values)
+    sampled = abs(eq.mass(final) - m0 - (J * t_end - np.trapezoid(out, tt))) / m0
+    exact, _ = _balance(p, J, final, t_end, dt)
+    # error estimate: period at dx/2, dt/4
+    # error estimate: the same run at dx/2, dt/4 — the period (avalanches) or the mean
+    # final thickness (steady flow)
+    pf = dict(p, N=2 * N)
+    gf = ShallowChutePDE.make_grid(L, 2 * N)
+    final_f, trf, _ = _flux_run(pf, J, _flux_eq(pf, J).initial_state(gf, p["h0"]), 0.0, t_end,
+                                dt / 4)
+    if regime == "avalanches":
+        err, err_of = abs(trf.period(t_min)[0] - T0), "avalanche_period"
+    else:
+        err = abs(final_f[1].average - final[1].average)
+        err_of = "mean thickness of the steady layer"
+    path = ctx.figure_path("chute_flux.png")
+    if path is not None:
+        plt = _plt()
+        H = np.array(hist.data)
+        fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+        ax[0].imshow(H, aspect="auto", origin="lower", cmap="gray",
+                     extent=[0, L, hist.times[0], hist.times[-1]])
+        ax[0].set_xlabel("x")
+        ax[0].set_ylabel("t")
+        ax[0].set_title(f"h(x,t), J={J:g}")
+        ax[1].plot(tr.times, tr.values, lw=0.8)
+        ax[1].set_xlabel("t")
+        ax[1].set_ylabel("outflux at x=L")
+        ax[1].set_title(f"{regime}, T0={T0:.1f}")
+        _save(fig, path, 120)
+    # the onsets are resolved to the sampling interval: the period is not known better
+    T0_err = max(T0_std, 0.5 * p["sample_interval"]) if np.isfinite(T0_std) else T0_std
+    return {"regime": regime, "avalanche_period": T0, "avalanche_period_error": T0_err,
+            "n_avalanches": n_av, "mass_balance_error": exact,
+            "mass_balance_error_sampled": sampled, "error_estimate": err,
+            "error_estimate_of": err_of + " (run at dx/2, dt/4)",
+            "mean_thickness": final[1].average}
+
+
+def _chute_flux_sweep(p, ctx, grid, dt):
+    Js = list(np.linspace(p["J_min"], p["J_max"], int(p["n_J"])))
+    seq = [("up", J) for J in Js] + [("down", J) for J in Js[-2::-1]]
+    state = _flux_eq(p, Js[0]).initial_state(grid, p["h0"])
+    t = 0.0
+    T = p["t_per_J"]
+    rec = {"up": [], "down": []}
+    for direction, J in seq:
+        state, tr, _ = _flux_run(p, J, state, t, t + T, dt)
+        t_min = t + T / 3
+        T0, T0s = tr.period(t_min)
+        rec[direction].append((J, tr.regime(t_min), T0, T0s))
+        t += T
+    up, down = rec["up"], rec["down"]
+    J_up = next((J for J, r, *_ in up if r == "steady"), math.nan)
+    J_down = next((J for J, r, *_ in down if r == "avalanches"), math.nan)
+    # T0 ∝ J^−k from the avalanche points of the upward sweep (smallest J)
+    pts = [(J, T0) for J, r, T0, _ in up if r == "avalanches" and np.isfinite(T0)]
+    k = math.nan
+    if len(pts) >= 2:
+        jj, tt = np.log([q[0] for q in pts]), np.log([q[1] for q in pts])
+        k = -float(np.polyfit(jj[:3], tt[:3], 1)[0])
+    dJ = Js[1] - Js[0] if len(Js) > 1 else math.nan
+    path = ctx.figure_path("chute_flux_sweep.png")
+    if path is not None and pts:
+        plt = _plt()
+        fig, ax = plt.subplots(figsize=(5, 4))
+        for d, m in (("up", "o-"), ("down", "s--")):
+            x = [J for J, r, T0, _ in rec[d] if r == "avalanches"]
+            y = [T0 for J, r, T0, _ in rec[d] if r == "avalanches"]
+            ax.loglog(x, y, m, label=f"J {d}")
+        jj = np.array([q[0] for q in pts])
+        ax.loglog(jj, pts[0][1] * pts[0][0] / jj, "k:", label="∝ 1/J")
+        ax.set_xlabel("J")
+        ax.set_ylabel("T0")
+        ax.legend()
+        _save(fig, path, 120)
+    return {"J_onset_up": J_up, "J_onset_down": J_down,
+            "J_up": [q[0] for q in up], "regime_up": [q[1] for q in up],
+            "T0_up": [q[2] for q in up], "J_down": [q[0] for q in down],
+            "regime_down": [q[1] for q in down], "T0_down": [q[2] for q in down],
+            "T0_exponent": k, "error_estimate": dJ,
+            "error_estimate_of": "J_onset_up/J_onset_down (resolution of the J grid)"}
+
+
+# --- 2D avalanches -----------------------------------------------------------------------
+
+def opening_angle(h, x, y, h0, x_start, x_front, drop=0.02):
+    """Opening angle ψ (degrees) of the track where h < (1−drop)·h0: the width W(x) of
+    that region (along y) is fitted linearly between 15 % and 75 % of the way from
+    x_start to x_front (the rear edge of the active zone), ψ = 2 atan(dW/dx / 2).
+    NaN if the track is too short (e.g. uphill avalanches)."""
+    dy = y[1] - y[0]
+    W = (h < (1 - drop) * h0).sum(axis=1) * dy
+    a = x_start + 0.15 * (x_front - x_start)
+    b = x_start + 0.75 * (x_front - x_start)
+    sel = (x >= a) & (x <= b) & (W > 0)
+    if sel.sum() < 5:
+        return math.nan, math.nan
+    coef, cov = np.polyfit(x[sel], W[sel], 1, cov=True)
+    slope, se = coef[0], math.sqrt(cov[0, 0])
+    psi = math.degrees(2 * math.atan(slope / 2))
+    return psi, math.degrees(2 * se / (4 + slope**2) * 2)
+
+
+def _run_2d(q, *, Nx, Ny, dt, t_end, snapshots=(), storage=None, info=None, quiet=True,
+            threads=1):
+    eq = ShallowChutePDE(alpha=q["alpha"], beta=q["beta"], delta0=q["delta"],
+                         alpha_bar=q.get("alpha_bar", 0.0), threads=threads)
+    grid = ShallowChutePDE.make_grid(q["Lx"], Nx, q["Ly"], Ny)
+    x0 = q["Lx"] / 4
+    state = eq.initial_state(grid, q["h0"], bump_amplitude=q["bump"], bump_width=q["bump_width"],
+                             bump_position=(x0, q["Ly"] / 2))
+    dt = _safe_dt(dt, min(grid.discretization), 2)
+    interval = max(t_end / 100, dt)
+    up = FrontTracker(q["level"], field=0, which="first", reduce="max", interrupts=interval)
+    dn = FrontTracker(q["level"], field=0, which="last", reduce="max", interrupts=interval)
+    trackers = [up, dn]
+    snaps = None
+    if snapshots:
+        snaps = pde.trackers.DataTracker(lambda s: s.data.copy(), interrupts=list(snapshots))
+        trackers.append(snaps)
+    t0 = time.perf_counter()
+    final, _, dt = _simulate_retry(eq, state, t_end, dt=dt, trackers=trackers, storage=storage,
+                                   info=info, quiet=quiet)
+    wall = time.perf_counter() - t0
+    t = np.asarray(up.times)
+    xu, xd = np.asarray(up.positions), np.asarray(dn.positions)
+    Lx = q["Lx"]
+    ok_u = np.isfinite(xu) & (xu > 10) & (t > 0.2 * t_end)
+    ok_d = _before_exit(t, xu, xd, Lx, 10.0) & (t > 0.2 * t_end)
+    vu = fit_speed(t[ok_u], -xu[ok_u], 0.5)[0] if ok_u.sum() >= 8 else math.nan
+    vd = fit_speed(t[ok_d], xd[ok_d], 0.5)[0] if ok_d.sum() >= 8 else math.nan
+    x, y = grid.axes_coords
+    # the track is the region the avalanche has left behind: from the trigger point to
+    # the rear (uphill) edge of the active zone (where A > level)
+    xr = xu[np.isfinite(xu)][-1] if np.isfinite(xu).any() else Lx
+    psi, psi_err = opening_angle(final[1].data, x, y, q["h0"], x0 + 2 * q["bump_width"], xr)
+    kind = "uphill" if (np.isfinite(vu) and vu > 0.05) else "triangular"
+    return dict(kind=kind, opening_angle_deg=psi, opening_angle_fit_error=psi_err,
+                uphill_front_speed=vu, downhill_front_speed=vd, wall=wall, dt=dt,
+                snaps=snaps, grid=grid, final=final, track=(t, xu, xd))
+
+
+def _resolve_preset(p):
+    if p["preset"] not in PRESETS_2D:
+        raise ParameterError(f"unknown preset {p['preset']!r}; allowed: {', '.join(PRESETS_2D)}")
+    q = dict(PRESETS_2D[p["preset"]])
+    for k in ("alpha", "beta", "delta", "h0", "t_end"):
+        if p.get(k) is not None:
+            q[k] = float(p[k])
+    check_positive("alpha", q["alpha"])
+    check_positive("beta", q["beta"], allow_zero=True)
+    check_positive("h0", q["h0"])
+    q.update(Lx=p["Lx"], Ly=p["Ly"], bump=p["bump"], bump_width=p["bump_width"],
+             level=p["level"], alpha_bar=p["alpha_bar"])
+    scale = q["t_end"] / PRESETS_2D[p["preset"]]["t_end"]
+    q["snapshots"] = tuple(s * scale for s in q["snapshots"])
+    return q
+
+
+@scene("avalanche-2d", "2D avalanche on a 400×200 chute: triangular (Fig. 4) or uphill (Fig. 5)",
+       defaults=dict(preset="triangular", alpha=None, beta=None, delta=None, h0=None,
+                     t_end=None, alpha_bar=0.0, Lx=400.0, Ly=200.0, Nx=1200, Ny=600, dt=None,
+                     bump=1.0, bump_width=5.0, level=0.1, threads=1),
+       quick=dict(Nx=300, Ny=150),
+       figure="Figs. 4, 5",
+       caption="Fig. 4: grey-coded h of a triangular avalanche at t=50, 200, 250 (α=0.15, β=0.25, "
+               "δ=1.2, h0=3, point A of Fig. stab). Fig. 5: uphill avalanche at t=40, 100, 180 "
+               "(α=0.05, β=0.25, δ=1.07, h0=5.5, point B); a small secondary avalanche in (c).",
+       paper="triangular: the avalanche propagates only downhill and leaves a triangular track "
+             "of opening angle ψ where h < h0, with h > h0 at its front; uphill: the avalanche "
+             "also propagates uphill, the whole zone is in motion, secondary avalanches.")
+def avalanche_2d(p, ctx):
+    q = _resolve_preset(p)
+    Nx, Ny = int(p["Nx"]), int(p["Ny"])
+    # dt: given, or the preset's paper-grid step scaled with dx (CFL-limited)
+    dt = p["dt"] if p["dt"] is not None else q["dt"] * (q["Lx"] / Nx) / (400.0 / 1200)
+    res = _run_2d(q, Nx=Nx, Ny=Ny, dt=dt, t_end=q["t_end"], snapshots=q["snapshots"],
+                  storage=ctx.out, info=run_info(ctx.scene_name, p), quiet=ctx.quiet,
+                  threads=int(p["threads"]))
+    coarse = _run_2d(q, Nx=Nx // 2, Ny=Ny // 2, dt=2 * res["dt"], t_end=q["t_end"],
+                     threads=int(p["threads"]))
+    key = "opening_angle_deg" if res["kind"] == "triangular" else "uphill_front_speed"
+    err = abs(res[key] - coarse[key])
+    path = ctx.figure_path(f"avalanche_2d_{p['preset']}.png")
+    if path is not None and res["snaps"] is not None:
+        plt = _plt()
+        snaps = res["snaps"]
+        n = len(snaps.data)
+        fig, axs = plt.subplots(n, 1, figsize=(6, 3 * n), squeeze=False)
+        lo = min(float(d[1].min()) for d in snaps.data)
+        hi = max(float(d[1].max()) for d in snaps.data)
+        for ax, t, d in zip(axs[:, 0], snaps.times, snaps.data):  # one grey scale for all
+            ax.imshow(d[1].T, origin="lower", cmap="gray", extent=[0, q["Lx"], 0, q["Ly"]],
+                      vmin=lo, vmax=hi)
+            ax.set_title(f"h at t={t:g}")
+        fig.suptitle(f"{res['kind']} avalanche: α={q['alpha']:g}, β={q['beta']:g}, "
+                     f"δ={q['delta']:g}, h0={q['h0']:g}")
+        _save(fig, path, 110)
+    return {"kind": res["kind"], "opening_angle_deg": res["opening_angle_deg"],
+            "uphill_front_speed": res["uphill_front_speed"],
+            "downhill_front_speed": res["downhill_front_speed"], "error_estimate": err,
+            "error_estimate_of": key + " (difference to the run at half resolution)",
+            "wall_time_s": res["wall"], "dt": res["dt"]}
+
+
+@scene("opening-angle", "opening angle ψ of triangular avalanches vs δ (β=0.25, α=0.015)",
+       defaults=dict(deltas=[1.13, 1.15, 1.17, 1.2, 1.22], alpha=0.015, beta=0.25, h0=3.0,
+                     t_end=250.0, Lx=400.0, Ly=200.0, Nx=1200, Ny=600, dt=0.025, bump=1.0,
+                     bump_width=5.0, level=0.1, alpha_bar=0.0),
+       quick=dict(deltas=[1.15, 1.2], Nx=200, Ny=100, dt=0.15, t_end=250.0),
+       figure="inset of Fig. stab", caption="Inset: ψ (in degrees) vs δ for β=0.25 and α=0.015.",
+       paper="ψ(δ) of the triangular track (the inset's numbers are not given in the text)")
+def opening_angle_scene(p, ctx):
+    out_d, out_psi, errs, kinds = [], [], [], []
+    for d in p["deltas"]:
+        q = dict(alpha=p["alpha"], beta=p["beta"], delta=float(d), h0=p["h0"], Lx=p["Lx"],
+                 Ly=p["Ly"], bump=p["bump"], bump_width=p["bump_width"], level=p["level"],
+                 alpha_bar=p["alpha_bar"])
+        r = _run_2d(q, Nx=int(p["Nx"]), Ny=int(p["Ny"]), dt=p["dt"], t_end=p["t_end"])
+        c = _run_2d(q, Nx=int(p["Nx"]) // 2, Ny=int(p["Ny"]) // 2, dt=2 * r["dt"],
+                    t_end=p["t_end"])
+        out_d.append(float(d))
+        out_psi.append(r["opening_angle_deg"])
+        kinds.append(r["kind"])
+        errs.append(abs(r["opening_angle_deg"] - c["opening_angle_deg"]))
+    path = ctx.figure_path("opening_angle.png")
+    if path is not None:
+        plt = _plt()
+        fig, ax = plt.subplots(figsize=(4.5, 3.5))
+        ax.errorbar(out_d, out_psi, yerr=errs, fmt="o-")
+        ax.set_xlabel("δ")
+        ax.set_ylabel("ψ (degrees)")
+        ax.set_title(f"β={p['beta']:g}, α={p['alpha']:g}, h0={p['h0']:g}")
+        _save(fig, path, 120)
+    return {"delta": out_d, "opening_angle_deg": out_psi, "kind": kinds,
+            "error_estimate": _max_finite(errs),
+            "error_estimate_of": "opening_angle_deg (max difference to half resolution)"}
+
+
+# --- transition line ---------------------------------------------------------------------
+
+def _is_uphill(p, delta, h0, **over):
+    kw = _front_kwargs(p, delta=delta, h0=h0, **over)
+    return _front_run_1d(**kw)["kind"] == "uphill"
+
+
+@scene("transition-line", "triangular/uphill boundary h(δ) from 1D A–h runs vs the α→0 lines (Eqs. int6, hd)",
+       defaults=dict(deltas=[1.0, 1.05, 1.1, 1.15, 1.2], alpha=0.05, beta=0.25, alpha_bar=0.0,
+                     bisect=5, L=1000.0, dx=0.5, dt=0.01, t_end=400.0, x0=750.0, bump=1.0,
+                     bump_width=5.0, level=0.1),
+       quick=dict(deltas=[1.05], bisect=3, dx=1.0, dt=0.02, t_end=250.0, L=700.0, x0=525.0),
+       figure="Figs. stab, 8",
+       caption="Fig. stab dot-dashed/circles: transition line triangular→uphill from the A–h "
+               "model for β=0.25, α=0.05 (μ=0.4); Fig. 8: the same for β=3.15, α=0.025 beside "
+               "the infinite-viscosity line (dotted).",
+       paper="the finite-α line lies above the α→0 (infinite-viscosity) line, which is its lower "
+             "bound; both lie between h_s and h_c.")
+def transition_line(p, ctx):
+    try:
+        from ..theory.stationary import existence_thickness as h_s_of
+    except ImportError:  # pragma: no cover - provided by the stationary theory
+        h_s_of = None
+    deltas = [float(d) for d in p["deltas"]]
+    h_fin, h_fin_err, h_iv, h_sm = [], [], [], []
+    for d in deltas:
+        iv = transition_thickness(d, "infinite-viscosity")
+        sm = transition_thickness(d, "single-mode") if d > HD_DELTA_MIN else math.nan
+        h_iv.append(iv)
+        h_sm.append(sm)
+        hc = math.pi / (2 * math.sqrt(d - 1)) if d > 1 else math.inf
+        # above h_c the static layer is linearly unstable and a front into it always
+        # invades uphill: the transition lies below h_c
+        lo, hi = 0.8 * iv, min(3.0 * iv, 0.98 * hc)
+        for _ in range(3):  # lower bracket must give a downhill (triangular) avalanche
+            if not _is_uphill(p, d, lo):
+                break
+            lo *= 0.85
+        else:
+            h_fin.append(math.nan)
+            h_fin_err.append(math.nan)
+            continue
+        if not _is_uphill(p, d, hi):
+            if math.isfinite(hc):  # the line merges with h_c: it lies in [0.98 h_c, h_c]
+                h_fin.append(0.99 * hc)
+                h_fin_err.append(0.01 * hc)
+            else:
+                h_fin.append(math.nan)
+                h_fin_err.append(math.nan)
+            continue
+        for _ in range(int(p["bisect"])):
+            mid = 0.5 * (lo + hi)
+            if _is_uphill(p, d, mid):
+                hi = mid
+            else:
+                lo = mid
+        h_fin.append(0.5 * (lo + hi))
+        h_fin_err.append(0.5 * (hi - lo))
+    path = ctx.figure_path("transition_line.png")
+    if path is not None:
+        plt = _plt()
+        fig, ax = plt.subplots(figsize=(5.5, 4.5))
+        dd = np.linspace(0.56, 1.6, 80)
+        ax.plot(dd, [transition_thickness(x, "infinite-viscosity") for x in dd], ":",
+                label="α→0, Eq. (int6)")
+        ax.plot(dd, [transition_thickness(x, "single-mode") for x in dd], "-.",
+                label="α→0 single mode, Eq. (hd)")
+        d1 = dd[dd > 1.0]
+        ax.plot(d1, np.pi / (2 * np.sqrt(d1 - 1)), "--", label="h_c (stab1)")
+        if h_s_of is not None:
+            ax.plot(dd, [h_s_of(x) for x in dd], "-", label="h_s (hmin)")
+        ax.errorbar(deltas, h_fin, yerr=h_fin_err, fmt="o", label=f"A–h runs α={p['alpha']:g}")
+        ax.set_ylim(0, 12)
+        ax.set_xlabel("δ")
+        ax.set_ylabel("h")
+        ax.legend(fontsize=8)
+        ax.set_title(f"triangular/uphill transition, β={p['beta']:g}")
+        _save(fig, path, 120)
+    return {"delta": deltas, "h_finite_alpha": h_fin, "h_finite_alpha_error": h_fin_err,
+            "h_infinite_viscosity": h_iv, "h_single_mode": h_sm,
+            "error_estimate": _max_finite(h_fin_err),
+            "error_estimate_of": "h_finite_alpha (bisection bracket half-width)"}

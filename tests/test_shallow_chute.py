@@ -1,0 +1,350 @@
+"""Tests of the shallow-chute A–h model (Sec. III B–D), its trackers and its theory."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pde_granular import ParameterError, ShallowChutePDE, SimulationBlowUp
+from pde_granular.closures import growth_rate, quadratic_coefficient
+from pde_granular.runner import simulate
+from pde_granular.theory import chute as th
+from trackers import AvalancheTracker, FrontTracker
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _random_state(eq, grid, seed=0):
+    rng = np.random.default_rng(seed)
+    s = eq.initial_state(grid, 3.0, bump_amplitude=0.8, bump_width=3.0)
+    s.data[0] += 0.05 * rng.random(grid.shape)
+    s.data[1] += 0.5 * rng.random(grid.shape)
+    return s
+
+
+# --- model: discretisation ---------------------------------------------------------------
+
+@pytest.mark.parametrize("dim", [1, 2])
+def test_compiled_rhs_matches_numpy(dim):
+    # both implement the same finite-volume scheme; they differ only by round-off
+    eq = ShallowChutePDE(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.2, influx=0.05,
+                         source=1e-6)
+    grid = (ShallowChutePDE.make_grid(30, 40) if dim == 1
+            else ShallowChutePDE.make_grid(30, 40, 12, 16))
+    s = _random_state(eq, grid)
+    rhs = eq.make_pde_rhs(s, backend="numba")
+    eq.check_rhs_consistency(rhs, s, tol=1e-12)
+    np.testing.assert_allclose(rhs(s.data, 0.0), eq.evolution_rate(s).data, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("dim", [1, 2])
+def test_fused_euler_step_equals_pypde_euler(dim):
+    # the fused in-place step is py-pde's Euler scheme state += dt*rhs without temporaries;
+    # the only difference allowed is round-off and the flush of |A| < 1e-100
+    kw = dict(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.1, influx=0.02)
+    grid = (ShallowChutePDE.make_grid(30, 40) if dim == 1
+            else ShallowChutePDE.make_grid(30, 40, 12, 16))
+    s = _random_state(ShallowChutePDE(**kw), grid, seed=1)
+    a = ShallowChutePDE(**kw).solve(s, t_range=2.0, dt=0.02, solver="euler", backend="numba",
+                                    tracker=None)
+    b = ShallowChutePDE(**kw, fused=False).solve(s, t_range=2.0, dt=0.02, solver="euler",
+                                                 backend="numba", tracker=None)
+    np.testing.assert_allclose(a.data, b.data, rtol=0, atol=1e-12)
+
+
+@pytest.mark.slow  # the parallel kernel takes 10–30 s to compile the first time (then cached)
+def test_parallel_fused_step_equals_serial():
+    # row-block parallel version: identical arithmetic, only the halo rows are copied first
+    kw = dict(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.1, influx=0.02)
+    grid = ShallowChutePDE.make_grid(30, 40, 12, 16)
+    s = _random_state(ShallowChutePDE(**kw), grid, seed=1)
+    a = ShallowChutePDE(**kw).solve(s, t_range=2.0, dt=0.02, solver="euler", backend="numba",
+                                    tracker=None)
+    c = ShallowChutePDE(**kw, threads=3).solve(s, t_range=2.0, dt=0.02, solver="euler",
+                                               backend="numba", tracker=None)
+    np.testing.assert_allclose(a.data, c.data, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("dim", [1, 2])
+def test_closed_chute_conserves_mass(dim):
+    # closed top and bottom: Σh dx is conserved by the flux form to round-off, also during
+    # an avalanche (α large so that a lot of mass moves)
+    eq = ShallowChutePDE(alpha=0.15, beta=0.25, delta0=1.2, outflow=False, influx=0.0)
+    grid = (ShallowChutePDE.make_grid(60, 120) if dim == 1
+            else ShallowChutePDE.make_grid(60, 120, 20, 20))
+    s = eq.initial_state(grid, 3.0, bump_amplitude=1.0, bump_width=4.0, bump_position=(
+        (20.0,) if dim == 1 else (20.0, 10.0)))
+    m0 = eq.mass(s)
+    final, _ = simulate(eq, s, 40.0, dt=0.02)
+    assert np.abs(final[1].data - 3.0).max() > 0.3  # material did move
+    assert abs(eq.mass(final) - m0) / m0 < 1e-12
+
+
+def test_open_chute_mass_balance_is_exact():
+    # with influx J and free outflow: M(t+dt) = M(t) + dt (J − F_out) at every Euler step
+    from pde.trackers import CallbackTracker
+    from pde.trackers.interrupts import ConstantInterrupts
+
+    J, dt = 0.4, 0.05
+    eq = ShallowChutePDE(alpha=0.025, beta=3.15, delta0=1.0, influx=J, source=1e-6)
+    grid = ShallowChutePDE.make_grid(100, 200)
+    s = eq.initial_state(grid, 3.0, A0=0.5)
+    fl = []
+    tr = CallbackTracker(lambda st, t: fl.append(eq.outflux(st)), interrupts=ConstantInterrupts(dt))
+    final = eq.solve(s, t_range=300 * dt, dt=dt, solver="euler", backend="numba", tracker=[tr])
+    fl = np.asarray(fl[:300])
+    assert fl.max() > 0.01
+    balance = eq.mass(final) - eq.mass(s) - dt * np.sum(J - fl)
+    assert abs(balance) / eq.mass(s) < 1e-12
+
+
+def test_dt_above_diffusion_limit_is_rejected():
+    eq = ShallowChutePDE(alpha=0.05)
+    grid = ShallowChutePDE.make_grid(10, 20)  # dx = 0.5: limit dx²/2 = 0.125
+    s = eq.initial_state(grid, 3.0)
+    with pytest.raises(ParameterError, match="dt=0.2"):
+        eq.solve(s, t_range=1, dt=0.2, solver="euler")
+
+
+# --- model: physics -------------------------------------------------------------------------
+
+def test_layer_below_hs_stays_static_above_it_flows():
+    # δ=1.05: h_s ≈ 3.0 (Eq. hmin), h_c = π/(2√0.05) ≈ 7.0. The same finite perturbation
+    # decays on a layer h0 = 2.5 < h_s (it only moves some material near the bump) but
+    # triggers an avalanche on h0 = 5.5 in the bistable range h_s < h0 < h_c (cf. Fig. 7)
+    eq = ShallowChutePDE(alpha=0.05, beta=0.25, delta0=1.05)
+    grid = ShallowChutePDE.make_grid(200, 200)
+    x = grid.axes_coords[0]
+    far = np.abs(x - 100.0) > 40
+    finals = {}
+    for h0 in (2.5, 5.5):
+        s = eq.initial_state(grid, h0, bump_amplitude=1.0, bump_width=5.0, bump_position=100.0)
+        finals[h0], _ = simulate(eq, s, 60.0, dt=0.05)
+    assert finals[2.5][0].data.max() < 1e-6
+    assert np.abs(finals[2.5][1].data[far] - 2.5).max() < 1e-6
+    assert finals[5.5][0].data.max() > 0.5
+
+
+def test_layer_above_hc_flows_to_fluidized_state():
+    # δ=1.2: h_c = π/(2√0.2) ≈ 3.51; at h0 = 4.5 the static layer is linearly unstable and a
+    # tiny uniform A grows to the fluidized root A3 of λ + cA − ¾A² (Eq. A_infty).
+    # Uniform A and h: the flux is uniform, so only the ends matter (Neumann/closed, β=0).
+    eq = ShallowChutePDE(alpha=1e-4, beta=0.0, delta0=1.2, outflow=False)
+    grid = ShallowChutePDE.make_grid(20, 20)
+    s = eq.initial_state(grid, 4.5, A0=1e-4)
+    final, _ = simulate(eq, s, 200.0, dt=0.1)
+    a3 = th.uphill_front_amplitude(1.2, 4.5)
+    # interior cells; the closed end piles up a little material (α small): error ~1e-4
+    np.testing.assert_allclose(final[0].data[5:-5], a3, rtol=2e-3)
+
+
+def test_uphill_front_is_travelling_wave():
+    # Fig. 7b parameters: the uphill front A(x + Vt) keeps its shape; after shifting by the
+    # fitted speed the profiles at two times agree to a few % of A∞ (grid dx = 1)
+    eq = ShallowChutePDE(alpha=0.05, beta=0.25, delta0=1.07)
+    grid = ShallowChutePDE.make_grid(500, 500)
+    x = grid.axes_coords[0]
+    s = eq.initial_state(grid, 5.5, bump_amplitude=1.0, bump_width=5.0, bump_position=350.0)
+    up = FrontTracker(0.3, field=0, which="first", interrupts=1.0)
+    s1, _ = simulate(eq, s, 100.0, dt=0.02, trackers=[up])
+    s2, _ = simulate(eq, s1, 150.0, t_start=100.0, dt=0.02, trackers=[up])
+    v, verr = up.speed(t_min=60.0)
+    assert v < -0.3 and verr < 0.01 * abs(v)  # moves uphill at a steady speed
+    x1 = up.positions[up.times.index(100.0)]
+    x2 = up.positions[-1]
+    win = (x > x1 - 20) & (x < x1 + 20)
+    shifted = np.interp(x[win] + (x2 - x1), x, s2[0].data)
+    assert np.abs(shifted - s1[0].data[win]).max() < 0.03
+
+
+def test_unstable_run_stops_with_last_good_state():
+    # α huge: as A grows (λ > 0) the flux α h³ A makes the explicit upwind step of h
+    # unstable; the guard stops the run (CFL > 1, h <= 0 or NaN) and keeps the last good state
+    eq = ShallowChutePDE(alpha=5.0, beta=0.0, delta0=1.8)
+    grid = ShallowChutePDE.make_grid(40, 20)  # dx = 2
+    s = eq.initial_state(grid, 3.0, A0=1e-3)
+    with pytest.raises(SimulationBlowUp) as info:
+        simulate(eq, s, 60.0, dt=0.2, guard_interval=0.2)
+    msg = str(info.value)
+    assert "CFL" in msg or "h=" in msg or "finite" in msg
+    good = info.value.last_good_state
+    assert good is not None and eq.check_state(good) is None
+    assert 0 < info.value.t_last_good < 60.0
+
+
+def test_bad_parameters_raise_clear_errors():
+    with pytest.raises(ParameterError, match="alpha"):
+        ShallowChutePDE(alpha=-0.1)
+    with pytest.raises(ParameterError, match="beta"):
+        ShallowChutePDE(alpha=0.1, beta=-1.0)
+    with pytest.raises(ParameterError, match="alpha"):
+        ShallowChutePDE(beta=0.25)
+    with pytest.raises(ParameterError, match="either alpha or mu"):
+        ShallowChutePDE(alpha=0.1, mu=0.4)
+    with pytest.raises(ParameterError, match="influx"):
+        ShallowChutePDE(alpha=0.1, influx=-1)
+    eq = ShallowChutePDE(alpha=0.1)
+    grid = ShallowChutePDE.make_grid(10, 10)
+    with pytest.raises(ParameterError, match="h0"):
+        eq.initial_state(grid, 0.0)
+    s = eq.initial_state(grid, 1.0)
+    s.data[1, 3] = -0.1
+    assert "h=-0.1" in eq.check_state(s)
+    with pytest.raises(ParameterError, match="invalid initial state"):
+        simulate(eq, s, 1.0, dt=0.01)
+
+
+def test_mu_sets_alpha_and_alpha_bar():
+    eq = ShallowChutePDE(mu=0.4)
+    assert eq.alpha == pytest.approx(2 * 0.4 * (math.pi**2 - 8) / math.pi**3)
+    assert eq.alpha_bar == pytest.approx(0.4 * (3 * math.pi**2 - 16) / (3 * math.pi**3))
+    assert ShallowChutePDE(alpha=0.05).alpha_bar == 0.0  # paper default (NOTES item 11)
+    # spec round trip (resume)
+    eq2 = ShallowChutePDE.from_spec(eq.spec())
+    assert eq2.alpha == eq.alpha and eq2.alpha_bar == eq.alpha_bar
+
+
+# --- AvalancheTracker ------------------------------------------------------------------------
+
+def _feed(tr, f, t):
+    for ti in t:
+        tr.handle(f(ti), ti)
+
+
+def test_avalanche_tracker_periodic_pulses():
+    # signal = periodic pulses of period 7 (half-sine bumps); "mass" = −signal integral
+    T = 7.0
+    f = lambda t: max(math.sin(2 * math.pi * t / T), 0.0)  # noqa: E731
+    tr = AvalancheTracker(lambda s: s, threshold=0.5, off_threshold=0.2)
+    _feed(tr, f, np.arange(0, 70, 0.01))
+    mean, std = tr.period()
+    assert mean == pytest.approx(T, abs=0.011) and std < 0.011
+    assert tr.regime() == "avalanches"
+    e = tr.events[0]
+    # onset where sin = 0.5: t = T/12; end where sin = 0.2 on the way down
+    assert e.start == pytest.approx(T / 12, abs=0.011)
+    assert e.end == pytest.approx(T / 2 - T * math.asin(0.2) / (2 * math.pi), abs=0.011)
+    assert e.peak == pytest.approx(1.0, abs=1e-4)
+    # trapezoidal ∫ over the event, vs the exact integral of the sine between the crossings
+    w = 2 * math.pi / T
+    exact = (math.cos(w * e.start) - math.cos(w * e.end)) / w
+    assert e.integral == pytest.approx(exact, rel=2e-3)
+
+
+def test_avalanche_tracker_steady_and_mass():
+    tr = AvalancheTracker(lambda s: s, threshold=0.5)
+    _feed(tr, lambda t: 1.0, np.arange(0, 10, 0.1))  # always flowing: one open event
+    assert tr.regime() == "steady" and tr.events == [] and tr.open_event.truncated
+    m = {"v": 10.0}
+    tr2 = AvalancheTracker(lambda s: s, threshold=0.5, mass=lambda s: m["v"])
+    for t, v in [(0, 0.0), (1, 1.0), (2, 1.0), (3, 0.0)]:
+        m["v"] -= v
+        tr2.handle(v, t)
+    assert tr2.events[0].mass_moved == pytest.approx(1.0)
+    with pytest.raises(ValueError):
+        AvalancheTracker(lambda s: s, threshold=0.1, off_threshold=0.2)
+
+
+# --- theory --------------------------------------------------------------------------------
+
+def test_uphill_front_amplitude_is_root():
+    for d, h in [(1.07, 5.5), (1.2, 3.0), (0.9, 6.0)]:
+        for root in ("upper", "middle"):
+            try:
+                a = th.uphill_front_amplitude(d, h, root)
+            except ParameterError:
+                continue
+            assert growth_rate(h, d) + quadratic_coefficient(d) * a - 0.75 * a * a == \
+                pytest.approx(0.0, abs=1e-12)
+    a3 = th.uphill_front_amplitude(1.07, 5.5)
+    assert th.uphill_front_amplitude(1.07, 5.5, "middle") < a3
+    with pytest.raises(ParameterError, match="no fluidized"):
+        th.uphill_front_amplitude(1.0, 1.0)
+
+
+def test_single_mode_front_solves_amplitude_equation():
+    # on the line (cond0), A0 = A2(1 + tanh(√(3/8) A2 x)) solves A'' + λA + cA² − ¾A³ = 0
+    h = 3.0
+    d = th.transition_delta_single_mode(h)
+    assert th.transition_thickness(d, "single-mode") == pytest.approx(h, rel=1e-12)
+    a2 = th.uphill_front_amplitude(d, h, "middle")
+    assert 2 * a2 == pytest.approx(th.uphill_front_amplitude(d, h), rel=1e-10)  # A3 = 2 A2
+    x = np.linspace(-30, 30, 6001)
+    A = th.single_mode_front_profile(x, d, h)
+    dx = x[1] - x[0]
+    res = (A[2:] - 2 * A[1:-1] + A[:-2]) / dx**2 + growth_rate(h, d) * A[1:-1] \
+        + quadratic_coefficient(d) * A[1:-1] ** 2 - 0.75 * A[1:-1] ** 3
+    assert np.abs(res).max() < 1e-6  # O(dx²) of the finite-difference check
+
+
+def test_transition_lines_agree_and_asymptote():
+    # NOTES item 8: Eq. (hd) and Eq. (int6) agree within 1 % for δ ≳ 0.72; item 7: large-h
+    # form h ≈ 1/(√2 ε) + ln(1/ε)/√2 + O(1)
+    for d in (0.75, 0.9, 1.2, 1.6):
+        iv = th.transition_thickness(d, "infinite-viscosity")
+        sm = th.transition_thickness(d, "single-mode")
+        assert abs(sm - iv) / iv < 0.01
+    assert abs(th.transition_thickness(0.65, "single-mode")
+               - th.transition_thickness(0.65)) / th.transition_thickness(0.65) > 0.02
+    rest = []
+    for eps in (1e-1, 1e-2, 1e-3):
+        h = th.transition_thickness(0.5 + eps)
+        rest.append(h - (1 / (math.sqrt(2) * eps) + math.log(1 / eps) / math.sqrt(2)))
+    assert abs(rest[2] - rest[1]) < abs(rest[1] - rest[0]) < 0.2  # converges to a constant
+    with pytest.raises(ParameterError, match="delta"):
+        th.transition_thickness(0.55, "single-mode")  # below HD_DELTA_MIN ≈ 0.5530
+    with pytest.raises(ParameterError, match="method"):
+        th.transition_thickness(1.0, "exact")
+    with pytest.raises(ParameterError, match="delta"):
+        th.transition_thickness(0.5001)  # outside the computable range: clear error
+
+
+def test_velocity_gap_validity_range():
+    r = th.velocity_gap_small_alpha(1e-4, 0.25, 2.0)
+    assert r["validity_parameter"] == pytest.approx(0.04)
+    # V0 solves V² − δ̃ d1 V + α d2 = 0 with a double root at the threshold
+    dd = r["delta_threshold"] - r["delta_star"]
+    assert r["V0"] ** 2 - dd * r["d1"] * r["V0"] + 1e-4 * r["d2"] == pytest.approx(0, abs=1e-14)
+    with pytest.raises(ParameterError, match="sqrt"):
+        th.velocity_gap_small_alpha(0.05, 0.25, 5.5)  # the paper's Fig. 9 case: 6.8 ≫ 1
+
+
+# --- scenes and scripts ----------------------------------------------------------------------
+
+def test_scene_avalanche_1d_quick_keys():
+    from pde_granular.scenes import run_scene
+
+    r = run_scene("avalanche-1d", {"t_end": 80.0, "L": 400.0, "x0": 250.0}, quick=True)
+    for key in ("kind", "uphill_front_speed", "downhill_front_speed", "error_estimate"):
+        assert key in r
+    assert r["kind"] == "uphill" and r["uphill_front_speed"] > 0.3
+
+
+def test_unknown_preset_is_rejected():
+    from pde_granular.scenes import run_scene
+
+    with pytest.raises(ParameterError, match="preset"):
+        run_scene("avalanche-2d", {"preset": "sideways"}, quick=True)
+
+
+def test_example_script_tiny(tmp_path):
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "example_shallow_chute.py"),
+                          "--tiny", "--outdir", str(tmp_path)], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "example_shallow_chute.png").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["chute-flux", "velocity-gap", "avalanche-2d", "opening-angle",
+                                  "transition-line"])
+def test_scenes_quick_run(name):
+    from pde_granular.scenes import run_scene
+
+    r = run_scene(name, {}, quick=True)
+    assert "error_estimate" in r
