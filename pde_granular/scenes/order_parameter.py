@@ -97,23 +97,17 @@ def front_scene(p, ctx):
     else:
         result.update(error_estimate=fit_err, fit_uncertainty=fit_err)
     result["error_vs_theory"] = abs(result["front_speed"] - theory)
-    path = ctx.figure_path("front.png")
-    if path is not None:
-        import matplotlib.pyplot as plt
-
-        fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4))
-        x = final.grid.axes_coords[0]
-        a1.plot(x, final.data, label=f"t={t_end:g}")
+    def draw(fig, axes):
+        a1, a2 = axes
+        a1.plot(final.grid.axes_coords[0], final.data, label=f"t={t_end:g}")
         a1.set(xlabel="x", ylabel="ρ", title=f"front, δ={delta:g}")
-        a2.plot(tracker.times, tracker.positions, ".", ms=3, label="simulation")
         t = np.asarray(tracker.times)
-        x0 = tracker.positions[0]
-        a2.plot(t, x0 + theory * t, "k--", label="V=(1−2δ)/√2")
+        a2.plot(t, tracker.positions, ".", ms=3, label="simulation")
+        a2.plot(t, tracker.positions[0] + theory * t, "k--", label="V=(1−2δ)/√2")
         a2.set(xlabel="t", ylabel="front position (ρ=½)")
         a2.legend()
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+
+    ctx.save_figure("front.png", draw, ncols=2, figsize=(9, 3.4))
     return result
 
 
@@ -187,13 +181,9 @@ def stationary_flow_scene(p, ctx):
     else:
         result.update(error_estimate=relax_err, rho_surface_error_estimate=relax_err)
     result["error_vs_theory"] = abs(result["flux_over_mu"] - J_th)
-    path = ctx.figure_path("stationary_flow.png")
-    if path is not None:
-        import matplotlib.pyplot as plt
-
-        fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4))
-        z = final.grid.axes_coords[0]
-        a1.plot(final.data, z, label="relaxed (py-pde)")
+    def draw(fig, axes):
+        a1, a2 = axes
+        a1.plot(final.data, final.grid.axes_coords[0], label="relaxed (py-pde)")
         for s in profiles:
             a1.plot(_get(s, "rho"), _get(s, "z"), "--" if _get(s, "stable") else ":",
                     label=("stable" if _get(s, "stable") else "unstable") + " stationary solution")
@@ -204,9 +194,8 @@ def stationary_flow_scene(p, ctx):
         a2.axhline(J_th, color="k", ls="--", label="theory (lower branch)")
         a2.set(xlabel="t", ylabel="J/μ")
         a2.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+
+    ctx.save_figure("stationary_flow.png", draw, ncols=2, figsize=(9, 3.4))
     return result
 
 

@@ -65,6 +65,29 @@ class RunContext:
         self.outdir.mkdir(parents=True, exist_ok=True)
         return self.outdir / name
 
+    def save_figure(self, name: str, draw, *, nrows: int = 1, ncols: int = 1,
+                    figsize=(6.0, 4.0), dpi: int = 110) -> Path | None:
+        """Draw a figure with ``draw(fig, axes)`` and save it as `name` (PNG, Agg).
+
+        Does nothing (returns None) when figures are disabled (``outdir`` is None).
+        """
+        path = self.figure_path(name)
+        if path is None:
+            return None
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(nrows, ncols, figsize=figsize, squeeze=False)
+        try:
+            draw(fig, axes.ravel() if axes.size > 1 else axes[0, 0])
+            fig.tight_layout()
+            fig.savefig(path, dpi=dpi)
+        finally:
+            plt.close(fig)
+        return path
+
 
 @dataclasses.dataclass
 class Scene:
