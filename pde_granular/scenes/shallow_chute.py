@@ -31,6 +31,7 @@ from trackers.front import fit_speed  # noqa: E402
 from ..errors import ParameterError, SimulationBlowUp, check_positive, check_range  # noqa: E402
 from ..runner import run_info, simulate  # noqa: E402
 from ..shallow_chute import ShallowChutePDE  # noqa: E402
+from ..sweep import parallel_map  # noqa: E402
 from ..theory.chute import HD_DELTA_MIN, transition_thickness  # noqa: E402
 from .registry import scene  # noqa: E402
 
@@ -165,6 +166,11 @@ _FRONT_DEFAULTS = dict(h0=5.5, alpha=0.05, beta=0.25, alpha_bar=0.0, L=800.0, dx
                        t_end=200.0, x0=300.0, bump=1.0, bump_width=5.0, level=0.1)
 
 
+def _front_point(kw):
+    """One 1D front run (module level, so that Dask workers can run it)."""
+    return _front_run_1d(**kw)
+
+
 def _front_kwargs(p, **over):
     kw = dict(delta=p.get("delta"), h0=p.get("h0"), alpha=p["alpha"], beta=p["beta"],
               alpha_bar=p["alpha_bar"], L=p["L"], dx=p["dx"], dt=p["dt"], t_end=p["t_end"],
@@ -214,6 +220,7 @@ def avalanche_1d(p, ctx):
 
 @scene("velocity-gap", "uphill front speed vs δ at h0=5.5, α=0.05, β=0.25; cutoff V0",
        defaults=dict(deltas=[1.03, 1.04, 1.05, 1.06, 1.07, 1.08, 1.1, 1.12, 1.15], bisect=4,
+                     workers=0, scheduler="",
                      **{**_FRONT_DEFAULTS, "L": 1000.0, "x0": 750.0, "t_end": 400.0}),
        quick=dict(deltas=[1.04, 1.06, 1.08, 1.1], bisect=2, dx=1.0, dt=0.02, t_end=300.0,
                   L=800.0, x0=600.0),
@@ -231,8 +238,10 @@ def velocity_gap(p, ctx):
         r = _front_run_1d(**_front_kwargs(p, delta=d, **over))
         return r
 
-    for d in deltas:
-        runs[d] = run(d)
+    # the first scan over δ is a set of independent runs: on Dask (parallel_map)
+    scan = parallel_map(_front_point, [_front_kwargs(p, delta=d) for d in deltas],
+                        workers=p["workers"], scheduler=p["scheduler"])
+    runs.update(zip(deltas, scan))
     up = [d for d in deltas if runs[d]["kind"] == "uphill"]
     down = [d for d in deltas if runs[d]["kind"] != "uphill" and (not up or d < up[0])]
     V0 = d_thr = d_err = math.nan
@@ -566,26 +575,34 @@ def avalanche_2d(p, ctx):
             "wall_time_s": res["wall"], "dt": res["dt"]}
 
 
+def _opening_angle_point(point):
+    """ψ at one δ and its difference to half resolution (module level, for Dask)."""
+    q, Nx, Ny, dt, t_end = point
+    r = _run_2d(q, Nx=Nx, Ny=Ny, dt=dt, t_end=t_end)
+    c = _run_2d(q, Nx=Nx // 2, Ny=Ny // 2, dt=2 * r["dt"], t_end=t_end)
+    return r["opening_angle_deg"], r["kind"], abs(r["opening_angle_deg"] - c["opening_angle_deg"])
+
+
 @scene("opening-angle", "opening angle ψ of triangular avalanches vs δ (β=0.25, α=0.015)",
        defaults=dict(deltas=[1.13, 1.15, 1.17, 1.2, 1.22], alpha=0.015, beta=0.25, h0=3.0,
                      t_end=250.0, Lx=400.0, Ly=200.0, Nx=1200, Ny=600, dt=0.025, bump=1.0,
-                     bump_width=5.0, level=0.1, alpha_bar=0.0),
+                     bump_width=5.0, level=0.1, alpha_bar=0.0, workers=0, scheduler=""),
        quick=dict(deltas=[1.15, 1.2], Nx=200, Ny=100, dt=0.15, t_end=250.0),
        figure="inset of Fig. stab", caption="Inset: ψ (in degrees) vs δ for β=0.25 and α=0.015.",
        paper="ψ(δ) of the triangular track (the inset's numbers are not given in the text)")
 def opening_angle_scene(p, ctx):
-    out_d, out_psi, errs, kinds = [], [], [], []
+    points = []
     for d in p["deltas"]:
         q = dict(alpha=p["alpha"], beta=p["beta"], delta=float(d), h0=p["h0"], Lx=p["Lx"],
                  Ly=p["Ly"], bump=p["bump"], bump_width=p["bump_width"], level=p["level"],
                  alpha_bar=p["alpha_bar"])
-        r = _run_2d(q, Nx=int(p["Nx"]), Ny=int(p["Ny"]), dt=p["dt"], t_end=p["t_end"])
-        c = _run_2d(q, Nx=int(p["Nx"]) // 2, Ny=int(p["Ny"]) // 2, dt=2 * r["dt"],
-                    t_end=p["t_end"])
-        out_d.append(float(d))
-        out_psi.append(r["opening_angle_deg"])
-        kinds.append(r["kind"])
-        errs.append(abs(r["opening_angle_deg"] - c["opening_angle_deg"]))
+        points.append((q, int(p["Nx"]), int(p["Ny"]), p["dt"], p["t_end"]))
+    res = parallel_map(_opening_angle_point, points, workers=p["workers"],
+                       scheduler=p["scheduler"])
+    out_d = [float(d) for d in p["deltas"]]
+    out_psi = [r[0] for r in res]
+    kinds = [r[1] for r in res]
+    errs = [r[2] for r in res]
     path = ctx.figure_path("opening_angle.png")
     if path is not None:
         plt = _plt()
@@ -607,10 +624,40 @@ def _is_uphill(p, delta, h0, **over):
     return _front_run_1d(**kw)["kind"] == "uphill"
 
 
+def _transition_point(point):
+    """Transition thickness at one δ by bisection in h0 (module level, for Dask).
+
+    Returns (h_finite_alpha, its error, h_infinite_viscosity, h_single_mode)."""
+    p, d = point
+    iv = transition_thickness(d, "infinite-viscosity")
+    sm = transition_thickness(d, "single-mode") if d > HD_DELTA_MIN else math.nan
+    hc = math.pi / (2 * math.sqrt(d - 1)) if d > 1 else math.inf
+    # above h_c the static layer is linearly unstable and a front into it always
+    # invades uphill: the transition lies below h_c
+    lo, hi = 0.8 * iv, min(3.0 * iv, 0.98 * hc)
+    for _ in range(3):  # lower bracket must give a downhill (triangular) avalanche
+        if not _is_uphill(p, d, lo):
+            break
+        lo *= 0.85
+    else:
+        return math.nan, math.nan, iv, sm
+    if not _is_uphill(p, d, hi):
+        if math.isfinite(hc):  # the line merges with h_c: it lies in [0.98 h_c, h_c]
+            return 0.99 * hc, 0.01 * hc, iv, sm
+        return math.nan, math.nan, iv, sm
+    for _ in range(int(p["bisect"])):
+        mid = 0.5 * (lo + hi)
+        if _is_uphill(p, d, mid):
+            hi = mid
+        else:
+            lo = mid
+    return 0.5 * (lo + hi), 0.5 * (hi - lo), iv, sm
+
+
 @scene("transition-line", "triangular/uphill boundary h(δ) from 1D A–h runs vs the α→0 lines (Eqs. int6, hd)",
        defaults=dict(deltas=[1.0, 1.05, 1.1, 1.15, 1.2], alpha=0.05, beta=0.25, alpha_bar=0.0,
                      bisect=5, L=1000.0, dx=0.5, dt=0.01, t_end=400.0, x0=750.0, bump=1.0,
-                     bump_width=5.0, level=0.1),
+                     bump_width=5.0, level=0.1, workers=0, scheduler=""),
        quick=dict(deltas=[1.05], bisect=3, dx=1.0, dt=0.02, t_end=250.0, L=700.0, x0=525.0),
        figure="Figs. stab, 8",
        caption="Fig. stab dot-dashed/circles: transition line triangular→uphill from the A–h "
@@ -624,40 +671,9 @@ def transition_line(p, ctx):
     except ImportError:  # pragma: no cover - provided by the stationary theory
         h_s_of = None
     deltas = [float(d) for d in p["deltas"]]
-    h_fin, h_fin_err, h_iv, h_sm = [], [], [], []
-    for d in deltas:
-        iv = transition_thickness(d, "infinite-viscosity")
-        sm = transition_thickness(d, "single-mode") if d > HD_DELTA_MIN else math.nan
-        h_iv.append(iv)
-        h_sm.append(sm)
-        hc = math.pi / (2 * math.sqrt(d - 1)) if d > 1 else math.inf
-        # above h_c the static layer is linearly unstable and a front into it always
-        # invades uphill: the transition lies below h_c
-        lo, hi = 0.8 * iv, min(3.0 * iv, 0.98 * hc)
-        for _ in range(3):  # lower bracket must give a downhill (triangular) avalanche
-            if not _is_uphill(p, d, lo):
-                break
-            lo *= 0.85
-        else:
-            h_fin.append(math.nan)
-            h_fin_err.append(math.nan)
-            continue
-        if not _is_uphill(p, d, hi):
-            if math.isfinite(hc):  # the line merges with h_c: it lies in [0.98 h_c, h_c]
-                h_fin.append(0.99 * hc)
-                h_fin_err.append(0.01 * hc)
-            else:
-                h_fin.append(math.nan)
-                h_fin_err.append(math.nan)
-            continue
-        for _ in range(int(p["bisect"])):
-            mid = 0.5 * (lo + hi)
-            if _is_uphill(p, d, mid):
-                hi = mid
-            else:
-                lo = mid
-        h_fin.append(0.5 * (lo + hi))
-        h_fin_err.append(0.5 * (hi - lo))
+    res = parallel_map(_transition_point, [(dict(p), d) for d in deltas],
+                       workers=p["workers"], scheduler=p["scheduler"])
+    h_fin, h_fin_err, h_iv, h_sm = (list(c) for c in zip(*res))
     path = ctx.figure_path("transition_line.png")
     if path is not None:
         plt = _plt()
