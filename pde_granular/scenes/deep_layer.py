@@ -24,7 +24,7 @@ import numpy as np
 from ..deep_layer import DeepLayerPDE
 from ..errors import ParameterError
 from ..rotating_drum import RotatingDrumPDE
-from ..runner import run_info, simulate
+from ..runner import initial_state_or, run_info, simulate
 from ..theory.drum import cube_root_profile, steady_drum_flux, steady_drum_profile, steady_delta
 from .registry import scene
 
@@ -205,6 +205,8 @@ def wall_corrected_flux(s, delta, reg, omega, s0):
 def _drum_single(p, dx, omega, ctx=None, store=False):
     eq = _drum_eq(p, omega)
     state = drum_state(eq, dx, p["init"])
+    if store and ctx is not None:
+        state = initial_state_or(ctx, state)  # continuation sweeps (pde-granular sweep)
     final, tr = run_drum(eq, state, 0.0, p["t_end"], p, ctx, store)
     t_min = p["t_end"] * p["discard_fraction"]
     return eq, final, tr, t_min

@@ -29,7 +29,7 @@ from trackers import AvalancheTracker, FrontTracker  # noqa: E402
 from trackers.front import fit_speed  # noqa: E402
 
 from ..errors import ParameterError, SimulationBlowUp, check_positive, check_range  # noqa: E402
-from ..runner import run_info, simulate  # noqa: E402
+from ..runner import initial_state_or, run_info, simulate  # noqa: E402
 from ..shallow_chute import ShallowChutePDE  # noqa: E402
 from ..sweep import parallel_map  # noqa: E402
 from ..theory.chute import HD_DELTA_MIN, transition_thickness  # noqa: E402
@@ -355,7 +355,7 @@ def chute_flux(p, ctx):
         return _chute_flux_sweep(p, ctx, grid, dt)
     J = p["J"]
     eq = _flux_eq(p, J)
-    state = eq.initial_state(grid, p["h0"])
+    state = initial_state_or(ctx, eq.initial_state(grid, p["h0"]))  # continuation sweeps
     t_end = p["t_end"]
     hist = pde.trackers.DataTracker(lambda s: s[1].data.copy(), interrupts=t_end / 300)
     tr = AvalancheTracker(eq.outflux, threshold=0.1 * J, off_threshold=0.05 * J, mass=eq.mass,

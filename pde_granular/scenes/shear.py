@@ -12,7 +12,7 @@ import numpy as np
 
 from ..couette import BDF_ATOL, CouetteLogPDE, CouettePDE
 from ..errors import ParameterError
-from ..runner import run_info, simulate
+from ..runner import initial_state_or, run_info, simulate
 from .registry import scene
 
 _COUETTE_PAPER = dict(S0=0.1, Gamma=0.01)
@@ -61,6 +61,8 @@ def _run_couette(p, ctx, *, dz=None, store=True):
         q["dz"] = dz
     eq, grid = _couette_eq_grid(q)
     state = eq.make_initial_state(grid, kind=q["init"], S=q["S_init"] if q["init"] == "solid" else None)
+    if store:
+        state = initial_state_or(ctx, state)  # continuation sweeps (pde-granular sweep)
     tr = StickSlipTracker.for_model(eq, interrupts=q["sample"], transient=q["transient"])
     final, info = simulate(eq, state, t_end=q["t_end"], trackers=[tr],
                            storage=ctx.out if store else None,
