@@ -2,39 +2,26 @@
 
 Aranson & Tsimring, "Continuum theory of partially fluidized granular flows",
 Phys. Rev. E 65, 061303 (2002), implemented on py-pde.
+
+Models (one per file, named after the physics):
+    OrderParameterPDE   Eq. (op-eq1a)                              order_parameter.py
+    ShallowChutePDE     Eqs. (A1), (conser), (beta)                shallow_chute.py
+    DeepLayerPDE        Eqs. (z0), (delta)                         deep_layer.py
+    RotatingDrumPDE     Eqs. (z00), (delta0)                       rotating_drum.py
+    CouettePDE          Eqs. (op-eq_couette1), (v1), (sigma3)      couette.py
+    VerticalShearPDE    Eqs. (op-eq1), (mcc)                       vertical_shear.py
 """
 
 __version__ = "0.1.0"
 
+from .couette import CouettePDE  # noqa: E402  Sec. V A
+from .deep_layer import DeepLayerPDE  # noqa: E402  Sec. IV A
 from .errors import GranularError, ParameterError, SimulationBlowUp  # noqa: E402
-from .order_parameter import OrderParameterPDE  # noqa: E402
+from .order_parameter import OrderParameterPDE  # noqa: E402  Sec. II–III A
+from .rotating_drum import RotatingDrumPDE  # noqa: E402  Sec. IV C
+from .shallow_chute import ShallowChutePDE  # noqa: E402  Sec. III B–D
+from .vertical_shear import VerticalShearPDE  # noqa: E402  Sec. V B
 
-__all__ = ["GranularError", "ParameterError", "SimulationBlowUp", "OrderParameterPDE"]
-
-# Models of later sections register here when present.
-try:  # Sec. III B–D
-    from .shallow_chute import ShallowChutePDE  # noqa: F401
-
-    __all__.append("ShallowChutePDE")
-except ModuleNotFoundError as _e:  # pragma: no cover - module not written yet
-    if not _e.name.startswith(__name__):
-        raise
-    pass
-try:  # Sec. IV
-    from .deep_layer import DeepLayerPDE  # noqa: F401
-    from .rotating_drum import RotatingDrumPDE  # noqa: F401
-
-    __all__ += ["DeepLayerPDE", "RotatingDrumPDE"]
-except ModuleNotFoundError as _e:  # pragma: no cover
-    if not _e.name.startswith(__name__):
-        raise
-    pass
-try:  # Sec. V
-    from .couette import CouettePDE  # noqa: F401
-    from .vertical_shear import VerticalShearPDE  # noqa: F401
-
-    __all__ += ["CouettePDE", "VerticalShearPDE"]
-except ModuleNotFoundError as _e:  # pragma: no cover
-    if not _e.name.startswith(__name__):
-        raise
-    pass
+__all__ = ["GranularError", "ParameterError", "SimulationBlowUp", "OrderParameterPDE",
+           "ShallowChutePDE", "DeepLayerPDE", "RotatingDrumPDE", "CouettePDE",
+           "VerticalShearPDE"]

@@ -5,17 +5,10 @@ Submodules: ``stationary`` (Sec. II–III A), ``chute`` (Sec. III C–D, App. B�
 ``drum`` (Sec. IV), ``couette`` (Sec. V).
 """
 
+from . import chute, couette, drum, stationary
+from .chute import *  # noqa: F401,F403
+from .couette import *  # noqa: F401,F403
+from .drum import *  # noqa: F401,F403
 from .stationary import *  # noqa: F401,F403
-from .stationary import __all__ as _all_stationary
 
-__all__ = list(_all_stationary)
-
-for _mod in ("chute", "drum", "couette"):
-    try:
-        _m = __import__(f"{__name__}.{_mod}", fromlist=["__all__"])
-    except ModuleNotFoundError as _err:  # pragma: no cover - submodule not written yet
-        if _err.name != f"{__name__}.{_mod}":
-            raise
-        continue
-    globals().update({k: getattr(_m, k) for k in _m.__all__})
-    __all__ += list(_m.__all__)
+__all__ = [*stationary.__all__, *chute.__all__, *drum.__all__, *couette.__all__]
