@@ -348,3 +348,13 @@ def test_scenes_quick_run(name):
 
     r = run_scene(name, {}, quick=True)
     assert "error_estimate" in r
+
+
+def test_chute_flux_loading_chute_is_not_called_steady():
+    """Before the first avalanche has left the chute (J=0.4: outflux starts at t≈430) the
+    outflux is far below the influx: the scene must not report 'steady' flow."""
+    from pde_granular.scenes import RunContext, run_scene
+
+    res = run_scene("chute-flux", {"J": 0.4, "t_end": 300.0}, RunContext())
+    assert res["outflux_mean"] < 0.5 * 0.4
+    assert res["regime"] == "undetermined"

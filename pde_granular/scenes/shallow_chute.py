@@ -367,6 +367,14 @@ def chute_flux(p, ctx):
     T0, T0_std = tr.period(t_min)
     regime = tr.regime(t_min)
     n_av = int(tr.onsets(t_min).size)
+    # a steady chute passes its influx on: if the mean outflux over the analysed window is
+    # far below J the chute is still loading (at J ≲ 0.06 the first avalanche comes only
+    # after ~2500, notes/issue-3-T0.md) and "steady" would be wrong
+    win = np.asarray(tr.times) >= t_min
+    outflux_mean = float(np.mean(np.asarray(tr.values)[win])) if win.any() else math.nan
+    # likewise one avalanche in the window is no steady flow, but no period either
+    if regime == "steady" and (n_av >= 1 or not outflux_mean >= 0.5 * J):
+        regime = "undetermined"  # raise t_end (T0 ∝ J^-2 here: T0(0.05) ≈ 2600)
     # mass balance over the whole run from the sampled outflux (limited by the sampling)
     tt = np.asarray(tr.times)
     out = np.asarray(tr.values)
@@ -402,7 +410,7 @@ def chute_flux(p, ctx):
     # the onsets are resolved to the sampling interval: the period is not known better
     T0_err = max(T0_std, 0.5 * p["sample_interval"]) if np.isfinite(T0_std) else T0_std
     return {"regime": regime, "avalanche_period": T0, "avalanche_period_error": T0_err,
-            "n_avalanches": n_av, "mass_balance_error": exact,
+            "n_avalanches": n_av, "outflux_mean": outflux_mean, "mass_balance_error": exact,
             "mass_balance_error_sampled": sampled, "error_estimate": err,
             "error_estimate_of": err_of + " (run at dx/2, dt/4)",
             "mean_thickness": final[1].average}
