@@ -32,7 +32,7 @@ from trackers import AvalancheTracker, FrontTracker  # noqa: E402
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tiny", action="store_true", help="small and short (seconds)")
-    ap.add_argument("--outdir", type=Path, default=Path("out"))
+    ap.add_argument("--out", "--outdir", dest="outdir", type=Path, default=Path("out"))
     args = ap.parse_args(argv)
     args.outdir.mkdir(parents=True, exist_ok=True)
 

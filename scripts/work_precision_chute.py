@@ -54,7 +54,7 @@ def flux_period(dx, dt, L=500.0, t_end=2000.0):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tiny", action="store_true")
-    ap.add_argument("--outdir", type=Path, default=Path("out"))
+    ap.add_argument("--out", "--outdir", dest="outdir", type=Path, default=Path("out"))
     args = ap.parse_args(argv)
     args.outdir.mkdir(parents=True, exist_ok=True)
     dxs = [2.0, 1.0] if args.tiny else [2.0, 1.0, 0.5, 0.25]

@@ -163,9 +163,22 @@ def _sweep(p, ctx):
     (same sweep) share one computation in a `reproduce` run.
     """
     key = tuple(p[k] for k in _SWEEP_KEYS)
-    if key not in _SWEEP_CACHE:
-        _SWEEP_CACHE[key] = _sweep_compute(p, ctx)
-    return _SWEEP_CACHE[key]
+    reused = key in _SWEEP_CACHE
+    if not reused:
+        t0 = time.perf_counter()
+        result = _sweep_compute(p, ctx)
+        _SWEEP_CACHE[key] = (result, time.perf_counter() - t0)
+    result, wall = _SWEEP_CACHE[key]
+    return result, {"sweep_wall_time_s": wall, "sweep_shared": reused}
+
+
+def _with_sweep_cost(res, cost, t_start):
+    """Report the sweep's cost: a scene that reused the other scene's sweep still
+    reports what the sweep took (its own time plus the shared sweep's)."""
+    res.update(cost)
+    own = time.perf_counter() - t_start
+    res["wall_time_s"] = own + (cost["sweep_wall_time_s"] if cost["sweep_shared"] else 0.0)
+    return res
 
 
 def _sweep_compute(p, ctx):
@@ -240,7 +253,8 @@ def hopf_point(S0=0.1, Gamma=0.01, L=60.0, dz=0.25, W_bracket=(1.5, 6.0)):
                "with steady sliding for 2.6<W<3.6.",
        paper="subcritical transition with hysteresis; oscillations coexist with sliding for 2.6 < W < 3.6")
 def couette_bifurcation(p, ctx):
-    Ws, out, grid = _sweep(p, ctx)
+    t_start = time.perf_counter()
+    (Ws, out, grid), cost = _sweep(p, ctx)
     up, down = out["up"], out["down"]
     # upper edge: the largest W still oscillating on the way up; lower edge: the
     # smallest W still sliding on the way down
@@ -285,7 +299,7 @@ def couette_bifurcation(p, ctx):
         fig.tight_layout()
         fig.savefig(path, dpi=120)
         plt.close(fig)
-    return res
+    return _with_sweep_cost(res, cost, t_start)
 
 
 @scene("couette-stress", "Fig. SW: boundary stress S vs pulling speed W, simulations vs exact curve",
@@ -298,7 +312,8 @@ def couette_bifurcation(p, ctx):
 def couette_stress(p, ctx):
     from ..theory.couette import couette_asymptote_stress, couette_stationary_stress
 
-    Ws, out, grid = _sweep(p, ctx)
+    t_start = time.perf_counter()
+    (Ws, out, grid), cost = _sweep(p, ctx)
     S_exact = couette_stationary_stress(Ws, p["S0"])
     S_asym = couette_asymptote_stress(Ws, p["S0"])
     res = {"W": Ws.tolist(), "S_up": [r["S_mean"] for r in out["up"]],
@@ -331,7 +346,7 @@ def couette_stress(p, ctx):
         fig.tight_layout()
         fig.savefig(path, dpi=120)
         plt.close(fig)
-    return res
+    return _with_sweep_cost(res, cost, t_start)
 
 
 # ----------------------------------------------------------------- 3D shear
