@@ -50,6 +50,8 @@ __all__ = [
 ]
 
 _PI2 = math.pi**2
+_C_QUAD = 8.0 / (3.0 * math.pi)
+_PI2_4 = _PI2 / 4.0
 _SQRT2 = math.sqrt(2.0)
 
 _vec2 = numba.vectorize(["float64(float64, float64)"], cache=True)
@@ -79,13 +81,13 @@ def slope_delta(delta0, beta, h_x):
 @_vec2
 def growth_rate(h, delta):
     """Growth rate of the most dangerous mode, λ(h, δ) = δ − 1 − π²/(4h²), Eq. (lambda0)."""
-    return delta - 1.0 - _PI2 / (4.0 * h * h)
+    return delta - 1.0 - _PI2_4 / (h * h)
 
 
 @_vec1
 def quadratic_coefficient(delta):
     """Coefficient 8(2−δ)/(3π) of A² in the amplitude equation, Eq. (A1)."""
-    return 8.0 * (2.0 - delta) / (3.0 * math.pi)
+    return _C_QUAD * (2.0 - delta)  # a multiplication: no division in compiled loops
 
 
 @_vec1

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 from pde import CartesianGrid, FieldCollection, ScalarField
+from pde.backends import get_backend
 from pde.solvers import EulerSolver
 
 from .closures import (alpha_bar_from_mu, alpha_from_mu, growth_rate, quadratic_coefficient,
@@ -24,196 +25,252 @@ __all__ = ["ShallowChutePDE"]
 # shape (nx, ny); 1D runs use ny = 1 and inv_dy2 = 0. x (axis 0) runs downhill and is not
 # periodic; y (axis 1) is periodic.
 #
-# One row i (fixed x) is computed from the *old* rows i-1, i, i+1 (radius-1 stencil):
+# The kernels work on *padded* C-contiguous copies of A and h, shape (nx+2, ny+2), whose
+# ghost cells hold the boundary conditions: rows 0 and nx+1 repeat the first/last row
+# (Neumann for A, zero-gradient h for δ), columns 0 and ny+1 are the periodic images.
+# Cell (i, j) of the chute is padded cell (i+1, j+1). Explicit Euler steps ping-pong between
+# two padded pairs (old → new), so every row only reads old data: rows are independent and
+# blocks of rows can run in parallel without halo bookkeeping.
+#
+# Row i (fixed x) from the old rows i-1, i, i+1 (radius-1 stencil):
 #   faces: F_{i+1/2} = α h³ A of the upwind cell (sign of A_i + A_{i+1}); F_{-1/2} = J_in,
-#          F_{N-1/2} = α h³ A of the last cell (free outflow) or 0 (closed)
+#          F_{N-1/2} = α h³ A of the last cell if A > 0 (free outflow) or 0 (closed)
 #   h_t  = −(F_{i+1/2} − F_{i−1/2}) / dx                         (finite volume, Eq. conser)
-#   δ    = δ0 − β (h_{i+1} − h_{i−1}) / (2dx)                     (Eq. beta; h_{−1}=h_0, h_N=h_{N−1})
-#   A_t  = λ(h,δ) A + ∇²A + c(δ) A² − ¾A³ − ᾱ h² A ∂x A + s       (Eq. A1; ∂x A upwind,
-#          Neumann ends in x, periodic in y)
+#   δ    = δ0 − β (h_{i+1} − h_{i−1}) / (2dx)                     (Eq. beta)
+#   A_t  = λ(h,δ) A + ∇²A + c(δ) A² − ¾A³ − ᾱ h² A ∂x A + s       (Eq. A1; ∂x A upwind)
+#
+# Speed notes (measured, scripts/benchmark_shallow_chute.py): error_model="numpy" is what
+# lets LLVM vectorise the inner loops — with numba's default ("python") every float
+# division carries a ZeroDivisionError check and the loop stays scalar. The padded copies
+# also avoid py-pde's layout-'A' state array, on which numba does not vectorise.
 # ---------------------------------------------------------------------------------------
 
 A_TINY = 1e-100  # |A| below this is set to 0 after each fused Euler step (see class doc)
 
-
-@numba.njit(cache=True)
-def _face_flux(alpha, hl, al, hr, ar):
-    """Upwind flux α h³ A through the face between cells l and r."""
-    if al + ar >= 0.0:
-        return alpha * hl * hl * hl * al
-    return alpha * hr * hr * hr * ar
+_FAST = dict(cache=True, error_model="numpy")
 
 
-@numba.njit(cache=True, inline="always")
-def _cell_rate_A(a, am, ap, ajm, ajp, h, hm, hp, inv_dx, inv_dx2, inv_dy2, alpha_bar, beta,
-                 delta0, source):
-    """A_t of one cell from its neighbours (m/p: x−/x+, jm/jp: y−/y+)."""
-    d = slope_delta(delta0, beta, 0.5 * (hp - hm) * inv_dx)
-    lap = (ap - 2.0 * a + am) * inv_dx2 + (ajp - 2.0 * a + ajm) * inv_dy2
-    r = growth_rate(h, d) * a + lap + quadratic_coefficient(d) * a * a - 0.75 * a * a * a + source
-    if alpha_bar != 0.0:
-        u = alpha_bar * h * h * a
-        if u >= 0.0:
-            r -= u * (a - am) * inv_dx
-        else:
-            r -= u * (ap - a) * inv_dx
-    return r
+@numba.njit(**_FAST)
+def _fill_x_ghosts(PA, PH):
+    """Neumann ghost rows in x of a padded pair (the first/last row repeated)."""
+    n = PA.shape[0] - 1
+    PA[0, :] = PA[1, :]
+    PH[0, :] = PH[1, :]
+    PA[n, :] = PA[n - 1, :]
+    PH[n, :] = PH[n - 1, :]
 
 
-@numba.njit(cache=True, inline="always")
-def _row_update(i, nx, ny, Am, A0, Ap, hm, h0, hp, Fl, Fr, outA, outH, c0, c1, inv_dx, inv_dx2,
-                inv_dy2, alpha, alpha_bar, beta, delta0, outflow, source):
-    """Row i: outA = c0·A0 + c1·A_t, outH = c0·h0 + c1·h_t from the old rows (m = i−1, 0 = i,
-    p = i+1) and the left-face fluxes Fl; the right-face fluxes are written to Fr.
-    (c0, c1) = (1, dt) is an Euler step, (0, 1) the rate."""
-    if i < nx - 1:
-        for j in range(ny):
-            al = A0[j]
-            ar = Ap[j]
-            if al + ar >= 0.0:
-                Fr[j] = alpha * h0[j] * h0[j] * h0[j] * al
-            else:
-                Fr[j] = alpha * hp[j] * hp[j] * hp[j] * ar
-    elif outflow:
-        for j in range(ny):
-            Fr[j] = alpha * h0[j] * h0[j] * h0[j] * A0[j] if A0[j] > 0.0 else 0.0
-    else:
-        for j in range(ny):
-            Fr[j] = 0.0
-    if ny == 1:
-        outA[0] = c0 * A0[0] + c1 * _cell_rate_A(A0[0], Am[0], Ap[0], A0[0], A0[0], h0[0], hm[0],
-                                                 hp[0], inv_dx, inv_dx2, inv_dy2, alpha_bar,
-                                                 beta, delta0, source)
-    else:
-        outA[0] = c0 * A0[0] + c1 * _cell_rate_A(A0[0], Am[0], Ap[0], A0[ny - 1], A0[1], h0[0],
-                                                 hm[0], hp[0], inv_dx, inv_dx2, inv_dy2,
-                                                 alpha_bar, beta, delta0, source)
-        for j in range(1, ny - 1):
-            outA[j] = c0 * A0[j] + c1 * _cell_rate_A(A0[j], Am[j], Ap[j], A0[j - 1], A0[j + 1],
-                                                     h0[j], hm[j], hp[j], inv_dx, inv_dx2,
-                                                     inv_dy2, alpha_bar, beta, delta0, source)
-        j = ny - 1
-        outA[j] = c0 * A0[j] + c1 * _cell_rate_A(A0[j], Am[j], Ap[j], A0[j - 1], A0[0], h0[j],
-                                                 hm[j], hp[j], inv_dx, inv_dx2, inv_dy2,
-                                                 alpha_bar, beta, delta0, source)
-    if c0 != 0.0:  # an Euler step: flush |A| < A_TINY to 0 (avoids slow subnormals)
-        for j in range(ny):
-            if abs(outA[j]) < A_TINY:
-                outA[j] = 0.0
-    for j in range(ny):
-        outH[j] = c0 * h0[j] - c1 * (Fr[j] - Fl[j]) * inv_dx
-
-
-@numba.njit(cache=True)
-def _sweep_rows(A, H, outA, outH, i0, i1, prevA, prevH, lastA, lastH, Fl, c0, c1, fused,
-                inv_dx, inv_dx2, inv_dy2, alpha, alpha_bar, beta, delta0, outflow, source):
-    """Update rows i0 … i1−1 in order. prevA/H: old row i0−1 (or its ghost), lastA/H: old
-    row i1 (or its ghost), Fl: flux through the face i0−1/2. Results go to A, H
-    (fused=True, in place) or to outA, outH.
-
-    The rows are copied into C-contiguous buffers (rotating old rows i−1, i, i+1) and the
-    new row is computed into a buffer before it is stored: py-pde hands the state over as a
-    layout-'A' array, on which numba does not vectorize the inner loops (1.65× slower)."""
+@numba.njit(**_FAST)
+def _padded(A, H):
+    """Padded C-contiguous copies of A, h with their ghost cells filled."""
     nx, ny = A.shape
-    prevA = prevA.copy()
-    prevH = prevH.copy()
-    Fl = Fl.copy()
-    curA = np.empty(ny)
-    curH = np.empty(ny)
-    nxtA = np.empty(ny)
-    nxtH = np.empty(ny)
-    oA = np.empty(ny)
-    oH = np.empty(ny)
+    PA = np.empty((nx + 2, ny + 2))
+    PH = np.empty((nx + 2, ny + 2))
+    _pad_into(A, H, PA, PH)
+    return PA, PH
+
+
+@numba.njit(**_FAST)
+def _pad_into(A, H, PA, PH):
+    """Copy (nx, ny) arrays A, h into the padded pair and fill all its ghost cells."""
+    nx, ny = A.shape
+    PA[1:nx + 1, 1:ny + 1] = A
+    PH[1:nx + 1, 1:ny + 1] = H
+    for i in range(1, nx + 1):
+        PA[i, 0], PA[i, ny + 1] = PA[i, ny], PA[i, 1]
+        PH[i, 0], PH[i, ny + 1] = PH[i, ny], PH[i, 1]
+    _fill_x_ghosts(PA, PH)
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath={"contract", "reassoc", "nsz", "arcp"})
+def _rows(PA, PH, outA, outH, i0, i1, c0, c1, tiny, dx, inv_dy2, alpha, alpha_bar,
+          beta, delta0, J_in, outflow, source):
+    """Rows i0 … i1−1 of the padded pair (outA, outH) = c0·old + c1·rate, from the padded
+    old pair (PA, PH); also sets the periodic y ghosts of those rows.
+
+    (c0, c1) = (1, dt) is an Euler step, (0, 1) the rate. New |A| < `tiny` are set to 0
+    (Euler steps use A_TINY: decaying amplitudes otherwise fill the grid with slow
+    subnormal numbers; rates use 0, i.e. no flush). NaN is kept (NaN < tiny is false)."""
+    nx, ny = PA.shape[0] - 2, PA.shape[1] - 2
+    inv_dx = 1.0 / dx
+    inv_dx2 = inv_dx * inv_dx
+    Fl = np.empty(ny)
     Fr = np.empty(ny)
+    q0 = np.empty(ny)  # α h³ A of row i
+    qp = np.empty(ny)  # α h³ A of row i+1
+    a0, h0 = PA[i0 + 1], PH[i0 + 1]
     for j in range(ny):
-        curA[j] = A[i0, j]
-        curH[j] = H[i0, j]
-    for i in range(i0, i1):
-        if i + 1 < i1:
-            for j in range(ny):
-                nxtA[j] = A[i + 1, j]
-                nxtH[j] = H[i + 1, j]
-        else:
-            nxtA[:] = lastA
-            nxtH[:] = lastH
-        _row_update(i, nx, ny, prevA, curA, nxtA, prevH, curH, nxtH, Fl, Fr, oA, oH, c0, c1,
-                    inv_dx, inv_dx2, inv_dy2, alpha, alpha_bar, beta, delta0, outflow, source)
-        if fused:
-            for j in range(ny):
-                A[i, j] = oA[j]
-                H[i, j] = oH[j]
-        else:
-            for j in range(ny):
-                outA[i, j] = oA[j]
-                outH[i, j] = oH[j]
-        prevA, curA, nxtA = curA, nxtA, prevA
-        prevH, curH, nxtH = curH, nxtH, prevH
-        Fl, Fr = Fr, Fl
-
-
-@numba.njit(cache=True)
-def _sweep(A, H, outA, outH, dt, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow,
-           source, fused):
-    """Rates (fused=False: outA, outH = rates) or one in-place Euler step (fused=True:
-    A, H += dt·rate, outA/outH unused) on (nx, ny) arrays, row by row with O(ny) buffers."""
-    nx, ny = A.shape
-    inv_dx = 1.0 / dx
-    c0, c1 = (1.0, dt) if fused else (0.0, 1.0)
-    ghost_lo_A = A[0].copy()  # Neumann / zero-gradient ghost rows
-    ghost_lo_H = H[0].copy()
-    ghost_hi_A = A[nx - 1].copy()
-    ghost_hi_H = H[nx - 1].copy()
-    _sweep_rows(A, H, outA, outH, 0, nx, ghost_lo_A, ghost_lo_H, ghost_hi_A, ghost_hi_H,
-                np.full(ny, J_in), c0, c1, fused, inv_dx, inv_dx * inv_dx, inv_dy2, alpha,
-                alpha_bar, beta, delta0, outflow, source)
-
-
-@numba.njit(cache=True, parallel=True)
-def _sweep_parallel(A, H, dt, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow,
-                    source, nblocks):
-    """In-place Euler step like `_sweep(fused=True)`, split into `nblocks` blocks of rows
-    processed in parallel; the old halo rows of each block are saved first."""
-    nx, ny = A.shape
-    inv_dx = 1.0 / dx
-    bounds = np.linspace(0, nx, nblocks + 1).astype(np.int64)
-    # halo: old row below each block (i0−1) and old row above it (i1), both unmodified yet
-    loA = np.empty((nblocks, ny))
-    loH = np.empty((nblocks, ny))
-    hiA = np.empty((nblocks, ny))
-    hiH = np.empty((nblocks, ny))
-    Fl = np.empty((nblocks, ny))
-    for b in range(nblocks):
-        i0, i1 = bounds[b], bounds[b + 1]
-        im = i0 - 1 if i0 > 0 else 0
-        ih = i1 if i1 < nx else nx - 1
-        loA[b] = A[im]
-        loH[b] = H[im]
-        hiA[b] = A[ih]
-        hiH[b] = H[ih]
+        q0[j] = alpha * h0[j + 1] * h0[j + 1] * h0[j + 1] * a0[j + 1]
+    if i0 == 0:
         for j in range(ny):
-            Fl[b, j] = J_in if i0 == 0 else _face_flux(alpha, H[im, j], A[im, j], H[i0, j],
-                                                       A[i0, j])
-    for b in numba.prange(nblocks):
-        _sweep_rows(A, H, A, H, bounds[b], bounds[b + 1], loA[b], loH[b], hiA[b], hiH[b],
-                    Fl[b], 1.0, dt, True, inv_dx, inv_dx * inv_dx, inv_dy2, alpha, alpha_bar,
-                    beta, delta0, outflow, source)
+            Fl[j] = J_in
+    else:  # face i0−1/2 from the old rows i0−1, i0 (same rule as below)
+        am, hm = PA[i0], PH[i0]
+        for j in range(ny):
+            qm = alpha * hm[j + 1] * hm[j + 1] * hm[j + 1] * am[j + 1]
+            Fl[j] = qm if am[j + 1] + a0[j + 1] >= 0.0 else q0[j]
+    for i in range(i0, i1):
+        am, a0, ap = PA[i], PA[i + 1], PA[i + 2]
+        hm, h0, hp = PH[i], PH[i + 1], PH[i + 2]
+        if i < nx - 1:
+            for j in range(ny):
+                qp[j] = alpha * hp[j + 1] * hp[j + 1] * hp[j + 1] * ap[j + 1]
+            for j in range(ny):
+                Fr[j] = q0[j] if a0[j + 1] + ap[j + 1] >= 0.0 else qp[j]
+        elif outflow:
+            for j in range(ny):
+                Fr[j] = q0[j] if a0[j + 1] > 0.0 else 0.0
+        else:
+            for j in range(ny):
+                Fr[j] = 0.0
+        oA, oH = outA[i + 1], outH[i + 1]
+        for j in range(ny):
+            k = j + 1
+            a = a0[k]
+            h = h0[k]
+            d = slope_delta(delta0, beta, 0.5 * (hp[k] - hm[k]) * inv_dx)
+            lap = (ap[k] - 2.0 * a + am[k]) * inv_dx2 + (a0[k + 1] - 2.0 * a + a0[k - 1]) * inv_dy2
+            r = (growth_rate(h, d) * a + lap + quadratic_coefficient(d) * a * a
+                 - 0.75 * a * a * a + source)
+            if alpha_bar != 0.0:
+                u = alpha_bar * h * h * a
+                r -= u * ((a - am[k]) if u >= 0.0 else (ap[k] - a)) * inv_dx
+            v = c0 * a + c1 * r
+            oA[k] = 0.0 if abs(v) < tiny else v
+            oH[k] = c0 * h - c1 * (Fr[j] - Fl[j]) * inv_dx
+        oA[0], oA[ny + 1] = oA[ny], oA[1]  # periodic y ghosts
+        oH[0], oH[ny + 1] = oH[ny], oH[1]
+        Fl, Fr = Fr, Fl
+        q0, qp = qp, q0
+
+
+@numba.njit(**_FAST)
+def _rates(A, H, outA, outH, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow,
+           source):
+    """Right-hand side (A_t, h_t) of (nx, ny) arrays into outA, outH."""
+    nx, ny = A.shape
+    PA, PH = _padded(A, H)
+    QA, QH = np.empty_like(PA), np.empty_like(PH)
+    _rows(PA, PH, QA, QH, 0, nx, 0.0, 1.0, 0.0, dx, inv_dy2, alpha, alpha_bar, beta, delta0,
+          J_in, outflow, source)
+    outA[:, :] = QA[1:nx + 1, 1:ny + 1]
+    outH[:, :] = QH[1:nx + 1, 1:ny + 1]
+
+
+@numba.njit(**_FAST)
+def _euler_steps(A, H, work, steps, dt, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in,
+                 outflow, source):
+    """`steps` explicit Euler steps A, h += dt·rate, in place on (nx, ny) arrays.
+
+    `work` (4, nx+2, ny+2) holds the two padded pairs (0, 1) and (2, 3) of the ping-pong."""
+    nx, ny = A.shape
+    _pad_into(A, H, work[0], work[1])
+    src, dst = 0, 2
+    for _ in range(steps):
+        _rows(work[src], work[src + 1], work[dst], work[dst + 1], 0, nx, 1.0, dt, A_TINY, dx,
+              inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source)
+        _fill_x_ghosts(work[dst], work[dst + 1])
+        src, dst = dst, src
+    A[:, :] = work[src, 1:nx + 1, 1:ny + 1]
+    H[:, :] = work[src + 1, 1:nx + 1, 1:ny + 1]
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def _euler_steps_parallel(A, H, work, priv, steps, dt, dx, inv_dy2, alpha, alpha_bar, beta,
+                          delta0, J_in, outflow, source, nblocks, rounds_of):
+    """`_euler_steps` on `nblocks` threads, each owning a block of rows [i0, i1).
+
+    Threads synchronise only every `rounds_of` steps (overlapped tiling): for a round of
+    m steps every thread copies its rows plus m halo rows on each side into its private
+    padded ping-pong pair (``priv[b]``), advances them m steps on a range that shrinks by
+    one row per side and step (row i needs the old rows i±1, so after m steps exactly its
+    own rows are exact), and writes them into the other shared pair (reading and writing
+    the same pair would race between blocks). Each step's arithmetic is that of
+    `_rows` on the full grid, so the result equals the serial one (tested); the cost is
+    ≈ m/(i1−i0) redundant rows per step. (One barrier per step made every step wait for
+    the slowest core — on a shared machine 4× slower than serial.)"""
+    nx, ny = A.shape
+    bounds = np.linspace(0, nx, nblocks + 1).astype(np.int64)
+    _pad_into(A, H, work[0], work[1])
+    cur = 0  # the shared state is work[cur:cur+2]; each round writes the other pair
+    done = 0
+    while done < steps:
+        m = min(rounds_of, steps - done)
+        for b in numba.prange(nblocks):
+            i0, i1 = bounds[b], bounds[b + 1]
+            S, T = work[cur:cur + 2], work[2 - cur:4 - cur]
+            P = priv[b]
+            r0, r1 = max(0, i0 - m), min(nx + 2, i1 + m + 2)  # padded rows needed
+            P[0, r0:r1] = S[0, r0:r1]
+            P[1, r0:r1] = S[1, r0:r1]
+            src, dst = 0, 2
+            for st in range(1, m + 1):
+                lo, hi = max(0, i0 - (m - st)), min(nx, i1 + (m - st))
+                _rows(P[src], P[src + 1], P[dst], P[dst + 1], lo, hi, 1.0, dt, A_TINY, dx,
+                      inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source)
+                if lo == 0:  # Neumann ghost rows where the range touches the chute's ends
+                    P[dst, 0] = P[dst, 1]
+                    P[dst + 1, 0] = P[dst + 1, 1]
+                if hi == nx:
+                    P[dst, nx + 1] = P[dst, nx]
+                    P[dst + 1, nx + 1] = P[dst + 1, nx]
+                src, dst = dst, src
+            T[0, i0 + 1:i1 + 1] = P[src, i0 + 1:i1 + 1]
+            T[1, i0 + 1:i1 + 1] = P[src + 1, i0 + 1:i1 + 1]
+        cur = 2 - cur
+        _fill_x_ghosts(work[cur], work[cur + 1])
+        done += m
+    A[:, :] = work[cur, 1:nx + 1, 1:ny + 1]
+    H[:, :] = work[cur + 1, 1:nx + 1, 1:ny + 1]
+
+
+def _as_2d(data):
+    """Views (A, h) of a state array as (nx, ny) arrays (ny = 1 for a 1D grid)."""
+    if data.ndim == 2:
+        return data[0].reshape(-1, 1), data[1].reshape(-1, 1)
+    return data[0], data[1]
 
 
 class _FusedEulerSolver(EulerSolver):
-    """Fixed-step explicit Euler whose single step is the model's fused in-place kernel.
+    """Fixed-step explicit Euler whose steps are the model's fused compiled kernel.
 
     Used automatically by :meth:`ShallowChutePDE.solve` for ``solver="euler"`` with a
     fixed ``dt`` (what ``eq.solve(state, t_range, dt=dt, solver="euler")`` gives). It is
-    the same scheme as py-pde's Euler step ``state += dt * rhs(state)``, without the
-    temporaries of the rate array (results agree to round-off, see the tests).
+    the same scheme as py-pde's Euler step ``state += dt * rhs(state)`` (results agree to
+    round-off, see the tests), but all the steps between two tracker interrupts run in one
+    compiled call without temporaries. py-pde's controller, trackers and storage are used
+    unchanged; ``info["steps"]`` counts the steps as usual.
     """
 
     name = ""  # not registered under a solver name (keeps py-pde's "euler" untouched)
 
+    def make_stepper(self, state, dt=None):
+        if dt is None or self.pde.is_sde or self.adaptive:  # pragma: no cover - guarded
+            return super().make_stepper(state, dt)
+        dt = float(dt)
+        self.info.update(dt=dt, steps=0, dt_adaptive=False, stochastic=False,
+                         post_step_data=None)
+        self._select_backend(state)
+        advance = self.pde.make_fused_euler_steps(state, dt)
+
+        def stepper(state, t_start: float, t_end: float) -> float:
+            steps = max(1, round((t_end - t_start) / dt))
+            advance(state.data, steps)
+            self.info["steps"] += steps
+            return t_start + (steps - 1) * dt + dt  # the same float as py-pde's loop
+
+        return stepper
+
     def _make_single_step_fixed_dt(self, state, dt):
         if self.pde.is_sde or self.adaptive:  # pragma: no cover - guarded in solve()
             return super()._make_single_step_fixed_dt(state, dt)
-        return self.pde.make_fused_euler_step(state, dt)
+        advance = self.pde.make_fused_euler_steps(state, dt)
+
+        def single_step(state_data, t):
+            advance(state_data, 1)
+            return state_data
+
+        return single_step
 
 
 class ShallowChutePDE(GranularPDE):
@@ -237,8 +294,11 @@ class ShallowChutePDE(GranularPDE):
     the material leave freely at x = L (else that face is closed). ∂x h in δ is central
     (zero-gradient ghosts), ∇²A has Neumann ends in x and is periodic in y, the convective
     term is upwinded. Explicit steps need dt ≤ dx²/(2·dim) (checked by :meth:`solve`).
-    With ``solver="euler"`` and a fixed dt, :meth:`solve` uses a fused in-place step (the
-    same Euler scheme, several times faster on large grids). That step sets |A| < 1e-100
+    With ``solver="euler"`` and a fixed dt, :meth:`solve` runs all steps between two
+    tracker interrupts in one compiled call (:meth:`make_fused_euler_steps`: the same
+    Euler scheme on padded ping-pong arrays, row blocks on several threads for large
+    grids; see ``scripts/benchmark_shallow_chute.py`` for its speed against py-pde's
+    generic ``pde.PDE``). That step sets |A| < 1e-100
     (``A_TINY``) to 0: decaying and diffusing amplitudes otherwise fill the grid with
     subnormal numbers, which made the arithmetic ~3× slower; a shift of 1e-100 in A is far
     below round-off of any observable.
@@ -257,8 +317,13 @@ class ShallowChutePDE(GranularPDE):
             an exact fixed point; s plays the role of weak noise that lets a layer that
             becomes unstable (λ > 0) start flowing (used by the chute-flux scene).
         fused: use the fused Euler step in :meth:`solve` (default True)
-        threads: > 1 runs the fused step on that many row blocks in parallel (numba
-            threads; on a loaded 2-core machine 1 is usually fastest)
+        threads: row blocks of the fused step run in parallel on this many numba threads.
+            ``"auto"`` (default) follows py-pde's own policy for its compiled operators:
+            all numba threads if ``pde.config["backend.numba.multithreading"]`` allows it
+            and the grid has at least ``backend.numba.multithreading_threshold`` cells
+            (65 536 by default; so the paper's 1200×600 grid is stepped on both cores
+            here, 1D chutes on one), else 1. An integer forces that many (1 is the most
+            robust choice on a machine shared with other jobs).
     """
 
     field_names = ("A", "h")
@@ -266,7 +331,7 @@ class ShallowChutePDE(GranularPDE):
     def __init__(self, alpha: float | None = None, beta: float = 0.25, delta0: float = 1.0, *,
                  alpha_bar: float | None = None, mu: float | None = None, influx: float = 0.0,
                  outflow: bool = True, source: float = 0.0, fused: bool = True,
-                 threads: int = 1):
+                 threads: int | str = "auto"):
         super().__init__()
         if mu is not None:
             if alpha is not None:
@@ -290,10 +355,12 @@ class ShallowChutePDE(GranularPDE):
         self.outflow = bool(outflow)
         self.source = check_positive("source", source, allow_zero=True)
         self.fused = bool(fused)
-        threads = check_range("threads", threads, 1, 64)
-        if threads != int(threads):
-            raise ParameterError(f"threads must be an integer >= 1, got {threads!r}")
-        self.threads = int(threads)
+        if threads != "auto":
+            if isinstance(threads, str) or check_range("threads", threads, 1, 64) != int(threads):
+                raise ParameterError(f"threads must be 'auto' or an integer in [1, 64], "
+                                     f"got {threads!r}")
+            threads = int(threads)
+        self.threads = threads
         self.mu = mu
         self._store_spec(alpha=alpha, beta=beta, delta0=delta0, alpha_bar=alpha_bar, mu=mu,
                          influx=influx, outflow=outflow, source=source, fused=fused,
@@ -437,52 +504,60 @@ class ShallowChutePDE(GranularPDE):
 
     def make_evolution_rate(self, state, backend="numba"):
         """Compiled right-hand side (plain function calling the cached numba kernel)."""
-        args = self._kernel_args(state.grid)
-        dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source = args
-        one_d = state.grid.dim == 1
+        dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source = \
+            self._kernel_args(state.grid)
 
-        if one_d:
+        if state.grid.dim == 1:  # (nx,) fields as (nx, 1) arrays
             def rhs(state_data, t):
                 out = np.empty_like(state_data)
-                _sweep(state_data[0][:, None], state_data[1][:, None], out[0][:, None],
-                       out[1][:, None], 0.0, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in,
-                       outflow, source, False)
+                _rates(state_data[0][:, None], state_data[1][:, None], out[0][:, None],
+                       out[1][:, None], dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in,
+                       outflow, source)
                 return out
         else:
             def rhs(state_data, t):
                 out = np.empty_like(state_data)
-                _sweep(state_data[0], state_data[1], out[0], out[1], 0.0, dx, inv_dy2, alpha,
-                       alpha_bar, beta, delta0, J_in, outflow, source, False)
+                _rates(state_data[0], state_data[1], out[0], out[1], dx, inv_dy2, alpha,
+                       alpha_bar, beta, delta0, J_in, outflow, source)
                 return out
 
         return rhs
 
-    def make_fused_euler_step(self, state, dt: float):
-        """One in-place explicit Euler step ``data += dt·rate(data)`` (a plain function
-        ``step(state_data, t) -> state_data`` that the numba backend compiles)."""
-        args = self._kernel_args(state.grid)
-        dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source = args
-        dt = float(dt)
-        nblocks = min(self.threads, state.grid.shape[0])
-        if state.grid.dim == 1:
-            def step(state_data, t):
-                A, H = state_data[0][:, None], state_data[1][:, None]
-                _sweep(A, H, A, H, dt, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in,
-                       outflow, source, True)
-                return state_data
-        elif nblocks > 1:
-            def step(state_data, t):
-                _sweep_parallel(state_data[0], state_data[1], dt, dx, inv_dy2, alpha,
-                                alpha_bar, beta, delta0, J_in, outflow, source, nblocks)
-                return state_data
-        else:
-            def step(state_data, t):
-                A, H = state_data[0], state_data[1]
-                _sweep(A, H, A, H, dt, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in,
-                       outflow, source, True)
-                return state_data
+    def threads_for(self, grid) -> int:
+        """Number of threads the fused step uses on `grid` (resolves ``threads="auto"``
+        with py-pde's multithreading policy, see the class docstring)."""
+        if self.threads != "auto":
+            return self.threads
+        backend = get_backend("numba")
+        if (backend.use_multithreading()
+                and grid.num_cells >= backend._config_parameter("multithreading_threshold")):
+            return max(1, numba.get_num_threads())
+        return 1
 
-        return step
+    def make_fused_euler_steps(self, state, dt: float):
+        """``advance(state_data, steps)``: `steps` in-place explicit Euler steps
+        ``data += dt·rate(data)`` in one compiled call (row blocks on `threads` numba
+        threads if threads > 1). This is what ``solve(..., solver="euler", dt=dt)`` runs."""
+        args = self._kernel_args(state.grid)
+        dt = float(dt)
+        nblocks = min(self.threads_for(state.grid), state.grid.shape[0])
+
+        nx, ny = (state.grid.shape + (1,))[:2]
+        work = np.empty((4, nx + 2, ny + 2))  # reused by every call of this stepper
+        if nblocks > 1:
+            priv = np.empty((nblocks, 4, nx + 2, ny + 2))
+            rounds_of = max(1, min(16, nx // (4 * nblocks)))  # ≤ 25 % redundant rows
+
+        def advance(state_data, steps):
+            A, H = _as_2d(state_data)
+            if nblocks > 1:
+                _euler_steps_parallel(A, H, work, priv, int(steps), dt, *args, nblocks,
+                                      rounds_of)
+            else:
+                _euler_steps(A, H, work, int(steps), dt, *args)
+            return state_data
+
+        return advance
 
     # -- solving ----------------------------------------------------------------------------
     def max_stable_dt(self, grid) -> float:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import numba
 import pde
 
 from pde_granular import ShallowChutePDE
@@ -62,41 +63,51 @@ def main(argv=None):
     ap.add_argument("--generic-steps", type=int, default=20)
     ap.add_argument("--dt", type=float, default=0.025)
     ap.add_argument("--fig4", action="store_true", help="also time Fig. 4 to t=250")
-    ap.add_argument("--threads", type=int, default=1,
-                    help="also measure the fused step on this many row blocks (numba threads)")
+    ap.add_argument("--threads", default="auto",
+                    help="threads of the fused step for (a) and --fig4 (default: the class "
+                         "default 'auto' = py-pde's multithreading policy)")
+    ap.add_argument("--repeat", type=int, default=2,
+                    help="measure (a) and (c) this many times, alternating (load noise)")
     args = ap.parse_args(argv)
+    threads = args.threads if args.threads == "auto" else int(args.threads)
 
     grid = ShallowChutePDE.make_grid(400.0, args.nx, 200.0, args.ny)
-    eq = ShallowChutePDE(**PAR)
+    eq = ShallowChutePDE(**PAR, threads=threads)
     state = eq.initial_state(grid, H0, bump_amplitude=1.0, bump_width=5.0)
     # develop an avalanche first so that all terms are active (A ≠ 0 on part of the grid)
     state = eq.solve(state, t_range=20 * args.dt, dt=args.dt, solver="euler", backend="numba",
                      tracker=None)
     print(f"grid {args.nx}×{args.ny} = {grid.num_cells} cells, dt={args.dt}; "
-          f"pde {pde.__version__}; threads config "
-          f"{pde.config['backend.numba.multithreading']}")
-    fused, _ = measure("(a) ShallowChutePDE fused Euler", eq, state, args.steps, args.dt)
-    if args.threads > 1:
-        par, _ = measure(f"(a') fused, threads={args.threads}", ShallowChutePDE(**PAR, threads=args.threads),
-                         state, args.steps, args.dt)
-        print(f"     threads={args.threads} vs 1: {par / fused:.2f}×")
-    unfused, _ = measure("(b) ShallowChutePDE, py-pde Euler", ShallowChutePDE(**PAR, fused=False),
-                         state, max(args.steps // 4, 5), args.dt)
+          f"pde {pde.__version__}; numba threads {numba.get_num_threads()}; py-pde "
+          f"multithreading '{pde.config['backend.numba.multithreading']}'")
     gen_state = pde.FieldCollection([pde.ScalarField(grid, state[0].data, label="A"),
                                      pde.ScalarField(grid, state[1].data, label="h")])
-    generic, _ = measure("(c) generic pde.PDE strings", generic_pde(), gen_state,
-                         args.generic_steps, args.dt)
-    print(f"ratio (a)/(c) = {fused / generic:.1f}×   (a)/(b) = {fused / unfused:.1f}×   "
-          f"(b)/(c) = {unfused / generic:.1f}×   (target (a)/(c) >= 30×)")
+    gen_eq = generic_pde()
+    n_thr = eq.threads_for(grid)
+    serial_eq = ShallowChutePDE(**PAR, threads=1)
+    fused, generic, serial = [], [], []
+    for _ in range(max(1, args.repeat)):
+        fused.append(measure(f"(a) ShallowChutePDE fused, threads={args.threads}→{n_thr}", eq,
+                             state, args.steps, args.dt)[0])
+        serial.append(measure("(a1) ShallowChutePDE fused, threads=1", serial_eq, state,
+                              args.steps, args.dt)[0])
+        generic.append(measure("(c) generic pde.PDE strings", gen_eq, gen_state,
+                               args.generic_steps, args.dt)[0])
+    unfused, _ = measure("(b) ShallowChutePDE, py-pde Euler", ShallowChutePDE(**PAR, fused=False),
+                         state, max(args.steps // 4, 5), args.dt)
+    f, g, s1 = max(fused), max(generic), max(serial)  # best of the repeats for each
+    print(f"ratio (a)/(c) = {f / g:.1f}×  [each repeat: "
+          f"{', '.join(f'{a / c:.1f}' for a, c in zip(fused, generic))}]   "
+          f"(a1)/(c) = {s1 / g:.1f}×   (a)/(a1) = {f / s1:.2f}×   (a)/(b) = {f / unfused:.1f}×   "
+          f"(b)/(c) = {unfused / g:.1f}×   (target (a)/(c) >= 30×)")
     if args.fig4:
-        eq4 = ShallowChutePDE(**PAR, threads=args.threads)
-        s0 = eq4.initial_state(grid, H0, bump_amplitude=1.0, bump_width=5.0)
+        s0 = eq.initial_state(grid, H0, bump_amplitude=1.0, bump_width=5.0)
         t0, c0 = time.perf_counter(), time.process_time()
-        final = eq4.solve(s0, t_range=250.0, dt=args.dt, solver="euler", backend="numba",
+        final = eq.solve(s0, t_range=250.0, dt=args.dt, solver="euler", backend="numba",
                          tracker=None)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        print(f"Fig. 4 (t=250, {int(round(250 / args.dt))} steps, threads={args.threads}) via "
-              f"eq.solve: {wall:.1f} s wall, "
+        print(f"Fig. 4 (t=250, {int(round(250 / args.dt))} steps, threads={args.threads}→{n_thr}) "
+              f"via eq.solve: {wall:.1f} s wall, "
               f"{cpu:.1f} s CPU of this process, incl. compile (target <= 45 s wall); "
               f"max h = {final[1].data.max():.3f}")
     try:

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pde
 import pytest
 
 from pde_granular import ParameterError, ShallowChutePDE, SimulationBlowUp
@@ -57,17 +58,41 @@ def test_fused_euler_step_equals_pypde_euler(dim):
     np.testing.assert_allclose(a.data, b.data, rtol=0, atol=1e-12)
 
 
-@pytest.mark.slow  # the parallel kernel takes 10–30 s to compile the first time (then cached)
-def test_parallel_fused_step_equals_serial():
-    # row-block parallel version: identical arithmetic, only the halo rows are copied first
-    kw = dict(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.1, influx=0.02)
-    grid = ShallowChutePDE.make_grid(30, 40, 12, 16)
+@pytest.mark.parametrize("dim,outflow", [(1, True), (2, True), (2, False)])
+def test_parallel_fused_step_equals_serial(dim, outflow):
+    # row blocks on threads with overlapped tiling (a sync every `rounds_of` steps, halo
+    # rows recomputed): every step is the serial arithmetic, so the result must be
+    # bit-identical — also across several solver calls (tracker interrupts), for a row
+    # count not divisible by the blocks and a step count not divisible by the round size
+    kw = dict(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.1, influx=0.02, source=1e-6,
+              outflow=outflow)
+    grid = (ShallowChutePDE.make_grid(30, 41) if dim == 1
+            else ShallowChutePDE.make_grid(30, 41, 12, 16))
     s = _random_state(ShallowChutePDE(**kw), grid, seed=1)
-    a = ShallowChutePDE(**kw).solve(s, t_range=2.0, dt=0.02, solver="euler", backend="numba",
-                                    tracker=None)
-    c = ShallowChutePDE(**kw, threads=3).solve(s, t_range=2.0, dt=0.02, solver="euler",
+    a = ShallowChutePDE(**kw, threads=1).solve(s, t_range=2.02, dt=0.02, solver="euler",
                                                backend="numba", tracker=None)
-    np.testing.assert_allclose(a.data, c.data, rtol=0, atol=1e-12)
+    c = ShallowChutePDE(**kw, threads=3).solve(s, t_range=2.02, dt=0.02, solver="euler",
+                                               backend="numba", tracker=pde.trackers.CallbackTracker(
+                                                   lambda st, t: None, interrupts=0.3))
+    np.testing.assert_array_equal(a.data, c.data)
+
+
+def test_threads_auto_follows_pypde_policy():
+    # 'auto' = py-pde's rule for its own compiled operators: all numba threads on grids of
+    # at least multithreading_threshold cells (if multithreading is enabled), else 1
+    import numba
+    from pde.backends import get_backend
+
+    eq = ShallowChutePDE(alpha=0.1)
+    backend = get_backend("numba")
+    big = ShallowChutePDE.make_grid(400, 1200, 200, 600)
+    want = numba.get_num_threads() if backend.use_multithreading() else 1
+    assert eq.threads_for(big) == want
+    assert eq.threads_for(ShallowChutePDE.make_grid(500, 1000)) == 1
+    assert ShallowChutePDE(alpha=0.1, threads=2).threads_for(ShallowChutePDE.make_grid(50, 100)) == 2
+    for bad in (0, 1.5, "many"):
+        with pytest.raises(ParameterError, match="threads"):
+            ShallowChutePDE(alpha=0.1, threads=bad)
 
 
 @pytest.mark.parametrize("dim", [1, 2])
