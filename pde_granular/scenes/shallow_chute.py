@@ -143,15 +143,22 @@ def _front_run_1d(*, delta, h0, alpha, beta, alpha_bar, L, dx, dt, t_end, x0, bu
     xu = np.asarray(up.positions)
     xd = np.asarray(dn.positions)
     margin = max(20.0, 4 * width)
-    # the uphill edge is followed over the whole run; the downhill front until it leaves
-    ok_u = np.isfinite(xu) & (xu > margin) & (t > 0.2 * t_end)
+    # the uphill edge is followed until it reaches the top of the chute (then the
+    # fluidized region has invaded the whole layer above x0: uphill, whatever the fit of a
+    # short track says); the downhill front until it leaves at the bottom
+    top = np.isfinite(xu) & (xu <= margin)
+    t_top = float(t[top][0]) if top.any() else math.inf
+    t_fit = 0.2 * min(t_end, t_top)
+    ok_u = np.isfinite(xu) & (xu > margin) & (t > t_fit) & (t < t_top)
     ok_d = _before_exit(t, xu, xd, L, margin) & (t > 0.2 * t_end)
     vu = vd = eu = ed = math.nan
     if ok_u.sum() >= 8:
         vu, eu = fit_speed(t[ok_u], -xu[ok_u], 0.5)
     if ok_d.sum() >= 8:
         vd, ed = fit_speed(t[ok_d], xd[ok_d], 0.5)
-    if ok_u.sum() < 8:
+    if top.any():
+        kind = "uphill"
+    elif ok_u.sum() < 8:
         kind = "none"  # the perturbation decayed (no fluidized region left to follow)
     else:
         kind = "uphill" if np.isfinite(vu) and vu > max(0.05, 3 * eu) else "downhill"
@@ -337,8 +344,11 @@ def _balance(p, J, state, t0, dt, n_steps=200):
 @scene("chute-flux", "1D chute with fixed influx J: steady flow or periodic avalanches (sweep=1: hysteresis, T0(J))",
        defaults=dict(J=0.4, alpha=0.025, beta=3.15, delta=1.0, L=500.0, N=1000, h0=3.0, dt=0.05,
                      t_end=3000.0, source=1e-6, sample_interval=0.5, sweep=False,
-                     J_min=0.1, J_max=0.7, n_J=7, t_per_J=2500.0),
-       quick=dict(t_end=1200.0, N=500, dt=0.1, n_J=4, t_per_J=1200.0, J_min=0.2),
+                     J_min=0.1, J_max=0.7, n_J=7, t_per_J=2500.0,
+                     T0_law_J=[0.1, 0.05, 0.03], T0_law_intervals=3, T0_law_t_max=60000.0,
+                     workers=0, scheduler=""),
+       quick=dict(t_end=1200.0, N=500, dt=0.1, n_J=4, t_per_J=1200.0, J_min=0.2,
+                  T0_law_J=[0.1, 0.05]),
        figure="Fig. aval_fl",
        caption="Space-time surfaces showing the 1D evolution of height h in a shallow chute for "
                "two values of the fixed supplied flux J=0.6 (a) and J=0.4 (b); α=0.025, β=3.15, "
@@ -416,6 +426,50 @@ def chute_flux(p, ctx):
             "mean_thickness": final[1].average}
 
 
+def _period_law_point(point):
+    """T0 at one small J from a fresh chute, run until `n_intervals` avalanche intervals
+    after the start-up one are seen (or `t_max`). At small J the first avalanche comes
+    after ~T0 and T0 grows fast, so a fixed t_end cannot measure it (notes/issue-3-T0.md).
+    Module level, for Dask. Returns (T0, std, intervals used, t reached)."""
+    p, J, N, dt = point
+    from pde.trackers.base import FinishedSimulation
+
+    grid = ShallowChutePDE.make_grid(p["L"], N)
+    eq = _flux_eq(p, J)
+    tr = AvalancheTracker(eq.outflux, threshold=0.1 * J, off_threshold=0.05 * J,
+                          mass=eq.mass, interrupts=p["sample_interval"])
+    need = int(p["T0_law_intervals"]) + 2  # onsets: start-up + first interval + n
+
+    def enough(state, t):
+        if tr.onsets().size >= need:
+            raise FinishedSimulation("enough avalanches")
+
+    stop = pde.trackers.CallbackTracker(enough, interrupts=50.0)
+    final, _ = simulate(eq, eq.initial_state(grid, p["h0"]), p["T0_law_t_max"], dt=dt,
+                        trackers=[tr, stop], quiet=True)
+    on = tr.onsets()
+    iv = np.diff(on)[1:]  # drop the interval that ends the start-up avalanche
+    if iv.size == 0:
+        return math.nan, math.nan, 0, float(tr.times[-1]) if tr.times else 0.0
+    return float(iv.mean()), float(iv.std()), int(iv.size), float(tr.times[-1])
+
+
+def _period_law(p, N, dt):
+    """T0(J) at the small fluxes of `T0_law_J` and its local exponents −d ln T0/d ln J,
+    at the scene's resolution and at half of it (the error estimate)."""
+    Js = [float(J) for J in p["T0_law_J"]]
+    pts = [(dict(p), J, N, dt) for J in Js] + [(dict(p), J, N // 2, 2 * dt) for J in Js]
+    res = parallel_map(_period_law_point, pts, workers=p["workers"], scheduler=p["scheduler"])
+    fine, coarse = res[:len(Js)], res[len(Js):]
+    T0 = [r[0] for r in fine]
+    expo = [-math.log(T0[i + 1] / T0[i]) / math.log(Js[i + 1] / Js[i])
+            for i in range(len(Js) - 1)]
+    return {"J": Js, "T0": T0, "T0_std": [r[1] for r in fine],
+            "J_T0": [J * t for J, t in zip(Js, T0)], "n_intervals": [r[2] for r in fine],
+            "T0_half_resolution": [r[0] for r in coarse],
+            "local_exponents": expo}
+
+
 def _chute_flux_sweep(p, ctx, grid, dt):
     Js = list(np.linspace(p["J_min"], p["J_max"], int(p["n_J"])))
     seq = [("up", J) for J in Js] + [("down", J) for J in Js[-2::-1]]
@@ -439,6 +493,7 @@ def _chute_flux_sweep(p, ctx, grid, dt):
         jj, tt = np.log([q[0] for q in pts]), np.log([q[1] for q in pts])
         k = -float(np.polyfit(jj[:3], tt[:3], 1)[0])
     dJ = Js[1] - Js[0] if len(Js) > 1 else math.nan
+    law = _period_law(p, grid.shape[0], dt) if p["T0_law_J"] else None
     path = ctx.figure_path("chute_flux_sweep.png")
     if path is not None and pts:
         plt = _plt()
@@ -447,18 +502,24 @@ def _chute_flux_sweep(p, ctx, grid, dt):
             x = [J for J, r, T0, _ in rec[d] if r == "avalanches"]
             y = [T0 for J, r, T0, _ in rec[d] if r == "avalanches"]
             ax.loglog(x, y, m, label=f"J {d}")
-        jj = np.array([q[0] for q in pts])
-        ax.loglog(jj, pts[0][1] * pts[0][0] / jj, "k:", label="∝ 1/J")
+        if law is not None:
+            ax.loglog(law["J"], law["T0"], "D", label="small J, run to 4+ intervals")
+        jj = np.array(sorted([q[0] for q in pts] + (law["J"] if law else [])))
+        ax.loglog(jj, pts[0][1] * pts[0][0] / jj, "k:", label="∝ 1/J (paper)")
+        ax.loglog(jj, pts[0][1] * pts[0][0] ** 2 / jj**2, "k--", lw=0.8, label="∝ 1/J²")
         ax.set_xlabel("J")
         ax.set_ylabel("T0")
-        ax.legend()
+        ax.legend(fontsize=8)
         _save(fig, path, 120)
     return {"J_onset_up": J_up, "J_onset_down": J_down,
             "J_up": [q[0] for q in up], "regime_up": [q[1] for q in up],
             "T0_up": [q[2] for q in up], "J_down": [q[0] for q in down],
             "regime_down": [q[1] for q in down], "T0_down": [q[2] for q in down],
-            "T0_exponent": k, "error_estimate": dJ,
-            "error_estimate_of": "J_onset_up/J_onset_down (resolution of the J grid)"}
+            "T0_exponent": k, "T0_law": law,
+            "T0_exponent_small_J": law["local_exponents"][-1] if law else math.nan,
+            "error_estimate": dJ,
+            "error_estimate_of": "J_onset_up/J_onset_down (resolution of the J grid); "
+                                 "T0_law: see T0_half_resolution"}
 
 
 # --- 2D avalanches -----------------------------------------------------------------------
@@ -520,6 +581,12 @@ def _run_2d(q, *, Nx, Ny, dt, t_end, snapshots=(), storage=None, info=None, quie
                 snaps=snaps, grid=grid, final=final, track=(t, xu, xd))
 
 
+def _threads(p):
+    """The scene's `threads` parameter: 'auto' (ShallowChutePDE's default) or an int."""
+    t = p["threads"]
+    return t if t == "auto" else int(t)
+
+
 def _resolve_preset(p):
     if p["preset"] not in PRESETS_2D:
         raise ParameterError(f"unknown preset {p['preset']!r}; allowed: {', '.join(PRESETS_2D)}")
@@ -540,7 +607,7 @@ def _resolve_preset(p):
 @scene("avalanche-2d", "2D avalanche on a 400×200 chute: triangular (Fig. 4) or uphill (Fig. 5)",
        defaults=dict(preset="triangular", alpha=None, beta=None, delta=None, h0=None,
                      t_end=None, alpha_bar=0.0, Lx=400.0, Ly=200.0, Nx=1200, Ny=600, dt=None,
-                     bump=1.0, bump_width=5.0, level=0.1, threads=1),
+                     bump=1.0, bump_width=5.0, level=0.1, threads="auto"),
        quick=dict(Nx=300, Ny=150),
        figure="Figs. 4, 5",
        caption="Fig. 4: grey-coded h of a triangular avalanche at t=50, 200, 250 (α=0.15, β=0.25, "
@@ -556,9 +623,9 @@ def avalanche_2d(p, ctx):
     dt = p["dt"] if p["dt"] is not None else q["dt"] * (q["Lx"] / Nx) / (400.0 / 1200)
     res = _run_2d(q, Nx=Nx, Ny=Ny, dt=dt, t_end=q["t_end"], snapshots=q["snapshots"],
                   storage=ctx.out, info=run_info(ctx.scene_name, p), quiet=ctx.quiet,
-                  threads=int(p["threads"]))
+                  threads=_threads(p))
     coarse = _run_2d(q, Nx=Nx // 2, Ny=Ny // 2, dt=2 * res["dt"], t_end=q["t_end"],
-                     threads=int(p["threads"]))
+                     threads=_threads(p))
     key = "opening_angle_deg" if res["kind"] == "triangular" else "uphill_front_speed"
     err = abs(res[key] - coarse[key])
     path = ctx.figure_path(f"avalanche_2d_{p['preset']}.png")
@@ -626,83 +693,302 @@ def opening_angle_scene(p, ctx):
 
 
 # --- transition line ---------------------------------------------------------------------
+#
+# The triangular/uphill boundary at fixed δ is the smallest h0 for which the rear (uphill)
+# edge of the avalanche started by a localized perturbation keeps climbing. Because of the
+# velocity gap (Fig. 9) the uphill speed jumps from <= 0 to V0 > 0 there, so each run is
+# classified by the late-time speed of its rear edge, and h0 is bisected.
+#
+# Why the old version returned NaN for β=3.15, α=0.025 at δ <= 1 (see notes/issue-3-fig8.md):
+# for δ <= 1 there is no h_c, so the upper bracket was 3·h_int6 (10.2 at δ=1): there the
+# uphill front is fast (≈ 2.6), reaches the top of the chute before t_end, and the speed
+# fit over the last half of the track (mostly after the front had left) was noise
+# (0.23 ± 2.4), so the run was called 'downhill' and the bracket rejected. In addition the
+# old bump (amplitude 1, width 5) often decays in this linearly stable layer (δ < 1) at
+# large β even where a larger perturbation climbs: at δ=0.8 it puts the line at 6.27
+# instead of 5.73 (dx=0.5).
+# Here the run stops when the rear edge reaches the top (then it is uphill), the speed is
+# fitted over the last third of the run only, the upper bracket is found by stepping up
+# from the α→0 line (Eq. int6) instead of a fixed multiple, and the Fig. 8 preset uses a
+# wider, stronger perturbation; the result is checked against dx/2 (and dt/2), against
+# another perturbation and against a 1.5× longer run.
+
+TRANSITION_PRESETS = {
+    # Fig. stab (dot-dashed line, circles): β=0.25, α=0.05 (μ=0.4)
+    "stab": dict(alpha=0.05, beta=0.25, deltas=[1.0, 1.05, 1.1, 1.15, 1.2], bump=1.0,
+                 bump_width=5.0, check_deltas=[1.05], check_bump=1.5, check_bump_width=10.0),
+    # Fig. 8 (dot-dashed line): β=3.15, α=0.025 (μ=0.2). A perturbation of amplitude 1
+    # and width 5 decays in the subcritical layer at this β (see above): use 2 and 40.
+    # (A still larger one, 3 and 80, reaches the outflow end at x = L and is not used.)
+    "fig8": dict(alpha=0.025, beta=3.15, deltas=[0.65, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2], bump=2.0,
+                 bump_width=40.0, check_deltas=[0.65, 0.8], check_bump=1.0, check_bump_width=20.0),
+}
+TRANSITION_CHECKS = ("resolution", "perturbation", "duration")
+
+
+class _RearEdgeTracker(FrontTracker):
+    """FrontTracker of the uphill (first) crossing of A = level that ends the run once the
+    crossing reaches x <= margin (the front arrived at the top: uphill) or max A fell below
+    level/4 (no fluidized region left: it decayed or flowed out at x = L)."""
+
+    def __init__(self, level, margin, interrupts):
+        super().__init__(level, field=0, which="first", interrupts=interrupts)
+        self.margin = float(margin)
+        self.outcome = None
+
+    def handle(self, state, t):
+        super().handle(state, t)
+        x = self.positions[-1]
+        if np.isfinite(x) and x <= self.margin:
+            self.outcome = "top"
+        elif float(state[0].data.max()) < 0.25 * self.level:
+            self.outcome = "decayed"
+        if self.outcome is not None:
+            from pde.trackers.base import FinishedSimulation
+
+            raise FinishedSimulation(self.outcome)
+
+
+def _rear_edge_run(kw):
+    """One 1D run for the transition line (module level, for Dask).
+
+    kw: delta, h0, alpha, beta, alpha_bar, L, dx, dt, t_end, x0, bump, width, level, v_min.
+    Returns dict(kind='uphill' | 'triangular' | 'none', rear_speed (>0 = uphill),
+    rear_speed_error, t_stop, outcome). 'uphill': the rear edge reached the top of the
+    chute, or climbs at > max(v_min, 3·error) over the last third of the run;
+    'triangular': a fluidized region persists but its rear edge does not climb;
+    'none': no fluidized region left (it decayed, or the avalanche flowed out at x = L).
+    """
+    N = int(round(kw["L"] / kw["dx"]))
+    eq = ShallowChutePDE(alpha=kw["alpha"], beta=kw["beta"], delta0=kw["delta"],
+                         alpha_bar=kw["alpha_bar"])
+    grid = ShallowChutePDE.make_grid(kw["L"], N)
+    state = eq.initial_state(grid, kw["h0"], bump_amplitude=kw["bump"],
+                             bump_position=kw["x0"], bump_width=kw["width"])
+    dt = _safe_dt(kw["dt"], grid.discretization[0], 1)
+    t_end = float(kw["t_end"])
+    margin = max(20.0, 2 * kw["width"])
+    tr = _RearEdgeTracker(kw["level"], margin, interrupts=max(t_end / 300, dt))
+    _, _, dt = _simulate_retry(eq, state, t_end, dt=dt, trackers=[tr])
+    t = np.asarray(tr.times)
+    x = np.asarray(tr.positions)
+    v = err = math.nan
+    if tr.outcome == "top":
+        kind = "uphill"
+    elif tr.outcome == "decayed":
+        kind = "none"
+    else:
+        late = (t >= 2.0 / 3.0 * t_end) & np.isfinite(x)
+        if late.sum() < 8:
+            kind = "none"
+        else:
+            v, err = fit_speed(t[late], -x[late], 1.0)
+            kind = "uphill" if v > max(kw["v_min"], 3 * err) else "triangular"
+    return dict(kind=kind, rear_speed=v, rear_speed_error=err,
+                t_stop=float(t[-1]) if t.size else 0.0, outcome=tr.outcome or "t_end", dt=dt)
+
 
 def _is_uphill(p, delta, h0, **over):
-    kw = _front_kwargs(p, delta=delta, h0=h0, **over)
-    return _front_run_1d(**kw)["kind"] == "uphill"
+    """Whether a perturbation of a layer h0 at δ gives an uphill avalanche (one run)."""
+    kw = _front_kwargs(p, delta=delta, h0=h0)
+    kw.update(v_min=p["v_min"])
+    kw.update(over)
+    return _rear_edge_run(kw)["kind"] == "uphill"
 
 
 def _transition_point(point):
-    """Transition thickness at one δ by bisection in h0 (module level, for Dask).
+    """Transition thickness at one δ (module level, for Dask): step from a starting
+    guess (default: the α→0 line, Eq. int6) by factors of `step` until the uphill /
+    not-uphill change is bracketed, then bisect to a relative half-width `h_tol`.
 
-    Returns (h_finite_alpha, its error, h_infinite_viscosity, h_single_mode)."""
-    p, d = point
+    point = (p, delta[, over[, guess]]), `over` overrides run parameters (dx, dt, bump,
+    ...). Returns dict(h, error (bisection half-width), status, n_runs, lo, hi,
+    h_infinite_viscosity, h_single_mode, h_c). status: 'bracketed', 'merges-with-h_c'
+    (no uphill run below 0.98 h_c; the line lies in [0.98, 1] h_c), 'uphill-at-lower-limit'
+    or 'no-uphill-below-upper-limit' (both give NaN)."""
+    p, d, *rest = point
+    over = dict(rest[0]) if rest else {}
+    guess = rest[1] if len(rest) > 1 else None
     iv = transition_thickness(d, "infinite-viscosity")
     sm = transition_thickness(d, "single-mode") if d > HD_DELTA_MIN else math.nan
     hc = math.pi / (2 * math.sqrt(d - 1)) if d > 1 else math.inf
-    # above h_c the static layer is linearly unstable and a front into it always
-    # invades uphill: the transition lies below h_c
-    lo, hi = 0.8 * iv, min(3.0 * iv, 0.98 * hc)
-    for _ in range(3):  # lower bracket must give a downhill (triangular) avalanche
-        if not _is_uphill(p, d, lo):
-            break
-        lo *= 0.85
+    # above h_c the static layer is linearly unstable, the front into it always climbs:
+    # the line lies below h_c. Without h_c (δ <= 1) search up to h_max_factor·h_int6
+    h_top = 0.98 * hc if math.isfinite(hc) else float(p["h_max_factor"]) * iv
+    h_bottom = 0.5 * iv
+    f = float(p["step"])
+    runs = {}
+
+    def up(h):
+        if h not in runs:
+            runs[h] = _is_uphill(p, d, h, **over)
+        return runs[h]
+
+    res = dict(h=math.nan, error=math.nan, lo=math.nan, hi=math.nan, h_infinite_viscosity=iv,
+               h_single_mode=sm, h_c=hc)
+    h = min(guess if guess and math.isfinite(guess) else iv, h_top)
+    if up(h):
+        hi, lo = h, h / f
+        while up(lo):
+            hi, lo = lo, lo / f
+            if lo < h_bottom:
+                return dict(res, status="uphill-at-lower-limit", n_runs=len(runs))
     else:
-        return math.nan, math.nan, iv, sm
-    if not _is_uphill(p, d, hi):
-        if math.isfinite(hc):  # the line merges with h_c: it lies in [0.98 h_c, h_c]
-            return 0.99 * hc, 0.01 * hc, iv, sm
-        return math.nan, math.nan, iv, sm
+        lo, hi = h, min(h * f, h_top)
+        while not up(hi):
+            if hi >= h_top:
+                if math.isfinite(hc):
+                    return dict(res, h=0.99 * hc, error=0.01 * hc, lo=0.98 * hc, hi=hc,
+                                status="merges-with-h_c", n_runs=len(runs))
+                return dict(res, status="no-uphill-below-upper-limit", n_runs=len(runs))
+            lo, hi = hi, min(hi * f, h_top)
     for _ in range(int(p["bisect"])):
+        if 0.5 * (hi - lo) <= float(p["h_tol"]) * 0.5 * (hi + lo):
+            break
         mid = 0.5 * (lo + hi)
-        if _is_uphill(p, d, mid):
+        if up(mid):
             hi = mid
         else:
             lo = mid
-    return 0.5 * (lo + hi), 0.5 * (hi - lo), iv, sm
+    return dict(res, h=0.5 * (lo + hi), error=0.5 * (hi - lo), lo=lo, hi=hi,
+                status="bracketed", n_runs=len(runs))
+
+
+def _resolve_transition(p):
+    if p["preset"] not in TRANSITION_PRESETS:
+        raise ParameterError(f"unknown preset {p['preset']!r}; allowed: "
+                             f"{', '.join(TRANSITION_PRESETS)}")
+    q = dict(p)
+    pre = TRANSITION_PRESETS[p["preset"]]
+    for k, v in pre.items():
+        if q.get(k) in (None, []):
+            q[k] = v
+    q["deltas"] = [float(d) for d in q["deltas"]]
+    check_positive("alpha", q["alpha"])
+    check_positive("beta", q["beta"], allow_zero=True)
+    check_positive("bump", q["bump"])
+    check_positive("bump_width", q["bump_width"])
+    check_range("step", q["step"], 1.01, 2.0)
+    check_range("h_tol", q["h_tol"], 1e-4, 0.5)
+    check_range("check_h_tol", q["check_h_tol"], 1e-4, 0.5)
+    check_positive("check_bump", q["check_bump"])
+    check_positive("check_bump_width", q["check_bump_width"])
+    check_range("h_max_factor", q["h_max_factor"], 1.0, 20.0)
+    check_positive("v_min", q["v_min"])
+    q["check_deltas"] = [float(d) for d in q["check_deltas"]]
+    for d in q["deltas"] + q["check_deltas"]:
+        check_range("deltas", d, 0.56, 1.99)  # Eq. (int6) has a root for δ > ½ (NOTES 7)
+    checks = [c for c in str(q["checks"]).replace(" ", "").split("+") if c]
+    for c in checks:
+        if c not in TRANSITION_CHECKS:
+            raise ParameterError(f"unknown check {c!r} in checks={q['checks']!r}; allowed: "
+                                 f"{'+'.join(TRANSITION_CHECKS)} (joined by '+') or ''")
+    q["checks"] = checks
+    return q
 
 
 @scene("transition-line", "triangular/uphill boundary h(δ) from 1D A–h runs vs the α→0 lines (Eqs. int6, hd)",
-       defaults=dict(deltas=[1.0, 1.05, 1.1, 1.15, 1.2], alpha=0.05, beta=0.25, alpha_bar=0.0,
-                     bisect=5, L=1000.0, dx=0.5, dt=0.01, t_end=400.0, x0=750.0, bump=1.0,
-                     bump_width=5.0, level=0.1, workers=0, scheduler=""),
-       quick=dict(deltas=[1.05], bisect=3, dx=1.0, dt=0.02, t_end=250.0, L=700.0, x0=525.0),
+       defaults=dict(preset="stab", deltas=[], alpha=None, beta=None, alpha_bar=0.0,
+                     bump=None, bump_width=None, check_bump=None, check_bump_width=None,
+                     bisect=12, h_tol=0.005, check_h_tol=0.001, step=1.1,
+                     h_max_factor=4.0, v_min=0.1, L=1000.0, dx=0.5, dt=0.01, t_end=400.0,
+                     x0=750.0, level=0.1, check_deltas=[],
+                     checks="resolution+perturbation+duration", workers=0, scheduler=""),
+       quick=dict(deltas=[1.0, 1.1], h_tol=0.02, check_h_tol=0.005, dx=1.0, dt=0.02,
+                  t_end=250.0, L=700.0, x0=525.0, checks="resolution"),
        figure="Figs. stab, 8",
        caption="Fig. stab dot-dashed/circles: transition line triangular→uphill from the A–h "
                "model for β=0.25, α=0.05 (μ=0.4); Fig. 8: the same for β=3.15, α=0.025 beside "
                "the infinite-viscosity line (dotted).",
        paper="the finite-α line lies above the α→0 (infinite-viscosity) line, which is its lower "
-             "bound; both lie between h_s and h_c.")
+             "bound; both lie between h_s and h_c. Fig. 8 (preset fig8): the finite-α line "
+             "(β=3.15, α=0.025) lies close above the dotted α→0 line over the experimental range.")
 def transition_line(p, ctx):
+    """preset 'stab' (Fig. stab: β=0.25, α=0.05) or 'fig8' (Fig. 8: β=3.15, α=0.025);
+    alpha, beta, deltas, bump, bump_width, check_deltas, check_bump, check_bump_width
+    override the preset. checks: any of resolution (dx/2 and dt/2), perturbation (bump
+    check_bump, width check_bump_width), duration (1.5× t_end), joined by '+'; each is a
+    bisection at each of check_deltas to check_h_tol, compared with a reference
+    bisection there."""
     try:
         from ..theory.stationary import existence_thickness as h_s_of
     except ImportError:  # pragma: no cover - provided by the stationary theory
         h_s_of = None
-    deltas = [float(d) for d in p["deltas"]]
-    res = parallel_map(_transition_point, [(dict(p), d) for d in deltas],
+    p = _resolve_transition(p)
+    deltas = p["deltas"]
+    t0 = time.perf_counter()
+    res = parallel_map(_transition_point, [(p, d) for d in deltas],
                        workers=p["workers"], scheduler=p["scheduler"])
-    h_fin, h_fin_err, h_iv, h_sm = (list(c) for c in zip(*res))
+    wall_main = time.perf_counter() - t0
+    h_fin = [r["h"] for r in res]
+    h_fin_err = [r["error"] for r in res]
+    # checks at each of check_deltas: the same bisection with one change, started from the
+    # result there and bisected to the finer tolerance check_h_tol (as is a reference
+    # bisection), so that the change is resolved and not hidden by the bisection step
+    over = {"resolution": dict(dx=p["dx"] / 2, dt=p["dt"] / 2),
+            "perturbation": dict(bump=p["check_bump"], width=p["check_bump_width"]),
+            "duration": dict(t_end=1.5 * p["t_end"])}
+    t1 = time.perf_counter()
+    checks = {c: [] for c in p["checks"]}
+    rel2_at = {}
+    if p["checks"]:
+        pc = dict(p, h_tol=p["check_h_tol"])
+        names = ["reference"] + p["checks"]
+        for dc in p["check_deltas"]:
+            start = res[deltas.index(dc)]["h"] if dc in deltas else None
+            chk = parallel_map(_transition_point, [(pc, dc, over.get(c, {}), start)
+                                                   for c in names],
+                               workers=p["workers"], scheduler=p["scheduler"])
+            ref = chk[0]
+            rel2_at[dc] = 0.0
+            for c, r in zip(names[1:], chk[1:]):
+                diff = abs(r["h"] - ref["h"])
+                checks[c].append(dict(delta=dc, change=over[c], h=ref["h"], h_error=ref["error"],
+                                      h_changed=r["h"], h_changed_error=r["error"],
+                                      difference=diff, relative_difference=diff / ref["h"],
+                                      status=r["status"]))
+                rel2_at[dc] += (diff / ref["h"]) ** 2
+    wall_checks = time.perf_counter() - t1
+    # total error of each point: bisection half-width and the relative changes of the
+    # checks at the nearest of check_deltas (scaled to h), added in quadrature
+    h_tot = []
+    for d, h, e in zip(deltas, h_fin, h_fin_err):
+        rel2 = rel2_at[min(rel2_at, key=lambda c: abs(c - d))] if rel2_at else 0.0
+        h_tot.append(math.sqrt(e * e + rel2 * h * h))
     path = ctx.figure_path("transition_line.png")
     if path is not None:
         plt = _plt()
         fig, ax = plt.subplots(figsize=(5.5, 4.5))
-        dd = np.linspace(0.56, 1.6, 80)
+        # Eq. (int6) costs ~0.2 s per point: 25 points, denser near δ = ½
+        dd = 0.5 + np.geomspace(0.06, 1.1, 25)
         ax.plot(dd, [transition_thickness(x, "infinite-viscosity") for x in dd], ":",
                 label="α→0, Eq. (int6)")
-        ax.plot(dd, [transition_thickness(x, "single-mode") for x in dd], "-.",
+        ax.plot(dd, [transition_thickness(x, "single-mode") for x in dd], "-.", lw=0.8,
                 label="α→0 single mode, Eq. (hd)")
-        d1 = dd[dd > 1.0]
+        d1 = np.linspace(1.001, 1.6, 200)
         ax.plot(d1, np.pi / (2 * np.sqrt(d1 - 1)), "--", label="h_c (stab1)")
         if h_s_of is not None:
             ax.plot(dd, [h_s_of(x) for x in dd], "-", label="h_s (hmin)")
-        ax.errorbar(deltas, h_fin, yerr=h_fin_err, fmt="o", label=f"A–h runs α={p['alpha']:g}")
+        ax.errorbar(deltas, h_fin, yerr=h_tot, fmt="o-.",
+                    label=f"A–h runs α={p['alpha']:g}, β={p['beta']:g}")
         ax.set_ylim(0, 12)
+        ax.set_xlim(0.55, 1.6)
         ax.set_xlabel("δ")
         ax.set_ylabel("h")
         ax.legend(fontsize=8)
-        ax.set_title(f"triangular/uphill transition, β={p['beta']:g}")
+        ax.set_title(f"triangular/uphill transition, β={p['beta']:g}, α={p['alpha']:g}")
         _save(fig, path, 120)
+    errs = h_tot + [c["difference"] for cs in checks.values() for c in cs]
     return {"delta": deltas, "h_finite_alpha": h_fin, "h_finite_alpha_error": h_fin_err,
-            "h_infinite_viscosity": h_iv, "h_single_mode": h_sm,
-            "error_estimate": _max_finite(h_fin_err),
-            "error_estimate_of": "h_finite_alpha (bisection bracket half-width)"}
+            "h_finite_alpha_total_error": h_tot,
+            "h_infinite_viscosity": [r["h_infinite_viscosity"] for r in res],
+            "h_single_mode": [r["h_single_mode"] for r in res],
+            "h_c": [r["h_c"] for r in res], "status": [r["status"] for r in res],
+            "n_runs": [r["n_runs"] for r in res], "checks": checks,
+            "alpha": p["alpha"], "beta": p["beta"], "bump": p["bump"],
+            "bump_width": p["bump_width"],
+            "wall_time_line_s": wall_main, "wall_time_checks_s": wall_checks,
+            "error_estimate": _max_finite(errs),
+            "error_estimate_of": "h_finite_alpha: max of h_finite_alpha_total_error (bisection "
+                                 "half-width ⊕ relative changes under the checks at "
+                                 "the nearest of check_deltas: dx/2 and dt/2, other perturbation, 1.5× t_end)"}

@@ -1,0 +1,134 @@
+"""The triangular/uphill transition line (scene `transition-line`, Fig. 8 and Fig. stab).
+
+Reference values (β=3.15, α=0.025, bump 2 / width 40, notes/issue-3-fig8.md): at δ=1.0 the
+line is at h = 3.97 ± 0.05 (dx=1, dt=0.02, L=700, t_end=250) and 4.007 ± 0.012 (dx=0.5,
+dt=0.01, L=1000, t_end=400); at δ=0.8 the change dx=1 → 0.5 is 1.2 % and dx=0.5 → 0.25 is
+0.3 %. The α→0 line (Eq. int6) is 3.398 at δ=1 and is the paper's lower bound.
+"""
+
+import math
+
+import pytest
+
+from pde_granular.errors import ParameterError
+from pde_granular.scenes import get_scene, run_scene
+from pde_granular.scenes.registry import RunContext
+from pde_granular.scenes import shallow_chute as sc
+from pde_granular.theory.chute import transition_thickness
+
+COARSE = dict(L=700.0, x0=525.0, dx=1.0, dt=0.02, t_end=250.0)
+
+
+def _params(**over):
+    p = get_scene("transition-line").resolve(dict(preset="fig8", workers=1, **over))
+    return sc._resolve_transition(p)
+
+
+def _run(h0, delta=1.0, **over):
+    p = _params(**COARSE)
+    kw = sc._front_kwargs(p, delta=delta, h0=h0)
+    kw.update(v_min=p["v_min"], **over)
+    return sc._rear_edge_run(kw)
+
+
+def test_classification_either_side_of_the_line():
+    # at the α→0 line (a lower bound of the finite-α line) the perturbation dies out ...
+    h_iv = transition_thickness(1.0, "infinite-viscosity")
+    below = _run(h_iv)
+    assert below["kind"] == "none"
+    # ... 15 % above the measured line (3.97) the rear edge climbs at a speed beyond the
+    # velocity gap cutoff (measured 0.81 at h0=4.11; the gap makes it jump from <= 0)
+    above = _run(4.6)
+    assert above["kind"] == "uphill"
+    assert above["rear_speed"] > 0.5
+    # a fast uphill front reaches the top of the chute: still 'uphill' (the old version
+    # fitted the track after it had left and called it 'downhill')
+    fast = _run(10.0, t_end=500.0)
+    assert fast["kind"] == "uphill" and fast["outcome"] == "top"
+
+
+def test_weak_perturbation_does_not_start_an_avalanche():
+    # at δ=0.8 the line is at 5.73 with the Fig. 8 perturbation (2, 40) but at 6.27 with
+    # the old one (amplitude 1, width 5; dx=0.5): at h0=6.0 only the former climbs
+    # (at dx=1 the old one gives 5.85 ± 0.07: its failure to nucleate is resolution
+    # dependent, one more reason not to use it)
+    fine = dict(dx=0.5, dt=0.01)
+    assert _run(6.0, delta=0.8, **fine)["kind"] == "uphill"
+    assert _run(6.0, delta=0.8, bump=1.0, width=5.0, **fine)["kind"] == "none"
+
+
+def test_bracketed_point_converges_in_dx():
+    p = _params(**COARSE, h_tol=0.01)
+    coarse = sc._transition_point((p, 1.0))
+    fine = sc._transition_point((p, 1.0, dict(dx=0.5, dt=0.01), coarse["h"]))
+    for r in (coarse, fine):
+        assert r["status"] == "bracketed"
+        assert r["lo"] < r["h"] < r["hi"]
+        # the finite-α line lies above the α→0 line (measured: by 17 %)
+        assert r["h"] > 1.1 * r["h_infinite_viscosity"]
+    # measured change dx=1 → 0.5 is 1.2 % at δ=0.8; allow it twice plus both half-widths
+    tol = coarse["error"] + fine["error"] + 0.025 * fine["h"]
+    assert abs(coarse["h"] - fine["h"]) < tol
+
+
+def test_scene_quick_single_delta_writes_figure(tmp_path):
+    res = run_scene("transition-line", dict(preset="fig8", deltas=[1.1], checks="",
+                                            check_deltas=[1.1], workers=1),
+                    RunContext(outdir=tmp_path, quiet=True), quick=True)
+    for key in ("delta", "h_finite_alpha", "h_infinite_viscosity", "h_single_mode",
+                "h_finite_alpha_error", "error_estimate", "status"):
+        assert key in res
+    assert res["status"] == ["bracketed"]
+    h = res["h_finite_alpha"][0]
+    # between the α→0 line (3.006) and h_c (4.967); measured 3.43 ± 0.04 at dx=1
+    assert res["h_infinite_viscosity"][0] < h < res["h_c"][0]
+    assert abs(h - 3.48) < 0.15  # dx=0.5 value 3.483 ± 0.010; dx=1 is ~1.5 % low
+    assert (tmp_path / "transition_line.png").stat().st_size > 1000
+
+
+def test_small_alpha_limit_is_the_single_mode_line():
+    """At δ=1 the finite-α line approaches the α→0 single-mode line, Eq. (hd) (3.3997;
+    Eq. (int6): 3.3982), as h_α − h_0 ∝ √α (the velocity gap is O(α^½), App. C).
+    Measured (dx=0.5): 3.579 ± 0.011 (α=0.0025), 3.685 ± 0.011 (α=0.00625), 4.007 (0.025);
+    the √α extrapolation of the first two gives 3.397."""
+    p = _params(dx=0.5, dt=0.01)
+    a1, a2 = 0.0025, 0.00625
+    r1 = sc._transition_point((dict(p, alpha=a1), 1.0))
+    r2 = sc._transition_point((dict(p, alpha=a2), 1.0))
+    s1, s2 = math.sqrt(a1), math.sqrt(a2)
+    h0 = (r1["h"] * s2 - r2["h"] * s1) / (s2 - s1)
+    # the bisection half-widths (≈ 0.011 each) propagate to ±0.034 in h0
+    err = math.hypot(s2 * r1["error"], s1 * r2["error"]) / (s2 - s1)
+    assert r1["h"] < r2["h"]
+    assert abs(h0 - transition_thickness(1.0, "single-mode")) < 1.5 * err
+
+
+@pytest.mark.parametrize("over, name", [
+    (dict(preset="nope"), "preset"),
+    (dict(preset="fig8", checks="resolution+bogus"), "bogus"),
+    (dict(preset="fig8", deltas=[0.4]), "deltas"),
+    (dict(preset="fig8", step=3.0), "step"),
+    (dict(preset="fig8", alpha=-0.1), "alpha"),
+])
+def test_bad_parameters(over, name):
+    with pytest.raises(ParameterError, match=name):
+        run_scene("transition-line", dict(workers=1, **over), quick=True)
+
+
+@pytest.mark.slow
+def test_fig8_line_at_paper_resolution():
+    """Fig. 8 line at dx=0.5 (≈ 2 min): above the α→0 line by 5–25 % (measured 9–20 %),
+    decreasing with δ, below h_c, converged in dx and perturbation within 1 %."""
+    res = run_scene("transition-line", dict(preset="fig8", workers=1,
+                                            checks="resolution+perturbation"), quick=False)
+    h = res["h_finite_alpha"]
+    assert all(s == "bracketed" for s in res["status"])
+    assert all(a > b for a, b in zip(h, h[1:]))
+    for hf, hiv, hc in zip(h, res["h_infinite_viscosity"], res["h_c"]):
+        assert 1.05 * hiv < hf < 1.25 * hiv
+        assert hf < hc or math.isinf(hc)
+    # measured at δ=0.8 / 0.65: dx/2 0.3 % / 0.4 %; perturbation (1, 20) 0.4 % / 4.4 %
+    for c in res["checks"]["resolution"]:
+        assert c["relative_difference"] < 0.01
+    for c in res["checks"]["perturbation"]:
+        assert c["relative_difference"] < (0.01 if c["delta"] >= 0.8 else 0.06)
