@@ -887,15 +887,27 @@ def _resolve_transition(p):
     return q
 
 
+_TL_DEFAULTS = dict(preset="stab", deltas=[], alpha=None, beta=None, alpha_bar=0.0,
+                    bump=None, bump_width=None, check_bump=None, check_bump_width=None,
+                    bisect=12, h_tol=0.005, check_h_tol=0.001, step=1.1,
+                    h_max_factor=4.0, v_min=0.1, L=1000.0, dx=0.5, dt=0.01, t_end=400.0,
+                    x0=750.0, level=0.1, check_deltas=[],
+                    checks="resolution+perturbation+duration", workers=0, scheduler="")
+_TL_QUICK = dict(deltas=[1.0, 1.1], h_tol=0.02, check_h_tol=0.005, dx=1.0, dt=0.02,
+                 t_end=250.0, L=700.0, x0=525.0, checks="resolution")
+
+
+@scene("transition-line-fig8", "Fig. 8: triangular/uphill boundary for β=3.15, α=0.025 (= transition-line preset=fig8)",
+       defaults=dict(_TL_DEFAULTS, preset="fig8"),
+       quick=dict(_TL_QUICK, deltas=[0.8, 1.0], check_deltas=[0.8]),
+       figure="Fig. 8",
+       caption="Comparison of theoretical and experimental phase diagrams; dot-dashed: the "
+               "boundary between triangular and uphill avalanches for β=3.15, α=0.025 (μ=0.2); "
+               "dotted: the transition curve in the infinite viscosity limit.",
+       paper="the finite-α line (β=3.15, α=0.025) lies close above the dotted α→0 line "
+             "(Eq. int6) over the experimental range (no numbers in the text).")
 @scene("transition-line", "triangular/uphill boundary h(δ) from 1D A–h runs vs the α→0 lines (Eqs. int6, hd)",
-       defaults=dict(preset="stab", deltas=[], alpha=None, beta=None, alpha_bar=0.0,
-                     bump=None, bump_width=None, check_bump=None, check_bump_width=None,
-                     bisect=12, h_tol=0.005, check_h_tol=0.001, step=1.1,
-                     h_max_factor=4.0, v_min=0.1, L=1000.0, dx=0.5, dt=0.01, t_end=400.0,
-                     x0=750.0, level=0.1, check_deltas=[],
-                     checks="resolution+perturbation+duration", workers=0, scheduler=""),
-       quick=dict(deltas=[1.0, 1.1], h_tol=0.02, check_h_tol=0.005, dx=1.0, dt=0.02,
-                  t_end=250.0, L=700.0, x0=525.0, checks="resolution"),
+       defaults=_TL_DEFAULTS, quick=_TL_QUICK,
        figure="Figs. stab, 8",
        caption="Fig. stab dot-dashed/circles: transition line triangular→uphill from the A–h "
                "model for β=0.25, α=0.05 (μ=0.4); Fig. 8: the same for β=3.15, α=0.025 beside "
