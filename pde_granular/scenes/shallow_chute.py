@@ -32,7 +32,8 @@ from ..errors import ParameterError, SimulationBlowUp, check_positive, check_ran
 from ..runner import initial_state_or, run_info, simulate  # noqa: E402
 from ..shallow_chute import ShallowChutePDE  # noqa: E402
 from ..sweep import parallel_map  # noqa: E402
-from ..theory.chute import HD_DELTA_MIN, transition_thickness  # noqa: E402
+from ..theory.chute import (HD_DELTA_MIN, transition_thickness,  # noqa: E402
+                             velocity_gap_small_alpha)
 from .registry import scene  # noqa: E402
 
 PRESETS_2D = {
@@ -116,12 +117,14 @@ def _before_exit(t, xu, xd, L, margin):
 
 
 def _front_run_1d(*, delta, h0, alpha, beta, alpha_bar, L, dx, dt, t_end, x0, bump, width,
-                  level, storage=None, info=None, quiet=True, n_snap=0):
+                  level, storage=None, info=None, quiet=True, n_snap=0, v_min=0.05):
     """Run the 1D A–h system from a static layer with a bump of A at x0; measure fronts.
 
     Returns dict: kind ('uphill' | 'downhill' | 'none'), uphill_front_speed (>0: the rear
     edge of the fluidized region moves uphill), downhill_front_speed, their fit
-    uncertainties, snapshots (times, x, h profiles) and the model.
+    uncertainties, snapshots (times, x, h profiles) and the model. A rear edge climbing
+    slower than `v_min` (or than 3× its fit uncertainty) counts as not moving (at small α
+    the slowest uphill fronts are slower than the default 0.05: lower it there).
     """
     N = int(round(L / dx))
     eq = ShallowChutePDE(alpha=alpha, beta=beta, delta0=delta, alpha_bar=alpha_bar)
@@ -161,7 +164,7 @@ def _front_run_1d(*, delta, h0, alpha, beta, alpha_bar, L, dx, dt, t_end, x0, bu
     elif ok_u.sum() < 8:
         kind = "none"  # the perturbation decayed (no fluidized region left to follow)
     else:
-        kind = "uphill" if np.isfinite(vu) and vu > max(0.05, 3 * eu) else "downhill"
+        kind = "uphill" if np.isfinite(vu) and vu > max(v_min, 3 * eu) else "downhill"
     out = dict(kind=kind, uphill_front_speed=vu, uphill_front_speed_error=eu,
                downhill_front_speed=vd, downhill_front_speed_error=ed, dt=dt, dx=grid.discretization[0])
     if snaps is not None:
@@ -170,7 +173,19 @@ def _front_run_1d(*, delta, h0, alpha, beta, alpha_bar, L, dx, dt, t_end, x0, bu
 
 
 _FRONT_DEFAULTS = dict(h0=5.5, alpha=0.05, beta=0.25, alpha_bar=0.0, L=800.0, dx=0.5, dt=0.01,
-                       t_end=200.0, x0=300.0, bump=1.0, bump_width=5.0, level=0.1)
+                       t_end=200.0, x0=300.0, bump=1.0, bump_width=5.0, level=0.1, v_min=0.05)
+
+
+def _app_c_check(p):
+    """The App. C small-α prediction (Eqs. V4, v5, delta3) at the scene's α, β, h0, or why
+    it does not apply (the paper's α=0.05, h0=5.5 is far outside its range, NOTES 6;
+    scripts/velocity_gap_small_alpha.py compares it with simulations where it applies)."""
+    try:
+        c = velocity_gap_small_alpha(p["alpha"], p["beta"], p["h0"])
+    except ParameterError as err:
+        return {"applicable": False, "reason": str(err)}
+    return {"applicable": True, "V0": c["V0"], "delta_threshold": c["delta_threshold"],
+            "validity_parameter": c["validity_parameter"]}
 
 
 def _front_point(kw):
@@ -181,7 +196,8 @@ def _front_point(kw):
 def _front_kwargs(p, **over):
     kw = dict(delta=p.get("delta"), h0=p.get("h0"), alpha=p["alpha"], beta=p["beta"],
               alpha_bar=p["alpha_bar"], L=p["L"], dx=p["dx"], dt=p["dt"], t_end=p["t_end"],
-              x0=p["x0"], bump=p["bump"], width=p["bump_width"], level=p["level"])
+              x0=p["x0"], bump=p["bump"], width=p["bump_width"], level=p["level"],
+              v_min=p.get("v_min", 0.05))
     kw.update(over)
     return kw
 
@@ -302,7 +318,8 @@ def velocity_gap(p, ctx):
         ax.set_title(f"h0={p['h0']:g}, α={p['alpha']:g}, β={p['beta']:g}")
         _save(fig, path, 120)
     return {"delta": ds, "front_speed": speeds, "V0": V0, "delta_threshold": d_thr,
-            "delta_threshold_error": d_err, "error_estimate": err,
+            "delta_threshold_error": d_err, "app_c_check": _app_c_check(p),
+            "error_estimate": err,
             "error_estimate_of": "|ΔV0| + |Δδ_threshold| between the search at dx and at "
                                  "dx/2, dt/4"}
 

@@ -1,0 +1,559 @@
+"""Velocity gap at small α: 1D A–h simulations against Appendix C (Eqs. V4, v5, delta3).
+
+Appendix C of Aranson & Tsimring (2002) expands the uphill travelling front of Eqs. (A1),
+(conser), (beta) (the single-mode A–h model, ᾱ = 0) in ε = √α around the α = 0 stationary
+front on the line (cond0), δ = δ*(h0). The solvability condition gives (Eq. V4)
+
+    V² − δ̃ d1 V + α d2 = 0,       δ̃ = δ − δ*,
+
+so uphill fronts exist only for δ ≥ δ_thr = δ* + 2√(α d2)/d1 (Eq. delta3), with speed
+V ≥ V0 = √(α d2) (the "velocity gap"; Eq. v5 is the stable root). The closed forms
+(a1, a2, a3 evaluated with the middle root A2, NOTES.md item 5; `V1 A0'` in Eq. A3, item
+6) are implemented in ``pde_granular.theory.chute.velocity_gap_small_alpha``. There is no
+free parameter: this script compares them with direct simulations.
+
+What is simulated (the same run as the `avalanche-1d` / `velocity-gap` scenes): a static
+layer h = h0, A = 0 on a chute of length L (x downhill, free outflow at x = L), with a
+Gaussian bump of A near the lower end. For δ > δ_thr the fluidized region invades the
+static layer uphill; `FrontTracker` follows the first crossing A = level and the speed is
+a straight-line fit over the last half of the track (its uncertainty, from
+``trackers.front.fit_speed``, includes the difference of the two half-window slopes, i.e.
+how far the front still is from steady motion). A run stops when the front reaches the
+top of the chute, or when the front has clearly retreated (the fluidized region falls
+back downhill: no uphill front, δ < δ_thr).
+
+The threshold δ_thr is bracketed by bisection on the kind of run. The cutoff speed V0 is
+extrapolated from fronts just above the threshold: near the fold of the branch of fronts
+V = V0 + s·√(δ − δ_thr) + t·(δ − δ_thr), fitted linearly (the speed of the slowest front
+found, at the top of the bracket, is only an upper bound: the square root makes it
+converge slowly).
+
+What the study shows (notes/issue-3-appC.md): at α = 1e-4, h0 = 2, β = 0.25 the
+threshold of Eq. (delta3) agrees with the simulations within 1 % of the gap δ_thr − δ*,
+but V0 = √(α d2) is 14 % above the exact fold speed (travelling-front BVP, confirmed by
+the simulated speeds) and V(δ) of Eq. (v5) is 20–60 % too fast above the threshold:
+Eq. (V4) linearizes the α = 0 front speed c0(δ) = √(3/8)(A3 − 2A2) in δ̃, and at h0 = 2
+(A2 = 0.16) c0 is linear only for δ̃ ≪ 0.005 ~ the gap itself. App. C is the correct
+leading order: its errors shrink as α → 0 (V0: 14 % at α = 1e-4, 4.6 % at 1e-5, 1.3 % at
+1e-6).
+
+    python scripts/velocity_gap_small_alpha.py [--tiny] [--out DIR] [--no-validity]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+from pathlib import Path
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import numpy as np  # noqa: E402
+from pde.trackers.base import FinishedSimulation  # noqa: E402
+
+from pde_granular import ShallowChutePDE  # noqa: E402
+from pde_granular.runner import simulate  # noqa: E402
+from pde_granular.theory.chute import uphill_front_amplitude, velocity_gap_small_alpha  # noqa: E402
+from trackers import FrontTracker  # noqa: E402
+from trackers.front import fit_speed  # noqa: E402
+
+
+# --- theory ---------------------------------------------------------------------------
+
+def app_c(alpha, beta, h0, delta=None):
+    """App. C prediction (no validity check: the study goes beyond it on purpose)."""
+    return velocity_gap_small_alpha(alpha, beta, h0, delta, check_validity=False)
+
+
+def alpha0_front_speed(delta, h0):
+    """Exact α = 0 speed of the uphill front of Eq. (A1) at h = h0 (the Nagumo front of
+    the cubic with roots 0 < A2 < A3): c0 = √(3/8)(A3 − 2A2), A2 + A3 = 32(2−δ)/(9π)."""
+    A3 = uphill_front_amplitude(delta, h0)
+    A2 = 32.0 * (2.0 - delta) / (9.0 * math.pi) - A3
+    return math.sqrt(3.0 / 8.0) * (A3 - 2.0 * A2)
+
+
+def v4_with_c0(alpha, beta, h0, delta):
+    """Diagnostic: Eq. (V4) with d1·δ̃ replaced by the exact c0(δ) (stable root; NaN if
+    none). Same d2 as App. C; no free parameter."""
+    d2 = app_c(alpha, beta, h0)["d2"]
+    c = alpha0_front_speed(delta, h0)
+    disc = c * c / 4 - alpha * d2
+    return c / 2 + math.sqrt(disc) if disc >= 0 and c > 0 else math.nan
+
+
+# --- the travelling front of the same model, exactly (SciPy BVP) ------------------------
+#
+# In the co-moving coordinate ξ = x + Vt (the front moves uphill, to −x, for V > 0) Eq.
+# (conser) integrates to V(h − h0) = −α h³ A (Eq. front2), so h = h(A) and
+# h' = h_A A' with h_A = −(α/V) h³/(1 + 3(α/V) h² A); Eq. (A1) becomes the ODE
+#     A'' = V A' − λ(h, δ) A − c(δ) A² + ¾ A³,   δ = δ0 − β h_A A'.
+# For a given V we solve for the unknown δ0: A(0) = a_L, A'(0) = μ a_L (the decaying
+# solution ahead of the front, μ² − Vμ + λ(h0, δ0) = 0) and A(X) = A∞ (the fluidized root
+# at h∞ = h(A∞)). Parametrized by V the branch δ0(V) is regular through the fold, whose
+# minimum is (V0, δ_thr) of the continuum model: the exact values App. C approximates.
+
+def _tw_problem(alpha, beta, h0, V, a_left):
+    q = alpha / V
+
+    def h_of_A(A):
+        A = np.asarray(A, float)
+        h = np.full_like(A, h0)
+        for _ in range(40):  # Newton for h − h0 + q h³ A = 0 (h ≈ h0 for q h0² A ≪ 1)
+            h = h - (h - h0 + q * h**3 * A) / (1.0 + 3.0 * q * h**2 * A)
+        return h
+
+    def rhs(x, y, p):
+        A, Ap = y
+        h = h_of_A(A)
+        d = p[0] + beta * q * h**3 / (1.0 + 3.0 * q * h**2 * A) * Ap
+        lam = d - 1.0 - math.pi**2 / (4.0 * h * h)
+        c = 8.0 * (2.0 - d) / (3.0 * math.pi)
+        return np.vstack([Ap, V * Ap - lam * A - c * A * A + 0.75 * A**3])
+
+    def a_inf(d0):
+        A = 0.5
+        for _ in range(200):  # fixed point A = A3(δ0, h(A))
+            h = float(h_of_A(A))
+            lam = d0 - 1.0 - math.pi**2 / (4.0 * h * h)
+            b = 16.0 * (2.0 - d0) / (9.0 * math.pi)
+            A = b + math.sqrt(max(b * b + 4.0 * lam / 3.0, 0.0))
+        return A
+
+    def bc(ya, yb, p):
+        lam0 = p[0] - 1.0 - math.pi**2 / (4.0 * h0 * h0)
+        mu = 0.5 * (V + math.sqrt(max(V * V - 4.0 * lam0, 1e-14)))
+        return np.array([ya[0] - a_left, ya[1] - mu * a_left, yb[0] - a_inf(p[0])])
+
+    return rhs, bc, a_inf
+
+
+def _guess_delta(alpha, beta, h0, V):
+    """δ0 guess for a front of speed V: Eq. (V4) with the exact c0(δ), c0 = V + α d2/V."""
+    from scipy.optimize import brentq
+
+    th = app_c(alpha, beta, h0)
+    target = V + alpha * th["d2"] / V
+    f = lambda d: alpha0_front_speed(d, h0) - target  # noqa: E731
+    hi = th["delta_star"] + 0.01
+    while f(hi) < 0 and hi < 1.99:
+        hi = min(hi + 0.05, 1.99)
+    try:
+        return brentq(f, th["delta_star"], hi)
+    except ValueError:
+        return th["delta_star"] + (V * V + alpha * th["d2"]) / (th["d1"] * V)
+
+
+def tw_branch(alpha, beta, h0, speeds, *, X=300.0, n=3000, a_left=1e-5, tol=1e-8):
+    """δ0 at which a travelling front of speed V exists, for each V in `speeds` (taken in
+    the given order, each solution continuing the previous one). NaN where solve_bvp
+    fails."""
+    from scipy.integrate import solve_bvp
+
+    x = np.linspace(0.0, X, n)
+    sol, out = None, []
+
+    def first(V):
+        """Solve at the first V from the App. C guess (tanh front, δ0 from Eq. V4); if
+        that fails (large α), continue in α from α/100 upwards."""
+        first.sol = None
+        for a_k in [alpha * 10.0 ** (-e / 2) for e in range(4, -1, -1)]:
+            if first.sol is None:
+                th = app_c(a_k, beta, h0)
+                d0 = _guess_delta(a_k, beta, h0, V)
+                A3 = _tw_problem(a_k, beta, h0, V, a_left)[2](d0)
+                k = math.sqrt(3.0 / 8.0) * A3 / 2
+                y = np.vstack([A3 / 2 * (1 + np.tanh(k * (x - 60))),
+                               A3 / 2 * k / np.cosh(k * (x - 60)) ** 2])
+                p = [d0]
+            else:
+                y, p = first.sol.sol(x), first.sol.p
+            rhs, bc, _ = _tw_problem(a_k, beta, h0, V, a_left)
+            s = solve_bvp(rhs, bc, x, y, p=p, tol=tol, max_nodes=100000)
+            first.sol = s if s.success else None
+        return s
+
+    first.sol = None
+    for V in speeds:
+        rhs, bc, a_inf = _tw_problem(alpha, beta, h0, float(V), a_left)
+        if sol is None:
+            s = first(float(V))
+        else:
+            s = solve_bvp(rhs, bc, x, sol.sol(x), p=sol.p, tol=tol, max_nodes=100000)
+        if s.success:
+            sol = s
+        out.append(float(s.p[0]) if s.success else math.nan)
+    return np.array(out)
+
+
+def tw_fold(alpha, beta, h0, **kw):
+    """(V0, δ_thr): the minimum of δ0(V) of the continuum model, from a parabola through
+    the 5 points around the minimum of δ0 on a grid refined twice around it."""
+    th = app_c(alpha, beta, h0)
+    lo, hi = 0.3 * th["V0"], 2.0 * th["V0"]
+    for m in (15, 11, 11):
+        Vs = np.linspace(hi, lo, m)
+        ds = tw_branch(alpha, beta, h0, Vs, **kw)
+        if not np.isfinite(ds).any():
+            return math.nan, math.nan
+        i = int(np.nanargmin(ds))
+        if i in (0, m - 1) or not np.isfinite(ds[max(i - 2, 0):i + 3]).all():
+            return math.nan, math.nan  # no interior minimum found: fold not resolved
+        i = min(max(i, 2), m - 3)
+        c2, c1, c0 = np.polyfit(Vs[i - 2:i + 3], ds[i - 2:i + 3], 2)
+        v0 = -c1 / (2 * c2)
+        step = Vs[0] - Vs[1]
+        lo, hi = v0 - 2.5 * step, v0 + 2.5 * step
+    return float(v0), float(c0 - c1 * c1 / (4 * c2))
+
+
+def tw_speed(alpha, beta, h0, deltas, v_max, n=40, **kw):
+    """Stable-branch speed V(δ) of the continuum model (V > V0) at each δ (NaN below
+    δ_thr), by interpolating δ0(V) on V0 ≤ V ≤ v_max."""
+    v0, d_thr = tw_fold(alpha, beta, h0, **kw)
+    Vs = v0 + (v_max - v0) * np.linspace(0.0, 1.0, n) ** 2  # dense near the fold
+    ds = tw_branch(alpha, beta, h0, Vs, **kw)
+    ok = np.isfinite(ds)
+    return [float(np.interp(d, ds[ok], Vs[ok])) if d >= d_thr else math.nan for d in deltas]
+
+
+# --- simulation -----------------------------------------------------------------------
+
+class _StopFront(FrontTracker):
+    """FrontTracker of the uphill edge that ends the run when the front reaches the top
+    of the chute (x < margin) or has retreated by more than `retreat` from its most uphill
+    position (the fluidized region falls back: no uphill front)."""
+
+    def __init__(self, level, *, margin, retreat, interrupts):
+        super().__init__(level, field=0, which="first", interrupts=interrupts)
+        self.margin, self.retreat = margin, retreat
+        self.xmin = math.inf
+        self.stop_reason = "t_end"
+
+    def handle(self, field, t):
+        super().handle(field, t)
+        x = self.positions[-1]
+        if not np.isfinite(x):
+            self.stop_reason = "decayed"
+            raise FinishedSimulation("the fluidized region decayed")
+        self.xmin = min(self.xmin, x)
+        if x < self.margin:
+            self.stop_reason = "top"
+            raise FinishedSimulation("the front reached the top of the chute")
+        if x > self.xmin + self.retreat:
+            self.stop_reason = "retreat"
+            raise FinishedSimulation("the front retreats downhill")
+
+
+def front_run(alpha, beta, h0, delta, *, dx=0.5, dt=None, L=800.0, t_max=20000.0,
+              level=0.1, bump=1.0, width=5.0, n_samples=400):
+    """One 1D A–h run from a static layer with a bump of A at x0 = L − 60.
+
+    Returns dict(kind, speed, speed_error, stop, t_stop, n_fit, wall). kind = "uphill"
+    if the front still moves uphill at the end (speed > 0 over the last half and over
+    the last quarter of its track), else "no-uphill"."""
+    dt = 0.45 * dx * dx if dt is None else dt  # 0.9 × the diffusion limit dx²/2
+    N = int(round(L / dx))
+    x0 = L - 60.0
+    eq = ShallowChutePDE(alpha=alpha, beta=beta, delta0=delta)
+    grid = ShallowChutePDE.make_grid(L, N)
+    state = eq.initial_state(grid, h0, bump_amplitude=bump, bump_position=x0, bump_width=width)
+    interval = max(round(t_max / n_samples / dt), 1) * dt
+    tr = _StopFront(level, margin=30.0, retreat=20.0, interrupts=interval)
+    w0 = time.perf_counter()
+    simulate(eq, state, t_max, dt=dt, trackers=[tr])
+    wall = time.perf_counter() - w0
+    t = np.asarray(tr.times)
+    x = np.asarray(tr.positions)
+    # the track once the front left the bump (x < x0 − 4 width) and the first 10 % of t
+    ok = np.isfinite(x) & (x < x0 - 4 * width) & (t > 0.1 * t[-1])
+    v = err = math.nan
+    v_last = math.nan
+    if ok.sum() >= 8:
+        v, err = fit_speed(t[ok], -x[ok], 0.5)
+        v_last = fit_speed(t[ok], -x[ok], 0.25)[0]
+    uphill = tr.stop_reason in ("top", "t_end") and v > 0 and v_last > 0
+    return dict(kind="uphill" if uphill else "no-uphill", speed=v, speed_error=err,
+                stop=tr.stop_reason, t_stop=float(t[-1]), n_fit=int(ok.sum()), wall=wall,
+                dx=dx, dt=dt)
+
+
+def run_params(alpha, beta, h0, res):
+    """Chute length and run time for a parameter set: long enough for a front at the
+    App. C cutoff speed V0 to travel ~1.3 L before t_max."""
+    th = app_c(alpha, beta, h0)
+    L = res.get("L", 800.0)
+    t_max = res.get("t_factor", 1.3) * L / max(th["V0"], 1e-3)
+    return dict(L=L, t_max=t_max, dx=res["dx"], dt=res.get("dt"), level=res.get("level", 0.1))
+
+
+def threshold_search(alpha, beta, h0, res, *, rel_tol=0.01, log=print):
+    """Bracket δ_thr by bisection between δ* (no uphill front for α > 0) and a δ where
+    the front propagates. Returns dict(lo, hi, delta_thr, delta_thr_err, run_hi, runs)."""
+    th = app_c(alpha, beta, h0)
+    ds, dth = th["delta_star"], th["delta_threshold"]
+    gap = dth - ds
+    kw = run_params(alpha, beta, h0, res)
+    runs = {}
+
+    def run(d):
+        runs[d] = front_run(alpha, beta, h0, d, **kw)
+        return runs[d]
+
+    lo, hi = ds, dth + gap
+    while run(hi)["kind"] != "uphill":
+        lo, hi = hi, hi + gap
+    if run(lo)["kind"] == "uphill":
+        raise RuntimeError(f"an uphill front propagates at δ* = {lo}: the bracket is wrong")
+    while hi - lo > rel_tol * gap:
+        mid = 0.5 * (lo + hi)
+        if run(mid)["kind"] == "uphill":
+            hi = mid
+        else:
+            lo = mid
+    log(f"    threshold bracket [{lo:.6f}, {hi:.6f}] after {len(runs)} runs")
+    return dict(lo=lo, hi=hi, delta_thr=0.5 * (lo + hi), delta_thr_err=0.5 * (hi - lo),
+                run_hi=runs[hi], runs=runs)
+
+
+def cutoff_speed(alpha, beta, h0, res, thr, fractions=(0.02, 0.04, 0.08, 0.16)):
+    """V0 from the simulations. Near the fold of the branch of fronts the stable speed is
+    V = V0 + s·√(δ − δ_thr) + t·(δ − δ_thr) + …; with δ_thr from the bisection (both ends
+    of its bracket), V0 is the intercept of a linear least-squares fit of the speeds
+    measured at δ_thr + f·(δ_thr − δ*), f in `fractions` (and at the bracket's upper
+    end). Returns V0 (mean over the two bracket ends), its uncertainty (half their
+    difference + the largest fit error of the speeds) and the raw speed at the upper end
+    (an upper bound of V0)."""
+    th = app_c(alpha, beta, h0)
+    gap = th["delta_threshold"] - th["delta_star"]
+    kw = run_params(alpha, beta, h0, res)
+    dd = [thr["hi"]] + [thr["hi"] + f * gap for f in fractions]
+    runs = [thr["run_hi"]] + [front_run(alpha, beta, h0, d, **kw) for d in dd[1:]]
+    vv = np.array([r["speed"] for r in runs])
+    ee = np.array([r["speed_error"] for r in runs])
+    dd = np.array(dd)
+    v0s = []
+    for dc in (thr["lo"], thr["hi"]):
+        m = dd > dc
+        eta = dd[m] - dc
+        M = np.vstack([np.ones_like(eta), np.sqrt(eta), eta]).T
+        v0s.append(float(np.linalg.lstsq(M, vv[m], rcond=None)[0][0]))
+    return dict(V0=float(np.mean(v0s)), V0_err=0.5 * abs(v0s[0] - v0s[1]) + float(np.max(ee)),
+                V0_hi=float(vv[0]), deltas=list(dd), speeds=list(vv))
+
+
+def curve(alpha, beta, h0, deltas, res):
+    """Simulated uphill front speed at each δ (NaN where no uphill front)."""
+    kw = run_params(alpha, beta, h0, res)
+    out = []
+    for d in deltas:
+        r = front_run(alpha, beta, h0, d, **kw)
+        out.append(r)
+    return out
+
+
+# --- main -----------------------------------------------------------------------------
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tiny", action="store_true", help="coarse and short (seconds)")
+    ap.add_argument("--out", "--outdir", dest="outdir", type=Path, default=Path("out"))
+    ap.add_argument("--no-validity", action="store_true", help="skip the validity study")
+    ap.add_argument("--skip-resolution", action="store_true",
+                    help="threshold of the main set at the coarse resolution only")
+    args = ap.parse_args(argv)
+    args.outdir.mkdir(parents=True, exist_ok=True)
+    w_start = time.perf_counter()
+
+    # 1. the parameter set inside the validity range √α·h0² ≪ 1 (NOTES.md item 6)
+    alpha, beta, h0 = 1e-4, 0.25, 2.0
+    th = app_c(alpha, beta, h0)
+    print(f"App. C at α={alpha:g}, β={beta:g}, h0={h0:g}: √α·h0² = {th['validity_parameter']:.3g}, "
+          f"δ* = {th['delta_star']:.5f}, A2 = {th['A2']:.4f}, d1 = {th['d1']:.4f}, "
+          f"d2 = {th['d2']:.4f}, V0 = {th['V0']:.4f}, δ_thr = {th['delta_threshold']:.5f}")
+
+    # resolutions: coarse, dx halved (dt/4: dt/dx² fixed) and dt halved at coarse dx
+    if args.tiny:
+        levels = {"coarse": dict(dx=1.0, L=300.0, t_factor=1.0)}
+    else:
+        levels = {"coarse": dict(dx=0.5), "dx/2": dict(dx=0.25),
+                  "dt/2": dict(dx=0.5, dt=0.5 * 0.45 * 0.25)}
+    gap = th["delta_threshold"] - th["delta_star"]
+    rel = np.array([-0.5, 0.5, 0.9, 1.02, 1.1, 1.3, 1.6, 2.0, 3.0, 4.0]) if not args.tiny \
+        else np.array([0.5, 1.3, 2.0])
+    deltas = [float(th["delta_star"] + r * gap) for r in rel]
+
+    # 2. V(δ) at each resolution
+    speeds = {}
+    for name, res in levels.items():
+        w0 = time.perf_counter()
+        runs = curve(alpha, beta, h0, deltas, res)
+        speeds[name] = [r["speed"] if r["kind"] == "uphill" else math.nan for r in runs]
+        speeds[name + "_fit_err"] = [r["speed_error"] if r["kind"] == "uphill" else math.nan
+                                     for r in runs]
+        print(f"  V(δ) at {name} (dx={runs[0]['dx']:g}, dt={runs[0]['dt']:g}): "
+              f"{time.perf_counter() - w0:.1f} s wall")
+    base = np.array(speeds["coarse"])
+    num_err = np.zeros_like(base)
+    for name in levels:
+        if name != "coarse":
+            num_err = np.maximum(num_err, np.abs(np.array(speeds[name]) - base))
+    num_err = np.maximum(num_err, np.array(speeds["coarse_fit_err"]))
+    v_th = [app_c(alpha, beta, h0, d)["V"] for d in deltas]
+    v_c0 = [v4_with_c0(alpha, beta, h0, d) for d in deltas]
+    c0 = [alpha0_front_speed(d, h0) if d > th["delta_star"] else math.nan for d in deltas]
+    w0 = time.perf_counter()
+    use_tw = not args.tiny
+    v_tw = (tw_speed(alpha, beta, h0, deltas, 1.1 * np.nanmax(base)) if use_tw
+            else [math.nan] * len(deltas))
+    print(f"  travelling-front BVP branch: {time.perf_counter() - w0:.1f} s wall")
+    print("\n  δ         (δ−δ*)/gap  V_sim      ±err      V_BVP      V_AppC(v5)  c0-V4     c0(α=0)")
+    for k, d in enumerate(deltas):
+        print(f"  {d:.5f}   {rel[k]:6.2f}   {base[k]:9.5f}  {num_err[k]:8.1e}  {v_tw[k]:9.5f}  "
+              f"{v_th[k]:9.5f}  {v_c0[k]:9.5f}  {c0[k]:9.5f}")
+
+    # 3. threshold and cutoff speed: simulation (bisection, coarse; its error from dx/2, dt/2
+    #    and a chute twice as long), the exact travelling-front fold (BVP), App. C
+    table = []
+    study = [(alpha, h0, True)]
+    if not args.tiny and not args.no_validity:
+        study += [(1e-6, 2.0, False), (1e-5, 2.0, True), (1e-3, 2.0, True), (1e-2, 2.0, True),
+                  ((0.04 / 9) ** 2, 3.0, True), ((0.4 / 9) ** 2, 3.0, True)]
+    for k, (a, h, do_sim) in enumerate(study):
+        t_a = app_c(a, beta, h)
+        print(f"\n  threshold α={a:.4g}, h0={h:g} (√α·h0² = {t_a['validity_parameter']:.3g})")
+        row = dict(alpha=a, h0=h, validity=t_a["validity_parameter"], delta_star=t_a["delta_star"],
+                   delta_thr_th=t_a["delta_threshold"], V0_th=t_a["V0"])
+        w0 = time.perf_counter()
+        if use_tw:
+            row["V0_tw"], row["delta_thr_tw"] = tw_fold(a, beta, h)
+        else:
+            row["V0_tw"] = row["delta_thr_tw"] = math.nan
+        row["wall_tw"] = time.perf_counter() - w0
+        if do_sim:
+            res_list = [levels["coarse"]]
+            if k == 0 and not (args.tiny or args.skip_resolution):
+                res_list += [levels["dx/2"], levels["dt/2"], dict(levels["coarse"], L=1600.0)]
+            found = []
+            w0 = time.perf_counter()
+            for res in res_list:
+                thr = threshold_search(a, beta, h, res, rel_tol=0.01 if not args.tiny else 0.1)
+                cs = cutoff_speed(a, beta, h, res, thr)
+                found.append((thr, cs))
+                print(f"    sim dx={res['dx']:g} dt={thr['run_hi']['dt']:g} L={res.get('L', 800.0):g}:"
+                      f" δ_thr in [{thr['lo']:.6f}, {thr['hi']:.6f}], V0 (extrapolated) = "
+                      f"{cs['V0']:.5f} ± {cs['V0_err']:.1e}, speed at the bracket top "
+                      f"{cs['V0_hi']:.5f}")
+            row["wall_sim"] = time.perf_counter() - w0
+            thr, cs = found[0]
+            row["delta_thr_sim"] = thr["delta_thr"]
+            row["delta_thr_err"] = thr["delta_thr_err"] + max(
+                [abs(f[0]["delta_thr"] - thr["delta_thr"]) for f in found[1:]], default=0.0)
+            row["V0_sim"] = cs["V0"]
+            row["V0_hi"] = cs["V0_hi"]
+            row["V0_err"] = cs["V0_err"] + max([abs(f[1]["V0"] - cs["V0"]) for f in found[1:]],
+                                               default=0.0)
+        else:
+            row.update(delta_thr_sim=math.nan, delta_thr_err=math.nan, V0_sim=math.nan,
+                       V0_hi=math.nan, V0_err=math.nan, wall_sim=0.0)
+        ref_d = row["delta_thr_tw"] if use_tw else row["delta_thr_sim"]
+        ref_v = row["V0_tw"] if use_tw else row["V0_sim"]
+        g_ref = ref_d - row["delta_star"]
+        if not np.isfinite(ref_d):  # BVP fold not found: fall back to the simulation
+            ref_d, ref_v = row["delta_thr_sim"], row["V0_sim"]
+            g_ref = ref_d - row["delta_star"]
+            print("    (BVP fold not found: App. C compared with the simulation)")
+        row["gap_rel_err"] = (row["delta_thr_th"] - ref_d) / g_ref
+        row["V0_rel_err"] = (row["V0_th"] - ref_v) / ref_v
+        row["gap_sim_vs_tw"] = (row["delta_thr_sim"] - ref_d) / g_ref
+        table.append(row)
+        print(f"    δ_thr: sim {row['delta_thr_sim']:.6f} ± {row['delta_thr_err']:.1e}, BVP "
+              f"{row['delta_thr_tw']:.6f}, App. C {row['delta_thr_th']:.6f};  V0: sim "
+              f"{row['V0_sim']:.5f} ± {row['V0_err']:.1e}, BVP {row['V0_tw']:.5f}, App. C "
+              f"{row['V0_th']:.5f}  [BVP {row['wall_tw']:.1f} s, sim {row['wall_sim']:.1f} s]")
+
+    ref = "BVP" if use_tw else "sim"
+    print(f"\n  App. C errors relative to the exact fold ({ref}); gap = δ_thr − δ*")
+    print("  α          h0  √α·h0²  δ*       δ_thr sim ± err        δ_thr BVP  δ_thr AppC  gap err"
+          "   V0 sim ± err        V0 BVP   V0 AppC  V0 err")
+    for r in table:
+        print(f"  {r['alpha']:.3e}  {r['h0']:g}  {r['validity']:.4f}  {r['delta_star']:.5f}  "
+              f"{r['delta_thr_sim']:.6f} ± {r['delta_thr_err']:.1e}  {r['delta_thr_tw']:.6f}  "
+              f"{r['delta_thr_th']:.6f}  {100 * r['gap_rel_err']:+6.1f} %  "
+              f"{r['V0_sim']:.5f} ± {r['V0_err']:.1e}  {r['V0_tw']:.5f}  {r['V0_th']:.5f}  "
+              f"{100 * r['V0_rel_err']:+6.1f} %")
+
+    # 4. the universal App. C curve: with r = (δ − δ*)/(δ_thr − δ*), Eq. (v5) is
+    #    V/V0 = r + √(r² − 1) for every α, β, h0. If App. C is the correct leading order,
+    #    the simulated V/V0 must approach it as α → 0 at fixed r (error O(√α)).
+    r_list = [1.1, 1.3, 2.0, 3.0] if not args.tiny else [1.3, 2.0]
+    alphas_u = [1e-4, 1e-5, 1e-6] if not (args.tiny or args.no_validity) else [1e-4]
+    universal = {}
+    print("\n  universal curve V/V0 vs r = (δ−δ*)/(δ_thr−δ*) at h0=2 (App. C: r + √(r²−1))")
+    print("  α        " + "".join(f"  r={r:<4g}      " for r in r_list) + "  wall")
+    for a in alphas_u:
+        t_a = app_c(a, beta, h0)
+        g_a = t_a["delta_threshold"] - t_a["delta_star"]
+        w0 = time.perf_counter()
+        runs = curve(a, beta, h0, [t_a["delta_star"] + r * g_a for r in r_list], levels["coarse"])
+        universal[a] = [r["speed"] / t_a["V0"] if r["kind"] == "uphill" else math.nan for r in runs]
+        print(f"  {a:.0e}  " + "".join(f"  {u:7.4f}       " for u in universal[a])
+              + f"  {time.perf_counter() - w0:.1f} s")
+    print("  App. C   " + "".join(f"  {r + math.sqrt(r * r - 1):7.4f}       " for r in r_list))
+
+    # 5. figure: V vs δ simulated vs App. C (and the c0 diagnostic)
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    ax = axes[0]
+    dfine = np.linspace(th["delta_star"], deltas[-1], 400)
+    ax.plot(dfine, [app_c(alpha, beta, h0, d)["V"] for d in dfine], "k-", label="App. C, Eq. (v5)")
+    ax.plot(dfine, [v4_with_c0(alpha, beta, h0, d) for d in dfine], "k:",
+            label="Eq. (V4) with exact c0(δ)")
+    ax.plot(dfine, [alpha0_front_speed(d, h0) for d in dfine], color="gray", lw=0.8,
+            label="α = 0 front speed c0(δ)")
+    if use_tw:
+        ax.plot(deltas, v_tw, "C1^", label="travelling front (BVP)")
+    ax.errorbar(deltas, base, yerr=num_err, fmt="o", color="C0", mfc="none", label="simulation")
+    r0 = table[0]
+    ax.errorbar([r0["delta_thr_sim"]], [r0["V0_sim"]], xerr=[r0["delta_thr_err"]],
+                yerr=[r0["V0_err"]], fmt="s", color="C3", label="sim. threshold (δ_thr, V0)")
+    ax.plot([th["delta_threshold"]], [th["V0"]], "kx", ms=9, label="App. C (δ_thr, V0)")
+    ax.set_xlabel("δ")
+    ax.set_ylabel("uphill front speed V")
+    ax.set_title(f"α={alpha:g}, β={beta:g}, h0={h0:g} (√α·h0²={th['validity_parameter']:.2g})")
+    ax.legend(fontsize=7)
+    ax = axes[1]
+    for h in sorted({r["h0"] for r in table}):
+        rows = [r for r in table if r["h0"] == h]
+        rows.sort(key=lambda r: r["validity"])
+        ax.plot([r["validity"] for r in rows], [abs(r["gap_rel_err"]) for r in rows], "o-",
+                label=f"|δ_thr − δ*| rel. error, h0={h:g}")
+        ax.plot([r["validity"] for r in rows], [abs(r["V0_rel_err"]) for r in rows], "s--",
+                label=f"|V0| rel. error, h0={h:g}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("√α·h0²")
+    ax.set_ylabel(f"|App. C − exact| / exact  (exact: {ref})")
+    ax.legend(fontsize=7)
+    ax = axes[2]
+    rr = np.linspace(1.0, max(r_list) * 1.05, 200)
+    ax.plot(rr, rr + np.sqrt(rr * rr - 1), "k-", label="App. C: r + √(r²−1)")
+    for a, u in universal.items():
+        ax.plot(r_list, u, "o--", label=f"simulation α={a:g}")
+    ax.set_xlabel("r = (δ − δ*)/(δ_thr − δ*)  [App. C δ_thr]")
+    ax.set_ylabel("V / V0  [App. C V0]")
+    ax.set_title(f"h0={h0:g}, β={beta:g}")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = args.outdir / "velocity_gap_small_alpha.png"
+    fig.savefig(path, dpi=110)
+    print(f"\nwrote {path}; total wall {time.perf_counter() - w_start:.1f} s")
+    return dict(deltas=deltas, speeds=list(base), speed_err=list(num_err), app_c=v_th, table=table,
+                universal=universal)
+
+
+if __name__ == "__main__":
+    main()
