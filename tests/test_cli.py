@@ -186,8 +186,8 @@ def test_reproduce_report(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["results"]["infra_toy"]["params"]["t_end"] == 0.5  # the quick setting
     notes = load_notes()
-    if notes:  # NOTES.md found: the corrections list has 11 items; drum scenes get item 2
-        assert len(notes) == 11 and "Rotating drum" in notes[2]
+    if notes:  # docs/paper-notes.md: NOTES.md's 11 items + 2 found by this project
+        assert len(notes) == 13 and "Rotating drum" in notes[2] and "T0" in notes[13]
     if "drum" in __import__("pde_granular.scenes", fromlist=["SCENES"]).SCENES:
         assert notes_for_scene(get_scene("drum")) == [2]
 
