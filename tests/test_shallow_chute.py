@@ -383,3 +383,22 @@ def test_chute_flux_loading_chute_is_not_called_steady():
     res = run_scene("chute-flux", {"J": 0.4, "t_end": 300.0}, RunContext())
     assert res["outflux_mean"] < 0.5 * 0.4
     assert res["regime"] == "undetermined"
+
+
+def test_fed_chute_period_law_is_measured_to_enough_intervals():
+    # chute-flux sweep, T0_law: each small J runs until 3 intervals after the start-up one
+    # (a fixed t_end cannot measure T0 at small J). The result is the model's J^-2 law
+    # (notes/issue-3-T0.md), not the paper's 1/J: measured exponent 2.07 at dx=1 both here
+    # and with an independent standalone kernel (notes/issue-3-T0-readings.md); 1/J would
+    # give a ratio T0(0.05)/T0(0.1) = 2, J^-2 gives 4 — the bound 3 separates them.
+    from pde_granular.scenes import load_all
+    from pde_granular.scenes.shallow_chute import _period_law_point
+
+    load_all()
+    p = dict(alpha=0.025, beta=3.15, delta=1.0, L=500.0, h0=3.0, source=1e-6,
+             sample_interval=0.5, T0_law_intervals=3, T0_law_t_max=30000.0)
+    T1, s1, n1, t1 = _period_law_point((p, 0.1, 500, 0.1))
+    T2, s2, n2, t2 = _period_law_point((p, 0.05, 500, 0.1))
+    assert n1 == n2 == 3 and t1 < 30000 and t2 < 30000  # stopped early, enough intervals
+    assert s1 < 0.01 * T1 and s2 < 0.01 * T2  # a regular limit cycle at dx=1
+    assert T2 / T1 > 3.0

@@ -472,8 +472,10 @@ def _period_law_point(point):
 
 
 def _period_law(p, N, dt):
-    """T0(J) at the small fluxes of `T0_law_J` and its local exponents −d ln T0/d ln J,
-    at the scene's resolution and at half of it (the error estimate)."""
+    """T0(J) at the small fluxes of `T0_law_J`: the exponent k of T0 ∝ J^−k (least squares
+    over all of them; the paper says k = 1), the local exponents between neighbours, and
+    T0 at half the resolution (the error estimate). At dx = 0.5 and J = 0.05 the cycle
+    alternates between two intervals (notes/issue-3-T0.md §5): hence the fit over all J."""
     Js = [float(J) for J in p["T0_law_J"]]
     pts = [(dict(p), J, N, dt) for J in Js] + [(dict(p), J, N // 2, 2 * dt) for J in Js]
     res = parallel_map(_period_law_point, pts, workers=p["workers"], scheduler=p["scheduler"])
@@ -481,7 +483,10 @@ def _period_law(p, N, dt):
     T0 = [r[0] for r in fine]
     expo = [-math.log(T0[i + 1] / T0[i]) / math.log(Js[i + 1] / Js[i])
             for i in range(len(Js) - 1)]
-    return {"J": Js, "T0": T0, "T0_std": [r[1] for r in fine],
+    ok = [i for i, t in enumerate(T0) if np.isfinite(t)]
+    slope = (-float(np.polyfit(np.log([Js[i] for i in ok]), np.log([T0[i] for i in ok]), 1)[0])
+             if len(ok) >= 2 else math.nan)
+    return {"J": Js, "T0": T0, "T0_std": [r[1] for r in fine], "exponent": slope,
             "J_T0": [J * t for J, t in zip(Js, T0)], "n_intervals": [r[2] for r in fine],
             "T0_half_resolution": [r[0] for r in coarse],
             "local_exponents": expo}
@@ -533,7 +538,7 @@ def _chute_flux_sweep(p, ctx, grid, dt):
             "T0_up": [q[2] for q in up], "J_down": [q[0] for q in down],
             "regime_down": [q[1] for q in down], "T0_down": [q[2] for q in down],
             "T0_exponent": k, "T0_law": law,
-            "T0_exponent_small_J": law["local_exponents"][-1] if law else math.nan,
+            "T0_exponent_small_J": law["exponent"] if law else math.nan,
             "error_estimate": dJ,
             "error_estimate_of": "J_onset_up/J_onset_down (resolution of the J grid); "
                                  "T0_law: see T0_half_resolution"}
