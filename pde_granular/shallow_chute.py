@@ -29,8 +29,8 @@ __all__ = ["ShallowChutePDE"]
 # ghost cells hold the boundary conditions: rows 0 and nx+1 repeat the first/last row
 # (Neumann for A, zero-gradient h for δ), columns 0 and ny+1 are the periodic images.
 # Cell (i, j) of the chute is padded cell (i+1, j+1). Explicit Euler steps ping-pong between
-# two padded pairs (old → new), so every row only reads old data: rows are independent and
-# blocks of rows can run in parallel without halo bookkeeping.
+# two padded pairs (old → new), so every row only reads old data and rows are independent
+# (the threaded version, `_euler_steps_parallel`, builds its overlapped tiling on that).
 #
 # Row i (fixed x) from the old rows i-1, i, i+1 (radius-1 stencil):
 #   faces: F_{i+1/2} = α h³ A of the upwind cell (sign of A_i + A_{i+1}); F_{-1/2} = J_in,
@@ -42,7 +42,9 @@ __all__ = ["ShallowChutePDE"]
 # Speed notes (measured, scripts/benchmark_shallow_chute.py): error_model="numpy" is what
 # lets LLVM vectorise the inner loops — with numba's default ("python") every float
 # division carries a ZeroDivisionError check and the loop stays scalar. The padded copies
-# also avoid py-pde's layout-'A' state array, on which numba does not vectorise.
+# also avoid py-pde's layout-'A' state array, on which numba does not vectorise. `_rows`
+# uses fastmath {contract, reassoc, nsz, arcp} (≈10 %; no nnan/ninf, so a NaN still stops
+# the run); results differ from the strict arithmetic by round-off (≤ 1.3e-15 in 10 steps).
 # ---------------------------------------------------------------------------------------
 
 A_TINY = 1e-100  # |A| below this is set to 0 after each fused Euler step (see class doc)
