@@ -263,17 +263,6 @@ class _FusedEulerSolver(EulerSolver):
 
         return stepper
 
-    def _make_single_step_fixed_dt(self, state, dt):
-        if self.pde.is_sde or self.adaptive:  # pragma: no cover - guarded in solve()
-            return super()._make_single_step_fixed_dt(state, dt)
-        advance = self.pde.make_fused_euler_steps(state, dt)
-
-        def single_step(state_data, t):
-            advance(state_data, 1)
-            return state_data
-
-        return single_step
-
 
 class ShallowChutePDE(GranularPDE):
     r"""Single-mode A–h model of a shallow granular chute, Eqs. (A1), (conser), (beta).

@@ -812,8 +812,7 @@ def _rear_edge_run(kw):
 
 def _is_uphill(p, delta, h0, **over):
     """Whether a perturbation of a layer h0 at δ gives an uphill avalanche (one run)."""
-    kw = _front_kwargs(p, delta=delta, h0=h0)
-    kw.update(v_min=p["v_min"])
+    kw = _front_kwargs(p, delta=delta, h0=h0)  # incl. the scene's v_min
     kw.update(over)
     return _rear_edge_run(kw)["kind"] == "uphill"
 
