@@ -12,8 +12,8 @@ from pde import CartesianGrid, FieldCollection, ScalarField
 from pde.backends import get_backend
 from pde.solvers import EulerSolver
 
-from .closures import (alpha_bar_from_mu, alpha_from_mu, growth_rate, quadratic_coefficient,
-                       slope_delta)
+from .closures import (_C_QUAD, _PI2_4, alpha_bar_from_mu, alpha_from_mu, growth_rate,
+                       quadratic_coefficient, slope_delta)
 from .errors import ParameterError, check_finite, check_positive, check_range
 from .model_base import GranularPDE
 
@@ -45,6 +45,9 @@ __all__ = ["ShallowChutePDE"]
 # also avoid py-pde's layout-'A' state array, on which numba does not vectorise. `_rows`
 # uses fastmath {contract, reassoc, nsz, arcp} (≈10 %; no nnan/ninf, so a NaN still stops
 # the run); results differ from the strict arithmetic by round-off (≤ 1.3e-15 in 10 steps).
+# The same kernel runs in float64 or float32 (`precision`): numba types it by its arrays and
+# by the constants vector `kc`. The same stencil in C (scripts/chute_step_reference.c, gcc
+# -O3 -march=native) is only 1.1× (double) / 1.25× (single) faster on one core.
 # ---------------------------------------------------------------------------------------
 
 A_TINY = 1e-100  # |A| below this is set to 0 after each fused Euler step (see class doc)
@@ -84,22 +87,52 @@ def _pad_into(A, H, PA, PH):
     _fill_x_ghosts(PA, PH)
 
 
+# Constants of `_rows`, passed as one vector `kc` of the working precision: numba types a
+# Python float constant as float64 and promotes float32 arithmetic with it to float64, so
+# a single-precision step needs every constant as a float32 value (that is why the kernel
+# writes λ, c(δ) and δ out instead of calling the closures; the NumPy reference
+# `evolution_rate` uses the closures, and the tests compare the two).
+(_K_C0, _K_C1, _K_TINY, _K_INV_DX, _K_INV_DX2, _K_INV_DY2, _K_ALPHA, _K_ALPHA_BAR, _K_BETA,
+ _K_DELTA0, _K_J_IN, _K_SOURCE, _K_HALF, _K_ONE, _K_TWO, _K_THREE_QUARTERS, _K_PI2_4,
+ _K_C_QUAD, _K_ZERO, _K_N) = range(20)
+
+PRECISIONS = {"double": np.float64, "single": np.float32}
+A_TINY_OF = {"double": A_TINY, "single": 1e-30}  # float32: normal numbers end at 1.2e-38
+
+
+def kernel_constants(dtype, c0, c1, tiny, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in,
+                     source):
+    """The constants vector `kc` of `_rows` in `dtype` ((c0, c1) as in `_rows`)."""
+    kc = np.empty(_K_N, dtype=dtype)
+    kc[[_K_C0, _K_C1, _K_TINY, _K_INV_DX, _K_INV_DX2, _K_INV_DY2]] = (
+        c0, c1, tiny, 1.0 / dx, 1.0 / dx**2, inv_dy2)
+    kc[[_K_ALPHA, _K_ALPHA_BAR, _K_BETA, _K_DELTA0, _K_J_IN, _K_SOURCE]] = (
+        alpha, alpha_bar, beta, delta0, J_in, source)
+    kc[[_K_HALF, _K_ONE, _K_TWO, _K_THREE_QUARTERS, _K_PI2_4, _K_C_QUAD, _K_ZERO]] = (
+        0.5, 1.0, 2.0, 0.75, _PI2_4, _C_QUAD, 0.0)
+    return kc
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath={"contract", "reassoc", "nsz", "arcp"})
-def _rows(PA, PH, outA, outH, i0, i1, c0, c1, tiny, dx, inv_dy2, alpha, alpha_bar,
-          beta, delta0, J_in, outflow, source):
+def _rows(PA, PH, outA, outH, i0, i1, kc, outflow):
     """Rows i0 … i1−1 of the padded pair (outA, outH) = c0·old + c1·rate, from the padded
     old pair (PA, PH); also sets the periodic y ghosts of those rows.
 
-    (c0, c1) = (1, dt) is an Euler step, (0, 1) the rate. New |A| < `tiny` are set to 0
-    (Euler steps use A_TINY: decaying amplitudes otherwise fill the grid with slow
-    subnormal numbers; rates use 0, i.e. no flush). NaN is kept (NaN < tiny is false)."""
+    All arithmetic is in the dtype of the arrays and of the constants vector `kc` (see
+    `kernel_constants`). (c0, c1) = (1, dt) is an Euler step, (0, 1) the rate. New
+    |A| < tiny are set to 0 (Euler steps use A_TINY: decaying amplitudes otherwise fill the
+    grid with slow subnormal numbers; rates use 0, i.e. no flush). NaN is kept."""
     nx, ny = PA.shape[0] - 2, PA.shape[1] - 2
-    inv_dx = 1.0 / dx
-    inv_dx2 = inv_dx * inv_dx
-    Fl = np.empty(ny)
-    Fr = np.empty(ny)
-    q0 = np.empty(ny)  # α h³ A of row i
-    qp = np.empty(ny)  # α h³ A of row i+1
+    c0, c1, tiny = kc[_K_C0], kc[_K_C1], kc[_K_TINY]
+    inv_dx, inv_dx2, inv_dy2 = kc[_K_INV_DX], kc[_K_INV_DX2], kc[_K_INV_DY2]
+    alpha, alpha_bar, beta, delta0 = kc[_K_ALPHA], kc[_K_ALPHA_BAR], kc[_K_BETA], kc[_K_DELTA0]
+    J_in, source = kc[_K_J_IN], kc[_K_SOURCE]
+    half, one, two, three_quarters = kc[_K_HALF], kc[_K_ONE], kc[_K_TWO], kc[_K_THREE_QUARTERS]
+    pi2_4, c_quad, zero = kc[_K_PI2_4], kc[_K_C_QUAD], kc[_K_ZERO]
+    Fl = np.empty(ny, PA.dtype)
+    Fr = np.empty(ny, PA.dtype)
+    q0 = np.empty(ny, PA.dtype)  # α h³ A of row i
+    qp = np.empty(ny, PA.dtype)  # α h³ A of row i+1
     a0, h0 = PA[i0 + 1], PH[i0 + 1]
     for j in range(ny):
         q0[j] = alpha * h0[j + 1] * h0[j + 1] * h0[j + 1] * a0[j + 1]
@@ -110,7 +143,7 @@ def _rows(PA, PH, outA, outH, i0, i1, c0, c1, tiny, dx, inv_dy2, alpha, alpha_ba
         am, hm = PA[i0], PH[i0]
         for j in range(ny):
             qm = alpha * hm[j + 1] * hm[j + 1] * hm[j + 1] * am[j + 1]
-            Fl[j] = qm if am[j + 1] + a0[j + 1] >= 0.0 else q0[j]
+            Fl[j] = qm if am[j + 1] + a0[j + 1] >= zero else q0[j]
     for i in range(i0, i1):
         am, a0, ap = PA[i], PA[i + 1], PA[i + 2]
         hm, h0, hp = PH[i], PH[i + 1], PH[i + 2]
@@ -118,28 +151,33 @@ def _rows(PA, PH, outA, outH, i0, i1, c0, c1, tiny, dx, inv_dy2, alpha, alpha_ba
             for j in range(ny):
                 qp[j] = alpha * hp[j + 1] * hp[j + 1] * hp[j + 1] * ap[j + 1]
             for j in range(ny):
-                Fr[j] = q0[j] if a0[j + 1] + ap[j + 1] >= 0.0 else qp[j]
+                Fr[j] = q0[j] if a0[j + 1] + ap[j + 1] >= zero else qp[j]
         elif outflow:
             for j in range(ny):
-                Fr[j] = q0[j] if a0[j + 1] > 0.0 else 0.0
+                Fr[j] = q0[j] if a0[j + 1] > zero else zero
         else:
             for j in range(ny):
-                Fr[j] = 0.0
+                Fr[j] = zero
         oA, oH = outA[i + 1], outH[i + 1]
         for j in range(ny):
             k = j + 1
             a = a0[k]
             h = h0[k]
-            d = slope_delta(delta0, beta, 0.5 * (hp[k] - hm[k]) * inv_dx)
-            lap = (ap[k] - 2.0 * a + am[k]) * inv_dx2 + (a0[k + 1] - 2.0 * a + a0[k - 1]) * inv_dy2
-            r = (growth_rate(h, d) * a + lap + quadratic_coefficient(d) * a * a
-                 - 0.75 * a * a * a + source)
-            if alpha_bar != 0.0:
-                u = alpha_bar * h * h * a
-                r -= u * ((a - am[k]) if u >= 0.0 else (ap[k] - a)) * inv_dx
+            d = delta0 - beta * (half * (hp[k] - hm[k]) * inv_dx)  # slope_delta, Eq. (beta)
+            lap = (ap[k] - two * a + am[k]) * inv_dx2 + (a0[k + 1] - two * a + a0[k - 1]) * inv_dy2
+            lam = d - one - pi2_4 / (h * h)  # growth_rate, Eq. (lambda0)
+            cq = c_quad * (two - d)  # quadratic_coefficient, Eq. (A1)
+            r = lam * a + lap + cq * a * a - three_quarters * a * a * a + source
             v = c0 * a + c1 * r
-            oA[k] = 0.0 if abs(v) < tiny else v
+            oA[k] = zero if abs(v) < tiny else v
             oH[k] = c0 * h - c1 * (Fr[j] - Fl[j]) * inv_dx
+        if alpha_bar != zero:  # convective term −ᾱh²A∂xA (upwind), its own pass: a branch
+            for j in range(ny):  # inside the loop above costs 10–20 % even when ᾱ = 0
+                k = j + 1
+                a = a0[k]
+                u = alpha_bar * h0[k] * h0[k] * a
+                v = oA[k] - c1 * u * ((a - am[k]) if u >= zero else (ap[k] - a)) * inv_dx
+                oA[k] = zero if abs(v) < tiny else v
         oA[0], oA[ny + 1] = oA[ny], oA[1]  # periodic y ghosts
         oH[0], oH[ny + 1] = oH[ny], oH[1]
         Fl, Fr = Fr, Fl
@@ -147,83 +185,120 @@ def _rows(PA, PH, outA, outH, i0, i1, c0, c1, tiny, dx, inv_dy2, alpha, alpha_ba
 
 
 @numba.njit(**_FAST)
-def _rates(A, H, outA, outH, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow,
-           source):
-    """Right-hand side (A_t, h_t) of (nx, ny) arrays into outA, outH."""
+def _rates(A, H, outA, outH, kc, outflow):
+    """Right-hand side (A_t, h_t) of (nx, ny) arrays into outA, outH (kc: c0=0, c1=1)."""
     nx, ny = A.shape
     PA, PH = _padded(A, H)
     QA, QH = np.empty_like(PA), np.empty_like(PH)
-    _rows(PA, PH, QA, QH, 0, nx, 0.0, 1.0, 0.0, dx, inv_dy2, alpha, alpha_bar, beta, delta0,
-          J_in, outflow, source)
+    _rows(PA, PH, QA, QH, 0, nx, kc, outflow)
     outA[:, :] = QA[1:nx + 1, 1:ny + 1]
     outH[:, :] = QH[1:nx + 1, 1:ny + 1]
 
 
 @numba.njit(**_FAST)
-def _euler_steps(A, H, work, steps, dt, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in,
-                 outflow, source):
-    """`steps` explicit Euler steps A, h += dt·rate, in place on (nx, ny) arrays.
+def _euler_steps(A, H, work, steps, kc, outflow):
+    """`steps` explicit Euler steps A, h += dt·rate, in place on (nx, ny) arrays
+    (kc: c0=1, c1=dt; the arithmetic in the dtype of `work` and `kc`).
 
     `work` (4, nx+2, ny+2) holds the two padded pairs (0, 1) and (2, 3) of the ping-pong."""
     nx, ny = A.shape
     _pad_into(A, H, work[0], work[1])
     src, dst = 0, 2
     for _ in range(steps):
-        _rows(work[src], work[src + 1], work[dst], work[dst + 1], 0, nx, 1.0, dt, A_TINY, dx,
-              inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source)
+        _rows(work[src], work[src + 1], work[dst], work[dst + 1], 0, nx, kc, outflow)
         _fill_x_ghosts(work[dst], work[dst + 1])
         src, dst = dst, src
     A[:, :] = work[src, 1:nx + 1, 1:ny + 1]
     H[:, :] = work[src + 1, 1:nx + 1, 1:ny + 1]
 
 
+@numba.njit(**_FAST)
+def _block_take(P, work, i0, i1, halo):
+    """Copy rows [i0, i1) plus `halo` rows per side (and ghost rows) of the shared padded
+    pair work[0:2] into the block's private pair P[0:2]."""
+    nx = work.shape[1] - 2
+    r0, r1 = max(0, i0 - halo), min(nx + 2, i1 + halo + 2)
+    P[0, r0:r1] = work[0, r0:r1]
+    P[1, r0:r1] = work[1, r0:r1]
+
+
+@numba.njit(**_FAST)
+def _block_fetch(P, work, i0, i1, m, cur):
+    """The m rows on either side of block [i0, i1) from the shared pair into P[cur:cur+2]."""
+    nx = work.shape[1] - 2
+    lo, hi = max(1, i0 + 1 - m), min(nx + 1, i1 + 1 + m)  # padded rows
+    P[cur, lo:i0 + 1] = work[0, lo:i0 + 1]
+    P[cur + 1, lo:i0 + 1] = work[1, lo:i0 + 1]
+    P[cur, i1 + 1:hi] = work[0, i1 + 1:hi]
+    P[cur + 1, i1 + 1:hi] = work[1, i1 + 1:hi]
+
+
+@numba.njit(**_FAST)
+def _block_round(P, work, A, H, i0, i1, m, cur, kc, outflow, last, publish):
+    """m Euler steps of block [i0, i1) on its private pairs (starting in P[cur:cur+2]) on a
+    row range that shrinks by one row per side and step; then either the block's rows
+    into (A, H) (`last`) or its `publish` first and last rows into the shared pair."""
+    nx, ny = A.shape
+    src, dst = cur, 2 - cur
+    for st in range(1, m + 1):
+        lo, hi = max(0, i0 - (m - st)), min(nx, i1 + (m - st))
+        _rows(P[src], P[src + 1], P[dst], P[dst + 1], lo, hi, kc, outflow)
+        if lo == 0:  # Neumann ghost rows where the range touches the chute's ends
+            P[dst, 0] = P[dst, 1]
+            P[dst + 1, 0] = P[dst + 1, 1]
+        if hi == nx:
+            P[dst, nx + 1] = P[dst, nx]
+            P[dst + 1, nx + 1] = P[dst + 1, nx]
+        src, dst = dst, src
+    if last:
+        A[i0:i1, :] = P[src, i0 + 1:i1 + 1, 1:ny + 1]
+        H[i0:i1, :] = P[src + 1, i0 + 1:i1 + 1, 1:ny + 1]
+    else:
+        k0, k1 = min(i1, i0 + publish), max(i0, i1 - publish)
+        work[0, i0 + 1:k0 + 1] = P[src, i0 + 1:k0 + 1]
+        work[1, i0 + 1:k0 + 1] = P[src + 1, i0 + 1:k0 + 1]
+        work[0, k1 + 1:i1 + 1] = P[src, k1 + 1:i1 + 1]
+        work[1, k1 + 1:i1 + 1] = P[src + 1, k1 + 1:i1 + 1]
+
+
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _euler_steps_parallel(A, H, work, priv, steps, dt, dx, inv_dy2, alpha, alpha_bar, beta,
-                          delta0, J_in, outflow, source, nblocks, rounds_of):
+def _euler_steps_parallel(A, H, work, priv, steps, kc, outflow, nblocks, rounds_of):
     """`_euler_steps` on `nblocks` threads, each owning a block of rows [i0, i1).
 
-    Threads synchronise only every `rounds_of` steps (overlapped tiling): for a round of
-    m steps every thread copies its rows plus m halo rows on each side into its private
-    padded ping-pong pair (``priv[b]``), advances them m steps on a range that shrinks by
-    one row per side and step (row i needs the old rows i±1, so after m steps exactly its
-    own rows are exact), and writes them into the other shared pair (reading and writing
-    the same pair would race between blocks). Each step's arithmetic is that of
-    `_rows` on the full grid, so the result equals the serial one (tested); the cost is
-    ≈ m/(i1−i0) redundant rows per step. (One barrier per step made every step wait for
-    the slowest core — on a shared machine 4× slower than serial.)"""
+    Overlapped tiling with halo exchange: every block keeps its rows, plus `rounds_of`
+    halo rows on each side, in its own padded ping-pong pair (``priv[b]``) for the whole
+    call. A round of m <= rounds_of steps advances that pair m steps on a row range that
+    shrinks by one row per side and step (row i needs the old rows i±1, so after m steps
+    exactly the block's own rows are exact) — no thread waits for another inside a round.
+    Between rounds each block publishes its `rounds_of` first and last rows in the shared
+    pair ``work[0:2]`` and, after the barrier at the end of the prange, fetches the m rows
+    on either side of it from there. Each step's arithmetic is that of `_rows` on the full
+    grid, so the result equals the serial one bit for bit (tested); the cost is
+    ≈ m/(i1−i0) redundant rows per step and ≤ 4·rounds_of copied rows per block and round.
+    (One barrier per step made every step wait for the slowest core — on a shared machine
+    4× slower than serial; copying whole blocks every round cost ~5 %.) The prange bodies
+    are single calls of serial functions, which keeps numba's parfor analysis away from
+    the ping-pong logic."""
     nx, ny = A.shape
     bounds = np.linspace(0, nx, nblocks + 1).astype(np.int64)
     _pad_into(A, H, work[0], work[1])
-    cur = 0  # the shared state is work[cur:cur+2]; each round writes the other pair
+    halo = min(rounds_of, nx)
+    for b in numba.prange(nblocks):
+        _block_take(priv[b], work, bounds[b], bounds[b + 1], halo)
+    cur = 0  # the blocks' current pair in priv[b]: (cur, cur+1)
     done = 0
     while done < steps:
         m = min(rounds_of, steps - done)
+        if done > 0:
+            for b in numba.prange(nblocks):
+                _block_fetch(priv[b], work, bounds[b], bounds[b + 1], m, cur)
+        last = done + m >= steps
         for b in numba.prange(nblocks):
-            i0, i1 = bounds[b], bounds[b + 1]
-            S, T = work[cur:cur + 2], work[2 - cur:4 - cur]
-            P = priv[b]
-            r0, r1 = max(0, i0 - m), min(nx + 2, i1 + m + 2)  # padded rows needed
-            P[0, r0:r1] = S[0, r0:r1]
-            P[1, r0:r1] = S[1, r0:r1]
-            src, dst = 0, 2
-            for st in range(1, m + 1):
-                lo, hi = max(0, i0 - (m - st)), min(nx, i1 + (m - st))
-                _rows(P[src], P[src + 1], P[dst], P[dst + 1], lo, hi, 1.0, dt, A_TINY, dx,
-                      inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source)
-                if lo == 0:  # Neumann ghost rows where the range touches the chute's ends
-                    P[dst, 0] = P[dst, 1]
-                    P[dst + 1, 0] = P[dst + 1, 1]
-                if hi == nx:
-                    P[dst, nx + 1] = P[dst, nx]
-                    P[dst + 1, nx + 1] = P[dst + 1, nx]
-                src, dst = dst, src
-            T[0, i0 + 1:i1 + 1] = P[src, i0 + 1:i1 + 1]
-            T[1, i0 + 1:i1 + 1] = P[src + 1, i0 + 1:i1 + 1]
-        cur = 2 - cur
-        _fill_x_ghosts(work[cur], work[cur + 1])
+            _block_round(priv[b], work, A, H, bounds[b], bounds[b + 1], m, cur, kc, outflow,
+                         last, rounds_of)
+        if m % 2 == 1:
+            cur = 2 - cur
         done += m
-    A[:, :] = work[cur, 1:nx + 1, 1:ny + 1]
-    H[:, :] = work[cur + 1, 1:nx + 1, 1:ny + 1]
 
 
 def _as_2d(data):
@@ -315,6 +390,13 @@ class ShallowChutePDE(GranularPDE):
             (65 536 by default; so the paper's 1200×600 grid is stepped on both cores
             here, 1D chutes on one), else 1. An integer forces that many (1 is the most
             robust choice on a machine shared with other jobs).
+        precision: arithmetic of the fused Euler step: ``"double"`` (default, float64) or
+            ``"single"`` (float32 work arrays and constants: about twice the cell-steps per
+            second, ``scripts/benchmark_shallow_chute.py``). The state, the trackers, the
+            rates and every other solver stay float64. Single precision conserves mass only
+            to float32 round-off (3e-7…7e-7 relative after 2000–4000 steps, instead of
+            1e-16), and changes A, h, front speeds and ψ by ~1/400 of the discretisation
+            error (``notes/issue-3-single.md``; tested). Amplitudes |A| < 1e-30 are set to 0.
     """
 
     field_names = ("A", "h")
@@ -322,7 +404,7 @@ class ShallowChutePDE(GranularPDE):
     def __init__(self, alpha: float | None = None, beta: float = 0.25, delta0: float = 1.0, *,
                  alpha_bar: float | None = None, mu: float | None = None, influx: float = 0.0,
                  outflow: bool = True, source: float = 0.0, fused: bool = True,
-                 threads: int | str = "auto"):
+                 threads: int | str = "auto", precision: str = "double"):
         super().__init__()
         if mu is not None:
             if alpha is not None:
@@ -352,10 +434,14 @@ class ShallowChutePDE(GranularPDE):
                                      f"got {threads!r}")
             threads = int(threads)
         self.threads = threads
+        if precision not in PRECISIONS:
+            raise ParameterError(f"precision must be one of {sorted(PRECISIONS)}, "
+                                 f"got {precision!r}")
+        self.precision = precision
         self.mu = mu
         self._store_spec(alpha=alpha, beta=beta, delta0=delta0, alpha_bar=alpha_bar, mu=mu,
                          influx=influx, outflow=outflow, source=source, fused=fused,
-                         threads=threads)
+                         threads=threads, precision=precision)
 
     # -- description --------------------------------------------------------------------
     @property
@@ -494,22 +580,23 @@ class ShallowChutePDE(GranularPDE):
                                 ScalarField(grid, rate_h, label="h")])
 
     def make_evolution_rate(self, state, backend="numba"):
-        """Compiled right-hand side (plain function calling the cached numba kernel)."""
+        """Compiled right-hand side (plain function calling the cached numba kernel; always
+        in double precision, whatever `precision` says)."""
         dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source = \
             self._kernel_args(state.grid)
+        kc = kernel_constants(np.float64, 0.0, 1.0, 0.0, dx, inv_dy2, alpha, alpha_bar, beta,
+                              delta0, J_in, source)
 
-        if state.grid.dim == 1:  # (nx,) fields as (nx, 1) arrays
+        if state.grid.dim == 1:  # (nx,) fields as (nx, 1) arrays (py-pde jits rhs)
             def rhs(state_data, t):
                 out = np.empty_like(state_data)
                 _rates(state_data[0][:, None], state_data[1][:, None], out[0][:, None],
-                       out[1][:, None], dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in,
-                       outflow, source)
+                       out[1][:, None], kc, outflow)
                 return out
         else:
             def rhs(state_data, t):
                 out = np.empty_like(state_data)
-                _rates(state_data[0], state_data[1], out[0], out[1], dx, inv_dy2, alpha,
-                       alpha_bar, beta, delta0, J_in, outflow, source)
+                _rates(state_data[0], state_data[1], out[0], out[1], kc, outflow)
                 return out
 
         return rhs
@@ -528,24 +615,28 @@ class ShallowChutePDE(GranularPDE):
     def make_fused_euler_steps(self, state, dt: float):
         """``advance(state_data, steps)``: `steps` in-place explicit Euler steps
         ``data += dt·rate(data)`` in one compiled call (row blocks on `threads` numba
-        threads if threads > 1). This is what ``solve(..., solver="euler", dt=dt)`` runs."""
-        args = self._kernel_args(state.grid)
-        dt = float(dt)
+        threads if threads > 1), computed in `precision` (the state stays float64). This is
+        what ``solve(..., solver="euler", dt=dt)`` runs."""
+        dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source = \
+            self._kernel_args(state.grid)
+        dtype = PRECISIONS[self.precision]
+        kc = kernel_constants(dtype, 1.0, float(dt), A_TINY_OF[self.precision], dx, inv_dy2,
+                              alpha, alpha_bar, beta, delta0, J_in, source)
         nblocks = min(self.threads_for(state.grid), state.grid.shape[0])
 
         nx, ny = (state.grid.shape + (1,))[:2]
-        work = np.empty((4, nx + 2, ny + 2))  # reused by every call of this stepper
+        work = np.empty((4, nx + 2, ny + 2), dtype)  # reused by every call of this stepper
         if nblocks > 1:
-            priv = np.empty((nblocks, 4, nx + 2, ny + 2))
-            rounds_of = max(1, min(16, nx // (4 * nblocks)))  # ≤ 25 % redundant rows
+            priv = np.empty((nblocks, 4, nx + 2, ny + 2), dtype)
+            rounds_of = max(1, min(32, nx // (4 * nblocks)))  # ≤ 25 % redundant rows
 
         def advance(state_data, steps):
             A, H = _as_2d(state_data)
             if nblocks > 1:
-                _euler_steps_parallel(A, H, work, priv, int(steps), dt, *args, nblocks,
+                _euler_steps_parallel(A, H, work, priv, int(steps), kc, outflow, nblocks,
                                       rounds_of)
             else:
-                _euler_steps(A, H, work, int(steps), dt, *args)
+                _euler_steps(A, H, work, int(steps), kc, outflow)
             return state_data
 
         return advance

@@ -2,13 +2,15 @@
 
 In one run (so that machine load affects all variants alike) it steps
   (a) ShallowChutePDE via the user path eq.solve(state, t_range, dt, solver="euler",
-      backend="numba") — which uses the class's fused in-place Euler step,
+      backend="numba") — which uses the class's fused in-place Euler step — in double
+      precision (the default) and, as (s), with precision="single" (the same step in float32),
   (b) the same ShallowChutePDE with fused=False (py-pde's Euler: state += dt*rhs),
   (c) the same equations as py-pde's generic pde.PDE string expressions,
 and prints cell-steps per second, their ratios, and compile time separately
 (compile = wall time of a 1-step solve; every solve recompiles). With --fig4 it then times
 the full triangular avalanche of Fig. 4 (t = 250, dt = 0.025) through eq.solve, compile
-included.
+included, in both precisions, and prints how far the single-precision h departs from the
+double-precision one.
 
     python scripts/benchmark_shallow_chute.py [--steps 200] [--fig4] [--nx 1200 --ny 600]
 """
@@ -16,12 +18,19 @@ included.
 from __future__ import annotations
 
 import argparse
+import ctypes
+import shutil
+import subprocess
+import tempfile
 import time
+from pathlib import Path
 
 import numba
+import numpy as np
 import pde
 
 from pde_granular import ShallowChutePDE
+from pde_granular import shallow_chute as sc
 
 PAR = dict(alpha=0.15, beta=0.25, delta0=1.2)  # Fig. 4
 H0 = 3.0
@@ -34,6 +43,60 @@ def generic_pde():
         "h": f"-{PAR['alpha']}*d_dx(h**3*A)",
     }
     return pde.PDE(rhs, bc={"x": {"derivative": 0}, "y": "periodic"})
+
+
+def c_reference(eq, state, steps, dt, repeat=3):
+    """Single-thread ns per cell-step of the package's kernel and of the same stencil in C
+    (scripts/chute_step_reference.c, gcc -O3 -march=native -ffast-math), side by side, in
+    both precisions, after checking that both give the same state. None if no gcc."""
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        print("(C reference skipped: no gcc)")
+        return None
+    src = Path(__file__).with_name("chute_step_reference.c")
+    A, H = state[0].data, state[1].data
+    nx, ny = A.shape
+    dx = state.grid.discretization[0]
+    inv_dy2 = 1.0 / state.grid.discretization[1] ** 2
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for prec, dtype, ctype in (("double", np.float64, "double"),
+                                   ("single", np.float32, "float")):
+            lib_path = Path(tmp) / f"ref_{prec}.so"
+            subprocess.run([gcc, "-O3", "-march=native", "-ffast-math", "-shared", "-fPIC",
+                            f"-DREAL={ctype}", str(src), "-o", str(lib_path)], check=True)
+            lib = ctypes.CDLL(str(lib_path))
+            kc = sc.kernel_constants(dtype, 1.0, dt, sc.A_TINY_OF[prec], dx, inv_dy2,
+                                     eq.alpha, 0.0, eq.beta, eq.delta0, eq.influx, eq.source)
+            ptr = np.ctypeslib.ndpointer(dtype=dtype, flags="C_CONTIGUOUS")
+            lib.euler_steps.argtypes = [ctypes.c_int, ctypes.c_int, ptr, ptr, ptr, ptr, ptr,
+                                        ctypes.c_int, ctypes.c_int]
+            best_c, best_nb = np.inf, np.inf
+            for _ in range(repeat):
+                P = [np.ascontiguousarray(x, dtype=dtype) for x in sc._padded(A, H)]
+                Q = [x.copy() for x in P]
+                t0 = time.perf_counter()
+                which = lib.euler_steps(nx, ny, P[0], P[1], Q[0], Q[1], kc, int(eq.outflow),
+                                        steps)
+                best_c = min(best_c, time.perf_counter() - t0)
+                ref = (P, Q)[which]
+                An, Hn = A.copy(), H.copy()
+                work = np.empty((4, nx + 2, ny + 2), dtype)
+                sc._euler_steps(An, Hn, work, 1, kc, eq.outflow)  # compile outside the clock
+                An, Hn = A.copy(), H.copy()
+                t0 = time.perf_counter()
+                sc._euler_steps(An, Hn, work, steps, kc, eq.outflow)
+                best_nb = min(best_nb, time.perf_counter() - t0)
+            diff = max(abs(ref[0][1:-1, 1:-1] - An).max(), abs(ref[1][1:-1, 1:-1] - Hn).max())
+            scale = np.finfo(dtype).eps * 1e3
+            ns = lambda t: t / steps / (nx * ny) * 1e9  # noqa: E731
+            print(f"C reference ({prec}, 1 thread, gcc -O3 -march=native -ffast-math): "
+                  f"{ns(best_c):.2f} ns/cell-step   package kernel, 1 thread: "
+                  f"{ns(best_nb):.2f} ns/cell-step   (C is {best_nb / best_c:.2f}× faster; "
+                  f"same state to {diff:.1e}{'' if diff < scale else '  ← MISMATCH'})",
+                  flush=True)
+            out[prec] = (best_c / steps, best_nb / steps)
+    return out
 
 
 def measure(name, eq, state, steps, dt):
@@ -66,6 +129,8 @@ def main(argv=None):
     ap.add_argument("--threads", default="auto",
                     help="threads of the fused step for (a) and --fig4 (default: the class "
                          "default 'auto' = py-pde's multithreading policy)")
+    ap.add_argument("--no-c-reference", action="store_true",
+                    help="skip the C reference of the same stencil (needs gcc)")
     ap.add_argument("--repeat", type=int, default=2,
                     help="measure (a) and (c) this many times, alternating (load noise)")
     args = ap.parse_args(argv)
@@ -85,31 +150,52 @@ def main(argv=None):
     gen_eq = generic_pde()
     n_thr = eq.threads_for(grid)
     serial_eq = ShallowChutePDE(**PAR, threads=1)
-    fused, generic, serial = [], [], []
+    single_eq = ShallowChutePDE(**PAR, threads=threads, precision="single")
+    fused, generic, serial, single = [], [], [], []
     for _ in range(max(1, args.repeat)):
         fused.append(measure(f"(a) ShallowChutePDE fused, threads={args.threads}→{n_thr}", eq,
                              state, args.steps, args.dt)[0])
+        single.append(measure(f"(s) same, precision='single', threads→{n_thr}", single_eq,
+                              state, args.steps, args.dt)[0])
         serial.append(measure("(a1) ShallowChutePDE fused, threads=1", serial_eq, state,
                               args.steps, args.dt)[0])
         generic.append(measure("(c) generic pde.PDE strings", gen_eq, gen_state,
                                args.generic_steps, args.dt)[0])
     unfused, _ = measure("(b) ShallowChutePDE, py-pde Euler", ShallowChutePDE(**PAR, fused=False),
                          state, max(args.steps // 4, 5), args.dt)
-    f, g, s1 = max(fused), max(generic), max(serial)  # best of the repeats for each
+    f, g, s1, sp = max(fused), max(generic), max(serial), max(single)  # best of the repeats
     print(f"ratio (a)/(c) = {f / g:.1f}×  [each repeat: "
           f"{', '.join(f'{a / c:.1f}' for a, c in zip(fused, generic))}]   "
+          f"(s)/(c) = {sp / g:.1f}×  [each repeat: "
+          f"{', '.join(f'{a / c:.1f}' for a, c in zip(single, generic))}]   (s)/(a) = {sp / f:.2f}×   "
           f"(a1)/(c) = {s1 / g:.1f}×   (a)/(a1) = {f / s1:.2f}×   (a)/(b) = {f / unfused:.1f}×   "
-          f"(b)/(c) = {unfused / g:.1f}×   (target (a)/(c) >= 30×)")
+          f"(b)/(c) = {unfused / g:.1f}×   (target >= 30×)")
+    if not args.no_c_reference:
+        ref = c_reference(eq, state, max(args.steps // 4, 10), args.dt)
+        if ref:
+            for prec in ("double", "single"):
+                c_step = ref[prec][0]
+                print(f"ceiling ({prec}): the C step on 2 perfectly scaling threads would take "
+                      f"{c_step / 2 * 1e3:.2f} ms, i.e. at most {2 * grid.num_cells / (g * c_step):.1f}×"
+                      f" the generic version (its best: {grid.num_cells / g * 1e3:.2f} ms/step)")
     if args.fig4:
-        s0 = eq.initial_state(grid, H0, bump_amplitude=1.0, bump_width=5.0)
-        t0, c0 = time.perf_counter(), time.process_time()
-        final = eq.solve(s0, t_range=250.0, dt=args.dt, solver="euler", backend="numba",
-                         tracker=None)
-        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        print(f"Fig. 4 (t=250, {int(round(250 / args.dt))} steps, threads={args.threads}→{n_thr}) "
-              f"via eq.solve: {wall:.1f} s wall, "
-              f"{cpu:.1f} s CPU of this process, incl. compile (target <= 45 s wall); "
-              f"max h = {final[1].data.max():.3f}")
+        finals = {}
+        for name, model in (("double", eq), ("single", single_eq)):
+            s0 = model.initial_state(grid, H0, bump_amplitude=1.0, bump_width=5.0)
+            t0, c0 = time.perf_counter(), time.process_time()
+            final = model.solve(s0, t_range=250.0, dt=args.dt, solver="euler",
+                                backend="numba", tracker=None)
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            finals[name] = final
+            print(f"Fig. 4 (t=250, {int(round(250 / args.dt))} steps, precision={name}, "
+                  f"threads={args.threads}→{n_thr}) via eq.solve: {wall:.1f} s wall, "
+                  f"{cpu:.1f} s CPU of this process, incl. compile (target <= 45 s wall); "
+                  f"max h = {final[1].data.max():.4f}")
+        dh = abs(finals["single"][1].data - finals["double"][1].data).max()
+        dA = abs(finals["single"][0].data - finals["double"][0].data).max()
+        dm = abs(finals["single"][1].integral / finals["double"][1].integral - 1)
+        print(f"single − double at t=250: max|Δh| = {dh:.2e}, max|ΔA| = {dA:.2e}, "
+              f"relative mass difference {dm:.1e}")
     try:
         import os
 

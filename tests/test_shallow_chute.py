@@ -58,14 +58,15 @@ def test_fused_euler_step_equals_pypde_euler(dim):
     np.testing.assert_allclose(a.data, b.data, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("dim,outflow", [(1, True), (2, True), (2, False)])
-def test_parallel_fused_step_equals_serial(dim, outflow):
+@pytest.mark.parametrize("dim,outflow,precision", [(1, True, "double"), (2, True, "double"),
+                                                   (2, False, "double"), (2, True, "single")])
+def test_parallel_fused_step_equals_serial(dim, outflow, precision):
     # row blocks on threads with overlapped tiling (a sync every `rounds_of` steps, halo
     # rows recomputed): every step is the serial arithmetic, so the result must be
     # bit-identical — also across several solver calls (tracker interrupts), for a row
     # count not divisible by the blocks and a step count not divisible by the round size
     kw = dict(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.1, influx=0.02, source=1e-6,
-              outflow=outflow)
+              outflow=outflow, precision=precision)
     grid = (ShallowChutePDE.make_grid(30, 41) if dim == 1
             else ShallowChutePDE.make_grid(30, 41, 12, 16))
     s = _random_state(ShallowChutePDE(**kw), grid, seed=1)
@@ -108,6 +109,33 @@ def test_closed_chute_conserves_mass(dim):
     final, _ = simulate(eq, s, 40.0, dt=0.02)
     assert np.abs(final[1].data - 3.0).max() > 0.3  # material did move
     assert abs(eq.mass(final) - m0) / m0 < 1e-12
+
+
+def test_single_precision_error_is_far_below_the_time_step_error():
+    # precision="single" runs the same fused step in float32. Its round-off must be
+    # negligible against the scheme's own error: here |single − double| is ~1e3× below the
+    # change from halving dt (measured 7.5e-7 vs 9.1e-4 in A, 1.2e-4 vs 0.16 in h), so
+    # a factor 100 leaves 10× margin. Mass is conserved to float32 round-off only
+    # (measured 6.5e-7 relative after these 2000 steps; double: 2e-16).
+    kw = dict(alpha=0.15, beta=0.25, delta0=1.2, outflow=False)
+    grid = ShallowChutePDE.make_grid(60, 120, 20, 20)
+    s = ShallowChutePDE(**kw).initial_state(grid, 3.0, bump_amplitude=1.0, bump_width=4.0,
+                                            bump_position=(20.0, 10.0))
+    run = {}
+    for prec, dt in (("double", 0.02), ("single", 0.02), ("double", 0.01)):
+        run[prec, dt] = ShallowChutePDE(**kw, precision=prec).solve(
+            s, t_range=40.0, dt=dt, solver="euler", tracker=None)
+    ref = run["double", 0.02]
+    assert np.abs(ref[1].data - 3.0).max() > 1.0  # a real avalanche, not a quiet layer
+    for i in (0, 1):
+        single_err = np.abs(run["single", 0.02].data[i] - ref.data[i]).max()
+        dt_err = np.abs(run["double", 0.01].data[i] - ref.data[i]).max()
+        assert single_err < 1e-2 * dt_err, (i, single_err, dt_err)
+    m0 = ShallowChutePDE.mass(s)
+    assert abs(ShallowChutePDE.mass(run["single", 0.02]) / m0 - 1) < 1e-5
+    assert abs(ShallowChutePDE.mass(ref) / m0 - 1) < 1e-12
+    with pytest.raises(ParameterError, match="precision"):
+        ShallowChutePDE(alpha=0.1, precision="half")
 
 
 def test_open_chute_mass_balance_is_exact():

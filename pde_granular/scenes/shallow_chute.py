@@ -567,7 +567,8 @@ def opening_angle(h, x, y, h0, x_start, x_front, drop=0.02):
 def _run_2d(q, *, Nx, Ny, dt, t_end, snapshots=(), storage=None, info=None, quiet=True,
             threads=1):
     eq = ShallowChutePDE(alpha=q["alpha"], beta=q["beta"], delta0=q["delta"],
-                         alpha_bar=q.get("alpha_bar", 0.0), threads=threads)
+                         alpha_bar=q.get("alpha_bar", 0.0), threads=threads,
+                         precision=q.get("precision", "double"))
     grid = ShallowChutePDE.make_grid(q["Lx"], Nx, q["Ly"], Ny)
     x0 = q["Lx"] / 4
     state = eq.initial_state(grid, q["h0"], bump_amplitude=q["bump"], bump_width=q["bump_width"],
@@ -620,7 +621,7 @@ def _resolve_preset(p):
     check_positive("beta", q["beta"], allow_zero=True)
     check_positive("h0", q["h0"])
     q.update(Lx=p["Lx"], Ly=p["Ly"], bump=p["bump"], bump_width=p["bump_width"],
-             level=p["level"], alpha_bar=p["alpha_bar"])
+             level=p["level"], alpha_bar=p["alpha_bar"], precision=p["precision"])
     scale = q["t_end"] / PRESETS_2D[p["preset"]]["t_end"]
     q["snapshots"] = tuple(s * scale for s in q["snapshots"])
     return q
@@ -629,7 +630,7 @@ def _resolve_preset(p):
 @scene("avalanche-2d", "2D avalanche on a 400×200 chute: triangular (Fig. 4) or uphill (Fig. 5)",
        defaults=dict(preset="triangular", alpha=None, beta=None, delta=None, h0=None,
                      t_end=None, alpha_bar=0.0, Lx=400.0, Ly=200.0, Nx=1200, Ny=600, dt=None,
-                     bump=1.0, bump_width=5.0, level=0.1, threads="auto"),
+                     bump=1.0, bump_width=5.0, level=0.1, threads="auto", precision="double"),
        quick=dict(Nx=300, Ny=150),
        figure="Figs. 4, 5",
        caption="Fig. 4: grey-coded h of a triangular avalanche at t=50, 200, 250 (α=0.15, β=0.25, "
@@ -683,7 +684,8 @@ def _opening_angle_point(point):
 @scene("opening-angle", "opening angle ψ of triangular avalanches vs δ (β=0.25, α=0.015)",
        defaults=dict(deltas=[1.13, 1.15, 1.17, 1.2, 1.22], alpha=0.015, beta=0.25, h0=3.0,
                      t_end=250.0, Lx=400.0, Ly=200.0, Nx=1200, Ny=600, dt=0.025, bump=1.0,
-                     bump_width=5.0, level=0.1, alpha_bar=0.0, workers=0, scheduler=""),
+                     bump_width=5.0, level=0.1, alpha_bar=0.0, workers=0, scheduler="",
+                     precision="double"),
        quick=dict(deltas=[1.15, 1.2], Nx=200, Ny=100, dt=0.15, t_end=250.0),
        figure="inset of Fig. stab", caption="Inset: ψ (in degrees) vs δ for β=0.25 and α=0.015.",
        paper="ψ(δ) of the triangular track (the inset's numbers are not given in the text)")
@@ -692,7 +694,7 @@ def opening_angle_scene(p, ctx):
     for d in p["deltas"]:
         q = dict(alpha=p["alpha"], beta=p["beta"], delta=float(d), h0=p["h0"], Lx=p["Lx"],
                  Ly=p["Ly"], bump=p["bump"], bump_width=p["bump_width"], level=p["level"],
-                 alpha_bar=p["alpha_bar"])
+                 alpha_bar=p["alpha_bar"], precision=p["precision"])
         points.append((q, int(p["Nx"]), int(p["Ny"]), p["dt"], p["t_end"]))
     res = parallel_map(_opening_angle_point, points, workers=p["workers"],
                        scheduler=p["scheduler"])
