@@ -383,6 +383,8 @@ def test_unknown_preset_is_rejected():
 
     with pytest.raises(ParameterError, match="preset"):
         run_scene("avalanche-2d", {"preset": "sideways"}, quick=True)
+    with pytest.raises(ParameterError, match="precision"):
+        run_scene("avalanche-2d", {"precision": "half"}, quick=True)
 
 
 def test_example_script_tiny(tmp_path):

@@ -199,7 +199,7 @@ def _coerce(scene_name: str, key: str, value, default):
         if isinstance(default, float) or default is None:
             return float(text)
         if isinstance(default, (list, tuple)):
-            return [float(x) for x in text.split(",") if x]
+            return [float(x) for x in text.strip().strip("[]").split(",") if x.strip()]
     except ValueError:
         kind = type(default).__name__ if default is not None else "float"
         raise ParameterError(f"{scene_name}: parameter {key} must be of type {kind}, got {text!r}") from None
