@@ -378,6 +378,26 @@ def test_scene_avalanche_1d_quick_keys():
     assert r["kind"] == "uphill" and r["uphill_front_speed"] > 0.3
 
 
+def test_avalanche_2d_kinds_no_track_no_angle():
+    # the 2D runs of avalanche-2d / opening-angle (α=0.015, β=0.25, h0=3, coarse grid):
+    # a decaying perturbation is "none", a layer above the neutral curve (λ(h0,δ) > 0) is
+    # "unstable-layer" (it fluidizes everywhere) — neither has a track, so ψ is NaN
+    # (they used to be reported as "triangular" with ψ = NaN or ψ ≈ −107°); in between
+    # the track is triangular with a finite ψ (34° here, 38° at 1200×600)
+    from pde_granular.scenes.shallow_chute import _run_2d
+
+    kinds = {}
+    for delta in (1.11, 1.13, 1.28):
+        q = dict(alpha=0.015, beta=0.25, delta=delta, h0=3.0, Lx=400.0, Ly=200.0, bump=1.0,
+                 bump_width=5.0, level=0.1, alpha_bar=0.0)
+        r = _run_2d(q, Nx=200, Ny=100, dt=0.15, t_end=250.0)
+        kinds[delta] = (r["kind"], r["opening_angle_deg"])
+    assert growth_rate(3.0, 1.28) > 0 > growth_rate(3.0, 1.13)
+    assert kinds[1.11][0] == "none" and math.isnan(kinds[1.11][1])
+    assert kinds[1.28][0] == "unstable-layer" and math.isnan(kinds[1.28][1])
+    assert kinds[1.13][0] == "triangular" and 20.0 < kinds[1.13][1] < 60.0
+
+
 def test_unknown_preset_is_rejected():
     from pde_granular.scenes import run_scene
 

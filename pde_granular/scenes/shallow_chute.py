@@ -28,6 +28,7 @@ from pde.trackers.interrupts import ConstantInterrupts  # noqa: E402
 from trackers import AvalancheTracker, FrontTracker  # noqa: E402
 from trackers.front import fit_speed  # noqa: E402
 
+from ..closures import growth_rate  # noqa: E402
 from ..errors import ParameterError, SimulationBlowUp, check_positive, check_range  # noqa: E402
 from ..runner import initial_state_or, run_info, simulate  # noqa: E402
 from ..shallow_chute import ShallowChutePDE  # noqa: E402
@@ -550,7 +551,8 @@ def opening_angle(h, x, y, h0, x_start, x_front, drop=0.02):
     """Opening angle ψ (degrees) of the track where h < (1−drop)·h0: the width W(x) of
     that region (along y) is fitted linearly between 15 % and 75 % of the way from
     x_start to x_front (the rear edge of the active zone), ψ = 2 atan(dW/dx / 2).
-    NaN if the track is too short (e.g. uphill avalanches)."""
+    NaN if the track is too short (e.g. uphill avalanches) or fills the periodic width
+    (≥ 95 % of Ly in the fitted range)."""
     dy = y[1] - y[0]
     W = (h < (1 - drop) * h0).sum(axis=1) * dy
     a = x_start + 0.15 * (x_front - x_start)
@@ -558,10 +560,29 @@ def opening_angle(h, x, y, h0, x_start, x_front, drop=0.02):
     sel = (x >= a) & (x <= b) & (W > 0)
     if sel.sum() < 5:
         return math.nan, math.nan
+    if W[sel].max() >= 0.95 * len(y) * dy:  # the track fills the periodic width: no angle
+        return math.nan, math.nan
     coef, cov = np.polyfit(x[sel], W[sel], 1, cov=True)
     slope, se = coef[0], math.sqrt(cov[0, 0])
     psi = math.degrees(2 * math.atan(slope / 2))
     return psi, math.degrees(2 * se / (4 + slope**2) * 2)
+
+
+def avalanche_kind(h0, delta, A_final, v_up, v_down, level):
+    """Kind of a 2D avalanche run started by a local perturbation of a static layer h0:
+
+    * ``"unstable-layer"``: λ(h0, δ) > 0, the static layer itself is linearly unstable
+      (h0 above the neutral curve h_c(δ), Eq. stab1): it fluidizes everywhere, there is
+      no avalanche track and no opening angle;
+    * ``"none"``: the perturbation decayed (max A < level at the end and no downhill
+      front was tracked), e.g. below the existence limit h_s(δ);
+    * ``"uphill"``: the rear edge climbs (uphill front speed > 0.05);
+    * ``"triangular"``: otherwise (the avalanche moves only downhill)."""
+    if growth_rate(h0, delta) > 0:
+        return "unstable-layer"
+    if float(np.max(A_final)) < level and not np.isfinite(v_down):
+        return "none"
+    return "uphill" if (np.isfinite(v_up) and v_up > 0.05) else "triangular"
 
 
 def _run_2d(q, *, Nx, Ny, dt, t_end, snapshots=(), storage=None, info=None, quiet=True,
@@ -598,7 +619,9 @@ def _run_2d(q, *, Nx, Ny, dt, t_end, snapshots=(), storage=None, info=None, quie
     # the rear (uphill) edge of the active zone (where A > level)
     xr = xu[np.isfinite(xu)][-1] if np.isfinite(xu).any() else Lx
     psi, psi_err = opening_angle(final[1].data, x, y, q["h0"], x0 + 2 * q["bump_width"], xr)
-    kind = "uphill" if (np.isfinite(vu) and vu > 0.05) else "triangular"
+    kind = avalanche_kind(q["h0"], q["delta"], final[0].data, vu, vd, q["level"])
+    if kind in ("unstable-layer", "none"):  # no avalanche track: no angle
+        psi = psi_err = math.nan
     return dict(kind=kind, opening_angle_deg=psi, opening_angle_fit_error=psi_err,
                 uphill_front_speed=vu, downhill_front_speed=vd, wall=wall, dt=dt,
                 snaps=snaps, grid=grid, final=final, track=(t, xu, xd))
