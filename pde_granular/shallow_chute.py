@@ -661,6 +661,12 @@ class ShallowChutePDE(GranularPDE):
         self._dt = dt if solver in ("euler", "runge-kutta", "rk", "adams-bashforth") else None
         use_fused = (self.fused and solver == "euler" and dt is not None
                      and not kwargs.get("adaptive", False) and backend in ("auto", "numba"))
+        if self.precision != "double" and not use_fused:
+            raise ParameterError(
+                f"precision={self.precision!r} applies only to the fused explicit Euler step "
+                f"(solver='euler' with a fixed dt, fused=True, backend 'auto' or 'numba'); "
+                f"got solver={solver!r}, dt={dt!r}, fused={self.fused}, backend={backend!r}. "
+                f"Use precision='double' for other solvers")
         if use_fused:
             solver = _FusedEulerSolver
             backend = "numba"

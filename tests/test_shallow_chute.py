@@ -136,6 +136,9 @@ def test_single_precision_error_is_far_below_the_time_step_error():
     assert abs(ShallowChutePDE.mass(ref) / m0 - 1) < 1e-12
     with pytest.raises(ParameterError, match="precision"):
         ShallowChutePDE(alpha=0.1, precision="half")
+    with pytest.raises(ParameterError, match="precision='single' applies only"):
+        ShallowChutePDE(**kw, precision="single").solve(s, t_range=1.0, dt=0.02,
+                                                        solver="runge-kutta", tracker=None)
 
 
 def test_open_chute_mass_balance_is_exact():
