@@ -271,7 +271,7 @@ def _euler_steps_parallel(A, H, work, priv, steps, kc, outflow, nblocks, rounds_
     shrinks by one row per side and step (row i needs the old rows i±1, so after m steps
     exactly the block's own rows are exact) — no thread waits for another inside a round.
     Between rounds each block publishes its `rounds_of` first and last rows in the shared
-    pair ``work[0:2]`` and, after the barrier at the end of the prange, fetches the m rows
+    pair ``work[0:2]`` (`work` needs only that pair) and, after the barrier at the end of the prange, fetches the m rows
     on either side of it from there. Each step's arithmetic is that of `_rows` on the full
     grid, so the result equals the serial one bit for bit (tested); the cost is
     ≈ m/(i1−i0) redundant rows per step and ≤ 4·rounds_of copied rows per block and round.
@@ -546,6 +546,14 @@ class ShallowChutePDE(GranularPDE):
         return (float(dx), float(inv_dy2), self.alpha, self.alpha_bar, self.beta,
                 self.delta0, self.influx, self.outflow, self.source)
 
+    def _constants(self, grid, dtype, c0, c1, tiny):
+        """(`kc`, outflow): the constants vector of the kernel `_rows` for this model on
+        `grid` in `dtype` ((c0, c1) = (0, 1) for the rate, (1, dt) for an Euler step)."""
+        dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source = \
+            self._kernel_args(grid)
+        return kernel_constants(dtype, c0, c1, tiny, dx, inv_dy2, alpha, alpha_bar, beta,
+                                delta0, J_in, source), outflow
+
     def evolution_rate(self, state, t: float = 0):
         """NumPy reference implementation of the same finite-volume scheme."""
         grid = state.grid
@@ -582,10 +590,7 @@ class ShallowChutePDE(GranularPDE):
     def make_evolution_rate(self, state, backend="numba"):
         """Compiled right-hand side (plain function calling the cached numba kernel; always
         in double precision, whatever `precision` says)."""
-        dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source = \
-            self._kernel_args(state.grid)
-        kc = kernel_constants(np.float64, 0.0, 1.0, 0.0, dx, inv_dy2, alpha, alpha_bar, beta,
-                              delta0, J_in, source)
+        kc, outflow = self._constants(state.grid, np.float64, 0.0, 1.0, 0.0)
 
         if state.grid.dim == 1:  # (nx,) fields as (nx, 1) arrays (py-pde jits rhs)
             def rhs(state_data, t):
@@ -617,15 +622,15 @@ class ShallowChutePDE(GranularPDE):
         ``data += dt·rate(data)`` in one compiled call (row blocks on `threads` numba
         threads if threads > 1), computed in `precision` (the state stays float64). This is
         what ``solve(..., solver="euler", dt=dt)`` runs."""
-        dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source = \
-            self._kernel_args(state.grid)
         dtype = PRECISIONS[self.precision]
-        kc = kernel_constants(dtype, 1.0, float(dt), A_TINY_OF[self.precision], dx, inv_dy2,
-                              alpha, alpha_bar, beta, delta0, J_in, source)
+        kc, outflow = self._constants(state.grid, dtype, 1.0, float(dt),
+                                      A_TINY_OF[self.precision])
         nblocks = min(self.threads_for(state.grid), state.grid.shape[0])
 
         nx, ny = (state.grid.shape + (1,))[:2]
-        work = np.empty((4, nx + 2, ny + 2), dtype)  # reused by every call of this stepper
+        # reused by every call of this stepper: the serial ping-pong needs two padded pairs,
+        # the threaded step one shared pair (plus a private ping-pong per block)
+        work = np.empty((4 if nblocks == 1 else 2, nx + 2, ny + 2), dtype)
         if nblocks > 1:
             priv = np.empty((nblocks, 4, nx + 2, ny + 2), dtype)
             rounds_of = max(1, min(32, nx // (4 * nblocks)))  # ≤ 25 % redundant rows

@@ -50,14 +50,15 @@ def c_reference(eq, state, steps, dt, repeat=3):
     (scripts/chute_step_reference.c, gcc -O3 -march=native -ffast-math), side by side, in
     both precisions, after checking that both give the same state. None if no gcc."""
     gcc = shutil.which("gcc")
+    if eq.alpha_bar != 0:  # the C file has no convective term
+        print("(C reference skipped: it assumes alpha_bar = 0)")
+        return None
     if gcc is None:
         print("(C reference skipped: no gcc)")
         return None
     src = Path(__file__).with_name("chute_step_reference.c")
     A, H = state[0].data, state[1].data
     nx, ny = A.shape
-    dx = state.grid.discretization[0]
-    inv_dy2 = 1.0 / state.grid.discretization[1] ** 2
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         for prec, dtype, ctype in (("double", np.float64, "double"),
@@ -66,8 +67,7 @@ def c_reference(eq, state, steps, dt, repeat=3):
             subprocess.run([gcc, "-O3", "-march=native", "-ffast-math", "-shared", "-fPIC",
                             f"-DREAL={ctype}", str(src), "-o", str(lib_path)], check=True)
             lib = ctypes.CDLL(str(lib_path))
-            kc = sc.kernel_constants(dtype, 1.0, dt, sc.A_TINY_OF[prec], dx, inv_dy2,
-                                     eq.alpha, 0.0, eq.beta, eq.delta0, eq.influx, eq.source)
+            kc, outflow = eq._constants(state.grid, dtype, 1.0, dt, sc.A_TINY_OF[prec])
             ptr = np.ctypeslib.ndpointer(dtype=dtype, flags="C_CONTIGUOUS")
             lib.euler_steps.argtypes = [ctypes.c_int, ctypes.c_int, ptr, ptr, ptr, ptr, ptr,
                                         ctypes.c_int, ctypes.c_int]
@@ -76,16 +76,16 @@ def c_reference(eq, state, steps, dt, repeat=3):
                 P = [np.ascontiguousarray(x, dtype=dtype) for x in sc._padded(A, H)]
                 Q = [x.copy() for x in P]
                 t0 = time.perf_counter()
-                which = lib.euler_steps(nx, ny, P[0], P[1], Q[0], Q[1], kc, int(eq.outflow),
+                which = lib.euler_steps(nx, ny, P[0], P[1], Q[0], Q[1], kc, int(outflow),
                                         steps)
                 best_c = min(best_c, time.perf_counter() - t0)
                 ref = (P, Q)[which]
                 An, Hn = A.copy(), H.copy()
                 work = np.empty((4, nx + 2, ny + 2), dtype)
-                sc._euler_steps(An, Hn, work, 1, kc, eq.outflow)  # compile outside the clock
+                sc._euler_steps(An, Hn, work, 1, kc, outflow)  # compile outside the clock
                 An, Hn = A.copy(), H.copy()
                 t0 = time.perf_counter()
-                sc._euler_steps(An, Hn, work, steps, kc, eq.outflow)
+                sc._euler_steps(An, Hn, work, steps, kc, outflow)
                 best_nb = min(best_nb, time.perf_counter() - t0)
             diff = max(abs(ref[0][1:-1, 1:-1] - An).max(), abs(ref[1][1:-1, 1:-1] - Hn).max())
             scale = np.finfo(dtype).eps * 1e3
