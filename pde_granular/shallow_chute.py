@@ -476,27 +476,40 @@ class ShallowChutePDE(GranularPDE):
             raise ParameterError("the cross-slope axis y must be periodic")
 
     def initial_state(self, grid, h0: float, A0: float = 0.0, *, bump_amplitude: float = 0.0,
-                      bump_position=None, bump_width: float = 5.0) -> FieldCollection:
+                      bump_position=None, bump_width: float = 5.0,
+                      front_amplitude: float = 0.0, front_position=None,
+                      front_width: float = 5.0) -> FieldCollection:
         """Uniform layer h = h0 with amplitude A0, plus an optional Gaussian bump of A
         (the paper's localized perturbation) of height `bump_amplitude` and width
-        `bump_width` at `bump_position` (x or (x, y); default x = L/4, y = Ly/2)."""
+        `bump_width` at `bump_position` (x or (x, y); default x = L/4, y = Ly/2), and/or
+        an optional front: A += `front_amplitude`·½[1 + tanh((x − x_f)/`front_width`)],
+        i.e. the layer below x_f = `front_position` (default L/4) fluidized — the
+        trigger whose rear edge climbs wherever an uphill front exists
+        (:func:`pde_granular.theory.uphill_front_existence_limit`)."""
         self._check_grid(grid)
         h0 = check_positive("h0", h0)
         A0 = check_positive("A0", A0, allow_zero=True)
         bump_amplitude = check_finite("bump_amplitude", bump_amplitude)
         bump_width = check_positive("bump_width", bump_width)
+        front_amplitude = check_positive("front_amplitude", front_amplitude, allow_zero=True)
+        front_width = check_positive("front_width", front_width)
         A = np.full(grid.shape, A0)
+        (x0, x1), *rest = grid.axes_bounds
+        coords = np.meshgrid(*grid.axes_coords, indexing="ij")
         if bump_amplitude:
-            (x0, x1), *rest = grid.axes_bounds
             if bump_position is None:
                 pos = [x0 + 0.25 * (x1 - x0)] + [0.5 * (a + b) for a, b in rest]
             else:
                 pos = list(np.atleast_1d(bump_position).astype(float))
                 if len(pos) != grid.dim:
                     raise ParameterError(f"bump_position needs {grid.dim} coordinate(s)")
-            r2 = sum((c - p) ** 2 for c, p in zip(np.meshgrid(*grid.axes_coords, indexing="ij"), pos))
+            r2 = sum((c - p) ** 2 for c, p in zip(coords, pos))
             bump = bump_amplitude * np.exp(-r2 / (2 * bump_width**2))
             A = A + np.where(np.abs(bump) < A_TINY, 0.0, bump)
+        if front_amplitude:
+            xf = x0 + 0.25 * (x1 - x0) if front_position is None else float(front_position)
+            step = front_amplitude * 0.5 * (1.0 + np.tanh((coords[0] - xf) / front_width))
+            A = A + np.where(step < A_TINY, 0.0, step)
         return FieldCollection([ScalarField(grid, A, label="A"),
                                 ScalarField(grid, np.full(grid.shape, h0), label="h")])
 

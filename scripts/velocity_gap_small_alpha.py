@@ -55,7 +55,9 @@ from pde.trackers.base import FinishedSimulation  # noqa: E402
 
 from pde_granular import ShallowChutePDE  # noqa: E402
 from pde_granular.runner import simulate  # noqa: E402
-from pde_granular.theory.chute import uphill_front_amplitude, velocity_gap_small_alpha  # noqa: E402
+from pde_granular.theory.chute import velocity_gap_small_alpha  # noqa: E402
+from pde_granular.theory.travelling_front import (alpha0_front_speed, far_field,  # noqa: E402
+                                                  front_problem)
 from trackers import FrontTracker  # noqa: E402
 from trackers.front import fit_speed  # noqa: E402
 
@@ -65,14 +67,6 @@ from trackers.front import fit_speed  # noqa: E402
 def app_c(alpha, beta, h0, delta=None):
     """App. C prediction (no validity check: the study goes beyond it on purpose)."""
     return velocity_gap_small_alpha(alpha, beta, h0, delta, check_validity=False)
-
-
-def alpha0_front_speed(delta, h0):
-    """Exact α = 0 speed of the uphill front of Eq. (A1) at h = h0 (the Nagumo front of
-    the cubic with roots 0 < A2 < A3): c0 = √(3/8)(A3 − 2A2), A2 + A3 = 32(2−δ)/(9π)."""
-    A3 = uphill_front_amplitude(delta, h0)
-    A2 = 32.0 * (2.0 - delta) / (9.0 * math.pi) - A3
-    return math.sqrt(3.0 / 8.0) * (A3 - 2.0 * A2)
 
 
 def v4_with_c0(alpha, beta, h0, delta):
@@ -86,48 +80,16 @@ def v4_with_c0(alpha, beta, h0, delta):
 
 # --- the travelling front of the same model, exactly (SciPy BVP) ------------------------
 #
-# In the co-moving coordinate ξ = x + Vt (the front moves uphill, to −x, for V > 0) Eq.
-# (conser) integrates to V(h − h0) = −α h³ A (Eq. front2), so h = h(A) and
-# h' = h_A A' with h_A = −(α/V) h³/(1 + 3(α/V) h² A); Eq. (A1) becomes the ODE
-#     A'' = V A' − λ(h, δ) A − c(δ) A² + ¾ A³,   δ = δ0 − β h_A A'.
-# For a given V we solve for the unknown δ0: A(0) = a_L, A'(0) = μ a_L (the decaying
-# solution ahead of the front, μ² − Vμ + λ(h0, δ0) = 0) and A(X) = A∞ (the fluidized root
-# at h∞ = h(A∞)). Parametrized by V the branch δ0(V) is regular through the fold, whose
-# minimum is (V0, δ_thr) of the continuum model: the exact values App. C approximates.
+# The BVP itself (co-moving frame, Eq. front2, far field) is in
+# pde_granular.theory.travelling_front; here it is solved for the unknown δ0 at given V and
+# h0. Parametrized by V the branch δ0(V) is regular through the fold, whose minimum is
+# (V0, δ_thr) of the continuum model: the exact values App. C approximates.
 
 def _tw_problem(alpha, beta, h0, V, a_left):
-    q = alpha / V
-
-    def h_of_A(A):
-        A = np.asarray(A, float)
-        h = np.full_like(A, h0)
-        for _ in range(40):  # Newton for h − h0 + q h³ A = 0 (h ≈ h0 for q h0² A ≪ 1)
-            h = h - (h - h0 + q * h**3 * A) / (1.0 + 3.0 * q * h**2 * A)
-        return h
-
-    def rhs(x, y, p):
-        A, Ap = y
-        h = h_of_A(A)
-        d = p[0] + beta * q * h**3 / (1.0 + 3.0 * q * h**2 * A) * Ap
-        lam = d - 1.0 - math.pi**2 / (4.0 * h * h)
-        c = 8.0 * (2.0 - d) / (3.0 * math.pi)
-        return np.vstack([Ap, V * Ap - lam * A - c * A * A + 0.75 * A**3])
-
-    def a_inf(d0):
-        A = 0.5
-        for _ in range(200):  # fixed point A = A3(δ0, h(A))
-            h = float(h_of_A(A))
-            lam = d0 - 1.0 - math.pi**2 / (4.0 * h * h)
-            b = 16.0 * (2.0 - d0) / (9.0 * math.pi)
-            A = b + math.sqrt(max(b * b + 4.0 * lam / 3.0, 0.0))
-        return A
-
-    def bc(ya, yb, p):
-        lam0 = p[0] - 1.0 - math.pi**2 / (4.0 * h0 * h0)
-        mu = 0.5 * (V + math.sqrt(max(V * V - 4.0 * lam0, 1e-14)))
-        return np.array([ya[0] - a_left, ya[1] - mu * a_left, yb[0] - a_inf(p[0])])
-
-    return rhs, bc, a_inf
+    """rhs, bc (unknown p = δ0) and A∞(δ0) of the travelling-front BVP at speed V: the
+    package's ``pde_granular.theory.travelling_front.front_problem`` with h0 given."""
+    rhs, bc, _ = front_problem(alpha, beta, a_left, V=V, h0=h0)
+    return rhs, bc, lambda d0: far_field(d0, h0, alpha / V)[0]
 
 
 def _guess_delta(alpha, beta, h0, V):

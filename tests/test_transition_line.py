@@ -73,7 +73,7 @@ def test_bracketed_point_converges_in_dx():
 
 def test_scene_quick_single_delta_writes_figure(tmp_path):
     res = run_scene("transition-line", dict(preset="fig8", deltas=[1.1], checks="",
-                                            check_deltas=[1.1], workers=1),
+                                            check_deltas=[1.1], workers=1, bvp_deltas=[1.1]),
                     RunContext(outdir=tmp_path, quiet=True), quick=True)
     for key in ("delta", "h_finite_alpha", "h_infinite_viscosity", "h_single_mode",
                 "h_finite_alpha_error", "error_estimate", "status"):
@@ -84,6 +84,12 @@ def test_scene_quick_single_delta_writes_figure(tmp_path):
     assert res["h_infinite_viscosity"][0] < h < res["h_c"][0]
     assert abs(h - 3.48) < 0.15  # dx=0.5 value 3.483 ± 0.010; dx=1 is ~1.5 % low
     assert (tmp_path / "transition_line.png").stat().st_size > 1000
+    # the existence limit of the uphill front (BVP, tests/test_travelling_front.py): above
+    # the α→0 line and not above the runs' line (the bump needs a thicker layer; measured
+    # 3.4645 against 3.43 ± 0.04 at dx=1, whose dx error is ~1.5 % low)
+    assert res["front_existence"]["status"] == ["fold"]
+    hf = res["h_front_existence"][0]
+    assert res["h_infinite_viscosity"][0] < hf < h + res["h_finite_alpha_error"][0] + 0.02 * h
 
 
 def test_small_alpha_limit_is_the_single_mode_line():

@@ -34,7 +34,9 @@ from ..runner import initial_state_or, run_info, simulate  # noqa: E402
 from ..shallow_chute import ShallowChutePDE  # noqa: E402
 from ..sweep import parallel_map  # noqa: E402
 from ..theory.chute import (HD_DELTA_MIN, transition_thickness,  # noqa: E402
-                             velocity_gap_small_alpha)
+                             uphill_front_amplitude, velocity_gap_small_alpha)
+from ..theory.travelling_front import (uphill_front_existence_limit,  # noqa: E402
+                                   uphill_front_existence_line)
 from .registry import scene  # noqa: E402
 
 PRESETS_2D = {
@@ -305,24 +307,47 @@ def velocity_gap(p, ctx):
         err = abs(rf["uphill_front_speed"] - V0) + abs(0.5 * (flo + fhi) - d_thr)
     ds = sorted(runs)
     speeds = [runs[d]["uphill_front_speed"] if runs[d]["kind"] == "uphill" else math.nan for d in ds]
+    tw, branch = _travelling_wave_check(p)
     path = ctx.figure_path("velocity_gap.png")
     if path is not None:
         plt = _plt()
         fig, ax = plt.subplots(figsize=(5, 4))
-        ax.plot(ds, speeds, "o-")
+        ax.plot(ds, speeds, "o-", label="1D A–h runs")
+        if branch is not None:
+            ax.plot(branch[1], branch[0], "-", lw=0.8, color="C2",
+                    label=f"travelling-wave BVP: V0={tw['V0']:.3f}")
         if np.isfinite(V0):
             ax.axhline(V0, ls=":", color="k", label=f"V0={V0:.3f}")
             ax.axvline(d_thr, ls="--", color="gray", label=f"δ_thr={d_thr:.4f}")
-            ax.legend()
+        ax.legend(fontsize=8)
         ax.set_xlabel("δ")
         ax.set_ylabel("uphill front speed V")
         ax.set_title(f"h0={p['h0']:g}, α={p['alpha']:g}, β={p['beta']:g}")
         _save(fig, path, 120)
     return {"delta": ds, "front_speed": speeds, "V0": V0, "delta_threshold": d_thr,
             "delta_threshold_error": d_err, "app_c_check": _app_c_check(p),
+            "travelling_wave": tw,
             "error_estimate": err,
             "error_estimate_of": "|ΔV0| + |Δδ_threshold| between the search at dx and at "
                                  "dx/2, dt/4"}
+
+
+def _travelling_wave_check(p):
+    """The exact cutoff of the continuum model at the scene's α, β, h0: the fold (V0,
+    δ_threshold) of the branch of travelling uphill fronts (SciPy BVP,
+    pde_granular.theory.travelling_front), independent of the time stepper. Returns (dict,
+    branch (V, δ0) or None); the dict says why it is missing if it is (ᾱ ≠ 0: the BVP has
+    no convective term; or no fold found)."""
+    if p["alpha_bar"] != 0:
+        return {"available": False, "reason": "alpha_bar != 0 (the BVP has no ᾱ term)"}, None
+    t0 = time.perf_counter()
+    try:
+        r = uphill_front_existence_limit(p["alpha"], p["beta"], h0=p["h0"])
+    except ParameterError as err:
+        return {"available": False, "reason": str(err)}, None
+    return ({"available": True, "V0": r["V0"], "delta_threshold": r["value"],
+             "delta_threshold_error": r["value_error"],
+             "wall_time_s": time.perf_counter() - t0}, r["branch"])
 
 
 # --- chute fed with a fixed flux -------------------------------------------------------
@@ -763,14 +788,19 @@ def opening_angle_scene(p, ctx):
 TRANSITION_PRESETS = {
     # Fig. stab (dot-dashed line, circles): β=0.25, α=0.05 (μ=0.4)
     "stab": dict(alpha=0.05, beta=0.25, deltas=[1.0, 1.05, 1.1, 1.15, 1.2], bump=1.0,
-                 bump_width=5.0, check_deltas=[1.05], check_bump=1.5, check_bump_width=10.0),
+                 bump_width=5.0, check_deltas=[1.05], check_bump=1.5, check_bump_width=10.0,
+                 bvp_deltas=[0.9, 0.95, 1.0, 1.05, 1.1, 1.15]),
     # Fig. 8 (dot-dashed line): β=3.15, α=0.025 (μ=0.2). A perturbation of amplitude 1
     # and width 5 decays in the subcritical layer at this β (see above): use 2 and 40.
     # (A still larger one, 3 and 80, reaches the outflow end at x = L and is not used.)
     "fig8": dict(alpha=0.025, beta=3.15, deltas=[0.65, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2], bump=2.0,
-                 bump_width=40.0, check_deltas=[0.65, 0.8], check_bump=1.0, check_bump_width=20.0),
+                 bump_width=40.0, check_deltas=[0.65, 0.8], check_bump=1.0, check_bump_width=20.0,
+                 bvp_deltas=[0.58, 0.6, 0.62, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0, 1.1, 1.2]),
 }
 TRANSITION_CHECKS = ("resolution", "perturbation", "duration")
+TRIGGERS = ("bump", "front")
+FRONT_TRIGGER_WIDTH = 5.0  # width of the tanh step of trigger='front'
+
 
 
 class _RearEdgeTracker(FrontTracker):
@@ -799,7 +829,10 @@ class _RearEdgeTracker(FrontTracker):
 def _rear_edge_run(kw):
     """One 1D run for the transition line (module level, for Dask).
 
-    kw: delta, h0, alpha, beta, alpha_bar, L, dx, dt, t_end, x0, bump, width, level, v_min.
+    kw: delta, h0, alpha, beta, alpha_bar, L, dx, dt, t_end, x0, bump, width, level, v_min
+    and optionally trigger: 'bump' (default; a Gaussian of A, height bump, width `width`, at
+    x0) or 'front' (A = A3(δ, h0)·½[1 + tanh((x − x0)/5)]: an avalanche's rear edge; it
+    climbs wherever an uphill front exists, i.e. down to the existence limit).
     Returns dict(kind='uphill' | 'triangular' | 'none', rear_speed (>0 = uphill),
     rear_speed_error, t_stop, outcome). 'uphill': the rear edge reached the top of the
     chute, or climbs at > max(v_min, 3·error) over the last third of the run;
@@ -810,8 +843,16 @@ def _rear_edge_run(kw):
     eq = ShallowChutePDE(alpha=kw["alpha"], beta=kw["beta"], delta0=kw["delta"],
                          alpha_bar=kw["alpha_bar"])
     grid = ShallowChutePDE.make_grid(kw["L"], N)
-    state = eq.initial_state(grid, kw["h0"], bump_amplitude=kw["bump"],
-                             bump_position=kw["x0"], bump_width=kw["width"])
+    if kw.get("trigger", "bump") == "front":  # the layer below x0 fluidized (A = A3)
+        try:
+            amp = uphill_front_amplitude(kw["delta"], kw["h0"])
+        except ParameterError:
+            amp = 1.0
+        state = eq.initial_state(grid, kw["h0"], front_amplitude=amp, front_position=kw["x0"],
+                                 front_width=FRONT_TRIGGER_WIDTH)
+    else:
+        state = eq.initial_state(grid, kw["h0"], bump_amplitude=kw["bump"],
+                                 bump_position=kw["x0"], bump_width=kw["width"])
     dt = _safe_dt(kw["dt"], grid.discretization[0], 1)
     t_end = float(kw["t_end"])
     margin = max(20.0, 2 * kw["width"])
@@ -837,7 +878,7 @@ def _rear_edge_run(kw):
 
 def _is_uphill(p, delta, h0, **over):
     """Whether a perturbation of a layer h0 at δ gives an uphill avalanche (one run)."""
-    kw = _front_kwargs(p, delta=delta, h0=h0)  # incl. the scene's v_min
+    kw = _front_kwargs(p, delta=delta, h0=h0, trigger=p.get("trigger", "bump"))
     kw.update(over)
     return _rear_edge_run(kw)["kind"] == "uphill"
 
@@ -900,6 +941,29 @@ def _transition_point(point):
                 status="bracketed", n_runs=len(runs))
 
 
+def _front_existence(p, deltas):
+    """The existence limit of the uphill front (SciPy BVP, the fold of the branch of
+    travelling fronts; pde_granular.theory.travelling_front) at the scene's deltas and
+    bvp_deltas, if `bvp` (and ᾱ = 0: the BVP has no convective term). Returns (line dict
+    or None, scene keys: h_front_existence, …_error, V0_front_existence at `deltas`,
+    front_existence = the whole line with its status per δ and wall time)."""
+    nan = [math.nan] * len(deltas)
+    if not int(p["bvp"]) or p["alpha_bar"] != 0:
+        why = "bvp=0" if not int(p["bvp"]) else "alpha_bar != 0 (the BVP has no ᾱ term)"
+        return None, {"h_front_existence": nan, "h_front_existence_error": nan,
+                      "V0_front_existence": nan, "front_existence": {"available": False,
+                                                                     "reason": why}}
+    t0 = time.perf_counter()
+    ds = sorted(set(deltas) | set(p["bvp_deltas"]))
+    line = uphill_front_existence_line(p["alpha"], p["beta"], ds)
+    at = {d: k for k, d in enumerate(line["delta"])}
+    line = dict(line, available=True, wall_time_s=time.perf_counter() - t0)
+    return line, {"h_front_existence": [line["h"][at[d]] for d in deltas],
+                  "h_front_existence_error": [line["h_error"][at[d]] for d in deltas],
+                  "V0_front_existence": [line["V0"][at[d]] for d in deltas],
+                  "front_existence": line}
+
+
 def _resolve_transition(p):
     if p["preset"] not in TRANSITION_PRESETS:
         raise ParameterError(f"unknown preset {p['preset']!r}; allowed: "
@@ -922,7 +986,10 @@ def _resolve_transition(p):
     check_range("h_max_factor", q["h_max_factor"], 1.0, 20.0)
     check_positive("v_min", q["v_min"])
     q["check_deltas"] = [float(d) for d in q["check_deltas"]]
-    for d in q["deltas"] + q["check_deltas"]:
+    q["bvp_deltas"] = [float(d) for d in q["bvp_deltas"]]
+    if q["trigger"] not in TRIGGERS:
+        raise ParameterError(f"unknown trigger {q['trigger']!r}; allowed: {', '.join(TRIGGERS)}")
+    for d in q["deltas"] + q["check_deltas"] + q["bvp_deltas"]:
         check_range("deltas", d, 0.56, 1.99)  # Eq. (int6) has a root for δ > ½ (NOTES 7)
     checks = [c for c in str(q["checks"]).replace(" ", "").split("+") if c]
     for c in checks:
@@ -938,14 +1005,15 @@ _TL_DEFAULTS = dict(preset="stab", deltas=[], alpha=None, beta=None, alpha_bar=0
                     bisect=12, h_tol=0.005, check_h_tol=0.001, step=1.1,
                     h_max_factor=4.0, v_min=0.1, L=1000.0, dx=0.5, dt=0.01, t_end=400.0,
                     x0=750.0, level=0.1, check_deltas=[],
-                    checks="resolution+perturbation+duration", workers=0, scheduler="")
+                    checks="resolution+perturbation+duration", workers=0, scheduler="",
+                    trigger="bump", bvp=1, bvp_deltas=[])
 _TL_QUICK = dict(deltas=[1.0, 1.1], h_tol=0.02, check_h_tol=0.005, dx=1.0, dt=0.02,
-                 t_end=250.0, L=700.0, x0=525.0, checks="resolution")
+                 t_end=250.0, L=700.0, x0=525.0, checks="resolution", bvp_deltas=[1.0, 1.1])
 
 
 @scene("transition-line-fig8", "Fig. 8: triangular/uphill boundary for β=3.15, α=0.025 (= transition-line preset=fig8)",
        defaults=dict(_TL_DEFAULTS, preset="fig8"),
-       quick=dict(_TL_QUICK, deltas=[0.8, 1.0], check_deltas=[0.8]),
+       quick=dict(_TL_QUICK, deltas=[0.8, 1.0], check_deltas=[0.8], bvp_deltas=[0.8, 1.0]),
        figure="Fig. 8",
        caption="Comparison of theoretical and experimental phase diagrams; dot-dashed: the "
                "boundary between triangular and uphill avalanches for β=3.15, α=0.025 (μ=0.2); "
@@ -1013,10 +1081,14 @@ def transition_line(p, ctx):
     for d, h, e in zip(deltas, h_fin, h_fin_err):
         rel2 = rel2_at[min(rel2_at, key=lambda c: abs(c - d))] if rel2_at else 0.0
         h_tot.append(math.sqrt(e * e + rel2 * h * h))
+    fe, fe_keys = _front_existence(p, deltas)
     path = ctx.figure_path("transition_line.png")
     if path is not None:
         plt = _plt()
         fig, ax = plt.subplots(figsize=(5.5, 4.5))
+        if fe is not None:
+            ax.plot(fe["delta"], fe["h"], "s-", ms=3, lw=1, color="C5",
+                    label="front existence limit (BVP)")
         # Eq. (int6) costs ~0.2 s per point: 25 points, denser near δ = ½
         dd = 0.5 + np.geomspace(0.06, 1.1, 25)
         ax.plot(dd, [transition_thickness(x, "infinite-viscosity") for x in dd], ":",
@@ -1037,7 +1109,7 @@ def transition_line(p, ctx):
         ax.set_title(f"triangular/uphill transition, β={p['beta']:g}, α={p['alpha']:g}")
         _save(fig, path, 120)
     errs = h_tot + [c["difference"] for cs in checks.values() for c in cs]
-    return {"delta": deltas, "h_finite_alpha": h_fin, "h_finite_alpha_error": h_fin_err,
+    return {**fe_keys, "delta": deltas, "h_finite_alpha": h_fin, "h_finite_alpha_error": h_fin_err,
             "h_finite_alpha_total_error": h_tot,
             "h_infinite_viscosity": [r["h_infinite_viscosity"] for r in res],
             "h_single_mode": [r["h_single_mode"] for r in res],
