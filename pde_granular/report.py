@@ -42,7 +42,7 @@ NOTES_BY_NAME = {
     "deep-avalanche": [3, 4, 10],
     "velocity-profile": [10],
     "stability": [7, 8],
-    "transition": [7, 8],
+    "transition": [7, 8, 14],
     "gap": [5, 6, 11, 12],
     "chute-flux": [13],
     "uphill": [5, 6, 11],

@@ -186,8 +186,9 @@ def test_reproduce_report(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["results"]["infra_toy"]["params"]["t_end"] == 0.5  # the quick setting
     notes = load_notes()
-    if notes:  # docs/paper-notes.md: NOTES.md's 11 items + 2 found by this project
-        assert len(notes) == 13 and "Rotating drum" in notes[2] and "T0" in notes[13]
+    if notes:  # docs/paper-notes.md: NOTES.md's 11 items + 3 found by this project
+        assert len(notes) == 14 and "Rotating drum" in notes[2] and "T0" in notes[13]
+        assert "int6" in notes[14]
     if "drum" in __import__("pde_granular.scenes", fromlist=["SCENES"]).SCENES:
         assert notes_for_scene(get_scene("drum")) == [2]
 
