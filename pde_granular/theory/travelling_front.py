@@ -21,10 +21,12 @@ tends to the single-mode line Eq. (cond0)/(hd), as √α where App. C's d2 > 0.
 It is the sharp, time-stepper-independent check of the 1D simulations
 (notes/issue-3-fig8.md, tests/test_travelling_front.py): runs started from a front
 (`transition-line --set trigger=front`) climb down to this limit to their O(dx) upwind
-error (δ ≥ 0.8 at Fig. 8's α, β); a localized bump, as in the paper, needs a thicker
-layer (a nucleation threshold above it); runs of finite length also count slow passages
-just below the fold (its saddle-node "ghost") as uphill. At β = 3.15 and δ ≲ 0.64 the
-limit lies below Eq. (int6) (docs/paper-notes.md item 14).
+error at δ ≥ 0.8 (Fig. 8's α, β); at δ ≲ 0.7 the fronts just above the fold are
+unstable and the stable ones need a layer up to 1.4 % thicker; a localized bump, as in
+the paper, needs a thicker layer still (a nucleation threshold above it); runs of finite
+length also count slow passages just below the fold (its saddle-node "ghost") as
+uphill. At β = 3.15 and δ ≲ 0.64 the limit lies below Eq. (int6) (docs/paper-notes.md
+item 14).
 """
 
 from __future__ import annotations
