@@ -98,5 +98,9 @@ def test_bad_inputs():
     with pytest.raises(ParameterError, match="seed"):
         uphill_front_existence_limit(0.025, 3.15, delta0=0.8, seed=2.0)  # below the line
     assert uphill_front(0.025, 3.15, 0.8, 3.0) is None  # far below the line: no front
+    with pytest.raises(ParameterError, match="X"):
+        uphill_front(0.025, 3.15, 0.8, 6.0, X=5.0)
+    with pytest.raises(ParameterError, match="h0"):
+        uphill_front(0.025, 3.15, 0.8, -1.0)
     with pytest.raises(ParameterError, match="trigger"):
         sc._resolve_transition(dict(sc._TL_DEFAULTS, trigger="kick"))

@@ -176,6 +176,7 @@ def uphill_front(alpha, beta, delta0, h0, *, X=150.0, n=1500, a_left=1e-5, tol=1
     check_positive("beta", beta, allow_zero=True)
     check_range("delta0", delta0, 0.5, 2.0, low_inclusive=False, high_inclusive=False)
     check_positive("h0", h0)
+    _check_mesh(X, n, a_left, tol)
     c0 = alpha0_front_speed(delta0, h0)
     if not c0 > 0:
         return None
@@ -192,6 +193,14 @@ def uphill_front(alpha, beta, delta0, h0, *, X=150.0, n=1500, a_left=1e-5, tol=1
             return None
         y, p = s.sol(x), s.p
     return _result(s, alpha, split)
+
+
+def _check_mesh(X, n, a_left, tol):
+    """The BVP's domain length X, initial mesh points n, A(0) = a_left and tolerance."""
+    check_range("X", X, 20.0, 1e5, why="the domain must hold the front and its far field")
+    check_range("n", n, 100, 1e7)
+    check_range("a_left", a_left, 1e-12, 1e-2, why="A(0) must be in the linear tail")
+    check_range("tol", tol, 1e-12, 1e-3)
 
 
 def _check(alpha, beta, delta0, h0):
@@ -213,6 +222,7 @@ def uphill_front_branch(alpha, beta, speeds, start, *, delta0=None, h0=None, X=1
     None where the BVP fails or its far field has no fluidized state. Give `delta0` (h0
     is the unknown) or `h0` (δ0 is)."""
     _check(alpha, beta, delta0, h0)
+    _check_mesh(X, n, a_left, tol)
     x = np.linspace(0.0, float(X), int(n))
     unknown = "h0" if delta0 is not None else "delta0"
     out, sol = [], start.sol
