@@ -36,7 +36,7 @@ from ..sweep import parallel_map  # noqa: E402
 from ..theory.chute import (HD_DELTA_MIN, transition_thickness,  # noqa: E402
                              uphill_front_amplitude, velocity_gap_small_alpha)
 from ..theory.travelling_front import (uphill_front_existence_limit,  # noqa: E402
-                                   uphill_front_existence_line)
+                                       uphill_front_existence_line)
 from .registry import scene  # noqa: E402
 
 PRESETS_2D = {
@@ -799,8 +799,7 @@ TRANSITION_PRESETS = {
 }
 TRANSITION_CHECKS = ("resolution", "perturbation", "duration")
 TRIGGERS = ("bump", "front")
-FRONT_TRIGGER_WIDTH = 5.0  # width of the tanh step of trigger='front'
-
+FRONT_TRIGGER_WIDTH = 5.0  # width of the tanh step of trigger='front' (its check: 4×)
 
 
 class _RearEdgeTracker(FrontTracker):
@@ -831,8 +830,9 @@ def _rear_edge_run(kw):
 
     kw: delta, h0, alpha, beta, alpha_bar, L, dx, dt, t_end, x0, bump, width, level, v_min
     and optionally trigger: 'bump' (default; a Gaussian of A, height bump, width `width`, at
-    x0) or 'front' (A = A3(δ, h0)·½[1 + tanh((x − x0)/5)]: an avalanche's rear edge; it
-    climbs wherever an uphill front exists, i.e. down to the existence limit).
+    x0) or 'front' (A = A3(δ, h0)·½[1 + tanh((x − x0)/w)], w = front_width, default 5:
+    an avalanche's rear edge; it climbs wherever a stable uphill front exists, i.e. down
+    to the existence limit of the travelling-wave BVP or just above it).
     Returns dict(kind='uphill' | 'triangular' | 'none', rear_speed (>0 = uphill),
     rear_speed_error, t_stop, outcome). 'uphill': the rear edge reached the top of the
     chute, or climbs at > max(v_min, 3·error) over the last third of the run;
@@ -849,7 +849,7 @@ def _rear_edge_run(kw):
         except ParameterError:
             amp = 1.0
         state = eq.initial_state(grid, kw["h0"], front_amplitude=amp, front_position=kw["x0"],
-                                 front_width=FRONT_TRIGGER_WIDTH)
+                                 front_width=kw.get("front_width", FRONT_TRIGGER_WIDTH))
     else:
         state = eq.initial_state(grid, kw["h0"], bump_amplitude=kw["bump"],
                                  bump_position=kw["x0"], bump_width=kw["width"])
@@ -1032,10 +1032,12 @@ _TL_QUICK = dict(deltas=[1.0, 1.1], h_tol=0.02, check_h_tol=0.005, dx=1.0, dt=0.
 def transition_line(p, ctx):
     """preset 'stab' (Fig. stab: β=0.25, α=0.05) or 'fig8' (Fig. 8: β=3.15, α=0.025);
     alpha, beta, deltas, bump, bump_width, check_deltas, check_bump, check_bump_width
-    override the preset. checks: any of resolution (dx/2 and dt/2), perturbation (bump
-    check_bump, width check_bump_width), duration (1.5× t_end), joined by '+'; each is a
-    bisection at each of check_deltas to check_h_tol, compared with a reference
-    bisection there."""
+    override the preset. trigger: 'bump' (the paper's localized perturbation) or 'front'
+    (the layer below x0 fluidized). checks: any of resolution (dx/2 and dt/2),
+    perturbation (bump check_bump, width check_bump_width; for trigger='front' a 4× wider
+    front), duration (1.5× t_end), joined by '+'; each is a bisection at each of
+    check_deltas to check_h_tol, compared with a reference bisection there. bvp=1 adds
+    the existence limit of the uphill front (travelling-wave BVP) at deltas ∪ bvp_deltas."""
     try:
         from ..theory.stationary import existence_thickness as h_s_of
     except ImportError:  # pragma: no cover - provided by the stationary theory
@@ -1052,7 +1054,9 @@ def transition_line(p, ctx):
     # result there and bisected to the finer tolerance check_h_tol (as is a reference
     # bisection), so that the change is resolved and not hidden by the bisection step
     over = {"resolution": dict(dx=p["dx"] / 2, dt=p["dt"] / 2),
-            "perturbation": dict(bump=p["check_bump"], width=p["check_bump_width"]),
+            "perturbation": (dict(bump=p["check_bump"], width=p["check_bump_width"])
+                             if p["trigger"] == "bump" else
+                             dict(front_width=4 * FRONT_TRIGGER_WIDTH)),
             "duration": dict(t_end=1.5 * p["t_end"])}
     t1 = time.perf_counter()
     checks = {c: [] for c in p["checks"]}
