@@ -5,9 +5,12 @@ Two observables:
   * the avalanche period T0 of `chute-flux` (J=0.4, α=0.025, β=3.15, δ=1; Fig. aval_fl).
 Each is computed on a ladder of grids (dx) with dt ∝ dx² (CFL-capped; Euler = the fused
 step) and, for
-the front speed, also with py-pde's RK4 ("runge-kutta") at the same dt; the error is the
-difference to a Richardson-extrapolated reference from the two finest Euler runs
-(first order in dx: upwind fluxes). Prints a table and writes a log-log PNG.
+the front speed, also with py-pde's RK4 ("runge-kutta") at the same dt. The front speed's
+error is against the exact speed of the travelling front of the same equations (SciPy
+BVP, ``pde_granular.theory.uphill_front``, independent of the time stepper); the
+period's against a Richardson-extrapolated reference from the two finest Euler runs
+(first order in dx: upwind fluxes), which is printed for the front speed too.
+Prints a table and writes a log-log PNG.
 
     python scripts/work_precision_chute.py [--tiny] [--outdir DIR]
 """
@@ -26,6 +29,7 @@ import numpy as np  # noqa: E402
 
 from pde_granular import ShallowChutePDE  # noqa: E402
 from pde_granular.runner import simulate  # noqa: E402
+from pde_granular.theory import uphill_front  # noqa: E402
 from trackers import AvalancheTracker, FrontTracker  # noqa: E402
 
 
@@ -81,6 +85,10 @@ def main(argv=None):
         # first-order Richardson extrapolation from the two finest Euler runs
         (dx1, v1), (dx2, v2) = [(r[2], r[4]) for r in eul[-2:]]
         ref = v2 + (v2 - v1) * dx2 / (dx1 - dx2)
+        if obs == "front speed":  # the exact travelling front (BVP) is the reference
+            exact = uphill_front(0.05, 0.25, 1.07, 5.5).V
+            print(f"front speed: BVP {exact:.6f}, Richardson from dx={dx1:g},{dx2:g}: {ref:.6f}")
+            ref = exact
         for method in ("euler", "rk4"):
             sel = [r for r in rows if r[0] == obs and r[1] == method]
             if not sel:
@@ -91,7 +99,7 @@ def main(argv=None):
                       f"{r[5]:8.2f}")
             ax.loglog([r[5] for r in sel], np.maximum(err, 1e-16), "o-", label=method)
         ax.set_xlabel("wall time (s)")
-        ax.set_ylabel(f"|{obs} − extrapolated|")
+        ax.set_ylabel(f"|{obs} − reference|")
         ax.set_title(f"{obs}: reference {ref:.5g}")
         ax.legend()
     fig.tight_layout()

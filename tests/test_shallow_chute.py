@@ -379,6 +379,11 @@ def test_scene_avalanche_1d_quick_keys():
     for key in ("kind", "uphill_front_speed", "downhill_front_speed", "error_estimate"):
         assert key in r
     assert r["kind"] == "uphill" and r["uphill_front_speed"] > 0.3
+    # the error estimate (2×|Δ| to dx/2: first order) against the true error, the distance
+    # to the exact travelling front of the BVP: measured 0.0231 vs 0.0179 (dx=1, the
+    # front at t=80 not yet quite steady); |Δ| alone (the old estimate) was 2.6× too small
+    true = r["error_vs_travelling_wave"]
+    assert 0.5 * r["error_estimate"] < true < 1.5 * r["error_estimate"]
 
 
 def test_avalanche_2d_kinds_no_track_no_angle():

@@ -35,7 +35,7 @@ from ..shallow_chute import ShallowChutePDE  # noqa: E402
 from ..sweep import parallel_map  # noqa: E402
 from ..theory.chute import (HD_DELTA_MIN, transition_thickness,  # noqa: E402
                              uphill_front_amplitude, velocity_gap_small_alpha)
-from ..theory.travelling_front import (uphill_front_existence_limit,  # noqa: E402
+from ..theory.travelling_front import (uphill_front, uphill_front_existence_limit,  # noqa: E402
                                        uphill_front_existence_line)
 from .registry import scene  # noqa: E402
 
@@ -98,6 +98,19 @@ def _reset_tracker(tr):
     if hasattr(tr, "open_event"):
         tr.open_event = None
         tr._last = None
+
+
+# The A–h runs are first order in dx (donor-cell upwind fluxes). Measured against the
+# exact travelling front (SciPy BVP): uphill front speed errors 3.4e-2, 2.1e-2, 1.1e-2,
+# 6.1e-3 at dx = 2, 1, 0.5, 0.25 (scripts/work_precision_chute.py). So a run at dx/2
+# differs from the run at dx by about *half* the latter's error: the error estimate of a
+# value computed at dx from the same computation at dx/2 is 2·|Δ| (Richardson, order 1).
+UPWIND_ORDER = 1
+
+
+def _error_from_finer(value, finer, order=UPWIND_ORDER):
+    """Error estimate of `value` (at dx) from the same quantity at dx/2 (Richardson)."""
+    return abs(value - finer) * 2**order / (2**order - 1)
 
 
 # --- 1D avalanche from a localized perturbation ---------------------------------------
@@ -222,7 +235,11 @@ def avalanche_1d(p, ctx):
     # error estimate: the same run at dx/2 (dt/4 keeps dt/dx² fixed)
     fine = _front_run_1d(**_front_kwargs(p, dx=p["dx"] / 2, dt=res["dt"] / 4))
     key = "uphill_front_speed" if res["kind"] == "uphill" else "downhill_front_speed"
-    err = abs(res[key] - fine[key])
+    err = _error_from_finer(res[key], fine[key])
+    tw = math.nan  # the exact speed of the travelling uphill front into h0 (BVP)
+    if res["kind"] == "uphill" and p["alpha_bar"] == 0:
+        f = uphill_front(p["alpha"], p["beta"], p["delta"], p["h0"])
+        tw = f.V if f is not None else math.nan
     path = ctx.figure_path("avalanche_1d.png")
     if path is not None:
         plt = _plt()
@@ -240,7 +257,10 @@ def avalanche_1d(p, ctx):
     return {"kind": res["kind"], "uphill_front_speed": res["uphill_front_speed"],
             "downhill_front_speed": res["downhill_front_speed"],
             "uphill_front_speed_fit_error": res["uphill_front_speed_error"],
-            "error_estimate": err, "error_estimate_of": key + " (run at dx/2, dt/4)",
+            "error_estimate": err,
+            "error_estimate_of": key + " (2×|Δ| to the run at dx/2, dt/4: first order)",
+            "uphill_front_speed_travelling_wave": tw,
+            "error_vs_travelling_wave": abs(res["uphill_front_speed"] - tw),
             "dx": res["dx"], "dt": res["dt"]}
 
 
@@ -304,7 +324,8 @@ def velocity_gap(p, ctx):
                 flo = mid
         if rf is None:
             rf = run(fhi, **fine)
-        err = abs(rf["uphill_front_speed"] - V0) + abs(0.5 * (flo + fhi) - d_thr)
+        err = (_error_from_finer(V0, rf["uphill_front_speed"])
+               + _error_from_finer(d_thr, 0.5 * (flo + fhi)))
     ds = sorted(runs)
     speeds = [runs[d]["uphill_front_speed"] if runs[d]["kind"] == "uphill" else math.nan for d in ds]
     tw, branch = _travelling_wave_check(p)
@@ -328,8 +349,8 @@ def velocity_gap(p, ctx):
             "delta_threshold_error": d_err, "app_c_check": _app_c_check(p),
             "travelling_wave": tw,
             "error_estimate": err,
-            "error_estimate_of": "|ΔV0| + |Δδ_threshold| between the search at dx and at "
-                                 "dx/2, dt/4"}
+            "error_estimate_of": "2(|ΔV0| + |Δδ_threshold|) between the search at dx and at "
+                                 "dx/2, dt/4 (first order)"}
 
 
 def _travelling_wave_check(p):
@@ -441,9 +462,9 @@ def chute_flux(p, ctx):
     final_f, trf, _ = _flux_run(pf, J, _flux_eq(pf, J).initial_state(gf, p["h0"]), 0.0, t_end,
                                 dt / 4)
     if regime == "avalanches":
-        err, err_of = abs(trf.period(t_min)[0] - T0), "avalanche_period"
+        err, err_of = _error_from_finer(T0, trf.period(t_min)[0]), "avalanche_period"
     else:
-        err = abs(final_f[1].average - final[1].average)
+        err = _error_from_finer(final[1].average, final_f[1].average)
         err_of = "mean thickness of the steady layer"
     path = ctx.figure_path("chute_flux.png")
     if path is not None:
@@ -465,7 +486,7 @@ def chute_flux(p, ctx):
     return {"regime": regime, "avalanche_period": T0, "avalanche_period_error": T0_err,
             "n_avalanches": n_av, "outflux_mean": outflux_mean, "mass_balance_error": exact,
             "mass_balance_error_sampled": sampled, "error_estimate": err,
-            "error_estimate_of": err_of + " (run at dx/2, dt/4)",
+            "error_estimate_of": err_of + " (2×|Δ| to the run at dx/2, dt/4: first order)",
             "mean_thickness": final[1].average}
 
 
@@ -1077,10 +1098,13 @@ def transition_line(p, ctx):
                                       h_changed=r["h"], h_changed_error=r["error"],
                                       difference=diff, relative_difference=diff / ref["h"],
                                       status=r["status"]))
-                rel2_at[dc] += (diff / ref["h"]) ** 2
+                # the resolution check's change is half the error at dx (first order)
+                scale = 2 ** UPWIND_ORDER / (2 ** UPWIND_ORDER - 1) if c == "resolution" else 1
+                rel2_at[dc] += (scale * diff / ref["h"]) ** 2
     wall_checks = time.perf_counter() - t1
     # total error of each point: bisection half-width and the relative changes of the
-    # checks at the nearest of check_deltas (scaled to h), added in quadrature
+    # checks at the nearest of check_deltas (scaled to h; the resolution change ×2, first
+    # order), added in quadrature
     h_tot = []
     for d, h, e in zip(deltas, h_fin, h_fin_err):
         rel2 = rel2_at[min(rel2_at, key=lambda c: abs(c - d))] if rel2_at else 0.0
@@ -1125,4 +1149,4 @@ def transition_line(p, ctx):
             "error_estimate": _max_finite(errs),
             "error_estimate_of": "h_finite_alpha: max of h_finite_alpha_total_error (bisection "
                                  "half-width ⊕ relative changes under the checks at "
-                                 "the nearest of check_deltas: dx/2 and dt/2, other perturbation, 1.5× t_end)"}
+                                 "the nearest of check_deltas: dx/2 and dt/2 (×2, first order), other perturbation, 1.5× t_end)"}
