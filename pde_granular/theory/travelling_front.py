@@ -231,7 +231,7 @@ def uphill_front_branch(alpha, beta, speeds, start, *, delta0=None, h0=None, X=1
         V = check_positive("speeds", V)
         rhs, bc, split = front_problem(alpha, beta, a_left, V=V, delta0=delta0, h0=h0)
         s = _solve_bvp(rhs, bc, x, sol.sol(np.minimum(x, sol.x[-1])), p=p, tol=tol,
-                                max_nodes=50000)
+                       max_nodes=50000)
         f = _result(s, alpha, split) if s.success else None
         if f is not None:
             sol, p = s, s.p
@@ -240,7 +240,8 @@ def uphill_front_branch(alpha, beta, speeds, start, *, delta0=None, h0=None, X=1
 
 
 def uphill_front_existence_limit(alpha, beta, *, delta0=None, h0=None, seed=None,
-                                 start=None, dv=None, X=150.0, n=1500, a_left=1e-5, tol=1e-6):
+                                 start=None, step=0.04, X=150.0, n=1500, a_left=1e-5,
+                                 tol=1e-6):
     """The fold of the branch of uphill fronts: the thinnest layer h0 (at fixed `delta0`)
     or the smallest δ0 (at fixed `h0`) in which a front travels, and its speed V0 there.
 
@@ -248,8 +249,8 @@ def uphill_front_existence_limit(alpha, beta, *, delta0=None, h0=None, seed=None
     uphill region: `seed` = h0 (default: the first of 1.3, 1.7, 2.2, 3× the α → 0 lower
     bound, Eq. int6, capped at 0.98 h_c, where a front is found) or δ0 (default
     δ*(h0) + 0.1, 0.2, 0.4, Eq. cond0). It is followed in V (along V it is single-valued:
-    the fold is in h0 or δ0, not in V) down in geometric steps V → V(1 − `dv`) (default
-    dv = 0.04, halved where the continuation fails) until the unknown has passed its minimum
+    the fold is in h0 or δ0, not in V) down in geometric steps V → V(1 − `step`) (default
+    0.04, halved where the continuation fails) until the unknown has passed its minimum
     by 2 steps; the minimum is then located by parabolas through 5 points on grids
     refined twice (×1/5).
 
@@ -289,7 +290,7 @@ def uphill_front_existence_limit(alpha, beta, *, delta0=None, h0=None, seed=None
         raise NoFrontFound(f"no uphill front found at the seed(s) {key}="
                              f"{', '.join(f'{x:.4g}' for x in seeds)} (alpha={alpha:g}, "
                              f"beta={beta:g}): give a seed {key} inside the uphill region")
-    f = 0.04 if dv is None else check_range("dv", dv, 0.0, 0.5, low_inclusive=False)
+    f = check_range("step", step, 0.0, 0.5, low_inclusive=False)
     f_min = f / 16
     kw = dict(delta0=delta0, h0=h0, X=X, n=n, a_left=a_left, tol=tol)
 
@@ -316,13 +317,13 @@ def uphill_front_existence_limit(alpha, beta, *, delta0=None, h0=None, seed=None
         raise ParameterError(
             f"the branch of uphill fronts (alpha={alpha:g}, beta={beta:g}, {key} unknown), "
             f"followed from V={Vs[0]:.4g} down to {Vs[-1]:.4g}, has no interior minimum: "
-            f"the fold is not resolved (try another seed or dv)")
+            f"the fold is not resolved (try another seed or step)")
     # 5-point parabolas must stay on the computed part of the branch (V >= Vs[-1])
     dv = min(Vs[i - 1] - Vs[i], 0.5 * (Vs[i] - Vs[-1]))
 
-    def refine(V_center, step, start, **over):
-        """Parabola through the unknown at 5 speeds V_center + step·(2, 1, 0, −1, −2)."""
-        Vg = V_center + step * np.arange(2, -3, -1)
+    def refine(V_center, h_v, start, **over):
+        """Parabola through the unknown at 5 speeds V_center + h_v·(2, 1, 0, −1, −2)."""
+        Vg = V_center + h_v * np.arange(2, -3, -1)
         sub = uphill_front_branch(alpha, beta, Vg, start, **dict(kw, **over))
         v = np.array([getattr(f, key) if f is not None else math.nan for f in sub])
         if not np.isfinite(v).all():
@@ -335,8 +336,8 @@ def uphill_front_existence_limit(alpha, beta, *, delta0=None, h0=None, seed=None
         raise ParameterError(f"the fold of the branch of uphill fronts near V={Vs[i]:.4g} "
                              f"could not be refined (alpha={alpha:g}, beta={beta:g})")
     history = [val]
-    for step in (dv / 5, dv / 25):
-        V0n, valn, f0n = refine(V0, step, f0)
+    for h_v in (dv / 5, dv / 25):
+        V0n, valn, f0n = refine(V0, h_v, f0)
         if not math.isfinite(valn):
             break
         V0, val, f0 = V0n, valn, f0n
