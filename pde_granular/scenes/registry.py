@@ -11,14 +11,22 @@ with their numerical error estimate. Register it with the :func:`scene` decorato
         ...
         return {"front_speed": v, "front_speed_theory": v0, "error_estimate": err}
 
-The registry validates parameters (unknown names and wrong types are errors naming the
-allowed keys), measures ``wall_time_s`` and checks that every result reports an
-``error_estimate``.
+The registry validates parameters before any work (unknown names and wrong types are
+errors naming the allowed keys; ``limits=`` gives each numeric parameter its allowed
+range), measures ``wall_time_s`` and checks that every result reports an
+``error_estimate``. A scene with an exact or independent reference returns its verdicts
+(``checks``, ``status``; see :mod:`pde_granular.analysis.verdict`); a ``disagrees`` is
+printed on stderr. ``coverage=`` lists parameter points at which the coverage check
+(:mod:`pde_granular.analysis.coverage`) compares the error estimates with the true
+errors. Results are strict JSON: a non-finite number becomes ``null`` and its key is
+listed in ``nonfinite`` with the value it had.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import sys
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -27,7 +35,68 @@ import numpy as np
 
 from ..errors import ParameterError
 
-__all__ = ["Scene", "RunContext", "scene", "SCENES", "get_scene", "run_scene", "parse_assignment"]
+__all__ = ["Scene", "RunContext", "Limit", "CoveragePoint", "scene", "SCENES", "get_scene",
+           "run_scene", "parse_assignment"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Limit:
+    """Allowed range of a numeric scene parameter (checked before the scene runs).
+
+    ``integer=True`` also requires an integer; for list parameters every element is
+    checked; ``allow=`` lists extra values accepted outside the range (e.g. 0 = "off").
+    """
+
+    low: float = -math.inf
+    high: float = math.inf
+    low_inclusive: bool = True
+    high_inclusive: bool = True
+    integer: bool = False
+    why: str = ""
+    allow: tuple = ()
+
+    def describe(self) -> str:
+        lb = "[" if self.low_inclusive else "("
+        hb = "]" if self.high_inclusive else ")"
+        text = f"{lb}{self.low:g}, {self.high:g}{hb}"
+        if self.integer:
+            text = "integer in " + text
+        if self.allow:
+            text += " or " + ", ".join(repr(a) for a in self.allow)
+        return text
+
+    def validate(self, scene_name: str, key: str, value) -> None:
+        values = value if isinstance(value, (list, tuple)) else [value]
+        for v in values:
+            if v in self.allow:
+                continue
+            ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+            if ok:
+                x = float(v)
+                ok = math.isfinite(x) or (x == self.high == math.inf)
+                ok = ok and (x >= self.low if self.low_inclusive else x > self.low)
+                ok = ok and (x <= self.high if self.high_inclusive else x < self.high)
+                ok = ok and (not self.integer or float(x).is_integer())
+            if not ok:
+                extra = f" ({self.why})" if self.why else ""
+                raise ParameterError(f"{scene_name}: parameter {key}={v!r} is outside the "
+                                     f"allowed range {self.describe()}{extra}")
+
+
+@dataclasses.dataclass(frozen=True)
+class CoveragePoint:
+    """A parameter point at which the coverage check runs a scene.
+
+    ``quick`` runs it at the scene's quick settings (before `params`); ``slow`` puts it
+    behind the ``slow`` test marker; ``floor`` is the absolute error below which the
+    estimate need not be within 10× of the true error.
+    """
+
+    params: dict
+    quick: bool = True
+    slow: bool = False
+    floor: float = 0.0
+    label: str = ""
 
 
 @dataclasses.dataclass
@@ -100,7 +169,9 @@ class Scene:
     caption: str = ""
     paper: str = ""  # what the paper reports, for the reproduction report
     time_dependent: bool = True
-    notes: tuple = ()  # items of the paper's NOTES.md (corrections) this scene relies on
+    notes: tuple = ()  # items of docs/paper-notes.md (corrections) this scene relies on
+    limits: dict = dataclasses.field(default_factory=dict)  # parameter -> Limit
+    coverage: tuple = ()  # CoveragePoint records for the coverage check
 
     def resolve(self, overrides: dict | None = None, *, quick: bool = False) -> dict:
         """Defaults, then quick settings, then user overrides (validated)."""
@@ -114,6 +185,9 @@ class Scene:
                     f"unknown parameter {key!r} for scene {self.name!r}; allowed: {allowed}"
                 )
             p[key] = _coerce(self.name, key, value, self.defaults[key])
+        for key, limit in self.limits.items():
+            if key in p and p[key] is not None:
+                limit.validate(self.name, key, p[key])
         return p
 
 
@@ -122,8 +196,15 @@ SCENES: dict[str, Scene] = {}
 
 def scene(name: str, description: str, *, defaults: dict, quick: dict | None = None,
           figure: str = "", caption: str = "", paper: str = "", time_dependent: bool = True,
-          notes: tuple = ()):
-    """Decorator registering a scene function under `name`."""
+          notes: tuple = (), limits: dict | None = None, coverage=()):
+    """Decorator registering a scene function under `name`.
+
+    `limits` maps parameter names to :class:`Limit` (or ``(low, high)`` tuples,
+    inclusive); `coverage` is a sequence of :class:`CoveragePoint` (or plain parameter
+    dicts).
+    """
+    lim = {k: (v if isinstance(v, Limit) else Limit(*v)) for k, v in (limits or {}).items()}
+    cov = tuple(c if isinstance(c, CoveragePoint) else CoveragePoint(dict(c)) for c in coverage)
 
     def register(func):
         if name in SCENES:
@@ -133,8 +214,15 @@ def scene(name: str, description: str, *, defaults: dict, quick: dict | None = N
                 raise RuntimeError(f"scene {name!r}: quick key {key!r} not in defaults")
         if time_dependent and "t_end" not in defaults:
             raise RuntimeError(f"time-dependent scene {name!r} must accept t_end")
+        for key in lim:
+            if key not in defaults:
+                raise RuntimeError(f"scene {name!r}: limit for unknown parameter {key!r}")
+        for point in cov:
+            for key in point.params:
+                if key not in defaults:
+                    raise RuntimeError(f"scene {name!r}: coverage key {key!r} not in defaults")
         SCENES[name] = Scene(name, func, description, dict(defaults), dict(quick or {}),
-                             figure, caption, paper, time_dependent, tuple(notes))
+                             figure, caption, paper, time_dependent, tuple(notes), lim, cov)
         return func
 
     return register
@@ -169,7 +257,15 @@ def run_scene(name: str, overrides: dict | None = None, ctx: RunContext | None =
     result.setdefault("wall_time_s", wall)
     out = {"scene": name, "params": p}
     out.update(result)
-    return _jsonable(out)
+    nonfinite: dict = {}
+    out = _jsonable(out, nonfinite)
+    if nonfinite:
+        out["nonfinite"] = nonfinite
+    for rec in out.get("checks", []):
+        if rec.get("status") == "disagrees":
+            print(f"pde-granular: {name}: {rec['quantity']} disagrees with its reference "
+                  f"({rec.get('source') or 'reference'}): {rec.get('reason', '')}", file=sys.stderr)
+    return out
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
@@ -206,22 +302,29 @@ def _coerce(scene_name: str, key: str, value, default):
     return text
 
 
-def _jsonable(obj):
-    """Convert NumPy types and arrays to JSON-serialisable Python objects."""
+def _jsonable(obj, nonfinite: dict | None = None, path: str = ""):
+    """Convert NumPy types and arrays to strict-JSON Python objects.
+
+    Non-finite floats become None; their paths and values (``"inf"``, ``"-inf"``,
+    ``"nan"``) are collected in `nonfinite` when given.
+    """
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): _jsonable(v, nonfinite, f"{path}.{k}" if path else str(k))
+                for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [_jsonable(v, nonfinite, f"{path}[{i}]") for i, v in enumerate(obj)]
     if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
+        return _jsonable(obj.tolist(), nonfinite, path)
     if isinstance(obj, (np.floating,)):
-        return float(obj)
+        return _jsonable(float(obj), nonfinite, path)
     if isinstance(obj, (np.integer,)):
         return int(obj)
     if isinstance(obj, np.bool_):
         return bool(obj)
     if isinstance(obj, Path):
         return str(obj)
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None if np.isnan(obj) else obj
+    if isinstance(obj, float) and not math.isfinite(obj):
+        if nonfinite is not None and not (isinstance(nonfinite, dict) and len(nonfinite) > 50):
+            nonfinite[path] = str(obj)
+        return None
     return obj
