@@ -36,7 +36,8 @@ def _finite(x) -> bool:
 
 
 def check(quantity: str, value, reference, error, *, reference_error: float = 0.0,
-          units: str = "", source: str = "", reason: str = "", floor: float = 0.0) -> dict:
+          units: str = "", source: str = "", reason: str = "", floor: float = 0.0,
+          explanation: str = "") -> dict:
     """One verdict record: `value` ± `error` against `reference` ± `reference_error`.
 
     Args:
@@ -51,13 +52,16 @@ def check(quantity: str, value, reference, error, *, reference_error: float = 0.
             then ``undetermined`` whatever the numbers say)
         floor: absolute error below which the coverage check does not ask the estimate to
             be within 10× of the true error (round-off of the reference and of the value)
+        explanation: for a known, understood disagreement (a model property the package
+            found, a reference that is not the same quantity): the text, or a link to
+            ``docs/paper-notes.md``, shown beside ``disagrees`` in the report
 
     Returns:
         dict with the arguments, ``true_error`` = |value − reference| and ``status``
     """
     rec = {"quantity": quantity, "units": units, "value": value, "reference": reference,
            "error": error, "reference_error": reference_error, "source": source,
-           "floor": floor}
+           "floor": floor, "explanation": explanation}
     if reason:
         rec.update(status=UNDETERMINED, reason=reason, true_error=None)
         return rec

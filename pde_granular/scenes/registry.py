@@ -28,6 +28,7 @@ import dataclasses
 import math
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Callable
 
@@ -125,6 +126,8 @@ class RunContext:
     #: ``state = pde_granular.runner.initial_state_or(ctx, default_state)``
     initial_state: Any = None
     initial_state_path: Path | None = None
+    #: figures that failed to draw (the result is kept; ``run_scene`` reports them)
+    figure_errors: list = dataclasses.field(default_factory=list)
 
     def figure_path(self, name: str) -> Path | None:
         """Path for a figure file called `name` (None if figures are disabled)."""
@@ -138,7 +141,10 @@ class RunContext:
                     figsize=(6.0, 4.0), dpi: int = 110) -> Path | None:
         """Draw a figure with ``draw(fig, axes)`` and save it as `name` (PNG, Agg).
 
-        Does nothing (returns None) when figures are disabled (``outdir`` is None).
+        Does nothing (returns None) when figures are disabled (``outdir`` is None). A
+        figure that fails to draw is a warning (kept in ``figure_errors`` and in the
+        result's ``figure_errors``), never a lost result: scenes compute and return their
+        numbers first and draw with this method.
         """
         path = self.figure_path(name)
         if path is None:
@@ -153,6 +159,10 @@ class RunContext:
             draw(fig, axes.ravel() if axes.size > 1 else axes[0, 0])
             fig.tight_layout()
             fig.savefig(path, dpi=dpi)
+        except Exception as err:  # noqa: BLE001 - a figure must never lose a result
+            self.figure_errors.append(f"{name}: {type(err).__name__}: {err}")
+            warnings.warn(f"figure {name} could not be drawn: {err}", RuntimeWarning, stacklevel=2)
+            return None
         finally:
             plt.close(fig)
         return path
@@ -255,6 +265,8 @@ def run_scene(name: str, overrides: dict | None = None, ctx: RunContext | None =
     if "error_estimate" not in result:
         raise RuntimeError(f"scene {name!r} returned no error_estimate")
     result.setdefault("wall_time_s", wall)
+    if ctx.figure_errors:
+        result["figure_errors"] = list(ctx.figure_errors)
     out = {"scene": name, "params": p}
     out.update(result)
     nonfinite: dict = {}
