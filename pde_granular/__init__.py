@@ -24,4 +24,12 @@ from .vertical_shear import VerticalShearPDE  # noqa: E402  Sec. V B
 
 __all__ = ["GranularError", "ParameterError", "SimulationBlowUp", "OrderParameterPDE",
            "ShallowChutePDE", "DeepLayerPDE", "RotatingDrumPDE", "CouettePDE",
-           "VerticalShearPDE"]
+           "VerticalShearPDE", "open_run"]
+
+
+def __getattr__(name):  # lazy: the stored-run reader imports the storage layer
+    if name == "open_run":
+        from .rundata import open_run
+
+        return open_run
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
