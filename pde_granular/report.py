@@ -1,6 +1,6 @@
 """``pde-granular reproduce``: run every scene and write a report with figures.
 
-Writes ``OUTDIR/index.md`` — per scene: the paper's figure caption, our figure(s), what
+Writes ``OUTDIR/index.md`` and the same as a static page ``OUTDIR/index.html`` — per scene: the paper's figure caption, our figure(s), what
 the paper reports beside our numbers (with the reference value, e.g. a closed form, next
 to each number when the scene returns ``<key>_theory``/``<key>_paper``), our error
 estimates and wall times, every verdict against an exact or independent reference
@@ -209,6 +209,9 @@ def reproduce(outdir: Path, quick: bool = False, only=None, quiet: bool = False,
                "coverage": cov_rows, "total_wall_time_s": total}
     (outdir / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1, allow_nan=False))
     _write_index(outdir, scenes, names, results, failures, quick, total, cov_rows)
+    from .report_html import write_html
+
+    write_html(outdir / "index.md")
     if not quiet:
         print(f"[reproduce] wrote {outdir / 'index.md'} ({len(results)} scenes, "
               f"{len(failures)} failed, {total:.0f} s)")

@@ -272,12 +272,27 @@ def run_scene(name: str, overrides: dict | None = None, ctx: RunContext | None =
     nonfinite: dict = {}
     out = _jsonable(out, nonfinite)
     if nonfinite:
-        out["nonfinite"] = nonfinite
+        out["nonfinite"] = _summarise_nonfinite(nonfinite)
     for rec in out.get("checks", []):
         if rec.get("status") == "disagrees":
             print(f"pde-granular: {name}: {rec['quantity']} disagrees with its reference "
                   f"({rec.get('source') or 'reference'}): {rec.get('reason', '')}", file=sys.stderr)
     return out
+
+
+def _summarise_nonfinite(paths: dict) -> dict:
+    """``{"h_c[0]": "nan", "h_c[1]": "nan", "x": "inf"}`` → ``{"h_c": "nan at 2 entries",
+    "x": "inf"}``: one entry per key, array elements counted."""
+    out: dict = {}
+    for path, value in paths.items():
+        key = path.split("[", 1)[0]
+        if key == path:
+            out[key] = value
+        else:
+            kinds, n = out.get(key, ("", 0)) if isinstance(out.get(key), tuple) else ("", 0)
+            kinds = ",".join(sorted(set(filter(None, kinds.split(",") + [value]))))
+            out[key] = (kinds, n + 1)
+    return {k: (f"{v[0]} at {v[1]} entries" if isinstance(v, tuple) else v) for k, v in out.items()}
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
@@ -336,7 +351,7 @@ def _jsonable(obj, nonfinite: dict | None = None, path: str = ""):
     if isinstance(obj, Path):
         return str(obj)
     if isinstance(obj, float) and not math.isfinite(obj):
-        if nonfinite is not None and not (isinstance(nonfinite, dict) and len(nonfinite) > 50):
+        if nonfinite is not None:
             nonfinite[path] = str(obj)
         return None
     return obj
