@@ -1,0 +1,29 @@
+"""Bifurcation analysis of the package's models: continuation of steady states through
+folds, their stability, and the location of folds and Hopf points.
+
+    problem      SteadyProblem: F(u; p) on the flat state vector, Jacobian, ∂F/∂p
+    jacobian     coloured central finite differences on a sparsity pattern
+    newton       Newton's method with sparse LU
+    arclength    pseudo-arclength continuation (ContinuationSettings, continuation)
+    stability    leading eigenvalues (dense or shift-invert ARPACK)
+    bifurcations fold and Hopf test functions and their location
+    branch       Branch / SpecialPoint result objects (HDF5, dict)
+    adapters     SteadyProblem builders for the package's models
+    periodic     periodic orbits by shooting, Floquet multipliers
+"""
+
+from .arclength import ContinuationSettings, continuation
+from .branch import Branch, SpecialPoint
+from .newton import newton
+from .problem import SteadyProblem
+from .stability import leading_eigenvalues
+
+__all__ = [
+           "Branch",
+           "ContinuationSettings",
+           "SpecialPoint",
+           "SteadyProblem",
+           "continuation",
+           "leading_eigenvalues",
+           "newton",
+]

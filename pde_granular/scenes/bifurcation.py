@@ -1,0 +1,459 @@
+"""Bifurcation analysis of the discretised models (continuation, stability, folds, Hopf).
+
+chute-branch    the stationary OP chute branch at fixed δ through its fold h_s (Eq. hmin)
+couette-branch  the Couette sliding branch against W and its Hopf point W_H
+drum-branch     the drum's steady flow against Ω and its Hopf point Ω_c
+
+Every boundary is computed on the discretised model (pde_granular.continuation) on
+several grids; its error estimate is Richardson's with the order measured from three
+grids (ratio 2), widened by ``SAFETY``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..analysis import attach_checks, check, richardson_error
+from ..errors import ParameterError
+from .registry import CoveragePoint, Limit, scene
+
+#: widening of the Richardson estimate (pre-asymptotic higher-order terms)
+SAFETY = 2.0
+
+
+def grid_convergence(values, ratio: float = 2.0) -> dict:
+    """Measured order and Richardson error of the finest of ≥ 3 values on grids refined
+    by `ratio`. If the last two differences do not shrink (no asymptotic order), the
+    estimate is the sum of the last two differences (no extrapolation)."""
+    v = [float(x) for x in values]
+    if len(v) < 3:
+        raise ParameterError("grid convergence needs at least 3 grids (levels >= 3)")
+    d1, d2 = v[-2] - v[-3], v[-1] - v[-2]
+    out = {"values": v, "differences": [d1, d2]}
+    if d2 == 0.0:
+        out.update(order=math.inf, error=0.0, note="finest two grids agree to rounding")
+        return out
+    q = d1 / d2
+    if q > 1.05:
+        p = math.log(q) / math.log(ratio)
+        err = richardson_error(v[-2], v[-1], p, ratio=ratio, safety=SAFETY)
+        out.update(order=p, error=err, note="")
+    else:
+        out.update(order=None, error=abs(d1) + abs(d2),
+                   note=f"differences {d1:.3g}, {d2:.3g} do not shrink: no asymptotic order")
+    return out
+
+
+def _save_branch(ctx, branch, name):
+    if ctx.outdir is None:
+        return None
+    path = ctx.figure_path(name)
+    return str(branch.save(path))
+
+
+# ===================================================================== chute-branch
+def _chute_one(delta, n, h_start, h_check, theory_lower):
+    from ..continuation import continuation, newton
+    from ..continuation.adapters import chute_problem
+    from ..continuation.stability import leading_eigenvalues
+
+    pb = chute_problem(delta, n)
+    xi = -1.0 + (np.arange(n) + 0.5) / n
+    u0 = np.interp(xi * h_start, theory_lower.z, theory_lower.rho)
+
+    def stop(u, h):
+        return "upper branch reached rho == 1" if u[-1] > 1.0 - 1e-4 else None
+
+    br = continuation(pb, u0, h_start, direction=-1, ds=0.1, ds_max=0.5,
+                      p_max=h_start * (1 + 1e-9), max_steps=600, stop=stop)
+    fold = br.first("fold")
+    out = {"branch": br, "fold": fold}
+    if fold is None:
+        return out
+    k = fold.index
+    lower = slice(0, k + 1)
+    upper = slice(k + 1, len(br))
+    out["lower_stable"] = bool(np.all(br.n_unstable[lower] == 0))
+    # past h_c (1 < δ < 2) the continuation crosses ρ ≡ 1 (a transcritical point) onto
+    # profiles with ρ > 1: those points are not part of the physical upper branch
+    phys = br.observables["rho_surface"][upper] < 1.0
+    out["upper_unstable_one"] = bool(np.all(br.n_unstable[upper][phys] == 1))
+    # J/μ at h_check on both branches: Newton at fixed h from the nearest branch point
+    for name, sl in (("lower", lower), ("upper", upper)):
+        hs_ = br.param[sl]
+        if hs_.size == 0 or not (hs_.min() <= h_check <= hs_.max()):
+            out[f"flux_{name}"] = math.nan
+            continue
+        i = int(np.argmin(np.abs(hs_ - h_check))) + sl.start
+        res = newton(pb, br.states[i], h_check, tol=1e-12)
+        out[f"flux_{name}"] = pb.measure(res.u, h_check)["flux_over_mu"] if res.converged else math.nan
+    lam = leading_eigenvalues(pb.J(np.ones(n), h_check), 4, method="dense" if n <= 400 else "auto")
+    out["static_eigenvalue"] = float(lam[0].real)
+    return out
+
+
+def _minimiser_error(delta, rho_s, hs):
+    """Accuracy of the surface value at the minimum of h(ρ0) (Eq. hmin): a minimiser of
+    a function known to relative accuracy ε ≈ 4e-16 is determined only to
+    √(2ε h_s / |h''|); h'' by central differences (flat near δ = 2, where the fold
+    disappears)."""
+    from ..theory import thickness_of_surface_value
+
+    e = 1e-3 * min(rho_s, 1.0 - rho_s)
+    hpp = (thickness_of_surface_value(rho_s + e, delta) - 2 * hs
+           + thickness_of_surface_value(rho_s - e, delta)) / e**2
+    return float(max(math.sqrt(2 * 4e-16 * hs / max(abs(hpp), 1e-300)), 1e-11))
+
+
+_CHUTE_COVERAGE = [
+    CoveragePoint(dict(delta=0.8), quick=True, floor=1e-9, label="delta=0.8"),
+    CoveragePoint(dict(delta=1.5), quick=True, floor=1e-9, label="delta=1.5 (fold below h_c)"),
+    CoveragePoint(dict(delta=0.5 + 1e-3, n=40), quick=True, slow=True, floor=1e-9,
+                  label="delta=1/2+1e-3"),
+    CoveragePoint(dict(delta=1.0 - 1e-6), quick=True, floor=1e-9, label="delta=1-1e-6"),
+]
+
+
+@scene("chute-branch",
+       "stationary OP chute branch at fixed δ continued in h through its fold h_s (discretised PDE)",
+       defaults=dict(delta=0.8, n=40, levels=3, h_start=0.0, h_check=0.0),
+       quick=dict(n=20),
+       figure="Fig. h_j", caption="Thickness h of the stationary flow against J/μ: the lower "
+       "branch is stable, the upper (dashed) unstable; they meet at the existence limit h_s.",
+       paper="h_s from Eq. (hmin); lower branch stable, upper unstable (Sec. III A)",
+       time_dependent=False,
+       limits=dict(delta=Limit(0.5, 2.0, low_inclusive=False, high_inclusive=False,
+                               why="the fold h_s < h_c exists for 1/2 < delta < 2"),
+                   n=Limit(8, 4000, integer=True, why="cells across the layer (coarsest grid)"),
+                   levels=Limit(3, 6, integer=True, why="grids n, 2n, 4n, ... for the order"),
+                   h_start=Limit(0.0, 200.0, why="0 = twice h_s"),
+                   h_check=Limit(0.0, 200.0, why="0 = automatic")),
+       coverage=_CHUTE_COVERAGE)
+def chute_branch(p, ctx):
+    """error_estimate: Richardson error of the fold thickness on the finest grid with
+    the order measured from the three finest grids (×2); location tolerance ~1e-20."""
+    from ..theory import (
+        existence_thickness,
+        flux_thickness_curve,
+        neutral_thickness,
+        stationary_profiles,
+    )
+
+    delta = float(p["delta"])
+    hs = float(existence_thickness(delta))
+    hc = float(neutral_thickness(delta)) if delta > 1 else math.inf
+    h_start = p["h_start"] or 2.0 * hs
+    if h_start <= hs:
+        raise ParameterError(f"h_start={h_start:g} must exceed h_s={hs:.6g} (delta={delta:g})")
+    h_check = p["h_check"] or (0.5 * (hs + hc) if delta > 1 else 1.3 * hs)
+    if not hs < h_check < min(hc, h_start):
+        raise ParameterError(f"h_check={h_check:g} must lie in (h_s, min(h_c, h_start)) = "
+                             f"({hs:.6g}, {min(hc, h_start):.6g})")
+    ns = [int(p["n"]) * 2**k for k in range(int(p["levels"]))]
+    if h_start / ns[0] > 1.0:
+        raise ParameterError(f"n={ns[0]} too coarse: dz = h_start/n = {h_start / ns[0]:.3g} > 1 "
+                             f"(the model's max_dx); use n >= {math.ceil(h_start)}")
+    theory_lower = stationary_profiles(delta, h_start)[0]
+    runs = [_chute_one(delta, n, h_start, h_check, theory_lower) for n in ns]
+    if any(r["fold"] is None for r in runs):
+        missing = [n for n, r in zip(ns, runs) if r["fold"] is None]
+        raise RuntimeError(f"no fold found on the grids n={missing} "
+                           f"(stop: {runs[0]['branch'].stop_reason})")
+    conv = {
+        "fold_h": grid_convergence([r["fold"].param for r in runs]),
+        "fold_rho_surface": grid_convergence([r["fold"].observables["rho_surface"] for r in runs]),
+        "fold_flux_over_mu": grid_convergence([r["fold"].observables["flux_over_mu"] for r in runs]),
+        "flux_over_mu_lower": grid_convergence([r["flux_lower"] for r in runs]),
+        "static_eigenvalue": grid_convergence([r["static_eigenvalue"] for r in runs]),
+    }
+    has_upper = all(math.isfinite(r["flux_upper"]) for r in runs)
+    if has_upper:
+        conv["flux_over_mu_upper"] = grid_convergence([r["flux_upper"] for r in runs])
+    fine = runs[-1]
+    loc_tol = max(r["fold"].tolerance for r in runs)
+    curve = flux_thickness_curve(delta, h_max=h_start, n=60)
+    profs = stationary_profiles(delta, h_check)
+    rho_s = float(curve["lower"]["rho_surface"][0])
+    ref = {
+        "fold_h": (hs, 1e-13 * hs, "theory.existence_thickness (Eq. hmin)"),
+        "fold_rho_surface": (rho_s, _minimiser_error(delta, rho_s, hs),
+                             "theory.flux_thickness_curve (surface value at the fold)"),
+        "fold_flux_over_mu": (float(curve["flux_s"]), 1e-9 * float(curve["flux_s"]),
+                              "theory.flux_thickness_curve (flux_s)"),
+        "flux_over_mu_lower": (float(profs[0].flux_over_mu),
+                               float(profs[0].error_estimate * profs[0].flux_over_mu),
+                               "theory.stationary_profiles (lower branch)"),
+        "static_eigenvalue": (delta - 1.0 - math.pi**2 / (4.0 * h_check**2), 0.0,
+                              "λ = δ − 1 − π²/(4h²) of ρ ≡ 1"),
+    }
+    if has_upper and len(profs) > 1:
+        ref["flux_over_mu_upper"] = (float(profs[1].flux_over_mu),
+                                     float(profs[1].error_estimate * profs[1].flux_over_mu),
+                                     "theory.stationary_profiles (upper branch)")
+    result = {
+        "fold_h": conv["fold_h"]["values"][-1],
+        "fold_rho_surface": conv["fold_rho_surface"]["values"][-1],
+        "fold_flux_over_mu": conv["fold_flux_over_mu"]["values"][-1],
+        "flux_over_mu_lower": conv["flux_over_mu_lower"]["values"][-1],
+        "flux_over_mu_upper": conv["flux_over_mu_upper"]["values"][-1] if has_upper else None,
+        "static_eigenvalue": conv["static_eigenvalue"]["values"][-1],
+        "h_check": h_check, "h_start": h_start, "grids_n": ns,
+        "grid_spacing_at_fold": [r["fold"].param / n for r, n in zip(runs, ns)],
+        "convergence": {k: {kk: vv for kk, vv in c.items()} for k, c in conv.items()},
+        "measured_order_fold_h": conv["fold_h"]["order"],
+        "fold_h_theory": hs, "h_c": hc if math.isfinite(hc) else None,
+        "lower_branch_stable": all(r["lower_stable"] for r in runs),
+        "upper_branch_unstable": all(r["upper_unstable_one"] for r in runs),
+        "branch": fine["branch"].to_dict(),
+        "error_estimate": conv["fold_h"]["error"] + loc_tol,
+    }
+    recs = []
+    for key, (refv, referr, src) in ref.items():
+        err = conv[key]["error"] + (loc_tol if key == "fold_h" else 0.0)
+        result[f"{key}_error_estimate"] = err
+        recs.append(check(key, result[key], refv, err, reference_error=referr, source=src,
+                          floor=1e-9 * max(1.0, abs(refv))))
+    stab_reason = "" if (result["lower_branch_stable"] and result["upper_branch_unstable"]) else \
+        "stability along the branch is not lower-stable / upper-one-unstable"
+    recs.append(check("upper_branch_unstable_count", 1.0 if result["upper_branch_unstable"] else 0.0,
+                      1.0, 0.0, source="Sec. III A: lower branch stable, upper unstable",
+                      reason=stab_reason))
+    attach_checks(result, *recs)
+    br = fine["branch"]
+    fold = fine["fold"]
+    result["branch_file"] = _save_branch(ctx, br, "chute_branch.h5")
+
+    def draw(fig, ax):
+        J = br.observables["flux_over_mu"]
+        st = br.stable
+        ax.plot(np.where(st, J, np.nan), np.where(st, br.param, np.nan), "C0-", label="stable (discrete)")
+        ax.plot(np.where(~st, J, np.nan), np.where(~st, br.param, np.nan), "C0--", label="unstable (discrete)")
+        for part in ("lower", "upper"):
+            c = curve.get(part)
+            if c is not None:
+                ax.plot(c["flux_over_mu"], c["h"], "k:", lw=1, label="theory" if part == "lower" else None)
+        ax.plot([fold.observables["flux_over_mu"]], [fold.param], "ro", ms=4,
+                label=f"fold h={fold.param:.6f} (h_s={hs:.6f})")
+        ax.set(xlabel="J/μ", ylabel="h", title=f"chute branch, δ={delta:g}, n={ns[-1]}")
+        ax.legend(fontsize=7)
+
+    ctx.save_figure("chute_branch.png", draw)
+    return result
+
+
+# ===================================================================== couette-branch
+_COUETTE_COVERAGE = [
+    CoveragePoint(dict(), quick=True, floor=1e-4, label="S0=0.1, Gamma=0.01"),
+    CoveragePoint(dict(Gamma=1e-3), quick=True, floor=1e-4, label="Gamma=1e-3"),
+    CoveragePoint(dict(S0=0.2), quick=True, floor=1e-4, label="S0=0.2"),
+]
+
+
+@scene("couette-branch", "Couette sliding branch against W: Hopf point W_H and its frequency",
+       defaults=dict(S0=0.1, Gamma=0.01, L=40.0, dz=0.5, levels=3, W_start=5.0, W_min=2.0,
+                     L_factor=1.5),
+       quick=dict(),
+       figure="Fig. bifurc", caption="Sliding branch S(W) with its stability; the Hopf point "
+       "W_H is the lower edge of the bistable range.",
+       paper="subcritical transition; oscillations coexist with sliding for 2.6 < W < 3.6",
+       time_dependent=False,
+       limits=dict(S0=Limit(0.0, 1.0), Gamma=Limit(0.0, 10.0, low_inclusive=False),
+                   L=Limit(10.0, 1000.0), dz=Limit(0.0, 1.0, low_inclusive=False),
+                   levels=Limit(3, 5, integer=True), W_start=Limit(0.5, 50.0),
+                   W_min=Limit(0.1, 50.0), L_factor=Limit(1.0, 4.0, low_inclusive=False)),
+       coverage=_COUETTE_COVERAGE)
+def couette_branch(p, ctx):
+    """error_estimate: Richardson error of W_H in dz (order measured from three grids,
+    ×2) plus |W_H(L·L_factor) − W_H(L)| on the coarsest grid (the depth of the layer)."""
+    from ..continuation import continuation
+    from ..continuation.adapters import couette_problem
+    from ..continuation.bifurcations import hopf_in_parameter
+
+    if not p["W_min"] < p["W_start"]:
+        raise ParameterError(f"need W_min={p['W_min']:g} < W_start={p['W_start']:g}")
+    S0, Gamma, L = p["S0"], p["Gamma"], p["L"]
+    dzs = [p["dz"] / 2**k for k in range(int(p["levels"]))]
+    pb, _grid, start = couette_problem(S0, Gamma, L, dzs[0])
+    br = continuation(pb, start(p["W_start"]), p["W_start"], direction=-1, ds=0.1, ds_max=0.3,
+                      p_min=p["W_min"], max_steps=400)
+    hopfs = br.points("hopf")
+    if not hopfs:
+        raise RuntimeError(f"no Hopf point on the sliding branch between W={p['W_min']:g} and "
+                           f"{p['W_start']:g} (stop: {br.stop_reason})")
+    h0 = max(hopfs, key=lambda s: s.param)
+    Ws, freqs, tols = [h0.param], [h0.frequency], [h0.tolerance]
+    for dz in dzs[1:]:
+        pbf, _, startf = couette_problem(S0, Gamma, L, dz)
+        hp = hopf_in_parameter(pbf, startf(Ws[-1]), Ws[-1] - 0.05, Ws[-1] + 0.05)
+        Ws.append(hp.param), freqs.append(hp.frequency), tols.append(hp.tolerance)
+    pbL, _, startL = couette_problem(S0, Gamma, L * p["L_factor"], dzs[0])
+    hL = hopf_in_parameter(pbL, startL(Ws[0]), Ws[0] - 0.05, Ws[0] + 0.05)
+    cW, cf = grid_convergence(Ws), grid_convergence(freqs)
+    L_err_W, L_err_f = abs(hL.param - Ws[0]), abs(hL.frequency - freqs[0])
+    err_W = cW["error"] + L_err_W + max(tols)
+    err_f = cf["error"] + L_err_f + 1e-9
+    # an independent computation of the same discrete Hopf point (coarsest grid):
+    # scipy's hybrid Newton, dense eigenvalues, brentq to 1e-4 in W
+    from .shear import hopf_point
+
+    W_ref = hopf_point(S0, Gamma, L=L, dz=dzs[0], W_bracket=(Ws[0] - 0.2, Ws[0] + 0.2))
+    result = {
+        "hopf_W": Ws[-1], "hopf_frequency": freqs[-1], "hopf_period": 2 * math.pi / freqs[-1],
+        "hopf_W_error_estimate": err_W, "hopf_frequency_error_estimate": err_f,
+        "hopf_W_coarsest": Ws[0], "hopf_W_depth_check": hL.param,
+        "grids_dz": dzs, "convergence": {"hopf_W": cW, "hopf_frequency": cf},
+        "measured_order_hopf_W": cW["order"],
+        "stress_at_hopf": h0.observables["S"],
+        "bistable_window": None,
+        "bistable_window_note": "periodic-orbit continuation (the orbit branch's fold, the upper "
+                                "edge) is not computed here; the lower edge is hopf_W (the steady "
+                                "branch is stable for W > W_H); paper: 2.6–3.6",
+        "W_bistable_paper": [2.6, 3.6],
+        "branch": br.to_dict(),
+        "error_estimate": err_W,
+    }
+    attach_checks(result, check("hopf_W_coarsest", Ws[0], W_ref, tols[0], reference_error=1e-4,
+                                source="scenes.shear.hopf_point (same grid; brentq xtol 1e-4)",
+                                floor=1e-4))
+    result["branch_file"] = _save_branch(ctx, br, "couette_branch.h5")
+
+    def draw(fig, ax):
+        st = br.stable
+        S = br.observables["S"]
+        ax.plot(np.where(st, br.param, np.nan), np.where(st, S, np.nan), "C0-", label="stable")
+        ax.plot(np.where(~st, br.param, np.nan), np.where(~st, S, np.nan), "C3--", label="unstable")
+        ax.axvline(Ws[-1], color="k", ls=":", label=f"Hopf W_H={Ws[-1]:.5f}")
+        ax.axvspan(2.6, 3.6, color="0.9", label="paper: bistable 2.6–3.6")
+        ax.set(xlabel="W", ylabel="S (sliding state)", title=f"Couette S0={S0:g}, Γ={Gamma:g}")
+        ax.legend(fontsize=7)
+
+    ctx.save_figure("couette_branch.png", draw)
+    return result
+
+
+# ===================================================================== drum-branch
+def _detect_drum_hopf(s0, dx, kw, omega_start=0.5, omega_min=1e-4):
+    """Largest-Ω Hopf point of the steady drum flow on grid dx (continuation down in Ω
+    from omega_start, where the flow is steady and stable)."""
+    from ..continuation import continuation, newton
+    from ..continuation.adapters import drum_problem
+
+    pb, _, start = drum_problem(s0=s0, dx=dx, **kw)
+    r0 = newton(pb, start(omega_start), omega_start)
+    if not r0.converged:
+        raise RuntimeError(f"no steady drum flow found at omega={omega_start:g}, s0={s0:g}")
+
+    br = continuation(pb, r0.u, omega_start, direction=-1, ds=0.1, ds_max=0.5,
+                      p_min=omega_min, max_steps=300, stop_after_special=1)
+    hopfs = br.points("hopf")
+    if not hopfs:
+        raise RuntimeError(f"no Hopf point for s0={s0:g} in [{omega_min:g}, {omega_start:g}]")
+    return max(h.param for h in hopfs)
+
+
+@scene("drum-branch", "drum steady flow against Ω: Hopf point Ω_c (loss of steady flow) and "
+       "its frequency; Ω_c(s0)",
+       defaults=dict(s0=100.0, mu=0.2, beta=3.15, zeta0=0.2, dx=0.5, dx_detect=2.0, levels=3,
+                     omega_start=0.08, omega_min=0.01, s0_scan=[50.0, 100.0, 200.0]),
+       quick=dict(s0_scan=[]),
+       figure="Fig. drum2", caption="Steady drum flow z0(0) against Ω with its stability; below "
+       "the Hopf point Ω_c the steady flow is unstable (avalanches).",
+       paper="hysteretic transition between avalanches (low Ω) and steady flow; profiles shown "
+             "at Ω = 0.004–0.005, s0 = 100",
+       time_dependent=False,
+       limits=dict(s0=Limit(10.0, 1000.0), mu=Limit(0.0, 10.0, low_inclusive=False),
+                   beta=Limit(0.0, 100.0, low_inclusive=False),
+                   zeta0=Limit(0.0, 10.0, low_inclusive=False),
+                   dx=Limit(0.0, 5.0, low_inclusive=False),
+                   dx_detect=Limit(0.0, 5.0, low_inclusive=False),
+                   levels=Limit(3, 5, integer=True),
+                   omega_start=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
+                   omega_min=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
+                   s0_scan=Limit(10.0, 1000.0)))
+def drum_branch(p, ctx):
+    """The branch is continued on the grid dx_detect (Hopf points detected there), Ω_c is
+    then refined on dx, dx/2, dx/4 (Newton at fixed Ω, Brent on Re λ).
+    error_estimate: Richardson error of Ω_c in dx (order measured from those three grids,
+    ×2) plus the location tolerance. The upwind convection makes the scheme first order,
+    asymptotic only for dx ≲ 0.5 (the wall layer of ζ has width 1/ζ0 = 5). Ω_c(s0) of
+    ``s0_scan``: on grids dx and dx/2 with the order measured at s0."""
+    from ..continuation import continuation
+    from ..continuation.adapters import drum_problem
+    from ..continuation.bifurcations import hopf_in_parameter
+    from ..continuation.stability import leading_eigenvalues
+
+    if not p["omega_min"] < p["omega_start"]:
+        raise ParameterError(f"need omega_min={p['omega_min']:g} < omega_start={p['omega_start']:g}")
+    kw = dict(mu=p["mu"], beta=p["beta"], zeta0=p["zeta0"])
+    dxs = [p["dx"] / 2**k for k in range(int(p["levels"]))]
+    pb, _grid, start = drum_problem(s0=p["s0"], dx=p["dx_detect"], **kw)
+    from ..continuation import newton
+
+    r0 = newton(pb, start(p["omega_start"]), p["omega_start"])
+    if not r0.converged:
+        raise RuntimeError(f"no steady drum flow found at omega={p['omega_start']:g}")
+    br = continuation(pb, r0.u, p["omega_start"], direction=-1, ds=0.05, ds_max=0.3,
+                      p_min=p["omega_min"], max_steps=300)
+    hopfs = br.points("hopf")
+    if not hopfs:
+        raise RuntimeError(f"no Hopf point on the steady branch for omega in "
+                           f"[{p['omega_min']:g}, {p['omega_start']:g}] (stop: {br.stop_reason})")
+    h0 = max(hopfs, key=lambda s: s.param)
+    # the shift-invert eigenvalues see only the k nearest 0: check the full spectrum at
+    # the Hopf point on the coarsest grid (no other eigenvalue in the right half plane)
+    lam_all = leading_eigenvalues(pb.J(h0.u, h0.param), 2 * pb.n, method="dense")
+    lam_others = lam_all[np.abs(lam_all.imag - h0.frequency) > 1e-6 * (1 + h0.frequency)]
+    lam_others = lam_others[np.abs(lam_others.imag + h0.frequency) > 1e-6 * (1 + h0.frequency)]
+    om, fr, tol = [], [], []
+
+    def refine(s0, dx, om_guess):
+        pbf, _, startf = drum_problem(s0=s0, dx=dx, **kw)
+        return hopf_in_parameter(pbf, startf(om_guess), 0.8 * om_guess, 1.25 * om_guess,
+                                 keep="hi")
+
+    for dx in dxs:
+        hp = refine(p["s0"], dx, om[-1] if om else h0.param)
+        om.append(hp.param), fr.append(hp.frequency), tol.append(hp.tolerance)
+    c_om, c_fr = grid_convergence(om), grid_convergence(fr)
+    err_om = c_om["error"] + max(tol)
+    result = {
+        "hopf_omega": om[-1], "hopf_frequency": fr[-1], "hopf_period": 2 * math.pi / fr[-1],
+        "hopf_omega_error_estimate": err_om,
+        "hopf_frequency_error_estimate": c_fr["error"] + 1e-9,
+        "grids_dx": dxs, "convergence": {"hopf_omega": c_om, "hopf_frequency": c_fr},
+        "measured_order_hopf_omega": c_om["order"],
+        "z0_center_at_hopf": h0.observables["z0_center"],
+        "max_real_other_eigenvalues_at_hopf": float(lam_others.real.max()) if lam_others.size else None,
+        "hopf_points_detect_grid": [s.param for s in hopfs],
+        "hopf_omega_detect_grid": h0.param,
+        "branch": br.to_dict(),
+        "error_estimate": err_om,
+    }
+    scan = []
+    order = c_om["order"] if c_om["order"] else 1.0
+    for s0 in p["s0_scan"]:
+        try:
+            guess = _detect_drum_hopf(s0, p["dx_detect"], kw)
+            a = refine(s0, p["dx"], guess)
+            b = refine(s0, p["dx"] / 2, a.param)
+            err = richardson_error(a.param, b.param, order, safety=SAFETY)
+            scan.append({"s0": s0, "hopf_omega": b.param, "hopf_omega_coarse": a.param,
+                         "hopf_frequency": b.frequency, "error_estimate": err})
+        except (ValueError, RuntimeError) as e:
+            scan.append({"s0": s0, "hopf_omega": None, "error": str(e)})
+    result["hopf_omega_vs_s0"] = scan
+    result["branch_file"] = _save_branch(ctx, br, "drum_branch.h5")
+
+    def draw(fig, ax):
+        st = br.stable
+        z = br.observables["z0_center"]
+        ax.plot(np.where(st, br.param, np.nan), np.where(st, z, np.nan), "C0-", label="stable steady flow")
+        ax.plot(np.where(~st, br.param, np.nan), np.where(~st, z, np.nan), "C3--", label="unstable")
+        ax.axvline(om[-1], color="k", ls=":", label=f"Hopf Ω_c={om[-1]:.5f}")
+        ax.set(xlabel="Ω", ylabel="z0(s=0)", xscale="log", title=f"drum s0={p['s0']:g}")
+        ax.legend(fontsize=7)
+
+    ctx.save_figure("drum_branch.png", draw)
+    return result

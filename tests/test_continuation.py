@@ -1,0 +1,224 @@
+"""Continuation, stability and bifurcation location (pde_granular.continuation) against
+closed forms and independent SciPy computations."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from pde_granular.continuation import (
+    Branch,
+    ContinuationSettings,
+    SteadyProblem,
+    continuation,
+    leading_eigenvalues,
+    newton,
+)
+from pde_granular.continuation.adapters import (
+    brusselator_problem,
+    chute_problem,
+    couette_problem,
+)
+from pde_granular.continuation.bifurcations import hopf_in_parameter
+from pde_granular.continuation.jacobian import color_columns, fd_jacobian
+from pde_granular.errors import ParameterError
+
+
+# ------------------------------------------------------------------ building blocks
+def test_colored_fd_jacobian_matches_analytic_tridiagonal():
+    n = 30
+    rng = np.random.default_rng(1)
+    u = rng.random(n)
+    D = sp.diags([1.0, -2.0, 1.0], [-1, 0, 1], shape=(n, n)).tocsr()
+
+    def f(v):
+        return D @ v + np.sin(v) * v**2
+
+    colors = color_columns(D)
+    assert colors.max() + 1 == 3  # a tridiagonal pattern needs three colours
+    J = fd_jacobian(f, u, D, colors).toarray()
+    exact = D.toarray() + np.diag(np.cos(u) * u**2 + 2 * u * np.sin(u))
+    assert np.max(np.abs(J - exact)) < 1e-9
+
+
+def test_arpack_shift_invert_matches_dense_eigenvalues():
+    pb = brusselator_problem(a=1.0, n=80, D=0.5)
+    u = np.concatenate([np.full(80, 1.0), np.full(80, 1.7)])
+    u += 1e-2 * np.sin(np.arange(160))
+    J = pb.J(u, 1.7)
+    lam_a = leading_eigenvalues(J, 8, method="arpack")
+    lam_d = np.linalg.eigvals(J.toarray())
+    for v in lam_a:  # every ARPACK eigenvalue is one of the dense ones
+        assert np.min(np.abs(lam_d - v)) < 1e-9
+    # and they are the 8 nearest the shift 0
+    nearest = np.sort(np.abs(lam_d))[:8]
+    np.testing.assert_allclose(np.sort(np.abs(lam_a)), nearest, rtol=1e-9)
+
+
+def test_newton_and_bad_input():
+    pb = SteadyProblem(lambda x, p: x**3 - p, 1)
+    r = newton(pb, np.array([1.0]), 8.0)
+    assert r.converged and abs(r.u[0] - 2.0) < 1e-12
+    with pytest.raises(ParameterError):
+        SteadyProblem(lambda x, p: x, 0)
+    with pytest.raises(ParameterError):
+        continuation(pb, np.array([1.0]), 8.0, ds=10.0, ds_max=1.0)
+    with pytest.raises(ParameterError):
+        continuation(pb, np.array([1.0]), 8.0, direction=2)
+
+
+# ------------------------------------------------------------------ folds and Hopf points
+def test_fold_of_normal_form_located_at_zero():
+    """x' = p − x²: fold at p = 0, x = 0; x > 0 stable, x < 0 unstable."""
+    pb = SteadyProblem(lambda x, p: p - x**2, 1, param_name="p")
+    br = continuation(pb, np.array([1.0]), 1.0, direction=-1, ds=0.1, p_max=1.5)
+    folds = br.points("fold")
+    assert len(folds) == 1
+    assert abs(folds[0].param) < 1e-12 and abs(folds[0].u[0]) < 1e-6
+    x = br.states[:, 0]
+    assert np.all(br.n_unstable[x > 1e-3] == 0) and np.all(br.n_unstable[x < -1e-3] == 1)
+    assert np.min(br.param) > -1e-12  # the branch turned back at the fold
+
+
+@pytest.mark.parametrize("a", [1.0, 1.5])
+def test_brusselator_ode_hopf_to_1e_8(a):
+    """Hopf of the Brusselator at b = 1 + a² with frequency a."""
+    pb = brusselator_problem(a=a)
+    br = continuation(pb, np.array([a, 1.0 / a]), 1.0, ds=0.1, ds_max=0.3, p_max=1 + a * a + 1)
+    hopf = br.points("hopf")
+    assert len(hopf) == 1
+    assert abs(hopf[0].param - (1 + a * a)) < 1e-8
+    assert abs(hopf[0].frequency - a) < 1e-8
+    assert br.n_unstable[0] == 0 and br.n_unstable[-1] == 2
+
+
+def test_brusselator_pde_hopf_with_arpack():
+    """The uniform Hopf of the diffusive Brusselator (100 unknowns, shift-invert
+    Arnoldi, coloured FD Jacobian) is the ODE's b = 1 + a², frequency a."""
+    a = 1.0
+    pb = brusselator_problem(a=a, n=50, D=1.0)
+    u0 = np.concatenate([np.full(50, a), np.full(50, 1.0 / a)])
+    br = continuation(pb, u0, 1.0, ds=0.1, ds_max=0.3, p_max=2.5, eig_method="arpack", n_eig=6)
+    h = br.first("hopf")
+    assert h is not None
+    assert abs(h.param - 2.0) < 1e-8 and abs(h.frequency - 1.0) < 1e-8
+    h2 = hopf_in_parameter(pb, u0 * 1.01, 1.5, 2.5, method="arpack", n_eig=6)
+    assert abs(h2.param - 2.0) < 1e-8
+
+
+def test_branch_hdf5_roundtrip(tmp_path):
+    pb = brusselator_problem(a=1.0)
+    pb.observables = {"u": lambda y, b: y[0]}
+    br = continuation(pb, np.array([1.0, 1.0]), 1.0, ds=0.2, ds_max=0.3, p_max=2.5)
+    path = br.save(tmp_path / "b.h5")
+    br2 = Branch.load(path)
+    np.testing.assert_array_equal(br2.param, br.param)
+    np.testing.assert_array_equal(br2.eigenvalues, br.eigenvalues)
+    np.testing.assert_array_equal(br2.states, br.states)
+    assert br2.first("hopf").param == br.first("hopf").param
+    assert br2.first("hopf").frequency == br.first("hopf").frequency
+    d = br2.to_dict()
+    assert d["special"][0]["kind"] == "hopf" and "states" not in d
+    assert len(d["observables"]["u"]) == len(br)
+
+
+# ------------------------------------------------------------------ model adapters
+def test_chute_adapter_is_the_model_rate_on_the_stretched_grid():
+    import pde
+
+    from pde_granular.order_parameter import OrderParameterPDE
+
+    n, h, delta = 16, 7.3, 0.8
+    pb = chute_problem(delta, n)
+    xi = -1 + (np.arange(n) + 0.5) / n
+    u = 1 - np.exp(-3 * (xi + 1)) + 0.01 * np.sin(7 * xi)
+    eq = OrderParameterPDE(delta=delta)
+    ref = eq.evolution_rate(pde.ScalarField(pde.CartesianGrid([[-h, 0.0]], n), u)).data
+    np.testing.assert_allclose(pb.F(u, h), ref, rtol=0, atol=1e-12)
+
+
+def test_static_chute_eigenvalues():
+    """ρ ≡ 1: the discrete eigenvalues are δ − 1 − (4/dz²) sin²((k+½)π dz/(2h)) exactly
+    and tend to δ − 1 − π²/(4h²) (k = 0) at second order."""
+    delta, h = 0.8, 6.0
+    errs = []
+    for n in (20, 40, 80):
+        pb = chute_problem(delta, n)
+        lam = np.sort(np.linalg.eigvals(pb.J(np.ones(n), h).toarray()).real)[::-1]
+        dz = h / n
+        k = np.arange(4)
+        exact_discrete = delta - 1 - 4 / dz**2 * np.sin((k + 0.5) * math.pi * dz / (2 * h)) ** 2
+        np.testing.assert_allclose(lam[:4], exact_discrete, rtol=0, atol=1e-8)
+        errs.append(abs(lam[0] - (delta - 1 - math.pi**2 / (4 * h * h))))
+    assert 3.8 < errs[0] / errs[1] < 4.2 and 3.8 < errs[1] / errs[2] < 4.2
+
+
+def test_chute_fold_converges_to_existence_thickness():
+    """The fold of the discrete branch → h_s(δ) (Eq. hmin) at second order."""
+    from pde_granular.theory import existence_thickness, stationary_profiles
+
+    delta = 0.8
+    hs = existence_thickness(delta)
+    h0 = 1.6 * hs
+    prof = stationary_profiles(delta, h0)[0]
+    errs = []
+    for n in (16, 32):
+        pb = chute_problem(delta, n)
+        xi = -1 + (np.arange(n) + 0.5) / n
+        br = continuation(pb, np.interp(xi * h0, prof.z, prof.rho), h0, direction=-1, ds=0.2,
+                          ds_max=0.5, p_max=h0 * 1.0001, detect_hopf=False, n_eig=3)
+        fold = br.first("fold")
+        assert fold is not None
+        errs.append(fold.param - hs)
+        k = fold.index
+        assert np.all(br.n_unstable[: k + 1] == 0) and np.all(br.n_unstable[k + 1:] == 1)
+    assert errs[0] < 0 and errs[1] < 0 and 3.7 < errs[0] / errs[1] < 4.3
+
+
+def test_couette_hopf_matches_independent_eigen_computation():
+    """W_H of the discrete Couette model (dz = 0.5, L = 40) against
+    scenes.shear.hopf_point (scipy root + dense eigenvalues + brentq to 1e-4)."""
+    from pde_granular.scenes.shear import hopf_point
+
+    pb, _grid, start = couette_problem(0.1, 0.01, L=40.0, dz=0.5)
+    hp = hopf_in_parameter(pb, start(2.9), 2.8, 3.0)
+    assert abs(hp.param - hopf_point(0.1, 0.01, L=40.0, dz=0.5, W_bracket=(2.8, 3.0))) < 2e-4
+    assert 0.1 < hp.frequency < 0.13
+
+
+def test_couette_hopf_against_time_stepping():
+    """Time stepping (BDF, exact Jacobian) of the perturbed steady state: the V(0)
+    oscillation grows 0.03 below W_H and decays 0.03 above it, at the frequency of the
+    Hopf pair (to 2 %)."""
+    from pde_granular.couette import BDF_ATOL, CouettePDE
+    from trackers.stick_slip import StickSlipTracker
+
+    pb, grid, start = couette_problem(0.1, 0.01, L=40.0, dz=0.5)
+    hp = hopf_in_parameter(pb, start(2.9), 2.8, 3.0)
+    growth, freq = {}, {}
+    for W in (hp.param - 0.03, hp.param + 0.03):
+        eq = CouettePDE(W=W, S0=0.1, Gamma=0.01)
+        res = newton(pb, start(W), W)
+        st = eq.make_initial_state(grid, kind="stationary")
+        st.data[:] = eq.expand(res.u, st.data.shape)
+        eq.set_scalars(st, S=res.u[-1] * 1.002)
+        tr = StickSlipTracker.for_model(eq, interrupts=0.5)
+        eq.solve(st, t_range=400, backend="numba", solver="scipy-continuous", method="BDF",
+                 rtol=1e-9, atol=BDF_ATOL, tracker=[tr])
+        v = np.array(tr.V0) - W
+        t = 0.5 * np.arange(v.size)
+        n = v.size // 3
+        growth[W > hp.param] = np.ptp(v[-n:]) / np.ptp(v[:n])
+        up = np.where((v[:-1] < 0) & (v[1:] >= 0))[0]
+        freq[W > hp.param] = 2 * math.pi / np.mean(np.diff(t[up][1:]))
+    assert growth[False] > 1.05 and growth[True] < 0.95, growth
+    for f in freq.values():
+        assert abs(f - hp.frequency) < 0.02 * hp.frequency
+
+
+def test_settings_validate():
+    with pytest.raises(ParameterError):
+        ContinuationSettings(theta=1.5).validate()
