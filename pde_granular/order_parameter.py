@@ -58,6 +58,20 @@ def _rhs_1d(full, delta, v, has_v, dx, out):
 
 
 @numba.njit(cache=True)
+def _rhs_1d_const_bc(state, delta, v, has_v, dx, lo_kind, lo_val, hi_kind, hi_val, out):
+    """:func:`_rhs_1d` with constant boundary conditions set here: kind 0 = value
+    (ghost = 2·value − first cell, as py-pde), 1 = outward derivative (ghost = first
+    cell + dx·value). A cached kernel: a solve compiles only py-pde's stepper around it."""
+    n = state.shape[0]
+    full = np.empty(n + 2)
+    for i in range(n):
+        full[i + 1] = state[i]
+    full[0] = 2.0 * lo_val - state[0] if lo_kind == 0 else state[0] + dx * lo_val
+    full[n + 1] = 2.0 * hi_val - state[n - 1] if hi_kind == 0 else state[n - 1] + dx * hi_val
+    return _rhs_1d(full, delta, v, has_v, dx, out)
+
+
+@numba.njit(cache=True)
 def _rhs_2d(full, delta, v, has_v, dx, dy, out):
     """2D version of :func:`_rhs_1d` (axes x, z)."""
     nx, ny = out.shape
@@ -178,10 +192,12 @@ class OrderParameterPDE(GranularPDE):
                       amplitude: float = 0.1, seed: int | None = None) -> ScalarField:
         """A valid initial ρ on `grid`.
 
-        kind: "solid" (ρ = 1), "fluid" (ρ = 1 − e^{−(z−z_bottom)}: fluidized bulk that
-        satisfies ρ = 1 at the bottom), "mode" (ρ = 1 − a cos(πz/2h), the most dangerous
-        mode, Sec. III A), "front" (exact front at `position` along the last axis, solid
-        below), "noise" (solid plus noise of `amplitude`).
+        kind: "solid" (ρ = 1), "fluid" (ρ = e^{−(z−z_bottom)}: ρ = 1 at the bottom, as
+        the boundary condition there, and a fluidized bulk ρ < e^{−1} from one unit above
+        the bottom up to the surface — it lies in the basin of the stable, lower branch of
+        the stationary flows, Sec. III A), "mode" (ρ = 1 − a cos(πz/2h), the most
+        dangerous mode, Sec. III A), "front" (exact front at `position` along the last
+        axis, solid below), "noise" (solid plus noise of `amplitude`).
         """
         self.validate_grid(grid)
         z = grid.cell_coords[..., -1]
@@ -190,7 +206,7 @@ class OrderParameterPDE(GranularPDE):
         if kind == "solid":
             data = np.ones(grid.shape)
         elif kind == "fluid":
-            data = 1.0 - np.exp(-(z - zmin))
+            data = np.exp(-(z - zmin))
         elif kind == "mode":
             data = 1.0 - amplitude * np.cos(0.5 * np.pi * (z - zmax) / h)
         elif kind == "front":
@@ -238,6 +254,102 @@ class OrderParameterPDE(GranularPDE):
             raise ParameterError(f"velocity must have shape {(grid.num_axes, *grid.shape)}, got {v.shape}")
         return np.ascontiguousarray(v, dtype=float)
 
+    def _const_bcs_1d(self, grid):
+        """(lo_kind, lo_value, hi_kind, hi_value) when `grid` is 1D, not periodic, and both
+        BCs are constant values (kind 0) or outward derivatives (kind 1); else None."""
+        if grid.num_axes != 1 or grid.periodic[0]:
+            return None
+        from pde.grids.boundaries.local import DirichletBC, NeumannBC
+
+        bcs = grid.get_boundary_conditions(self.bc_for(grid))
+        out = []
+        for b in (bcs[0].low, bcs[0].high):
+            if type(b) is DirichletBC:
+                kind = 0
+            elif type(b) is NeumannBC:
+                kind = 1
+            else:
+                return None
+            if b.value_is_linked or np.ndim(b.value) != 0 or not math.isfinite(float(b.value)):
+                return None
+            out += [kind, float(b.value)]
+        return tuple(out)
+
+    # -- the semi-discrete stationary problem (1D) -----------------------------------
+    def _jacobian_1d(self, rho: np.ndarray, grid):
+        """Diagonal and off-diagonal of the (symmetric tridiagonal) Jacobian of the 1D
+        right-hand side at `rho`: the stencil with its ghost cells plus ∂f/∂ρ."""
+        const = self._const_bcs_1d(grid)
+        if const is None or self.velocity is not None:
+            raise ParameterError("the stationary-state tools need a 1D grid, constant value/derivative "
+                                 "boundary conditions and no advection velocity")
+        dx = grid.discretization[0]
+        delta = self._delta_array(grid)
+        inv2 = 1.0 / (dx * dx)
+        diag = np.full(rho.shape, -2.0 * inv2) + (-3.0 * rho**2 + 2.0 * (1.0 + delta) * rho - delta)
+        diag[0] += -inv2 if const[0] == 0 else inv2
+        diag[-1] += -inv2 if const[2] == 0 else inv2
+        return diag, np.full(rho.size - 1, inv2)
+
+    def stationary_state(self, state: ScalarField, *, tol: float = 1e-12, max_iter: int = 30):
+        """Newton's method for the stationary state of the *semi-discrete* equations
+        (the same stencil and ghost cells as the time integration, 1D, no advection),
+        started from `state`: the state a converged time run on this grid reaches, if it
+        reaches the one nearest to `state`.
+
+        Returns ``(rho_star, info)``; `info` holds ``converged`` (max |Newton step| ≤
+        `tol` within `max_iter` steps), ``iterations``, ``first_step`` (max |first Newton
+        step|: how far `state` is from it) and ``decay_rate`` γ = −(largest eigenvalue
+        of the Jacobian at rho_star): γ > 0 means linearly stable, perturbations decay as
+        e^{−γt}.
+        """
+        from scipy.linalg import solve_banded
+
+        grid = state.grid
+        rho = np.array(state.data, dtype=float)
+        first, it, converged = math.nan, 0, False
+        for it in range(1, max_iter + 1):
+            diag, off = self._jacobian_1d(rho, grid)
+            ab = np.zeros((3, rho.size))
+            ab[0, 1:], ab[1], ab[2, :-1] = off, diag, off
+            rate = self._rate_1d(rho, grid)
+            try:
+                step = solve_banded((1, 1), ab, -rate)
+            except (np.linalg.LinAlgError, ValueError):
+                break
+            if not np.all(np.isfinite(step)):
+                break
+            rho += step
+            size = float(np.max(np.abs(step)))
+            if it == 1:
+                first = size
+            if size <= tol:
+                converged = True
+                break
+        info = {"converged": converged, "iterations": it, "first_step": first,
+                "decay_rate": self.decay_rate(rho, grid) if np.all(np.isfinite(rho)) else math.nan}
+        return ScalarField(grid, rho, label="rho"), info
+
+    def _rate_1d(self, rho: np.ndarray, grid) -> np.ndarray:
+        lo_kind, lo_val, hi_kind, hi_val = self._const_bcs_1d(grid)
+        return _rhs_1d_const_bc(np.ascontiguousarray(rho, dtype=float), self._delta_array(grid),
+                                np.zeros((1, 1)), False, grid.discretization[0], lo_kind, lo_val,
+                                hi_kind, hi_val, np.empty(rho.shape))
+
+    def decay_rate(self, rho, grid=None) -> float:
+        """γ = −(largest eigenvalue of the Jacobian of the 1D semi-discrete equations at
+        `rho`, a ScalarField or an array on `grid`): the slowest relaxation rate near a
+        stationary state (γ < 0: unstable)."""
+        from scipy.linalg import eigh_tridiagonal
+
+        if isinstance(rho, ScalarField):
+            rho, grid = rho.data, rho.grid
+        rho = np.asarray(rho, dtype=float)
+        diag, off = self._jacobian_1d(rho, grid)
+        top = eigh_tridiagonal(diag, off, eigvals_only=True, select="i",
+                               select_range=(rho.size - 1, rho.size - 1))
+        return float(-top[0])
+
     def check_state(self, state) -> str | None:
         data = state.data
         lo, hi = float(data.min()), float(data.max())
@@ -274,16 +386,28 @@ class OrderParameterPDE(GranularPDE):
 
     def make_evolution_rate(self, state: ScalarField, backend):
         """Compiled right-hand side: ghost cells from py-pde's BC machinery, then a
-        hand-written stencil (Laplacian + reaction + upwind advection)."""
+        hand-written stencil (Laplacian + reaction + upwind advection). In 1D with
+        constant value/derivative BCs (the defaults) the ghost cells are set inside one
+        cached kernel, which saves most of the compile time of a solve."""
         grid = state.grid
         self.validate_grid(grid)
         bcs = grid.get_boundary_conditions(self.bc_for(grid))
-        set_ghosts = backend.make_ghost_cell_setter(bcs)
         delta = self._delta_array(grid)
         v = self._velocity_array(grid)
         has_v = v is not None
         v = v if has_v else np.zeros((grid.num_axes,) + (1,) * grid.num_axes)
         full_shape = tuple(n + 2 for n in grid.shape)
+        const = self._const_bcs_1d(grid)
+        if const is not None:  # 1D, constant value/derivative BCs: one cached kernel
+            dx = grid.discretization[0]
+            lo_kind, lo_val, hi_kind, hi_val = const
+
+            def rhs(state_data, t=0):
+                return _rhs_1d_const_bc(state_data, delta, v, has_v, dx, lo_kind, lo_val,
+                                        hi_kind, hi_val, np.empty_like(state_data))
+
+            return rhs
+        set_ghosts = backend.make_ghost_cell_setter(bcs)
         if grid.num_axes == 1:
             dx = grid.discretization[0]
 

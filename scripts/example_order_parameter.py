@@ -60,12 +60,37 @@ stored = pde.FileStorage(path, write_mode="readonly")
 z = stored.grid.axes_coords[0]
 J = np.array([np.sum(z**2 * (1 - f.data)) * dz for f in stored])
 print(f"stored {len(stored)} frames; J/μ(t_end) = {J[-1]:.5f}")
+# how far the run is from its stationary state, and the grid error of that state: the
+# stationary state of the discrete equations nearest to the final state (Newton), its
+# decay rate γ, and the same state on dz/2 and dz/4 (the scheme is second order in dz)
+fp, newton = eq.stationary_state(final)
+near = (newton["converged"] and newton["first_step"] <= 0.1 and newton["decay_rate"] > 0
+        and np.all((fp.data > -1e-9) & (fp.data < 1 + 1e-9)))
+estimate = None
+if not near:
+    print("not yet near a stable stationary state (Newton from the final state: first step "
+          f"{newton['first_step']:.2g}): run longer for an error estimate")
+else:
+    J_star = float(np.sum(z**2 * (1 - fp.data)) * dz)
+    print(f"relaxation still to come: ΔJ/μ = {J_star - J[-1]:.2e} "
+          f"(decay rate γ = {newton['decay_rate']:.3f}, run length {t_end:g} = "
+          f"{t_end * newton['decay_rate']:.0f}/γ)")
+    Js = [J_star]
+    for k in (1, 2):
+        g_k = pde.CartesianGrid([[-h, 0.0]], grid.shape[0] * 2**k)
+        z_k = g_k.axes_coords[0]
+        s_k = pde.ScalarField(g_k, np.interp(z_k, z, fp.data, left=1.0))
+        Js.append(float(np.sum(z_k**2 * (1 - eq.stationary_state(s_k)[0].data)) * dz / 2**k))
+    p = math.log2(abs(Js[0] - Js[1]) / abs(Js[1] - Js[2]))
+    grid_err = abs(Js[0] - Js[1]) * 2**p / (2**p - 1)
+    estimate = grid_err + abs(J_star - J[-1])
+    print(f"grid error of J/μ on dz = {dz:g}: {grid_err:.2e} (measured order {p:.2f})")
 try:
     from pde_granular.theory import stationary_profiles
 
     J_th = [s.flux_over_mu for s in stationary_profiles(delta, h) if s.stable][0]
-    print(f"stationary theory (stable branch): J/μ = {J_th:.5f}; "
-          f"difference {abs(J[-1] - J_th):.2e}{' (not yet relaxed: --tiny)' if args.tiny else ''}")
+    print(f"stationary theory (stable branch): J/μ = {J_th:.5f}; difference {abs(J[-1] - J_th):.2e}"
+          + (f", estimate {estimate:.2e} (grid + relaxation)" if estimate is not None else ""))
 except (ImportError, IndexError):
     J_th = None
 

@@ -10,7 +10,7 @@ import pytest
 from pde_granular import OrderParameterPDE, ParameterError, SimulationBlowUp
 from pde_granular.runner import simulate
 from pde_granular.scenes import RunContext, run_scene
-from trackers import FrontTracker
+from trackers import FrontTracker, richardson_three_level
 
 
 def test_rhs_consistency_1d_and_2d():
@@ -30,16 +30,58 @@ def test_rhs_consistency_1d_and_2d():
     eq2.check_rhs_consistency(eq2.make_pde_rhs(s2, backend="numba"), s2, tol=1e-12)
 
 
-@pytest.mark.parametrize("delta", [0.3, 0.02, 0.98])
-def test_front_speed_matches_closed_form_within_reported_error(delta):
-    """V = (1−2δ)/√2 (Sec. II), also near δ=0 and δ=1; the scene's own error estimate
-    (difference to the run at half the grid spacing) must bound the true error."""
-    res = run_scene("front", {"delta": delta, "L": 150.0, "t_end": 40.0}, RunContext())
-    assert res["front_speed_theory"] == pytest.approx((1 - 2 * delta) / math.sqrt(2))
-    err = abs(res["front_speed"] - res["front_speed_theory"])
-    assert err <= res["error_estimate"]
-    # second-order scheme: the error estimate itself is small at dz=0.25 (measured 2.7e-4 at δ=0.3)
-    assert res["error_estimate"] < 3e-3
+def test_front_speed_error_bar_covers_the_discretisation():
+    """V = (1−2δ)/√2 (Sec. II). At dz = 0.25 the fit's uncertainty is ~1e-6 while the true
+    error is ~3.6e-4: the fit alone is no error bar. The scene's estimate (runs at dz, dz/2,
+    dz/4, Richardson with the measured order) bounds the true error of the finest run
+    and is within 3× of it; the measured order is the scheme's 2 (central differences,
+    Euler with dt ∝ dz²)."""
+    res = run_scene("front", {"delta": 0.3, "L": 100.0, "t_end": 40.0}, RunContext())
+    V = (1 - 2 * 0.3) / math.sqrt(2)
+    assert res["front_speed_theory"] == pytest.approx(V, rel=1e-15)
+    coarse_err = abs(res["front_speed_levels"][0] - V)
+    assert res["fit_uncertainty"] < coarse_err / 30
+    err = abs(res["front_speed"] - V)
+    assert err <= res["error_estimate"] <= 3 * err
+    assert res["measured_order"] == pytest.approx(2.0, abs=0.05)
+    assert res["status"] == "agrees" and res["checks"][0]["quantity"] == "front_speed"
+
+
+def test_front_without_refinement_has_no_error_bar():
+    """refine=false: the fit uncertainty is not an error bar, so the verdict is
+    undetermined (never agrees on the fit alone)."""
+    res = run_scene("front", {"refine": False, "L": 60.0, "t_end": 10.0}, RunContext())
+    assert res["status"] == "undetermined" and res["error_estimate"] is None
+    assert "fit uncertainty" in res["checks"][0]["reason"]
+
+
+def test_three_level_richardson_uses_the_measured_order():
+    """Synthetic values v(Δ) = 1 + 0.3 Δ^p (1 + 0.1 Δ): the measured order is p, the
+    error bound covers the finest value's error; non-monotone levels fall back to the
+    largest difference."""
+    for p in (1.0, 2.0, 4.0):
+        vals = [1 + 0.3 * dz**p * (1 + 0.1 * dz) for dz in (0.4, 0.2, 0.1)]
+        est = richardson_three_level(vals)
+        assert est.order == pytest.approx(p, abs=0.1)
+        true = abs(vals[-1] - 1.0)
+        assert true <= est.error <= 2 * true
+        assert abs(vals[1] - 1.0) <= est.error_of(1) <= 2 * abs(vals[1] - 1.0)
+    est = richardson_three_level([1.0, 1.2, 1.1])
+    assert est.note and math.isnan(est.order) and est.error == pytest.approx(0.2)
+
+
+def test_wall_interaction_bound_covers_the_pull_of_the_walls():
+    """At δ = ½ + 1e-6 the front barely moves and the ρ_x=0 walls pull it: at dz = 0.25
+    the speed in a box of L = 40 (front 10 from the wall) differs from that in L = 120 by
+    more than the grid error; the bound 12 e^{−√2 d} covers the difference."""
+    from pde_granular.scenes.order_parameter import run_front, wall_interaction_error
+
+    delta = 0.5 + 1e-6
+    v_short, _, tr, _ = run_front(delta, 40.0, 0.25, 10.0)
+    v_long, _, _, _ = run_front(delta, 120.0, 0.25, 10.0)
+    bound = wall_interaction_error(tr, 40.0)
+    assert abs(v_short - v_long) > 1e-7
+    assert abs(v_short - v_long) <= bound <= 10 * abs(v_short - v_long)
 
 
 def test_upwind_advection_transports_a_standing_front():
@@ -56,6 +98,7 @@ def test_upwind_advection_transports_a_standing_front():
     assert v == pytest.approx(vel, abs=0.01)
 
 
+@pytest.mark.slow
 def test_2d_uniform_layer_equals_1d_layer():
     """A layer uniform in x evolves exactly as the 1D z problem (same BCs in z)."""
     g1 = pde.CartesianGrid([[-6, 0]], 30)
@@ -69,11 +112,26 @@ def test_2d_uniform_layer_equals_1d_layer():
     assert r1.data[0] > 0.95  # bottom stays near the ρ=1 Dirichlet value
 
 
-def test_blow_up_stops_run_keeps_last_good_state(tmp_path):
-    """An unstable explicit step (dt far above dx²/2) blows up; the run stops with a clear
-    error, the last good state is kept and stored, and the file stays readable."""
+class _UncheckedStep(OrderParameterPDE):
+    """The model without its time-step check (to drive a real blow-up)."""
+
+    def check_dt(self, dt, grid):
+        return dt
+
+
+def test_unstable_step_is_refused_before_any_work():
     g = pde.CartesianGrid([[-6, 0]], 60)
     eq = OrderParameterPDE(delta=1.2)
+    with pytest.raises(ParameterError, match="dt=0.05"):
+        simulate(eq, eq.initial_state(g, "mode", amplitude=0.2), 5.0, dt=0.05)
+
+
+def test_blow_up_stops_run_keeps_last_good_state(tmp_path):
+    """An unstable explicit step (dt far above dx²/2, check bypassed) blows up; the run
+    stops with a clear error, the last good state is kept and stored, and the file stays
+    readable."""
+    g = pde.CartesianGrid([[-6, 0]], 60)
+    eq = _UncheckedStep(delta=1.2)
     s = eq.initial_state(g, "mode", amplitude=0.2)
     path = tmp_path / "blow.h5"
     with pytest.raises(SimulationBlowUp) as info:
@@ -116,10 +174,100 @@ def test_bad_input_gives_clear_error(make, word):
     assert word in str(info.value)
 
 
-def test_stationary_flow_relaxes_to_stable_branch():
-    """Time relaxation with py-pde reaches the stable (lower) stationary branch of the
-    theory (independent SciPy computation) within the scene's own error estimate."""
-    res = run_scene("stationary-flow", {"t_end": 200.0}, RunContext())
-    assert abs(res["flux_over_mu"] - res["flux_over_mu_theory"]) <= res["error_estimate"]
-    assert abs(res["rho_surface"] - res["rho_surface_theory"]) <= res["rho_surface_error_estimate"] + 1e-6
-    assert res["error_estimate"] < 0.02 * res["flux_over_mu_theory"]
+def test_fluid_initial_state_is_fluid_above_the_solid_bottom():
+    """kind="fluid": ρ = 1 at the bottom (its boundary value), fluidized (ρ < e^{-1}) from
+    one unit above it to the surface; the reverse profile (ρ≈0 at the bottom, ≈1 at the
+    surface) sent every δ < 1 run to the solid state."""
+    g = pde.CartesianGrid([[-8, 0]], 80)
+    rho = OrderParameterPDE(0.7).initial_state(g, "fluid").data
+    z = g.axes_coords[0]
+    assert rho[0] > 0.9 and np.all(rho[z > -7] < math.exp(-1)) and rho[-1] < 1e-3
+    assert np.all(np.diff(rho) < 0)
+
+
+def _stable_branch(delta, h):
+    from pde_granular.theory import stationary_profiles
+
+    return [s for s in stationary_profiles(delta, h) if s.stable][0]
+
+
+@pytest.mark.parametrize("delta,h", [(0.7, 8.0), (1.5, 3.0)])
+def test_stationary_flow_reaches_the_stable_branch_from_the_fluid_start(delta, h):
+    """From the fluid start the layer relaxes to the stable (lower) branch of the
+    stationary theory (an independent SciPy computation), for δ < 1 (both phases stable;
+    the former reversed start gave J/μ = 6e-13 against 79.3 at δ=0.7, h=8) and δ > 1,
+    within the scene's error estimate, which is within 3× of the true error."""
+    res = run_scene("stationary-flow", {"delta": delta, "h": h, "t_end": 20.0, "refine": False},
+                    RunContext())
+    prof = _stable_branch(delta, h)
+    assert res["branch"] == "lower" and res["relaxed"] and res["regime"] == "steady"
+    assert res["status"] == "agrees"
+    for key, ref, est in (("flux_over_mu", prof.flux_over_mu, "error_estimate"),
+                          ("rho_surface", prof.rho_surface, "rho_surface_error_estimate")):
+        err = abs(res[key] - ref)
+        assert err <= res[est] <= 3 * err
+    assert res["measured_order"] == pytest.approx(2.0, abs=0.05)
+
+
+def test_stationary_flow_on_the_solid_state_disagrees():
+    """The guard: a run that ends on the linearly stable solid state ρ≡1 (δ < 1, started
+    solid) while a stable flow exists says so and disagrees — never agrees with error 0."""
+    res = run_scene("stationary-flow", {"delta": 0.7, "h": 8.0, "t_end": 10.0, "initial": "solid"},
+                    RunContext())
+    assert res["branch"] == "solid" and res["flux_over_mu"] < 1e-9
+    assert res["status"] == "disagrees"
+    assert all(c["status"] == "disagrees" and "solid" in c["reason"] for c in res["checks"])
+
+
+def test_stationary_flow_that_cannot_relax_is_undetermined():
+    """δ = ½ + 1e-6: the stable branch relaxes at γ ≈ 1.9e-6 (the front inside the layer
+    is almost neutral), far beyond the cap t_max: undetermined with the reason, no error
+    bar that pretends otherwise."""
+    res = run_scene("stationary-flow", {"delta": 0.5 + 1e-6, "h": 25.0, "t_end": 1.0,
+                                        "refine": False}, RunContext())
+    assert res["status"] == "undetermined" and not res["relaxed"]
+    assert res["decay_rate"] == pytest.approx(1.93e-6, rel=0.02)
+    assert "t_max" in res["checks"][0]["reason"]
+
+
+def test_stationary_state_and_decay_rate_of_the_discrete_equations():
+    """Newton's stationary state of the semi-discrete equations solves them (residual
+    ~1e-14) and converges to the theory with the scheme's order 2 in dz; its decay rate
+    is the relaxation rate of a time run: the change of J/μ still to come predicted from
+    a run stopped at t = 12 matches the change the run then makes (to 2 %)."""
+    from pde_granular.scenes.order_parameter import _flux
+
+    delta, h = 1.1, 6.0
+    prof = _stable_branch(delta, h)
+    errs = []
+    for n in (30, 60, 120):
+        g = pde.CartesianGrid([[-h, 0]], n)
+        eq = OrderParameterPDE(delta=delta)
+        fp, info = eq.stationary_state(eq.initial_state(g, "fluid"))
+        assert info["converged"] and info["decay_rate"] > 0
+        assert np.max(np.abs(eq.evolution_rate(fp).data)) < 1e-11
+        errs.append(_flux(fp.data, h) - prof.flux_over_mu)
+    assert math.log2(errs[0] / errs[1]) == pytest.approx(2.0, abs=0.02)
+    assert math.log2(errs[1] / errs[2]) == pytest.approx(2.0, abs=0.02)
+    # the prediction from an unrelaxed state against the time evolution
+    g = pde.CartesianGrid([[-h, 0]], 30)
+    eq = OrderParameterPDE(delta=delta)
+    states = {}
+    tr = pde.trackers.CallbackTracker(lambda s, t: states.setdefault(round(t), s.copy()),
+                                      interrupts=[12.0])
+    final, _ = simulate(eq, eq.initial_state(g, "fluid"), 60.0, dt=eq.stable_dt(g), trackers=[tr])
+    fp, info = eq.stationary_state(states[12])
+    predicted = _flux(fp.data, h) - _flux(states[12].data, h)
+    actual = _flux(final.data, h) - _flux(states[12].data, h)
+    assert abs(actual) > 1e-4 and predicted == pytest.approx(actual, rel=0.02)
+    assert info["decay_rate"] == pytest.approx(0.648, abs=0.01)
+
+
+@pytest.mark.parametrize("params,word", [
+    ({"delta": 0.5}, "delta"), ({"h": -1.0}, "h"), ({"dz": 0.0}, "dz"),
+    ({"t_max": 10.0}, "t_max"), ({"relax_frac": 2.0}, "relax_frac"),
+    ({"initial": "lava"}, "initial"), ({"dz": 1.0, "h": 4.0}, "cells"),
+])
+def test_stationary_flow_rejects_bad_parameters_before_work(params, word):
+    with pytest.raises(ParameterError, match=word):
+        run_scene("stationary-flow", params)

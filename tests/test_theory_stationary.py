@@ -127,8 +127,9 @@ def test_existence_thickness_vs_shooting(delta):
 
 @pytest.mark.parametrize("delta", [0.5 + 1e-6, 1 - 1e-6])
 def test_existence_thickness_edge_values(delta):
-    # the brief's hard cases: accurate, not an error (shooting agrees to 1.2e-10 at
-    # δ=½+1e-6, limited by the shooting near the saddles; mpmath to 3e-16)
+    # extreme parameters, 1e-6 from both ends of the bistable range: accurate, not an
+    # error (shooting agrees to 1.2e-10 at δ=½+1e-6, limited by the shooting near the
+    # saddles; mpmath to 3e-16)
     hs, ts = st._h_min(delta)
     rho_s = float(st._surface(delta, np.array([ts]))[0][0])
     ref = shoot_hs(delta, (0.8 * rho_s, min(1.2 * rho_s, 0.9999 * st._consts(delta).S)))
@@ -392,24 +393,63 @@ def test_bad_inputs(call, match):
 
 # ---------------------------------------------------------------------------- scenes
 def test_scenes(tmp_path):
-    r = run_scene("stability-diagram", {}, RunContext(outdir=tmp_path))
-    assert len(r["delta"]) == len(r["h_c"]) == len(r["h_s"]) == 200
+    r = run_scene("stability-diagram", {}, RunContext(outdir=tmp_path), quick=True)
+    assert len(r["delta"]) == len(r["h_c"]) == len(r["h_s"]) == 60
     assert r["error_estimate"] < 1e-10
     assert r["log_law_constant"] == pytest.approx(SQ2 * math.log(12), abs=1e-8)
     assert (tmp_path / "stability_diagram.png").stat().st_size > 1000
-    r = run_scene("flux-thickness", {}, RunContext(outdir=tmp_path), quick=True)
+    assert r["status"] == "agrees" and len(r["checks"]) == len(r["check_deltas"])
+    # the envelope (∂J/∂δ = 0, seconds per point) is tested in test_flux_envelope
+    r = run_scene("flux-thickness", {"deltas": [0.55, 0.6, 1.1], "n": 8, "n_envelope": 0},
+                  RunContext(outdir=tmp_path), quick=True)
     assert r["critical_delta"] == pytest.approx(0.7283, abs=5e-5)
-    assert r["curve_error_estimate"] < 1e-8 and r["error_estimate"] < 1e-4  # envelope: FD in δ
-    assert len(r["envelope_h"]) == 3 and min(r["envelope_h"]) > 10
-    assert len(r["curves"]) == 6 and (tmp_path / "flux_thickness.png").exists()
+    assert r["curve_error_estimate"] < 1e-8 and r["error_estimate"] < 1e-8
+    assert len(r["envelope_h"]) == 0 and len(r["curves"][0]["lower_h"]) == 8
+    assert len(r["curves"]) == 3 and (tmp_path / "flux_thickness.png").exists()
+    assert r["status"] == "agrees"
+    assert {c["quantity"] for c in r["checks"]} >= {"flux_s(delta=0.55)", "critical_delta",
+                                                     "deep_flux(delta=0.95)"}
     r = run_scene("velocity-profile", {"delta": 0.6}, RunContext(outdir=tmp_path))
     assert r["decay_length"] == pytest.approx(1 / math.sqrt(0.4))
     # the (1+|z|/d)e^{-|z|/d} fit recovers d_s; a pure exponential would be biased by ~4 %
     assert r["fitted_decay_length"] == pytest.approx(r["decay_length"], rel=1e-6)
     assert abs(r["fitted_decay_length_pure_exponential"] / r["decay_length"] - 1) > 0.01
-    assert r["error_estimate"] < 1e-5
+    assert r["error_estimate"] < 1e-5 and r["status"] == "agrees"
+    # composite Simpson (even number of intervals): 4th order; the fit's bias falls ∝ the
+    # upper edge of the tail window (order 1)
+    assert r["surface_velocity_order"] == pytest.approx(4.0, abs=0.1)
+    assert r["fit_window_order"] == pytest.approx(1.0, abs=0.15)
     with pytest.raises(ParameterError, match="delta=1.2"):
         run_scene("velocity-profile", {"delta": 1.2}, RunContext())
+
+
+@pytest.mark.parametrize("name,params,word", [
+    ("stability-diagram", {"n_delta": 3}, "n_delta"),
+    ("stability-diagram", {"check_deltas": [0.4]}, "check_deltas"),
+    ("stability-diagram", {"delta_max": 1.0}, "delta_max"),
+    ("flux-thickness", {"deltas": [0.6], "h_max": 5.0}, "h_max"),
+    ("flux-thickness", {"n_envelope": 2.5}, "n_envelope"),
+    ("velocity-profile", {"dz": 0.5}, "dz"),
+    ("velocity-profile", {"delta2": 1.0}, "delta2"),
+])
+def test_theory_scenes_reject_bad_parameters(name, params, word):
+    with pytest.raises(ParameterError, match=word):
+        run_scene(name, params, RunContext())
+
+
+def test_h_reference_error_covers_its_round_off():
+    """The scenes' independent h(ρ0): near δ = ½ the plain integrand loses ~ε/ΔP
+    (ΔP = P(1) − P(ρ0) → (δ−½)/3); SciPy's quad is then off by 1.4e-10 at δ=½+1e-6 while
+    claiming 1.6e-11, so the reference switches to 30-digit mpmath there. Its stated
+    error covers its distance to mpmath at 50 digits, at both ends."""
+    from pde_granular.scenes.stationary_theory import _h_reference_with_error
+
+    for delta in (0.5 + 1e-6, 0.6, 1 - 1e-6):
+        hs, ts = st._h_min(delta)
+        ref, err = _h_reference_with_error(delta, ts)
+        rho_s = float(st._surface(delta, np.array([ts]))[0][0])
+        assert abs(ref - mp_h(rho_s, delta, dps=50)) <= err + 1e-15 * hs
+        assert err < 1e-11 * hs
 
 
 def test_work_precision_script_tiny(tmp_path):

@@ -1,13 +1,25 @@
-"""FrontTracker: follow a level set of a field along one axis, on the fly."""
+"""FrontTracker: follow a level set of a field along one axis, on the fly.
+
+The speed a tracker reports (:meth:`FrontTracker.speed`) carries the uncertainty of the
+straight-line fit only. The discretisation error of the run (grid spacing, time step)
+is usually far larger — for the order-parameter front at δ = 0.3 on dx = 0.25 the fit
+gives 7.5e-7, the true error against V = (1−2δ)/√2 is 3.6e-4. :func:`speed_by_refinement`
+runs the same set-up at three grid spacings and returns a speed whose error bar covers
+the discretisation (Richardson extrapolation with the measured order,
+:func:`richardson_three_level`).
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from typing import Callable
 
 import numpy as np
 from pde.trackers.base import TrackerBase
 
-__all__ = ["FrontTracker", "level_crossing", "fit_speed"]
+__all__ = ["FrontTracker", "level_crossing", "fit_speed", "richardson_three_level",
+           "RefinedEstimate", "speed_by_refinement"]
 
 
 def level_crossing(x: np.ndarray, y: np.ndarray, level: float, which: str = "first") -> float:
@@ -32,7 +44,9 @@ def fit_speed(times, positions, fit_fraction: float = 0.5) -> tuple[float, float
 
     Returns ``(speed, uncertainty)``. The uncertainty is the larger of the slope's
     standard error and the difference between the slopes fitted to the two halves of
-    the window (which measures how far the front still is from steady motion).
+    the window (which measures how far the front still is from steady motion). It is
+    the uncertainty of the fit only: it does not contain the discretisation error of
+    the run that produced the track (see :func:`speed_by_refinement`).
     """
     t = np.asarray(times, float)
     x = np.asarray(positions, float)
@@ -111,10 +125,115 @@ class FrontTracker(TrackerBase):
         self.positions.append(level_crossing(x, y, self.level, self.which))
 
     def speed(self, fit_fraction: float = 0.5, t_min: float | None = None) -> tuple[float, float]:
-        """(speed, uncertainty) of the front over the steady part of the track."""
+        """(speed, fit uncertainty) of the front over the last `fit_fraction` of the track
+        (times ≥ `t_min`).
+
+        The uncertainty is that of the straight-line fit only (scatter and the slope
+        change across the window, :func:`fit_speed`); it does **not** include the
+        discretisation error of the run — grid spacing and time step — which is usually
+        much larger (order-parameter front, δ = 0.3, dx = 0.25: fit 7.5e-7, true error
+        3.6e-4). For an error bar that covers it use :func:`speed_by_refinement`.
+        """
         t = np.asarray(self.times)
         x = np.asarray(self.positions)
         if t_min is not None:
             keep = t >= t_min
             t, x = t[keep], x[keep]
         return fit_speed(t, x, fit_fraction)
+
+
+# ----------------------------------------------------------------------------------
+@dataclasses.dataclass
+class RefinedEstimate:
+    """A quantity computed at spacings Δ, Δ/r, Δ/r² with an error bar for the finest.
+
+    Attributes:
+        value: the value at the finest spacing
+        error: bound on |value − (its Δ → 0 limit)|: Richardson with the measured order
+            (times `safety`) plus the noise of the finest value
+        order: the measured order p = log(|d₁|/|d₂|)/log r (NaN if not measurable)
+        extrapolated: the Richardson extrapolation to Δ → 0 (NaN if not measurable)
+        values: the three values, coarse to fine
+        note: how the error was obtained when the order could not be used
+    """
+
+    value: float
+    error: float
+    order: float
+    extrapolated: float
+    values: tuple
+    note: str = ""
+    safety: float = 1.25
+    noise: float = 0.0
+
+    def error_of(self, level: int) -> float:
+        """Error bound of ``values[level]`` (0 = coarsest, 2 = finest, = ``error``):
+        `safety` × |value − extrapolated| + noise, or, when the order could not be
+        used, |value − finest| plus the fallback bound of the finest."""
+        v = float(self.values[level])
+        if level == len(self.values) - 1:
+            return self.error
+        if math.isfinite(self.extrapolated) and not self.note:
+            return self.safety * abs(v - self.extrapolated) + self.noise
+        return abs(v - float(self.values[-1])) + self.error
+
+
+def richardson_three_level(values, *, ratio: float = 2.0, noise: float = 0.0,
+                           safety: float = 1.25, order_range=(0.5, 6.0)) -> RefinedEstimate:
+    """Error of the finest of three values at spacings Δ, Δ/r, Δ/r² from the *measured*
+    order of convergence.
+
+    With d₁ = v₂ − v₁ and d₂ = v₃ − v₂, an error C Δ^p gives p = log(d₁/d₂)/log r and
+    the finest value's error |d₂|/(r^p − 1); it is multiplied by `safety` (1.25, as in
+    the grid-convergence index for three grids) and `noise` (the values' own
+    uncertainty, e.g. a fit's) is added. When the order cannot be measured — the
+    differences at the noise level, of opposite sign, not shrinking, or p outside
+    `order_range` (pre-asymptotic) — the estimate falls back to the larger difference
+    |d₁| or |d₂| (plus noise) and `note` says why.
+    """
+    v1, v2, v3 = (float(v) for v in values)
+    d1, d2 = v2 - v1, v3 - v2
+    noise = float(noise) if math.isfinite(noise) else 0.0
+    nan = math.nan
+    vals = (v1, v2, v3)
+    kw = {"safety": safety, "noise": noise}
+    if not all(math.isfinite(v) for v in vals):
+        return RefinedEstimate(v3, nan, nan, nan, vals, "a value is not finite", **kw)
+    if max(abs(d1), abs(d2)) <= 2.0 * noise:
+        return RefinedEstimate(v3, max(abs(d1), abs(d2)) + noise, nan, nan, vals,
+                               "differences between the levels at the noise level", **kw)
+    if d2 == 0.0 or d1 * d2 < 0.0 or abs(d2) >= abs(d1):
+        return RefinedEstimate(v3, max(abs(d1), abs(d2)) + noise, nan, nan, vals,
+                               "not in the asymptotic range (differences "
+                               f"{d1:.3g}, {d2:.3g} do not shrink monotonically)", **kw)
+    p = math.log(abs(d1) / abs(d2)) / math.log(ratio)
+    lo, hi = order_range
+    ext = v3 + d2 / (ratio**p - 1.0)
+    if not lo <= p <= hi:
+        return RefinedEstimate(v3, abs(d2) + noise, p, ext, vals,
+                               f"measured order {p:.3g} outside [{lo:g}, {hi:g}]: "
+                               "the error is bounded by the last difference", **kw)
+    err = safety * abs(d2) / (ratio**p - 1.0) + noise
+    return RefinedEstimate(v3, err, p, ext, vals, "", **kw)
+
+
+def speed_by_refinement(run: Callable[[float], FrontTracker], dx: float, *, ratio: float = 2.0,
+                        fit_fraction: float = 0.5, t_min: float | None = None):
+    """Front speed with an error bar that covers the discretisation.
+
+    `run(spacing)` sets up and runs the same problem at grid spacing `spacing` (with its
+    own stable time step) and returns its :class:`FrontTracker`; it is called at `dx`,
+    dx/r and dx/r². Returns ``(estimate, trackers)``: a :class:`RefinedEstimate` of the
+    speed at the finest spacing (error: Richardson with the measured order plus the fit
+    uncertainty of the finest run) and the three trackers.
+    """
+    trackers, speeds, fits = [], [], []
+    for k in range(3):
+        tr = run(dx / ratio**k)
+        v, e = tr.speed(fit_fraction=fit_fraction, t_min=t_min)
+        trackers.append(tr)
+        speeds.append(v)
+        fits.append(e)
+    est = richardson_three_level(speeds, ratio=ratio, noise=max(fits[-1], 0.0)
+                                 if math.isfinite(fits[-1]) else 0.0)
+    return est, trackers

@@ -18,29 +18,104 @@ from scipy import integrate, optimize
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-from ..errors import ParameterError, check_positive, check_range  # noqa: E402
+from trackers.front import richardson_three_level  # noqa: E402
+
+from ..analysis import attach_checks, check  # noqa: E402
+from ..errors import ParameterError  # noqa: E402
 from ..theory import stationary as st  # noqa: E402
-from .registry import scene  # noqa: E402
+from .registry import CoveragePoint, Limit, scene  # noqa: E402
+
+EPS = np.finfo(float).eps
 
 
 def _h_reference(delta, tau):
-    """Independent h(ρ0) of Eq. (hmin): SciPy's adaptive `quad` on the plainly written
-    integrand (polynomial division (P(ρ)−P(ρ0))/(ρ−ρ0), substitution ρ = ρ0 + (1−ρ0)s²),
-    with break points at the saddle peaks. Used as the scenes' error estimate."""
-    rho0, u0, _ = (float(v[0]) for v in st._surface(delta, np.array([tau])))
+    """Independent h(ρ0) of Eq. (hmin) (see :func:`_h_reference_with_error`)."""
+    return _h_reference_with_error(delta, tau)[0]
+
+
+def _plain_integrand(delta, rho0, u0):
+    """f(s) with h = ∫_0^1 f ds: the plainly written integrand of Eq. (hmin), polynomial
+    division Q = (P(ρ)−P(ρ0))/(ρ−ρ0) and ρ = ρ0 + (1−ρ0)s² (no factorisation)."""
     a = -2.0 * (delta + 1.0) / 3.0
+    # ρ(s) reaches exactly 1 at s = 1 when ρ0 > ½ (ρ0 + u0 may differ from 1 by an ulp,
+    # which shifts the end point: ~ulp/√ΔP, large where ΔP is small, δ → 2 with ρ0 → 1)
+    near_one = rho0 > 0.5
 
     def f(s):
-        r = rho0 + u0 * s * s
+        r = 1.0 - u0 * (1.0 - s * s) if near_one else rho0 + u0 * s * s
         Q = 0.5 * (r**3 + r * r * rho0 + r * rho0**2 + rho0**3) + a * (r * r + r * rho0 + rho0**2) \
             + delta * (r + rho0)
         return 2.0 * math.sqrt(u0 / Q)
 
+    return f
+
+
+def _h_reference_with_error(delta, tau):
+    """(h, its error) at the logit surface coordinate τ, independent of the package's
+    quadrature: SciPy's adaptive `quad` on the plain integrand with break points at the
+    saddle peaks. Near ρ = 1 the plain Q is a difference of O(1) terms equal to
+    ΔP = P(1) − P(ρ0) → (δ−½)/3, so its round-off is ~ε/ΔP: the error is quad's own
+    estimate plus 50 ε h/ΔP. Where that exceeds 1e-11 h (ΔP ≲ 1e-3) the reference is
+    mpmath's tanh-sinh quadrature at 30 digits (error: its own estimate, at least 1e-14 h).
+    (Measured at δ = ½+1e-6: quad is off by 1.4e-10 while it claims 1.6e-11.)"""
+    rho0, u0, _ = (float(v[0]) for v in st._surface(delta, np.array([tau])))
+    dP = (delta - 0.5) / 3.0 - (0.5 * rho0**4 - 2.0 * (delta + 1.0) * rho0**3 / 3.0 + delta * rho0**2)
+    h_guess = float(st._h_of_tau(delta, np.array([tau]))[0])
+    roundoff = 50.0 * EPS * h_guess / max(abs(dP), 1e-300)
+    if roundoff > 1e-11 * h_guess:
+        import mpmath as mp
+
+        with mp.workdps(30):
+            d = mp.mpf(delta)
+            # ρ0 + (1−ρ0) = 1 exactly: the more precise of the two defines the other
+            if rho0 > 0.5:
+                u = mp.mpf(u0)
+                r0 = 1 - u
+            else:
+                r0 = mp.mpf(rho0)
+                u = 1 - r0
+
+            def Q(r):
+                return (r**3 + r * r * r0 + r * r0 * r0 + r0**3) / 2 - 2 * (d + 1) / 3 * (
+                    r * r + r * r0 + r0 * r0) + d * (r + r0)
+
+            pts = [mp.mpf(x) for x in ("1e-6", "1e-5", "1e-4", "1e-3", "0.01", "0.1", "0.5",
+                                       "0.9", "0.99", "0.999", "0.9999")]
+            val, err = mp.quad(lambda s: 2 * mp.sqrt(u) / mp.sqrt(Q(r0 + u * s * s)),
+                               [0, *pts, 1], error=True)
+        return float(val), max(float(err), 1e-14 * float(val))
+    f = _plain_integrand(delta, rho0, u0)
     pts = sorted({min(max(x, 1e-12), 1 - 1e-12) for x in (1e-6, 1e-4, 1e-2, 0.5, 1 - 1e-2, 1 - 1e-4)})
     with warnings.catch_warnings():  # quad flags round-off at epsrel=1e-13; result checked
         warnings.simplefilter("ignore", integrate.IntegrationWarning)  # against mpmath
-        val, _ = integrate.quad(f, 0.0, 1.0, points=pts, epsabs=0.0, epsrel=1e-13, limit=500)
-    return val
+        val, qerr = integrate.quad(f, 0.0, 1.0, points=pts, epsabs=0.0, epsrel=1e-13, limit=500)
+    return val, qerr + roundoff
+
+
+def _flux_reference_with_error(delta, tau):
+    """(J/μ, its error) of the stationary profile with surface coordinate τ, independent of
+    the package's ODE integration: J = ∫_0^1 ζ(s)²(1−ρ(s)) f(s) ds with the depth
+    ζ(s) = ∫_0^s f, f the plain integrand of Eq. (hmin) (nested adaptive `quad`).
+    Error: quad's estimates plus the round-off bound of the plain integrand (as
+    :func:`_h_reference_with_error`); for δ−½ ≲ 1e-3 that bound is large and honest."""
+    rho0, u0, _ = (float(v[0]) for v in st._surface(delta, np.array([tau])))
+    f = _plain_integrand(delta, rho0, u0)
+    dP = (delta - 0.5) / 3.0 - (0.5 * rho0**4 - 2.0 * (delta + 1.0) * rho0**3 / 3.0 + delta * rho0**2)
+    pts = sorted({min(max(x, 1e-12), 1 - 1e-12) for x in (1e-6, 1e-4, 1e-2, 0.5, 1 - 1e-2, 1 - 1e-4)})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", integrate.IntegrationWarning)
+        inner_err = [0.0]
+
+        def depth(s):
+            v, e = integrate.quad(f, 0.0, s, points=[x for x in pts if x < s] or None,
+                                  epsabs=0.0, epsrel=1e-12, limit=200)
+            inner_err[0] = max(inner_err[0], e / max(v, 1e-300))
+            return v
+
+        J, qerr = integrate.quad(lambda s: depth(s) ** 2 * u0 * (1.0 - s * s) * f(s), 0.0, 1.0,
+                                 points=pts, epsabs=0.0, epsrel=1e-11, limit=200)
+    rel = 2.0 * inner_err[0] + 100.0 * EPS / max(abs(dP), 1e-300)
+    return J, qerr + rel * abs(J)
 
 
 def _log_law_constant():
@@ -59,16 +134,31 @@ SQ2 = math.sqrt(2.0)
 
 # --------------------------------------------------------------------------------------
 @scene("stability-diagram", "h_c(δ) (Eq. stab1) and existence limit h_s(δ) (Eq. hmin) of chute flows",
-       defaults=dict(delta_max=3.0, n_delta=200), quick=dict(n_delta=60), time_dependent=False,
+       defaults=dict(delta_max=3.0, n_delta=200,
+                     check_deltas=[0.500001, 0.51, 0.6, 0.75, 0.9, 0.999999, 1.3, 1.9]),
+       quick=dict(n_delta=60), time_dependent=False,
        figure="Fig. stab", caption="Stability diagram. Dashed line shows neutral curve (stab1), "
        "solid line shows the existence limit of fluidized state (hmin).",
        paper="h_c = π/(2√(δ−1)); h_s → h_c for large δ (exactly for δ ≥ 2, NOTES.md); "
-       "h_s = −√2 log(δ−1/2) + const for δ → 1/2; bistable band h_s < h < h_c")
+       "h_s = −√2 log(δ−1/2) + const for δ → 1/2; bistable band h_s < h < h_c",
+       limits=dict(delta_max=Limit(1.0, 100.0, low_inclusive=False, why="upper end of the δ axis"),
+                   n_delta=Limit(10, 5000, integer=True, why="points on the δ axis"),
+                   check_deltas=Limit(0.5, 2.0, low_inclusive=False, high_inclusive=False,
+                                      why="h_s is a minimum over ρ(0) for ½ < δ < 2 (= h_c above)")),
+       coverage=[CoveragePoint(dict(check_deltas=[0.500001, 0.51]), floor=1e-11, label="delta->1/2"),
+                 CoveragePoint(dict(check_deltas=[0.999999, 1.000001]), floor=1e-11,
+                               label="delta->1"),
+                 CoveragePoint(dict(check_deltas=[0.75, 1.3, 1.999]), floor=1e-11,
+                               label="delta=0.75,1.3,1.999")])
 def stability_diagram(p, ctx):
-    dmax = check_range("delta_max", p["delta_max"], 1.0, 100.0, low_inclusive=False)
-    n = p["n_delta"]
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 10 <= n <= 5000:
-        raise ParameterError(f"n_delta must be an integer in [10, 5000], got {n!r}")
+    """h_s(δ), h_c(δ); verdicts: h_s at `check_deltas` against the independent quadrature
+    (:func:`_h_reference_with_error`), with the package's own estimate (Gauss–Legendre
+    32×4 against 48×8 nodes at the minimiser, plus round-off)."""
+    dmax = p["delta_max"]
+    n = int(p["n_delta"])
+    check_deltas = [float(d) for d in np.atleast_1d(p["check_deltas"])]
+    if not 1 <= len(check_deltas) <= 20:
+        raise ParameterError(f"check_deltas: give 1 to 20 values, got {len(check_deltas)}")
     n1 = n // 2
     delta = np.concatenate([0.5 + np.geomspace(1e-4, 0.5, n1, endpoint=False),
                             np.linspace(1.0, dmax, n - n1)])
@@ -76,18 +166,32 @@ def stability_diagram(p, ctx):
     h_c = np.full_like(delta, np.nan)
     h_c[delta > 1] = st.neutral_thickness(delta[delta > 1])
     C, C_err = _log_law_constant()
-    # error estimate: h at the minimiser from the independent adaptive quadrature
-    errs = []
-    for d in (0.5 + 1e-4, 0.51, 0.6, 0.75, 0.9, 1.0, 1.3, 1.9):
-        if d > dmax:
-            continue
+    recs, rel = [], []
+    for d in check_deltas:
         hs, ts = st._h_min(d)
-        errs.append(abs(_h_reference(d, ts) - hs) / hs)
-    path = ctx.figure_path("stability_diagram.png")
-    if path is not None:
-        import matplotlib.pyplot as plt
+        h_fine = float(st._h_of_tau(d, np.array([ts]), n=48, panels=8)[0])
+        err = abs(h_fine - hs) + 8.0 * EPS * hs
+        ref, ref_err = _h_reference_with_error(d, ts)
+        recs.append(check(f"h_s(delta={d:.7g})", hs, ref, err, reference_error=ref_err,
+                          source="independent quadrature of Eq. (hmin) (SciPy quad; mpmath "
+                          "near δ=½)", floor=1e-12 * hs))
+        rel.append(err / hs)
+    result = {
+        "delta": delta,
+        "h_c": h_c,
+        "h_s": h_s,
+        "log_law_constant": C,
+        "log_law_constant_error": C_err,
+        "log_law_constant_sqrt2_ln12": SQ2 * math.log(12.0),  # observed: C = √2 ln 12
+        "h_s_at_delta_2": float(st.existence_thickness(2.0)),
+        "check_deltas": check_deltas,
+        "error_estimate": max(rel),
+        "error_note": "relative: Gauss–Legendre 32×4 against 48×8 nodes at the minimiser plus "
+                      "round-off, the largest over check_deltas",
+    }
+    attach_checks(result, *recs)
 
-        fig, ax = plt.subplots(figsize=(5.5, 4))
+    def draw(fig, ax):
         ax.plot(delta, h_s, "k-", label="$h_s$ (existence limit, Eq. hmin)")
         ax.plot(delta, h_c, "k--", label="$h_c$ (neutral curve, Eq. stab1)")
         dl = delta[delta < 0.62]
@@ -98,19 +202,9 @@ def stability_diagram(p, ctx):
         ax.text(1.6, 8.0, "flow", fontsize=8)
         ax.text(1.12, 3.0, "bistable", fontsize=8, rotation=-60)
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-    return {
-        "delta": delta,
-        "h_c": h_c,
-        "h_s": h_s,
-        "log_law_constant": C,
-        "log_law_constant_error": C_err,
-        "log_law_constant_sqrt2_ln12": SQ2 * math.log(12.0),  # observed: C = √2 ln 12
-        "h_s_at_delta_2": float(st.existence_thickness(2.0)),
-        "error_estimate": max(errs) if errs else 0.0,
-    }
+
+    ctx.save_figure("stability_diagram.png", draw, figsize=(5.5, 4), dpi=120)
+    return result
 
 
 # --------------------------------------------------------------------------------------
@@ -124,17 +218,29 @@ def stability_diagram(p, ctx):
        "the dashed line dJ/dδ=0 is unstable.",
        paper="two branches h(J) for fixed J meeting at h_s; lower branch stable; deep layer: "
        "J ~ 1/√(1−δ) for δ→1, J ~ |log(δ−1/2)|³ for δ→1/2, minimum J_c at δ_c ≈ 0.72 "
-       "(0.7283…, NOTES.md)")
+       "(0.7283…, NOTES.md)",
+       limits=dict(deltas=Limit(0.5, 100.0, low_inclusive=False,
+                                why="stationary flows exist only for δ > ½"),
+                   h_max=Limit(0.0, 200.0, low_inclusive=False, why="largest thickness shown"),
+                   n=Limit(5, 2000, integer=True, why="points per branch"),
+                   n_fold=Limit(5, 2000, integer=True, why="points on the fold line"),
+                   n_envelope=Limit(0, 100, integer=True, why="points on the envelope")),
+       coverage=[CoveragePoint(dict(deltas=[0.55, 0.6], n=5, n_fold=5, n_envelope=0),
+                               floor=1e-11, label="delta=0.55,0.6"),
+                 CoveragePoint(dict(deltas=[0.500001], h_max=25.0, n=5, n_fold=5, n_envelope=0),
+                               floor=1e-11, label="delta=1/2+1e-6"),
+                 CoveragePoint(dict(deltas=[0.999999, 1.5, 1.999], n=5, n_fold=5, n_envelope=0),
+                               floor=1e-11, label="delta=1-1e-6,1.5,1.999")])
 def flux_thickness(p, ctx):
-    deltas = [st._check_delta_flow(d) for d in np.atleast_1d(p["deltas"])]
+    deltas = [float(d) for d in np.atleast_1d(p["deltas"])]
     if not 1 <= len(deltas) <= 20:
         raise ParameterError(f"deltas: give 1 to 20 values, got {len(deltas)}")
-    h_max = check_range("h_max", p["h_max"], 0.0, 200.0, low_inclusive=False)
+    h_max = p["h_max"]
     n, n_fold, n_env = int(p["n"]), int(p["n_fold"]), int(p["n_envelope"])
-    if not 0 <= n_env <= 100:
-        raise ParameterError(f"n_envelope must be in [0, 100], got {n_env}")
-    if not 5 <= n_fold <= 2000:
-        raise ParameterError(f"n_fold must be in [5, 2000], got {n_fold}")
+    for d in deltas:  # before any work: every curve must reach past its fold
+        hs = float(st.existence_thickness(d))
+        if h_max <= hs * (1 + 1e-9):
+            raise ParameterError(f"h_max={h_max:g} must exceed h_s={hs:.6g} of delta={d:g}")
     curves = []
     Jc, dc = st.deep_layer_critical_flux()
     for d in deltas:
@@ -166,26 +272,57 @@ def flux_thickness(p, ctx):
     # inset: deep layer
     inset_delta = np.concatenate([0.5 + np.geomspace(1e-3, 0.2, 60), np.linspace(0.701, 0.995, 60)])
     inset_J = st.deep_layer_flux(inset_delta)
-    # error estimates: (i) J of two curve points recomputed at rtol 1e-13 and compared with
-    # solve_bvp-free closed form where available (upper branch at large h → deep flux is
-    # exponentially close only for h → ∞, so use the ODE tolerance check); (ii) deep flux
-    # closed form vs adaptive quadrature of z²(1−ρ)
-    err = 0.0
-    for c in curves[:2]:
+    # verdicts, each against an independent computation:
+    # (i) J/μ at the fold of each curve (½ < δ < 2) against the nested quadrature of the
+    #     plain first integral; own estimate: the change against a run at rtol 1e-13
+    # (ii) the deep-layer flux, closed form of Eq. (dip), against adaptive quad of z²(1−ρ)
+    # (iii) J_c and δ_c against a bounded minimisation of the quadrature flux
+    recs, rels = [], []
+    for c in curves:
         d = c["delta"]
+        if d >= 2.0:
+            continue
         hs, ts = st._h_min(d)
         rho0, u0, R0 = (float(v[0]) for v in st._surface(d, np.array([ts])))
         J13 = st._integrate(d, hs, rho0, u0, R0, True, 1e-13, 3)[3]
-        err = max(err, abs(J13 - c["flux_s"]) / J13)
-    for d in (0.55, dc, 0.95):
-        Jq = integrate.quad(lambda z: z * z * st.deep_layer_profile(z, d, complement=True),
-                            -np.inf, 0.0, epsabs=0.0, epsrel=1e-12, limit=200)[0]
-        err = max(err, abs(Jq - st.deep_layer_flux(d)) / Jq)
-    path = ctx.figure_path("flux_thickness.png")
-    if path is not None:
-        import matplotlib.pyplot as plt
+        err = 1.25 * abs(J13 - c["flux_s"]) + 1e-13 * abs(J13)
+        ref, ref_err = _flux_reference_with_error(d, ts)
+        recs.append(check(f"flux_s(delta={d:.7g})", c["flux_s"], ref, err, reference_error=ref_err,
+                          source="nested quadrature of the first integral of Eq. (op-eq1)",
+                          floor=1e-12 * abs(ref)))
+        rels.append(err / abs(J13))
+    deep_deltas = sorted({0.55, dc, 0.95, *[d for d in deltas if 0.5 < d < 1.0]})
+    for d in deep_deltas:
+        Jq, Jq_err = _deep_flux_quad(d)
+        J = float(st.deep_layer_flux(d))
+        err = _deep_flux_roundoff(d) * J
+        recs.append(check(f"deep_flux(delta={d:.7g})", J, Jq, err, reference_error=Jq_err,
+                          source="adaptive quadrature of z²(1−ρ), Eqs. (j), (dip)",
+                          floor=1e-12 * abs(Jq)))
+        rels.append(err / J)
+    (Jc_ref, Jc_ref_err), (dc_ref, dc_ref_err) = _critical_flux_reference()
+    recs.append(check("critical_flux_over_mu", Jc, Jc_ref, 1e-13 * Jc, reference_error=Jc_ref_err,
+                      source="bounded minimisation of the quadrature deep-layer flux",
+                      floor=1e-12 * Jc))
+    recs.append(check("critical_delta", dc, dc_ref, 1e-12, reference_error=dc_ref_err,
+                      source="bounded minimisation of the quadrature deep-layer flux", floor=1e-9))
+    curve_err = max(rels)
+    result = {
+        "curves": curves,
+        "fold_delta": fold_delta, "fold_h": fold_h, "fold_flux_over_mu": fold_J,
+        "inset_delta": inset_delta, "inset_flux_over_mu": inset_J,
+        "envelope_delta": env_delta, "envelope_h": env_h, "envelope_flux_over_mu": env_J,
+        "envelope_error_estimate": env_err,
+        "critical_flux_over_mu": Jc, "critical_delta": dc,
+        "curve_error_estimate": curve_err,
+        "error_estimate": max(curve_err, env_err),
+        "error_note": "relative; curves: J/μ at the folds against rtol 1e-13, deep flux: round-off "
+                      "of the closed form; envelope: steps eta and 2 eta of ∂J/∂δ (no independent "
+                      "reference, no verdict)",
+    }
+    attach_checks(result, *recs)
 
-        fig, ax = plt.subplots(figsize=(6, 4.5))
+    def draw(fig, ax):
         for c in curves:
             (line,) = ax.plot(c["lower_flux_over_mu"], c["lower_h"], "-")
             if c["upper_h"] is not None:
@@ -213,19 +350,48 @@ def flux_thickness(p, ctx):
         ins.set_ylabel(r"$\delta$", fontsize=7)
         ins.tick_params(labelsize=6)
         ins.text(Jc * 1.1, dc - 0.06, rf"$J_c/\mu$={Jc:.2f}, $\delta_c$={dc:.4f}", fontsize=6)
-        fig.tight_layout()
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-    return {
-        "curves": curves,
-        "fold_delta": fold_delta, "fold_h": fold_h, "fold_flux_over_mu": fold_J,
-        "inset_delta": inset_delta, "inset_flux_over_mu": inset_J,
-        "envelope_delta": env_delta, "envelope_h": env_h, "envelope_flux_over_mu": env_J,
-        "envelope_error_estimate": env_err,
-        "critical_flux_over_mu": Jc, "critical_delta": dc,
-        "curve_error_estimate": err,
-        "error_estimate": max(err, env_err),
-    }
+
+    ctx.save_figure("flux_thickness.png", draw, figsize=(6, 4.5), dpi=120)
+    return result
+
+
+def _deep_flux_quad(d):
+    """J/μ of the deep layer by adaptive quad of z²(1−ρ) on [−Z, 0] (Z = 80 d_s past the
+    fluid plateau, e^{−80} negligible), break points at the end of the plateau; (value,
+    quad's error estimate)."""
+    ds = float(st.decay_length(d))
+    zf = 4.0 * abs(math.log(d - 0.5)) * SQ2 + 1.0
+    pts = [-zf, -zf - ds, -zf - 5 * ds, -zf - 20 * ds]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", integrate.IntegrationWarning)
+        val, err = integrate.quad(lambda z: z * z * st.deep_layer_profile(z, d, complement=True),
+                                  -zf - 80 * ds, 0.0, points=pts, epsabs=0.0, epsrel=1e-13,
+                                  limit=1000)
+    return val, err + 1e-14 * abs(val)
+
+
+def _deep_flux_roundoff(d):
+    """Relative round-off bound of the closed form J = √2 t(π²+t²)/(3(1−δ)),
+    t = 2 artanh x: the relative error of t is ε(1 + x/((1−x²) artanh x)) (artanh
+    amplifies the error of x near 1, δ → ½), J's sensitivity to t at most 3; bound 4×."""
+    A, B, k = st._deep_consts(d)
+    x = 3.0 * k / (SQ2 * (A + B))
+    return 4.0 * EPS * (3.0 + 3.0 * x / ((1.0 - x * x) * math.atanh(x)))
+
+
+def _critical_flux_reference():
+    """((J_c, error), (δ_c, error)) from a bounded minimisation of the quadrature flux
+    :func:`_deep_flux_quad` (no closed form, no derivative). δ_c's error follows from the
+    flatness of the minimum: √(2 σ J/J''), σ the relative noise of the quadrature values."""
+    f = lambda d: _deep_flux_quad(d)[0]  # noqa: E731
+    res = optimize.minimize_scalar(f, bounds=(0.65, 0.8), method="bounded",
+                                   options={"xatol": 1e-9})
+    d0, J0 = float(res.x), float(res.fun)
+    step = 1e-3
+    curv = (f(d0 + step) - 2 * J0 + f(d0 - step)) / step**2
+    sigma = 1e-13
+    d_err = math.sqrt(2.0 * sigma * J0 / abs(curv)) + 1e-9
+    return (J0, 2 * sigma * J0 + 0.5 * abs(curv) * 1e-18), (d0, d_err)
 
 
 # --------------------------------------------------------------------------------------
@@ -233,7 +399,7 @@ def _deep_velocity(delta, dz, depth_factor=60.0):
     """v(z)/μ of the deep layer on z ∈ [−Z, 0] (uniform dz), no slip at −Z ≈ −∞."""
     ds = st.decay_length(delta)
     Z = depth_factor * ds + 4.0 * abs(math.log(delta - 0.5))
-    n = int(round(Z / dz))
+    n = 2 * int(round(Z / (2 * dz)))  # even: composite Simpson up to the surface
     z = np.linspace(-n * dz, 0.0, n + 1)
     w = st.deep_layer_profile(z, delta, complement=True)
     return z, st.velocity_profile(z, None, 1.0, one_minus_rho=w)
@@ -262,41 +428,70 @@ def _fit_tail(z, v, lo, hi):
        "surface z/d ... Solid lines show theoretical results for two different values of δ.",
        paper="exponential tail v ~ exp(−|z|/d_s), d_s = 1/√(1−δ); on the lower branch δ → 1/2, "
        "d_s = √2 l ≈ l/0.707 (experiment d/0.72, so l = d); the upper branch δ > 0.72 gives "
-       "longer decay lengths")
+       "longer decay lengths",
+       limits=dict(delta=Limit(0.5, 1.0, low_inclusive=False, high_inclusive=False,
+                               why="the deep-layer solution Eq. (dip) exists only for ½ < δ < 1"),
+                   delta2=Limit(0.5, 1.0, low_inclusive=False, high_inclusive=False,
+                                why="the deep-layer solution Eq. (dip) exists only for ½ < δ < 1"),
+                   dz=Limit(0.0, 0.1, low_inclusive=False, why="the tail fit needs dz <= 0.1 l")),
+       coverage=[CoveragePoint(dict(), floor=1e-12, label="delta=0.51,0.8"),
+                 CoveragePoint(dict(delta=0.500001, delta2=0.95), floor=1e-12,
+                               label="delta=1/2+1e-6,0.95"),
+                 CoveragePoint(dict(delta=0.6, delta2=0.99), floor=1e-12,
+                               label="delta=0.6,0.99"),
+                 CoveragePoint(dict(delta=0.6, delta2=0.999999), floor=1e-12, slow=True,
+                               label="delta=0.6,1-1e-6")])
 def velocity_profile_scene(p, ctx):
-    delta = float(st._check_delta_deep(p["delta"])[0])
-    delta2 = float(st._check_delta_deep(p["delta2"])[0])
-    dz = check_positive("dz", p["dz"])
-    check_range("dz", dz, 0.0, 0.1, why="the tail fit needs dz <= 0.1 l")
-    out = {}
-    curves = {}
+    """Deep-layer velocity profiles at δ and δ2. Verdicts: the fitted decay length against
+    d_s = 1/√(1−δ) (error: the fit's bias, Richardson over the tail windows with upper
+    edges 1e-4, 1e-5, 1e-6 of v/v(0) and the measured order, plus the change on 2dz) and
+    v(0)/μ (cumulative Simpson) against adaptive quad (error: Richardson over dz, 2dz, 4dz
+    with the measured order)."""
+    delta, delta2, dz = p["delta"], p["delta2"], p["dz"]
+    out, curves, recs = {}, {}, []
     for key, d in (("", delta), ("2", delta2)):
         z, v = _deep_velocity(d, dz)
         z2, v2 = _deep_velocity(d, 2 * dz)
-        ds = st.decay_length(d)
+        z4, v4 = _deep_velocity(d, 4 * dz)
+        ds = float(st.decay_length(d))
         fit, fit_exp, amp = _fit_tail(z, v, 1e-6, 1e-12)
-        fit_b = _fit_tail(z, v, 1e-4, 1e-9)[0]  # another window
+        wins = [_fit_tail(z, v, 10.0 ** (-4 - k), 10.0 ** (-10 - k))[0] for k in range(3)]
+        bias = richardson_three_level(wins, ratio=10.0)  # the fit's bias ∝ (upper edge)^p
         fit_c = _fit_tail(z2, v2, 1e-6, 1e-12)[0]  # coarser grid
+        fit_err = bias.error + abs(fit - fit_c)
+        sv = richardson_three_level([v4[-1], v2[-1], v[-1]], noise=4 * EPS * abs(v[-1]))
         # v(0)/μ = ∫|z|(1−ρ)dz by adaptive quadrature (independent of the grid)
-        v0_ref = integrate.quad(lambda s: -s * st.deep_layer_profile(s, d, complement=True),
-                                -np.inf, 0.0, epsabs=0.0, epsrel=1e-12, limit=200)[0]
+        v0_ref, v0_qerr = integrate.quad(
+            lambda s: -s * st.deep_layer_profile(s, d, complement=True), -np.inf, 0.0,
+            epsabs=0.0, epsrel=1e-12, limit=200)
         out[f"decay_length{key}"] = ds
         out[f"fitted_decay_length{key}"] = fit
         out[f"fitted_decay_length_pure_exponential{key}"] = fit_exp
-        out[f"fit_error_estimate{key}"] = abs(fit - fit_b) + abs(fit - fit_c)
+        out[f"fit_error_estimate{key}"] = fit_err
+        out[f"fit_window_order{key}"] = bias.order
         out[f"surface_velocity_over_mu{key}"] = float(v[-1])
-        out[f"surface_velocity_error{key}"] = abs(v[-1] - v0_ref) / v0_ref
+        out[f"surface_velocity_error{key}"] = sv.error / abs(v[-1])  # relative
+        out[f"surface_velocity_order{key}"] = sv.order
+        recs.append(check(f"fitted_decay_length{key}", fit, ds, fit_err, reference_error=4 * EPS * ds,
+                          units="l", source="d_s = 1/√(1−δ), linearisation about ρ=1 (Sec. III A)",
+                          floor=1e-12 * ds))
+        recs.append(check(f"surface_velocity_over_mu{key}", float(v[-1]), v0_ref, sv.error,
+                          reference_error=v0_qerr + 4 * EPS * v0_ref, units="l²",
+                          source="adaptive quadrature of |z|(1−ρ), Eqs. (vel), (dip)",
+                          floor=1e-12 * v0_ref))
         curves[d] = (z, v, fit, amp)
     out["delta"], out["delta2"] = delta, delta2
-    out["error_estimate"] = out["fit_error_estimate"] + out["surface_velocity_error"]
+    out["error_estimate"] = max(out["fit_error_estimate"] / out["decay_length"],
+                                out["fit_error_estimate2"] / out["decay_length2"],
+                                out["surface_velocity_error"], out["surface_velocity_error2"])
+    out["error_note"] = "relative, the largest of the decay-length fits and surface velocities"
     m = curves[delta][0] >= -12.0
     out["z"] = curves[delta][0][m][::max(1, int(0.1 / dz))]
     out["v_over_v0"] = (curves[delta][1] / curves[delta][1][-1])[m][::max(1, int(0.1 / dz))]
-    path = ctx.figure_path("velocity_profile.png")
-    if path is not None:
-        import matplotlib.pyplot as plt
+    attach_checks(out, *recs)
 
-        fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))
+    def draw(fig, axes):
+        a1, a2 = axes
         for d, (z, v, fit, amp) in curves.items():
             sel = z >= -25
             (ln,) = a1.plot(-z[sel], v[sel] / v[-1], label=f"δ={d:g}")
@@ -308,7 +503,6 @@ def velocity_profile_scene(p, ctx):
         a2.set(xlabel="depth −z", ylabel="v(z)/v(0)", ylim=(1e-8, 2))
         a1.legend(fontsize=8)
         a2.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
+
+    ctx.save_figure("velocity_profile.png", draw, ncols=2, figsize=(9, 3.6), dpi=120)
     return out
