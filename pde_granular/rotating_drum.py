@@ -12,10 +12,10 @@ import numpy as np
 from pde import CartesianGrid, FieldCollection, ScalarField
 
 from .closures import flux_f
-from .deep_layer import DeepLayerPDE, clip_negative
+from .deep_layer import CONVECTION_FORMS, DeepLayerPDE, _rhs_kernel, clip_negative
 from .errors import ParameterError, check_positive, check_range
 
-__all__ = ["RotatingDrumPDE", "REGULARIZATION_FORMS", "counter_normal"]
+__all__ = ["RotatingDrumPDE", "REGULARIZATION_FORMS", "counter_normal", "hopf_threshold"]
 
 #: wall regularization forms: 'walls' −(1−ζ)δ (NOTES.md item 2, default), 'printed' −ζδ
 REGULARIZATION_FORMS = {"walls": 0, "printed": 1, "none": 2}
@@ -165,6 +165,99 @@ class RotatingDrumPDE(DeepLayerPDE):
         s = state.grid.axes_coords[0]
         return float(np.interp(0.0, s, np.asarray(state[0].data)))
 
+    # -- steady states and their linear stability -----------------------------------
+    def _discrete_rhs(self, grid):
+        """rates(y) of the semi-discrete equations (the compiled kernel of
+        :meth:`make_evolution_rate`) for a flat vector y = (z0, δ)."""
+        n = grid.shape[0]
+        inv_dx = 1.0 / grid.discretization[0]
+        c = self.mu * self.beta / 3.0
+        conv = CONVECTION_FORMS[self.convection]
+        reg = np.ascontiguousarray(self.regularization_rate(grid.axes_coords[0]), dtype=float)
+        out = np.empty((2, n))
+
+        def rates(y):
+            _rhs_kernel(np.ascontiguousarray(y.reshape(2, n)), inv_dx, self.mu, c, conv, 2,
+                        self.omega, reg, out)
+            return out.ravel().copy()
+
+        return rates
+
+    def jacobian(self, state):
+        """Sparse Jacobian of the semi-discrete rates at `state` (central differences,
+        4 colour groups: rates of cell i depend on z0 at i−1, i, i+1 and on δ at i)."""
+        from scipy import sparse
+
+        grid = state.grid
+        n = grid.shape[0]
+        rates = self._discrete_rhs(grid)
+        y = np.concatenate([np.asarray(state[0].data, float), np.asarray(state[1].data, float)])
+        rows, cols, vals = [], [], []
+        idx = np.arange(n)
+        groups = [(0, k) for k in range(3)] + [(1, 0)]
+        for field, k in groups:
+            members = idx[idx % 3 == k] if field == 0 else idx
+            h = 1e-6 * np.maximum(1.0, np.abs(y[field * n + members]))
+            yp, ym = y.copy(), y.copy()
+            yp[field * n + members] += h
+            ym[field * n + members] -= h
+            diff = rates(yp) - rates(ym)
+            step = np.zeros(n)
+            step[members] = 2.0 * h
+            for row_field in (0, 1):
+                for off in ((-1, 0, 1) if field == 0 else (0,)):
+                    j = idx[(idx % 3 == k) if field == 0 else slice(None)]
+                    i = j + off
+                    ok = (i >= 0) & (i < n)
+                    i, j = i[ok], j[ok]
+                    rows.append(row_field * n + i)
+                    cols.append(field * n + j)
+                    vals.append(diff[row_field * n + i] / step[j])
+        return sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                                 shape=(2 * n, 2 * n))
+
+    def steady_state(self, state, *, tol: float = 1e-11, max_iter: int = 40):
+        """Steady state of the semi-discrete equations (all rates 0) by Newton's method
+        from `state`; returns ``(state, info)`` with ``info = {"residual", "iterations",
+        "converged"}``. The time stepper's own fixed point differs from it by the
+        splitting error of the sub-steps (measured 5e-5 in z0 at dx = 1)."""
+        from scipy.sparse.linalg import spsolve
+
+        grid = state.grid
+        n = grid.shape[0]
+        rates = self._discrete_rhs(grid)
+        y = np.concatenate([np.asarray(state[0].data, float), np.asarray(state[1].data, float)])
+        res = rates(y)
+        norm = float(np.max(np.abs(res)))
+        it = 0
+        while norm > tol and it < max_iter:
+            st = self.initial_state(grid)
+            st[0].data[:] = y[:n]
+            st[1].data[:] = y[n:]
+            step = spsolve(self.jacobian(st).tocsc(), -res)
+            lam = 1.0
+            while lam > 1e-4:  # damped: accept the first step that lowers the residual
+                y_new = y + lam * step
+                res_new = rates(y_new)
+                n_new = float(np.max(np.abs(res_new)))
+                if np.all(np.isfinite(res_new)) and n_new < norm:
+                    break
+                lam *= 0.5
+            else:
+                break
+            y, res, norm = y_new, res_new, n_new
+            it += 1
+        out = self.initial_state(grid)
+        out[0].data[:] = y[:n]
+        out[1].data[:] = y[n:]
+        return out, {"residual": norm, "iterations": it, "converged": bool(norm <= tol)}
+
+    def leading_eigenvalues(self, state, k: int = 3) -> np.ndarray:
+        """The `k` eigenvalues of largest real part of the Jacobian at `state` (dense
+        eigen-decomposition; a steady state is linearly stable iff all Re λ < 0)."""
+        ev = np.linalg.eigvals(self.jacobian(state).toarray())
+        return ev[np.argsort(-ev.real)][:k]
+
     # -- right-hand side --------------------------------------------------------------
     def _outer_args(self, state):
         return self.omega, self.regularization_rate(state.grid.axes_coords[0])
@@ -182,3 +275,126 @@ class RotatingDrumPDE(DeepLayerPDE):
             return state_data, post_step_data
 
         return hook, np.zeros(1)
+
+
+def _model_like(eq: RotatingDrumPDE, omega: float) -> RotatingDrumPDE:
+    kw = dict(eq.spec()["kwargs"])
+    kw.update(omega=float(omega), noise=0.0, noise_dt=None)
+    return RotatingDrumPDE(**kw)
+
+
+def _continue_steady(eq_from, state, eq_to, max_step=0.15, tol=1e-11):
+    """Newton continuation of a discrete steady state from eq_from.omega to eq_to.omega in
+    relative Ω steps ≤ `max_step`. Returns (state, info) at eq_to.omega."""
+    om0, om1 = eq_from.omega, eq_to.omega
+    n = max(1, math.ceil(abs(math.log(om1 / om0)) / math.log1p(max_step)))
+    info = {"converged": True, "residual": 0.0, "iterations": 0}
+    for k in range(1, n + 1):
+        om = om0 * (om1 / om0) ** (k / n)
+        eq = eq_to if k == n else _model_like(eq_to, om)
+        guess = eq.initial_state(state.grid)
+        guess[0].data[:] = state[0].data
+        guess[1].data[:] = state[1].data
+        state, info = eq.steady_state(guess, tol=tol)
+        if not info["converged"]:
+            info["omega_failed"] = om
+            break
+    return state, info
+
+
+def steady_from_theory(eq: RotatingDrumPDE, dx: float, *, tol: float = 1e-11, bvp=None):
+    """The discrete steady state on the grid of spacing `dx`: Newton from the SciPy BVP
+    solution (:func:`pde_granular.theory.drum.steady_drum_bvp`, or the given `bvp`). Works
+    on either side of the Hopf threshold (Newton does not care about stability). The BVP
+    is solved directly when Eq. (jj) gives z0(0) ≥ 6 (it converges from that guess for
+    deep layers; at small Ω, with z0 ~ 1e-6 near the walls, it often does not): else at
+    the Ω where z0(0) = 6 (or 2^k times it), and the branch is continued in Ω to eq.omega
+    by Newton in steps ≤ 15 %. Returns (state, info); info["omega_start"] is where the
+    branch started."""
+    from .theory.drum import steady_drum_bvp
+
+    grid = eq.make_grid(dx)
+    s = grid.axes_coords[0]
+    start = eq
+    if bvp is None:
+        # candidates: Ω itself, then the Ω at which Eq. (jj) gives z0(0) = 6 (the BVP
+        # converges from its Eq. (jj) guess for deep enough layers), then doublings
+        c = eq.mu * eq.beta / 3.0
+        om_deep = 2.0 * c * 6.0 * (36.0 + 2.0 * math.pi**2) / eq.s0**2
+        candidates = ([eq.omega] if eq.omega >= om_deep else []) + \
+            [om_deep * 2.0**k for k in range(6) if om_deep * 2.0**k > eq.omega]
+        for om in candidates:
+            if om > 1.0:
+                break
+            try:
+                bvp = steady_drum_bvp(om, eq.s0, eq.mu, eq.beta, eq.zeta0, refine=False,
+                                      regularization=eq.regularization,
+                                      convection=eq.convection)
+                break
+            except ParameterError:
+                continue
+        if bvp is None:
+            raise ParameterError(f"steady_drum_bvp converged for none of Ω = "
+                                 f"{', '.join(f'{o:.3g}' for o in candidates)}")
+        start = eq if om == eq.omega else _model_like(eq, om)
+    st = start.initial_state(grid)
+    st[0].data[:] = bvp.z0_at(s)
+    st[1].data[:] = bvp.delta_at(s)
+    st, info = start.steady_state(st, tol=tol)
+    if start is not eq and info["converged"]:
+        st, info = _continue_steady(start, st, eq, tol=tol)
+    info["omega_start"] = start.omega
+    return st, info
+
+
+def hopf_threshold(omega_low: float, omega_high: float, *, dx: float = 1.0, rtol: float = 1e-3,
+                   **model_kwargs) -> dict:
+    """Rotation rate Ω_H at which the steady drum flow loses stability (the leading
+    eigenvalue of the linearized semi-discrete equations crosses Re λ = 0).
+
+    The steady branch is followed down from `omega_high` (stable there) by Newton
+    continuation in Ω steps of 15 % until Re λ1 > 0 (at most down to `omega_low`), then
+    the crossing is bisected to the relative width `rtol` and interpolated linearly.
+    Returns ``{"omega_hopf", "bracket", "growth_low", "growth_high", "frequency"}``
+    (Re λ1 at the final bracket ends, |Im λ1| there). Raises ParameterError if the
+    branch is unstable at `omega_high` or stable down to `omega_low`.
+    """
+    lo, hi = float(omega_low), float(omega_high)
+    if not 0 < lo < hi:
+        raise ParameterError("need 0 < omega_low < omega_high")
+    eq_hi = RotatingDrumPDE(omega=hi, **model_kwargs)
+    st_hi, info = steady_from_theory(eq_hi, dx)
+    if not info["converged"]:
+        raise ParameterError(f"no discrete steady state found at omega={hi:g}")
+    g_hi = complex(eq_hi.leading_eigenvalues(st_hi, 1)[0])
+    if g_hi.real >= 0:
+        raise ParameterError(f"the steady drum flow is unstable at omega_high={hi:g} "
+                             f"(Re λ1 = {g_hi.real:.3g})")
+    # walk down
+    while True:
+        om = hi / 1.15
+        if om < lo:
+            raise ParameterError(f"the steady drum flow is stable down to omega_low={lo:g}")
+        eq = _model_like(eq_hi, om)
+        st, info = _continue_steady(eq_hi, st_hi, eq)
+        if not info["converged"]:
+            raise ParameterError(f"steady branch lost at omega={om:g}")
+        g = complex(eq.leading_eigenvalues(st, 1)[0])
+        if g.real > 0:
+            lo_om, g_lo = om, g
+            break
+        hi, g_hi, st_hi, eq_hi = om, g, st, eq
+    while hi - lo_om > rtol * hi:
+        mid = 0.5 * (lo_om + hi)
+        eq = _model_like(eq_hi, mid)
+        st, info = _continue_steady(eq_hi, st_hi, eq)
+        if not info["converged"]:
+            raise ParameterError(f"steady branch lost at omega={mid:g}")
+        g = complex(eq.leading_eigenvalues(st, 1)[0])
+        if g.real > 0:
+            lo_om, g_lo = mid, g
+        else:
+            hi, g_hi, st_hi, eq_hi = mid, g, st, eq
+    om = lo_om + (hi - lo_om) * g_lo.real / (g_lo.real - g_hi.real)
+    return {"omega_hopf": om, "bracket": (lo_om, hi), "growth_low": g_lo.real,
+            "growth_high": g_hi.real, "frequency": float(0.5 * (abs(g_lo.imag) + abs(g_hi.imag)))}

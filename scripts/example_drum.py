@@ -5,8 +5,10 @@
 
 (the wall regularization −(1−ζ)δ follows NOTES.md item 2; regularization="printed"
 gives the paper's printed −ζδ). We run two rotation rates with a DrumHysteresisTracker
-(extrema of z0 at the centre, regime, period) and compare the steady profile with
-Eq. (jj), J = Ω(s0² − s²)/2.
+(extrema of z0 at the centre, δ at the centre, period), let the package's one regime
+classifier decide steady / avalanches / undetermined (with its reason), and compare the
+steady profile with the SciPy BVP of the steady equations and with Eq. (jj),
+J = Ω(s0² − s²)/2 (which neglects the wall term).
 
     python scripts/example_drum.py [--tiny] [--out DIR]
 """
@@ -21,9 +23,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from pde_granular import RotatingDrumPDE  # noqa: E402
 from pde_granular.runner import SafeFileStorage, simulate  # noqa: E402
-from pde_granular.scenes.deep_layer import drum_state  # noqa: E402
-from pde_granular.theory.drum import steady_drum_profile  # noqa: E402
-from trackers import DrumHysteresisTracker  # noqa: E402
+from pde_granular.scenes.deep_layer import (DRUM_DEFAULTS, classify_drum, drum_state,  # noqa: E402
+                                            drum_tracker)
+from pde_granular.theory.drum import steady_drum_bvp, steady_drum_profile  # noqa: E402
 
 
 def main(argv=None):
@@ -32,28 +34,37 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=Path("out/example_drum"))
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    s0, t_end = (50.0, 400.0) if args.tiny else (100.0, 6000.0)
+    # tiny: a small drum (s0 = 30) whose avalanches (Ω = 0.05, period ≈ 80) and steady
+    # flow (Ω = 0.3, relaxation time ≈ 80) are decided within 800 time units
+    if args.tiny:
+        s0, t_end, runs = 30.0, 800.0, ((0.05, "rest"), (0.3, "theory"))
+    else:
+        s0, t_end, runs = 100.0, 8000.0, ((0.004, "rest"), (0.05, "theory"))
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6))
     results = {}
-    for omega, init in ((0.004, "rest"), (0.1 if args.tiny else 0.05, "theory")):
+    for omega, init in runs:
         eq = RotatingDrumPDE(omega=omega, mu=0.2, beta=3.15, s0=s0, zeta0=0.2)
         state = drum_state(eq, dx=1.0, init=init)  # "theory": start on Eq. (jj)
-        tr = DrumHysteresisTracker(threshold=1.0, interrupts=0.5)
+        # z0(0, t) and δ(0, t), sampled every 0.5
+        tr = drum_tracker(dict(DRUM_DEFAULTS, avalanche_threshold=1.0, sample_interval=0.5))
         store = SafeFileStorage(args.out / f"drum_{omega:g}.h5")
         final, _ = simulate(eq, state, t_end, dt=0.1, solver="deep-layer-euler",
                             trackers=[tr], storage=store, store_interval=t_end / 20)
-        t_min = 0.0 if args.tiny else t_end / 2  # tiny: too short for a window
-        regime = tr.regime(t_min)
-        mean, std = tr.period(t_min)
-        results[omega] = regime
-        print(f"Ω={omega:g}: {regime}; period {mean:.4g} ± {std:.2g}; "
+        verdict, info = classify_drum(eq, tr, final)  # the shared classifier
+        mean, std = tr.period(t_end / 2)
+        results[omega] = verdict.label
+        print(f"Ω={omega:g}: {verdict.label} ({verdict.reason}); period {mean:.4g} ± {std:.2g}; "
               f"z0(0) = {eq.center_value(final):.4g}")
         a1.semilogy(tr.times, [max(v, 1e-300) for v in tr.values], lw=0.8, label=f"Ω={omega:g}")
         s = final.grid.axes_coords[0]
-        a2.plot(s, final[0].data, label=f"Ω={omega:g} ({regime}, t={t_end:g})")
-        if regime == "steady":
-            a2.plot(s, steady_drum_profile(s, omega, s0), "k:", label="Eq. (jj), full f")
+        a2.plot(s, final[0].data, label=f"Ω={omega:g} ({verdict.label}, t={t_end:g})")
+        if verdict.label == "steady":
+            bvp = steady_drum_bvp(omega, s0)
+            print(f"   steady z0(0): run {eq.center_value(final):.6g}, BVP {bvp.center:.6g}, "
+                  f"Eq. (jj) {float(steady_drum_profile(0.0, omega, s0)):.6g}")
+            a2.plot(s, bvp.z0_at(s), "k:", label="steady BVP (with the wall term)")
+            a2.plot(s, steady_drum_profile(s, omega, s0), "k--", lw=0.7, label="Eq. (jj), full f")
     a1.set_xlabel("t")
     a1.set_ylabel("$z_0(0, t)$")
     a1.legend(fontsize=7)

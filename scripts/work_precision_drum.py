@@ -1,7 +1,9 @@
 """Work-precision of the Sec. IV scenes: error against wall time over dx and the time step.
 
-1. drum (steady profile, s0=50, Ω=0.1 by default): error of z0(s) against the finest run
-   (max over s) and, for comparison, the deviation from the Eq. (jj) profile (a model
+1. drum (steady profile, s0=50, Ω=0.1 by default, started on Eq. (jj) and run until it
+   has relaxed): error of z0(0) and of z0(s) (max over s) against the independent SciPy
+   BVP of the steady equations (theory.drum.steady_drum_bvp), the measured order between
+   successive dx, and, for comparison, the deviation from the Eq. (jj) profile (a model
    difference: Eq. (jj) omits the wall regularization, so it does not go to zero).
 2. deep-avalanche: error of the uphill/downhill front speeds against the finest run.
 
@@ -24,7 +26,7 @@ import numpy as np  # noqa: E402
 
 from pde_granular import DeepLayerPDE, RotatingDrumPDE  # noqa: E402
 from pde_granular.scenes.deep_layer import drum_state  # noqa: E402
-from pde_granular.theory.drum import steady_drum_profile  # noqa: E402
+from pde_granular.theory.drum import steady_drum_bvp, steady_drum_profile  # noqa: E402
 from trackers import FrontTracker  # noqa: E402
 
 
@@ -58,22 +60,27 @@ def main(argv=None):
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.tiny:
-        s0, omega, t_drum, dxs_drum = 30.0, 0.3, 100.0, [1.0, 0.5]
+        s0, omega, t_drum, dxs_drum = 30.0, 0.3, 800.0, [1.0, 0.5]
         L, t_deep, dxs_deep = 300.0, 8.0, [2.0, 1.0]
     else:
-        s0, omega, t_drum, dxs_drum = 50.0, 0.1, 600.0, [1.0, 0.5, 0.25]
+        s0, omega, t_drum, dxs_drum = 50.0, 0.1, 3000.0, [1.0, 0.5, 0.25]
         L, t_deep, dxs_deep = 600.0, 30.0, [2.0, 1.0, 0.5, 0.25]
     levels = [(dx, 0.9) for dx in dxs_drum] + [(dxs_drum[-1], 0.45)]
-    runs = [drum_run(dx, sf, s0, omega, t_drum) for dx, sf in levels]
-    ref_s, ref_z = runs[-1][1], runs[-1][2]
-    print(f"drum s0={s0:g} Ω={omega:g} t={t_drum:g}: reference dx={levels[-1][0]:g}, safety 0.45")
-    print(f"{'dx':>6} {'safety':>6} {'wall s':>8} {'err z0':>10} {'vs Eq.jj':>10}")
+    bvp = steady_drum_bvp(omega, s0)
+    print(f"drum s0={s0:g} Ω={omega:g} t={t_drum:g}: reference SciPy BVP z0(0) = {bvp.center:.10g} "
+          f"(± {bvp.reference_error:.1g})")
+    print(f"{'dx':>6} {'safety':>6} {'wall s':>8} {'err z0(0)':>10} {'order':>6} {'err max':>10} "
+          f"{'vs Eq.jj':>10}")
     drum_rows = []
-    for (dx, sf), (wall, s, z) in zip(levels[:-1], runs[:-1]):
-        err = float(np.max(np.abs(np.interp(ref_s, s, z) - ref_z)))
+    for dx, sf in levels:
+        wall, s, z = drum_run(dx, sf, s0, omega, t_drum)
+        e0 = abs(float(np.interp(0.0, s, z)) - bvp.center)
+        emax = float(np.max(np.abs(z - bvp.z0_at(s))))
         jj = float(np.max(np.abs(z - steady_drum_profile(s, omega, s0))))
-        drum_rows.append((dx, sf, wall, err, jj))
-        print(f"{dx:6g} {sf:6g} {wall:8.2f} {err:10.3e} {jj:10.3e}")
+        prev = drum_rows[-1] if drum_rows and drum_rows[-1][1] == sf else None
+        order = np.log(prev[3] / e0) / np.log(prev[0] / dx) if prev and dx != prev[0] else np.nan
+        drum_rows.append((dx, sf, wall, e0, emax, jj, order))
+        print(f"{dx:6g} {sf:6g} {wall:8.2f} {e0:10.3e} {order:6.2f} {emax:10.3e} {jj:10.3e}")
     deep = [deep_run(dx, 0.9, L, t_deep) for dx in dxs_deep]
     ref_up, ref_down = deep[-1][1], deep[-1][2]
     print(f"deep-avalanche L={L:g} t={t_deep:g}: reference dx={dxs_deep[-1]:g}")
@@ -86,7 +93,7 @@ def main(argv=None):
     print(f"{dxs_deep[-1]:6g} {deep[-1][0]:8.2f} {ref_up:8.4f} {ref_down:8.4f}  (reference)")
     fig, ax = plt.subplots(figsize=(5.5, 4))
     ax.loglog([r[2] for r in drum_rows], [max(r[3], 1e-16) for r in drum_rows], "o-",
-              label="drum: max|Δz0| vs finest")
+              label="drum: |z0(0) − BVP|")
     ax.loglog([r[1] for r in deep_rows], [max(r[2], 1e-16) for r in deep_rows], "s-",
               label="deep avalanche: |Δv| vs finest")
     for r in drum_rows:

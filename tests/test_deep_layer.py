@@ -138,14 +138,54 @@ def test_deep_avalanche_scene_keys(tmp_path):
     res = run_scene("deep-avalanche", {"L": 500.0, "bump_x": 240.0, "t_end": 15.0},
                     RunContext(outdir=tmp_path, quiet=True), quick=True)
     for key in ("uphill_front_speed", "downhill_front_speed", "wake_delta", "error_estimate",
-                "wall_time_s"):
+                "wall_time_s", "wake_delta_series", "wake_delta_limit", "checks", "status"):
         assert key in res
     # both fronts move away from the perturbation; the wake slope is reduced below δ0
     assert res["uphill_front_speed"] > 0 and res["downhill_front_speed"] > 0
     assert 0.5 < res["wake_delta"] < 0.75
+    # at t = 15 the wake slope is still rising toward its overshoot: no limit yet
+    (rec,) = res["checks"]
+    assert rec["status"] == "undetermined" and "overshoot" in rec["reason"]
     assert (tmp_path / "deep_aval.png").exists()
     with pytest.raises(ParameterError, match="bump_x"):
         run_scene("deep-avalanche", {"bump_x": -5.0}, RunContext(quiet=True), quick=True)
+
+
+def test_wake_trend_extrapolates_a_geometric_tail():
+    from pde_granular.scenes.deep_layer import wake_trend
+
+    t = np.arange(0.0, 90.0, 0.5)
+    # δ_w = 0.58 + 0.1 e^{−t/10}: Aitken is exact for a geometric sequence
+    lim, err, slope, why = wake_trend(t, 0.58 + 0.1 * np.exp(-t / 10), 9.0)
+    assert why == "" and lim == pytest.approx(0.58, abs=1e-12) and err < 1e-4
+    # a slower, non-geometric approach (power law): the error bounds the true distance
+    d = 0.58 + 0.5 / (1 + t) ** 1.5
+    lim, err, slope, why = wake_trend(t, d, 9.0)
+    assert why == "" and abs(lim - 0.58) <= err
+    # a plateau with small fluctuations: its last value, error the fluctuations
+    rng = np.random.default_rng(0)
+    d = 0.583 + 2e-4 * rng.standard_normal(t.size)
+    lim, err, slope, why = wake_trend(t, d, 9.0)
+    assert why == "" and abs(lim - 0.583) <= err < 5e-3
+    # still changing by more than PLATEAU_TOL and not geometric: NaN and the reason
+    lim, err, slope, why = wake_trend(t, 0.5 + 0.004 * t * np.sin(t / 4) ** 2, 9.0)
+    assert math.isnan(lim) and "not converging" in why
+
+
+@pytest.mark.slow
+def test_deep_avalanche_wake_settles_above_one_half():
+    # the paper: the wake slope "approaches the equilibrium value 1/2". In this model it
+    # settles on a plateau δ_w ≈ 0.58 where z0 grows uniformly at √2(δ_w − ½) (Eq. Fz): the
+    # check disagrees with ½ and says why; the growth relation holds to 1 %
+    from pde_granular.scenes import RunContext, run_scene
+
+    res = run_scene("deep-avalanche", {}, RunContext(quiet=True), quick=True)
+    (rec,) = res["checks"]
+    assert rec["status"] == "disagrees" and "does not relax" in rec["explanation"]
+    assert 0.55 < res["wake_delta_limit"] < 0.62
+    assert res["wake_delta_limit_error"] < 0.02
+    assert res["wake_depth_growth_rate"] == pytest.approx(res["wake_growth_rate_from_F"], rel=0.01)
+    assert res["wake_delta_max"] > res["wake_delta_limit"] + 0.03  # the overshoot
 
 
 def test_example_script_tiny(tmp_path):

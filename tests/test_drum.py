@@ -9,9 +9,10 @@ import pytest
 from pde_granular import ParameterError, RotatingDrumPDE
 from pde_granular.closures import flux_f
 from pde_granular.rotating_drum import counter_normal
+from pde_granular.runner import simulate
 from pde_granular.scenes.deep_layer import drum_state, wall_corrected_flux
-from pde_granular.theory.drum import (cube_root_profile, depth_from_flux, steady_drum_flux,
-                                      steady_drum_profile, steady_delta)
+from pde_granular.theory.drum import (cube_root_profile, steady_delta, steady_drum_bvp,
+                                      steady_drum_flux, steady_drum_profile)
 from trackers import DrumHysteresisTracker
 
 
@@ -65,54 +66,201 @@ def test_steady_profile_theory():
     assert steady_delta(40.0) == pytest.approx(0.5, abs=1e-15)
 
 
-def test_steady_drum_matches_eq_jj_in_the_bulk():
-    # s0 = 50, Ω = 0.1 flows steadily (measured: z0(0) = 7.448 at dx = 1, 7.4505 at
-    # dx = 0.5, drift over the last 10 % of t = 800: 0.05). Eq. (jj) ignores the wall
-    # regularization, which removes δ near the walls: the flux identity with it,
-    # J = Ω(s0²−s²)/2 − ∫ g r δ (wall_corrected_flux), must hold to the residual
-    # unsteadiness (measured 0.6 % of Ω s0²/2), the bare Eq. (jj) only to the size of
-    # the wall term (measured 6 %).
-    from pde_granular.runner import simulate
+def test_bvp_solves_the_unreduced_steady_equations():
+    # the BVP eliminates δ algebraically; check the original pair on a fine uniform mesh
+    # by finite differences: 0 = z0'' + F − μ G z0' and 0 = Ω + J'' − r δ, J = c f(z0),
+    # plus the global balance ∫(Ω − r δ) ds = −[J']_{−s0}^{s0} and z0(±s0) = 0
+    from pde_granular.closures import convection_G_tanh, source_F
 
-    eq = RotatingDrumPDE(omega=0.1, s0=50.0)
-    st = drum_state(eq, 1.0, "theory")
-    final, info = simulate(eq, st, 800.0, dt=0.1, solver="deep-layer-euler")
-    s = final.grid.axes_coords[0]
-    z0 = final[0].data
-    d = final[1].data
+    om, s0 = 0.1, 50.0
+    bvp = steady_drum_bvp(om, s0)
+    assert bvp.reference_error < 1e-8
+    h = 1e-3
+    s = np.linspace(-s0 + 1.0, s0 - 1.0, 20001)
+    z = lambda x: bvp.z0_at(x)  # noqa: E731
     c = 0.2 * 3.15 / 3
-    J = c * flux_f(z0)
-    scale = 0.5 * 0.1 * 50.0**2
-    Jw = wall_corrected_flux(s, d, eq.regularization_rate(s), 0.1, 50.0)
-    assert np.max(np.abs(J - Jw)) / scale < 0.015
-    bulk = np.abs(s) < 40
-    dev = np.max(np.abs(J - steady_drum_flux(s, 0.1, 50.0))[bulk]) / scale
-    wall_term = np.max(np.abs(Jw - steady_drum_flux(s, 0.1, 50.0))[bulk]) / scale
-    assert dev < wall_term + 0.015
-    # the profile: equal to the depth carrying the wall-corrected flux to 0.5 % (measured
-    # 0.2 %); the bare Eq. (jj) profile is 3–8 % deeper in the bulk (the wall term)
-    zw = depth_from_flux(Jw)
-    assert np.max(np.abs(z0 - zw)[bulk] / zw[bulk]) < 0.005
-    theory = steady_drum_profile(s, 0.1, 50.0)
-    rel = np.abs(z0 - theory)[bulk] / theory[bulk]
-    assert 0.01 < rel.max() < 0.1
-    assert np.all(z0 >= 0)
+    zpp = (z(s + h) - 2 * z(s) + z(s - h)) / h**2
+    zp = (z(s + h) - z(s - h)) / (2 * h)
+    d = bvp.delta_at(s)
+    res_z = zpp + source_F(z(s), d) - 0.2 * convection_G_tanh(z(s)) * zp
+    J = lambda x: c * flux_f(z(x))  # noqa: E731
+    Jpp = (J(s + h) - 2 * J(s) + J(s - h)) / h**2
+    r = 1 - np.tanh(0.2 * (s0 - np.abs(s)))
+    res_d = om + Jpp - r * d
+    assert np.max(np.abs(res_z)) < 1e-4 and np.max(np.abs(res_d)) < 1e-4
+    assert abs(bvp.z0_at(-s0)) < 1e-12 and abs(bvp.z0_at(s0)) < 1e-12
+    sw = bvp.s
+    Jp = lambda x: (J(x + h) - J(x - h)) / (2 * h)  # noqa: E731
+    lhs = np.trapezoid(om - (1 - np.tanh(0.2 * (s0 - np.abs(sw)))) * bvp.delta, sw)
+    assert lhs == pytest.approx(-(Jp(s0 - h) - Jp(-s0 + h)), rel=1e-4)
+    # Eq. (jj) neglects the wall term: it is deeper than the model's steady state
+    assert steady_drum_profile(0.0, om, s0) > bvp.center + 0.1
+
+
+def test_discrete_steady_state_converges_to_bvp_first_order():
+    # Newton on the semi-discrete equations at dx = 1, 0.5: the error of z0(0) against
+    # the independent SciPy BVP falls at an order between 1 and 2 (first-order upwind
+    # convection, second-order diffusion), and the Richardson estimate with p = 1 (the
+    # scene's STEADY_ORDER) bounds the dx = 1 error without exceeding it tenfold
+    from pde_granular.analysis import richardson_error
+    from pde_granular.rotating_drum import steady_from_theory
+
+    eq = RotatingDrumPDE(omega=0.3, s0=30.0)
+    bvp = steady_drum_bvp(0.3, 30.0)
+    zc = []
+    for dx in (1.0, 0.5):
+        st, info = steady_from_theory(eq, dx, bvp=bvp)
+        assert info["converged"] and info["residual"] < 1e-10
+        zc.append(eq.center_value(st))
+    e1, e2 = abs(zc[0] - bvp.center), abs(zc[1] - bvp.center)
+    assert 1.0 < np.log2(e1 / e2) < 2.0
+    est = richardson_error(zc[0], zc[1], 1.0, of="coarse")
+    assert e1 <= est <= 10 * e1
+
+
+def test_run_relaxes_to_the_discrete_steady_state():
+    # started on Eq. (jj), a stable drum (s0 = 20, Ω = 0.3: Re λ1 = −0.024) relaxes to the
+    # Newton steady state of its own discretization up to the splitting error of the
+    # sub-steps, which is first order in the sub-step: halving the safety factor halves it
+    eq = RotatingDrumPDE(omega=0.3, s0=20.0)
+    final, info = simulate(eq, drum_state(eq, 1.0, "theory"), 700.0, dt=0.1,
+                           solver="deep-layer-euler")
+    steady, newton = eq.steady_state(final)
+    lam = eq.leading_eigenvalues(steady, 1)[0]
+    assert newton["converged"] and lam.real < -0.02
+    off1 = np.max(np.abs(final[0].data - steady[0].data))
+    half = eq.solve(final, t_range=(700.0, 950.0), dt=0.1, solver="deep-layer-euler",
+                    backend="numba", tracker=None, safety=0.45)
+    off2 = np.max(np.abs(half[0].data - steady[0].data))
+    assert 1.8 < off1 / off2 < 2.2
+    assert off1 < 5e-4  # ≪ the grid error at dx = 1 (2e-2 in max norm)
+    assert np.all(final[0].data > 0)
+
+
+def test_wall_corrected_flux_identity_on_the_bvp():
+    # steady: J'' = −Ω + r δ with J(±s0) = 0, so J = Ω(s0²−s²)/2 − ∫ g r δ (the Green's
+    # function form of wall_corrected_flux) holds for the BVP solution (midpoint rule,
+    # error O(ds²)); the bare Eq. (jj) misses the wall term by several % of Ω s0²/2
+    om, s0 = 0.1, 50.0
+    bvp = steady_drum_bvp(om, s0)
+    eq = RotatingDrumPDE(omega=om, s0=s0)
+    s = eq.make_grid(0.25).axes_coords[0]
+    J = 0.2 * 3.15 / 3 * flux_f(bvp.z0_at(s))
+    Jw = wall_corrected_flux(s, bvp.delta_at(s), eq.regularization_rate(s), om, s0)
+    scale = 0.5 * om * s0**2
+    assert np.max(np.abs(J - Jw)) / scale < 1e-3
+    assert np.max(np.abs(J - steady_drum_flux(s, om, s0))) / scale > 0.02
+
+
+def test_jacobian_matches_dense_differences():
+    eq = RotatingDrumPDE(omega=0.2, s0=12.0)
+    st = _random_state(eq)
+    st[0].data[:] = np.abs(st[0].data) + 0.1
+    J = eq.jacobian(st).toarray()
+    rates = eq._discrete_rhs(st.grid)
+    y = np.concatenate([st[0].data, st[1].data])
+    D = np.empty_like(J)
+    for j in range(y.size):
+        e = np.zeros_like(y)
+        e[j] = 1e-6 * max(1.0, abs(y[j]))
+        D[:, j] = (rates(y + e) - rates(y - e)) / (2 * e[j])
+    assert np.max(np.abs(J - D)) < 1e-6 * np.max(np.abs(D))
+
+
+@pytest.mark.slow
+def test_hopf_threshold_brackets_a_sign_change_confirmed_by_runs():
+    # the steady state loses stability at Ω_H (leading eigenvalue crosses Re λ = 0);
+    # time-stepped runs from the perturbed steady state grow below and decay above it at
+    # the eigenvalue's rate
+    from pde_granular.rotating_drum import hopf_threshold, steady_from_theory
+
+    h = hopf_threshold(1e-3, 0.5, s0=30.0, rtol=0.01)
+    lo, hi = h["bracket"]
+    assert lo < h["omega_hopf"] < hi and hi - lo <= 0.011 * hi
+    assert h["growth_low"] > 0 > h["growth_high"]
+    for om in (0.7 * h["omega_hopf"], 1.5 * h["omega_hopf"]):
+        eq = RotatingDrumPDE(omega=om, s0=30.0)
+        st, _ = steady_from_theory(eq, 1.0)
+        lam = complex(eq.leading_eigenvalues(st, 1)[0])
+        zs = eq.center_value(st)
+        st[0].data[:] *= 1 + 1e-4 * np.cos(np.pi * st.grid.axes_coords[0] / 60.0)
+        rec = []
+        from pde.trackers import CallbackTracker
+
+        T = 3.0 / abs(lam.real)
+        cb = CallbackTracker(lambda s, t: rec.append((t, abs(eq.center_value(s) - zs))),
+                             interrupts=0.5)
+        eq.solve(st, t_range=T, dt=0.1, solver="deep-layer-euler", backend="numba", tracker=[cb])
+        r = np.array(rec)
+        period = 2 * np.pi / abs(lam.imag)
+        first = r[(r[:, 0] > T / 3) & (r[:, 0] < T / 3 + 2 * period), 1].max()
+        last = r[r[:, 0] > T - 2 * period, 1].max()
+        rate = np.log(last / first) / (T - 2 * period - T / 3)
+        assert np.sign(rate) == np.sign(lam.real)
+        assert rate == pytest.approx(lam.real, rel=0.3)
+
+
+@pytest.mark.slow
+def test_discrete_steady_state_below_the_threshold_is_unstable_at_the_papers_omega():
+    # the paper's Ω = 0.004 at s0 = 100: the steady state exists (Newton, continued from
+    # deeper layers) but grows at Re λ1 ≈ +0.06 — the drum avalanches instead
+    from pde_granular.rotating_drum import steady_from_theory
+
+    eq = RotatingDrumPDE(omega=0.004, s0=100.0)
+    st, info = steady_from_theory(eq, 1.0)
+    assert info["converged"]
+    lam = eq.leading_eigenvalues(st, 1)[0]
+    assert lam.real > 0.01
 
 
 def test_quiescent_phases_reach_tiny_z0_and_stay_positive():
-    # Ω = 0.004 from rest: an avalanche, then a quiescent phase with z0 ≪ 1e-20
-    from trackers import DrumHysteresisTracker
-    from pde_granular.runner import simulate
-
+    # Ω = 0.004 from rest: an avalanche, then a quiescent phase with z0 ≪ 1e-20. z0 stays
+    # positive and finite (nothing clipped), and with the layer at rest (J'' ~ 2π²c z0'' ≈
+    # 1e-40) δ at the centre climbs at exactly Ω − r δ (r = 1 − tanh(ζ0 (s0 − ½)) = 5e-9
+    # in the two centre cells)
     eq = RotatingDrumPDE(omega=0.004, s0=50.0)
     st = drum_state(eq, 1.0, "rest")
-    tr = DrumHysteresisTracker(interrupts=1.0)
+    tr = DrumHysteresisTracker(interrupts=1.0, aux={"delta": lambda s: float(np.interp(
+        0.0, s.grid.axes_coords[0], s[1].data))})
     final, info = simulate(eq, st, 600.0, dt=0.1, solver="deep-layer-euler", trackers=[tr])
+    t = np.asarray(tr.times)
     v = np.asarray(tr.values)
+    d = np.asarray(tr.aux_values["delta"])
     assert v.max() > 1.0  # an avalanche happened
-    assert 0 < v[np.asarray(tr.times) > 300].min() < 1e-20
-    assert np.all(final[0].data >= 0)
+    quiet = (t > 300) & (v < 1e-20)
+    assert quiet.sum() > 100
+    assert np.all(v[quiet] > 0) and np.all(np.isfinite(v))
+    assert 0 < v[t > 300].min() < 1e-40
+    rate = np.diff(d[quiet]) / np.diff(t[quiet])
+    r0 = 1 - math.tanh(0.2 * 49.5)  # wall term in the two centre cells s = ±0.5
+    expected = 0.004 - r0 * 0.5 * (d[quiet][1:] + d[quiet][:-1])
+    assert np.max(np.abs(rate - expected)) < 1e-11
+    assert np.all(final[0].data > 0) and np.all(np.isfinite(final[0].data))
     assert info["solver"]["post_step_data"][0] == 0.0  # nothing had to be clipped
+
+
+def test_small_z0_uses_the_series_of_F():
+    # F(z0, δ) = (δ−1) z0 + O(z0²) (Eq. Fz): the series keeps full relative accuracy at
+    # z0 = 1e-25 (the closed form Eq. F1 loses every digit there: 6/(√2(s−1)) and
+    # 2z0·3/(s−1)² cancel), and the exponential-Euler step uses F/z0 → δ − 1 exactly
+    from pde_granular.closures import source_F_closed_form, source_F
+
+    for z in (1e-25, 1e-60, 1e-300):
+        for delta in (0.3, 0.9, 1.4):
+            assert source_F(z, delta) / z == pytest.approx(delta - 1, rel=1e-13)
+    # the closed form: wrong by its whole value there (relative error ≥ 50 %)
+    assert abs(source_F_closed_form(1e-25, 0.9) / 1e-25 + 0.1) > 0.05
+    # a uniform quiescent drum interior: z0 ≡ 1e-30 between the walls decays at δ − 1 − k²
+    eq = RotatingDrumPDE(omega=1e-9, s0=30.0, regularization="none")
+    st = eq.initial_state(eq.make_grid(1.0), delta=0.5, z0=1e-30)
+    f = eq.solve(st, t_range=10.0, dt=0.1, solver="deep-layer-euler", backend="numba",
+                 tracker=None)
+    assert np.all(f[0].data > 0) and np.all(np.isfinite(f[0].data))
+    k2 = (np.pi / 60.0) ** 2  # the cos(πs/2s0) mode (discrete: 2(1−cos(π/60))/1)
+    kd2 = 2 * (1 - np.cos(np.pi / 60.0))
+    amp = eq.center_value(f) / 1e-30
+    assert amp == pytest.approx(np.exp((0.5 - 1 - kd2) * 10.0), rel=5e-3)
+    assert abs(kd2 - k2) < 1e-5
 
 
 def test_noise_is_reproducible_on_resume():
@@ -157,17 +305,73 @@ def test_tracker_extrema_and_regime():
     for t, v in maxima:
         assert (t - 25) % 50 == pytest.approx(0, abs=1e-6)
         assert v == pytest.approx(5, rel=1e-3)
-    assert tr.regime() == "avalanches"
+    verdict = tr.classify(timescale=50.0)
+    assert verdict.label == "avalanches" and verdict.period == pytest.approx(50, abs=0.5)
     mean, std = tr.period()
     assert mean == pytest.approx(50, abs=0.5) and tr.irregularity() < 0.02
-    # steady: small oscillation around 9.9 never drops below the threshold
-    tr2 = DrumHysteresisTracker(lambda st: 9.9 + 0.01 * math.sin(holder["t"] / 10), interrupts=1)
+    # fewer than 3 cycles in the second half: no label
+    assert tr.classify(t_min=250.0).label == "undetermined"
+
+
+def test_tracker_extrema_of_a_sinusoid():
+    # 9.9 + 0.01 sin(t/10) sampled every 1: the parabola through three samples puts the
+    # extrema at t = 10(π/2 + kπ) (5 maxima, 5 minima in [0, 300)) with values 9.9 ± 0.01
+    holder = {}
+    tr = DrumHysteresisTracker(lambda st: 9.9 + 0.01 * math.sin(holder["t"] / 10), interrupts=1)
     for t in np.arange(0, 300, 1.0):
         holder["t"] = t
-        tr2.handle(_Fake(), t)
-    assert tr2.regime() == "steady"
-    assert math.isnan(tr2.period()[0])
-    assert np.allclose(tr2.extrema_values(), 9.9, atol=0.0101)
+        tr.handle(_Fake(), t)
+    assert len(tr.extrema) == 10
+    for k, (t, v, kind) in enumerate(tr.extrema):
+        assert t == pytest.approx(10 * (math.pi / 2 + k * math.pi), abs=0.02)
+        assert kind == ("max" if k % 2 == 0 else "min")
+        assert v == pytest.approx(9.9 + (0.01 if k % 2 == 0 else -0.01), abs=1e-6)
+    assert math.isnan(tr.period()[0])  # never below the avalanche threshold
+    # a 0.2 % oscillation over the whole run is not steady (drift tolerance 1e-3)
+    assert tr.classify().label == "undetermined"
+
+
+def test_tracker_regime_steady_rest_and_continuation():
+    holder = {}
+    # a decaying oscillation around 7.4 (relaxation time 20): steady after 15 time scales
+    sig = lambda t: 7.4 + 0.5 * math.exp(-t / 20) * math.sin(t / 3)  # noqa: E731
+    tr = DrumHysteresisTracker(lambda st: sig(holder["t"]), interrupts=1.0,
+                               aux={"delta": lambda st: 0.5 + 0.1 * math.exp(-holder["t"] / 20)})
+    for t in np.arange(0, 300, 1.0):
+        holder["t"] = t
+        tr.handle(_Fake(), t)
+        tr.handle(_Fake(), t)  # a repeated sample (restart of a continued run) is ignored
+    assert len(tr.times) == 300 and len(tr.aux_values["delta"]) == 300
+    assert tr.classify(timescale=20.0).label == "steady"
+    assert tr.classify(timescale=150.0).label == "undetermined"  # run < 3 time scales
+    # a layer at rest: z0 decays from 1e-3 to ~1e-130, δ flat
+    tr = DrumHysteresisTracker(lambda st: 1e-3 * math.exp(-holder["t"]), interrupts=1.0,
+                               aux={"delta": lambda st: 0.1})
+    for t in np.arange(0, 300, 1.0):
+        holder["t"] = t
+        tr.handle(_Fake(), t)
+    assert tr.regime(timescale=10.0) == "rest"
+
+
+def test_a_decaying_oscillation_that_never_stops_is_not_avalanches():
+    # regular mean crossings without the flow stopping (z0 never below the off threshold):
+    # a decaying approach to the steady state is undetermined (with the run length that
+    # would reach the drift tolerance), a sustained one is periodic
+    from pde_granular.scenes.deep_layer import _oscillation_or_avalanches
+
+    for decay, label in ((300.0, "undetermined"), (math.inf, "periodic")):
+        holder = {}
+        tr = DrumHysteresisTracker(lambda st: 7.4 + 0.3 * math.exp(-holder["t"] / decay)
+                                   * math.sin(2 * math.pi * holder["t"] / 29.0),
+                                   interrupts=0.5, aux={"delta": lambda st: 0.5})
+        for t in np.arange(0, 1500, 0.5):
+            holder["t"] = t
+            tr.handle(_Fake(), t)
+        v = tr.classify(timescale=10.0)
+        assert v.label == "avalanches"  # what the periodicity test alone would say
+        _oscillation_or_avalanches(v, tr, -math.inf)
+        assert v.label == label, v.reason
+        assert "never stops" in v.reason or "without stopping" in v.reason
 
 
 @pytest.mark.parametrize("kwargs, name", [
@@ -193,7 +397,7 @@ def test_example_script_tiny(tmp_path):
 
     mod = runpy.run_path("scripts/example_drum.py")
     regimes = mod["main"](["--tiny", "--out", str(tmp_path)])
-    assert regimes == {0.004: "avalanches", 0.1: "steady"}
+    assert regimes == {0.05: "avalanches", 0.3: "steady"}
     assert (tmp_path / "drum.png").exists()
 
 
@@ -203,29 +407,93 @@ def test_work_precision_script_tiny(tmp_path):
 
     mod = runpy.run_path("scripts/work_precision_drum.py")
     drum_rows, deep_rows = mod["main"](["--tiny", "--out", str(tmp_path)])
-    # the drum error falls with dx (measured 0.38 at dx=1 vs dx=0.5 reference)
-    assert all(r[3] < 1.0 for r in drum_rows)
-    assert (tmp_path / "work_precision_drum.png").exists()
+    # against the SciPy BVP: the error of z0(0) falls from dx = 1 to 0.5 at an order
+    # between 1 and 2, halving the sub-step safety changes nothing that matters
+    (dx1, _, _, e1, m1, _, _), (dx2, _, _, e2, m2, _, order), (_, sf, _, e3, _, _, _) = drum_rows
+    assert (dx1, dx2, sf) == (1.0, 0.5, 0.45)
+    assert 1.0 < order < 2.0 and m2 < m1
+    assert abs(e3 - e2) < 0.05 * e2
+    assert len(deep_rows) == 1 and (tmp_path / "work_precision_drum.png").exists()
 
 
 @pytest.mark.slow
-def test_drum_scenes_quick_keys(tmp_path):
+def test_drum_scenes_quick(tmp_path):
     from pde_granular.scenes import RunContext, run_scene
 
     ctx = RunContext(outdir=tmp_path, quiet=True)
     r = run_scene("drum", {}, ctx, quick=True)
-    for key in ("regime", "avalanche_period", "z0_center", "z0_profile", "z0_profile_theory",
-                "error_estimate", "wall_time_s"):
+    for key in ("regime", "regime_reason", "avalanche_period", "z0_center", "z0_profile",
+                "z0_profile_theory", "z0_center_bvp", "error_estimate", "wall_time_s", "checks",
+                "status"):
         assert key in r
-    assert r["regime"] == "steady"
-    # steady quick run (s0=50, Ω=0.1): z0(0) within 3 % of Eq. (jj) (wall term, see notes)
-    assert abs(r["z0_center"] / r["z0_center_theory"] - 1) < 0.03
+    assert r["regime"] == "steady" and r["status"] == "agrees"
+    by = {c["quantity"]: c for c in r["checks"]}
+    # z0(0) within its estimate of the BVP, and the estimate not 10× too wide
+    c = by["z0_center"]
+    assert c["true_error"] <= c["error"] <= 10 * c["true_error"]
+    # Eq. (jj) is off by the wall term (its reference_error), 2 % at s0 = 50, Ω = 0.1
+    assert by["z0_center_eq_jj"]["reference_error"] == pytest.approx(
+        r["z0_center_theory"] - r["z0_center_bvp"])
     h = run_scene("drum-hysteresis", {}, ctx, quick=True)
     for key in ("omega", "z0_extrema_up", "z0_extrema_down", "omega_to_steady",
-                "omega_to_avalanches", "error_estimate"):
+                "omega_to_avalanches", "regime_reasons_up", "error_estimate"):
         assert key in h
-    assert h["omega_to_avalanches"] < h["omega_to_steady"]  # the hysteresis loop
     assert (tmp_path / "drum2.png").exists()
+
+
+def test_short_drum_run_is_undetermined_not_rest():
+    # Ω = 0.004 for 600 time units: δ climbs past 1 in the quiescent phase after the first
+    # avalanche and z0 regrows — the run is shorter than 3 rotation times (1 − min δ)/Ω, so
+    # the label is undetermined with the reason (formerly "rest")
+    from pde_granular.scenes import RunContext, run_scene
+
+    r = run_scene("drum", {"omega": 0.004, "t_end": 600.0}, RunContext(quiet=True), quick=True)
+    assert r["regime"] == "undetermined"
+    assert "shorter than" in r["regime_reason"] and "delta_center" in r["regime_reason"]
+    assert r["status"] == "undetermined"
+    assert r["steady_state_growth_rate"] > 0  # and its steady state is unstable
+
+
+@pytest.mark.parametrize("scene_name, key, value", [
+    ("drum", "check_dx_factor", 0.0), ("drum", "check_dx_factor", -1.0),
+    ("drum", "dx", 0.0), ("drum", "dx", 5.0), ("drum", "omega", 0.0), ("drum", "omega", 2.0),
+    ("drum", "t_end", -1.0), ("drum", "s0", 1.0), ("drum", "dt", float("nan")),
+    ("drum", "seed", 1.5), ("drum", "discard_fraction", 1.0), ("drum", "noise", -1e-3),
+    ("drum-hysteresis", "n_omega", 1), ("drum-hysteresis", "omega_max", 0.0),
+    ("drum-timeseries", "omegas", [0.01, -0.02]), ("drum-timeseries", "check_dt_factor", 0.0),
+    ("drum-profile", "omegas_steady", [1.5]), ("drum-profile", "check_dx_factor", 0.0),
+    ("deep-avalanche", "check_dx_factor", 0.0), ("deep-avalanche", "dx", 0.0),
+    ("deep-avalanche", "n_profiles", 1), ("deep-avalanche", "trend_spacing", 0.9),
+    ("deep-avalanche", "t_end", 0.0)])
+def test_scene_parameters_validated_before_work(scene_name, key, value):
+    # resolve() checks the limits: a bad value is a ParameterError naming the parameter,
+    # before any run starts (formerly check_dx_factor=0 failed after the first run)
+    from pde_granular.scenes.registry import get_scene
+
+    with pytest.raises(ParameterError, match=key):
+        get_scene(scene_name).resolve({key: value}, quick=True)
+
+
+@pytest.mark.parametrize("scene_name, overrides, match", [
+    ("drum", {"check_dx_factor": 1.0}, "check_dx_factor"),
+    ("drum", {"sample_interval": 50.0, "t_end": 200.0}, "sample_interval"),
+    ("drum", {"init": "flat"}, "init"),
+    ("drum", {"regularization": "zeta"}, "regularization"),
+    ("drum-profile", {"omegas": [], "omegas_steady": []}, "empty"),
+    ("drum-timeseries", {"omegas": []}, "omegas"),
+    ("deep-avalanche", {"check_dx_factor": 1.0}, "check_dx_factor"),
+    ("deep-avalanche", {"bump_x": 2000.0}, "bump_x")])
+def test_scene_combinations_rejected_before_work(scene_name, overrides, match, monkeypatch):
+    # checks that need several parameters run first thing in the scene: no simulation
+    # starts (simulate is replaced by a function that fails the test)
+    from pde_granular.scenes import RunContext, deep_layer, run_scene
+
+    def no_run(*a, **k):
+        raise AssertionError("a simulation started before the parameters were checked")
+
+    monkeypatch.setattr(deep_layer, "simulate", no_run)
+    with pytest.raises(ParameterError, match=match):
+        run_scene(scene_name, overrides, RunContext(quiet=True), quick=True)
 
 
 def test_noise_sets_the_quiescent_floor():

@@ -6,10 +6,14 @@ on the fly: it samples ``signal(state)`` (default: z0 at s = 0) at every interru
 whenever the sampled derivative changes sign, locates the extremum by the parabola
 through the last three samples (time and value). Avalanches (the signal rises above
 ``threshold`` and falls back below ``off_threshold``) are counted by a composed
-:class:`trackers.avalanche.AvalancheTracker` on the same signal; the regime is
-``"steady"`` when the signal never fell below ``off_threshold`` after ``t_min``,
-``"rest"`` when it never exceeded ``threshold`` there, else ``"avalanches"``. The irregularity is the coefficient of variation std/mean of the times
-between avalanche onsets.
+:class:`trackers.avalanche.AvalancheTracker` on the same signal. Extra series (e.g. δ at
+the centre) are recorded with ``aux={name: callable}``. The regime comes from the
+package's one classifier, :func:`pde_granular.analysis.classify_regime` (steady / rest /
+avalanches / undetermined from the drift of every recorded series over the end of the
+run, the number and regularity of the avalanche cycles and the run length against the
+time scale the caller states), see :meth:`DrumHysteresisTracker.classify`. The
+irregularity is the coefficient of variation std/mean of the times between avalanche
+onsets.
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ from typing import Callable
 
 import numpy as np
 from pde.trackers.base import TrackerBase
+
+from pde_granular.analysis import classify_regime
 
 from .avalanche import AvalancheTracker
 
@@ -44,15 +50,19 @@ class DrumHysteresisTracker(TrackerBase):
         min_prominence: an extremum is recorded only if it differs from the previous
             recorded extremum by more than this (absolute; 0 records every one)
         interrupts: sampling interval (simulation time) — it resolves the extrema
+        aux: more series to record, ``{name: f(state) -> float}`` (kept in
+            ``aux_values[name]``; they enter the regime classification as observables)
 
     Attributes after the run: ``extrema`` (list of ``(t, value, kind)``, kind
-    ``"max"``/``"min"``), ``times``/``values`` (the sampled signal), ``avalanches``
-    (the composed :class:`AvalancheTracker`).
+    ``"max"``/``"min"``), ``times``/``values`` (the sampled signal), ``aux_values``,
+    ``avalanches`` (the composed :class:`AvalancheTracker`). The same tracker may be
+    passed to consecutive runs (continuation): a sample at a time not later than the
+    last one is ignored.
     """
 
     def __init__(self, signal: Callable | None = None, *, threshold: float = 1.0,
                  off_threshold: float | None = None, min_prominence: float = 0.0,
-                 interrupts=1.0):
+                 interrupts=1.0, aux: dict | None = None):
         super().__init__(interrupts=interrupts)
         self.signal = signal if signal is not None else centre_value
         if not callable(self.signal):
@@ -66,16 +76,25 @@ class DrumHysteresisTracker(TrackerBase):
         self.extrema: list[tuple[float, float, str]] = []
         self.times: list[float] = []
         self.values: list[float] = []
+        self.aux = dict(aux or {})
+        for name, f in self.aux.items():
+            if not callable(f):
+                raise TypeError(f"aux[{name!r}] must be a callable f(state) -> float")
+        self.aux_values: dict[str, list[float]] = {name: [] for name in self.aux}
 
     def initialize(self, field, info=None):
         return super().initialize(field, info)
 
     def handle(self, field, t: float) -> None:
-        value = float(self.signal(field))
         t = float(t)
+        if self.times and t <= self.times[-1]:
+            return  # the restart sample of a continued run
+        value = float(self.signal(field))
         self.avalanches.handle(field, t)
         self.times.append(t)
         self.values.append(value)
+        for name, f in self.aux.items():
+            self.aux_values[name].append(float(f(field)))
         if len(self.values) < 3:
             return
         (t0, t1, t2), (y0, y1, y2) = self.times[-3:], self.values[-3:]
@@ -94,22 +113,31 @@ class DrumHysteresisTracker(TrackerBase):
         return np.array([v for (t, v, k) in self.extrema
                          if t >= t_min and (kind is None or k == kind)])
 
-    def regime(self, t_min: float = -math.inf) -> str:
-        """``"steady"`` if the signal stayed above ``off_threshold`` for all samples
-        after `t_min` (continuous flow), else ``"avalanches"`` (the flow stopped at
-        least once: in the drum z0 → 0 between avalanches), ``"rest"`` if it never rose
-        above ``threshold`` after `t_min` (no flow in the window: e.g. the printed
-        regularization −ζδ, which pins δ ≈ Ω in the bulk — or a window shorter than the
-        avalanche period), ``"unknown"`` without samples."""
-        t = np.asarray(self.times)
-        v = np.asarray(self.values)[t >= t_min]
-        if v.size == 0:
-            return "unknown"
-        if v.min() > self.avalanches.off_threshold:
-            return "steady"
-        if v.max() < self.avalanches.threshold:
-            return "rest"
-        return "avalanches"
+    def classify(self, t_min: float = -math.inf, *, timescale: float | None = None,
+                 rest_level: float = 1e-6, period_tol: float = 0.5, drift_tol: float = 1e-3,
+                 min_cycles: int = 3, min_timescales: float = 3.0):
+        """Regime of the samples at t >= `t_min` by the shared classifier
+        (:func:`pde_granular.analysis.classify_regime`): observables the signal and every
+        ``aux`` series, activity the signal (``rest`` needs it below `rest_level` and
+        every series flat), ``avalanches`` for ≥ `min_cycles` cycles of the signal in
+        the second half whose periods spread by ≤ `period_tol` (avalanche timing in the
+        drum is irregular by ~10 %, so the default is wider than the classifier's),
+        `timescale`: the slowest time scale the caller knows (the run must last
+        `min_timescales` of it). Returns the :class:`RegimeVerdict`."""
+        t = np.asarray(self.times, float)
+        sel = t >= t_min
+        v = np.asarray(self.values, float)[sel]
+        obs = {"z0_center": v}
+        for name, vals in self.aux_values.items():
+            obs[name] = np.asarray(vals, float)[sel]
+        return classify_regime(t[sel], obs, timescale=timescale, min_timescales=min_timescales,
+                               drift_tol=drift_tol, activity=v, rest_level=rest_level,
+                               periodic_label="avalanches", min_cycles=min_cycles,
+                               period_tol=period_tol)
+
+    def regime(self, t_min: float = -math.inf, **kwargs) -> str:
+        """The label of :meth:`classify` (steady / rest / avalanches / undetermined)."""
+        return self.classify(t_min, **kwargs).label
 
     def period(self, t_min: float = -math.inf) -> tuple[float, float]:
         """(mean, std) of the time between avalanche onsets after `t_min` (NaN if
@@ -121,9 +149,11 @@ class DrumHysteresisTracker(TrackerBase):
         mean, std = self.period(t_min)
         return std / mean if mean and math.isfinite(mean) and math.isfinite(std) else math.nan
 
-    def summary(self, t_min: float = -math.inf) -> dict:
+    def summary(self, t_min: float = -math.inf, **kwargs) -> dict:
         mean, std = self.period(t_min)
-        return {"regime": self.regime(t_min), "n_avalanches": self.avalanches.onsets(t_min).size,
+        verdict = self.classify(t_min, **kwargs)
+        return {"regime": verdict.label, "regime_reason": verdict.reason,
+                "n_avalanches": self.avalanches.onsets(t_min).size,
                 "period": mean, "period_std": std, "irregularity": self.irregularity(t_min),
                 "extrema": self.extrema_values(t_min).tolist()}
 
