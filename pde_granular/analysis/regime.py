@@ -11,7 +11,10 @@ Criteria (all from the recorded observables, never from the run's length alone):
   ``rest_level`` over that stretch;
 * **periodic** (or the scene's name for it, e.g. ``avalanches``) — the primary
   observable crosses its mean upwards at least ``min_cycles`` + 1 times in the second
-  half of the run with periods that differ by less than ``period_tol`` (relative);
+  half of the run with periods that differ by less than ``period_tol`` (relative), and
+  its amplitude does not decay: the swing of the last cycle is at least
+  1 − ``amplitude_tol`` of the first one's (a damped oscillation is not a periodic
+  regime);
 * **undetermined** — anything else, with the reason (a drift, too few cycles, a run
   shorter than the stated time scale).
 """
@@ -58,7 +61,7 @@ def classify_regime(t, observables: dict, *, timescale: float | None = None,
                     min_timescales: float = 3.0, tail: float = 0.25, drift_tol: float = 1e-3,
                     scale_floor: float = 1e-12, activity=None, rest_level: float | None = None,
                     periodic_label: str = "periodic", min_cycles: int = 3,
-                    period_tol: float = 0.1) -> RegimeVerdict:
+                    period_tol: float = 0.1, amplitude_tol: float = 0.1) -> RegimeVerdict:
     """Classify a run from its recorded observables.
 
     Args:
@@ -74,6 +77,8 @@ def classify_regime(t, observables: dict, *, timescale: float | None = None,
         periodic_label: the label of a regular oscillation (``avalanches`` for a drum)
         min_cycles: complete cycles needed in the second half of the run
         period_tol: largest relative spread (max − min)/mean of the periods
+        amplitude_tol: largest relative decay of the swing from the first to the last
+            cycle of the second half
     """
     t = np.asarray(t, float)
     if t.ndim != 1 or t.size < 4:
@@ -120,6 +125,13 @@ def classify_regime(t, observables: dict, *, timescale: float | None = None,
         mean = float(np.mean(periods))
         spread = float(np.ptp(periods) / mean)
         verdict.period, verdict.period_spread = mean, spread
+        swings = [float(np.ptp(ys[(ts >= a) & (ts <= b)])) for a, b in
+                  zip(crossings[:-1], crossings[1:])]
+        decay = swings[-1] / swings[0] if swings[0] > 0 else 1.0
+        if spread <= period_tol and decay < 1.0 - amplitude_tol:
+            verdict.reason = (f"{periods.size} cycles of {name}, but the oscillation decays (swing "
+                              f"of the last cycle {decay:.3g} × the first's)")
+            return verdict
         if spread <= period_tol:
             verdict.label = periodic_label
             verdict.reason = (f"{periods.size} cycles of {name} in the second half of the run, "
