@@ -10,20 +10,45 @@
 
 `run --live` updates a figure during the run (PNG frames in OUTDIR/live/ when there is no
 display); `run --movie FILE.mp4` also assembles them with ffmpeg (if installed).
+
+Every JSON output (`--json`, sweep tables, summary files) is strict JSON: a non-finite
+number is `null`, and its path and value are listed under "nonfinite".
+
+Exit codes:
+    0  done (also: `resume` of a run that is already complete)
+    1  done, but something failed: a sweep point or a reproduced scene failed,
+       `resume --check` found the run not resumable exactly, `plot` drew nothing
+    2  bad input: an unknown scene or parameter, a value outside its range, a bad
+       option (also argparse usage errors), a file that is not a trajectory
+    3  the simulation blew up: NaN/inf or an unphysical state (the last good state
+       is kept in the stored file), or the solver's step size collapsed
+    4  a damaged file: truncated, checksum or decompression failure, attributes that
+       are not JSON; nothing was appended to it
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
-from .errors import GranularError
+from .errors import CorruptedFileError, GranularError, ParameterError, SimulationBlowUp
 from .scenes import load_all
 from .scenes.registry import RunContext, parse_assignment
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "exit_code", "EXIT_OK", "EXIT_FAILURES", "EXIT_BAD_INPUT",
+           "EXIT_BLOW_UP", "EXIT_DAMAGED_FILE"]
+
+EXIT_OK, EXIT_FAILURES, EXIT_BAD_INPUT, EXIT_BLOW_UP, EXIT_DAMAGED_FILE = 0, 1, 2, 3, 4
+
+
+def exit_code(err: BaseException) -> int:
+    """The documented exit code of an error (see the module docstring)."""
+    if isinstance(err, SimulationBlowUp):
+        return EXIT_BLOW_UP
+    if isinstance(err, CorruptedFileError):
+        return EXIT_DAMAGED_FILE
+    return EXIT_BAD_INPUT  # ParameterError and the other input errors
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -81,7 +106,9 @@ def cmd_run(args) -> int:
     result = run_scene_recorded(args.scene, overrides, ctx, quick=args.quick, live=args.live,
                                 movie=args.movie, frames_dir=frames)
     if args.json:
-        print(json.dumps(result))
+        from .runner import dumps_json
+
+        print(dumps_json(result))
     else:
         print(format_result(result))
     return 0
@@ -98,8 +125,19 @@ def format_result(result: dict, max_list: int = 8) -> str:
     return "\n".join(lines)
 
 
+def check_scene_names(names) -> None:
+    """Reject unknown scene names before any work (ParameterError listing them)."""
+    scenes = load_all()
+    unknown = [n for n in names or () if n not in scenes]
+    if unknown:
+        raise ParameterError(f"unknown scene(s) {', '.join(map(repr, unknown))}; available: "
+                             f"{', '.join(sorted(scenes))}")
+
+
 def cmd_reproduce(args) -> int:
     from .report import reproduce
+
+    check_scene_names(args.only)
 
     return reproduce(outdir=args.outdir, quick=args.quick, only=args.only, quiet=args.quiet,
                      store=args.store)
@@ -116,7 +154,7 @@ def main(argv=None) -> int:
         return handlers[args.command](args)
     except GranularError as err:
         print(f"pde-granular: error: {err}", file=sys.stderr)
-        return 2
+        return exit_code(err)
     except BrokenPipeError:  # e.g. `pde-granular show F.h5 | head`
         sys.stderr.close()
         return 0

@@ -1,4 +1,4 @@
-"""Further ``pde-granular`` commands (issue 6):
+"""Further ``pde-granular`` commands:
 
     pde-granular resume FILE.h5 [--t-end T] [--quiet]      continue a stored run
     pde-granular resume FILE.h5 --check                     is this run resumable exactly?
@@ -8,6 +8,9 @@
     pde-granular sweep SCENE --grid key=start:stop:num ... [--set k=v] [--continuation|--back]
                        [--scheduler ADDRESS] [--workers N] [--out DIR] [--quick]
                        [--import MODULE] [--figures] [--json] [--quiet]
+
+Numeric options are checked before any work (``--t-end`` finite, ``--workers`` ≥ 1, grid
+values finite); exit codes as documented in :mod:`pde_granular.cli`.
 """
 
 from __future__ import annotations
@@ -17,6 +20,14 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
+from .errors import ParameterError, check_finite
+
+
+def _dumps(obj) -> str:
+    from .runner import dumps_json
+
+    return dumps_json(obj)
 
 HANDLERS: dict = {}
 
@@ -64,24 +75,35 @@ def add_commands(sub) -> None:
 def cmd_resume(args) -> int:
     from .runner import check_resume, open_trajectory, resume
 
+    if args.t_end is not None:
+        check_finite("--t-end", args.t_end)
     if args.check:
         r = check_resume(args.file)
         if args.json:
-            print(json.dumps(r))
+            print(_dumps(r))
         else:
             print(f"{args.file}: resumed from t={r['cut_at']:g}: {r['resumed_frames']}/{r['frames']} "
-                  f"frames, max |difference| {r['max_abs_diff']:.3g} (times {r['max_time_diff']:.2g}), "
-                  f"tolerance {r['tolerance']:.2g}: {'OK' if r['ok'] else 'NOT RESUMABLE'}")
+                  f"frames, max |difference| {r['max_abs_diff']:.3g} (times {r['max_time_diff']:.2g}, "
+                  f"tracker series {r['max_tracker_diff']:.3g}), tolerance {r['tolerance']:.2g}: "
+                  f"{'OK' if r['ok'] else 'NOT RESUMABLE'}")
         return 0 if r["ok"] else 1
 
-    final, _info = resume(args.file, args.t_end, quiet=args.quiet or args.json)
+    final, info = resume(args.file, args.t_end, quiet=args.quiet or args.json)
     store = open_trajectory(args.file)
     n, t = len(store), float(store.times[len(store) - 1])
     store.close()
+    complete = bool(info.get("complete"))
+    notes = (info.get("resume") or {}).get("notes") or []
     if args.json:
-        print(json.dumps({"file": str(args.file), "frames": n, "t_final": t}))
+        print(_dumps({"file": str(args.file), "frames": n, "t_final": t, "complete": complete,
+                      "notes": notes}))
+    elif complete:
+        print(f"{args.file}: the run is complete ({n} frames up to t={t:g}); nothing to do "
+              f"(give a larger --t-end to continue it)")
     else:
         print(f"resumed {args.file}: now {n} frames up to t={t:g}")
+        for note in notes:
+            print(f"  note: {note}")
     return 0
 
 
@@ -89,10 +111,13 @@ def describe(path) -> dict:
     """Summary of a trajectory file (what ``show`` prints)."""
     from .runner import open_trajectory, read_attributes, read_trackers
 
+    from .runner import verify_trajectory
+
     attrs = read_attributes(path)
+    checked = verify_trajectory(path)  # every byte read back: a damaged file is an error
     store = open_trajectory(path)
     n = len(store)
-    out = {"file": str(path), "status": attrs.get("status", "unknown (not written by pde-granular)"),
+    out = {"file": str(path), "checksums": checked["checksums"], "status": attrs.get("status", "unknown (not written by pde-granular)"),
            "scene": attrs.get("scene"), "params": attrs.get("params"), "seed": attrs.get("seed"),
            "model": attrs.get("model"), "solver": attrs.get("solver"),
            "t_range": attrs.get("t_range"), "frames": n, "versions": attrs.get("versions"),
@@ -136,7 +161,7 @@ def cmd_show(args) -> int:
     if sweep is not None:
         rows, scene = sweep
         if args.json:
-            print(json.dumps({"file": str(args.file), "scene": scene, "rows": rows}))
+            print(_dumps({"file": str(args.file), "scene": scene, "rows": rows}))
             return 0
         keys = [k for k in rows[0] if all(not isinstance(r.get(k), (list, dict)) for r in rows)] if rows else []
         print(f"{args.file}: sweep of scene {scene}, {len(rows)} points "
@@ -147,9 +172,10 @@ def cmd_show(args) -> int:
         return 0
     d = describe(args.file)
     if args.json:
-        print(json.dumps(d))
+        print(_dumps(d))
         return 0
-    print(f"{d['file']}: {d['frames']} frames, status {d['status']}")
+    print(f"{d['file']}: {d['frames']} frames, status {d['status']}, "
+          f"{'checksums verified' if d['checksums'] else 'read back (no checksums stored)'}")
     for key in ("scene", "params", "t_range"):
         if d.get(key) is not None:
             print(f"  {key}: {d[key]}")
@@ -199,6 +225,8 @@ def cmd_sweep(args) -> int:
     from .sweep import run_sweep
 
     fixed = dict(parse_assignment(a) for a in args.assign)
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError(f"--workers={args.workers} must be >= 1")
     out = args.out or Path(f"sweep-{args.scene}")
     summary = run_sweep(args.scene, args.grid, out, fixed=fixed, scheduler=args.scheduler,
                         n_workers=args.workers, continuation=args.continuation, back=args.back,
@@ -206,7 +234,7 @@ def cmd_sweep(args) -> int:
                         imports=args.imports, figures=args.figures,
                         quiet=args.quiet or args.json)
     if args.json:
-        print(json.dumps({k: v for k, v in summary.items() if k != "rows"}))
+        print(_dumps({k: v for k, v in summary.items() if k != "rows"}))
     elif summary["failed"]:
         for f in summary["failed"]:
             print(f"failed point {f['id']} {f['overrides']}: {f['error']}", file=sys.stderr)

@@ -15,6 +15,7 @@ __all__ = [
     "GranularError",
     "ParameterError",
     "SimulationBlowUp",
+    "CorruptedFileError",
     "check_finite",
     "check_range",
     "check_positive",
@@ -44,6 +45,12 @@ class SimulationBlowUp(GranularError, RuntimeError):
         self.t = t
         self.last_good_state = last_good_state
         self.t_last_good = t_last_good
+
+
+class CorruptedFileError(GranularError, OSError):
+    """A stored file cannot be read back as written: truncated, damaged bytes (an HDF5
+    checksum or decompression failure), or attributes that are not the JSON written.
+    Nothing is appended to such a file."""
 
 
 def check_finite(name: str, value) -> float:

@@ -71,3 +71,27 @@ class GranularPDE(PDEBase):
     def check_state(self, state) -> str | None:  # noqa: D401 - hook
         """Return a message if `state` is unphysical, else None (override)."""
         return None
+
+    def check_dt(self, dt: float, grid) -> float:  # noqa: D401 - hook
+        """Check a fixed time step `dt` of an explicit solver on `grid`; return it.
+
+        :func:`pde_granular.runner.simulate` calls this hook before a run with an
+        explicit fixed-step solver (``euler``, ``runge-kutta``, ``adams-bashforth``,
+        ``explicit``) and raises the :class:`~pde_granular.errors.ParameterError` it
+        raises: a step above the stability limit is refused before any work instead of
+        returning a blown-up state. The default requires a finite dt > 0 and, when the
+        model defines ``max_stable_dt(grid)``, dt ≤ that limit. Models override it with
+        their own limit (extra optional arguments such as ``solver`` are allowed).
+        """
+        from .errors import ParameterError
+
+        if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating, np.integer)) \
+                or not np.isfinite(dt) or dt <= 0:
+            raise ParameterError(f"dt={dt!r} must be a finite number > 0")
+        limit = getattr(self, "max_stable_dt", None)
+        if callable(limit):
+            lim = float(limit(grid))
+            if dt > lim * (1 + 1e-12):
+                raise ParameterError(f"dt={dt:g} exceeds the explicit stability limit "
+                                     f"{lim:g} of {type(self).__name__} on this grid")
+        return float(dt)

@@ -70,9 +70,10 @@ def plot_trajectory(path, out=None, *, max_snapshots: int = 4) -> list[Path]:
     `out`: a PNG path (its stem is used for the companion files) or a folder; default:
     beside the HDF5 file.
     """
-    from .runner import open_trajectory, read_attributes, read_trackers
+    from .runner import open_trajectory, read_attributes, read_trackers, verify_trajectory
 
     path = Path(path)
+    verify_trajectory(path)  # a damaged file is a clear error, not a traceback mid-figure
     store = open_trajectory(path)
     n = len(store)
     attrs = read_attributes(path)

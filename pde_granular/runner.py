@@ -6,54 +6,86 @@
                            storage="run.h5", store_interval=1.0,
                            info=run_info("front", p))
 
-* a :class:`BlowUpGuard` checks the state (finite, plus the model's own physical
-  check ``eq.check_state(state) -> str | None``) and stops the run with a
-  :class:`~pde_granular.errors.SimulationBlowUp` that carries the last good state;
+* the input is checked before any work: ``t_start``/``t_end`` finite with
+  ``t_end > t_start``; ``dt``, ``store_interval``, ``guard_interval`` finite and > 0
+  when given; for an explicit fixed-step solver (``euler``, ``runge-kutta``,
+  ``adams-bashforth``, ``explicit``) ``dt`` is checked against the model's stability
+  limit (``eq.check_dt``, see :meth:`~pde_granular.model_base.GranularPDE.check_dt`):
+  a :class:`~pde_granular.errors.ParameterError` naming dt and the limit, never a
+  hang or a blown-up state;
+* a :class:`BlowUpGuard` checks the state (finite, |value| ≤ 1e12, plus the model's
+  own physical check ``eq.check_state(state) -> str | None``) at least every
+  ``GUARD_MAX_STEPS`` = 100 fixed steps (adaptive solvers: every 1/200 of the run) and
+  at the end, and stops the run with a :class:`~pde_granular.errors.SimulationBlowUp`
+  that carries the last good state; a solver that fails on a NaN raises the same;
 * trajectories go to a :class:`SafeFileStorage` (the py-pde ``FileStorage`` layout:
   datasets ``data`` and ``times``, JSON attributes; readable with plain h5py and with
   ``pde.FileStorage(path, write_mode="readonly")``), which is closed between frames, so
   a run killed at any moment (SIGKILL included) leaves a readable file with every frame
-  written so far; after an exception or a NaN the file keeps its attributes, the last
-  good state and ``status`` = ``"blew_up"``/``"failed"``;
+  written so far; every dataset carries HDF5 Fletcher-32 checksums, so damaged bytes
+  are detected when read (:func:`verify_trajectory`); after an exception or a NaN the
+  file keeps its attributes, the last good state and ``status`` = ``"blew_up"``/
+  ``"failed"``; the last frame is the state at ``t_end``;
 * a progress bar (tqdm) appears when a run lasts more than ~2 s (environment variable
   ``PDE_GRANULAR_PROGRESS_DELAY``), unless ``quiet`` (the CLI's ``--quiet``/``--json``);
 * ``live=True`` (or :func:`run_options`, which the CLI sets for ``--live``/``--movie``)
   adds a :class:`~pde_granular.plotting.LivePlotTracker`.
 
-Stored attributes (all JSON): ``scene``, ``params``, ``seed``, ``versions``, ``created``,
-``model`` (``GranularPDE.spec()``), ``solver`` (name, dt, backend, scalar kwargs, store
-and guard intervals), ``t_range``, ``status`` (``running``/``finished``/``blew_up``/
-``failed``/``stopped``), ``field_attributes`` (py-pde, grid and labels), and after a
-resume ``resumed`` (list of restart times). Tracker data with ``times`` go to the group
-``trackers/<ClassName>`` when the run ends (see :func:`read_trackers`).
+Stored attributes (all strict JSON): ``scene``, ``params``, ``seed``, ``versions``,
+``created``, ``model`` (``GranularPDE.spec()``), ``solver`` (name, dt, backend, scalar
+kwargs, store and guard intervals), ``t_range``, ``status`` (``running``/``finished``/
+``blew_up``/``failed``/``stopped``), ``field_attributes`` (py-pde, grid and labels),
+and after a resume ``resumed`` (list of restart times). Groups: ``trackers/<Name>``
+(the time series of every tracker with ``times``, written with each frame, see
+:func:`read_trackers`), ``checkpoints/<frame>`` (what a resume from that frame needs,
+see below) and ``solver_arrays`` (array-valued solver options such as
+``jac_sparsity``).
 
 Resume contract (:func:`resume`, ``pde-granular resume FILE.h5 [--t-end T]``)
 ----------------------------------------------------------------------------
 A stored run is continued from its last frame with the model rebuilt from the stored
-``model`` spec and the stored solver settings. For model authors this means:
+``model`` spec, the stored solver settings, the solver's own state and the trackers as
+they were at that frame. A resumed run is the same run: its frames, tracker series and
+final state equal those of the uninterrupted run (measured: 0.0 for fixed steps and
+for SciPy's BDF/Radau/RK45 under ``scipy-continuous``, ≤ 1e-10 required by the tests).
+With each frame the storage writes a checkpoint:
+
+* the solver's state: for ``scipy-continuous`` the whole state of the SciPy
+  integrator (t, y, step size, order, difference table, Jacobian, the matrices of its
+  LU factors, ...; see :class:`~pde_granular.ode_coupling.ContinuousScipySolver`), for
+  py-pde's adaptive solvers their current dt; fixed-step solvers need nothing;
+* the interrupt times of every tracker (adaptive py-pde solvers shorten the step that
+  ends at an interrupt, so the interrupt times are part of the run);
+* the state of every tracker that can be rebuilt: its attributes as JSON, with its
+  time series referring to the stored ``trackers/<Name>`` series (a resumed run's
+  trackers continue them; ``StickSlipTracker.summary()`` after a resume covers the
+  whole run).
+
+For model and tracker authors this means:
 
 1. **Everything that evolves is in the state.** Scalar ODE variables are uniform fields
-   in the ``FieldCollection`` (see the py-pde notes), so they are stored and restored
-   with every frame. Anything kept outside the state (post-step-hook data, caches) is
-   *not* restored.
+   in the ``FieldCollection``, so they are stored and restored with every frame.
+   Anything kept outside the state (post-step-hook data, caches) is *not* restored.
 2. **The constructor arguments are the model.** Call ``self._store_spec(...)`` with every
    argument needed to rebuild it (``GranularPDE.from_spec``); they must be JSON-able
    (arrays and fields are converted).
 3. **Noise is a function of (seed, time), not of a stream position.** A model that draws
    random numbers takes a ``seed`` constructor argument (stored in its spec, and in the
    ``seed`` attribute) and draws the numbers of the step starting at time ``t`` from a
-   generator seeded with ``step_seed(seed, t)`` (an ``njit``-able helper here), e.g.
-   ``np.random.seed(step_seed(seed, t))`` at the top of the compiled ``rhs`` (Euler), or
-   ``np.random.default_rng(step_seed(seed, t))`` in NumPy code. A resumed run then draws
-   exactly the numbers the uninterrupted run drew. py-pde's own ``noise=`` option uses one
-   global stream that restarts on resume: it is *not* resume-reproducible (``resume``
-   warns about it).
-4. Fixed-step solvers resume to the uninterrupted answer up to round-off (the step grid
-   is the same); adaptive and SciPy solvers restart their step-size control, so they
-   agree only to their tolerance. Only scalar solver keyword arguments are stored
-   (``jac_sparsity`` is not: a resumed SciPy run works without it, more slowly).
-   Trackers are not stored: a resumed run has only the guard and the storage (tracker
-   series stored by the first run stay in the file).
+   generator seeded with ``step_seed(seed, t)`` (an ``njit``-able helper here). py-pde's
+   own ``noise=`` option uses one global stream that restarts on resume: it is *not*
+   resume-reproducible (``resume`` warns about it).
+4. **A tracker is rebuilt when its attributes are data**: numbers, strings, lists,
+   arrays, dicts, dataclass objects, py-pde interrupts, other trackers, and callables
+   that are the model's methods, module-level functions or ``functools.partial`` of
+   these (e.g. ``partial(scalar_of, eq, "S")``). A lambda or local function cannot be
+   stored: such a tracker keeps only its interrupt times on resume (a warning names it;
+   its series stop at the restart).
+5. The exceptions: SciPy's LSODA keeps its state in Fortran work arrays that are not
+   exposed, so ``scipy-continuous`` with ``method="LSODA"`` restarts its step-size
+   control on resume (agreement to its tolerance; ``resume`` warns). Decoding a
+   checkpoint imports the modules it names (as the model spec does) and sets
+   attributes; it never unpickles code.
 
 Scene contract (sweeps, ``pde-granular sweep --continuation``)
 --------------------------------------------------------------
@@ -67,6 +99,10 @@ Scene contract (sweeps, ``pde-granular sweep --continuation``)
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import functools
+import importlib
+import inspect
 import json
 import math
 import os
@@ -78,17 +114,31 @@ from pathlib import Path
 import numba
 import numpy as np
 import pde
+from pde.storage.base import StorageTracker
 from pde.storage.file import FileStorage
 from pde.tools.misc import hdf_write_attributes
 from pde.trackers.base import TrackerBase
-from pde.storage.base import StorageTracker
-from pde.trackers.interrupts import ConstantInterrupts
+from pde.trackers.interrupts import ConstantInterrupts, FixedInterrupts, InterruptsBase
 
-from .errors import GranularError, ParameterError, SimulationBlowUp
+from .errors import (CorruptedFileError, GranularError, ParameterError, SimulationBlowUp,
+                     check_finite)
 
 __all__ = ["simulate", "resume", "BlowUpGuard", "SafeFileStorage", "run_info",
            "package_versions", "read_attributes", "read_trackers", "open_trajectory",
-           "run_options", "run_scene_recorded", "initial_state_or", "step_seed", "check_resume"]
+           "run_options", "run_scene_recorded", "initial_state_or", "step_seed", "check_resume",
+           "verify_trajectory", "dumps_json", "GUARD_MAX_STEPS"]
+
+#: the blow-up guard checks a fixed-step run at least every this many steps, so the last
+#: good state it keeps is never more than this many steps old
+GUARD_MAX_STEPS = 100
+
+#: besides the newest, about this many checkpoints per run stay in the file (evenly
+#: spaced frames), for ``resume --check`` and for restarts from an earlier frame
+CHECKPOINTS_KEPT = 8
+
+#: explicit solvers of py-pde whose fixed step is checked against ``eq.check_dt``
+EXPLICIT_FIXED_STEP = ("euler", "explicit", "runge-kutta", "rk", "rk45", "adams-bashforth",
+                       "explicit_mpi")
 
 # options set by the command line (``--live``/``--movie``) for every simulate() call of a
 # scene; a scene does not need to pass them (see run_options)
@@ -140,6 +190,33 @@ def run_info(scene: str = "", params: dict | None = None, **extra) -> dict:
     return info
 
 
+# -- strict JSON -------------------------------------------------------------------------
+def _json_default(obj):
+    return str(obj)
+
+
+def jsonable(obj, nonfinite: dict | None = None):
+    """`obj` as strict-JSON Python objects (NumPy types converted, non-finite → None)."""
+    from .scenes.registry import _jsonable
+
+    return _jsonable(obj, nonfinite)
+
+
+def dumps_json(obj, **kwargs) -> str:
+    """Strict JSON (RFC 8259, ``allow_nan=False``) of `obj`.
+
+    Non-finite numbers become ``null``; for a dict, their paths and values (the reason:
+    ``"nan"``, ``"inf"``, ``"-inf"``) are listed under the key ``"nonfinite"``. Objects
+    JSON does not know are written as their ``str``.
+    """
+    nonfinite: dict = {}
+    clean = jsonable(obj, nonfinite)
+    if nonfinite and isinstance(clean, dict):
+        merged = clean.get("nonfinite") if isinstance(clean.get("nonfinite"), dict) else {}
+        clean["nonfinite"] = {**merged, **nonfinite}
+    return json.dumps(clean, allow_nan=False, default=_json_default, **kwargs)
+
+
 @numba.njit(cache=True)
 def step_seed(seed, t):
     """Deterministic 31-bit seed for the random numbers of the step starting at time `t`.
@@ -156,18 +233,357 @@ def step_seed(seed, t):
     return np.int64(z & np.uint64(0x7FFFFFFF))
 
 
+# -- checkpoint encoding ---------------------------------------------------------------
+class _NotRestorable(Exception):
+    """A tracker attribute that cannot be written as data (e.g. a lambda)."""
+
+
+def _import_ref(ref: str):
+    module, _, qual = ref.partition(":")
+    obj = importlib.import_module(module)
+    for part in qual.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _ref_of(obj) -> str | None:
+    """``"module:qualname"`` of an importable module-level function or class, else None."""
+    module = getattr(obj, "__module__", None)
+    qual = getattr(obj, "__qualname__", None)
+    if not module or not qual or "<" in qual:
+        return None
+    try:
+        found = _import_ref(f"{module}:{qual}")
+    except Exception:  # noqa: BLE001
+        return None
+    return f"{module}:{qual}" if found is obj else None
+
+
+def _encode(v, eq=None, depth: int = 0):
+    """JSON form of tracker state (see the resume contract, item 4)."""
+    from .model_base import GranularPDE
+
+    if depth > 30:
+        raise _NotRestorable("nested too deeply")
+    if v is None or isinstance(v, (bool, str)):
+        return v
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        f = float(v)
+        return f if math.isfinite(f) else {"__float__": repr(f)}
+    if isinstance(v, np.ndarray):
+        if v.dtype.kind not in "biuf":
+            raise _NotRestorable(f"an array of dtype {v.dtype}")
+        return {"__ndarray__": _encode(v.tolist(), eq, depth + 1), "dtype": v.dtype.str,
+                "shape": list(v.shape)}
+    if isinstance(v, list):
+        return [_encode(x, eq, depth + 1) for x in v]
+    if isinstance(v, tuple):
+        return {"__tuple__": [_encode(x, eq, depth + 1) for x in v]}
+    if isinstance(v, dict):
+        return {"__dict__": [[_encode(k, eq, depth + 1), _encode(x, eq, depth + 1)]
+                             for k, x in v.items()]}
+    if eq is not None and v is eq:
+        return {"__model__": True}
+    if isinstance(v, GranularPDE):
+        return {"__model_spec__": v.spec()}
+    if inspect.ismethod(v):
+        if eq is not None and v.__self__ is eq:
+            return {"__model_method__": v.__name__}
+        return {"__method__": v.__name__, "self": _encode(v.__self__, eq, depth + 1)}
+    if isinstance(v, functools.partial):
+        return {"__partial__": _encode(v.func, eq, depth + 1),
+                "args": [_encode(a, eq, depth + 1) for a in v.args],
+                "keywords": _encode(dict(v.keywords), eq, depth + 1)}
+    if isinstance(v, _ResumedInterrupts):
+        return _encode(v.inner, eq, depth)
+    if isinstance(v, (TrackerBase, InterruptsBase)) or (
+            dataclasses.is_dataclass(v) and not isinstance(v, type)):
+        ref = _ref_of(type(v))
+        if ref is None or not hasattr(v, "__dict__"):
+            raise _NotRestorable(f"{type(v).__qualname__} is not an importable class")
+        return {"__object__": ref,
+                "vars": {k: _encode(x, eq, depth + 1) for k, x in vars(v).items()}}
+    if callable(v):
+        ref = _ref_of(v)
+        if ref is not None:
+            return {"__ref__": ref}
+        raise _NotRestorable(f"{getattr(v, '__qualname__', repr(v))} is a lambda or a local "
+                             "function (use a module-level function or functools.partial)")
+    raise _NotRestorable(f"a value of type {type(v).__name__}")
+
+
+def _decode(v, eq=None, series: dict | None = None):
+    """Inverse of :func:`_encode`; ``{"__series__": key}`` is taken from `series`."""
+    from .model_base import GranularPDE
+
+    if isinstance(v, list):
+        return [_decode(x, eq, series) for x in v]
+    if not isinstance(v, dict):
+        return v
+    if "__float__" in v:
+        return float(v["__float__"])
+    if "__ndarray__" in v:
+        return np.asarray(_decode(v["__ndarray__"], eq, series),
+                          dtype=np.dtype(v["dtype"])).reshape(v["shape"])
+    if "__tuple__" in v:
+        return tuple(_decode(x, eq, series) for x in v["__tuple__"])
+    if "__dict__" in v:
+        return {_decode(k, eq, series): _decode(x, eq, series) for k, x in v["__dict__"]}
+    if "__series__" in v:
+        values = np.asarray((series or {})[v["__series__"]])
+        return values if v.get("kind") == "ndarray" else values.tolist()
+    if "__model__" in v:
+        return eq
+    if "__model_spec__" in v:
+        return GranularPDE.from_spec(v["__model_spec__"])
+    if "__model_method__" in v:
+        return getattr(eq, v["__model_method__"])
+    if "__method__" in v:
+        return getattr(_decode(v["self"], eq, series), v["__method__"])
+    if "__partial__" in v:
+        return functools.partial(_decode(v["__partial__"], eq, series),
+                                 *_decode(v["args"], eq, series),
+                                 **_decode(v["keywords"], eq, series))
+    if "__ref__" in v:
+        return _import_ref(v["__ref__"])
+    if "__object__" in v:
+        cls = _import_ref(v["__object__"])
+        obj = cls.__new__(cls)
+        obj.__dict__.update({k: _decode(x, eq, series) for k, x in v["vars"].items()})
+        return obj
+    raise GranularError(f"unknown checkpoint entry {sorted(v)}")
+
+
+def _split_arrays(obj, arrays: dict):
+    """JSON form of a solver state; arrays and sparse matrices go to `arrays` (datasets)."""
+    import scipy.sparse as sp
+
+    if isinstance(obj, dict):
+        return {str(k): _split_arrays(v, arrays) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_split_arrays(v, arrays) for v in obj]
+    if isinstance(obj, np.ndarray):
+        key = f"a{len(arrays)}"
+        arrays[key] = obj
+        return {"__array__": key}
+    if sp.issparse(obj):
+        return {"__sparse__": type(obj).__name__, "shape": list(obj.shape),
+                "data": _split_arrays(obj.data, arrays),
+                "indices": _split_arrays(obj.indices, arrays),
+                "indptr": _split_arrays(obj.indptr, arrays)}
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else {"__float__": repr(f)}
+    return obj
+
+
+def _join_arrays(obj, arrays):
+    """Inverse of :func:`_split_arrays` (`arrays`: mapping name → array)."""
+    import scipy.sparse as sp
+
+    if isinstance(obj, list):
+        return [_join_arrays(v, arrays) for v in obj]
+    if not isinstance(obj, dict):
+        return obj
+    if "__array__" in obj:
+        return np.asarray(arrays[obj["__array__"]])
+    if "__float__" in obj:
+        return float(obj["__float__"])
+    if "__sparse__" in obj:
+        cls = getattr(sp, obj["__sparse__"])
+        return cls((_join_arrays(obj["data"], arrays), _join_arrays(obj["indices"], arrays),
+                    _join_arrays(obj["indptr"], arrays)), shape=tuple(obj["shape"]))
+    return {k: _join_arrays(v, arrays) for k, v in obj.items()}
+
+
+class _ResumedInterrupts(InterruptsBase):
+    """The interrupts of a tracker restored from a checkpoint: the first interrupt is the
+    stored next time (not the start of the resumed run), then the stored schedule goes
+    on exactly as in the uninterrupted run.
+
+    `skip_at`: the restart time, for a tracker that py-pde had already handled at that
+    time before the checkpoint was taken (those called before the storage). py-pde calls
+    a tracker whose next time is within half a step of the current time, so at the
+    restart it would call such a tracker a second time and move its schedule on; instead
+    its call at `skip_at` is skipped (:func:`_skips`) and its schedule kept."""
+
+    def __init__(self, inner: InterruptsBase, t_next: float | None, skip_at: float | None = None):
+        self.inner = inner
+        self.t_next = t_next
+        self.skip_at = skip_at
+
+    @property
+    def dt(self):
+        return self.inner.dt
+
+    def copy(self):
+        return _ResumedInterrupts(self.inner.copy(), self.t_next, self.skip_at)
+
+    def initialize(self, t: float) -> float:
+        if self.t_next is None:
+            return self.inner.initialize(t)
+        return self.t_next
+
+    def next(self, t: float) -> float:
+        if self.skip_at is not None and t == self.skip_at:
+            self.skip_at = None
+            return self.t_next
+        self.skip_at = None
+        return self.inner.next(t)
+
+
+def _skips(tracker, t) -> bool:
+    """Whether `tracker` skips its call at `t` (see :class:`_ResumedInterrupts`)."""
+    interrupt = getattr(tracker, "interrupt", None)
+    return isinstance(interrupt, _ResumedInterrupts) and interrupt.skip_at == t
+
+
+class _ResumedTracker(TrackerBase):
+    """A rebuilt tracker as py-pde sees it in a resumed run: it forwards everything to
+    the tracker, except the call at the restart time that it already had (see
+    :class:`_ResumedInterrupts`)."""
+
+    def __init__(self, inner):  # noqa: D107 - no TrackerBase.__init__: the interrupt is inner's
+        self.inner = inner
+
+    @property
+    def interrupt(self):
+        return self.inner.interrupt
+
+    @interrupt.setter
+    def interrupt(self, value):
+        self.inner.interrupt = value
+
+    def initialize(self, field, info=None):
+        return self.inner.initialize(field, info)
+
+    def handle(self, field, t):
+        if not _skips(self.inner, t):
+            self.inner.handle(field, t)
+
+    def finalize(self, info=None):
+        return self.inner.finalize(info)
+
+
+def _interrupt_next(interrupt) -> float | None:
+    """The time at which the controller calls a tracker with this interrupt next."""
+    if isinstance(interrupt, _ResumedInterrupts):
+        interrupt = interrupt.inner
+    if isinstance(interrupt, FixedInterrupts):
+        i = getattr(interrupt, "_index", None)
+        if i is None:
+            return None
+        return float(interrupt.interrupts[i]) if 0 <= i < len(interrupt.interrupts) else math.inf
+    t = getattr(interrupt, "_t_next", None)
+    return None if t is None else float(t)
+
+
+class _PhantomTracker(TrackerBase):
+    """Stands in, on resume, for a tracker that could not be rebuilt: it keeps the
+    tracker's interrupt times (adaptive steps end at interrupts) and does nothing."""
+
+    def __init__(self, interrupts, *, original: str = "", reason: str = ""):
+        super().__init__(interrupts=interrupts)
+        self.original = original
+        self.reason = reason
+
+    def handle(self, field, t):
+        pass
+
+
+# -- storage -----------------------------------------------------------------------------
+def _is_lock_error(err: BaseException) -> bool:
+    """Whether an HDF5 open failed because another process holds the file lock (and
+    not, say, because the file is truncated: "sblock" contains "lock")."""
+    if isinstance(err, BlockingIOError):
+        return True
+    msg = str(err).lower()
+    return "unable to lock file" in msg or "resource temporarily unavailable" in msg
+
+
+def _checked_dataset(group, name, arr):
+    """A dataset with Fletcher-32 checksums (chunked) holding `arr`."""
+    arr = np.asarray(arr)
+    if arr.ndim > 0 and arr.size > 0:
+        return group.create_dataset(name, data=arr, chunks=True, fletcher32=True)
+    return group.create_dataset(name, data=arr)
+
+
+def _write_rows(group, key, start: int, rows) -> None:
+    """Write `rows` at rows ``start…`` of the resizable, checksummed dataset `key`."""
+    rows = np.asarray(rows)
+    if rows.dtype.kind not in "biuf":
+        rows = rows.astype(float)
+    tail = rows.shape[1:]
+    if key in group:
+        ds = group[key]
+        if ds.shape[1:] != tail:
+            return  # the shape of this quantity changed: keep what is stored
+        if ds.maxshape[0] is not None:  # an old, fixed-size dataset: make it resizable
+            old = np.asarray(ds[:start])
+            del group[key]
+            ds = group.create_dataset(key, data=old, maxshape=(None, *tail),
+                                      chunks=(256, *tail), fletcher32=True)
+    else:
+        ds = group.create_dataset(key, shape=(0, *tail), maxshape=(None, *tail), dtype=rows.dtype,
+                                  chunks=(256, *tail), fletcher32=True)
+    ds.resize((start + len(rows), *tail))
+    if len(rows):
+        ds[start:start + len(rows)] = rows
+
+
+def _checkpoint_blob(meta: dict, arrays: dict) -> np.ndarray:
+    """One checkpoint as one byte array (one dataset: HDF5 pays ~1 kB and a write per
+    dataset): 8 bytes = length of the JSON header, the strict-JSON header (with the
+    ``layout`` of the arrays: dtype, byte offset, shape), then the raw array bytes."""
+    layout, parts, offset = {}, [], 0
+    for name, arr in arrays.items():
+        arr = np.ascontiguousarray(arr)
+        layout[name] = [arr.dtype.str, offset, list(arr.shape)]
+        parts.append(arr.tobytes())
+        offset += arr.nbytes
+    head = json.dumps({**meta, "layout": layout}, allow_nan=False).encode("utf-8")
+    return np.frombuffer(len(head).to_bytes(8, "little") + head + b"".join(parts), dtype=np.uint8)
+
+
+def _read_blob(blob) -> tuple[dict, dict]:
+    """Inverse of :func:`_checkpoint_blob`: ``(meta, arrays)``."""
+    raw = np.asarray(blob, dtype=np.uint8).tobytes()
+    n = int.from_bytes(raw[:8], "little")
+    meta = json.loads(raw[8:8 + n].decode("utf-8"))
+    body = raw[8 + n:]
+    arrays = {}
+    for name, (dtype, offset, shape) in (meta.get("layout") or {}).items():
+        dt = np.dtype(dtype)
+        count = int(np.prod(shape)) if shape else 1
+        arrays[name] = np.frombuffer(body, dtype=dt, count=count, offset=offset).reshape(shape).copy()
+    return meta, arrays
+
+
 class SafeFileStorage(FileStorage):
-    """py-pde ``FileStorage`` that survives being killed.
+    """py-pde ``FileStorage`` that survives being killed and detects damaged bytes.
 
     * The file is closed between frames (py-pde ``keep_opened=False``): after each frame
       the HDF5 file is complete on disk, so a SIGKILL leaves a readable file with every
       frame written before it (tested by killing a run with ``kill -9``).
+    * Every dataset it creates has HDF5 Fletcher-32 checksums: a damaged chunk is an
+      error when read (:func:`verify_trajectory`), never silently wrong numbers.
     * The attributes are written when writing starts (``status="running"``), so a run
       stopped by an exception still leaves a file whose grid can be reloaded; the frame
       count attribute (``data_length``) is kept current with every frame (py-pde reads
-      ``min(len(times), data_length)`` frames).
+      ``min(len(times), data_length)`` frames). Attributes are strict JSON.
     * A frame whose time is not later than the last stored one is dropped: py-pde 0.59
       stores the restart time twice when continuing a run in ``append`` mode.
+    * With each frame written by :func:`simulate` it also writes the trackers' new
+      series rows and the checkpoint of that frame (see the module docstring).
     * It fixes py-pde 0.59's ``end_writing`` with ``keep_opened=False`` (which writes to
       the already closed file and raises ``AttributeError``).
     """
@@ -175,6 +591,10 @@ class SafeFileStorage(FileStorage):
     def __init__(self, filename, *, info: dict | None = None, write_mode: str = "truncate_once",
                  compression: bool = True):
         info = dict(info or {})
+        self._pending = None
+        self._written = False
+        self._solver_arrays = None
+        self._last_checkpoint = None
         super().__init__(filename, info=dict(info), write_mode=write_mode, max_length=None,
                          compression=compression, keep_opened=False)
         if write_mode.startswith("truncate"):
@@ -191,16 +611,51 @@ class SafeFileStorage(FileStorage):
     lock_timeout: float = 30.0
 
     def _open(self, mode="reading", info=None):
-        """py-pde's ``_open``, retried while another process holds the HDF5 file lock."""
+        """py-pde's ``_open``, retried while another process holds the HDF5 file lock; a
+        new file tracks its free space from one opening to the next (deleted checkpoints are
+        reused)."""
         deadline = time.monotonic() + self.lock_timeout
         while True:
             try:
+                if mode == "writing":
+                    return self._open_new(info)
                 return super()._open(mode, info)
             except OSError as err:
-                if "lock" not in str(err).lower() or time.monotonic() > deadline:
+                if not _is_lock_error(err) or time.monotonic() > deadline:
                     raise
                 self._file = None
                 time.sleep(0.05)
+
+    def _open_new(self, info=None) -> None:
+        """py-pde's "writing" mode, creating the file with persistent free-space
+        management (HDF5 ≥ 1.10)."""
+        import h5py
+
+        if self._is_writing:
+            raise RuntimeError("Currently writing data, so mode cannot be switched")
+        if self._file:
+            self.close()
+        else:
+            self.filename.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._file = h5py.File(self.filename, "w", fs_strategy="fsm", fs_persist=True,
+                                   fs_threshold=1)
+        except (TypeError, ValueError):  # an old HDF5 library
+            self._file = h5py.File(self.filename, "w")
+        self._times = self._create_hdf_dataset("times")
+        self._data = self._create_hdf_dataset("data", self.data_shape, dtype=self._dtype)
+        if info:
+            self.info.update(info)
+        self._data_length = 0
+
+    def _create_hdf_dataset(self, name, shape=(), dtype=np.double):
+        """py-pde's datasets (``times``, ``data``), resizable, with checksums."""
+        chunks = (1, *shape) if shape else (256,)
+        kwargs = {"chunks": chunks, "fletcher32": True}
+        if self.compression:
+            kwargs["compression"] = "gzip"
+        return self._file.create_dataset(name, shape=(0, *shape), dtype=dtype,
+                                         maxshape=(None, *shape), **kwargs)
 
     # -- writing ---------------------------------------------------------------------
     # NB: py-pde reloads the file's attributes into ``self.info`` whenever it reopens the
@@ -210,26 +665,73 @@ class SafeFileStorage(FileStorage):
         for key, value in (info or {}).items():  # py-pde's diagnostics: keep our keys
             mine[key if key not in mine else f"pypde_{key}"] = value
         mine["status"] = "running"
-        super().start_writing(field, mine)
+        super().start_writing(field, jsonable(mine))
+        if self._solver_arrays and "solver_arrays" not in self._file:
+            meta, arrays = self._solver_arrays
+            grp = self._file.create_group("solver_arrays")
+            for key, arr in arrays.items():
+                _checked_dataset(grp, key, arr)
+            grp.attrs["kwargs"] = json.dumps(meta, allow_nan=False)
         self._file.flush()
         self.close()
 
+    def append_frame(self, field, t: float, extras: dict | None = None) -> bool:
+        """Append a frame and, in the same write, `extras` (``"series"``: tracker rows,
+        ``"checkpoint"``: ``(meta, arrays)``); False if the frame was a duplicate."""
+        self._pending = extras
+        self._written = False
+        try:
+            self.append(field, t)
+        finally:
+            self._pending = None
+        return self._written
+
     def _append_data(self, data, time: float) -> None:
         self._open("appending")
-        n = min(self._times.shape[0], self._data.shape[0])
-        if n > 0 and time is not None and time <= float(self._times[n - 1]) + 1e-12 * max(1.0, abs(time)):
-            self.close()  # duplicate restart frame (py-pde append mode)
-            return
-        if time is None:
-            time = float(self._times[n - 1]) + 1 if n else 0.0
-        self._data.resize((n + 1, *self._data.shape[1:]))
-        self._data[n] = data
-        self._times.resize((n + 1,))
-        self._times[n] = time
-        self._data_length = n + 1
-        self.info["data_length"] = n + 1
-        self._file.attrs["data_length"] = json.dumps(n + 1)
-        self.close()
+        try:
+            n = min(self._times.shape[0], self._data.shape[0])
+            if n > 0 and time is not None and \
+                    time <= float(self._times[n - 1]) + 1e-12 * max(1.0, abs(time)):
+                return  # duplicate restart frame (py-pde append mode)
+            if time is None:
+                time = float(self._times[n - 1]) + 1 if n else 0.0
+            if self._pending:
+                self._write_extras(n, self._pending)
+            self._data.resize((n + 1, *self._data.shape[1:]))
+            self._data[n] = data
+            self._times.resize((n + 1,))
+            self._times[n] = time
+            self._data_length = n + 1
+            self.info["data_length"] = n + 1
+            self._file.attrs["data_length"] = json.dumps(n + 1)
+            self._written = True
+        finally:
+            self.close()
+
+    def _write_extras(self, n: int, extras: dict) -> None:
+        f = self._file
+        series = extras.get("series") or {}
+        if series:
+            grp = f.require_group("trackers")
+            for name, cols in series.items():
+                g = grp.require_group(name)
+                for key, (start, rows) in cols.items():
+                    _write_rows(g, key, start, rows)
+        ck = extras.get("checkpoint")
+        if ck is not None:
+            meta, arrays = ck
+            cg = f.require_group("checkpoints")
+            key = f"{n:06d}"
+            if key in cg:
+                del cg[key]
+            _checked_dataset(cg, key, _checkpoint_blob({**meta, "frame": n}, arrays))
+            # keep the checkpoint of every `keep_every`-th frame (for resume --check) and
+            # of the newest frame; the previous one of this run goes
+            keep = max(1, int(extras.get("keep_every", 1)))
+            prev = self._last_checkpoint
+            if prev is not None and prev != n and prev % keep and f"{prev:06d}" in cg:
+                del cg[f"{prev:06d}"]
+            self._last_checkpoint = n
 
     def end_writing(self) -> None:
         if not self._is_writing:
@@ -239,6 +741,7 @@ class SafeFileStorage(FileStorage):
         self.info.update(mine)
         if self.info.get("status") == "running":
             self.info["status"] = "finished"
+        self.info = jsonable(self.info)
         super().end_writing()
 
     def append_state(self, state, t: float) -> None:
@@ -254,14 +757,18 @@ class SafeFileStorage(FileStorage):
         self.write_attributes()
 
     def write_attributes(self, **updates) -> None:
-        """Update attributes (JSON) in the file, e.g. ``status``."""
+        """Update attributes (strict JSON) in the file, e.g. ``status``."""
         self._open("appending")
-        self.info.update(updates)
-        hdf_write_attributes(self._file, self.info)
-        self.close()
+        try:
+            self.info.update(updates)
+            self.info = jsonable(self.info)
+            hdf_write_attributes(self._file, self.info)
+        finally:
+            self.close()
 
     def write_trackers(self, trackers) -> None:
-        """Store the time series of trackers that have a ``times`` list."""
+        """Store the whole time series of trackers that have a ``times`` list (named by
+        class, ``_2``, ``_3``, … for repeats), replacing stored series of the same name."""
         series = {}
         for tr in trackers:
             data = tracker_series(tr)
@@ -275,19 +782,14 @@ class SafeFileStorage(FileStorage):
         if not series:
             return
         self._open("appending")
-        grp = self._file.require_group("trackers")
-        for name, data in series.items():
-            if name in grp:
-                old = {key: np.asarray(grp[name][key]) for key in grp[name]}
-                del grp[name]
-                if set(old) == set(data):  # resumed run: append to the stored series
-                    t_last = old["times"][-1] if len(old["times"]) else -math.inf
-                    keep = np.asarray(data["times"]) > t_last + 1e-12
-                    data = {k: np.concatenate([old[k], np.asarray(v)[keep]]) for k, v in data.items()}
-            g = grp.create_group(name)
-            for key, values in data.items():
-                g.create_dataset(key, data=np.asarray(values))
-        self.close()
+        try:
+            grp = self._file.require_group("trackers")
+            for name, data in series.items():
+                g = grp.require_group(name)
+                for key, values in data.items():
+                    _write_rows(g, key, 0, values)
+        finally:
+            self.close()
 
 
 def tracker_series(tracker) -> dict:
@@ -312,6 +814,106 @@ def tracker_series(tracker) -> dict:
     return out
 
 
+class _SeriesState:
+    """Where the next rows of one tracker's series go: tracker row `written` is file
+    row `file_len`; rows at times ≤ `t_floor` are already in the file."""
+
+    def __init__(self, file_len: int = 0, written: int = 0, t_floor: float = -math.inf):
+        self.file_len, self.written, self.t_floor = file_len, written, t_floor
+
+
+def _solver_checkpoint(solver_info) -> dict:
+    """The state a solver needs to continue exactly (see the module docstring)."""
+    if not isinstance(solver_info, dict):
+        return {"kind": "stateless"}
+    key = solver_info.get("checkpoint_key")
+    if key is not None:
+        from .ode_coupling import checkpoint_source
+
+        source = checkpoint_source(key)
+        if source is not None:
+            return source.checkpoint()
+    if solver_info.get("dt_adaptive"):
+        return {"kind": "adaptive-dt", "dt": float(solver_info["dt"])}
+    return {"kind": "stateless"}
+
+
+class _RunRecorder:
+    """What the storage writes with each frame besides the state: the new rows of the
+    trackers' series and the checkpoint (solver state, interrupts, tracker states)."""
+
+    def __init__(self, eq, roster: list, series: dict, keep_every: int = 1):
+        self.eq = eq
+        self.roster = roster  # [role, name, tracker] in the order py-pde calls them
+        self.series = series  # name -> _SeriesState
+        self.keep_every = keep_every  # checkpoints kept: every keep_every-th frame, newest
+        self.solver_info = None
+
+    def pending_series(self):
+        out, commits, lens = {}, [], {}
+        for role, name, tr in self.roster:
+            if role != "user" or isinstance(tr, _PhantomTracker):
+                continue
+            data = tracker_series(tr)
+            st = self.series.setdefault(name, _SeriesState())
+            lens[name] = st.file_len
+            if not data:
+                continue
+            n = len(data["times"])
+            if n <= st.written:
+                continue
+            keep = data["times"][st.written:n] > st.t_floor
+            m = int(np.count_nonzero(keep))
+            if m:
+                out[name] = {k: (st.file_len, np.asarray(v[st.written:n])[keep])
+                             for k, v in data.items()}
+            commits.append((st, n, m))
+            lens[name] = st.file_len + m
+        return out, commits, lens
+
+    @staticmethod
+    def commit(commits) -> None:
+        for st, n, m in commits:
+            st.written = n
+            st.file_len += m
+
+    def tracker_state(self, tr, series_len: int) -> dict:
+        keys = set(tracker_series(tr))
+        state = {}
+        for k, v in vars(tr).items():
+            if k == "interrupt":
+                continue
+            if k in keys:
+                state[k] = {"__series__": k,
+                            "kind": "ndarray" if isinstance(v, np.ndarray) else "list"}
+            else:
+                state[k] = _encode(v, self.eq)
+        return {"vars": state, "series_len": int(series_len)}
+
+    def checkpoint(self, t: float, lens: dict):
+        arrays: dict = {}
+        solver = _split_arrays(_solver_checkpoint(self.solver_info), arrays)
+        entries = []
+        for role, name, tr in self.roster:
+            interrupt = getattr(tr, "interrupt", None)
+            entry = {"role": role, "name": name, "t_next": _interrupt_next(interrupt),
+                     "class": _ref_of(type(tr)) or type(tr).__qualname__}
+            try:
+                entry["interrupt"] = _encode(interrupt)
+            except _NotRestorable:
+                entry["interrupt"] = None
+            if isinstance(tr, _PhantomTracker):
+                entry.update({"class": tr.original, "state": None, "reason": tr.reason})
+            elif role == "user":
+                try:
+                    entry["state"] = self.tracker_state(tr, lens.get(name, 0))
+                except _NotRestorable as err:
+                    entry.update(state=None, reason=str(err))
+            entries.append(entry)
+        meta = {"version": 1, "t": float(t), "solver": solver, "trackers": entries}
+        return meta, arrays
+
+
 class _Progress:
     """tqdm bar over simulation time that only appears after `delay` wall seconds."""
 
@@ -322,11 +924,16 @@ class _Progress:
             delay = float(os.environ.get("PDE_GRANULAR_PROGRESS_DELAY", "2"))
 
         self.t0 = t_start
+        self._last = -math.inf
         self.bar = tqdm(total=t_end - t_start, delay=delay, desc=desc, unit="t",
                         bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} [{elapsed}<{remaining}]",
                         file=sys.stderr, leave=False)
 
-    def update(self, t):
+    def update(self, t, force: bool = False):
+        now = time.monotonic()
+        if not force and now - self._last < 0.1:  # the guard may call this every 100 steps
+            return
+        self._last = now
         self.bar.n = min(max(t - self.t0, 0.0), self.bar.total)
         self.bar.refresh() if self.bar.n else None
 
@@ -344,6 +951,9 @@ class BlowUpGuard(TrackerBase):
         interrupts: how often to check (simulation time)
         progress: optional object with ``update(t)`` called at every check (the progress
             bar rides on the guard, so it adds no interrupts that could change the steps)
+
+    A check costs a min and a max over the state (NaN propagates through both), the
+    model's check and a copy into a preallocated buffer.
     """
 
     def __init__(self, check=None, *, bound: float = 1e12, interrupts=1.0, progress=None):
@@ -364,9 +974,14 @@ class BlowUpGuard(TrackerBase):
     def _test(self, field, t, initial=False):
         data = field.data
         msg = None
-        if not np.all(np.isfinite(data)):
+        with np.errstate(invalid="ignore"):
+            if np.iscomplexobj(data):
+                lo, hi = 0.0, float(np.max(np.abs(data)))
+            else:
+                lo, hi = float(data.min()), float(data.max())
+        if not (math.isfinite(lo) and math.isfinite(hi)):
             msg = f"the state became non-finite (NaN/inf) at t={t:g}"
-        elif np.max(np.abs(data)) > self.bound:
+        elif max(-lo, hi) > self.bound:
             msg = f"the state blew up (|value| > {self.bound:g}) at t={t:g}"
         elif self.check is not None:
             reason = self.check(field)
@@ -377,29 +992,73 @@ class BlowUpGuard(TrackerBase):
                 raise ParameterError(f"invalid initial state: {msg}")
             self.failure, self.t_failure = msg, t
             raise StopIteration(msg)
-        self.last_good = field.copy()
+        if self.last_good is None or self.last_good.data.shape != data.shape:
+            self.last_good = field.copy()
+        else:
+            self.last_good.data[...] = data
         self.t_last_good = t
         if self.progress is not None:
             self.progress.update(t)
 
     def handle(self, field, t):
-        self._test(field, t)
+        if not _skips(self, t):
+            self._test(field, t)
 
 
 class _GuardedStorageTracker(StorageTracker):
     """Storage tracker that writes a frame only after the guard has passed it, so a
     blown-up or unphysical state never enters the file (the last stored frame is the
-    last good state)."""
+    last good state); with each frame it writes the recorder's extras, and at the end
+    the final state (so the last frame is the state at ``t_end``)."""
 
-    def __init__(self, storage, guard: BlowUpGuard, *, interrupts):
+    def __init__(self, storage, guard: BlowUpGuard, *, interrupts, recorder=None,
+                 fixed_dt: float | None = None):
         super().__init__(storage, interrupts=interrupts)
         self.guard = guard
+        self.recorder = recorder
+        self.fixed_dt = fixed_dt
+        self._state = None
+        self._t_frame = -math.inf  # time of the last frame in the file
+
+    def initialize(self, field, info=None):
+        self._state = field  # the controller's state object, advanced in place
+        if self.recorder is not None and isinstance(info, dict):
+            self.recorder.solver_info = info.get("solver")
+        return super().initialize(field, info)
 
     def handle(self, field, t):
         if self.guard.failure is not None:
             return
         self.guard._test(field, t)  # raises StopIteration (run stops) if the state is bad
-        super().handle(field, t)
+        self._store(field, t)
+
+    def _store(self, field, t):
+        extras, commits = None, None
+        if self.recorder is not None:
+            series, commits, lens = self.recorder.pending_series()
+            extras = {"series": series, "checkpoint": self.recorder.checkpoint(t, lens),
+                      "keep_every": self.recorder.keep_every}
+        if self.storage.append_frame(field, float(t), extras) and commits:
+            self.recorder.commit(commits)
+        self._t_frame = max(self._t_frame, float(t))
+
+    def finalize(self, info=None):
+        ctrl = info.get("controller", {}) if isinstance(info, dict) else {}
+        t = ctrl.get("t_final")
+        if (self.guard.failure is None and ctrl.get("successful") and self._state is not None
+                and t is not None):
+            try:
+                self.guard._test(self._state, t)  # the final state is checked too
+            except StopIteration:
+                pass
+            else:
+                # the last frame is the final state, unless a frame was stored one fixed
+                # step before it (the storage fires within half a step before its time,
+                # and py-pde then takes one more step past t_end − 1e-6·dt)
+                gap = max(1e-12 * max(1.0, abs(t)), (1 + 1e-6) * (self.fixed_dt or 0.0))
+                if t > self._t_frame + gap:
+                    self._store(self._state, t)
+        super().finalize(info)
 
 
 def _aligned(interval: float, dt: float | None) -> float:
@@ -409,14 +1068,77 @@ def _aligned(interval: float, dt: float | None) -> float:
     return max(round(interval / dt), 1) * dt
 
 
+def _check_interval(name: str, value):
+    """A finite time interval > 0 (ParameterError naming `name`)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(value) or value <= 0:
+        raise ParameterError(f"{name}={value!r} must be a finite number > 0")
+    return float(value)
+
+
+def _is_explicit_fixed(solver, dt, solver_kwargs) -> bool:
+    return (isinstance(solver, str) and solver in EXPLICIT_FIXED_STEP and dt is not None
+            and not solver_kwargs.get("adaptive", False))
+
+
+def check_model_dt(eq, dt: float, state, solver: str = "euler") -> float:
+    """Check a fixed explicit step `dt` against the model's stability limit.
+
+    Calls ``eq.check_dt`` (:meth:`~pde_granular.model_base.GranularPDE.check_dt`) with
+    what its signature asks for: ``(dt, grid)`` plus ``solver=`` when it takes one; a
+    signature in grid spacing and field bounds (``(dt, dx, z0_max, delta_min)`` of
+    :class:`~pde_granular.deep_layer.DeepLayerPDE`) gets ``dx`` = the smallest spacing
+    and ``<field>_max``/``<field>_min`` from `state`. Models without a hook get none.
+    """
+    check = getattr(eq, "check_dt", None)
+    if check is None:
+        return dt
+    params = inspect.signature(check).parameters
+    names = list(params)
+    grid = state.grid
+    if names[:2] == ["dt", "grid"]:
+        kwargs = {"solver": solver} if "solver" in params else {}
+        return check(dt, grid, **kwargs)
+    labels = list(getattr(eq, "field_names", ()) or [])
+    fields = list(state) if hasattr(state, "fields") else [state]
+    values = {}
+    for i, f in enumerate(fields):
+        label = f.label or (labels[i] if i < len(labels) else f"field{i}")
+        values[f"{label}_max"] = float(np.max(f.data))
+        values[f"{label}_min"] = float(np.min(f.data))
+    values["dx"] = float(min(grid.discretization))
+    values["grid"] = grid
+    values["solver"] = solver
+    args = {}
+    for name, par in list(params.items())[1:]:
+        if name in values:
+            args[name] = values[name]
+        elif par.default is inspect.Parameter.empty:
+            warnings.warn(f"{type(eq).__name__}.check_dt needs {name!r}, which simulate "
+                          "cannot provide: the time step was not checked")
+            return dt
+    return check(dt, **args)
+
+
+def _nan_failure(err: BaseException) -> bool:
+    """A solver error that means the state became NaN or the step size collapsed."""
+    if not isinstance(err, (RuntimeError, FloatingPointError)):
+        return False
+    msg = str(err)
+    return ("NaN" in msg or "Not-A-Number" in msg or "step size" in msg.lower()
+            or "dt < " in msg)
+
+
 def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float = 0.0,
              solver: str = "euler", backend: str = "numba", trackers=(),
              storage: str | Path | SafeFileStorage | None = None, store_interval: float | None = None,
              info: dict | None = None, quiet: bool = True, guard_interval: float | None = None,
-             live: bool | None = None, movie=None, **solver_kwargs):
+             live: bool | None = None, movie=None, _restore: dict | None = None, **solver_kwargs):
     """Solve `eq` from `state` over [t_start, t_end] with guards, trackers and storage.
 
     Returns ``(final_state, solver_info)``. Raises
+    :class:`~pde_granular.errors.ParameterError` before any work for bad times or a
+    step above the model's stability limit, and
     :class:`~pde_granular.errors.SimulationBlowUp` (with the last good state, which is
     also appended to the storage) if the run produced a NaN/inf or an unphysical state.
     Any other exception leaves the stored file with ``status="failed"`` and is re-raised.
@@ -425,17 +1147,48 @@ def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float
     continues a file; frames then continue on the stored time grid). `live`/`movie`:
     live plot / mp4 of it (default from :func:`run_options`).
     """
+    t_start = check_finite("t_start", t_start)
+    t_end = check_finite("t_end", t_end)
     if not t_end > t_start:
         raise ParameterError(f"t_end={t_end:g} must be larger than the start time {t_start:g}")
+    if dt is not None:
+        dt = _check_interval("dt", dt)
+    if store_interval is not None:
+        store_interval = _check_interval("store_interval", store_interval)
+    if guard_interval is not None:
+        guard_interval = _check_interval("guard_interval", guard_interval)
+    if _is_explicit_fixed(solver, dt, solver_kwargs):
+        check_model_dt(eq, dt, state, solver)
     span = t_end - t_start
-    fixed_dt = dt if (dt and not solver_kwargs.get("adaptive") and solver not in ("scipy",)) else None
-    guard_interval = _aligned(guard_interval or max(span / 200, (dt or 0) * 10, 1e-9), fixed_dt)
+    fixed_dt = dt if (dt and not solver_kwargs.get("adaptive")
+                      and solver not in ("scipy", "scipy-continuous")) else None
+    if guard_interval is None:
+        guard_interval = (min(max(span / 200, 10 * fixed_dt), GUARD_MAX_STEPS * fixed_dt)
+                          if fixed_dt else span / 200)
+    guard_interval = _aligned(max(guard_interval, 1e-12), fixed_dt)
+    restore = _restore or {}
     progress = None
     if not quiet and RUN_OPTIONS.get("progress") is not False:
         progress = _Progress(t_start, t_end, desc=type(eq).__name__)
-    guard = BlowUpGuard(getattr(eq, "check_state", None), interrupts=guard_interval,
-                        progress=progress)
-    all_trackers = [guard, *trackers]
+    guard = BlowUpGuard(getattr(eq, "check_state", None),
+                        interrupts=restore.get("guard") or guard_interval, progress=progress)
+    user = list(trackers)
+    names = dict(restore.get("names") or {})
+    taken = set(names.values())
+    for tr in user:
+        if id(tr) in names:
+            continue
+        base = name = type(tr).__name__
+        k = 1
+        while name in taken:
+            k += 1
+            name = f"{base}_{k}"
+        names[id(tr)] = name
+        taken.add(name)
+    roster = [["guard", "guard", guard]] + [["user", names[id(tr)], tr] for tr in user]
+    all_trackers = [guard, *(_ResumedTracker(tr) if isinstance(getattr(tr, "interrupt", None),
+                                                               _ResumedInterrupts) else tr
+                             for tr in user)]
     store = None
     if storage is not None:
         info = dict(info or {})
@@ -449,19 +1202,26 @@ def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float
                 if seed is not None:
                     info["seed"] = seed
         store_interval = store_interval or span / 100
-        info.setdefault("solver", {"name": solver, "dt": dt, "backend": backend,
-                                   "store_interval": store_interval,
-                                   "guard_interval": guard_interval,
-                                   "kwargs": {k: v for k, v in solver_kwargs.items()
-                                              if isinstance(v, (int, float, str, bool))}})
+        scalar_kw = {k: v for k, v in solver_kwargs.items()
+                     if isinstance(v, (int, float, str, bool)) and k != "restart"}
+        array_kw = {k: v for k, v in solver_kwargs.items() if k not in scalar_kw and k != "restart"
+                    and (isinstance(v, np.ndarray) or hasattr(v, "tocsc"))}
+        info.setdefault("solver", {"name": solver if isinstance(solver, str) else
+                                   getattr(solver, "name", str(solver)), "dt": dt,
+                                   "backend": backend, "store_interval": store_interval,
+                                   "guard_interval": guard_interval, "kwargs": scalar_kw})
         info.setdefault("t_range", [t_start, t_end])
         if isinstance(storage, SafeFileStorage):
             store = storage
             store.info.update(info)
         else:
             store = SafeFileStorage(storage, info=info)
-        interrupts = ConstantInterrupts(store_interval)
-        if store.write_mode == "append":
+        if array_kw:
+            arrays: dict = {}
+            store._solver_arrays = (_split_arrays(array_kw, arrays), arrays)
+        interrupts = restore.get("storage") or ConstantInterrupts(store_interval)
+        series = dict(restore.get("series") or {})
+        if store.write_mode == "append" and not restore.get("storage"):
             times = _stored_times(store)
             if times:
                 # continue the *ideal* frame grid t0 + k·interval after the last frame (a
@@ -469,7 +1229,18 @@ def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float
                 t0 = float((store.info.get("t_range") or [times[0]])[0])
                 k = math.floor((times[-1] - t0) / store_interval + 0.5) + 1
                 interrupts = ConstantInterrupts(store_interval, t_start=t0 + k * store_interval)
-        all_trackers.append(_GuardedStorageTracker(store, guard, interrupts=interrupts))
+            stored = read_trackers(store.filename) if store.filename.is_file() else {}
+            for name in names.values():
+                if name in stored and name not in series and "times" in stored[name]:
+                    old = stored[name]["times"]
+                    series[name] = _SeriesState(len(old), 0, float(old[-1]) if len(old) else -math.inf)
+        frames = span / store_interval
+        recorder = _RunRecorder(eq, roster, series,
+                                keep_every=max(1, math.ceil(frames / CHECKPOINTS_KEPT)))
+        st_tracker = _GuardedStorageTracker(store, guard, interrupts=interrupts, recorder=recorder,
+                                            fixed_dt=fixed_dt)
+        all_trackers.append(st_tracker)
+        roster.append(["storage", "storage", st_tracker])
     live = RUN_OPTIONS.get("live") if live is None else live
     movie = RUN_OPTIONS.get("movie") if movie is None else movie
     live_tracker = None
@@ -480,21 +1251,39 @@ def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float
                                        frames_dir=RUN_OPTIONS.get("frames_dir"),
                                        title=type(eq).__name__)
         all_trackers.append(live_tracker)
+        roster.append(["live", "live", live_tracker])
+    for phantom in restore.get("tail") or ():
+        all_trackers.append(phantom)
+        roster.append(["other", "other", phantom])
     try:
         final = eq.solve(state, t_range=(t_start, t_end), dt=dt, tracker=all_trackers,
                          backend=backend, solver=solver, ret_info=True, **solver_kwargs)
     except BaseException as err:
         if store is not None:
             _save_after_failure(store, guard, f"failed: {type(err).__name__}: {err}")
-        raise
-    finally:
         if progress is not None:
             progress.close()
         if live_tracker is not None:
             live_tracker.close()
+        if _nan_failure(err) and guard.t_last_good is not None:
+            raise SimulationBlowUp(
+                f"{type(eq).__name__}: the solver failed ({err}); the run was stopped and the "
+                f"last good state (t={guard.t_last_good:g}) was kept", t=math.nan,
+                last_good_state=guard.last_good, t_last_good=guard.t_last_good) from err
+        raise
     final, sinfo = final if isinstance(final, tuple) else (final, {})
-    if store is not None:
-        store.write_trackers(trackers)
+    controller = sinfo.get("controller", {}) if isinstance(sinfo, dict) else {}
+    if guard.failure is None and controller.get("successful", True):
+        try:  # the final state (checked by the storage tracker already if there is one)
+            guard._test(final, float(controller.get("t_final", t_end)))
+        except StopIteration:
+            pass
+    if progress is not None:
+        if guard.failure is None and controller.get("successful", True):
+            progress.update(t_end, force=True)
+        progress.close()
+    if live_tracker is not None:
+        live_tracker.close()
     if guard.failure is not None:
         if store is not None:
             _save_after_failure(store, guard, f"blew_up: {guard.failure}")
@@ -503,11 +1292,13 @@ def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float
             f"{name}: {guard.failure}; the run was stopped and the last good state "
             f"(t={guard.t_last_good:g}) was kept", t=guard.t_failure,
             last_good_state=guard.last_good, t_last_good=guard.t_last_good)
-    controller = sinfo.get("controller", {}) if isinstance(sinfo, dict) else {}
     if controller and not controller.get("successful", True):
+        reason = controller.get("stop_reason")
         if store is not None:
-            store.write_attributes(status=f"stopped: {controller.get('stop_reason')}")
-        raise SimulationBlowUp(f"{type(eq).__name__}: run stopped: {controller.get('stop_reason')}",
+            store.write_attributes(status=f"stopped: {reason}")
+        if reason == "User interrupted simulation":
+            raise KeyboardInterrupt(reason)
+        raise SimulationBlowUp(f"{type(eq).__name__}: run stopped: {reason}",
                                t=controller.get("t_final", math.nan),
                                last_good_state=guard.last_good, t_last_good=guard.t_last_good)
     return final, sinfo
@@ -553,13 +1344,13 @@ def _stored_times(store) -> list:
 # -- reading ---------------------------------------------------------------------------
 def _retry_locked(func, timeout: float = 30.0):
     """Call `func`, retrying while another process holds the HDF5 file lock (a run writing
-    its next frame holds it for milliseconds)."""
+    its next frame holds it for milliseconds); any other error is raised at once."""
     deadline = time.monotonic() + timeout
     while True:
         try:
             return func()
         except OSError as err:
-            if "lock" not in str(err).lower() or time.monotonic() > deadline:
+            if not _is_lock_error(err) or time.monotonic() > deadline:
                 raise
             time.sleep(0.05)
 
@@ -570,18 +1361,29 @@ def _h5_read(path):
     return _retry_locked(lambda: h5py.File(path, "r"))
 
 
-def read_attributes(path) -> dict:
-    """Attributes of a stored trajectory, decoded from JSON."""
+def _open_h5(path):
+    """The HDF5 file `path` opened for reading; ParameterError if it does not exist,
+    CorruptedFileError if it cannot be opened (truncated, damaged, not HDF5)."""
     path = Path(path)
     if not path.is_file():
         raise ParameterError(f"no such trajectory file: {path}")
-    out = {}
     try:
-        f = _h5_read(path)
+        return _h5_read(path)
     except OSError as err:
-        raise GranularError(f"{path} is not a readable HDF5 file: {err}") from err
-    with f:
-        for k, v in f.attrs.items():
+        raise CorruptedFileError(f"{path} is not a readable HDF5 file (truncated, damaged or "
+                                 f"not HDF5): {err}") from err
+
+
+def read_attributes(path) -> dict:
+    """Attributes of a stored trajectory, decoded from JSON."""
+    path = Path(path)
+    out = {}
+    with _open_h5(path) as f:
+        try:
+            items = list(f.attrs.items())
+        except OSError as err:
+            raise CorruptedFileError(f"{path}: the attributes cannot be read: {err}") from err
+        for k, v in items:
             try:
                 out[k] = json.loads(v)
             except (TypeError, ValueError):
@@ -592,10 +1394,13 @@ def read_attributes(path) -> dict:
 def read_trackers(path) -> dict:
     """``{tracker_name: {"times": array, quantity: array, ...}}`` stored with a run."""
     out = {}
-    with _h5_read(path) as f:
-        if "trackers" in f:
-            for name, grp in f["trackers"].items():
-                out[name] = {k: np.asarray(v) for k, v in grp.items()}
+    with _open_h5(path) as f:
+        try:
+            if "trackers" in f:
+                for name, grp in f["trackers"].items():
+                    out[name] = {k: np.asarray(v) for k, v in grp.items()}
+        except OSError as err:
+            raise CorruptedFileError(f"{path}: the tracker series are damaged: {err}") from err
     return out
 
 
@@ -603,8 +1408,11 @@ def open_trajectory(path) -> FileStorage:
     """The stored run as a read-only py-pde ``FileStorage`` (``len``, ``times``,
     ``storage[i]`` → field, ``storage.items()``); keep a reference while using it."""
     path = Path(path)
-    if not path.is_file():
-        raise ParameterError(f"no such trajectory file: {path}")
+    with _open_h5(path) as f:
+        if "times" not in f or "data" not in f:
+            raise GranularError(f"{path} is not a readable pde-granular/py-pde trajectory "
+                                f"(no 'times' and 'data' datasets)")
+
     def _open():
         store = FileStorage(path, write_mode="readonly")
         store._open("reading")
@@ -612,9 +1420,79 @@ def open_trajectory(path) -> FileStorage:
 
     try:
         store = _retry_locked(_open)
-    except (OSError, KeyError) as err:
-        raise GranularError(f"{path} is not a readable pde-granular/py-pde trajectory: {err}") from err
+    except OSError as err:
+        raise CorruptedFileError(f"{path} is not a readable pde-granular/py-pde trajectory: "
+                                 f"{err}") from err
+    except (KeyError, ValueError) as err:
+        raise GranularError(f"{path} is not a readable pde-granular/py-pde trajectory: "
+                            f"{err}") from err
     return store
+
+
+def verify_trajectory(path, *, block_bytes: int = 1 << 26) -> dict:
+    """Read every stored byte of a trajectory back and check it.
+
+    Reads all frames (in blocks of ~64 MB), times, attributes (JSON), tracker series,
+    checkpoints and solver arrays. HDF5 verifies each chunk's Fletcher-32 checksum
+    (files written by :class:`SafeFileStorage`) and gzip fails on damaged compressed
+    chunks; the times must be finite and increasing. Raises
+    :class:`~pde_granular.errors.CorruptedFileError` naming what is damaged, else
+    returns ``{"frames", "t_last", "checksums"}``. (Files without checksums and
+    without compression can hide damaged bytes inside the numbers.)
+    """
+    import h5py
+
+    path = Path(path)
+    where = "the attributes"
+    with _open_h5(path) as f:
+        try:
+            for k, v in f.attrs.items():
+                try:
+                    json.loads(v)
+                except (TypeError, ValueError) as err:
+                    raise CorruptedFileError(f"{path}: attribute {k!r} is not the JSON written "
+                                             f"({err})") from None
+            if "times" not in f or "data" not in f:
+                raise GranularError(f"{path} is not a readable pde-granular/py-pde trajectory "
+                                    "(no 'times' and 'data' datasets)")
+            n = min(len(f["times"]), len(f["data"]))
+            if "data_length" in f.attrs:
+                n = min(n, int(json.loads(f.attrs["data_length"])))
+            where = "the times"
+            times = np.asarray(f["times"][:n])
+            data = f["data"]
+            where = "the frames"
+            per = max(1, block_bytes // max(1, data.dtype.itemsize * int(np.prod(data.shape[1:]))))
+            for i in range(0, n, per):
+                block = np.asarray(data[i:min(n, i + per)])
+                del block
+            checked = [data.fletcher32]
+
+            def visit(name, obj):
+                nonlocal where
+                if isinstance(obj, h5py.Dataset) and name not in ("times", "data"):
+                    where = name
+                    np.asarray(obj[()])
+                    if obj.ndim and obj.size:  # (scalars and empty arrays are not chunked)
+                        checked.append(obj.fletcher32)
+                    if name.startswith("checkpoints/"):
+                        _read_blob(obj[()])
+                for key in obj.attrs:
+                    where = f"{name} (attribute {key})"
+                    value = obj.attrs[key]
+                    if key in ("kwargs", "record"):
+                        json.loads(value)
+
+            f.visititems(visit)
+        except CorruptedFileError:
+            raise
+        except (OSError, ValueError) as err:
+            raise CorruptedFileError(f"{path} is damaged ({where}): {err}; nothing was "
+                                     "appended") from err
+    if n and (not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0)):
+        raise CorruptedFileError(f"{path} is damaged: its times are not finite and increasing")
+    return {"frames": int(n), "t_last": float(times[-1]) if n else math.nan,
+            "checksums": bool(all(checked))}
 
 
 def initial_state_or(ctx, default):
@@ -646,59 +1524,223 @@ def initial_state_or(ctx, default):
     return out
 
 
+def _read_checkpoint(f, frame: int):
+    """``(meta, arrays)`` of the checkpoint stored with `frame`, or None."""
+    key = f"checkpoints/{frame:06d}"
+    if key not in f:
+        return None
+    meta, arrays = _read_blob(f[key][()])
+    if meta.get("version") != 1 or meta.get("frame") != frame:
+        return None
+    return meta, arrays
+
+
+def _rebuild_trackers(meta, eq, stored_series: dict, path) -> tuple[dict, list, bool]:
+    """The ``_restore`` argument of :func:`simulate` from a checkpoint; also the list of
+    restored user trackers and whether every tracker came back with its state."""
+    restore = {"names": {}, "series": {}, "tail": []}
+    user, complete = [], True
+    t_restart = float(meta["t"])
+    handled = True  # the trackers before the storage had their call at the restart time
+    for entry in meta.get("trackers", []):
+        role = entry.get("role")
+        if role == "storage":
+            handled = False
+        interrupt = None
+        if entry.get("interrupt") is not None:
+            try:
+                interrupt = _ResumedInterrupts(_decode(entry["interrupt"]), entry.get("t_next"),
+                                               t_restart if handled else None)
+            except Exception:  # noqa: BLE001
+                interrupt = None
+        if role in ("guard", "storage"):
+            restore[role] = interrupt
+            continue
+        tracker, reason = None, entry.get("reason") or ""
+        state = entry.get("state")
+        if role == "user" and state is not None:
+            name = entry["name"]
+            n = int(state.get("series_len", 0))
+            series = {k: np.asarray(v)[:n] for k, v in (stored_series.get(name) or {}).items()}
+            try:
+                cls = _import_ref(entry["class"])
+                tracker = cls.__new__(cls)
+                tracker.__dict__.update({k: _decode(x, eq, series)
+                                         for k, x in state["vars"].items()})
+                tracker.interrupt = interrupt if interrupt is not None else \
+                    ConstantInterrupts(1.0)
+                restore["series"][name] = _SeriesState(n, len(getattr(tracker, "times", []) or []))
+            except Exception as err:  # noqa: BLE001
+                tracker, reason = None, f"{type(err).__name__}: {err}"
+        if tracker is None:
+            complete = False
+            tracker = _PhantomTracker(interrupt if interrupt is not None else math.inf,
+                                      original=str(entry.get("class")), reason=reason)
+            if role == "user":
+                warnings.warn(f"{path}: tracker {entry.get('name')} ({entry.get('class')}) could "
+                              f"not be rebuilt ({reason or 'no state stored'}): its series stop at "
+                              "the restart, its interrupt times are kept")
+        if role == "user":
+            restore["names"][id(tracker)] = entry["name"]
+            user.append(tracker)
+        else:  # the live plot of the first run, ...: keep its interrupt times
+            restore["tail"].append(tracker)
+    return restore, user, complete
+
+
+def _prepare_append(path, n: int, t_last: float, meta) -> None:
+    """Drop what lies beyond frame `n` − 1 at `t_last` (frames, checkpoints and tracker
+    rows of a run killed between two writes, or cut by :func:`check_resume`) before
+    appending: a rebuilt tracker's series are cut to their length at the checkpoint,
+    the others to their rows at times ≤ `t_last`."""
+    import h5py
+
+    lengths = {}
+    for entry in (meta or {}).get("trackers", []):
+        if entry.get("state") is not None:
+            lengths[entry.get("name")] = int(entry["state"].get("series_len", 0))
+    with _retry_locked(lambda: h5py.File(path, "a")) as f:
+        for key in ("data", "times"):
+            if f[key].shape[0] > n:
+                f[key].resize((n, *f[key].shape[1:]))
+        f.attrs["data_length"] = json.dumps(n)
+        if "checkpoints" in f:
+            for key in list(f["checkpoints"]):
+                if not key.isdigit() or int(key) >= n:
+                    del f["checkpoints"][key]
+        for name, grp in (f["trackers"].items() if "trackers" in f else ()):
+            if name in lengths:
+                m = lengths[name]
+            elif "times" in grp:
+                m = int(np.count_nonzero(np.asarray(grp["times"]) <= t_last + 1e-12))
+            else:
+                continue
+            for ds in grp.values():
+                if ds.shape[0] > m and ds.maxshape[0] is None:
+                    ds.resize((m, *ds.shape[1:]))
+
+
 def resume(path, t_end: float | None = None, *, quiet: bool = True, backend: str | None = None):
     """Continue the run stored in `path` from its last frame to `t_end` (default: the
-    stored end time). Frames are appended to the same file. Returns ``(state, info)``.
+    stored end time). Frames are appended to the same file. Returns ``(state, info)``;
+    ``info["resume"]`` says whether the solver state and every tracker came back
+    (``"exact"``) and lists what did not.
 
-    See the module docstring for what a model must do to be resumable.
+    The file is read back completely first (:func:`verify_trajectory`): a damaged file
+    raises :class:`~pde_granular.errors.CorruptedFileError` and nothing is appended. A
+    run that already reaches `t_end` is complete: nothing is done and
+    ``info["complete"]`` is True. See the module docstring for the resume contract.
     """
+    import h5py
+
     from .model_base import GranularPDE
 
     path = Path(path)
     attrs = read_attributes(path)
     if "model" not in attrs:
         raise GranularError(f"{path} holds no model spec (attribute 'model'): it cannot be resumed")
-    store = open_trajectory(path)
-    n = len(store)
+    if t_end is not None:
+        t_end = check_finite("t_end", t_end)
+    checked = verify_trajectory(path)
+    n = checked["frames"]
     if n == 0:
-        store.close()
         raise GranularError(f"{path} holds no frame to resume from")
-    state = store[n - 1]
-    t_last = float(store.times[n - 1])
-    store.close()
+    store = open_trajectory(path)
+    try:
+        state = store[n - 1]
+        t_last = float(store.times[n - 1])
+    finally:
+        store.close()
+    with _h5_read(path) as f:
+        ck = _read_checkpoint(f, n - 1)
+        stored_series = {name: {k: np.asarray(v) for k, v in g.items()}
+                         for name, g in f["trackers"].items()} if "trackers" in f else {}
+        array_kw = {}
+        if "solver_arrays" in f:
+            grp = f["solver_arrays"]
+            array_kw = _join_arrays(json.loads(grp.attrs["kwargs"]),
+                                    {k: np.asarray(grp[k][()]) for k in grp})
     solver = dict(attrs.get("solver") or {})
     t_range = list(attrs.get("t_range") or [0.0, t_last])
-    t_end = float(t_range[1] if t_end is None else t_end)
-    if not t_end > t_last + 1e-12:
-        raise ParameterError(f"t_end={t_end:g} must be larger than the last stored time "
-                             f"{t_last:g} (the run is complete; give a larger --t-end)")
-    eq = GranularPDE.from_spec(attrs["model"])
+    if t_end is None:
+        t_end = float(t_range[1])
+    tol = 1e-9 * max(1.0, abs(t_end))
+    kw = solver.get("kwargs") or {}
+    if solver.get("dt") and not kw.get("adaptive") and solver.get("name") not in (
+            "scipy", "scipy-continuous"):
+        tol = max(tol, 0.5 * float(solver["dt"]))  # fixed steps end within half a step
+    if t_end < t_last - tol:
+        raise ParameterError(f"t_end={t_end:g} is before the last stored time {t_last:g}: the "
+                             "stored run already goes further (give a larger --t-end)")
+    if t_end <= t_last + tol:
+        if attrs.get("status") == "running":  # killed after its last frame
+            with _retry_locked(lambda: h5py.File(path, "a")) as f:
+                f.attrs["status"] = json.dumps("finished")
+        return state, {"complete": True, "t_final": t_last, "frames": n}
+    try:
+        eq = GranularPDE.from_spec(attrs["model"])
+    except (ImportError, AttributeError, TypeError) as err:
+        raise GranularError(f"{path}: the model {attrs['model'].get('class')!r} cannot be rebuilt "
+                            f"({type(err).__name__}: {err}); is the module that defines it "
+                            "importable?") from err
     if getattr(eq, "is_sde", False):
         warnings.warn("this model uses py-pde's built-in noise, whose random stream restarts "
                       "on resume: the continued run is not the uninterrupted one (use "
                       "step_seed, see pde_granular.runner)")
+    kwargs = dict(solver.get("kwargs") or {})
+    kwargs.update(array_kw)
+    dt = solver.get("dt")
+    notes, restore, user = [], None, []
+    if ck is None:
+        notes.append("no checkpoint stored with the last frame (an older file, or a frame "
+                     "appended after a failure): solver and trackers restart")
+    else:
+        meta, arrays = ck
+        t_last = float(meta.get("t", t_last))
+        restore, user, complete = _rebuild_trackers(meta, eq, stored_series, path)
+        if not complete:
+            notes.append("a tracker could not be rebuilt (its interrupt times are kept)")
+        sol = _join_arrays(meta.get("solver") or {}, arrays)
+        kind = sol.get("kind")
+        if kind == "adaptive-dt":
+            dt = float(sol["dt"])
+        elif kind == "scipy-continuous":
+            if sol.get("unsupported"):
+                notes.append(sol["unsupported"])
+                warnings.warn(f"{path}: {sol['unsupported']}")
+            else:
+                kwargs["restart"] = sol
     resumed = list(attrs.get("resumed") or [])
     resumed.append({"t": t_last, "at": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
-    info = {"t_range": [t_range[0], t_end], "resumed": resumed, "status": "running"}
+    params = dict(attrs.get("params") or {})
+    if "t_end" in params:
+        params["t_end"] = t_end
+    info = {"t_range": [t_range[0], t_end], "resumed": resumed, "status": "running",
+            "solver": solver, "params": params}
+    _prepare_append(path, n, t_last, ck[0] if ck else None)
     storage = SafeFileStorage(path, write_mode="append", info=info)
-    return simulate(eq, state, t_end, t_start=t_last, dt=solver.get("dt"),
-                    solver=solver.get("name", "euler"),
-                    backend=backend or solver.get("backend", "numba"),
-                    storage=storage, store_interval=solver.get("store_interval"),
-                    guard_interval=solver.get("guard_interval"), quiet=quiet, info=info,
-                    **dict(solver.get("kwargs") or {}))
+    final, sinfo = simulate(eq, state, t_end, t_start=t_last, dt=dt,
+                            solver=solver.get("name", "euler"),
+                            backend=backend or solver.get("backend", "numba"), trackers=user,
+                            storage=storage, store_interval=solver.get("store_interval"),
+                            guard_interval=solver.get("guard_interval"), quiet=quiet, info=info,
+                            _restore=restore, **kwargs)
+    sinfo = dict(sinfo) if isinstance(sinfo, dict) else {}
+    sinfo["resume"] = {"exact": not notes, "notes": notes, "trackers": [type(t).__name__ for t in user]}
+    return final, sinfo
 
 
 def check_resume(path, *, fraction: float = 0.5, workdir=None) -> dict:
     """Check that the run stored in `path` is resumable: copy it, cut the copy after
     `fraction` of its frames, resume the copy to the stored end time and compare every
-    frame with the original. Returns ``{"frames", "cut_at", "max_abs_diff",
-    "max_time_diff", "resumed_frames", "tolerance", "ok"}``; the original is not touched.
-    `tolerance` is 1e-10 for fixed-step solvers and 1e3·rtol·max|state| for adaptive
-    ones (whose step-size control restarts on resume).
+    frame and every tracker series with the original. Returns ``{"frames", "cut_at",
+    "max_abs_diff", "max_time_diff", "max_tracker_diff", "resumed_frames", "tolerance",
+    "exact", "ok"}``; the original is not touched. `tolerance` is 1e-10 when the cut
+    frame has a complete checkpoint (solver state and trackers, see the module
+    docstring), else 1e3·rtol·max|state| (the step-size control restarts).
 
-    For model authors: 0.0 (fixed-step solvers) means the model keeps its whole evolving
-    state in the fields and its noise, if any, follows the resume contract.
+    For model authors: 0.0 means the model keeps its whole evolving state in the fields
+    and its noise, if any, follows the resume contract.
     """
     import shutil
     import tempfile
@@ -707,6 +1749,7 @@ def check_resume(path, *, fraction: float = 0.5, workdir=None) -> dict:
 
     path = Path(path)
     attrs = read_attributes(path)
+    verify_trajectory(path)
     src = open_trajectory(path)
     n = len(src)
     if n < 3:
@@ -714,7 +1757,13 @@ def check_resume(path, *, fraction: float = 0.5, workdir=None) -> dict:
         raise GranularError(f"{path}: {n} frames; at least 3 are needed to check a resume")
     times, data = np.asarray(src.times[:n]), np.asarray(src.data[:n])
     src.close()
+    original_series = read_trackers(path)
     cut = min(max(int(round(n * fraction)), 1), n - 2)
+    with _h5_read(path) as f:  # cut at the stored checkpoint nearest to the fraction
+        kept = sorted(int(k) for k in (f["checkpoints"] if "checkpoints" in f else ())
+                      if k.isdigit() and 1 <= int(k) <= n - 2)
+    if kept:
+        cut = min(kept, key=lambda k: (abs(k - n * fraction), k))
     with tempfile.TemporaryDirectory(dir=workdir) as tmp:
         copy = Path(tmp) / path.name
         shutil.copy(path, copy)
@@ -723,23 +1772,37 @@ def check_resume(path, *, fraction: float = 0.5, workdir=None) -> dict:
             f["times"].resize((cut + 1,))
             f.attrs["data_length"] = json.dumps(cut + 1)
             f.attrs["status"] = json.dumps("running")
-            if "trackers" in f:
-                del f["trackers"]
         t_end = (attrs.get("t_range") or [0.0, float(times[-1])])[1]
-        resume(copy, t_end, quiet=True)
+        _, rinfo = resume(copy, t_end, quiet=True)
         res = open_trajectory(copy)
         m = len(res)
         rt, rd = np.asarray(res.times[:m]), np.asarray(res.data[:m])
         res.close()
+        resumed_series = read_trackers(copy)
     k = min(m, n)
+    exact = bool(rinfo.get("resume", {}).get("exact"))
     solver = attrs.get("solver") or {}
     kw = solver.get("kwargs") or {}
     rtol = kw.get("rtol", kw.get("tolerance"))
-    if solver.get("dt") and not kw.get("adaptive") and rtol is None:
-        expected = 1e-10  # fixed steps: the same steps, round-off only
-    else:  # adaptive/implicit: the step-size control restarts; agreement to tolerance
+    if exact or (solver.get("dt") and not kw.get("adaptive") and rtol is None):
+        expected = 1e-10  # the same steps: round-off only
+    else:  # the step-size control restarts; agreement to tolerance
         expected = 1e3 * float(rtol or 1e-6) * max(1.0, float(np.max(np.abs(data))))
     diff = float(np.max(np.abs(rd[:k] - data[:k])))
+    tdiff = 0.0
+    for name, cols in original_series.items():
+        other = resumed_series.get(name, {})
+        for key, values in cols.items():
+            if key not in other or other[key].shape != values.shape:
+                tdiff = math.inf
+                continue
+            a, b = np.asarray(other[key], float), np.asarray(values, float)
+            if np.any(np.isnan(a) != np.isnan(b)):
+                tdiff = math.inf
+            elif values.size:
+                ok = ~np.isnan(a)
+                tdiff = max(tdiff, float(np.max(np.abs(a[ok] - b[ok]), initial=0.0)))
     return {"frames": n, "cut_at": float(times[cut]), "resumed_frames": m,
             "max_abs_diff": diff, "max_time_diff": float(np.max(np.abs(rt[:k] - times[:k]))),
-            "tolerance": expected, "ok": bool(m == n and diff <= expected)}
+            "max_tracker_diff": tdiff, "tolerance": expected, "exact": exact,
+            "ok": bool(m == n and diff <= expected and tdiff <= expected)}

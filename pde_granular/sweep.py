@@ -18,7 +18,13 @@
   actually started from that state (``continued``).
 * Every point writes ``DIR/points/<id>.json`` (and ``<id>.h5``) as soon as it finishes; a
   failed point is recorded with its error and does not stop the others. Restarting the
-  same command skips points already done (failed points are retried).
+  same command skips points already done (failed points are retried). A point is keyed
+  by its *fully resolved* parameters (defaults, ``--quick`` settings, ``--set`` and the
+  grid values) and, in a continuation, by the key of the point it starts from: a point
+  computed with ``--quick`` is never reused by a run without it.
+* All text is UTF-8 and all JSON strict (non-finite numbers are ``null``, listed under
+  ``"nonfinite"``); the tables are written to temporary files and renamed, so a failure
+  leaves no ``*.tmp`` behind.
 * Gathered results: ``DIR/sweep.csv`` and ``DIR/sweep.json`` (one row per point:
   parameters, scalar results, status, wall time) and ``DIR/sweep.h5`` (the table plus
   every point's trajectory under ``points/<id>``).
@@ -41,7 +47,8 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["parse_grid", "grid_points", "run_sweep", "run_point", "point_id", "parallel_map"]
+__all__ = ["parse_grid", "grid_points", "run_sweep", "run_point", "point_id", "point_key",
+           "parallel_map"]
 
 
 def parse_grid(text: str) -> tuple[str, list]:
@@ -55,10 +62,17 @@ def parse_grid(text: str) -> tuple[str, list]:
             if len(parts) != 3:
                 raise ValueError
             start, stop, num = float(parts[0]), float(parts[1]), int(parts[2])
+            if not (math.isfinite(start) and math.isfinite(stop)):
+                raise ParameterError(f"--grid {key}: start and stop must be finite, got {spec!r}")
             values = [float(v) for v in np.linspace(start, stop, max(num, 0))]
         else:
             values = [_number(v) for v in spec.split(",") if v.strip()]
-    except ValueError:
+            bad = [v for v in values if isinstance(v, float) and not math.isfinite(v)]
+            if bad:
+                raise ParameterError(f"--grid {key}: values must be finite, got {bad}")
+    except ValueError as err:
+        if isinstance(err, ParameterError):
+            raise
         raise ParameterError(f"--grid {key}: cannot parse {spec!r} (use start:stop:num or "
                              f"a comma-separated list)") from None
     if not values:
@@ -98,19 +112,38 @@ def grid_points(scene_name: str, grids: list[tuple[str, list]], fixed: dict | No
     return points
 
 
-def point_id(index: int, overrides: dict) -> str:
-    digest = hashlib.sha1(json.dumps(overrides, sort_keys=True).encode()).hexdigest()[:8]
-    return f"p{index:04d}-{digest}"
+def point_key(scene_name: str, resolved: dict, previous: str | None = None) -> str:
+    """Digest of what a point computes: the scene, its fully resolved parameters and (in
+    a continuation) the key of the point whose final state it starts from."""
+    from .runner import dumps_json
+
+    text = dumps_json({"scene": scene_name, "params": resolved, "from": previous},
+                      sort_keys=True)
+    return hashlib.sha1(text.encode("utf-8")).hexdigest()
+
+
+def point_id(index: int, key) -> str:
+    """File name of a point: its index and the first 8 digits of its key (a
+    :func:`point_key`, or any JSON-able description of the point)."""
+    if not isinstance(key, str):
+        key = hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode("utf-8")).hexdigest()
+    return f"p{index:04d}-{key[:8]}"
 
 
 def _write_json(path: Path, obj) -> None:
+    from .runner import dumps_json
+
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=1))
-    os.replace(tmp, path)  # atomic: a killed sweep never leaves a half-written record
+    try:
+        tmp.write_text(dumps_json(obj, indent=1, ensure_ascii=False), encoding="utf-8")
+        os.replace(tmp, path)  # atomic: a killed sweep never leaves a half-written record
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def run_point(scene_name: str, overrides: dict, outdir: str, pid: str, *, quick: bool = False,
-              imports=(), sys_path=(), previous=None, figures: bool = False) -> dict:
+              imports=(), sys_path=(), previous=None, figures: bool = False,
+              param_key: str | None = None) -> dict:
     """Run one sweep point (in a Dask worker); never raises: failures are recorded.
 
     `previous`: for continuation, the record of the previous point (or a path): its final
@@ -128,7 +161,8 @@ def run_point(scene_name: str, overrides: dict, outdir: str, pid: str, *, quick:
     pdir = outdir / "points"
     pdir.mkdir(parents=True, exist_ok=True)
     h5 = pdir / f"{pid}.h5"
-    record = {"id": pid, "scene": scene_name, "overrides": overrides, "status": "running"}
+    record = {"id": pid, "scene": scene_name, "overrides": overrides, "status": "running",
+              "key": param_key, "quick": bool(quick)}
     t0 = time.perf_counter()
     try:
         for mod in imports:
@@ -178,15 +212,16 @@ def _starts_from(h5, start_path) -> bool:
         return False
 
 
-def _load_done(pdir: Path, pid: str, overrides: dict):
+def _load_done(pdir: Path, pid: str, key: str):
+    """The record of a finished point computed with exactly the parameters of `key`."""
     path = pdir / f"{pid}.json"
     if not path.is_file():
         return None
     try:
-        rec = json.loads(path.read_text())
-    except ValueError:
+        rec = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError):
         return None
-    if rec.get("status") == "ok" and rec.get("overrides") == json.loads(json.dumps(overrides)):
+    if rec.get("status") == "ok" and rec.get("key") == key:
         return rec
     return None
 
@@ -244,15 +279,24 @@ def run_sweep(scene_name: str, grids, outdir, *, fixed: dict | None = None, sche
     if back:
         continuation = True
         points = points + points[-2::-1]
+    from .scenes import get_scene
+
+    sc = get_scene(scene_name)
     outdir = Path(outdir)
     pdir = outdir / "points"
     pdir.mkdir(parents=True, exist_ok=True)
-    ids = [point_id(i, over) for i, over in enumerate(points)]
+    keys, prev = [], None
+    for over in points:  # keyed by the resolved parameters (and the chain, in a continuation)
+        keys.append(point_key(scene_name, sc.resolve(over, quick=quick),
+                              prev if continuation else None))
+        prev = keys[-1]
+    ids = [point_id(i, k) for i, k in enumerate(keys)]
+    key_of = dict(zip(ids, keys))
     overrides_of = dict(zip(ids, points))
     records: dict[str, dict] = {}
     todo = []
     for pid, over in zip(ids, points):
-        rec = _load_done(pdir, pid, over)
+        rec = _load_done(pdir, pid, key_of[pid])
         if rec is not None:
             records[pid] = rec
         else:
@@ -282,13 +326,14 @@ def run_sweep(scene_name: str, grids, outdir, *, fixed: dict | None = None, sche
                         continue
                     fut = client.submit(run_point, scene_name, over, str(outdir), pid,
                                         previous=prev, pure=False, key=f"sweep-{pid}-{time.time_ns()}",
-                                        **common)
+                                        param_key=key_of[pid], **common)
                     futures[fut] = pid
                     prev = fut
             else:
                 for pid, over in todo:
                     fut = client.submit(run_point, scene_name, over, str(outdir), pid, pure=False,
-                                        key=f"sweep-{pid}-{time.time_ns()}", **common)
+                                        key=f"sweep-{pid}-{time.time_ns()}",
+                                        param_key=key_of[pid], **common)
                     futures[fut] = pid
             for fut in as_completed(list(futures)):
                 pid = futures[fut]
@@ -296,7 +341,7 @@ def run_sweep(scene_name: str, grids, outdir, *, fixed: dict | None = None, sche
                     rec = fut.result()
                 except Exception as err:  # worker died etc.
                     rec = {"id": pid, "scene": scene_name, "status": "failed",
-                           "overrides": overrides_of[pid],
+                           "overrides": overrides_of[pid], "key": key_of[pid],
                            "error": f"{type(err).__name__}: {err}"}
                     _write_json(pdir / f"{pid}.json", rec)
                 records[pid] = rec
@@ -327,7 +372,8 @@ def _row(rec: dict, over: dict) -> dict:
     for key, value in res.items():
         if key in ("scene", "params") or key in over:
             continue
-        row[key] = value
+        # "status" is the point's (ok/failed); the scene's verdict goes to "scene_status"
+        row["scene_status" if key == "status" else key] = value
     if "continued" in rec:
         row["continued"] = rec["continued"]
     if rec["status"] != "ok":
@@ -345,40 +391,53 @@ def _write_outputs(outdir: Path, scene_name: str, ids, records, rows) -> dict:
         for k, v in row.items():
             if k not in scalar_keys and not isinstance(v, (list, dict)):
                 scalar_keys.append(k)
+    from .runner import dumps_json
+
     csv_path = outdir / "sweep.csv"
-    with open(csv_path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=scalar_keys, extrasaction="ignore")
-        w.writeheader()
-        for row in rows:
-            w.writerow({k: row.get(k, "") for k in scalar_keys})
+    tmp_csv = outdir / "sweep.csv.tmp"
+    try:
+        with open(tmp_csv, "w", newline="", encoding="utf-8") as fh:
+            w = csv.DictWriter(fh, fieldnames=scalar_keys, extrasaction="ignore")
+            w.writeheader()
+            for row in rows:
+                w.writerow({k: "" if row.get(k) is None else row.get(k) for k in scalar_keys})
+        os.replace(tmp_csv, csv_path)
+    finally:
+        tmp_csv.unlink(missing_ok=True)
     h5_path = outdir / "sweep.h5"
     tmp = outdir / "sweep.h5.tmp"
-    with h5py.File(tmp, "w") as f:
-        f.attrs["scene"] = json.dumps(scene_name)
-        f.attrs["rows"] = json.dumps(rows)
-        tab = f.create_group("table")
-        for k in scalar_keys:
-            vals = [row.get(k) for row in rows]
-            if all(isinstance(v, (int, float, bool)) or v is None for v in vals):
-                tab.create_dataset(k, data=np.array([np.nan if v is None else float(v) for v in vals]))
-            else:
-                tab.create_dataset(k, data=np.array(["" if v is None else str(v) for v in vals], dtype="S"))
-        pts = f.create_group("points")
-        for pid in ids:
-            rec = records.get(pid)
-            if rec is None:
-                continue
-            g = pts.create_group(pid)
-            g.attrs["record"] = json.dumps({k: v for k, v in rec.items() if k != "traceback"})
-            src = outdir / "points" / f"{pid}.h5"
-            if src.is_file():
-                try:
-                    with h5py.File(src, "r") as s:
-                        for name in s:
-                            s.copy(name, g)
-                        for k, v in s.attrs.items():
-                            g.attrs[k] = v
-                except OSError as err:
-                    g.attrs["copy_error"] = str(err)
-    os.replace(tmp, h5_path)
+    text = h5py.string_dtype("utf-8")
+    try:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["scene"] = dumps_json(scene_name)
+            f.attrs["rows"] = dumps_json(rows)
+            tab = f.create_group("table")
+            for k in scalar_keys:
+                vals = [row.get(k) for row in rows]
+                if all(isinstance(v, (int, float, bool)) or v is None for v in vals):
+                    tab.create_dataset(k, data=np.array([np.nan if v is None else float(v)
+                                                         for v in vals]))
+                else:  # UTF-8 strings ("−", "δ", … in notes)
+                    tab.create_dataset(k, data=["" if v is None else str(v) for v in vals],
+                                       dtype=text)
+            pts = f.create_group("points")
+            for pid in ids:
+                rec = records.get(pid)
+                if rec is None:
+                    continue
+                g = pts.create_group(pid)
+                g.attrs["record"] = dumps_json({k: v for k, v in rec.items() if k != "traceback"})
+                src = outdir / "points" / f"{pid}.h5"
+                if src.is_file():
+                    try:
+                        with h5py.File(src, "r") as s:
+                            for name in s:
+                                s.copy(name, g)
+                            for k, v in s.attrs.items():
+                                g.attrs[k] = v
+                    except OSError as err:
+                        g.attrs["copy_error"] = str(err)
+        os.replace(tmp, h5_path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return {"csv": str(csv_path), "json": str(outdir / "sweep.json"), "h5": str(h5_path)}

@@ -13,6 +13,9 @@ contract of pde_granular.runner). Importing this module also registers the scene
 
 from __future__ import annotations
 
+import functools
+import math
+
 import numba
 import numpy as np
 import pde
@@ -56,15 +59,23 @@ class ToyReactionPDE(GranularPDE):
         return None
 
     def evolution_rate(self, state, t=0):
+        # plain NumPy (no py-pde operator: those are compiled for every new grid, ~2 s)
         u, s = state
-        bc = {"derivative": 0}
-        rate_u = self.D * u.laplace(bc) + u * (1 - u) * (u - s)
+        data = u.data
+        padded = np.pad(data, 1, mode="edge")  # no flux: ghost cell = edge cell
+        lap = np.zeros_like(data)
+        for axis, dx in enumerate(u.grid.discretization):
+            lo = [slice(1, -1)] * data.ndim
+            hi = list(lo)
+            lo[axis], hi[axis] = slice(0, -2), slice(2, None)
+            lap += (padded[tuple(lo)] - 2 * data + padded[tuple(hi)]) / dx**2
+        rate_u = u.copy()
+        rate_u.data[...] = self.D * lap + data * (1 - data) * (data - s.data)
         if self.noise:
             rng = self.stream or np.random.default_rng(int(step_seed(self.seed, t)))
             rate_u.data += self.noise * rng.standard_normal(u.data.shape)
-        mean_u = u.integral / u.grid.volume
         rate_s = s.copy()
-        rate_s.data[...] = self.k * (mean_u - s.data)
+        rate_s.data[...] = self.k * (data.mean() - s.data)
         return pde.FieldCollection([rate_u, rate_s])
 
     def make_evolution_rate(self, state, backend):
@@ -73,7 +84,8 @@ class ToyReactionPDE(GranularPDE):
         return _make_rhs(D, k, noise, seed, dx)
 
 
-def _make_rhs(D, k, noise, seed, dx):
+@functools.lru_cache(maxsize=32)
+def _make_rhs(D, k, noise, seed, dx):  # cached: a resumed model compiles nothing new
     inv = D / dx**2
 
     @numba.njit
@@ -116,8 +128,11 @@ if "infra_toy" not in SCENES:
                             storage=ctx.out, store_interval=p["t_end"] / 4,
                             info=run_info(ctx.scene_name, p), quiet=ctx.quiet)
         u, s = final
+        # a non-ASCII note and a non-finite number, as real scenes report them (sweep
+        # tables must be UTF-8 and strict JSON)
         return {"mean_u": float(u.average), "s": float(s.data[0]),
-                "start_u0": float(state[0].data[0]), "error_estimate": 0.0}
+                "start_u0": float(state[0].data[0]), "error_estimate": 0.0,
+                "note": "|u − ū| at δ = 0", "growth_rate": math.nan}
 
 
 def sigkill_when(proc, ready, timeout: float = 300.0) -> None:

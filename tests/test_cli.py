@@ -1,4 +1,5 @@
-"""The command line of issue 6: show, plot, resume, sweep, run --live/--movie, progress."""
+"""The command line: show, plot, resume, sweep, run --live/--movie, progress, input checks
+and exit codes (0 done, 1 something failed, 2 bad input, 3 blow-up, 4 damaged file)."""
 
 from __future__ import annotations
 
@@ -103,6 +104,13 @@ def test_show_errors(tmp_path, capsys):
                              tracker=storage.tracker(0.05), backend="numpy")
     assert main(["resume", str(plain)]) == 2
     assert "no model spec" in capsys.readouterr().err
+    # a model whose module is not importable: a clear error, not a traceback
+    gone = tmp_path / "gone.h5"
+    _stored_run(gone, t_end=0.2)
+    with h5py.File(gone, "a") as f:
+        f.attrs["model"] = json.dumps({"class": "no_such_module.Model", "kwargs": {}})
+    assert main(["resume", str(gone), "--t-end", "1"]) == 2
+    assert "cannot be rebuilt" in capsys.readouterr().err
 
 
 def test_progress_bar_and_quiet(tmp_path, capsys, monkeypatch):
@@ -169,33 +177,40 @@ def test_entry_point_installed():
 
 
 def test_reproduce_report(tmp_path, capsys):
-    from pde_granular.report import load_notes, notes_for_scene
+    import re
+
+    from pde_granular.report import _notes_path, load_notes, notes_for_scene
     from pde_granular.scenes import get_scene
 
     out = tmp_path / "rep"
+    # an unknown scene is rejected before any work (formerly: the others ran first)
     rc = main(["reproduce", "--quick", "--quiet", "--outdir", str(out), "--only", "infra_toy",
                "no-such-scene"])
-    assert rc == 1  # one scene failed (unknown); the other is still reported
+    assert rc == 2 and not out.exists()
+    assert "unknown scene(s) 'no-such-scene'" in capsys.readouterr().err
+    rc = main(["reproduce", "--quick", "--quiet", "--outdir", str(out), "--only", "infra_toy"])
+    assert rc == 0
     index = (out / "index.md").read_text()
     assert "| [infra_toy](#infra_toy) | (test) | nothing (test) |" in index
     assert "**Paper, (test):** no caption" in index
-    assert "| no-such-scene |  | **FAILED**: unknown scene" in index
     assert "![infra_toy](infra_toy/trajectory_kymograph.png)" in index  # figure from the trajectory
     assert (out / "infra_toy" / "trajectory_kymograph.png").stat().st_size > 5000
     assert "| mean_u |" in index and "wall time" in index
-    summary = json.loads((out / "summary.json").read_text())
+    summary = json.loads((out / "summary.json").read_text(),
+                         parse_constant=lambda c: pytest.fail(f"not strict JSON: {c}"))
     assert summary["results"]["infra_toy"]["params"]["t_end"] == 0.5  # the quick setting
+    # the numbered corrections of docs/paper-notes.md, counted independently of the parser
+    text = _notes_path().read_text()
+    numbers = [int(m) for m in re.findall(r"^(\d+)\.\s", text, flags=re.M)]
     notes = load_notes()
-    if notes:  # docs/paper-notes.md: NOTES.md's 11 items + 3 found by this project
-        assert len(notes) == 14 and "Rotating drum" in notes[2] and "T0" in notes[13]
-        assert "int6" in notes[14]
-    if "drum" in __import__("pde_granular.scenes", fromlist=["SCENES"]).SCENES:
-        assert notes_for_scene(get_scene("drum")) == [2]
+    assert sorted(notes) == numbers == list(range(1, len(numbers) + 1)) and len(notes) >= 11
+    assert "Rotating drum" in notes[2]
+    assert notes_for_scene(get_scene("drum")) == [2]
 
 
 @pytest.mark.slow
 def test_front_scene_killed_then_resumed_from_the_command_line(tmp_path):
-    """End to end with the lead's `front` scene (OrderParameterPDE, numba): kill -9 the
+    """End to end with the `front` scene (OrderParameterPDE, numba): kill -9 the
     `pde-granular run` process mid-run, resume the file, compare with an uninterrupted run."""
     common = ["--set", "refine=false", "--set", "L=100", "--set", "t_end=40", "--set", "dz=0.02", "--quiet",
               "--outdir", str(tmp_path)]
@@ -250,3 +265,80 @@ def test_run_options_fill_attributes_of_scenes_that_pass_no_info(tmp_path):
                  storage=tmp_path / "x.h5")
     attrs = read_attributes(tmp_path / "x.h5")
     assert attrs["scene"] == "some-scene" and attrs["params"] == {"a": 1} and attrs["seed"] == 4
+
+
+def _strict(text):
+    return json.loads(text, parse_constant=lambda c: pytest.fail(f"not strict JSON: {c}"))
+
+
+def test_numeric_options_are_checked_before_any_work(tmp_path, capsys):
+    path = tmp_path / "r.h5"
+    _stored_run(path, t_end=0.5)
+    before = path.read_bytes()
+    # --t-end inf: formerly a TypeError traceback; nan: "must be larger than the last time"
+    for value in ("inf", "nan", "-inf"):
+        assert main(["resume", str(path), f"--t-end={value}"]) == 2
+        assert "--t-end must be finite" in capsys.readouterr().err
+    assert main(["resume", str(path), "--t-end", "0.2"]) == 2  # before the stored end
+    assert "before the last stored time" in capsys.readouterr().err
+    assert path.read_bytes() == before
+    out = tmp_path / "sw"
+    for args, message in ((["--workers", "0"], "--workers=0 must be >= 1"),
+                          (["--grid", "D=nan:1:3"], "finite")):
+        grid = [] if "--grid" in args else ["--grid", "D=0.5,1.0"]
+        assert main(["sweep", "infra_toy", *grid, *args, "--import", "infra_models",
+                     "--out", str(out)]) == 2
+        assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_resume_of_a_complete_run_exits_0(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("PDE_GRANULAR_PROGRESS_DELAY", "0")
+    path = tmp_path / "c.h5"
+    _stored_run(path, t_end=0.5)
+    assert main(["resume", str(path)]) == 0
+    assert "the run is complete (6 frames up to t=0.5); nothing to do" in capsys.readouterr().out
+    assert main(["resume", str(path), "--json"]) == 0
+    assert _strict(capsys.readouterr().out)["complete"] is True
+    # continued: the progress bar runs to the new end (0.5 → 0.75: 0.25 of 0.25)
+    assert main(["resume", str(path), "--t-end", "0.75"]) == 0
+    captured = capsys.readouterr()
+    assert "up to t=0.75" in captured.out and "t=0.25/0.25" in captured.err
+
+
+def test_exit_codes_blow_up_and_damaged_file(tmp_path, capsys):
+    from pde_granular.cli import (EXIT_BAD_INPUT, EXIT_BLOW_UP, EXIT_DAMAGED_FILE, exit_code)
+    from pde_granular.errors import CorruptedFileError, ParameterError, SimulationBlowUp
+
+    assert (EXIT_BAD_INPUT, EXIT_BLOW_UP, EXIT_DAMAGED_FILE) == (2, 3, 4)
+    assert exit_code(ParameterError("x")) == 2 and exit_code(CorruptedFileError("x")) == 4
+    assert exit_code(SimulationBlowUp("x", t=1.0)) == 3
+    # dt = 0.2 > dx²/2 = 0.125 (n=16, L=8; growth ×2.2 per step from round-off): the toy
+    # model has no check_dt, the guard stops it
+    out = tmp_path / "b.h5"
+    assert main(["run", "infra_toy", "--set", "dt=0.2", "--set", "t_end=20", "--out", str(out),
+                 "--quiet", "--outdir", str(tmp_path)]) == 3
+    assert "the run was stopped and the last good state" in capsys.readouterr().err
+    assert main(["show", str(out)]) == 0
+    assert "status blew_up" in capsys.readouterr().out
+    # damaged bytes inside a frame: show, plot and resume all refuse with 4
+    good = tmp_path / "g.h5"
+    _stored_run(good)
+    with h5py.File(good, "r") as f:
+        chunk = f["data"].id.get_chunk_info(3)
+    raw = bytearray(good.read_bytes())
+    raw[chunk.byte_offset: chunk.byte_offset + 8] = b"\x00\xff" * 4
+    good.write_bytes(bytes(raw))
+    for args in (["show", str(good)], ["plot", str(good), "--out", str(tmp_path)],
+                 ["resume", str(good), "--t-end", "2"]):
+        assert main(args) == 4, args
+        assert "damaged" in capsys.readouterr().err
+    assert good.read_bytes() == bytes(raw)
+
+
+def test_run_json_is_strict(tmp_path, capsys):
+    assert main(["run", "infra_toy", "--set", "t_end=0.1", "--json", "--quiet",
+                 "--outdir", str(tmp_path)]) == 0
+    res = _strict(capsys.readouterr().out)
+    assert res["growth_rate"] is None and res["nonfinite"]["growth_rate"] == "nan"
+    assert res["note"] == "|u − ū| at δ = 0"

@@ -1,14 +1,17 @@
-"""Storage, crash safety, resume and sweeps (issue 6).
+"""Storage, crash safety, input checks, blow-up guard, resume and sweeps.
 
-The model is tests/infra_models.ToyReactionPDE (a 1D field plus a scalar ODE variable
+The toy model is tests/infra_models.ToyReactionPDE (a 1D field plus a scalar ODE variable
 carried as a uniform field, optional seeded noise). Fixed-step Euler on the same step
 grid is deterministic, so "resume equals the uninterrupted run" is checked to 1e-12
-(measured: exactly 0.0).
+(measured: exactly 0.0); with the integrator's state checkpointed, so are the adaptive
+solvers. Real scenes: Couette flow (BDF, scipy-continuous, StickSlipTracker) resumed from
+the command line and from a cut file, OrderParameterPDE, and a sweep of the `front` scene.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -22,7 +25,8 @@ from pde.trackers.base import TrackerBase
 sys.path.insert(0, str(Path(__file__).parent))
 from infra_models import ToyReactionPDE, make_grid, sigkill_when  # noqa: E402
 
-from pde_granular.errors import ParameterError, SimulationBlowUp  # noqa: E402
+from pde_granular.errors import (CorruptedFileError, ParameterError,  # noqa: E402
+                                 SimulationBlowUp)
 from pde_granular.runner import (SafeFileStorage, initial_state_or, open_trajectory,  # noqa: E402
                                  read_attributes, read_trackers, resume, run_info, simulate,
                                  step_seed)
@@ -88,13 +92,23 @@ def test_resume_equals_uninterrupted_run(tmp_path, backend, noise):
 
 def test_resume_with_new_end_time_and_errors(tmp_path):
     path = tmp_path / "r.h5"
-    _run(path, 1.0)
-    with pytest.raises(ParameterError, match="t_end"):
-        resume(path)  # already complete
-    full, _ = _run(tmp_path / "f.h5", 1.5)
-    res, _ = resume(path, 1.5)
+    _run(path, 1.0, info=run_info("toy", {"t_end": 1.0}))
+    before = path.read_bytes()
+    _, info = resume(path)  # already complete: nothing to do, nothing written
+    assert info["complete"] and info["frames"] == 5 and path.read_bytes() == before
+    for bad in (0.5, math.inf, math.nan):  # before the stored end, not finite
+        with pytest.raises(ParameterError, match="t_end"):
+            resume(path, bad)
+    assert path.read_bytes() == before
+    full, _ = _run(tmp_path / "f.h5", 1.45)
+    res, _ = resume(path, 1.45)  # 1.45 is off the stored frame grid (0.25)
     np.testing.assert_allclose(res.data, full.data, rtol=0, atol=1e-12)
-    assert read_attributes(path)["t_range"] == [0.0, 1.5]
+    attrs = read_attributes(path)
+    assert attrs["t_range"] == [0.0, 1.45] and attrs["params"]["t_end"] == 1.45
+    store = open_trajectory(path)  # keep the reference while reading
+    times = store.times[:]
+    # the frame grid goes on (1.25) and the last frame is the state at t_end
+    np.testing.assert_allclose(times[-3:], [1.0, 1.25, 1.45], rtol=0, atol=1e-9)
 
 
 def _writer_script(tmp_path):
@@ -287,11 +301,22 @@ def test_sweep_on_dask_restarts_without_redoing_points(tmp_path, dask_client):
     direct, _ = simulate(ToyReactionPDE(D=1.0, seed=0), ToyReactionPDE().initial_state(make_grid(16)),
                          0.4, dt=0.01, backend="numpy")
     assert ok[1]["mean_u"] == pytest.approx(float(direct[0].average), abs=1e-12)
-    header = (out / "sweep.csv").read_text().splitlines()[0].split(",")
-    assert {"D", "fail", "status", "mean_u", "s"} <= set(header)
+    header = (out / "sweep.csv").read_text(encoding="utf-8").splitlines()[0].split(",")
+    assert {"D", "fail", "status", "mean_u", "s", "note"} <= set(header)
     with h5py.File(out / "sweep.h5", "r") as f:
         assert len(f["points"]) == 6 and "data" in f["points"][ok[0]["id"]]
         np.testing.assert_allclose(f["table"]["D"][:], [0.5, 0.5, 1.0, 1.0, 1.5, 1.5])
+        # non-ASCII text of a result (formerly UnicodeEncodeError, sweep.h5.tmp left behind)
+        notes = [v.decode() if isinstance(v, bytes) else v for v in f["table"]["note"][:]]
+        assert notes[0] == "|u − ū| at δ = 0"
+        json.loads(f.attrs["rows"], parse_constant=_no_nan)
+    assert not list(out.rglob("*.tmp"))
+    # strict JSON everywhere: the NaN result is null, and the reason is listed
+    for path in [out / "sweep.json", *(out / "points").glob("*.json")]:
+        data = json.loads(path.read_text(encoding="utf-8"), parse_constant=_no_nan)
+    assert ok[0]["growth_rate"] is None
+    rec = json.loads((out / "points" / f"{ok[0]['id']}.json").read_text(encoding="utf-8"))
+    assert rec["result"]["nonfinite"]["growth_rate"] == "nan" and data
     mtimes = {p.name: p.stat().st_mtime_ns for p in (out / "points").glob("*.json")}
     s2 = run_sweep("infra_toy", ["D=0.5:1.5:3", "fail=false,true"], out, **kw)
     assert s2["skipped"] == 3 and s2["ran"] == 3  # only the failed ones are retried
@@ -323,6 +348,59 @@ def test_continuation_sweep_runs_in_order_from_previous_state(tmp_path, dask_cli
         assert row["s"] == pytest.approx(float(st[1].data[0]), abs=1e-12)
 
 
+def _no_nan(token):
+    raise AssertionError(f"not strict JSON: {token}")
+
+
+def test_sweep_of_a_real_scene_keys_points_by_resolved_parameters(tmp_path, dask_client):
+    """The `front` scene swept with --quick, then the same command without it: the quick
+    points (L=100, t_end=40) must not be reused for the full settings (L=120, t_end=60).
+    Each point's speed is checked against the closed form V = (1 − 2δ)/√2."""
+    from pde_granular.sweep import run_sweep
+
+    out = tmp_path / "fronts"
+    kw = dict(client=dask_client, fixed={"refine": False, "dz": 0.5})
+    def params(summary):
+        return [json.loads((out / "points" / f"{r['id']}.json").read_text(encoding="utf-8"))
+                ["result"]["params"] for r in summary["rows"]]
+
+    quick = run_sweep("front", ["delta=0.3"], out, quick=True, **kw)
+    assert quick["ran"] == 1 and not quick["failed"]
+    assert [(p["L"], p["t_end"]) for p in params(quick)] == [(100.0, 40.0)]
+    again = run_sweep("front", ["delta=0.3"], out, quick=True, **kw)
+    assert again["ran"] == 0 and again["skipped"] == 1  # the same resolved parameters
+    full = run_sweep("front", ["delta=0.3"], out, quick=False, **kw)
+    assert full["ran"] == 1 and full["skipped"] == 0  # formerly: reused from --quick
+    assert [(p["L"], p["t_end"]) for p in params(full)] == [(120.0, 60.0)]
+    for row in full["rows"]:
+        assert row["status"] == "ok" and "scene_status" in row  # the scene's own verdict
+        theory = (1 - 2 * row["delta"]) / math.sqrt(2)
+        assert row["front_speed"] == pytest.approx(theory, abs=0.02)  # dz=0.5: a few 1e-3
+    assert len(list((out / "points").glob("*.json"))) == 2
+    json.loads((out / "sweep.json").read_text(encoding="utf-8"), parse_constant=_no_nan)
+
+
+def test_sweep_outputs_leave_no_temporary_file_on_failure(tmp_path, monkeypatch):
+    import pde_granular.sweep as sw
+
+    rows = [{"id": "p0000-x", "D": 1.0, "status": "ok", "note": "a − b", "r": math.inf}]
+    records = {"p0000-x": {"id": "p0000-x", "status": "ok", "note": "δ"}}
+    paths = sw._write_outputs(tmp_path, "toy", ["p0000-x"], records, rows)
+    assert json.loads(Path(paths["json"]).read_text(encoding="utf-8"),
+                      parse_constant=_no_nan)["rows"][0]["r"] is None
+    real_replace = sw.os.replace
+
+    def failing_replace(src, dst):
+        if str(dst).endswith("sweep.h5"):
+            raise OSError("disk full")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(sw.os, "replace", failing_replace)
+    with pytest.raises(OSError, match="disk full"):
+        sw._write_outputs(tmp_path, "toy", ["p0000-x"], records, rows)
+    assert not list(tmp_path.glob("*.tmp"))
+
+
 def test_sweep_bad_grid():
     from pde_granular.sweep import parse_grid, grid_points
 
@@ -330,6 +408,10 @@ def test_sweep_bad_grid():
         parse_grid("D=1:2")
     with pytest.raises(ParameterError, match="number of points must be >= 1"):
         parse_grid("D=1:2:0")
+    with pytest.raises(ParameterError, match="finite"):
+        parse_grid("D=nan:2:3")
+    with pytest.raises(ParameterError, match="finite"):
+        parse_grid("D=1,inf")
     import infra_models  # noqa: F401
 
     with pytest.raises(ParameterError, match="unknown parameter 'nope'"):
@@ -337,7 +419,7 @@ def test_sweep_bad_grid():
 
 
 def test_resume_order_parameter_model(tmp_path):
-    """The lead's OrderParameterPDE (Eq. op-eq1a) resumes to the uninterrupted answer."""
+    """OrderParameterPDE (Eq. op-eq1a) resumes to the uninterrupted answer."""
     from pde_granular.order_parameter import OrderParameterPDE
 
     grid = pde.CartesianGrid([[0.0, 40.0]], 80)
@@ -354,3 +436,273 @@ def test_resume_order_parameter_model(tmp_path):
     np.testing.assert_allclose(resumed.data, full.data, rtol=0, atol=1e-12)
     a, b = open_trajectory(tmp_path / "full.h5"), open_trajectory(tmp_path / "part.h5")
     np.testing.assert_allclose(b.times[:], a.times[:], rtol=0, atol=1e-12)
+
+
+# -- input checks and the blow-up guard ------------------------------------------------
+def _front_example():
+    """The README's Python example: a δ = 0.3 front on x ∈ [0, 120], dx = 0.25."""
+    from pde_granular.order_parameter import OrderParameterPDE
+
+    grid = pde.CartesianGrid([[0, 120]], 480)
+    eq = OrderParameterPDE(delta=0.3, bc={"x-": {"derivative": 0}, "x+": {"derivative": 0}})
+    return eq, eq.initial_state(grid, "front", position=30.0)
+
+
+@pytest.mark.parametrize("kw,match", [
+    (dict(t_end=1, dt=-0.01), "dt=-0.01"),  # formerly: an endless loop
+    (dict(t_end=1, dt=math.nan), "dt=nan"),  # formerly: cannot convert float NaN to integer
+    (dict(t_end=1, dt=0.0), "dt=0"),
+    (dict(t_end=math.inf, dt=0.01), "t_end"),
+    (dict(t_end=math.nan, dt=0.01), "t_end"),
+    (dict(t_end=1, t_start=2, dt=0.01), "t_end=1 must be larger"),
+    (dict(t_end=1, dt=0.01, store_interval=-1, storage="x.h5"), "store_interval"),
+    (dict(t_end=1, dt=0.01, guard_interval=math.inf), "guard_interval"),
+    # above the explicit limit dx²/2 = 0.25²/2 = 0.03125 (formerly: successful, ρ ~ 1e57)
+    (dict(t_end=60, dt=10.0), r"dt=10 .*0\.03125"),
+    (dict(t_end=60, dt=0.0313), r"dt=0\.0313 .*0\.03125"),
+])
+def test_simulate_rejects_bad_times_and_unstable_steps_before_any_work(tmp_path, kw, match):
+    eq, state = _front_example()
+    if "storage" in kw:
+        kw["storage"] = tmp_path / kw["storage"]
+    with pytest.raises(ParameterError, match=match):
+        simulate(eq, state, backend="numpy", **kw)
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_each_model_limit_is_checked_through_the_hook():
+    """OrderParameterPDE.check_dt(dt, grid), CouettePDE.check_dt(dt, grid, solver),
+    DeepLayerPDE.check_dt(dt, dx, z0_max, delta_min) and ShallowChutePDE.max_stable_dt
+    (through GranularPDE.check_dt) all stop an unstable explicit step."""
+    from pde_granular.couette import CouettePDE
+    from pde_granular.deep_layer import DeepLayerPDE
+    from pde_granular.model_base import GranularPDE
+    from pde_granular.runner import check_model_dt
+    from pde_granular.shallow_chute import ShallowChutePDE
+
+    eq = CouettePDE(W=2.0)
+    grid = pde.CartesianGrid([[-20.0, 0.0]], 40)  # dz = 0.5: limit dz²/2 = 0.125
+    state = eq.make_initial_state(grid)
+    assert check_model_dt(eq, 0.12, state, "euler") == 0.12
+    with pytest.raises(ParameterError, match="dt=0.13"):
+        simulate(eq, state, 1.0, dt=0.13, backend="numpy")
+    # implicit and adaptive solvers have no such limit
+    check_model_dt(eq, 10.0, state, "implicit")
+    deep = DeepLayerPDE()
+    dgrid = deep.make_grid(40.0, 0.5)
+    dstate = deep.initial_state(dgrid, delta0=0.9)
+    bound = deep.max_dt(0.5, float(dstate[0].data.max()), float(dstate[1].data.min()))
+    assert check_model_dt(deep, 0.99 * bound, dstate) == pytest.approx(0.99 * bound)
+    with pytest.raises(ParameterError, match="too large"):
+        check_model_dt(deep, 1.01 * bound, dstate)
+    chute = ShallowChutePDE(alpha=0.05)
+    cgrid = pde.CartesianGrid([[0.0, 10.0]], 20)  # limit dx²/2 = 0.125
+    assert GranularPDE.check_dt(chute, 0.125, cgrid) == 0.125
+    with pytest.raises(ParameterError, match="0.126"):
+        GranularPDE.check_dt(chute, 0.126, cgrid)
+    with pytest.raises(ParameterError, match="finite number > 0"):
+        GranularPDE.check_dt(chute, -1.0, cgrid)
+
+
+def test_guard_is_on_in_the_api_and_checks_the_final_state():
+    """5 unstable Euler steps (dt = 0.2 > dx²/2 = 0.03; growth ×11.8 per step): the
+    former guard interval max(span/200, 10·dt) = 2 was longer than the run, and simulate
+    returned the unphysical state (|u| ≈ 230 > 50) as successful. The final state is
+    checked now."""
+    eq = ToyReactionPDE(D=1.0)  # no check_dt: only the guard can notice
+    state = eq.initial_state(make_grid())
+    state.data[0] += 1e-3 * np.cos(np.pi * np.arange(32))  # seed the unstable mode
+    with pytest.raises(SimulationBlowUp, match="u left") as info:
+        simulate(eq, state, 1.0, dt=0.2, backend="numpy")
+    assert info.value.t_last_good == 0.0 and np.array_equal(info.value.last_good_state.data,
+                                                            state.data)
+
+
+def test_guard_keeps_a_last_good_state_at_most_100_steps_old():
+    """A long unstable run: the former interval (span/200 = 1250 steps here) kept only
+    t = 0 as the last good state; now it is at most GUARD_MAX_STEPS steps before the
+    failure."""
+    from pde_granular.runner import GUARD_MAX_STEPS
+
+    eq = ToyReactionPDE(D=1.0)
+    state = eq.initial_state(make_grid())
+    state.data[0] += 1e-12 * np.cos(np.pi * np.arange(32))
+    dt = 0.035  # amplification |1 − 4 D dt/dx²| = 1.24 per step: ~150 steps to |u| ~ 1
+    with pytest.raises(SimulationBlowUp) as info:
+        simulate(eq, state, 10000.0, dt=dt, backend="numpy")
+    err = info.value
+    assert err.t_last_good > 0 and np.all(np.isfinite(err.last_good_state.data))
+    assert err.t - err.t_last_good <= GUARD_MAX_STEPS * dt * (1 + 1e-9)
+    assert GUARD_MAX_STEPS == 100
+
+
+def test_strict_json_helper():
+    from pde_granular.runner import dumps_json
+
+    text = dumps_json({"a": math.nan, "b": [1.0, -math.inf], "c": np.float64(2.5)})
+    assert json.loads(text, parse_constant=_no_nan) == {
+        "a": None, "b": [1.0, None], "c": 2.5, "nonfinite": {"a": "nan", "b[1]": "-inf"}}
+
+
+# -- damaged files ---------------------------------------------------------------------
+def test_truncated_file_is_an_error_at_once(tmp_path, monkeypatch):
+    """A truncated file's error mentions "sblock": it is not a lock held by another
+    process, so it must not be retried (formerly: 30 s of retries per open)."""
+    import pde_granular.runner as runner
+
+    path = tmp_path / "t.h5"
+    _run(path, 1.0)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+    def no_retry(_):
+        raise AssertionError("retried a truncated file as if it were locked")
+
+    monkeypatch.setattr(runner.time, "sleep", no_retry)
+    for func in (open_trajectory, read_attributes, resume):
+        with pytest.raises(CorruptedFileError, match="truncated"):
+            func(path)
+    assert runner._is_lock_error(BlockingIOError(11, "unable to lock file"))
+    assert not runner._is_lock_error(OSError("truncated file: eof = 1, sblock->base_addr = 0"))
+
+
+@pytest.mark.parametrize("compression", [True, False])
+def test_damaged_bytes_are_detected_and_nothing_is_appended(tmp_path, compression):
+    """Bytes overwritten inside a stored frame: the Fletcher-32 checksum (and gzip) fail
+    when read back; resume refuses before appending (formerly it said it resumed, then
+    show/plot failed)."""
+    path = tmp_path / "d.h5"
+    eq = ToyReactionPDE()
+    simulate(eq, eq.initial_state(make_grid()), 1.0, dt=0.01, backend="numpy",
+             storage=SafeFileStorage(path, compression=compression), store_interval=0.25,
+             info={"t_range": [0.0, 2.0]})
+    with h5py.File(path, "r") as f:
+        assert f["data"].fletcher32 and f["times"].fletcher32
+        chunk = f["data"].id.get_chunk_info(2)
+    raw = bytearray(path.read_bytes())
+    raw[chunk.byte_offset + 8: chunk.byte_offset + 16] = b"\x7f" * 8
+    path.write_bytes(bytes(raw))
+    with pytest.raises(CorruptedFileError, match="damaged .*frames"):
+        resume(path)
+    assert path.read_bytes() == bytes(raw)  # nothing appended
+
+
+# -- resume is the same run, for every solver ------------------------------------------
+SOLVERS = {  # measured max |difference| after the cut: 0.0 for every one
+    "euler": dict(solver="euler", dt=0.01),
+    "runge-kutta-adaptive": dict(solver="runge-kutta", dt=0.01, adaptive=True, tolerance=1e-6),
+    "scipy-BDF": dict(solver="scipy", method="BDF", rtol=1e-6, atol=1e-8),
+    "continuous-BDF": dict(solver="scipy-continuous", method="BDF", rtol=1e-6, atol=1e-8),
+    "continuous-Radau": dict(solver="scipy-continuous", method="Radau", rtol=1e-6, atol=1e-8),
+    "runge-kutta-fixed": dict(solver="runge-kutta", dt=0.01),
+    "euler-adaptive": dict(solver="euler", dt=0.01, adaptive=True, tolerance=1e-5),
+    "implicit": dict(solver="implicit", dt=0.02),
+    "continuous-RK45": dict(solver="scipy-continuous", method="RK45", rtol=1e-6, atol=1e-8),
+    "continuous-DOP853": dict(solver="scipy-continuous", method="DOP853", rtol=1e-7, atol=1e-9),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SOLVERS))
+def test_cut_and_resumed_run_equals_the_uninterrupted_one_for_every_solver(tmp_path, name):
+    """resume --check: the file is cut at a stored checkpoint (as a SIGKILL leaves it)
+    and resumed; every frame and tracker series must equal the original to ≤ 1e-10.
+    Without the checkpointed solver state the adaptive solvers differed by their
+    tolerance (BDF: 6e-7 on Couette flow); without the restored interrupt times the
+    adaptive py-pde steps (shortened at each interrupt) differed by 3e-14."""
+    from pde_granular.runner import check_resume
+
+    eq = ToyReactionPDE(k=0.8)
+    front = FrontTracker(0.5, field="u", interrupts=0.07)  # interrupts off the frame grid
+    simulate(eq, eq.initial_state(make_grid(16)), 1.2, backend="numpy", trackers=[front],
+             storage=tmp_path / "run.h5", store_interval=0.1, guard_interval=0.05,
+             **SOLVERS[name])
+    r = check_resume(tmp_path / "run.h5")
+    assert r["exact"] and r["tolerance"] == 1e-10
+    assert r["resumed_frames"] == r["frames"] >= 13
+    assert r["max_abs_diff"] <= 1e-10 and r["max_tracker_diff"] <= 1e-10 and r["ok"], r
+    assert 0.3 < r["cut_at"] < 0.9
+
+
+def test_a_tracker_that_cannot_be_stored_is_named_and_keeps_its_interrupts(tmp_path):
+    """A lambda cannot be written as data: resume warns, the tracker's series stop at the
+    restart, and its interrupt times are kept (the adaptive steps stay those of the
+    uninterrupted run: the frames are still equal)."""
+    from pde_granular.runner import check_resume
+
+    eq = ToyReactionPDE()
+    front = FrontTracker(0.5, field="u", interrupts=0.07)
+    front.label_of = lambda state: "u"  # not restorable
+    simulate(eq, eq.initial_state(make_grid(16)), 1.2, backend="numpy", trackers=[front],
+             storage=tmp_path / "t.h5", store_interval=0.1, solver="runge-kutta", dt=0.01,
+             adaptive=True, tolerance=1e-6)
+    with pytest.warns(UserWarning, match="FrontTracker .*lambda"):
+        r = check_resume(tmp_path / "t.h5")
+    assert not r["exact"] and r["max_abs_diff"] == 0.0
+    assert r["max_tracker_diff"] == math.inf and not r["ok"]  # its series stopped
+
+
+def test_lsoda_resume_is_flagged_inexact(tmp_path):
+    from pde_granular.runner import check_resume
+
+    eq = ToyReactionPDE()
+    simulate(eq, eq.initial_state(make_grid(16)), 1.0, backend="numpy", storage=tmp_path / "l.h5",
+             store_interval=0.1, solver="scipy-continuous", method="LSODA", rtol=1e-6)
+    with pytest.warns(UserWarning, match="LSODA"):
+        r = check_resume(tmp_path / "l.h5")
+    assert not r["exact"] and r["tolerance"] > 1e-10 and r["ok"]
+
+
+def test_couette_scene_resumed_from_the_command_line_is_the_uninterrupted_run(tmp_path, capsys):
+    """Real adaptive-solver scene: Couette flow at W = 2 (scipy-continuous BDF,
+    StickSlipTracker), run to t = 20 and resumed to t = 40, against one run to t = 40.
+    Before: final states 3.8e-7 apart, the tracker series stopped at t = 20, params.t_end
+    stayed 20."""
+    from pde_granular.cli import main
+    from pde_granular.runner import check_resume
+
+    common = ["--set", "W=2", "--set", "dz=1", "--set", "error_run=false", "--quiet",
+              "--outdir", str(tmp_path)]
+    part, full = tmp_path / "part.h5", tmp_path / "full.h5"
+    assert main(["run", "couette", "--set", "t_end=20", "--out", str(part), *common]) == 0
+    assert main(["run", "couette", "--set", "t_end=40", "--out", str(full), *common]) == 0
+    capsys.readouterr()
+    assert main(["resume", str(part), "--t-end", "40", "--quiet"]) == 0
+    assert "up to t=40" in capsys.readouterr().out
+    a, b = open_trajectory(full), open_trajectory(part)
+    assert float(b.times[len(b) - 1]) == pytest.approx(40.0, abs=1e-9)
+    # the run to 40 ends at 40 − 8e-14 (py-pde stops within 1e-12 of t_end), so the
+    # final states differ by the rate times that: ~5e-14 measured
+    np.testing.assert_allclose(b[len(b) - 1].data, a[len(a) - 1].data, rtol=0, atol=1e-10)
+    ta, tb = read_trackers(full)["StickSlipTracker"], read_trackers(part)["StickSlipTracker"]
+    assert len(tb["times"]) == len(ta["times"]) == 161  # sampled every 0.25 up to 40
+    for key in ("times", "V0", "S"):
+        np.testing.assert_allclose(tb[key], ta[key], rtol=0, atol=1e-10)
+    attrs = read_attributes(part)
+    assert attrs["params"]["t_end"] == 40.0 and attrs["status"] == "finished"
+    assert attrs["resumed"][0]["t"] == pytest.approx(20.0)
+    # resuming a complete run is not an error: exit 0, nothing to do
+    assert main(["resume", str(part)]) == 0
+    assert "complete" in capsys.readouterr().out
+    # and a run cut mid-way (as kill -9 leaves it) resumes exactly
+    r = check_resume(full)
+    assert r["exact"] and r["max_abs_diff"] == 0.0 and r["max_tracker_diff"] == 0.0
+
+
+class _NaNAfterHalf(ToyReactionPDE):
+    """The toy model whose rate becomes NaN after t = 0.5 (a solver-side failure)."""
+
+    def evolution_rate(self, state, t=0):
+        rate = super().evolution_rate(state, t)
+        if t > 0.5:
+            rate.data[0, 3] = math.nan
+        return rate
+
+
+@pytest.mark.parametrize("kw", [dict(solver="scipy-continuous", method="BDF"),
+                                dict(solver="runge-kutta", dt=0.01, adaptive=True)])
+def test_a_solver_failing_on_nan_is_a_blow_up_with_the_last_good_state(kw):
+    eq = _NaNAfterHalf()
+    with pytest.raises(SimulationBlowUp, match="NaN") as info:
+        simulate(eq, eq.initial_state(make_grid(16)), 2.0, backend="numpy", **kw)
+    assert 0.4 < info.value.t_last_good <= 0.5 + 1e-9
+    assert np.all(np.isfinite(info.value.last_good_state.data))
