@@ -77,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--quiet", action="store_true")
     rep.add_argument("--store", action=argparse.BooleanOptionalAction, default=None,
                      help="store each scene's trajectory (default: only with --quick)")
+    rep.add_argument("--coverage", action=argparse.BooleanOptionalAction, default=True,
+                     help="also run the fast coverage points of the reproduced scenes and put "
+                          "their table in the report (default: yes)")
 
     # later commands (resume, show, plot, sweep) register themselves here
     from . import cli_extra
@@ -140,7 +143,7 @@ def cmd_reproduce(args) -> int:
     check_scene_names(args.only)
 
     return reproduce(outdir=args.outdir, quick=args.quick, only=args.only, quiet=args.quiet,
-                     store=args.store)
+                     store=args.store, coverage=args.coverage)
 
 
 def main(argv=None) -> int:

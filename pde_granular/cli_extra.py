@@ -51,6 +51,16 @@ def add_commands(sub) -> None:
     p.add_argument("file", type=Path)
     p.add_argument("--out", type=Path, help="PNG file (stem used) or folder")
 
+    p = sub.add_parser("export", help="export a stored run (netCDF) or a sweep (CSV, netCDF)")
+    p.add_argument("file", type=Path, help="trajectory FILE.h5, or a sweep output folder")
+    p.add_argument("--netcdf", type=Path, help="write CF-style netCDF 4 here (needs xarray, h5netcdf)")
+    p.add_argument("--csv", type=Path, help="sweeps: write the tidy table here")
+
+    p = sub.add_parser("coverage", help="run the coverage points: error estimates vs true errors")
+    p.add_argument("--only", nargs="*", help="restrict to these scenes")
+    p.add_argument("--slow", action="store_true", help="also the slow points")
+    p.add_argument("--outdir", type=Path, default=Path("coverage"))
+
     p = sub.add_parser("sweep", help="run a scene over a parameter grid on Dask")
     p.add_argument("scene")
     p.add_argument("--grid", action="append", required=True, metavar="KEY=START:STOP:NUM",
@@ -241,4 +251,45 @@ def cmd_sweep(args) -> int:
     return 1 if summary["failed"] else 0
 
 
-HANDLERS.update({"resume": cmd_resume, "show": cmd_show, "plot": cmd_plot, "sweep": cmd_sweep})
+def cmd_export(args) -> int:
+    from .rundata import open_run, open_sweep
+
+    if not args.netcdf and not args.csv:
+        raise ParameterError("export needs --netcdf PATH and/or --csv PATH")
+    if args.file.is_dir() or args.file.name == "sweep.json":
+        table = open_sweep(args.file)
+        if args.csv:
+            table.to_dataframe().to_csv(args.csv, index=False)
+            print(f"wrote {args.csv} ({len(table.rows)} points)")
+        if args.netcdf:
+            optional_import_netcdf()
+            table.to_xarray().to_netcdf(args.netcdf, engine="h5netcdf")
+            print(f"wrote {args.netcdf} (dimensions {', '.join(table.swept)})")
+        return 0
+    if args.csv:
+        raise ParameterError("--csv is for sweep folders; a trajectory exports with --netcdf")
+    path = open_run(args.file).to_netcdf(args.netcdf)
+    print(f"wrote {path}")
+    return 0
+
+
+def optional_import_netcdf():
+    from .rundata import optional_import
+
+    optional_import("h5netcdf", "xarray")
+
+
+def cmd_coverage(args) -> int:
+    from .coverage import coverage_table, format_table, write_table
+
+    rows = coverage_table(slow=None if args.slow else False, only=args.only,
+                          progress=lambda pid: print(f"[coverage] {pid}", file=sys.stderr, flush=True))
+    js, md = write_table(rows, args.outdir)
+    print(format_table(rows))
+    bad = sum(not r["passed"] for r in rows)
+    print(f"{len(rows)} checks, {bad} failed; wrote {js} and {md}")
+    return 1 if bad else 0
+
+
+HANDLERS.update({"resume": cmd_resume, "show": cmd_show, "plot": cmd_plot, "sweep": cmd_sweep,
+                 "export": cmd_export, "coverage": cmd_coverage})

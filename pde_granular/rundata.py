@@ -9,6 +9,10 @@
     ds = run.to_xarray()   # xarray.Dataset with physical coordinate names and units
     run.plot("figures/")   # the package's standard figures of the file
 
+    sweep = pde_granular.rundata.open_sweep("sweep-front/")
+    sweep.to_dataframe()   # tidy table, one row per point (pandas)
+    sweep.to_xarray()      # one dimension per swept parameter
+
 ``to_xarray`` needs the optional ``xarray`` package (``pip install "pde-granular[xarray]"``);
 netCDF export (``pde-granular export run.h5 --netcdf run.nc``) also needs ``h5netcdf``.
 Every variable carries ``long_name`` and ``units`` attributes; all quantities of the
@@ -26,7 +30,7 @@ import numpy as np
 
 from .errors import GranularError
 
-__all__ = ["open_run", "StoredRun", "optional_import"]
+__all__ = ["open_run", "StoredRun", "open_sweep", "SweepTable", "optional_import"]
 
 #: physical names of the grid axes, by model class (py-pde's Cartesian axes are x, y, z)
 AXIS_NAMES = {
@@ -241,3 +245,73 @@ class StoredRun:
 def open_run(path) -> StoredRun:
     """Open a stored run (see the module docstring)."""
     return StoredRun(path)
+
+
+class SweepTable:
+    """The gathered results of ``pde-granular sweep`` (``DIR/sweep.json``): one row per
+    point, the swept parameters named by ``DIR/sweep_spec.json``."""
+
+    def __init__(self, path):
+        import json
+
+        path = Path(path)
+        folder = path if path.is_dir() else path.parent
+        table = folder / "sweep.json"
+        if not table.is_file():
+            raise GranularError(f"{folder} holds no sweep.json (not a sweep output folder)")
+        data = json.loads(table.read_text(encoding="utf-8"))
+        spec_path = folder / "sweep_spec.json"
+        spec = json.loads(spec_path.read_text(encoding="utf-8")) if spec_path.is_file() else {}
+        self.folder = folder
+        self.scene: str = data.get("scene", "")
+        self.rows: list[dict] = list(data.get("rows", []))
+        grids = spec.get("grids") or []
+        keys = [str(g).split("=", 1)[0].strip() for g in grids] if isinstance(grids, list) \
+            else list(grids)
+        self.swept: list[str] = [k for k in keys if any(k in r for r in self.rows)]
+
+    def columns(self) -> list[str]:
+        cols: list[str] = []
+        for r in self.rows:
+            for k, v in r.items():
+                if k not in cols and not isinstance(v, (list, dict)):
+                    cols.append(k)
+        return cols
+
+    def to_dataframe(self):
+        """A tidy pandas DataFrame (one row per point, scalar columns)."""
+        pd = optional_import("pandas", "xarray")
+        cols = self.columns()
+        return pd.DataFrame([{k: r.get(k) for k in cols} for r in self.rows], columns=cols)
+
+    def to_xarray(self):
+        """An ``xarray.Dataset`` with one dimension per swept parameter; numeric results
+        are variables on that grid (NaN where a point failed or is missing)."""
+        xr = optional_import("xarray", "xarray")
+        if not self.swept:
+            raise GranularError("the sweep names no swept parameters (sweep_spec.json missing)")
+        axes = {k: sorted({r[k] for r in self.rows if k in r}) for k in self.swept}
+        shape = tuple(len(v) for v in axes.values())
+        numeric = [c for c in self.columns() if c not in self.swept and all(
+            isinstance(r.get(c), (int, float)) and not isinstance(r.get(c), bool)
+            for r in self.rows if r.get(c) is not None) and any(r.get(c) is not None
+                                                                 for r in self.rows)]
+        variables = {}
+        for c in numeric:
+            arr = np.full(shape, np.nan)
+            for r in self.rows:
+                if r.get(c) is None:
+                    continue
+                idx = tuple(axes[k].index(r[k]) for k in self.swept)
+                arr[idx] = float(r[c])
+            variables[c] = (tuple(self.swept), arr, {"units": "1"})
+        coords = {k: (k, np.asarray(v), {"long_name": f"swept parameter {k}", "units": "1"})
+                  for k, v in axes.items()}
+        return xr.Dataset(variables, coords=coords,
+                          attrs={"Conventions": "CF-1.8", "scene": self.scene,
+                                 "source": "pde-granular sweep"})
+
+
+def open_sweep(path) -> SweepTable:
+    """Open the output folder (or its ``sweep.json``) of ``pde-granular sweep``."""
+    return SweepTable(path)

@@ -101,3 +101,44 @@ def test_open_run_rejects_missing_and_broken_files(tmp_path):
     bad.write_bytes(b"not an hdf5 file")
     with pytest.raises(GranularError):
         open_run(bad)
+
+
+def test_sweep_table_to_dataframe_and_xarray(tmp_path):
+    """A sweep folder (as `pde-granular sweep` writes it) becomes a tidy table and a
+    Dataset with one dimension per swept parameter; a failed point is NaN there."""
+    import json
+
+    pytest.importorskip("pandas")
+    pytest.importorskip("xarray")
+    from pde_granular.rundata import open_sweep
+
+    rows = [{"id": f"p{i}{j}", "delta": d, "h": h, "status": "ok", "flux": d * h,
+             "regime": "steady"} for i, d in enumerate((0.7, 0.8)) for j, h in enumerate((5, 6, 7))]
+    rows[-1].update(status="failed", flux=None)
+    (tmp_path / "sweep.json").write_text(json.dumps({"scene": "stationary-flow", "rows": rows}))
+    (tmp_path / "sweep_spec.json").write_text(json.dumps(
+        {"scene": "stationary-flow", "grids": ["delta=0.7,0.8", "h=5:7:3"]}))
+    table = open_sweep(tmp_path)
+    df = table.to_dataframe()
+    assert len(df) == 6 and {"delta", "h", "flux", "regime"} <= set(df.columns)
+    ds = table.to_xarray()
+    assert ds["flux"].dims == ("delta", "h") and ds["flux"].shape == (2, 3)
+    assert ds["flux"].sel(delta=0.8, h=6).item() == pytest.approx(4.8)
+    assert np.isnan(ds["flux"].sel(delta=0.8, h=7).item())
+    assert "regime" not in ds  # text columns stay in the table
+
+
+def test_export_command_writes_netcdf(tmp_path):
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("h5netcdf")
+    from pde_granular.cli import main
+
+    eq, state, solver, _ = _op(tmp_path)
+    path = tmp_path / "run.h5"
+    simulate(eq, state, 1.0, storage=SafeFileStorage(path), quiet=True, store_interval=0.25,
+             **solver)
+    assert main(["export", str(path), "--netcdf", str(tmp_path / "run.nc")]) == 0
+    ds = xr.open_dataset(tmp_path / "run.nc", engine="h5netcdf")
+    assert ds["rho"].dims == ("time", "z") and ds.attrs["Conventions"] == "CF-1.8"
+    ds.close()
+    assert main(["export", str(path)]) == 2  # nothing asked for: a clear error
