@@ -103,13 +103,13 @@ def cmd_run(args) -> int:
     quiet = args.quiet or args.json
     ctx = RunContext(outdir=args.outdir, out=args.out, quiet=quiet, live=args.live,
                      movie=args.movie)
-    from .runner import run_scene_recorded
+    from .scenes.registry import run_scene_recorded
 
     frames = (Path(args.outdir) / "live") if args.live and not args.movie else None
     result = run_scene_recorded(args.scene, overrides, ctx, quick=args.quick, live=args.live,
                                 movie=args.movie, frames_dir=frames)
     if args.json:
-        from .runner import dumps_json
+        from .serialization import dumps_json
 
         print(dumps_json(result))
     else:

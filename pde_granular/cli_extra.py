@@ -25,7 +25,7 @@ from .errors import ParameterError, check_finite
 
 
 def _dumps(obj) -> str:
-    from .runner import dumps_json
+    from .serialization import dumps_json
 
     return dumps_json(obj)
 
@@ -83,7 +83,8 @@ def add_commands(sub) -> None:
 
 
 def cmd_resume(args) -> int:
-    from .runner import check_resume, open_trajectory, resume
+    from .runner import check_resume, resume
+    from .storage import open_trajectory
 
     if args.t_end is not None:
         check_finite("--t-end", args.t_end)
@@ -119,9 +120,9 @@ def cmd_resume(args) -> int:
 
 def describe(path) -> dict:
     """Summary of a trajectory file (what ``show`` prints)."""
-    from .runner import open_trajectory, read_attributes, read_trackers
+    from .storage import open_trajectory, read_attributes, read_trackers
 
-    from .runner import verify_trajectory
+    from .storage import verify_trajectory
 
     attrs = read_attributes(path)
     checked = verify_trajectory(path)  # every byte read back: a damaged file is an error
@@ -155,7 +156,7 @@ def _sweep_rows(path):
     """The rows of a ``sweep.h5`` file (None if `path` is not one)."""
     import h5py
 
-    from .runner import _retry_locked
+    from .storage import _retry_locked
 
     try:
         with _retry_locked(lambda: h5py.File(path, "r")) as f:

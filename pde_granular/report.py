@@ -23,9 +23,10 @@ import traceback
 from pathlib import Path
 
 from .errors import ParameterError
-from .runner import run_scene_recorded
+from .scenes.registry import run_scene_recorded
 from .scenes import load_all
-from .scenes.registry import RunContext, _jsonable
+from .scenes.registry import RunContext
+from .serialization import to_jsonable
 
 __all__ = ["reproduce", "load_notes", "notes_for_scene", "NOTES_BY_MODULE", "NOTES_BY_NAME"]
 
@@ -207,7 +208,7 @@ def reproduce(outdir: Path, quick: bool = False, only=None, quiet: bool = False,
     summary = {"quick": quick, "results": results, "failures": failures,
                "statuses": {n: _scene_status(r) for n, r in results.items()},
                "coverage": cov_rows, "total_wall_time_s": total}
-    (outdir / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1, allow_nan=False))
+    (outdir / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=1, allow_nan=False))
     _write_index(outdir, scenes, names, results, failures, quick, total, cov_rows)
     from .report_html import write_html
 

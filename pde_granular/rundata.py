@@ -91,7 +91,7 @@ class StoredRun:
     """A run stored by pde-granular (HDF5, py-pde ``FileStorage`` layout)."""
 
     def __init__(self, path):
-        from .runner import read_attributes, read_trackers
+        from .storage import read_attributes, read_trackers
 
         self.path = Path(path)
         self.attrs: dict = read_attributes(self.path)
@@ -113,7 +113,7 @@ class StoredRun:
 
     # -- reading ----------------------------------------------------------------------
     def _storage(self):
-        from .runner import open_trajectory
+        from .storage import open_trajectory
 
         return open_trajectory(self.path)
 
@@ -143,7 +143,7 @@ class StoredRun:
     def data(self) -> np.ndarray:
         """All frames as one array (time first), read once."""
         if self._data is None:
-            from .runner import _h5_read
+            from .storage import _h5_read
 
             with _h5_read(self.path) as f:
                 self._data = np.asarray(f["data"][: len(self.times)])

@@ -115,7 +115,7 @@ def grid_points(scene_name: str, grids: list[tuple[str, list]], fixed: dict | No
 def point_key(scene_name: str, resolved: dict, previous: str | None = None) -> str:
     """Digest of what a point computes: the scene, its fully resolved parameters and (in
     a continuation) the key of the point whose final state it starts from."""
-    from .runner import dumps_json
+    from .serialization import dumps_json
 
     text = dumps_json({"scene": scene_name, "params": resolved, "from": previous},
                       sort_keys=True)
@@ -131,7 +131,7 @@ def point_id(index: int, key) -> str:
 
 
 def _write_json(path: Path, obj) -> None:
-    from .runner import dumps_json
+    from .serialization import dumps_json
 
     tmp = path.with_suffix(path.suffix + ".tmp")
     try:
@@ -154,7 +154,7 @@ def run_point(scene_name: str, overrides: dict, outdir: str, pid: str, *, quick:
             sys.path.append(p)
     import importlib
 
-    from .runner import run_scene_recorded
+    from .scenes.registry import run_scene_recorded
     from .scenes.registry import RunContext
 
     outdir = Path(outdir)
@@ -192,16 +192,16 @@ def run_point(scene_name: str, overrides: dict, outdir: str, pid: str, *, quick:
         if isinstance(err, KeyboardInterrupt):
             raise
     record["wall_time_s"] = time.perf_counter() - t0
-    from .scenes.registry import _jsonable
+    from .serialization import to_jsonable
 
-    record = _jsonable(record)
+    record = to_jsonable(record)
     _write_json(pdir / f"{pid}.json", record)
     return record
 
 
 def _starts_from(h5, start_path) -> bool:
     """Whether the first stored frame of `h5` equals the last frame of `start_path`."""
-    from .runner import open_trajectory
+    from .storage import open_trajectory
 
     try:
         a, b = open_trajectory(h5), open_trajectory(start_path)
@@ -391,7 +391,7 @@ def _write_outputs(outdir: Path, scene_name: str, ids, records, rows) -> dict:
         for k, v in row.items():
             if k not in scalar_keys and not isinstance(v, (list, dict)):
                 scalar_keys.append(k)
-    from .runner import dumps_json
+    from .serialization import dumps_json
 
     csv_path = outdir / "sweep.csv"
     tmp_csv = outdir / "sweep.csv.tmp"

@@ -136,7 +136,7 @@ def test_live_frames_headless_and_movie_message(tmp_path, capsys):
     assert main(["run", "infra_toy", "--set", "t_end=0.05", "--movie", str(movie), "--quiet",
                  "--outdir", str(tmp_path)]) == 0
     err = capsys.readouterr().err
-    from pde_granular.plotting import ffmpeg_executable
+    from trackers.live_plot import ffmpeg_executable
 
     if ffmpeg_executable():
         assert movie.stat().st_size > 0
@@ -241,7 +241,7 @@ def test_front_scene_killed_then_resumed_from_the_command_line(tmp_path):
 def test_movie_calls_ffmpeg_with_the_frames(tmp_path, monkeypatch):
     """frames_to_movie hands the PNG frames to an ffmpeg on PATH (a stand-in script here,
     since ffmpeg is not installed: it records its arguments and writes the output file)."""
-    from pde_granular.plotting import frames_to_movie
+    from trackers.live_plot import frames_to_movie
 
     fake = tmp_path / "bin" / "ffmpeg"
     fake.parent.mkdir()

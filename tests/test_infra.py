@@ -548,7 +548,7 @@ def test_strict_json_helper():
 def test_truncated_file_is_an_error_at_once(tmp_path, monkeypatch):
     """A truncated file's error mentions "sblock": it is not a lock held by another
     process, so it must not be retried (formerly: 30 s of retries per open)."""
-    import pde_granular.runner as runner
+    import pde_granular.storage as runner
 
     path = tmp_path / "t.h5"
     _run(path, 1.0)

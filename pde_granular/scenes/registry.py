@@ -35,9 +35,10 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import ParameterError
+from ..serialization import summarise_nonfinite, to_jsonable
 
 __all__ = ["Scene", "RunContext", "Limit", "CoveragePoint", "scene", "SCENES", "get_scene",
-           "run_scene", "parse_assignment"]
+           "run_scene", "run_scene_recorded", "parse_assignment"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -270,9 +271,9 @@ def run_scene(name: str, overrides: dict | None = None, ctx: RunContext | None =
     out = {"scene": name, "params": p}
     out.update(result)
     nonfinite: dict = {}
-    out = _jsonable(out, nonfinite)
+    out = to_jsonable(out, nonfinite)
     if nonfinite:
-        out["nonfinite"] = _summarise_nonfinite(nonfinite)
+        out["nonfinite"] = summarise_nonfinite(nonfinite)
     for rec in out.get("checks", []):
         if rec.get("status") == "disagrees":
             print(f"pde-granular: {name}: {rec['quantity']} disagrees with its reference "
@@ -280,19 +281,16 @@ def run_scene(name: str, overrides: dict | None = None, ctx: RunContext | None =
     return out
 
 
-def _summarise_nonfinite(paths: dict) -> dict:
-    """``{"h_c[0]": "nan", "h_c[1]": "nan", "x": "inf"}`` → ``{"h_c": "nan at 2 entries",
-    "x": "inf"}``: one entry per key, array elements counted."""
-    out: dict = {}
-    for path, value in paths.items():
-        key = path.split("[", 1)[0]
-        if key == path:
-            out[key] = value
-        else:
-            kinds, n = out.get(key, ("", 0)) if isinstance(out.get(key), tuple) else ("", 0)
-            kinds = ",".join(sorted(set(filter(None, kinds.split(",") + [value]))))
-            out[key] = (kinds, n + 1)
-    return {k: (f"{v[0]} at {v[1]} entries" if isinstance(v, tuple) else v) for k, v in out.items()}
+def run_scene_recorded(name: str, overrides: dict | None = None, ctx=None, *, quick: bool = False,
+                       **options) -> dict:
+    """``run_scene`` with :func:`run_options`: every trajectory the scene stores gets
+    the scene name, its resolved parameters, seed and versions as attributes, even if the
+    scene passes no ``info``; `options` are further run options (``live``, ``movie``, …)."""
+    from ..runner import run_info, run_options
+
+    params = get_scene(name).resolve(overrides, quick=quick)
+    with run_options(info=run_info(name, params), **options):
+        return run_scene(name, overrides, ctx, quick=quick)
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
@@ -327,31 +325,3 @@ def _coerce(scene_name: str, key: str, value, default):
         kind = type(default).__name__ if default is not None else "float"
         raise ParameterError(f"{scene_name}: parameter {key} must be of type {kind}, got {text!r}") from None
     return text
-
-
-def _jsonable(obj, nonfinite: dict | None = None, path: str = ""):
-    """Convert NumPy types and arrays to strict-JSON Python objects.
-
-    Non-finite floats become None; their paths and values (``"inf"``, ``"-inf"``,
-    ``"nan"``) are collected in `nonfinite` when given.
-    """
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v, nonfinite, f"{path}.{k}" if path else str(k))
-                for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v, nonfinite, f"{path}[{i}]") for i, v in enumerate(obj)]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist(), nonfinite, path)
-    if isinstance(obj, (np.floating,)):
-        return _jsonable(float(obj), nonfinite, path)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if isinstance(obj, Path):
-        return str(obj)
-    if isinstance(obj, float) and not math.isfinite(obj):
-        if nonfinite is not None:
-            nonfinite[path] = str(obj)
-        return None
-    return obj
