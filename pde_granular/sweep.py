@@ -46,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ParameterError
+from .parallel import _client, parallel_map
 
 __all__ = ["parse_grid", "grid_points", "run_sweep", "run_point", "point_id", "point_key",
            "parallel_map"]
@@ -224,42 +225,6 @@ def _load_done(pdir: Path, pid: str, key: str):
     if rec.get("status") == "ok" and rec.get("key") == key:
         return rec
     return None
-
-
-def _client(scheduler, n_workers):
-    from dask.distributed import Client, LocalCluster
-
-    if scheduler:
-        return Client(scheduler), None
-    n = n_workers or max(1, min(2, os.cpu_count() or 1))
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=40)
-    return Client(cluster), cluster
-
-
-def parallel_map(func, items, *, workers: int = 0, scheduler: str | None = None) -> list:
-    """``[func(x) for x in items]`` for independent `items`, evaluated on Dask.
-
-    Used by the scenes that scan a parameter (velocity gap, opening angles, transition
-    lines). `func` must be a module-level (picklable) function. ``workers=0``: a
-    ``LocalCluster`` with up to 2 worker processes (as many as the machine has cores);
-    ``workers=1``: serial, in this process; `scheduler`: the address of a running
-    dask-distributed scheduler. Results come back in the order of `items`; an exception
-    in any point is re-raised here.
-    """
-    items = list(items)
-    n = int(workers) or max(1, min(2, os.cpu_count() or 1))
-    if n < 0:
-        raise ParameterError(f"workers={workers} must be >= 0 (0 = automatic, 1 = serial)")
-    if not scheduler and (n == 1 or len(items) <= 1):
-        return [func(x) for x in items]
-    client, cluster = _client(scheduler or None, min(n, len(items)))
-    try:
-        return client.gather(client.map(func, items, pure=False))
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def run_sweep(scene_name: str, grids, outdir, *, fixed: dict | None = None, scheduler=None,

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from pde_granular.errors import ParameterError
-from pde_granular.sweep import parallel_map
+from pde_granular.parallel import parallel_map
 from pde_granular.theory import existence_thickness
 
 
