@@ -12,7 +12,7 @@ Models (one per file, named after the physics):
     VerticalShearPDE    Eqs. (op-eq1), (mcc)                       vertical_shear.py
 """
 
-__version__ = "0.1.0"
+from .version import __version__  # noqa: E402,F401
 
 from .couette import CouettePDE  # noqa: E402  Sec. V A
 from .deep_layer import DeepLayerPDE  # noqa: E402  Sec. IV A

@@ -168,7 +168,7 @@ def run_options(**options):
 def package_versions() -> dict:
     import scipy
 
-    from . import __version__
+    from .version import __version__
 
     return {"pde_granular": __version__, "py-pde": pde.__version__, "numba": numba.__version__,
             "numpy": np.__version__, "scipy": scipy.__version__,
