@@ -222,3 +222,160 @@ def test_couette_hopf_against_time_stepping():
 def test_settings_validate():
     with pytest.raises(ParameterError):
         ContinuationSettings(theta=1.5).validate()
+
+
+# ------------------------------------------------------------------ periodic orbits
+def _quintic_hopf(omega=2.0):
+    """r' = r(μ + r² − r⁴), θ' = ω in Cartesian form (subcritical Hopf at μ = 0; orbits
+    r² = (1 ± √(1+4μ))/2 meet in a fold at μ = −1/4, r² = 1/2)."""
+
+    def F(y, mu):
+        x, v = y
+        r2 = x * x + v * v
+        g = mu + r2 - r2 * r2
+        return np.array([g * x - omega * v, g * v + omega * x])
+
+    def J(y, mu):
+        x, v = y
+        r2 = x * x + v * v
+        g = mu + r2 - r2 * r2
+        gr = 1.0 - 2.0 * r2
+        return np.array([[g + 2 * x * x * gr, 2 * x * v * gr - omega],
+                         [2 * x * v * gr + omega, g + 2 * v * v * gr]])
+
+    return SteadyProblem(F, 2, jacobian=J, param_name="mu", param_scale=0.1,
+                         dFdp=lambda y, mu: np.array(y, float))
+
+
+def test_orbit_fold_of_the_quintic_hopf_normal_form():
+    """Orbits continued from the Hopf point of the steady continuation: fold at μ = −1/4
+    (to 1e-6), period 2π/ω, r² on the inner/outer branch = (1 ∓ √(1+4μ))/2, and the
+    nontrivial Floquet multiplier exp(T·2r²(1 − 2r²)) (> 1 inside, < 1 outside)."""
+    from pde_granular.continuation.periodic import Shooting, orbit_continuation
+
+    omega = 2.0
+    pb = _quintic_hopf(omega)
+    steady = continuation(pb, np.zeros(2), 0.2, direction=-1, ds=0.05, p_min=-0.1, max_steps=50)
+    hopf = steady.first("hopf")
+    assert hopf is not None and abs(hopf.param) < 1e-8 and abs(hopf.frequency - omega) < 1e-8
+    sh = Shooting(pb, method="DOP853", rtol=1e-9, atol=1e-12, n_samples=4, substeps=3)
+    ob = orbit_continuation(pb, hopf, shooting=sh, amplitude=0.05, ds=0.2, ds_max=0.6,
+                            max_steps=40, stop_after_folds=1, steps_after_fold=2)
+    fold = ob.first("orbit-fold")
+    assert fold is not None
+    assert abs(fold.param + 0.25) < 1e-6
+    assert abs(2 * math.pi / fold.frequency - math.pi / 1.0) < 1e-8
+    assert ob.param[1] < 0  # subcritical: the orbits exist on the side of the stable steady state
+    T_exact = 2 * math.pi / omega
+    np.testing.assert_allclose(ob.observables["period"], T_exact, rtol=0, atol=1e-8)
+    k = fold.index
+    for i in range(len(ob)):
+        r2 = float(np.sum(ob.states[i][:2] ** 2))
+        mu = ob.param[i]
+        sign = -1.0 if i <= k else 1.0
+        assert abs(r2 - (1 + sign * math.sqrt(max(1 + 4 * mu, 0.0))) / 2) < 1e-7 + 1e-3 * (abs(mu + 0.25) < 1e-4)
+        mult = ob.eigenvalues[i, 0].real
+        assert abs(mult - math.exp(T_exact * 2 * r2 * (1 - 2 * r2))) < 2e-5 * max(1.0, mult)
+        assert ob.n_unstable[i] == (1 if r2 < 0.5 - 1e-6 else 0) or abs(r2 - 0.5) < 1e-3
+    assert ob.n_unstable[-1] == 0 and ob.eigenvalues[-1, 0].real < 1.0
+
+
+def test_monodromy_of_a_linear_system_is_the_matrix_exponential():
+    """u' = A(p)u: M = expm(A T) and ∂φ/∂p = ∫ expm(A(T−s)) A_p expm(A s) u0 ds, for the
+    Magnus and the augmented variational integration (stiff A, BDF)."""
+    from scipy.linalg import expm
+
+    from pde_granular.continuation.periodic import Shooting
+
+    A0 = np.array([[-50.0, 1.0, 0.0], [0.0, -1.0, 2.0], [0.0, -2.0, -0.1]])
+    Ap = np.diag([0.0, 1.0, 1.0])
+    pb = SteadyProblem(lambda y, p: (A0 + p * Ap) @ y, 3, jacobian=lambda y, p: A0 + p * Ap,
+                       dFdp=lambda y, p: Ap @ y)
+    u0, T, p = np.array([1.0, 0.5, -0.3]), 2.0, 0.2
+    A = A0 + p * Ap
+    M_exact = expm(A * T)
+    # d/dp expm((A0 + p Ap) T) u0 from the block exponential
+    B = np.zeros((6, 6))
+    B[:3, :3] = B[3:, 3:] = A * T
+    B[:3, 3:] = Ap * T
+    dp_exact = expm(B)[:3, 3:] @ u0
+    for how in ("magnus", "augmented"):
+        fl = Shooting(pb, rtol=1e-10, atol=1e-12, variational=how).flow(u0, T, p)
+        np.testing.assert_allclose(fl.yT, M_exact @ u0, atol=1e-8)
+        np.testing.assert_allclose(fl.M, M_exact, atol=1e-7)
+        np.testing.assert_allclose(fl.dp, dp_exact, atol=1e-7)
+    with pytest.raises(ParameterError):
+        Shooting(pb, variational="fd")
+    with pytest.raises(ParameterError):
+        Shooting(pb).flow(u0, -1.0, p)
+
+
+def test_plot_branch_from_file_and_object(tmp_path):
+    from pde_granular.continuation import plot_branch
+
+    pb = brusselator_problem(a=1.0)
+    br = continuation(pb, np.array([1.0, 1.0]), 1.0, ds=0.2, ds_max=0.3, p_max=2.5)
+    path = br.save(tmp_path / "b.h5")
+    out = plot_branch(path, tmp_path / "b.png")
+    assert out.stat().st_size > 1000
+    out2 = plot_branch(br, tmp_path / "c.png", extra=[path])
+    assert out2.exists()
+    with pytest.raises(ParameterError):
+        plot_branch(tmp_path / "missing.h5", tmp_path / "d.png")
+
+
+@pytest.mark.slow
+def test_couette_stick_slip_period_against_time_stepping():
+    """The stable stick-slip orbit at W = 3.5 (inside the bistable window, dz = 1):
+    period by shooting (log form) against the period of a long BDF run of the u form
+    (exact Jacobian, pure relative tolerance) measured from its V(0) = W up-crossings
+    (solve_ivp events) after the transient; the shot orbit is stable (all nontrivial
+    Floquet multipliers inside the unit circle)."""
+    from scipy.integrate import solve_ivp
+
+    from pde_granular.continuation.adapters import couette_log_problem
+    from pde_granular.continuation.periodic import Shooting, shoot
+    from pde_granular.couette import BDF_ATOL
+
+    W, dz, L = 3.5, 1.0, 40.0
+    pb, grid, start = couette_problem(0.1, 0.01, L=L, dz=dz)
+    n = grid.shape[0]
+    y0 = start(W)
+    y0[:n] *= 30.0  # far from the sliding state (its basin is small): onto the stick-slip cycle
+    y0[n] *= 1.3
+
+    def event(t, y):
+        return y[n] * np.sum(y[:n]) * dz - W
+
+    event.direction = 1.0
+    sol = solve_ivp(lambda t, y: pb.F(y, W), (0.0, 3000.0), y0, method="BDF", rtol=1e-10,
+                    atol=BDF_ATOL, jac=lambda t, y: pb.J(y, W), events=event)
+    te = sol.t_events[0]
+    assert te.size > 30, "no stick-slip cycle reached"
+    periods = np.diff(te[-12:])
+    T_run = float(np.mean(periods))
+    assert np.ptp(periods) < 1e-5 * T_run  # settled on the cycle
+    pl, _, to_log = couette_log_problem(0.1, 0.01, L=L, dz=dz)
+    y_end = sol.y_events[0][-1]
+    orb = shoot(pl, to_log(y_end), T_run * 1.001, W, shooting=Shooting(pl, rtol=1e-9, atol=1e-9),
+                tol=1e-7)
+    assert abs(orb.T - T_run) < 1e-5 * T_run, (orb.T, T_run)
+    assert orb.n_unstable == 0
+    assert abs(orb.multipliers[orb.trivial] - 1.0) < 1e-4
+
+
+@pytest.mark.slow
+def test_front_branch_carries_the_existence_limit_as_a_fold(tmp_path):
+    """The uphill-front branch as a Branch: its fold is the theory's existence limit
+    (the same BVP continuation), the minimum over the branch points lies above it, and it
+    survives the HDF5 round trip."""
+    from pde_granular.continuation.fronts import front_branch
+    from pde_granular.theory.travelling_front import uphill_front_existence_limit
+
+    br = front_branch(0.05, 0.25, h0=5.5)
+    ref = uphill_front_existence_limit(0.05, 0.25, h0=5.5)
+    fold = br.first("fold")
+    assert br.param_name == "delta0" and fold is not None
+    assert fold.param == ref["value"] and fold.observables["V"] == ref["V0"]
+    assert np.min(br.param) >= fold.param - fold.tolerance
+    assert Branch.load(br.save(tmp_path / "f.h5")).first("fold").param == fold.param

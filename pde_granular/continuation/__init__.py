@@ -9,21 +9,32 @@ folds, their stability, and the location of folds and Hopf points.
     bifurcations fold and Hopf test functions and their location
     branch       Branch / SpecialPoint result objects (HDF5, dict)
     adapters     SteadyProblem builders for the package's models
-    periodic     periodic orbits by shooting, Floquet multipliers
+    periodic     periodic orbits by shooting: Newton, continuation from a Hopf point,
+                 Floquet multipliers, orbit folds (Shooting, orbit_continuation, shoot)
+    fronts       the uphill travelling front's branch and fold as a Branch
+    plot         plot_branch(path_or_branch, out_png)
 """
 
 from .arclength import ContinuationSettings, continuation
 from .branch import Branch, SpecialPoint
 from .newton import newton
+from .periodic import OrbitSettings, PeriodicOrbit, Shooting, orbit_continuation, shoot
+from .plot import plot_branch
 from .problem import SteadyProblem
 from .stability import leading_eigenvalues
 
 __all__ = [
            "Branch",
            "ContinuationSettings",
+           "OrbitSettings",
+           "PeriodicOrbit",
+           "Shooting",
            "SpecialPoint",
            "SteadyProblem",
            "continuation",
            "leading_eigenvalues",
            "newton",
+           "orbit_continuation",
+           "plot_branch",
+           "shoot",
 ]

@@ -35,6 +35,7 @@ of steady branches (:mod:`.bifurcations`).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -135,7 +136,6 @@ class Shooting:
     def flow(self, u0, T: float, p: float, *, variational: bool = True) -> FlowResult:
         """φ(T; u0, p); with `variational` also M = ∂φ/∂u0 and ∂φ/∂p (see the class doc)."""
         pb = self.pb
-        n = pb.n
         u0 = np.asarray(u0, float)
         if not T > 0:
             raise ParameterError(f"period T={T!r} must be > 0")
@@ -174,8 +174,8 @@ class Shooting:
         ts = sol.t
         if self.substeps > 1:
             ts = np.concatenate([np.linspace(a, b, self.substeps, endpoint=False)
-                                 for a, b in zip(ts[:-1], ts[1:])] + [ts[-1:]])
-        for a, b in zip(ts[:-1], ts[1:]):
+                                 for a, b in itertools.pairwise(ts)] + [ts[-1:]])
+        for a, b in itertools.pairwise(ts):
             h = b - a
             if h <= 0:
                 continue
@@ -242,7 +242,7 @@ class OrbitSettings:
     amplitude: float = 1e-2  # weighted RMS of the first orbit's displacement from u_H
     T_scale: float = 0.0  # 0: the Hopf period
     newton_tol: float = 1e-8  # max |G|
-    newton_maxiter: int = 10
+    newton_maxiter: int = 15
     max_angle: float = 0.4
     max_correction: float = 0.4
     locate_xtol: float = 1e-9
@@ -263,13 +263,16 @@ class _OrbitStepper:
     def dot(self, a, b) -> float:
         return float(np.sum(self.w * a * b))
 
-    def system(self, X, ref):
-        """(G, G_X, flow) at X = (u0, T, p) with the phase reference ref = (u_ref, f_ref)."""
+    def system(self, X, ref, *, variational: bool = True):
+        """(G, G_X, flow) at X = (u0, T, p) with the phase reference ref = (u_ref, f_ref);
+        G_X is None without `variational`."""
         n = self.pb.n
         u0, T, p = X[:n], X[n], X[n + 1]
-        fl = self.sh.flow(u0, T, p)
+        fl = self.sh.flow(u0, T, p, variational=variational)
         u_ref, f_ref = ref
         G = np.concatenate([fl.yT - u0, [f_ref @ (u0 - u_ref)]])
+        if not variational:
+            return G, None, fl
         GX = np.zeros((n + 1, n + 2))
         GX[:n, :n] = fl.M - np.eye(n)
         GX[:n, n] = fl.fT
@@ -277,29 +280,51 @@ class _OrbitStepper:
         GX[n, :n] = f_ref
         return G, GX, fl
 
-    def tangent(self, GX, t_prev):
+    def tangent(self, GX, t_prev, f_phase=None):
+        """Unit null vector of G_X oriented like t_prev. `f_phase` replaces the phase row
+        (the tangent for the next step, whose phase condition passes through this point)."""
+        if f_phase is not None:
+            GX = GX.copy()
+            GX[self.pb.n, : self.pb.n] = f_phase
         A = np.vstack([GX, self.w * t_prev])
         rhs = np.zeros(A.shape[0])
         rhs[-1] = 1.0
         t = np.linalg.solve(A, rhs)
         return t / math.sqrt(self.dot(t, t))
 
-    def correct(self, X0, t0, ds, ref):
-        """Newton on [G; arclength] from the predictor X0 + ds·t0. Returns
-        (X, G_X, flow, converged, iterations)."""
+    def correct(self, X0, t0, ds, ref, GX0=None):
+        """Newton on [G; arclength] from the predictor X0 + ds·t0. With `GX0` (the
+        Jacobian at a nearby point) a chord iteration: plain flows, the Jacobian kept
+        (its phase row replaced by ref's), refreshed by a variational flow if the
+        residual stops shrinking. The converged point gets its own variational flow.
+        Returns (X, G_X, flow, converged, iterations)."""
         X = X0 + ds * t0
         s = self.s
+        n = self.pb.n
+        A = None
+        if GX0 is not None:
+            GX0 = GX0.copy()
+            GX0[n, :n] = ref[1]
+            A = np.vstack([GX0, self.w * t0])
+        r_prev = math.inf
         for k in range(1, s.newton_maxiter + 1):
             if not X[-2] > 0 or (math.isfinite(s.T_max) and X[-2] > 4 * s.T_max):
                 return X, None, None, False, k
             try:
-                G, GX, fl = self.system(X, ref)
+                G, GX, fl = self.system(X, ref, variational=A is None)
+                r = float(np.max(np.abs(G)))
+                if r <= s.newton_tol:
+                    if GX is None:
+                        G, GX, fl = self.system(X, ref)
+                    return X, GX, fl, True, k
+                if GX is None and r > 0.2 * r_prev:  # chord too slow: refresh
+                    G, GX, fl = self.system(X, ref)
+                if GX is not None:
+                    A = np.vstack([GX, self.w * t0])
             except (FloatingPointError, ParameterError, np.linalg.LinAlgError):
                 return X, None, None, False, k
+            r_prev = r
             N = self.dot(t0, X - X0) - ds
-            if float(np.max(np.abs(G))) <= s.newton_tol:
-                return X, GX, fl, True, k
-            A = np.vstack([GX, self.w * t0])
             try:
                 dX = np.linalg.solve(A, -np.concatenate([G, [N]]))
             except np.linalg.LinAlgError:
@@ -352,7 +377,7 @@ def orbit_continuation(problem, hopf=None, *, u=None, p=None, omega=None, direct
     pb = problem
     n = pb.n
     if start_orbit is None:
-        uH, pH, om, a, b = hopf_start(pb, hopf, u=u, p=p, omega=omega)
+        uH, pH, om, a, _b = hopf_start(pb, hopf, u=u, p=p, omega=omega)
         if not om > 0:
             raise ParameterError(f"Hopf frequency {om!r} must be > 0")
         TH = 2 * math.pi / om
@@ -373,7 +398,7 @@ def orbit_continuation(problem, hopf=None, *, u=None, p=None, omega=None, direct
         if not ok:
             raise RuntimeError(f"no periodic orbit of amplitude {eps:g} found next to the Hopf "
                                f"point {pb.param_name}={pH:.8g} (reduce `amplitude`)")
-        tX = st.tangent(GX, t0)
+        tX = st.tangent(GX, t0, pb.F(X[:n], X[-1]))
         if direction and np.sign(tX[-1]) != direction:
             tX = -tX
     else:
@@ -381,10 +406,10 @@ def orbit_continuation(problem, hopf=None, *, u=None, p=None, omega=None, direct
         st = _OrbitStepper(sh, s, T_scale)
         X = np.concatenate([start_orbit.u0, [start_orbit.T, start_orbit.p]])
         ref = (start_orbit.u0, pb.F(start_orbit.u0, start_orbit.p))
-        G, GX, fl = st.system(X, ref)
+        _G, GX, fl = st.system(X, ref)
         t_guess = np.zeros(n + 2)
         t_guess[-1] = direction or 1
-        tX = st.tangent(GX, t_guess)
+        tX = st.tangent(GX, t_guess, ref[1])
         if direction and np.sign(tX[-1]) != direction:
             tX = -tX
         pH = start_orbit.p
@@ -401,14 +426,15 @@ def orbit_continuation(problem, hopf=None, *, u=None, p=None, omega=None, direct
     ds = abs(s.ds)
     stop = "max_steps"
     cur = (X, tX, ref)
+    GX_cur = GX
     since_fold = None
     for _step in range(s.max_steps):
         X0, t0, _ = cur
         ref = (X0[:n].copy(), pb.F(X0[:n], X0[-1]))
         while True:
-            Xn, GXn, fln, ok, its = st.correct(X0, t0, ds, ref)
+            Xn, GXn, fln, ok, its = st.correct(X0, t0, ds, ref, GX_cur)
             if ok:
-                tn = st.tangent(GXn, t0)
+                tn = st.tangent(GXn, t0, pb.F(Xn[:n], Xn[-1]))
                 d = Xn - X0 - ds * t0
                 dist = math.sqrt(st.dot(d, d))
                 if (st.dot(tn, t0) >= math.cos(s.max_angle) and dist <= s.max_correction * ds) \
@@ -422,14 +448,16 @@ def orbit_continuation(problem, hopf=None, *, u=None, p=None, omega=None, direct
             stop = f"orbit corrector failed at {pb.param_name}={X0[-1]:.8g} (ds < ds_min)"
             break
         if t0[-1] * tn[-1] < 0:
-            special.append(_locate_orbit_fold(st, X0, t0, ds, ref, len(orbits) - 1, make_orbit))
+            special.append(_locate_orbit_fold(st, X0, t0, ds, ref, len(orbits) - 1, make_orbit,
+                                              GX_cur))
             since_fold = 0
         orbits.append(make_orbit(Xn, fln))
         tps.append(float(tn[-1]))
         cur = (Xn, tn, ref)
-        if its <= 3:
+        GX_cur = GXn
+        if its <= 4:
             ds = min(ds * 1.5, s.ds_max)
-        elif its >= 6:
+        elif its >= 8:
             ds = max(ds * 0.6, s.ds_min)
         if not s.p_min <= Xn[-1] <= s.p_max:
             stop = f"{pb.param_name} left [{s.p_min:g}, {s.p_max:g}]"
@@ -485,17 +513,17 @@ def _orbit_branch(pb, orbits, tps, special, stop, s, pH, sh):
     return br
 
 
-def _locate_orbit_fold(st, X0, t0, ds, ref, index, make_orbit) -> SpecialPoint:
+def _locate_orbit_fold(st, X0, t0, ds, ref, index, make_orbit, GX0=None) -> SpecialPoint:
     """Brent's method on t_p(σ) for σ ∈ [0, ds] from the branch point X0 (see module doc)."""
     cache = {}
 
     def point(sig):
         if sig not in cache:
             if sig == 0.0:
-                G, GX, fl = st.system(X0, ref)
+                _G, GX, fl = st.system(X0, ref)
                 X = X0
             else:
-                X, GX, fl, ok, _ = st.correct(X0, t0, sig, ref)
+                X, GX, fl, ok, _ = st.correct(X0, t0, sig, ref, GX0)
                 if not ok:
                     raise RuntimeError(f"orbit corrector failed at σ={sig:g} while locating a fold")
             cache[sig] = (X, st.tangent(GX, t0), fl)

@@ -244,17 +244,130 @@ def chute_branch(p, ctx):
 
 
 # ===================================================================== couette-branch
+def couette_orbit_branch(S0, Gamma, L, dz, W_guess, *, rtol=1e-8, max_steps=40, ds_max=0.3):
+    """The stick-slip periodic orbits continued from the Hopf point of the sliding state
+    on grid dz (shooting in the log form w = ln u, :func:`couette_log_problem`), up to
+    two steps past the orbit branch's first fold. Returns (orbit branch, Hopf point)."""
+    from ..continuation.adapters import couette_log_problem, couette_problem
+    from ..continuation.bifurcations import hopf_in_parameter
+    from ..continuation.periodic import Shooting, orbit_continuation
+
+    pl, _grid, to_log = couette_log_problem(S0, Gamma, L, dz)
+    _, _, start = couette_problem(S0, Gamma, L, dz)
+    hl = hopf_in_parameter(pl, to_log(start(W_guess)), W_guess - 0.1, W_guess + 0.1)
+    sh = Shooting(pl, rtol=rtol, atol=rtol, n_samples=100)
+    ob = orbit_continuation(pl, hl, shooting=sh, amplitude=0.05, ds=0.05, ds_max=ds_max,
+                            max_steps=max_steps, stop_after_folds=1, steps_after_fold=2,
+                            newton_tol=100 * rtol)
+    return ob, hl
+
+
+def couette_refine_orbit_fold(S0, Gamma, L, dz, fold, coarse_L, coarse_dz, *, rtol=1e-8,
+                              dW=0.02, ds=0.05):
+    """The orbit fold on grid (L, dz) from the fold `fold` (SpecialPoint, u = [w, S, T])
+    found on the grid (coarse_L, coarse_dz): its orbit interpolated in z (w = ln u is
+    smooth), shot at fixed W = W_fold − dW, then continued up in W through the fold.
+    Returns the located SpecialPoint (kind "orbit-fold")."""
+    from ..continuation.adapters import couette_log_problem
+    from ..continuation.periodic import Shooting, orbit_continuation, shoot
+    from ..couette import couette_grid
+
+    pl, grid, _ = couette_log_problem(S0, Gamma, L, dz)
+    gc = couette_grid(coarse_L, coarse_dz)
+    zc, zf = gc.axes_coords[0], grid.axes_coords[0]
+    nc = zc.size
+    w = np.interp(zf, zc, fold.u[:nc])  # beyond the coarse depth: the constant end value
+    y0 = np.concatenate([w, [fold.u[nc]]])
+    sh = Shooting(pl, rtol=rtol, atol=rtol, n_samples=100)
+    orb = shoot(pl, y0, fold.u[-1], fold.param - dW, shooting=sh, tol=100 * rtol)
+    ob = orbit_continuation(pl, start_orbit=orb, direction=+1, shooting=sh, ds=ds,
+                            ds_max=0.2, max_steps=30, stop_after_folds=1, steps_after_fold=0,
+                            newton_tol=100 * rtol)
+    f = ob.first("orbit-fold")
+    if f is None:
+        raise RuntimeError(f"no orbit fold found on the grid dz={dz:g}, L={L:g} near "
+                           f"W={fold.param:.6g} (stop: {ob.stop_reason})")
+    return f
+
+
 _COUETTE_COVERAGE = [
-    CoveragePoint(dict(), quick=True, floor=1e-4, label="S0=0.1, Gamma=0.01"),
-    CoveragePoint(dict(Gamma=1e-3), quick=True, floor=1e-4, label="Gamma=1e-3"),
-    CoveragePoint(dict(S0=0.2), quick=True, floor=1e-4, label="S0=0.2"),
+    CoveragePoint(dict(orbit_levels=0), quick=True, floor=1e-4, label="S0=0.1, Gamma=0.01"),
+    CoveragePoint(dict(Gamma=1e-3, orbit_levels=0), quick=True, floor=1e-4, label="Gamma=1e-3"),
+    CoveragePoint(dict(S0=0.2, orbit_levels=0), quick=True, floor=1e-4, label="S0=0.2"),
+    CoveragePoint(dict(), quick=False, slow=True, floor=1e-4,
+                  label="S0=0.1, Gamma=0.01 with the orbit fold on 3 grids"),
 ]
+
+#: the time-stepping sweep of the couette-bifurcation scene (dz = 0.25, W step 0.1,
+#: t = 1500 per W): stick-slip up to W = 3.6 on the way up, decaying at 3.7; on the way
+#: down steady to 3.0 and stick-slip from 2.9 (the lower edge 2.88-3.0 with other sweeps)
+_SWEEP_HIGH, _SWEEP_HIGH_ERR = 3.65, 0.05
+_SWEEP_LOW_RANGE = (2.88, 3.0)
+
+
+def _strip_orbits(branch):
+    """The branch without the in-memory PeriodicOrbit objects (for HDF5 and JSON)."""
+    import dataclasses
+
+    info = {k: v for k, v in branch.info.items() if k != "orbits"}
+    return dataclasses.replace(branch, info=info)
+
+
+def _couette_orbits(p, W_H_coarse, S0, Gamma, L):
+    """Orbit branch on the coarsest orbit grid, its fold refined on the finer ones, the
+    integration-tolerance and depth checks; returns a dict of results."""
+    levels = int(p["orbit_levels"])
+    odzs = [p["orbit_dz"] / 2**k for k in range(levels)]
+    rtol = p["orbit_rtol"]
+    ob, hl = couette_orbit_branch(S0, Gamma, L, odzs[0], W_H_coarse, rtol=rtol)
+    f0 = ob.first("orbit-fold")
+    # criticality: the first orbits lie where the steady state is stable (W > W_H) and
+    # are unstable -> subcritical; on the unstable side (W < W_H) and stable -> super
+    first_side = float(ob.param[1] - hl.param) if len(ob) > 1 else float(ob.param[0] - hl.param)
+    crit = "subcritical" if first_side > 0 else "supercritical"
+    out = {"orbit_branch": ob, "criticality": crit, "orbit_hopf_W_coarse": hl.param,
+           "first_orbits_unstable": bool(ob.n_unstable[0] >= 1), "orbit_grids_dz": odzs}
+    if f0 is None:
+        out["orbit_fold"] = None
+        out["orbit_note"] = f"no orbit fold found (stop: {ob.stop_reason})"
+        return out
+    folds = [f0]
+    prev, pdz = f0, odzs[0]
+    for dz in odzs[1:]:
+        f = couette_refine_orbit_fold(S0, Gamma, L, dz, prev, L, pdz, rtol=rtol)
+        folds.append(f)
+        prev, pdz = f, dz
+    Wf = [f.param for f in folds]
+    Tf = [2 * math.pi / f.frequency for f in folds]
+    out.update(orbit_fold_W_grids=Wf, orbit_fold_period_grids=Tf, orbit_fold=folds[-1])
+    if len(Wf) >= 3:
+        cW, cT = grid_convergence(Wf), grid_convergence(Tf)
+        out.update(conv_W=cW, conv_T=cT, grid_err_W=cW["error"], grid_err_T=cT["error"])
+    elif len(Wf) == 2:  # no measured order: the whole last difference (> the error for p > 1)
+        out.update(grid_err_W=abs(Wf[1] - Wf[0]), grid_err_T=abs(Tf[1] - Tf[0]),
+                   orbit_note="two orbit grids: error = last difference, order not measured")
+    else:
+        out.update(grid_err_W=None, grid_err_T=None,
+                   orbit_note="one orbit grid: no grid error estimate (run with orbit_levels >= 2)")
+    if p["orbit_checks"] and levels >= 1:
+        # integration tolerance: the coarsest fold again with rtol/10
+        fr = couette_refine_orbit_fold(S0, Gamma, L, odzs[0], f0, L, odzs[0], rtol=rtol / 10)
+        # depth of the layer: the whole orbit branch at L·L_factor on the coarsest grid
+        obL, _ = couette_orbit_branch(S0, Gamma, L * p["L_factor"], odzs[0], W_H_coarse, rtol=rtol)
+        fL = obL.first("orbit-fold")
+        out.update(rtol_err_W=abs(fr.param - f0.param),
+                   rtol_err_T=abs(2 * math.pi / fr.frequency - Tf[0]),
+                   depth_err_W=abs(fL.param - f0.param) if fL else math.nan,
+                   depth_err_T=abs(2 * math.pi / fL.frequency - Tf[0]) if fL else math.nan)
+    return out
+
 
 
 @scene("couette-branch", "Couette sliding branch against W: Hopf point W_H and its frequency",
        defaults=dict(S0=0.1, Gamma=0.01, L=40.0, dz=0.5, levels=3, W_start=5.0, W_min=2.0,
-                     L_factor=1.5),
-       quick=dict(),
+                     L_factor=1.5, orbit_dz=1.0, orbit_levels=3, orbit_rtol=1e-8,
+                     orbit_checks=True),
+       quick=dict(orbit_levels=1, orbit_checks=False),
        figure="Fig. bifurc", caption="Sliding branch S(W) with its stability; the Hopf point "
        "W_H is the lower edge of the bistable range.",
        paper="subcritical transition; oscillations coexist with sliding for 2.6 < W < 3.6",
@@ -262,14 +375,26 @@ _COUETTE_COVERAGE = [
        limits=dict(S0=Limit(0.0, 1.0), Gamma=Limit(0.0, 10.0, low_inclusive=False),
                    L=Limit(10.0, 1000.0), dz=Limit(0.0, 1.0, low_inclusive=False),
                    levels=Limit(3, 5, integer=True), W_start=Limit(0.5, 50.0),
-                   W_min=Limit(0.1, 50.0), L_factor=Limit(1.0, 4.0, low_inclusive=False)),
+                   W_min=Limit(0.1, 50.0), L_factor=Limit(1.0, 4.0, low_inclusive=False),
+                   orbit_dz=Limit(0.0, 2.0, low_inclusive=False,
+                                  why="coarsest grid of the periodic-orbit continuation"),
+                   orbit_levels=Limit(0, 4, integer=True,
+                                      why="orbit grids orbit_dz, orbit_dz/2, ... (0: no orbits)"),
+                   orbit_rtol=Limit(1e-12, 1e-5, why="integration tolerance of the shooting")),
        coverage=_COUETTE_COVERAGE)
 def couette_branch(p, ctx):
     """error_estimate: Richardson error of W_H in dz (order measured from three grids,
-    ×2) plus |W_H(L·L_factor) − W_H(L)| on the coarsest grid (the depth of the layer)."""
+    ×2) plus |W_H(L·L_factor) − W_H(L)| on the coarsest grid (the depth of the layer).
+
+    Periodic orbits (orbit_levels > 0): the stick-slip orbits are continued from the
+    Hopf point on the grid orbit_dz by shooting (:mod:`pde_granular.continuation.periodic`),
+    their fold W_fold refined on orbit_dz/2, orbit_dz/4; bistable_window = [W_H, W_fold]
+    with errors (W_fold: Richardson with the measured order ×2, plus the change with
+    rtol/10 and with L·L_factor on the coarsest orbit grid)."""
     from ..continuation import continuation
     from ..continuation.adapters import couette_problem
     from ..continuation.bifurcations import hopf_in_parameter
+    from ..continuation.periodic import orbit_branch_dict
 
     if not p["W_min"] < p["W_start"]:
         raise ParameterError(f"need W_min={p['W_min']:g} < W_start={p['W_start']:g}")
@@ -307,17 +432,58 @@ def couette_branch(p, ctx):
         "measured_order_hopf_W": cW["order"],
         "stress_at_hopf": h0.observables["S"],
         "bistable_window": None,
-        "bistable_window_note": "periodic-orbit continuation (the orbit branch's fold, the upper "
-                                "edge) is not computed here; the lower edge is hopf_W (the steady "
-                                "branch is stable for W > W_H); paper: 2.6–3.6",
+        "bistable_window_note": "orbits not computed (orbit_levels=0); the lower edge is hopf_W "
+                                "(the steady branch is stable for W > W_H); paper: 2.6–3.6",
         "W_bistable_paper": [2.6, 3.6],
         "branch": br.to_dict(),
         "error_estimate": err_W,
     }
-    attach_checks(result, check("hopf_W_coarsest", Ws[0], W_ref, tols[0], reference_error=1e-4,
-                                source="scenes.shear.hopf_point (same grid; brentq xtol 1e-4)",
-                                floor=1e-4))
+    recs = [check("hopf_W_coarsest", Ws[0], W_ref, tols[0], reference_error=1e-4,
+                  source="scenes.shear.hopf_point (same grid; brentq xtol 1e-4)", floor=1e-4)]
+    orb = None
+    if int(p["orbit_levels"]) > 0:
+        orb = _couette_orbits(p, Ws[0], S0, Gamma, L)
+        fold = orb.get("orbit_fold")
+        result.update(criticality=orb["criticality"],
+                      first_orbits_unstable=orb["first_orbits_unstable"],
+                      orbit_grids_dz=orb["orbit_grids_dz"],
+                      orbit_branch=orbit_branch_dict(orb["orbit_branch"]))
+        if fold is not None:
+            Wf, Tf = orb["orbit_fold_W_grids"], orb["orbit_fold_period_grids"]
+            extra = [orb.get(k, 0.0) for k in ("rtol_err_W", "depth_err_W")]
+            err_fold = (orb["grid_err_W"] + sum(extra) + fold.tolerance
+                        if orb["grid_err_W"] is not None else None)
+            err_T = (orb["grid_err_T"] + orb.get("rtol_err_T", 0.0) + orb.get("depth_err_T", 0.0)
+                     if orb["grid_err_T"] is not None else None)
+            result.update(
+                orbit_fold_W=Wf[-1], orbit_fold_W_error_estimate=err_fold,
+                orbit_fold_period=Tf[-1], orbit_fold_period_error_estimate=err_T,
+                orbit_fold_W_grids=Wf, orbit_fold_period_grids=Tf,
+                orbit_fold_convergence={"W": orb.get("conv_W"), "period": orb.get("conv_T")},
+                measured_order_orbit_fold_W=(orb.get("conv_W") or {}).get("order"),
+                orbit_fold_error_parts={k: orb.get(k) for k in ("grid_err_W", "rtol_err_W",
+                                                               "depth_err_W")},
+                bistable_window=[Ws[-1], Wf[-1]],
+                bistable_window_error=[err_W, err_fold],
+                bistable_window_note="[W_H, W_fold]: the sliding state is stable for W > W_H; "
+                                     "the subcritical Hopf point sheds unstable orbits that "
+                                     "turn at the fold W_fold into the stable stick-slip cycle",
+                W_bistable_sweep={"low": list(_SWEEP_LOW_RANGE), "high": _SWEEP_HIGH,
+                                  "high_error": _SWEEP_HIGH_ERR})
+            reason = "" if err_fold is not None else orb.get("orbit_note", "no grid error")
+            recs.append(check("orbit_fold_W_vs_sweep", Wf[-1], _SWEEP_HIGH,
+                              err_fold if err_fold is not None else 0.0,
+                              reference_error=_SWEEP_HIGH_ERR,
+                              source="couette-bifurcation sweep (dz=0.25, W step 0.1: "
+                                     "stick-slip at 3.6, decaying at 3.7)",
+                              reason=reason, floor=1e-4))
+        else:
+            result["bistable_window_note"] = orb.get("orbit_note")
+    attach_checks(result, *recs)
     result["branch_file"] = _save_branch(ctx, br, "couette_branch.h5")
+    if orb is not None:
+        result["orbit_branch_file"] = _save_branch(ctx, _strip_orbits(orb["orbit_branch"]),
+                                                   "couette_orbit_branch.h5")
 
     def draw(fig, ax):
         st = br.stable
@@ -326,6 +492,18 @@ def couette_branch(p, ctx):
         ax.plot(np.where(~st, br.param, np.nan), np.where(~st, S, np.nan), "C3--", label="unstable")
         ax.axvline(Ws[-1], color="k", ls=":", label=f"Hopf W_H={Ws[-1]:.5f}")
         ax.axvspan(2.6, 3.6, color="0.9", label="paper: bistable 2.6–3.6")
+        if orb is not None:
+            ob = orb["orbit_branch"]
+            ost = ob.stable
+            for key_, lab_ in (("S_max", "orbit S max"), ("S_min", "orbit S min")):
+                v_ = ob.observables[key_]
+                ax.plot(np.where(ost, ob.param, np.nan), np.where(ost, v_, np.nan), "C2-",
+                        label=f"stable {lab_}" if key_ == "S_max" else None)
+                ax.plot(np.where(~ost, ob.param, np.nan), np.where(~ost, v_, np.nan), "C1--",
+                        label=f"unstable {lab_}" if key_ == "S_max" else None)
+            if orb.get("orbit_fold") is not None:
+                ax.axvline(orb["orbit_fold_W_grids"][-1], color="m", ls=":",
+                           label=f"orbit fold W={orb['orbit_fold_W_grids'][-1]:.5f}")
         ax.set(xlabel="W", ylabel="S (sliding state)", title=f"Couette S0={S0:g}, Γ={Gamma:g}")
         ax.legend(fontsize=7)
 
@@ -356,8 +534,9 @@ def _detect_drum_hopf(s0, dx, kw, omega_start=0.5, omega_min=1e-4):
 @scene("drum-branch", "drum steady flow against Ω: Hopf point Ω_c (loss of steady flow) and "
        "its frequency; Ω_c(s0)",
        defaults=dict(s0=100.0, mu=0.2, beta=3.15, zeta0=0.2, dx=0.5, dx_detect=2.0, levels=3,
-                     omega_start=0.08, omega_min=0.01, s0_scan=[50.0, 100.0, 200.0]),
-       quick=dict(s0_scan=[]),
+                     omega_start=0.08, omega_min=0.01, s0_scan=[50.0, 100.0, 200.0],
+                     zeta0_scan=[0.1, 0.2, 0.4]),
+       quick=dict(s0_scan=[], zeta0_scan=[]),
        figure="Fig. drum2", caption="Steady drum flow z0(0) against Ω with its stability; below "
        "the Hopf point Ω_c the steady flow is unstable (avalanches).",
        paper="hysteretic transition between avalanches (low Ω) and steady flow; profiles shown "
@@ -371,14 +550,17 @@ def _detect_drum_hopf(s0, dx, kw, omega_start=0.5, omega_min=1e-4):
                    levels=Limit(3, 5, integer=True),
                    omega_start=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
                    omega_min=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
-                   s0_scan=Limit(10.0, 1000.0)))
+                   s0_scan=Limit(10.0, 1000.0),
+                   zeta0_scan=Limit(0.0, 10.0, low_inclusive=False,
+                                    why="wall-friction coefficients of the Ω_c(ζ0) scan")))
 def drum_branch(p, ctx):
     """The branch is continued on the grid dx_detect (Hopf points detected there), Ω_c is
     then refined on dx, dx/2, dx/4 (Newton at fixed Ω, Brent on Re λ).
     error_estimate: Richardson error of Ω_c in dx (order measured from those three grids,
     ×2) plus the location tolerance. The upwind convection makes the scheme first order,
     asymptotic only for dx ≲ 0.5 (the wall layer of ζ has width 1/ζ0 = 5). Ω_c(s0) of
-    ``s0_scan``: on grids dx and dx/2 with the order measured at s0."""
+    ``s0_scan``: on grids dx and dx/2 with the order measured at s0; Ω_c(ζ0) of
+    ``zeta0_scan`` (at s0) the same way."""
     from ..continuation import continuation
     from ..continuation.adapters import drum_problem
     from ..continuation.bifurcations import hopf_in_parameter
@@ -444,6 +626,32 @@ def drum_branch(p, ctx):
         except (ValueError, RuntimeError) as e:
             scan.append({"s0": s0, "hopf_omega": None, "error": str(e)})
     result["hopf_omega_vs_s0"] = scan
+    zscan = []
+    for z0 in p["zeta0_scan"]:
+        kz = dict(kw, zeta0=float(z0))
+        try:
+            guess = _detect_drum_hopf(p["s0"], p["dx_detect"], kz)
+
+            def refine_z(dx, om_guess, kz=kz):
+                pbf, _, startf = drum_problem(s0=p["s0"], dx=dx, **kz)
+                return hopf_in_parameter(pbf, startf(om_guess), 0.8 * om_guess,
+                                         1.25 * om_guess, keep="hi")
+
+            a = refine_z(p["dx"], guess)
+            b = refine_z(p["dx"] / 2, a.param)
+            err = richardson_error(a.param, b.param, order, safety=SAFETY)
+            # the same two grids at the scene's ζ0 differ by |om[0] − om[1]|: a change ten
+            # times larger means the bisection found different crossings on the two grids
+            # (several complex pairs cross close together, e.g. ζ0 = 0.1)
+            ok = abs(a.param - b.param) <= 10 * abs(om[0] - om[1])
+            zscan.append({"zeta0": float(z0), "hopf_omega": b.param, "hopf_omega_coarse": a.param,
+                          "hopf_frequency": b.frequency, "error_estimate": err,
+                          "grid_consistent": bool(ok),
+                          "note": "" if ok else "the two grids found different Hopf crossings: "
+                                                "the largest-Omega one is undetermined"})
+        except (ValueError, RuntimeError) as e:
+            zscan.append({"zeta0": float(z0), "hopf_omega": None, "error": str(e)})
+    result["hopf_omega_vs_zeta0"] = zscan
     result["branch_file"] = _save_branch(ctx, br, "drum_branch.h5")
 
     def draw(fig, ax):
