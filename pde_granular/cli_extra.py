@@ -4,7 +4,8 @@
     pde-granular resume FILE.h5 --check                     is this run resumable exactly?
     pde-granular show FILE.h5 [--json]                      what a trajectory (or sweep.h5) holds
     pde-granular plot FILE.h5 [--out PNG|DIR]               kymograph / snapshots / series;
-                                                            for sweep.h5: results vs parameter
+                                                            for sweep.h5: results vs parameter;
+                                                            for a *_branch.h5: the branch
     pde-granular sweep SCENE --grid key=start:stop:num ... [--set k=v] [--continuation|--back]
                        [--scheduler ADDRESS] [--workers N] [--out DIR] [--quick]
                        [--import MODULE] [--figures] [--json] [--quiet]
@@ -168,6 +169,14 @@ def _sweep_rows(path):
 
 
 def cmd_show(args) -> int:
+    if _is_branch_file(args.file):  # a continuation branch (``*_branch.h5``)
+        from .continuation import plot_branch
+
+        out = Path(args.out) if args.out else Path(args.file).with_suffix(".png")
+        if out.is_dir():
+            out = out / (Path(args.file).stem + ".png")
+        print(plot_branch(args.file, out))
+        return 0
     sweep = _sweep_rows(args.file) if Path(args.file).is_file() else None
     if sweep is not None:
         rows, scene = sweep
@@ -218,9 +227,30 @@ def _fmt(v) -> str:
     return f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
+def _is_branch_file(path) -> bool:
+    import h5py
+
+    path = Path(path)
+    if not path.is_file():
+        return False
+    try:
+        with h5py.File(path, "r") as f:
+            return "branch" in f and "data" not in f
+    except OSError:
+        return False
+
+
 def cmd_plot(args) -> int:
     from .plotting import plot_sweep, plot_trajectory
 
+    if _is_branch_file(args.file):  # a continuation branch (``*_branch.h5``)
+        from .continuation import plot_branch
+
+        out = Path(args.out) if args.out else Path(args.file).with_suffix(".png")
+        if out.is_dir():
+            out = out / (Path(args.file).stem + ".png")
+        print(plot_branch(args.file, out))
+        return 0
     sweep = _sweep_rows(args.file) if Path(args.file).is_file() else None
     if sweep is not None:
         files = plot_sweep(args.file, sweep[0], args.out, title=sweep[1])

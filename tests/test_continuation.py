@@ -379,3 +379,17 @@ def test_front_branch_carries_the_existence_limit_as_a_fold(tmp_path):
     assert fold.param == ref["value"] and fold.observables["V"] == ref["V0"]
     assert np.min(br.param) >= fold.param - fold.tolerance
     assert Branch.load(br.save(tmp_path / "f.h5")).first("fold").param == fold.param
+
+
+def test_plot_command_draws_a_branch_file(tmp_path):
+    """`pde-granular plot FILE_branch.h5` draws a stored continuation branch."""
+    from pde_granular.cli import main
+    from pde_granular.continuation.branch import Branch
+
+    p = np.linspace(-1.0, 1.0, 11)
+    br = Branch(param_name="p", param=p, norm=p**2, observables={"x": p},
+                eigenvalues=np.zeros((11, 1), complex), n_unstable=(p > 0).astype(int),
+                tangent_p=np.ones(11), special=[])
+    path = br.save(tmp_path / "toy_branch.h5")
+    assert main(["plot", str(path), "--out", str(tmp_path / "b.png")]) == 0
+    assert (tmp_path / "b.png").stat().st_size > 5000
