@@ -12,19 +12,27 @@ Models (one per file, named after the physics):
     VerticalShearPDE    Eqs. (op-eq1), (mcc)                       vertical_shear.py
 """
 
-from .version import __version__  # noqa: E402,F401
-
 from .couette import CouettePDE  # noqa: E402  Sec. V A
 from .deep_layer import DeepLayerPDE  # noqa: E402  Sec. IV A
 from .errors import GranularError, ParameterError, SimulationBlowUp  # noqa: E402
 from .order_parameter import OrderParameterPDE  # noqa: E402  Sec. II–III A
 from .rotating_drum import RotatingDrumPDE  # noqa: E402  Sec. IV C
 from .shallow_chute import ShallowChutePDE  # noqa: E402  Sec. III B–D
+from .version import __version__  # noqa: E402,F401
 from .vertical_shear import VerticalShearPDE  # noqa: E402  Sec. V B
 
-__all__ = ["GranularError", "ParameterError", "SimulationBlowUp", "OrderParameterPDE",
-           "ShallowChutePDE", "DeepLayerPDE", "RotatingDrumPDE", "CouettePDE",
-           "VerticalShearPDE", "open_run"]
+__all__ = [
+    "GranularError",
+    "ParameterError",
+    "SimulationBlowUp",
+    "OrderParameterPDE",
+    "ShallowChutePDE",
+    "DeepLayerPDE",
+    "RotatingDrumPDE",
+    "CouettePDE",
+    "VerticalShearPDE",
+    "open_run",
+]
 
 
 def __getattr__(name):  # lazy: the stored-run reader imports the storage layer

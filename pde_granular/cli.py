@@ -36,8 +36,16 @@ from .errors import CorruptedFileError, GranularError, ParameterError, Simulatio
 from .scenes import load_all
 from .scenes.registry import RunContext, parse_assignment
 
-__all__ = ["main", "build_parser", "exit_code", "EXIT_OK", "EXIT_FAILURES", "EXIT_BAD_INPUT",
-           "EXIT_BLOW_UP", "EXIT_DAMAGED_FILE"]
+__all__ = [
+    "main",
+    "build_parser",
+    "exit_code",
+    "EXIT_OK",
+    "EXIT_FAILURES",
+    "EXIT_BAD_INPUT",
+    "EXIT_BLOW_UP",
+    "EXIT_DAMAGED_FILE",
+]
 
 EXIT_OK, EXIT_FAILURES, EXIT_BAD_INPUT, EXIT_BLOW_UP, EXIT_DAMAGED_FILE = 0, 1, 2, 3, 4
 
@@ -52,16 +60,25 @@ def exit_code(err: BaseException) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="pde-granular", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="pde-granular",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = ap.add_subparsers(dest="command", required=True)
 
     sub.add_parser("list", help="list the scenes with one-line descriptions")
 
     run = sub.add_parser("run", help="run one scene")
     run.add_argument("scene")
-    run.add_argument("--set", dest="assign", action="append", default=[], metavar="KEY=VALUE",
-                     help="override a scene parameter (repeatable)")
+    run.add_argument(
+        "--set",
+        dest="assign",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scene parameter (repeatable)",
+    )
     run.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     run.add_argument("--out", type=Path, help="store the trajectory in this HDF5 file")
     run.add_argument("--outdir", type=Path, default=Path("out"), help="folder for figures")
@@ -75,11 +92,19 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--outdir", type=Path, default=Path("reproduction"))
     rep.add_argument("--only", nargs="*", help="restrict to these scenes")
     rep.add_argument("--quiet", action="store_true")
-    rep.add_argument("--store", action=argparse.BooleanOptionalAction, default=None,
-                     help="store each scene's trajectory (default: only with --quick)")
-    rep.add_argument("--coverage", action=argparse.BooleanOptionalAction, default=True,
-                     help="also run the fast coverage points of the reproduced scenes and put "
-                          "their table in the report (default: yes)")
+    rep.add_argument(
+        "--store",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="store each scene's trajectory (default: only with --quick)",
+    )
+    rep.add_argument(
+        "--coverage",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="also run the fast coverage points of the reproduced scenes and put "
+        "their table in the report (default: yes)",
+    )
 
     # later commands (resume, show, plot, sweep) register themselves here
     from . import cli_extra
@@ -101,13 +126,21 @@ def cmd_list(args) -> int:
 def cmd_run(args) -> int:
     overrides = dict(parse_assignment(a) for a in args.assign)
     quiet = args.quiet or args.json
-    ctx = RunContext(outdir=args.outdir, out=args.out, quiet=quiet, live=args.live,
-                     movie=args.movie)
+    ctx = RunContext(
+        outdir=args.outdir, out=args.out, quiet=quiet, live=args.live, movie=args.movie
+    )
     from .scenes.registry import run_scene_recorded
 
     frames = (Path(args.outdir) / "live") if args.live and not args.movie else None
-    result = run_scene_recorded(args.scene, overrides, ctx, quick=args.quick, live=args.live,
-                                movie=args.movie, frames_dir=frames)
+    result = run_scene_recorded(
+        args.scene,
+        overrides,
+        ctx,
+        quick=args.quick,
+        live=args.live,
+        movie=args.movie,
+        frames_dir=frames,
+    )
     if args.json:
         from .serialization import dumps_json
 
@@ -133,8 +166,10 @@ def check_scene_names(names) -> None:
     scenes = load_all()
     unknown = [n for n in names or () if n not in scenes]
     if unknown:
-        raise ParameterError(f"unknown scene(s) {', '.join(map(repr, unknown))}; available: "
-                             f"{', '.join(sorted(scenes))}")
+        raise ParameterError(
+            f"unknown scene(s) {', '.join(map(repr, unknown))}; available: "
+            f"{', '.join(sorted(scenes))}"
+        )
 
 
 def cmd_reproduce(args) -> int:
@@ -142,8 +177,14 @@ def cmd_reproduce(args) -> int:
 
     check_scene_names(args.only)
 
-    return reproduce(outdir=args.outdir, quick=args.quick, only=args.only, quiet=args.quiet,
-                     store=args.store, coverage=args.coverage)
+    return reproduce(
+        outdir=args.outdir,
+        quick=args.quick,
+        only=args.only,
+        quiet=args.quiet,
+        store=args.store,
+        coverage=args.coverage,
+    )
 
 
 def main(argv=None) -> int:

@@ -30,6 +30,7 @@ def _dumps(obj) -> str:
 
     return dumps_json(obj)
 
+
 HANDLERS: dict = {}
 
 
@@ -40,9 +41,12 @@ def add_commands(sub) -> None:
     p.add_argument("--t-end", type=float, help="new end time (default: the stored one)")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
-    p.add_argument("--check", action="store_true",
-                   help="do not continue FILE: resume a copy cut at half its frames and "
-                        "compare it with FILE (is this model resumable?)")
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="do not continue FILE: resume a copy cut at half its frames and "
+        "compare it with FILE (is this model resumable?)",
+    )
 
     p = sub.add_parser("show", help="print what a trajectory file holds")
     p.add_argument("file", type=Path)
@@ -54,7 +58,9 @@ def add_commands(sub) -> None:
 
     p = sub.add_parser("export", help="export a stored run (netCDF) or a sweep (CSV, netCDF)")
     p.add_argument("file", type=Path, help="trajectory FILE.h5, or a sweep output folder")
-    p.add_argument("--netcdf", type=Path, help="write CF-style netCDF 4 here (needs xarray, h5netcdf)")
+    p.add_argument(
+        "--netcdf", type=Path, help="write CF-style netCDF 4 here (needs xarray, h5netcdf)"
+    )
     p.add_argument("--csv", type=Path, help="sweeps: write the tidy table here")
 
     p = sub.add_parser("coverage", help="run the coverage points: error estimates vs true errors")
@@ -64,21 +70,42 @@ def add_commands(sub) -> None:
 
     p = sub.add_parser("sweep", help="run a scene over a parameter grid on Dask")
     p.add_argument("scene")
-    p.add_argument("--grid", action="append", required=True, metavar="KEY=START:STOP:NUM",
-                   help="parameter values (linspace, or KEY=v1,v2,...); repeatable")
-    p.add_argument("--set", dest="assign", action="append", default=[], metavar="KEY=VALUE",
-                   help="fixed parameter override (repeatable)")
+    p.add_argument(
+        "--grid",
+        action="append",
+        required=True,
+        metavar="KEY=START:STOP:NUM",
+        help="parameter values (linspace, or KEY=v1,v2,...); repeatable",
+    )
+    p.add_argument(
+        "--set",
+        dest="assign",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="fixed parameter override (repeatable)",
+    )
     p.add_argument("--scheduler", help="address of a running dask-distributed scheduler")
     p.add_argument("--workers", type=int, help="workers of the local cluster (default ≤ 2)")
-    p.add_argument("--continuation", action="store_true",
-                   help="run in order, each point starting from the previous final state")
-    p.add_argument("--back", action="store_true",
-                   help="continuation there and back again (hysteresis loops)")
+    p.add_argument(
+        "--continuation",
+        action="store_true",
+        help="run in order, each point starting from the previous final state",
+    )
+    p.add_argument(
+        "--back", action="store_true", help="continuation there and back again (hysteresis loops)"
+    )
     p.add_argument("--out", type=Path, default=None, help="output folder (default sweep-SCENE)")
     p.add_argument("--quick", action="store_true")
     p.add_argument("--figures", action="store_true", help="keep each point's figures")
-    p.add_argument("--import", dest="imports", action="append", default=[], metavar="MODULE",
-                   help="module registering extra scenes (imported on the workers too)")
+    p.add_argument(
+        "--import",
+        dest="imports",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="module registering extra scenes (imported on the workers too)",
+    )
     p.add_argument("--json", action="store_true")
     p.add_argument("--quiet", action="store_true")
 
@@ -94,10 +121,12 @@ def cmd_resume(args) -> int:
         if args.json:
             print(_dumps(r))
         else:
-            print(f"{args.file}: resumed from t={r['cut_at']:g}: {r['resumed_frames']}/{r['frames']} "
-                  f"frames, max |difference| {r['max_abs_diff']:.3g} (times {r['max_time_diff']:.2g}, "
-                  f"tracker series {r['max_tracker_diff']:.3g}), tolerance {r['tolerance']:.2g}: "
-                  f"{'OK' if r['ok'] else 'NOT RESUMABLE'}")
+            print(
+                f"{args.file}: resumed from t={r['cut_at']:g}: {r['resumed_frames']}/{r['frames']} "
+                f"frames, max |difference| {r['max_abs_diff']:.3g} (times {r['max_time_diff']:.2g}, "
+                f"tracker series {r['max_tracker_diff']:.3g}), tolerance {r['tolerance']:.2g}: "
+                f"{'OK' if r['ok'] else 'NOT RESUMABLE'}"
+            )
         return 0 if r["ok"] else 1
 
     final, info = resume(args.file, args.t_end, quiet=args.quiet or args.json)
@@ -107,11 +136,22 @@ def cmd_resume(args) -> int:
     complete = bool(info.get("complete"))
     notes = (info.get("resume") or {}).get("notes") or []
     if args.json:
-        print(_dumps({"file": str(args.file), "frames": n, "t_final": t, "complete": complete,
-                      "notes": notes}))
+        print(
+            _dumps(
+                {
+                    "file": str(args.file),
+                    "frames": n,
+                    "t_final": t,
+                    "complete": complete,
+                    "notes": notes,
+                }
+            )
+        )
     elif complete:
-        print(f"{args.file}: the run is complete ({n} frames up to t={t:g}); nothing to do "
-              f"(give a larger --t-end to continue it)")
+        print(
+            f"{args.file}: the run is complete ({n} frames up to t={t:g}); nothing to do "
+            f"(give a larger --t-end to continue it)"
+        )
     else:
         print(f"resumed {args.file}: now {n} frames up to t={t:g}")
         for note in notes:
@@ -121,19 +161,27 @@ def cmd_resume(args) -> int:
 
 def describe(path) -> dict:
     """Summary of a trajectory file (what ``show`` prints)."""
-    from .storage import open_trajectory, read_attributes, read_trackers
-
-    from .storage import verify_trajectory
+    from .storage import open_trajectory, read_attributes, read_trackers, verify_trajectory
 
     attrs = read_attributes(path)
     checked = verify_trajectory(path)  # every byte read back: a damaged file is an error
     store = open_trajectory(path)
     n = len(store)
-    out = {"file": str(path), "checksums": checked["checksums"], "status": attrs.get("status", "unknown (not written by pde-granular)"),
-           "scene": attrs.get("scene"), "params": attrs.get("params"), "seed": attrs.get("seed"),
-           "model": attrs.get("model"), "solver": attrs.get("solver"),
-           "t_range": attrs.get("t_range"), "frames": n, "versions": attrs.get("versions"),
-           "created": attrs.get("created"), "resumed": attrs.get("resumed")}
+    out = {
+        "file": str(path),
+        "checksums": checked["checksums"],
+        "status": attrs.get("status", "unknown (not written by pde-granular)"),
+        "scene": attrs.get("scene"),
+        "params": attrs.get("params"),
+        "seed": attrs.get("seed"),
+        "model": attrs.get("model"),
+        "solver": attrs.get("solver"),
+        "t_range": attrs.get("t_range"),
+        "frames": n,
+        "versions": attrs.get("versions"),
+        "created": attrs.get("created"),
+        "resumed": attrs.get("resumed"),
+    }
     if n:
         times = np.asarray(store.times[:n])
         out["times"] = [float(times[0]), float(times[-1])]
@@ -143,13 +191,20 @@ def describe(path) -> dict:
         desc = []
         for i, f in enumerate(fields):
             d = np.asarray(f.data)
-            entry = {"label": f.label or f"field {i}", "type": type(f).__name__,
-                     "min": float(np.min(d)), "max": float(np.max(d)), "mean": float(np.mean(d))}
+            entry = {
+                "label": f.label or f"field {i}",
+                "type": type(f).__name__,
+                "min": float(np.min(d)),
+                "max": float(np.max(d)),
+                "mean": float(np.mean(d)),
+            }
             entry["uniform"] = bool(np.ptp(d) == 0)
             desc.append(entry)
         out["fields_at_last_frame"] = desc
     store.close()
-    out["trackers"] = {name: {k: len(v) for k, v in d.items()} for name, d in read_trackers(path).items()}
+    out["trackers"] = {
+        name: {k: len(v) for k, v in d.items()} for name, d in read_trackers(path).items()
+    }
     return out
 
 
@@ -183,9 +238,15 @@ def cmd_show(args) -> int:
         if args.json:
             print(_dumps({"file": str(args.file), "scene": scene, "rows": rows}))
             return 0
-        keys = [k for k in rows[0] if all(not isinstance(r.get(k), (list, dict)) for r in rows)] if rows else []
-        print(f"{args.file}: sweep of scene {scene}, {len(rows)} points "
-              f"({sum(r['status'] == 'ok' for r in rows)} ok)")
+        keys = (
+            [k for k in rows[0] if all(not isinstance(r.get(k), (list, dict)) for r in rows)]
+            if rows
+            else []
+        )
+        print(
+            f"{args.file}: sweep of scene {scene}, {len(rows)} points "
+            f"({sum(r['status'] == 'ok' for r in rows)} ok)"
+        )
         print("  " + "  ".join(f"{k:>12.12}" for k in keys))
         for r in rows:
             print("  " + "  ".join(f"{_fmt(r.get(k)):>12.12}" for k in keys))
@@ -194,12 +255,16 @@ def cmd_show(args) -> int:
     if args.json:
         print(_dumps(d))
         return 0
-    print(f"{d['file']}: {d['frames']} frames, status {d['status']}, "
-          f"{'checksums verified' if d['checksums'] else 'read back (no checksums stored)'}")
+    print(
+        f"{d['file']}: {d['frames']} frames, status {d['status']}, "
+        f"{'checksums verified' if d['checksums'] else 'read back (no checksums stored)'}"
+    )
     for key in ("scene", "params", "t_range"):
         if d.get(key) is not None:
             print(f"  {key}: {d[key]}")
-    print(f"  seed: {d['seed']}" if d.get("seed") is not None else "  seed: none (deterministic run)")
+    print(
+        f"  seed: {d['seed']}" if d.get("seed") is not None else "  seed: none (deterministic run)"
+    )
     if d.get("times"):
         print(f"  stored times: {d['times'][0]:g} … {d['times'][1]:g}")
     if d.get("model"):
@@ -212,8 +277,10 @@ def cmd_show(args) -> int:
         if f["uniform"]:
             print(f"  field {f['label']} ({f['type']}, uniform = scalar variable): {f['mean']:.6g}")
         else:
-            print(f"  field {f['label']} ({f['type']}): min {f['min']:.6g}, max {f['max']:.6g}, "
-                  f"mean {f['mean']:.6g} at the last frame")
+            print(
+                f"  field {f['label']} ({f['type']}): min {f['min']:.6g}, max {f['max']:.6g}, "
+                f"mean {f['mean']:.6g} at the last frame"
+            )
     for name, cols in d.get("trackers", {}).items():
         print(f"  tracker {name}: " + ", ".join(f"{k}[{v}]" for k, v in cols.items()))
     if d.get("resumed"):
@@ -269,11 +336,20 @@ def cmd_sweep(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers={args.workers} must be >= 1")
     out = args.out or Path(f"sweep-{args.scene}")
-    summary = run_sweep(args.scene, args.grid, out, fixed=fixed, scheduler=args.scheduler,
-                        n_workers=args.workers, continuation=args.continuation, back=args.back,
-                        quick=args.quick,
-                        imports=args.imports, figures=args.figures,
-                        quiet=args.quiet or args.json)
+    summary = run_sweep(
+        args.scene,
+        args.grid,
+        out,
+        fixed=fixed,
+        scheduler=args.scheduler,
+        n_workers=args.workers,
+        continuation=args.continuation,
+        back=args.back,
+        quick=args.quick,
+        imports=args.imports,
+        figures=args.figures,
+        quiet=args.quiet or args.json,
+    )
     if args.json:
         print(_dumps({k: v for k, v in summary.items() if k != "rows"}))
     elif summary["failed"]:
@@ -313,8 +389,11 @@ def optional_import_netcdf():
 def cmd_coverage(args) -> int:
     from .coverage import coverage_table, format_table, write_table
 
-    rows = coverage_table(slow=None if args.slow else False, only=args.only,
-                          progress=lambda pid: print(f"[coverage] {pid}", file=sys.stderr, flush=True))
+    rows = coverage_table(
+        slow=None if args.slow else False,
+        only=args.only,
+        progress=lambda pid: print(f"[coverage] {pid}", file=sys.stderr, flush=True),
+    )
     js, md = write_table(rows, args.outdir)
     print(format_table(rows))
     bad = sum(not r["passed"] for r in rows)
@@ -322,5 +401,13 @@ def cmd_coverage(args) -> int:
     return 1 if bad else 0
 
 
-HANDLERS.update({"resume": cmd_resume, "show": cmd_show, "plot": cmd_plot, "sweep": cmd_sweep,
-                 "export": cmd_export, "coverage": cmd_coverage})
+HANDLERS.update(
+    {
+        "resume": cmd_resume,
+        "show": cmd_show,
+        "plot": cmd_plot,
+        "sweep": cmd_sweep,
+        "export": cmd_export,
+        "coverage": cmd_coverage,
+    }
+)

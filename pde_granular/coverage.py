@@ -24,8 +24,15 @@ from pathlib import Path
 from .scenes import load_all
 from .scenes.registry import CoveragePoint, RunContext, run_scene
 
-__all__ = ["coverage_points", "run_point", "judge", "coverage_table", "format_table",
-           "write_table", "UPPER_FACTOR"]
+__all__ = [
+    "coverage_points",
+    "run_point",
+    "judge",
+    "coverage_table",
+    "format_table",
+    "write_table",
+    "UPPER_FACTOR",
+]
 
 #: the estimate may be at most this many times the true error (plus the floor)
 UPPER_FACTOR = 10.0
@@ -59,10 +66,17 @@ def judge(rec: dict, floor: float = 0.0) -> tuple[bool, float | None, str]:
     ref_err = float(rec.get("reference_error") or 0.0)
     ratio = est / true if true > 0 else math.inf
     if true > est + ref_err:
-        return False, ratio, f"true error {true:.3g} exceeds the estimate {est:.3g} (+{ref_err:.3g})"
+        return (
+            False,
+            ratio,
+            f"true error {true:.3g} exceeds the estimate {est:.3g} (+{ref_err:.3g})",
+        )
     if est > UPPER_FACTOR * true + floor:
-        return False, ratio, (f"estimate {est:.3g} > {UPPER_FACTOR:g} × true error {true:.3g} "
-                              f"+ floor {floor:.3g}")
+        return (
+            False,
+            ratio,
+            (f"estimate {est:.3g} > {UPPER_FACTOR:g} × true error {true:.3g} + floor {floor:.3g}"),
+        )
     return True, ratio, ""
 
 
@@ -74,18 +88,38 @@ def run_point(name: str, point: CoveragePoint) -> list[dict]:
     rows = []
     checks = res.get("checks") or []
     if not checks:
-        return [{"scene": name, "point": point_id(name, point), "quantity": "—", "passed": False,
-                 "reason": "the scene returned no checks", "wall_time_s": wall}]
+        return [
+            {
+                "scene": name,
+                "point": point_id(name, point),
+                "quantity": "—",
+                "passed": False,
+                "reason": "the scene returned no checks",
+                "wall_time_s": wall,
+            }
+        ]
     for rec in checks:
         ok, ratio, reason = judge(rec, point.floor)
-        rows.append({"scene": name, "point": point_id(name, point), "params": point.params,
-                     "quantity": rec["quantity"], "units": rec.get("units", ""),
-                     "value": rec.get("value"), "reference": rec.get("reference"),
-                     "source": rec.get("source", ""), "estimate": rec.get("error"),
-                     "true_error": rec.get("true_error"), "ratio": ratio,
-                     "floor": max(point.floor, float(rec.get("floor") or 0.0)),
-                     "status": rec.get("status"), "passed": ok, "reason": reason,
-                     "wall_time_s": wall})
+        rows.append(
+            {
+                "scene": name,
+                "point": point_id(name, point),
+                "params": point.params,
+                "quantity": rec["quantity"],
+                "units": rec.get("units", ""),
+                "value": rec.get("value"),
+                "reference": rec.get("reference"),
+                "source": rec.get("source", ""),
+                "estimate": rec.get("error"),
+                "true_error": rec.get("true_error"),
+                "ratio": ratio,
+                "floor": max(point.floor, float(rec.get("floor") or 0.0)),
+                "status": rec.get("status"),
+                "passed": ok,
+                "reason": reason,
+                "wall_time_s": wall,
+            }
+        )
     return rows
 
 
@@ -98,8 +132,15 @@ def coverage_table(*, slow: bool | None = False, only=None, progress=None) -> li
         try:
             rows += run_point(name, point)
         except Exception as err:  # noqa: BLE001 - one failing point must not hide the others
-            rows.append({"scene": name, "point": point_id(name, point), "quantity": "—",
-                         "passed": False, "reason": f"{type(err).__name__}: {err}"})
+            rows.append(
+                {
+                    "scene": name,
+                    "point": point_id(name, point),
+                    "quantity": "—",
+                    "passed": False,
+                    "reason": f"{type(err).__name__}: {err}",
+                }
+            )
     return rows
 
 
@@ -113,13 +154,17 @@ def _g(x, fmt=".3g"):
 
 def format_table(rows: list[dict]) -> str:
     """The coverage table as Markdown."""
-    lines = ["| point | quantity | ours | reference | estimate | true error | estimate / true | passed |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| point | quantity | ours | reference | estimate | true error | estimate / true | passed |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         ok = "yes" if r.get("passed") else f"**no**: {r.get('reason', '')}"
-        lines.append(f"| {r['point']} | {r['quantity']} | {_g(r.get('value'), '.6g')} | "
-                     f"{_g(r.get('reference'), '.6g')} | {_g(r.get('estimate'))} | "
-                     f"{_g(r.get('true_error'))} | {_g(r.get('ratio'), '.2f')} | {ok} |")
+        lines.append(
+            f"| {r['point']} | {r['quantity']} | {_g(r.get('value'), '.6g')} | "
+            f"{_g(r.get('reference'), '.6g')} | {_g(r.get('estimate'))} | "
+            f"{_g(r.get('true_error'))} | {_g(r.get('ratio'), '.2f')} | {ok} |"
+        )
     return "\n".join(lines)
 
 

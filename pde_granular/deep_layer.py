@@ -18,8 +18,16 @@ from .closures import convection_G_definition, convection_G_tanh, flux_f, source
 from .errors import ParameterError, check_finite, check_positive
 from .model_base import GranularPDE
 
-__all__ = ["DeepLayerPDE", "SubcycledEulerSolver", "CONVECTION_FORMS", "z0_rates",
-           "positivity_dt", "stable_substep", "exp_euler_substep", "advance_outer_step"]
+__all__ = [
+    "DeepLayerPDE",
+    "SubcycledEulerSolver",
+    "CONVECTION_FORMS",
+    "z0_rates",
+    "positivity_dt",
+    "stable_substep",
+    "exp_euler_substep",
+    "advance_outer_step",
+]
 
 _PI2 = math.pi**2
 
@@ -37,6 +45,7 @@ CONVECTION_FORMS = {"G1": 0, "definition": 1, "none": 2}
 #   (flux form of δ_t = c ∂x² f(z0), Eq. (delta) with c = μβ/3; f is odd, so the
 #   Dirichlet ghost gives f = 0, i.e. zero mass flux J, on the wall face).
 # ---------------------------------------------------------------------------------------
+
 
 @numba.njit(cache=True)
 def _G(z0, conv):
@@ -160,8 +169,16 @@ def advance_outer_step(data, dt, inv_dx, mu, beta, conv, bc, omega, reg, safety,
     return k
 
 
-def positivity_dt(dx: float, mu: float, beta: float, z0_max: float, *, dirichlet: bool,
-                  convection: str = "G1", delta_min: float = 0.0) -> float:
+def positivity_dt(
+    dx: float,
+    mu: float,
+    beta: float,
+    z0_max: float,
+    *,
+    dirichlet: bool,
+    convection: str = "G1",
+    delta_min: float = 0.0,
+) -> float:
     """Largest explicit-Euler step that keeps z0 ≥ 0 and the δ diffusion stable.
 
     Positivity of z0 (all coefficients of the explicit update non-negative): with the
@@ -286,14 +303,16 @@ class DeepLayerPDE(GranularPDE):
 
     field_names = ("z0", "delta")
 
-    def __init__(self, mu: float = 0.2, beta: float = 3.15, *, convection: str = "G1",
-                 bc: str = "neumann"):
+    def __init__(
+        self, mu: float = 0.2, beta: float = 3.15, *, convection: str = "G1", bc: str = "neumann"
+    ):
         super().__init__()
         self.mu = check_positive("mu", mu)
         self.beta = check_positive("beta", beta)
         if convection not in CONVECTION_FORMS:
-            raise ParameterError(f"convection={convection!r} must be one of "
-                                 f"{', '.join(CONVECTION_FORMS)}")
+            raise ParameterError(
+                f"convection={convection!r} must be one of {', '.join(CONVECTION_FORMS)}"
+            )
         if bc not in ("neumann", "periodic"):
             raise ParameterError(f"bc={bc!r} must be 'neumann' or 'periodic'")
         self.convection = convection
@@ -304,8 +323,10 @@ class DeepLayerPDE(GranularPDE):
     @property
     def expression(self) -> str:
         g = {"G1": "G1(z0)", "definition": "G_def(z0)", "none": "0"}[self.convection]
-        return (f"d_t z0 = lap(z0) + F(z0, delta) - {self.mu:g}*{g}*d_x z0; "
-                f"d_t delta = {self.mu * self.beta / 3:g} * lap(z0*(z0^2 + 2 pi^2))")
+        return (
+            f"d_t z0 = lap(z0) + F(z0, delta) - {self.mu:g}*{g}*d_x z0; "
+            f"d_t delta = {self.mu * self.beta / 3:g} * lap(z0*(z0^2 + 2 pi^2))"
+        )
 
     @property
     def _bc_code(self) -> int:
@@ -313,8 +334,15 @@ class DeepLayerPDE(GranularPDE):
 
     def max_dt(self, dx: float, z0_max: float, delta_min: float = 0.0) -> float:
         """Explicit-Euler bound keeping z0 ≥ 0 and δ stable (see :func:`positivity_dt`)."""
-        return positivity_dt(dx, self.mu, self.beta, z0_max, dirichlet=self._bc_code == 2,
-                             convection=self.convection, delta_min=delta_min)
+        return positivity_dt(
+            dx,
+            self.mu,
+            self.beta,
+            z0_max,
+            dirichlet=self._bc_code == 2,
+            convection=self.convection,
+            delta_min=delta_min,
+        )
 
     def _outer_args(self, state):
         """(omega, reg) of the δ equation: 0 and zeros for the open chute."""
@@ -335,8 +363,7 @@ class DeepLayerPDE(GranularPDE):
         @numba.njit
         def advance(data, dt):
             tmp = np.empty((2, n))
-            return advance_outer_step(data, dt, inv_dx, mu, beta, conv, bc, omega, reg,
-                                      safety, tmp)
+            return advance_outer_step(data, dt, inv_dx, mu, beta, conv, bc, omega, reg, safety, tmp)
 
         return advance
 
@@ -347,7 +374,8 @@ class DeepLayerPDE(GranularPDE):
         if dt > bound:
             raise ParameterError(
                 f"dt={dt:g} is too large for dx={dx:g}, z0_max={z0_max:g}: explicit Euler "
-                f"needs dt <= {bound:.4g} (z0 >= 0 and stable diffusion of delta)")
+                f"needs dt <= {bound:.4g} (z0 >= 0 and stable diffusion of delta)"
+            )
         return dt
 
     # -- states -----------------------------------------------------------------------
@@ -357,9 +385,16 @@ class DeepLayerPDE(GranularPDE):
         n = max(int(round(L / dx)), 4)
         return CartesianGrid([[0.0, L]], n, periodic=self.bc == "periodic")
 
-    def initial_state(self, grid: CartesianGrid, *, delta0: float, z0_background: float = 1e-6,
-                      bump_amplitude: float = 3.0, bump_x: float | None = None,
-                      bump_width: float = 10.0) -> FieldCollection:
+    def initial_state(
+        self,
+        grid: CartesianGrid,
+        *,
+        delta0: float,
+        z0_background: float = 1e-6,
+        bump_amplitude: float = 3.0,
+        bump_x: float | None = None,
+        bump_width: float = 10.0,
+    ) -> FieldCollection:
         """Uniform slope δ0 and a tiny fluidized depth plus a Gaussian bump of z0 at
         `bump_x` (the localized perturbation that triggers an avalanche)."""
         delta0 = check_finite("delta0", delta0)
@@ -369,9 +404,13 @@ class DeepLayerPDE(GranularPDE):
         x = grid.axes_coords[0]
         if bump_x is None:
             bump_x = 0.5 * (x[0] + x[-1])
-        z0 = z0_background + bump_amplitude * np.exp(-((x - bump_x) / bump_width) ** 2)
-        return FieldCollection([ScalarField(grid, z0, label="z0"),
-                                ScalarField(grid, np.full_like(x, delta0), label="delta")])
+        z0 = z0_background + bump_amplitude * np.exp(-(((x - bump_x) / bump_width) ** 2))
+        return FieldCollection(
+            [
+                ScalarField(grid, z0, label="z0"),
+                ScalarField(grid, np.full_like(x, delta0), label="delta"),
+            ]
+        )
 
     def surface_height(self, state, delta0: float) -> np.ndarray:
         """h(x) − h(x_0) from ∂x h = −(δ − δ0)/β (Eq. beta), trapezoidal."""
@@ -397,8 +436,11 @@ class DeepLayerPDE(GranularPDE):
     def _rates_numpy(self, z0, delta, gl, gr, inv_dx, extra_delta_rate=0.0):
         """NumPy reference of the kernels (readable; used by evolution_rate)."""
         zz = np.concatenate([[gl], z0, [gr]])
-        v = self.mu * {"G1": convection_G_tanh, "definition": convection_G_definition,
-                       "none": lambda z: np.zeros_like(z)}[self.convection](z0)
+        v = self.mu * {
+            "G1": convection_G_tanh,
+            "definition": convection_G_definition,
+            "none": lambda z: np.zeros_like(z),
+        }[self.convection](z0)
         back = (zz[1:-1] - zz[:-2]) * inv_dx
         fwd = (zz[2:] - zz[1:-1]) * inv_dx
         adv = np.where(v >= 0, v * back, v * fwd)

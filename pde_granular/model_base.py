@@ -58,11 +58,13 @@ class GranularPDE(PDEBase):
     def spec(self) -> dict:
         """JSON-serialisable description: ``{"class": "module.Class", "kwargs": {...}}``."""
         cls = type(self)
-        return {"class": f"{cls.__module__}.{cls.__qualname__}",
-                "kwargs": _to_json(getattr(self, "_spec_kwargs", {}))}
+        return {
+            "class": f"{cls.__module__}.{cls.__qualname__}",
+            "kwargs": _to_json(getattr(self, "_spec_kwargs", {})),
+        }
 
     @staticmethod
-    def from_spec(spec: dict) -> "GranularPDE":
+    def from_spec(spec: dict) -> GranularPDE:
         """Rebuild a model from :meth:`spec` output."""
         module, _, name = spec["class"].rpartition(".")
         cls = getattr(importlib.import_module(module), name)
@@ -85,13 +87,19 @@ class GranularPDE(PDEBase):
         """
         from .errors import ParameterError
 
-        if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating, np.integer)) \
-                or not np.isfinite(dt) or dt <= 0:
+        if (
+            isinstance(dt, bool)
+            or not isinstance(dt, (int, float, np.floating, np.integer))
+            or not np.isfinite(dt)
+            or dt <= 0
+        ):
             raise ParameterError(f"dt={dt!r} must be a finite number > 0")
         limit = getattr(self, "max_stable_dt", None)
         if callable(limit):
             lim = float(limit(grid))
             if dt > lim * (1 + 1e-12):
-                raise ParameterError(f"dt={dt:g} exceeds the explicit stability limit "
-                                     f"{lim:g} of {type(self).__name__} on this grid")
+                raise ParameterError(
+                    f"dt={dt:g} exceeds the explicit stability limit "
+                    f"{lim:g} of {type(self).__name__} on this grid"
+                )
         return float(dt)

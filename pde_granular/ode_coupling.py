@@ -33,7 +33,7 @@ compose these into the rates of the whole collection.
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numba
 import numpy as np
@@ -59,17 +59,21 @@ class ODECoupledPDE(GranularPDE):
     def n_scalars(self) -> int:
         return len(self.ode_scalars)
 
-    def make_state(self, grid, fields: Sequence, scalars: Mapping[str, float] | Sequence[float]
-                   ) -> FieldCollection:
+    def make_state(
+        self, grid, fields: Sequence, scalars: Mapping[str, float] | Sequence[float]
+    ) -> FieldCollection:
         """State collection from field data (fields, arrays or numbers) and scalar values."""
         if len(fields) != self.n_fields:
-            raise ValueError(f"expected {self.n_fields} fields {self.pde_fields}, got {len(fields)}")
+            raise ValueError(
+                f"expected {self.n_fields} fields {self.pde_fields}, got {len(fields)}"
+            )
         values = self._scalar_values(scalars)
         out = []
         for name, f in zip(self.pde_fields, fields):
             data = f.data if isinstance(f, ScalarField) else f
-            out.append(ScalarField(grid, np.array(np.broadcast_to(data, grid.shape), float),
-                                   label=name))
+            out.append(
+                ScalarField(grid, np.array(np.broadcast_to(data, grid.shape), float), label=name)
+            )
         for name, v in zip(self.ode_scalars, values):
             out.append(ScalarField(grid, float(v), label=name))
         return FieldCollection(out)
@@ -120,7 +124,9 @@ class ODECoupledPDE(GranularPDE):
     def compress(self, data: np.ndarray) -> np.ndarray:
         """Reduced vector [field values..., one value per scalar] of a state array."""
         nf = self.n_fields
-        return np.concatenate([data[:nf].ravel(), [data[nf + k].flat[0] for k in range(self.n_scalars)]])
+        return np.concatenate(
+            [data[:nf].ravel(), [data[nf + k].flat[0] for k in range(self.n_scalars)]]
+        )
 
     def expand(self, y: np.ndarray, shape) -> np.ndarray:
         """Inverse of :meth:`compress` (scalars broadcast to uniform fields)."""
@@ -148,7 +154,9 @@ class ODECoupledPDE(GranularPDE):
     def field_rates(self, fields: list, scalars: dict, t: float) -> list:  # pragma: no cover
         raise NotImplementedError
 
-    def scalar_rates(self, fields: list, scalars: dict, t: float) -> Sequence[float]:  # pragma: no cover
+    def scalar_rates(
+        self, fields: list, scalars: dict, t: float
+    ) -> Sequence[float]:  # pragma: no cover
         raise NotImplementedError
 
     def make_field_rates(self, state, backend):  # pragma: no cover
@@ -164,9 +172,14 @@ class ODECoupledPDE(GranularPDE):
         frates = self.field_rates(fields, scalars, t)
         srates = self.scalar_rates(fields, scalars, t)
         grid = state.grid
-        out = [ScalarField(grid, np.asarray(r.data if hasattr(r, "data") else r, float)
-                           * np.ones(grid.shape), label=n)
-               for n, r in zip(self.pde_fields, frates)]
+        out = [
+            ScalarField(
+                grid,
+                np.asarray(r.data if hasattr(r, "data") else r, float) * np.ones(grid.shape),
+                label=n,
+            )
+            for n, r in zip(self.pde_fields, frates)
+        ]
         out += [ScalarField(grid, float(r), label=n) for n, r in zip(self.ode_scalars, srates)]
         return FieldCollection(out)
 
@@ -205,13 +218,19 @@ from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, DenseOutput, Radau  
 
 #: the SciPy integrators ``method=`` may name (the public classes, not SciPy's private
 #: table of methods)
-SCIPY_METHODS = {"BDF": BDF, "Radau": Radau, "RK23": RK23, "RK45": RK45, "DOP853": DOP853,
-                 "LSODA": LSODA}
+SCIPY_METHODS = {
+    "BDF": BDF,
+    "Radau": Radau,
+    "RK23": RK23,
+    "RK45": RK45,
+    "DOP853": DOP853,
+    "LSODA": LSODA,
+}
 
 #: attributes of a SciPy integrator that its constructor rebuilds (functions, identity)
 _REBUILT = frozenset({"fun", "fun_single", "fun_vectorized", "_fun", "jac", "lu", "solve_lu", "I"})
 
-_SOURCES: "weakref.WeakValueDictionary[int, ContinuousScipySolver]" = weakref.WeakValueDictionary()
+_SOURCES: weakref.WeakValueDictionary[int, ContinuousScipySolver] = weakref.WeakValueDictionary()
 _KEYS = itertools.count(1)
 
 
@@ -272,12 +291,15 @@ class ContinuousScipySolver(ScipySolver):
         method = params.pop("method", "BDF")
         if isinstance(method, str):
             if method not in SCIPY_METHODS:
-                raise ParameterError(f"method={method!r} unknown; allowed: {', '.join(SCIPY_METHODS)}")
+                raise ParameterError(
+                    f"method={method!r} unknown; allowed: {', '.join(SCIPY_METHODS)}"
+                )
             cls = SCIPY_METHODS[method]
         else:
             cls = method
-        self.info.update(dt=dt, steps=0, nfev=0, njev=0, nlu=0, restarts=0, stochastic=False,
-                         method=str(method))
+        self.info.update(
+            dt=dt, steps=0, nfev=0, njev=0, nlu=0, restarts=0, stochastic=False, method=str(method)
+        )
         self._select_backend(state)
         backend = self.backend
         eq = self.pde
@@ -342,14 +364,21 @@ class ContinuousScipySolver(ScipySolver):
 
         def stepper(state, t_start, t_end):
             integ = holder["integ"]
-            if (integ is None or holder["last"] is None
-                    or not np.array_equal(state.data, holder["last"])):
+            if (
+                integ is None
+                or holder["last"] is None
+                or not np.array_equal(state.data, holder["last"])
+            ):
                 if integ is not None:
                     self._sync(integ)  # fold the old integrator's counts into the totals
                 start(state.data, t_start)
                 integ = holder["integ"]
-                self._base = (self.info["steps"], self.info["nfev"], self.info["njev"],
-                              self.info["nlu"])
+                self._base = (
+                    self.info["steps"],
+                    self.info["nfev"],
+                    self.info["njev"],
+                    self.info["nlu"],
+                )
             while integ.t < t_end:
                 with np.errstate(over="ignore", invalid="ignore"):  # rejected trial iterates
                     msg = integ.step()
@@ -367,8 +396,9 @@ class ContinuousScipySolver(ScipySolver):
         ck = self._restart
         if ck and ck.get("state") is not None:
             if ck.get("method") != getattr(cls, "__name__", None):
-                raise ParameterError(f"the checkpoint is of method {ck.get('method')!r}, the run "
-                                     f"uses {method!r}")
+                raise ParameterError(
+                    f"the checkpoint is of method {ck.get('method')!r}, the run uses {method!r}"
+                )
             restore(ck)
             holder["last"] = state.data.copy()  # the stored frame the run continues from
             self._base = (0, 0, 0, 0)
@@ -402,12 +432,18 @@ class ContinuousScipySolver(ScipySolver):
         holder = self._holder
         integ = holder["integ"] if holder else None
         if integ is None:
-            return {"kind": "scipy-continuous", "state": None}  # not started: a fresh start is exact
+            return {
+                "kind": "scipy-continuous",
+                "state": None,
+            }  # not started: a fresh start is exact
         if isinstance(integ, LSODA):
-            return {"kind": "scipy-continuous", "state": None,
-                    "unsupported": "SciPy's LSODA keeps its state in Fortran work arrays that "
-                                   "are not exposed: the resumed run restarts its step-size "
-                                   "control (agreement to rtol, not exact)"}
+            return {
+                "kind": "scipy-continuous",
+                "state": None,
+                "unsupported": "SciPy's LSODA keeps its state in Fortran work arrays that "
+                "are not exposed: the resumed run restarts its step-size "
+                "control (agreement to rtol, not exact)",
+            }
         from scipy.sparse import issparse
 
         matrices = {id(r): A for r, A in self._lu_inputs.values()}
@@ -422,14 +458,19 @@ class ContinuousScipySolver(ScipySolver):
             elif isinstance(v, np.ndarray) or issparse(v):
                 saved[k] = v
             elif isinstance(v, DenseOutput):
-                saved[k] = {"__dense__": f"{type(v).__module__}:{type(v).__qualname__}",
-                            "vars": dict(vars(v))}
+                saved[k] = {
+                    "__dense__": f"{type(v).__module__}:{type(v).__qualname__}",
+                    "vars": dict(vars(v)),
+                }
             elif callable(v):
                 continue
             else:
-                return {"kind": "scipy-continuous", "state": None,
-                        "unsupported": f"the {type(integ).__name__} attribute {k!r} "
-                                       f"({type(v).__name__}) cannot be stored: restart"}
+                return {
+                    "kind": "scipy-continuous",
+                    "state": None,
+                    "unsupported": f"the {type(integ).__name__} attribute {k!r} "
+                    f"({type(v).__name__}) cannot be stored: restart",
+                }
         return {"kind": "scipy-continuous", "method": type(integ).__name__, "state": saved}
 
     @staticmethod
@@ -451,8 +492,12 @@ class ContinuousScipySolver(ScipySolver):
                 obj.__dict__.update(v["vars"])
                 v = obj
             current = getattr(integ, k, None)
-            if (isinstance(v, np.ndarray) and isinstance(current, np.ndarray)
-                    and current.shape == v.shape and current.dtype == v.dtype):
+            if (
+                isinstance(v, np.ndarray)
+                and isinstance(current, np.ndarray)
+                and current.shape == v.shape
+                and current.dtype == v.dtype
+            ):
                 current[...] = v  # in place: keeps views between attributes (DOP853's K)
             else:
                 setattr(integ, k, v)

@@ -81,7 +81,8 @@ def _rhs_2d(full, delta, v, has_v, dx, dy, out):
         for j in range(ny):
             c = full[i + 1, j + 1]
             lap = (full[i, j + 1] - 2.0 * c + full[i + 2, j + 1]) * ix2 + (
-                full[i + 1, j] - 2.0 * c + full[i + 1, j + 2]) * iy2
+                full[i + 1, j] - 2.0 * c + full[i + 1, j + 2]
+            ) * iy2
             r = lap + op_reaction(c, delta[i, j])
             if has_v:
                 vx = v[0, i, j]
@@ -160,14 +161,18 @@ class OrderParameterPDE(GranularPDE):
     def validate_grid(self, grid) -> None:
         if not isinstance(grid, CartesianGrid):
             raise ParameterError(
-                f"OrderParameterPDE needs a CartesianGrid (1D z or 2D x,z), got {type(grid).__name__}")
+                f"OrderParameterPDE needs a CartesianGrid (1D z or 2D x,z), got {type(grid).__name__}"
+            )
         if grid.num_axes not in (1, 2):
-            raise ParameterError(f"grid dimension {grid.num_axes} not supported; allowed: 1 (z) or 2 (x, z)")
+            raise ParameterError(
+                f"grid dimension {grid.num_axes} not supported; allowed: 1 (z) or 2 (x, z)"
+            )
         for name, d in zip("xz" if grid.num_axes == 2 else "z", grid.discretization):
             if d > self.max_dx:
                 raise ParameterError(
                     f"grid spacing d{name}={d:g} too coarse: the solid/fluid front has width "
-                    f"√8≈2.83 and needs d{name} <= max_dx={self.max_dx:g}")
+                    f"√8≈2.83 and needs d{name} <= max_dx={self.max_dx:g}"
+                )
 
     def stable_dt(self, grid, safety: float = 0.9) -> float:
         """Largest explicit-Euler step: dt ≤ dx²/(2·dim) for diffusion (times `safety`),
@@ -185,11 +190,19 @@ class OrderParameterPDE(GranularPDE):
         if not 0 < dt <= lim:
             raise ParameterError(
                 f"dt={dt:g} outside the explicit stability range (0, {lim:g}] "
-                f"(dt <= dx²/(2·dim) for the diffusion term)")
+                f"(dt <= dx²/(2·dim) for the diffusion term)"
+            )
         return dt
 
-    def initial_state(self, grid, kind: str = "fluid", *, position: float | None = None,
-                      amplitude: float = 0.1, seed: int | None = None) -> ScalarField:
+    def initial_state(
+        self,
+        grid,
+        kind: str = "fluid",
+        *,
+        position: float | None = None,
+        amplitude: float = 0.1,
+        seed: int | None = None,
+    ) -> ScalarField:
         """A valid initial ρ on `grid`.
 
         kind: "solid" (ρ = 1), "fluid" (ρ = e^{−(z−z_bottom)}: ρ = 1 at the bottom, as
@@ -216,7 +229,9 @@ class OrderParameterPDE(GranularPDE):
             rng = np.random.default_rng(seed)
             data = np.clip(1.0 - amplitude * rng.random(grid.shape), 0, 1)
         else:
-            raise ParameterError(f"unknown initial state kind {kind!r}; allowed: solid, fluid, mode, front, noise")
+            raise ParameterError(
+                f"unknown initial state kind {kind!r}; allowed: solid, fluid, mode, front, noise"
+            )
         return ScalarField(grid, data, label="rho")
 
     @staticmethod
@@ -241,7 +256,9 @@ class OrderParameterPDE(GranularPDE):
     def _delta_array(self, grid) -> np.ndarray:
         if isinstance(self.delta, float):
             return np.full(grid.shape, self.delta)
-        arr = np.asarray(self.delta.data if isinstance(self.delta, ScalarField) else self.delta, float)
+        arr = np.asarray(
+            self.delta.data if isinstance(self.delta, ScalarField) else self.delta, float
+        )
         if arr.shape != grid.shape:
             raise ParameterError(f"delta field has shape {arr.shape}, grid has {grid.shape}")
         return arr
@@ -249,9 +266,15 @@ class OrderParameterPDE(GranularPDE):
     def _velocity_array(self, grid):
         if self.velocity is None:
             return None
-        v = self.velocity.data if isinstance(self.velocity, VectorField) else np.asarray(self.velocity, float)
+        v = (
+            self.velocity.data
+            if isinstance(self.velocity, VectorField)
+            else np.asarray(self.velocity, float)
+        )
         if v.shape != (grid.num_axes, *grid.shape):
-            raise ParameterError(f"velocity must have shape {(grid.num_axes, *grid.shape)}, got {v.shape}")
+            raise ParameterError(
+                f"velocity must have shape {(grid.num_axes, *grid.shape)}, got {v.shape}"
+            )
         return np.ascontiguousarray(v, dtype=float)
 
     def _const_bcs_1d(self, grid):
@@ -281,8 +304,10 @@ class OrderParameterPDE(GranularPDE):
         right-hand side at `rho`: the stencil with its ghost cells plus ∂f/∂ρ."""
         const = self._const_bcs_1d(grid)
         if const is None or self.velocity is not None:
-            raise ParameterError("the stationary-state tools need a 1D grid, constant value/derivative "
-                                 "boundary conditions and no advection velocity")
+            raise ParameterError(
+                "the stationary-state tools need a 1D grid, constant value/derivative "
+                "boundary conditions and no advection velocity"
+            )
         dx = grid.discretization[0]
         delta = self._delta_array(grid)
         inv2 = 1.0 / (dx * dx)
@@ -326,15 +351,28 @@ class OrderParameterPDE(GranularPDE):
             if size <= tol:
                 converged = True
                 break
-        info = {"converged": converged, "iterations": it, "first_step": first,
-                "decay_rate": self.decay_rate(rho, grid) if np.all(np.isfinite(rho)) else math.nan}
+        info = {
+            "converged": converged,
+            "iterations": it,
+            "first_step": first,
+            "decay_rate": self.decay_rate(rho, grid) if np.all(np.isfinite(rho)) else math.nan,
+        }
         return ScalarField(grid, rho, label="rho"), info
 
     def _rate_1d(self, rho: np.ndarray, grid) -> np.ndarray:
         lo_kind, lo_val, hi_kind, hi_val = self._const_bcs_1d(grid)
-        return _rhs_1d_const_bc(np.ascontiguousarray(rho, dtype=float), self._delta_array(grid),
-                                np.zeros((1, 1)), False, grid.discretization[0], lo_kind, lo_val,
-                                hi_kind, hi_val, np.empty(rho.shape))
+        return _rhs_1d_const_bc(
+            np.ascontiguousarray(rho, dtype=float),
+            self._delta_array(grid),
+            np.zeros((1, 1)),
+            False,
+            grid.discretization[0],
+            lo_kind,
+            lo_val,
+            hi_kind,
+            hi_val,
+            np.empty(rho.shape),
+        )
 
     def decay_rate(self, rho, grid=None) -> float:
         """γ = −(largest eigenvalue of the Jacobian of the 1D semi-discrete equations at
@@ -346,8 +384,9 @@ class OrderParameterPDE(GranularPDE):
             rho, grid = rho.data, rho.grid
         rho = np.asarray(rho, dtype=float)
         diag, off = self._jacobian_1d(rho, grid)
-        top = eigh_tridiagonal(diag, off, eigvals_only=True, select="i",
-                               select_range=(rho.size - 1, rho.size - 1))
+        top = eigh_tridiagonal(
+            diag, off, eigvals_only=True, select="i", select_range=(rho.size - 1, rho.size - 1)
+        )
         return float(-top[0])
 
     def check_state(self, state) -> str | None:
@@ -403,8 +442,18 @@ class OrderParameterPDE(GranularPDE):
             lo_kind, lo_val, hi_kind, hi_val = const
 
             def rhs(state_data, t=0):
-                return _rhs_1d_const_bc(state_data, delta, v, has_v, dx, lo_kind, lo_val,
-                                        hi_kind, hi_val, np.empty_like(state_data))
+                return _rhs_1d_const_bc(
+                    state_data,
+                    delta,
+                    v,
+                    has_v,
+                    dx,
+                    lo_kind,
+                    lo_val,
+                    hi_kind,
+                    hi_val,
+                    np.empty_like(state_data),
+                )
 
             return rhs
         set_ghosts = backend.make_ghost_cell_setter(bcs)

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
 from trackers.live_plot import _pyplot
 
 __all__ = ["plot_trajectory", "plot_sweep", "field_labels"]
@@ -67,10 +68,17 @@ def plot_trajectory(path, out=None, *, max_snapshots: int = 4) -> list[Path]:
         spatial = [i for i, u in enumerate(uniform) if not u]
         scalars = [i for i, u in enumerate(uniform) if u]
         if spatial and grid.dim == 1:
-            fig, axes = plt.subplots(1, len(spatial), figsize=(4.5 * len(spatial), 4), squeeze=False)
+            fig, axes = plt.subplots(
+                1, len(spatial), figsize=(4.5 * len(spatial), 4), squeeze=False
+            )
             for ax, i in zip(axes[0], spatial):
-                img = ax.imshow(comps[i], origin="lower", aspect="auto", cmap="viridis",
-                                extent=[*grid.axes_bounds[0], times[0], times[-1]])
+                img = ax.imshow(
+                    comps[i],
+                    origin="lower",
+                    aspect="auto",
+                    cmap="viridis",
+                    extent=[*grid.axes_bounds[0], times[0], times[-1]],
+                )
                 fig.colorbar(img, ax=ax, label=labels[i])
                 ax.set_xlabel(grid.axes[0])
                 ax.set_ylabel("t")
@@ -80,8 +88,13 @@ def plot_trajectory(path, out=None, *, max_snapshots: int = 4) -> list[Path]:
             written.append(_save(fig, base, "_kymograph.png", plt))
         elif spatial:
             idx = np.unique(np.linspace(0, n - 1, min(max_snapshots, n)).round().astype(int))
-            fig, axes = plt.subplots(len(spatial), len(idx), squeeze=False, layout="constrained",
-                                     figsize=(3.2 * len(idx), 2.8 * len(spatial)))
+            fig, axes = plt.subplots(
+                len(spatial),
+                len(idx),
+                squeeze=False,
+                layout="constrained",
+                figsize=(3.2 * len(idx), 2.8 * len(spatial)),
+            )
             bounds = grid.axes_bounds
             for r, i in enumerate(spatial):
                 arr = comps[i]
@@ -91,8 +104,15 @@ def plot_trajectory(path, out=None, *, max_snapshots: int = 4) -> list[Path]:
                     if frame.ndim > 2:  # 3D: middle slice
                         frame = frame[..., frame.shape[-1] // 2]
                     ax = axes[r][c]
-                    img = ax.imshow(frame.T, origin="lower", vmin=vmin, vmax=vmax, cmap="viridis",
-                                    extent=[*bounds[0], *bounds[1]], aspect="auto")
+                    img = ax.imshow(
+                        frame.T,
+                        origin="lower",
+                        vmin=vmin,
+                        vmax=vmax,
+                        cmap="viridis",
+                        extent=[*bounds[0], *bounds[1]],
+                        aspect="auto",
+                    )
                     ax.set_title(f"{labels[i]}, t={times[k]:.4g}", fontsize=9)
                 fig.colorbar(img, ax=list(axes[r]), shrink=0.8)
             fig.suptitle(f"{title}: snapshots")
@@ -109,9 +129,12 @@ def plot_trajectory(path, out=None, *, max_snapshots: int = 4) -> list[Path]:
     store.close()
     trackers = read_trackers(path)
     if trackers:
-        series = [(name, key, d["times"], v) for name, d in trackers.items()
-                  for key, v in d.items() if key != "times" and len(v) == len(d["times"])
-                  and v.ndim <= 2]
+        series = [
+            (name, key, d["times"], v)
+            for name, d in trackers.items()
+            for key, v in d.items()
+            if key != "times" and len(v) == len(d["times"]) and v.ndim <= 2
+        ]
         if series:
             fig, axes = plt.subplots(len(series), 1, figsize=(5, 2.5 * len(series)), squeeze=False)
             for ax, (name, key, t, v) in zip(axes[:, 0], series):
@@ -137,7 +160,7 @@ def plot_sweep(path, rows: list[dict], out=None, *, title: str = "") -> list[Pat
     num = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)  # noqa: E731
     keys = list(ok[0])
     # rows are laid out as: id, the parameters of the grid, status, the results
-    params = keys[1:keys.index("status")] if "status" in keys else []
+    params = keys[1 : keys.index("status")] if "status" in keys else []
     varied = [k for k in params if len({repr(r.get(k)) for r in ok}) > 1 and num(ok[0].get(k))]
     if not varied:
         print(f"{path}: no numeric parameter varies", file=sys.stderr)
@@ -152,7 +175,9 @@ def plot_sweep(path, rows: list[dict], out=None, *, title: str = "") -> list[Pat
     base = _base_path(path, out)
     plt = _pyplot()
     n = max(len(results), 1)
-    fig, axes = plt.subplots(n, 1, figsize=(5.5, 2.2 * n + 0.6), squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(
+        n, 1, figsize=(5.5, 2.2 * n + 0.6), squeeze=False, layout="constrained"
+    )
     groups: dict = {}
     for r in ok:
         groups.setdefault(tuple(r.get(k) for k in others), []).append(r)
@@ -162,10 +187,15 @@ def plot_sweep(path, rows: list[dict], out=None, *, title: str = "") -> list[Pat
             xs = [r[x_key] for r in grp]
             ys = [r[res] for r in grp] if res else [0] * len(grp)
             err = [r.get("error_estimate") for r in grp]
-            line, = ax.plot(xs, ys, "o-", label=lab)
+            (line,) = ax.plot(xs, ys, "o-", label=lab)
             for ref in refs.get(res, []) if res else []:  # theory/paper values, dashed
-                ax.plot(xs, [r[ref] for r in grp], "--", color=line.get_color(),
-                        label=f"{ref}" + (f" ({lab})" if lab else ""))
+                ax.plot(
+                    xs,
+                    [r[ref] for r in grp],
+                    "--",
+                    color=line.get_color(),
+                    label=f"{ref}" + (f" ({lab})" if lab else ""),
+                )
             if res and all(num(e) for e in err) and len(results) == 1:
                 ax.errorbar(xs, ys, yerr=err, fmt="none", ecolor="gray")
         ax.set_ylabel(res or "")

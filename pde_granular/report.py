@@ -23,9 +23,8 @@ import traceback
 from pathlib import Path
 
 from .errors import ParameterError
-from .scenes.registry import run_scene_recorded
 from .scenes import load_all
-from .scenes.registry import RunContext
+from .scenes.registry import RunContext, run_scene_recorded
 from .serialization import to_jsonable
 
 __all__ = ["reproduce", "load_notes", "notes_for_scene", "NOTES_BY_MODULE", "NOTES_BY_NAME"]
@@ -109,8 +108,12 @@ def _short(value, n=6):
             return f"[{len(value)} values: {_short(value[0])} … {_short(value[-1])}]"
         return "[" + ", ".join(_short(v) for v in value) + "]"
     if isinstance(value, dict):
-        return "{" + ", ".join(f"{k}: {_short(v)}" for k, v in list(value.items())[:n]) + \
-            (", …" if len(value) > n else "") + "}"
+        return (
+            "{"
+            + ", ".join(f"{k}: {_short(v)}" for k, v in list(value.items())[:n])
+            + (", …" if len(value) > n else "")
+            + "}"
+        )
     return "—" if value is None else str(value)
 
 
@@ -125,17 +128,28 @@ def _rows(res: dict):
         ref_key = next((key + s for s in _REF_SUFFIXES if key + s in res), None)
         ref = res.get(ref_key) if ref_key else None
         diff = ""
-        if isinstance(ref, (int, float)) and isinstance(value, (int, float)) and \
-                not isinstance(value, bool):
+        if (
+            isinstance(ref, (int, float))
+            and isinstance(value, (int, float))
+            and not isinstance(value, bool)
+        ):
             diff = _short(abs(value - ref))
         if ref_key:
             used.add(ref_key)
-        rows.append((key, _short(value), "" if ref_key is None else f"{_short(ref)} ({ref_key})", diff))
+        rows.append(
+            (key, _short(value), "" if ref_key is None else f"{_short(ref)} ({ref_key})", diff)
+        )
     return rows
 
 
-def reproduce(outdir: Path, quick: bool = False, only=None, quiet: bool = False,
-              store: bool | None = None, coverage: bool = True) -> int:
+def reproduce(
+    outdir: Path,
+    quick: bool = False,
+    only=None,
+    quiet: bool = False,
+    store: bool | None = None,
+    coverage: bool = True,
+) -> int:
     """Run the scenes (all, or `only`) and write the report; 1 if any scene failed.
 
     With `coverage`, the fast coverage points of the reproduced scenes run too and their
@@ -146,8 +160,10 @@ def reproduce(outdir: Path, quick: bool = False, only=None, quiet: bool = False,
     names = sorted(scenes) if not only else list(only)
     unknown = [n for n in names if n not in scenes]
     if unknown:
-        raise ParameterError(f"unknown scene(s) {', '.join(map(repr, unknown))}; available: "
-                             f"{', '.join(sorted(scenes))}")
+        raise ParameterError(
+            f"unknown scene(s) {', '.join(map(repr, unknown))}; available: "
+            f"{', '.join(sorted(scenes))}"
+        )
     outdir.mkdir(parents=True, exist_ok=True)
     store = quick if store is None else store
     results, failures = {}, {}
@@ -166,7 +182,9 @@ def reproduce(outdir: Path, quick: bool = False, only=None, quiet: bool = False,
         traj = figdir / "trajectory.h5"
         if traj.exists():
             traj.unlink()
-        ctx = RunContext(outdir=figdir, out=traj if (store and sc.time_dependent) else None, quiet=True)
+        ctx = RunContext(
+            outdir=figdir, out=traj if (store and sc.time_dependent) else None, quiet=True
+        )
         t0 = time.perf_counter()
         try:
             res = run_scene_recorded(name, {}, ctx, quick=quick)
@@ -189,8 +207,11 @@ def reproduce(outdir: Path, quick: bool = False, only=None, quiet: bool = False,
         res["figures"] = [str(Path(p).relative_to(outdir)) for p in figs]
         results[name] = res
         if not quiet:
-            print(f"[reproduce] {name} done in {time.perf_counter() - t0:.1f} s "
-                  f"(error estimate {_short(res.get('error_estimate'))})", flush=True)
+            print(
+                f"[reproduce] {name} done in {time.perf_counter() - t0:.1f} s "
+                f"(error estimate {_short(res.get('error_estimate'))})",
+                flush=True,
+            )
     cov_rows = None
     if coverage:
         from .coverage import coverage_table, write_table
@@ -202,20 +223,32 @@ def reproduce(outdir: Path, quick: bool = False, only=None, quiet: bool = False,
         write_table(cov_rows, outdir)
         if not quiet:
             n_bad = sum(not r["passed"] for r in cov_rows)
-            print(f"[reproduce] coverage: {len(cov_rows)} checks, {n_bad} failed "
-                  f"({time.perf_counter() - t_cov:.0f} s)", flush=True)
+            print(
+                f"[reproduce] coverage: {len(cov_rows)} checks, {n_bad} failed "
+                f"({time.perf_counter() - t_cov:.0f} s)",
+                flush=True,
+            )
     total = time.perf_counter() - t_all
-    summary = {"quick": quick, "results": results, "failures": failures,
-               "statuses": {n: _scene_status(r) for n, r in results.items()},
-               "coverage": cov_rows, "total_wall_time_s": total}
-    (outdir / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=1, allow_nan=False))
+    summary = {
+        "quick": quick,
+        "results": results,
+        "failures": failures,
+        "statuses": {n: _scene_status(r) for n, r in results.items()},
+        "coverage": cov_rows,
+        "total_wall_time_s": total,
+    }
+    (outdir / "summary.json").write_text(
+        json.dumps(to_jsonable(summary), indent=1, allow_nan=False)
+    )
     _write_index(outdir, scenes, names, results, failures, quick, total, cov_rows)
     from .report_html import write_html
 
     write_html(outdir / "index.md")
     if not quiet:
-        print(f"[reproduce] wrote {outdir / 'index.md'} ({len(results)} scenes, "
-              f"{len(failures)} failed, {total:.0f} s)")
+        print(
+            f"[reproduce] wrote {outdir / 'index.md'} ({len(results)} scenes, "
+            f"{len(failures)} failed, {total:.0f} s)"
+        )
     return 1 if failures else 0
 
 
@@ -249,9 +282,11 @@ def _check_rows(res: dict) -> list[str]:
         why = c.get("explanation") or c.get("reason") or ""
         if c.get("explanation") and status == "disagrees":
             status = "disagrees (explained)"
-        out.append(f"| {_cell(c.get('quantity'))} | {_cell(ours)} | {_cell(ref)} | "
-                   f"{_cell(c.get('source', ''))} | {_short(c.get('true_error'))} | "
-                   f"**{status}** | {_cell(why)} |")
+        out.append(
+            f"| {_cell(c.get('quantity'))} | {_cell(ours)} | {_cell(ref)} | "
+            f"{_cell(c.get('source', ''))} | {_short(c.get('true_error'))} | "
+            f"**{status}** | {_cell(why)} |"
+        )
     return out
 
 
@@ -264,42 +299,58 @@ def _write_index(outdir, scenes, names, results, failures, quick, total, cov_row
 
     notes = load_notes()
     versions = ", ".join(f"{k} {v}" for k, v in package_versions().items())
-    lines = ["# pde-granular — reproduction of Aranson & Tsimring, PRE 65, 061303 (2002)", "",
-             f"Mode: **{'quick' if quick else 'full (paper resolution)'}**; "
-             f"{len(results)} scenes ran, {len(failures)} failed; total wall time {total:.0f} s; "
-             f"generated {time.strftime('%Y-%m-%d %H:%M %Z')} with {versions}.", "",
-             "Regenerate with `pde-granular reproduce" + (" --quick" if quick else "") +
-             f" --outdir {outdir.name}`. Numbers are ours unless marked as the paper's; "
-             "*error estimate* is each scene's own numerical error estimate (e.g. the "
-             "difference to a run at half the grid spacing).", "",
-             "*status* is the verdict of the scene's numbers against its exact or independent "
-             "references: `agrees` when every difference is within the error estimate (plus "
-             "the reference's own error), `disagrees` otherwise (`explained` when the scene "
-             "states why, see its section), `undetermined` when a run could not decide.", "",
-             "| scene | paper | the paper reports | error estimate | status | wall time (s) |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "# pde-granular — reproduction of Aranson & Tsimring, PRE 65, 061303 (2002)",
+        "",
+        f"Mode: **{'quick' if quick else 'full (paper resolution)'}**; "
+        f"{len(results)} scenes ran, {len(failures)} failed; total wall time {total:.0f} s; "
+        f"generated {time.strftime('%Y-%m-%d %H:%M %Z')} with {versions}.",
+        "",
+        "Regenerate with `pde-granular reproduce"
+        + (" --quick" if quick else "")
+        + f" --outdir {outdir.name}`. Numbers are ours unless marked as the paper's; "
+        "*error estimate* is each scene's own numerical error estimate (e.g. the "
+        "difference to a run at half the grid spacing).",
+        "",
+        "*status* is the verdict of the scene's numbers against its exact or independent "
+        "references: `agrees` when every difference is within the error estimate (plus "
+        "the reference's own error), `disagrees` otherwise (`explained` when the scene "
+        "states why, see its section), `undetermined` when a run could not decide.",
+        "",
+        "| scene | paper | the paper reports | error estimate | status | wall time (s) |",
+        "|---|---|---|---|---|---|",
+    ]
     for name in names:
         sc = scenes.get(name)
         if name in results:
             res = results[name]
-            lines.append(f"| [{name}](#{name}) | {_cell(sc.figure)} | {_cell(_clip(sc.paper, 90))} | "
-                         f"{_short(res.get('error_estimate'))} | {_scene_status(res)} | "
-                         f"{res.get('wall_time_s') or float('nan'):.2f} |")
+            lines.append(
+                f"| [{name}](#{name}) | {_cell(sc.figure)} | {_cell(_clip(sc.paper, 90))} | "
+                f"{_short(res.get('error_estimate'))} | {_scene_status(res)} | "
+                f"{res.get('wall_time_s') or float('nan'):.2f} |"
+            )
         else:
-            lines.append(f"| {name} | {_cell(sc.figure if sc else '')} | **FAILED**: "
-                         f"{_cell(_clip(failures.get(name, ''), 120))} | | | |")
+            lines.append(
+                f"| {name} | {_cell(sc.figure if sc else '')} | **FAILED**: "
+                f"{_cell(_clip(failures.get(name, ''), 120))} | | | |"
+            )
     lines.append("")
     if cov_rows is not None:
         from .coverage import UPPER_FACTOR, format_table
 
         n_bad = sum(not r["passed"] for r in cov_rows)
-        lines += ["## Coverage of the error estimates", "",
-                  "At each coverage point of a scene (its extreme parameters included) the "
-                  "error estimate must bound the true error against the reference and be at "
-                  f"most {UPPER_FACTOR:g}× it (plus a round-off floor). "
-                  f"{len(cov_rows)} checks, {n_bad} failed; regenerate with "
-                  "`python -m pytest tests/test_coverage.py` (slow points: `-m slow`).", "",
-                  format_table(cov_rows), ""]
+        lines += [
+            "## Coverage of the error estimates",
+            "",
+            "At each coverage point of a scene (its extreme parameters included) the "
+            "error estimate must bound the true error against the reference and be at "
+            f"most {UPPER_FACTOR:g}× it (plus a round-off floor). "
+            f"{len(cov_rows)} checks, {n_bad} failed; regenerate with "
+            "`python -m pytest tests/test_coverage.py` (slow points: `-m slow`).",
+            "",
+            format_table(cov_rows),
+            "",
+        ]
     for name in names:
         sc = scenes.get(name)
         if sc is None:
@@ -314,9 +365,13 @@ def _write_index(outdir, scenes, names, results, failures, quick, total, cov_row
         else:
             res = results[name]
             if res.get("checks"):
-                lines += [f"**Verdicts** (status: {_scene_status(res)}):", "",
-                          "| quantity | ours ± estimate | reference | source | |difference| | "
-                          "status | explanation / reason |", "|---|---|---|---|---|---|---|"]
+                lines += [
+                    f"**Verdicts** (status: {_scene_status(res)}):",
+                    "",
+                    "| quantity | ours ± estimate | reference | source | |difference| | "
+                    "status | explanation / reason |",
+                    "|---|---|---|---|---|---|---|",
+                ]
                 lines += _check_rows(res)
                 lines.append("")
             if res.get("regime"):
@@ -325,16 +380,26 @@ def _write_index(outdir, scenes, names, results, failures, quick, total, cov_row
             for row in _rows(res):
                 lines.append("| " + " | ".join(_cell(c) for c in row) + " |")
             params = res.get("params", {})
-            lines += ["", f"Parameters: `{json.dumps(params)}` — rerun with "
-                      f"`pde-granular run {name}{' --quick' if quick else ''} --out {name}.h5`", ""]
+            lines += [
+                "",
+                f"Parameters: `{json.dumps(params)}` — rerun with "
+                f"`pde-granular run {name}{' --quick' if quick else ''} --out {name}.h5`",
+                "",
+            ]
             for fig in res.get("figures", []):
                 lines.append(f"![{name}]({fig})")
             if res.get("trajectory"):
-                lines += ["", f"Trajectory: `{res['trajectory']}` (`pde-granular show|plot|resume`)"]
+                lines += [
+                    "",
+                    f"Trajectory: `{res['trajectory']}` (`pde-granular show|plot|resume`)",
+                ]
             lines.append("")
         items = [i for i in notes_for_scene(sc) if i in notes]
         if items:
-            lines += ["**Corrections to the paper used here** (items of `docs/paper-notes.md`):", ""]
+            lines += [
+                "**Corrections to the paper used here** (items of `docs/paper-notes.md`):",
+                "",
+            ]
             lines += [f"- ({i}) {notes[i]}" for i in items]
             lines.append("")
     (outdir / "index.md").write_text("\n".join(lines))

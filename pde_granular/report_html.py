@@ -73,11 +73,19 @@ def _inline(text: str) -> str:
             out.append(f"<code>{html.escape(part[1:-1])}</code>")
             continue
         s = html.escape(part, quote=False)
-        s = re.sub(r"!\[([^\]]*)\]\(([^)]+)\)",
-                   lambda m: f'<img alt="{html.escape(m.group(1))}" src="{html.escape(m.group(2))}" '
-                             'loading="eager">', s)
-        s = re.sub(r"\[([^\]]+)\]\(([^)]+)\)",
-                   lambda m: f'<a href="{html.escape(m.group(2))}">{m.group(1)}</a>', s)
+        s = re.sub(
+            r"!\[([^\]]*)\]\(([^)]+)\)",
+            lambda m: (
+                f'<img alt="{html.escape(m.group(1))}" src="{html.escape(m.group(2))}" '
+                'loading="eager">'
+            ),
+            s,
+        )
+        s = re.sub(
+            r"\[([^\]]+)\]\(([^)]+)\)",
+            lambda m: f'<a href="{html.escape(m.group(2))}">{m.group(1)}</a>',
+            s,
+        )
         s = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", s)
         s = re.sub(r"(?<![\w*])\*([^*\s][^*]*)\*(?![\w*])", r"<em>\1</em>", s)
         s = re.sub(r"\b(agrees|disagrees|undetermined)\b", r'<span class="\1">\1</span>', s)
@@ -133,10 +141,15 @@ def markdown_to_html(md: str, *, title: str = "pde-granular reproduction") -> st
             data = [r for r in rows[1:] if not re.match(r"^\|[\s\-:|]+\|?$", r.strip())]
             n_tables += 1
             cls = ' class="sortable"' if n_tables <= 2 else ""
-            out = [f"<table{cls}><thead><tr>" + "".join(f"<th>{_inline(c)}</th>" for c in header)
-                   + "</tr></thead><tbody>"]
+            out = [
+                f"<table{cls}><thead><tr>"
+                + "".join(f"<th>{_inline(c)}</th>" for c in header)
+                + "</tr></thead><tbody>"
+            ]
             for r in data:
-                out.append("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in _split_row(r)) + "</tr>")
+                out.append(
+                    "<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in _split_row(r)) + "</tr>"
+                )
             out.append("</tbody></table>")
             body.append("\n".join(out))
             continue
@@ -148,21 +161,30 @@ def markdown_to_html(md: str, *, title: str = "pde-granular reproduction") -> st
             body.append("<ul>" + "".join(f"<li>{_inline(t)}</li>" for t in items) + "</ul>")
             continue
         para = []
-        while i < len(lines) and lines[i].strip() and not lines[i].lstrip().startswith(("|", "#")) \
-                and not re.match(r"^\s*[-*]\s+", lines[i]):
+        while (
+            i < len(lines)
+            and lines[i].strip()
+            and not lines[i].lstrip().startswith(("|", "#"))
+            and not re.match(r"^\s*[-*]\s+", lines[i])
+        ):
             para.append(lines[i].strip())
             i += 1
         body.append(f"<p>{_inline(' '.join(para))}</p>")
-    nav = ('<nav class="toc"><strong>Contents</strong>'
-           + "".join(f'<a href="#{a}">{html.escape(t)}</a>' for a, t in toc) + "</nav>")
+    nav = (
+        '<nav class="toc"><strong>Contents</strong>'
+        + "".join(f'<a href="#{a}">{html.escape(t)}</a>' for a, t in toc)
+        + "</nav>"
+    )
     first_h1 = next((k for k, b in enumerate(body) if b.startswith("<h1")), -1)
     body.insert(first_h1 + 1, nav)
-    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
-            f"<title>{html.escape(title)}</title><style>{_CSS}</style></head>\n<body>\n"
-            + "\n".join(body)
-            + '\n<footer><p id="check">Checking figures and links…</p></footer>\n'
-            f"<script>{_JS}</script>\n</body></html>\n")
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f'<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f"<title>{html.escape(title)}</title><style>{_CSS}</style></head>\n<body>\n"
+        + "\n".join(body)
+        + '\n<footer><p id="check">Checking figures and links…</p></footer>\n'
+        f"<script>{_JS}</script>\n</body></html>\n"
+    )
 
 
 def write_html(md_path: Path, html_path: Path | None = None) -> Path:

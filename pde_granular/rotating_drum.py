@@ -87,18 +87,36 @@ class RotatingDrumPDE(DeepLayerPDE):
 
     field_names = ("z0", "delta")
 
-    def __init__(self, omega: float = 0.004, mu: float = 0.2, beta: float = 3.15, *,
-                 s0: float = 100.0, zeta0: float = 0.2, regularization: str = "walls",
-                 convection: str = "G1", noise: float = 0.0, seed: int = 0,
-                 noise_dt: float | None = None):
+    def __init__(
+        self,
+        omega: float = 0.004,
+        mu: float = 0.2,
+        beta: float = 3.15,
+        *,
+        s0: float = 100.0,
+        zeta0: float = 0.2,
+        regularization: str = "walls",
+        convection: str = "G1",
+        noise: float = 0.0,
+        seed: int = 0,
+        noise_dt: float | None = None,
+    ):
         super().__init__(mu=mu, beta=beta, convection=convection, bc="neumann")
-        self.omega = check_range("omega", omega, 0.0, 1.0, low_inclusive=False,
-                                 why="rotation rate Ω must be positive and small")
+        self.omega = check_range(
+            "omega",
+            omega,
+            0.0,
+            1.0,
+            low_inclusive=False,
+            why="rotation rate Ω must be positive and small",
+        )
         self.s0 = check_positive("s0", s0)
         self.zeta0 = check_positive("zeta0", zeta0)
         if regularization not in REGULARIZATION_FORMS:
-            raise ParameterError(f"regularization={regularization!r} must be one of "
-                                 f"{', '.join(REGULARIZATION_FORMS)}")
+            raise ParameterError(
+                f"regularization={regularization!r} must be one of "
+                f"{', '.join(REGULARIZATION_FORMS)}"
+            )
         self.regularization = regularization
         self.noise = check_positive("noise", noise, allow_zero=True)
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -109,10 +127,18 @@ class RotatingDrumPDE(DeepLayerPDE):
                 raise ParameterError("noise_dt (the fixed time step) is required when noise > 0")
             noise_dt = check_positive("noise_dt", noise_dt)
         self.noise_dt = noise_dt
-        self._store_spec(omega=self.omega, mu=self.mu, beta=self.beta, s0=self.s0,
-                         zeta0=self.zeta0, regularization=regularization,
-                         convection=convection, noise=self.noise, seed=self.seed,
-                         noise_dt=noise_dt)
+        self._store_spec(
+            omega=self.omega,
+            mu=self.mu,
+            beta=self.beta,
+            s0=self.s0,
+            zeta0=self.zeta0,
+            regularization=regularization,
+            convection=convection,
+            noise=self.noise,
+            seed=self.seed,
+            noise_dt=noise_dt,
+        )
 
     @property
     def _bc_code(self) -> int:
@@ -122,9 +148,11 @@ class RotatingDrumPDE(DeepLayerPDE):
     def expression(self) -> str:
         g = {"G1": "G1(z0)", "definition": "G_def(z0)", "none": "0"}[self.convection]
         r = {"walls": "(1 - zeta(s))", "printed": "zeta(s)", "none": "0"}[self.regularization]
-        return (f"d_t z0 = lap(z0) + F(z0, delta) - {self.mu:g}*{g}*d_s z0; "
-                f"d_t delta = {self.omega:g} + lap({self.mu * self.beta / 3:g}*z0*(z0^2+2 pi^2))"
-                f" - {r}*delta; zeta = tanh({self.zeta0:g}*({self.s0:g} - |s|)); z0(±{self.s0:g}) = 0")
+        return (
+            f"d_t z0 = lap(z0) + F(z0, delta) - {self.mu:g}*{g}*d_s z0; "
+            f"d_t delta = {self.omega:g} + lap({self.mu * self.beta / 3:g}*z0*(z0^2+2 pi^2))"
+            f" - {r}*delta; zeta = tanh({self.zeta0:g}*({self.s0:g} - |s|)); z0(±{self.s0:g}) = 0"
+        )
 
     # -- grid, states -----------------------------------------------------------------
     def make_grid(self, dx: float) -> CartesianGrid:  # type: ignore[override]
@@ -142,23 +170,34 @@ class RotatingDrumPDE(DeepLayerPDE):
             return zeta
         return np.zeros_like(s)
 
-    def initial_state(self, grid: CartesianGrid, *, delta: float = 0.9,  # type: ignore[override]
-                      z0: float = 1e-3) -> FieldCollection:
+    def initial_state(
+        self,
+        grid: CartesianGrid,
+        *,
+        delta: float = 0.9,  # type: ignore[override]
+        z0: float = 1e-3,
+    ) -> FieldCollection:
         """Uniform slope `delta` and a small fluidized depth `z0` shaped to vanish at
         the walls (z0 cos(πs/2s0))."""
         check_positive("z0", z0, allow_zero=True)
         s = grid.axes_coords[0]
         prof = z0 * np.cos(0.5 * np.pi * s / self.s0)
-        return FieldCollection([ScalarField(grid, prof, label="z0"),
-                                ScalarField(grid, np.full_like(s, float(delta)), label="delta")])
+        return FieldCollection(
+            [
+                ScalarField(grid, prof, label="z0"),
+                ScalarField(grid, np.full_like(s, float(delta)), label="delta"),
+            ]
+        )
 
     def wall_flux(self, state) -> tuple[float, float]:
         """Mass flux J on the two wall faces (0 by construction: f is odd and the
         ghost value is −z0)."""
         z0 = np.asarray(state[0].data)
         c = self.mu * self.beta / 3.0
-        return (0.5 * c * (flux_f(z0[0]) + flux_f(-z0[0])),
-                0.5 * c * (flux_f(z0[-1]) + flux_f(-z0[-1])))
+        return (
+            0.5 * c * (flux_f(z0[0]) + flux_f(-z0[0])),
+            0.5 * c * (flux_f(z0[-1]) + flux_f(-z0[-1])),
+        )
 
     def center_value(self, state) -> float:
         """z0 at the drum centre s = 0 (linear interpolation)."""
@@ -177,8 +216,17 @@ class RotatingDrumPDE(DeepLayerPDE):
         out = np.empty((2, n))
 
         def rates(y):
-            _rhs_kernel(np.ascontiguousarray(y.reshape(2, n)), inv_dx, self.mu, c, conv, 2,
-                        self.omega, reg, out)
+            _rhs_kernel(
+                np.ascontiguousarray(y.reshape(2, n)),
+                inv_dx,
+                self.mu,
+                c,
+                conv,
+                2,
+                self.omega,
+                reg,
+                out,
+            )
             return out.ravel().copy()
 
         return rates
@@ -205,7 +253,7 @@ class RotatingDrumPDE(DeepLayerPDE):
             step = np.zeros(n)
             step[members] = 2.0 * h
             for row_field in (0, 1):
-                for off in ((-1, 0, 1) if field == 0 else (0,)):
+                for off in (-1, 0, 1) if field == 0 else (0,):
                     j = idx[(idx % 3 == k) if field == 0 else slice(None)]
                     i = j + off
                     ok = (i >= 0) & (i < n)
@@ -213,8 +261,10 @@ class RotatingDrumPDE(DeepLayerPDE):
                     rows.append(row_field * n + i)
                     cols.append(field * n + j)
                     vals.append(diff[row_field * n + i] / step[j])
-        return sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                                 shape=(2 * n, 2 * n))
+        return sparse.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(2 * n, 2 * n),
+        )
 
     def steady_state(self, state, *, tol: float = 1e-11, max_iter: int = 40):
         """Steady state of the semi-discrete equations (all rates 0) by Newton's method
@@ -321,21 +371,31 @@ def steady_from_theory(eq: RotatingDrumPDE, dx: float, *, tol: float = 1e-11, bv
         # converges from its Eq. (jj) guess for deep enough layers), then doublings
         c = eq.mu * eq.beta / 3.0
         om_deep = 2.0 * c * 6.0 * (36.0 + 2.0 * math.pi**2) / eq.s0**2
-        candidates = ([eq.omega] if eq.omega >= om_deep else []) + \
-            [om_deep * 2.0**k for k in range(6) if om_deep * 2.0**k > eq.omega]
+        candidates = ([eq.omega] if eq.omega >= om_deep else []) + [
+            om_deep * 2.0**k for k in range(6) if om_deep * 2.0**k > eq.omega
+        ]
         for om in candidates:
             if om > 1.0:
                 break
             try:
-                bvp = steady_drum_bvp(om, eq.s0, eq.mu, eq.beta, eq.zeta0, refine=False,
-                                      regularization=eq.regularization,
-                                      convection=eq.convection)
+                bvp = steady_drum_bvp(
+                    om,
+                    eq.s0,
+                    eq.mu,
+                    eq.beta,
+                    eq.zeta0,
+                    refine=False,
+                    regularization=eq.regularization,
+                    convection=eq.convection,
+                )
                 break
             except ParameterError:
                 continue
         if bvp is None:
-            raise ParameterError(f"steady_drum_bvp converged for none of Ω = "
-                                 f"{', '.join(f'{o:.3g}' for o in candidates)}")
+            raise ParameterError(
+                f"steady_drum_bvp converged for none of Ω = "
+                f"{', '.join(f'{o:.3g}' for o in candidates)}"
+            )
         start = eq if om == eq.omega else _model_like(eq, om)
     st = start.initial_state(grid)
     st[0].data[:] = bvp.z0_at(s)
@@ -347,8 +407,9 @@ def steady_from_theory(eq: RotatingDrumPDE, dx: float, *, tol: float = 1e-11, bv
     return st, info
 
 
-def hopf_threshold(omega_low: float, omega_high: float, *, dx: float = 1.0, rtol: float = 1e-3,
-                   **model_kwargs) -> dict:
+def hopf_threshold(
+    omega_low: float, omega_high: float, *, dx: float = 1.0, rtol: float = 1e-3, **model_kwargs
+) -> dict:
     """Rotation rate Ω_H at which the steady drum flow loses stability (the leading
     eigenvalue of the linearized semi-discrete equations crosses Re λ = 0).
 
@@ -368,8 +429,9 @@ def hopf_threshold(omega_low: float, omega_high: float, *, dx: float = 1.0, rtol
         raise ParameterError(f"no discrete steady state found at omega={hi:g}")
     g_hi = complex(eq_hi.leading_eigenvalues(st_hi, 1)[0])
     if g_hi.real >= 0:
-        raise ParameterError(f"the steady drum flow is unstable at omega_high={hi:g} "
-                             f"(Re λ1 = {g_hi.real:.3g})")
+        raise ParameterError(
+            f"the steady drum flow is unstable at omega_high={hi:g} (Re λ1 = {g_hi.real:.3g})"
+        )
     # walk down
     while True:
         om = hi / 1.15
@@ -396,5 +458,10 @@ def hopf_threshold(omega_low: float, omega_high: float, *, dx: float = 1.0, rtol
         else:
             hi, g_hi, st_hi, eq_hi = mid, g, st, eq
     om = lo_om + (hi - lo_om) * g_lo.real / (g_lo.real - g_hi.real)
-    return {"omega_hopf": om, "bracket": (lo_om, hi), "growth_low": g_lo.real,
-            "growth_high": g_hi.real, "frequency": float(0.5 * (abs(g_lo.imag) + abs(g_hi.imag)))}
+    return {
+        "omega_hopf": om,
+        "bracket": (lo_om, hi),
+        "growth_low": g_lo.real,
+        "growth_high": g_hi.real,
+        "frequency": float(0.5 * (abs(g_lo.imag) + abs(g_hi.imag))),
+    }

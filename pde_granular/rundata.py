@@ -60,8 +60,9 @@ def optional_import(name: str, extra: str):
         return importlib.import_module(name)
     except ImportError as err:
         raise GranularError(
-            f"this needs the optional package {name!r}: pip install \"pde-granular[{extra}]\" "
-            f"(or pip install {name})") from err
+            f'this needs the optional package {name!r}: pip install "pde-granular[{extra}]" '
+            f"(or pip install {name})"
+        ) from err
 
 
 class _Frames:
@@ -157,8 +158,9 @@ class StoredRun:
             return {}
         data = self.data()
         n_fields = len(self.labels) - len(names)
-        return {n: data[:, n_fields + k].reshape(len(self.times), -1)[:, 0]
-                for k, n in enumerate(names)}
+        return {
+            n: data[:, n_fields + k].reshape(len(self.times), -1)[:, 0] for k, n in enumerate(names)
+        }
 
     def axis_names(self) -> tuple:
         names = AXIS_NAMES.get(self.model_class)
@@ -178,23 +180,40 @@ class StoredRun:
 
         data = self.data()
         axes = self.axis_names()
-        coords = {"time": ("time", self.times, {"long_name": "time", "units": "1",
-                                                "standard_name": "time"})}
+        coords = {
+            "time": (
+                "time",
+                self.times,
+                {"long_name": "time", "units": "1", "standard_name": "time"},
+            )
+        }
         for name, values in zip(axes, self.grid.axes_coords):
-            coords[name] = (name, np.asarray(values), {"long_name": f"coordinate {name}",
-                                                       "units": "1", "axis": name.upper()
-                                                       if name in "xyz" else "X"})
+            coords[name] = (
+                name,
+                np.asarray(values),
+                {
+                    "long_name": f"coordinate {name}",
+                    "units": "1",
+                    "axis": name.upper() if name in "xyz" else "X",
+                },
+            )
         variables = {}
         scalars = self.ode_scalars
         multi = data.ndim == 2 + self.grid.num_axes
         for k, label in enumerate(self.labels):
             values = data[:, k] if multi else data
             if label in scalars:
-                variables[label] = ("time", values.reshape(len(self.times), -1)[:, 0],
-                                    {"long_name": LONG_NAMES.get(label, label), "units": "1"})
+                variables[label] = (
+                    "time",
+                    values.reshape(len(self.times), -1)[:, 0],
+                    {"long_name": LONG_NAMES.get(label, label), "units": "1"},
+                )
             else:
-                variables[label] = (("time", *axes), values,
-                                    {"long_name": LONG_NAMES.get(label, label), "units": "1"})
+                variables[label] = (
+                    ("time", *axes),
+                    values,
+                    {"long_name": LONG_NAMES.get(label, label), "units": "1"},
+                )
         for tname, series in self.trackers.items():
             t = np.asarray(series.get("times", []), float)
             dim = f"{tname}_time"
@@ -206,13 +225,20 @@ class StoredRun:
                     continue
                 values = np.asarray(values)
                 dims = (dim,) + tuple(f"{tname}_{key}_{i}" for i in range(values.ndim - 1))
-                variables[f"{tname}_{key}"] = (dims, values, {"long_name": f"{key} ({tname})",
-                                                              "units": "1"})
-        attrs = {"Conventions": "CF-1.8", "title": f"pde-granular run {self.scene}".strip(),
-                 "source": "pde-granular", "scene": self.scene,
-                 "model": self.model_class,
-                 "params": json.dumps(self.params),
-                 "history": f"exported from {self.path.name}"}
+                variables[f"{tname}_{key}"] = (
+                    dims,
+                    values,
+                    {"long_name": f"{key} ({tname})", "units": "1"},
+                )
+        attrs = {
+            "Conventions": "CF-1.8",
+            "title": f"pde-granular run {self.scene}".strip(),
+            "source": "pde-granular",
+            "scene": self.scene,
+            "model": self.model_class,
+            "params": json.dumps(self.params),
+            "history": f"exported from {self.path.name}",
+        }
         for key in ("model", "solver", "versions", "status", "seed"):
             if key in self.attrs:
                 attrs[f"run_{key}"] = json.dumps(self.attrs[key])
@@ -238,8 +264,10 @@ class StoredRun:
         return plot_trajectory(self.path, outdir)
 
     def __repr__(self) -> str:
-        return (f"StoredRun({str(self.path)!r}, scene={self.scene!r}, frames={len(self.times)}, "
-                f"fields={self.labels}, trackers={sorted(self.trackers)})")
+        return (
+            f"StoredRun({str(self.path)!r}, scene={self.scene!r}, frames={len(self.times)}, "
+            f"fields={self.labels}, trackers={sorted(self.trackers)})"
+        )
 
 
 def open_run(path) -> StoredRun:
@@ -266,8 +294,11 @@ class SweepTable:
         self.scene: str = data.get("scene", "")
         self.rows: list[dict] = list(data.get("rows", []))
         grids = spec.get("grids") or []
-        keys = [str(g).split("=", 1)[0].strip() for g in grids] if isinstance(grids, list) \
+        keys = (
+            [str(g).split("=", 1)[0].strip() for g in grids]
+            if isinstance(grids, list)
             else list(grids)
+        )
         self.swept: list[str] = [k for k in keys if any(k in r for r in self.rows)]
 
     def columns(self) -> list[str]:
@@ -292,10 +323,17 @@ class SweepTable:
             raise GranularError("the sweep names no swept parameters (sweep_spec.json missing)")
         axes = {k: sorted({r[k] for r in self.rows if k in r}) for k in self.swept}
         shape = tuple(len(v) for v in axes.values())
-        numeric = [c for c in self.columns() if c not in self.swept and all(
-            isinstance(r.get(c), (int, float)) and not isinstance(r.get(c), bool)
-            for r in self.rows if r.get(c) is not None) and any(r.get(c) is not None
-                                                                 for r in self.rows)]
+        numeric = [
+            c
+            for c in self.columns()
+            if c not in self.swept
+            and all(
+                isinstance(r.get(c), (int, float)) and not isinstance(r.get(c), bool)
+                for r in self.rows
+                if r.get(c) is not None
+            )
+            and any(r.get(c) is not None for r in self.rows)
+        ]
         variables = {}
         for c in numeric:
             arr = np.full(shape, np.nan)
@@ -305,11 +343,15 @@ class SweepTable:
                 idx = tuple(axes[k].index(r[k]) for k in self.swept)
                 arr[idx] = float(r[c])
             variables[c] = (tuple(self.swept), arr, {"units": "1"})
-        coords = {k: (k, np.asarray(v), {"long_name": f"swept parameter {k}", "units": "1"})
-                  for k, v in axes.items()}
-        return xr.Dataset(variables, coords=coords,
-                          attrs={"Conventions": "CF-1.8", "scene": self.scene,
-                                 "source": "pde-granular sweep"})
+        coords = {
+            k: (k, np.asarray(v), {"long_name": f"swept parameter {k}", "units": "1"})
+            for k, v in axes.items()
+        }
+        return xr.Dataset(
+            variables,
+            coords=coords,
+            attrs={"Conventions": "CF-1.8", "scene": self.scene, "source": "pde-granular sweep"},
+        )
 
 
 def open_sweep(path) -> SweepTable:

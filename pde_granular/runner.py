@@ -118,17 +118,39 @@ from pde.storage.base import StorageTracker
 from pde.trackers.base import TrackerBase
 from pde.trackers.interrupts import ConstantInterrupts, FixedInterrupts, InterruptsBase
 
-from .errors import (GranularError, ParameterError, SimulationBlowUp,
-                     check_finite)
+from .errors import GranularError, ParameterError, SimulationBlowUp, check_finite
 from .serialization import dumps_json, jsonable
-from .storage import (SafeFileStorage, _h5_read, _read_blob, _retry_locked, _stored_times,
-                      open_trajectory, read_attributes, read_trackers, tracker_series,
-                      verify_trajectory)
+from .storage import (
+    SafeFileStorage,
+    _h5_read,
+    _read_blob,
+    _retry_locked,
+    _stored_times,
+    open_trajectory,
+    read_attributes,
+    read_trackers,
+    tracker_series,
+    verify_trajectory,
+)
 
-__all__ = ["simulate", "resume", "BlowUpGuard", "SafeFileStorage", "run_info",
-           "package_versions", "read_attributes", "read_trackers", "open_trajectory",
-           "run_options", "initial_state_or", "step_seed", "check_resume",
-           "verify_trajectory", "dumps_json", "GUARD_MAX_STEPS"]
+__all__ = [
+    "simulate",
+    "resume",
+    "BlowUpGuard",
+    "SafeFileStorage",
+    "run_info",
+    "package_versions",
+    "read_attributes",
+    "read_trackers",
+    "open_trajectory",
+    "run_options",
+    "initial_state_or",
+    "step_seed",
+    "check_resume",
+    "verify_trajectory",
+    "dumps_json",
+    "GUARD_MAX_STEPS",
+]
 
 #: the blow-up guard checks a fixed-step run at least every this many steps, so the last
 #: good state it keeps is never more than this many steps old
@@ -139,13 +161,25 @@ GUARD_MAX_STEPS = 100
 CHECKPOINTS_KEPT = 8
 
 #: explicit solvers of py-pde whose fixed step is checked against ``eq.check_dt``
-EXPLICIT_FIXED_STEP = ("euler", "explicit", "runge-kutta", "rk", "rk45", "adams-bashforth",
-                       "explicit_mpi")
+EXPLICIT_FIXED_STEP = (
+    "euler",
+    "explicit",
+    "runge-kutta",
+    "rk",
+    "rk45",
+    "adams-bashforth",
+    "explicit_mpi",
+)
 
 # options set by the command line (``--live``/``--movie``) for every simulate() call of a
 # scene; a scene does not need to pass them (see run_options)
-RUN_OPTIONS: dict = {"live": False, "movie": None, "frames_dir": None, "progress": None,
-                     "info": None}
+RUN_OPTIONS: dict = {
+    "live": False,
+    "movie": None,
+    "frames_dir": None,
+    "progress": None,
+    "info": None,
+}
 
 
 @contextlib.contextmanager
@@ -155,7 +189,9 @@ def run_options(**options):
     ``with run_options(live=True): ...`` (see :func:`pde_granular.scenes.registry.run_scene_recorded`)."""
     unknown = set(options) - set(RUN_OPTIONS)
     if unknown:
-        raise ParameterError(f"unknown run option(s) {sorted(unknown)}; allowed: {sorted(RUN_OPTIONS)}")
+        raise ParameterError(
+            f"unknown run option(s) {sorted(unknown)}; allowed: {sorted(RUN_OPTIONS)}"
+        )
     old = dict(RUN_OPTIONS)
     RUN_OPTIONS.update(options)
     try:
@@ -170,9 +206,14 @@ def package_versions() -> dict:
 
     from .version import __version__
 
-    return {"pde_granular": __version__, "py-pde": pde.__version__, "numba": numba.__version__,
-            "numpy": np.__version__, "scipy": scipy.__version__,
-            "python": sys.version.split()[0]}
+    return {
+        "pde_granular": __version__,
+        "py-pde": pde.__version__,
+        "numba": numba.__version__,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "python": sys.version.split()[0],
+    }
 
 
 def run_info(scene: str = "", params: dict | None = None, **extra) -> dict:
@@ -183,9 +224,13 @@ def run_info(scene: str = "", params: dict | None = None, **extra) -> dict:
     """
     params = dict(params or {})
     seed = extra.pop("seed", params.get("seed"))
-    info = {"scene": scene, "params": jsonable(params), "seed": jsonable(seed),
-            "versions": package_versions(),
-            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    info = {
+        "scene": scene,
+        "params": jsonable(params),
+        "seed": jsonable(seed),
+        "versions": package_versions(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
     info.update(jsonable(extra))
     return info
 
@@ -250,15 +295,21 @@ def _encode(v, eq=None, depth: int = 0):
     if isinstance(v, np.ndarray):
         if v.dtype.kind not in "biuf":
             raise _NotRestorable(f"an array of dtype {v.dtype}")
-        return {"__ndarray__": _encode(v.tolist(), eq, depth + 1), "dtype": v.dtype.str,
-                "shape": list(v.shape)}
+        return {
+            "__ndarray__": _encode(v.tolist(), eq, depth + 1),
+            "dtype": v.dtype.str,
+            "shape": list(v.shape),
+        }
     if isinstance(v, list):
         return [_encode(x, eq, depth + 1) for x in v]
     if isinstance(v, tuple):
         return {"__tuple__": [_encode(x, eq, depth + 1) for x in v]}
     if isinstance(v, dict):
-        return {"__dict__": [[_encode(k, eq, depth + 1), _encode(x, eq, depth + 1)]
-                             for k, x in v.items()]}
+        return {
+            "__dict__": [
+                [_encode(k, eq, depth + 1), _encode(x, eq, depth + 1)] for k, x in v.items()
+            ]
+        }
     if eq is not None and v is eq:
         return {"__model__": True}
     if isinstance(v, GranularPDE):
@@ -268,24 +319,31 @@ def _encode(v, eq=None, depth: int = 0):
             return {"__model_method__": v.__name__}
         return {"__method__": v.__name__, "self": _encode(v.__self__, eq, depth + 1)}
     if isinstance(v, functools.partial):
-        return {"__partial__": _encode(v.func, eq, depth + 1),
-                "args": [_encode(a, eq, depth + 1) for a in v.args],
-                "keywords": _encode(dict(v.keywords), eq, depth + 1)}
+        return {
+            "__partial__": _encode(v.func, eq, depth + 1),
+            "args": [_encode(a, eq, depth + 1) for a in v.args],
+            "keywords": _encode(dict(v.keywords), eq, depth + 1),
+        }
     if isinstance(v, _ResumedInterrupts):
         return _encode(v.inner, eq, depth)
     if isinstance(v, (TrackerBase, InterruptsBase)) or (
-            dataclasses.is_dataclass(v) and not isinstance(v, type)):
+        dataclasses.is_dataclass(v) and not isinstance(v, type)
+    ):
         ref = _ref_of(type(v))
         if ref is None or not hasattr(v, "__dict__"):
             raise _NotRestorable(f"{type(v).__qualname__} is not an importable class")
-        return {"__object__": ref,
-                "vars": {k: _encode(x, eq, depth + 1) for k, x in vars(v).items()}}
+        return {
+            "__object__": ref,
+            "vars": {k: _encode(x, eq, depth + 1) for k, x in vars(v).items()},
+        }
     if callable(v):
         ref = _ref_of(v)
         if ref is not None:
             return {"__ref__": ref}
-        raise _NotRestorable(f"{getattr(v, '__qualname__', repr(v))} is a lambda or a local "
-                             "function (use a module-level function or functools.partial)")
+        raise _NotRestorable(
+            f"{getattr(v, '__qualname__', repr(v))} is a lambda or a local "
+            "function (use a module-level function or functools.partial)"
+        )
     raise _NotRestorable(f"a value of type {type(v).__name__}")
 
 
@@ -300,8 +358,9 @@ def _decode(v, eq=None, series: dict | None = None):
     if "__float__" in v:
         return float(v["__float__"])
     if "__ndarray__" in v:
-        return np.asarray(_decode(v["__ndarray__"], eq, series),
-                          dtype=np.dtype(v["dtype"])).reshape(v["shape"])
+        return np.asarray(
+            _decode(v["__ndarray__"], eq, series), dtype=np.dtype(v["dtype"])
+        ).reshape(v["shape"])
     if "__tuple__" in v:
         return tuple(_decode(x, eq, series) for x in v["__tuple__"])
     if "__dict__" in v:
@@ -318,9 +377,11 @@ def _decode(v, eq=None, series: dict | None = None):
     if "__method__" in v:
         return getattr(_decode(v["self"], eq, series), v["__method__"])
     if "__partial__" in v:
-        return functools.partial(_decode(v["__partial__"], eq, series),
-                                 *_decode(v["args"], eq, series),
-                                 **_decode(v["keywords"], eq, series))
+        return functools.partial(
+            _decode(v["__partial__"], eq, series),
+            *_decode(v["args"], eq, series),
+            **_decode(v["keywords"], eq, series),
+        )
     if "__ref__" in v:
         return _import_ref(v["__ref__"])
     if "__object__" in v:
@@ -344,10 +405,13 @@ def _split_arrays(obj, arrays: dict):
         arrays[key] = obj
         return {"__array__": key}
     if sp.issparse(obj):
-        return {"__sparse__": type(obj).__name__, "shape": list(obj.shape),
-                "data": _split_arrays(obj.data, arrays),
-                "indices": _split_arrays(obj.indices, arrays),
-                "indptr": _split_arrays(obj.indptr, arrays)}
+        return {
+            "__sparse__": type(obj).__name__,
+            "shape": list(obj.shape),
+            "data": _split_arrays(obj.data, arrays),
+            "indices": _split_arrays(obj.indices, arrays),
+            "indptr": _split_arrays(obj.indptr, arrays),
+        }
     if isinstance(obj, np.bool_):
         return bool(obj)
     if isinstance(obj, np.integer):
@@ -372,8 +436,14 @@ def _join_arrays(obj, arrays):
         return float(obj["__float__"])
     if "__sparse__" in obj:
         cls = getattr(sp, obj["__sparse__"])
-        return cls((_join_arrays(obj["data"], arrays), _join_arrays(obj["indices"], arrays),
-                    _join_arrays(obj["indptr"], arrays)), shape=tuple(obj["shape"]))
+        return cls(
+            (
+                _join_arrays(obj["data"], arrays),
+                _join_arrays(obj["indices"], arrays),
+                _join_arrays(obj["indptr"], arrays),
+            ),
+            shape=tuple(obj["shape"]),
+        )
     return {k: _join_arrays(v, arrays) for k, v in obj.items()}
 
 
@@ -521,11 +591,12 @@ class _RunRecorder:
             n = len(data["times"])
             if n <= st.written:
                 continue
-            keep = data["times"][st.written:n] > st.t_floor
+            keep = data["times"][st.written : n] > st.t_floor
             m = int(np.count_nonzero(keep))
             if m:
-                out[name] = {k: (st.file_len, np.asarray(v[st.written:n])[keep])
-                             for k, v in data.items()}
+                out[name] = {
+                    k: (st.file_len, np.asarray(v[st.written : n])[keep]) for k, v in data.items()
+                }
             commits.append((st, n, m))
             lens[name] = st.file_len + m
         return out, commits, lens
@@ -543,8 +614,10 @@ class _RunRecorder:
             if k == "interrupt":
                 continue
             if k in keys:
-                state[k] = {"__series__": k,
-                            "kind": "ndarray" if isinstance(v, np.ndarray) else "list"}
+                state[k] = {
+                    "__series__": k,
+                    "kind": "ndarray" if isinstance(v, np.ndarray) else "list",
+                }
             else:
                 state[k] = _encode(v, self.eq)
         return {"vars": state, "series_len": int(series_len)}
@@ -555,8 +628,12 @@ class _RunRecorder:
         entries = []
         for role, name, tr in self.roster:
             interrupt = getattr(tr, "interrupt", None)
-            entry = {"role": role, "name": name, "t_next": _interrupt_next(interrupt),
-                     "class": _ref_of(type(tr)) or type(tr).__qualname__}
+            entry = {
+                "role": role,
+                "name": name,
+                "t_next": _interrupt_next(interrupt),
+                "class": _ref_of(type(tr)) or type(tr).__qualname__,
+            }
             try:
                 entry["interrupt"] = _encode(interrupt)
             except _NotRestorable:
@@ -584,9 +661,15 @@ class _Progress:
 
         self.t0 = t_start
         self._last = -math.inf
-        self.bar = tqdm(total=t_end - t_start, delay=delay, desc=desc, unit="t",
-                        bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} [{elapsed}<{remaining}]",
-                        file=sys.stderr, leave=False)
+        self.bar = tqdm(
+            total=t_end - t_start,
+            delay=delay,
+            desc=desc,
+            unit="t",
+            bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} [{elapsed}<{remaining}]",
+            file=sys.stderr,
+            leave=False,
+        )
 
     def update(self, t, force: bool = False):
         now = time.monotonic()
@@ -670,8 +753,15 @@ class _GuardedStorageTracker(StorageTracker):
     last good state); with each frame it writes the recorder's extras, and at the end
     the final state (so the last frame is the state at ``t_end``)."""
 
-    def __init__(self, storage, guard: BlowUpGuard, *, interrupts, recorder=None,
-                 fixed_dt: float | None = None):
+    def __init__(
+        self,
+        storage,
+        guard: BlowUpGuard,
+        *,
+        interrupts,
+        recorder=None,
+        fixed_dt: float | None = None,
+    ):
         super().__init__(storage, interrupts=interrupts)
         self.guard = guard
         self.recorder = recorder
@@ -695,8 +785,11 @@ class _GuardedStorageTracker(StorageTracker):
         extras, commits = None, None
         if self.recorder is not None:
             series, commits, lens = self.recorder.pending_series()
-            extras = {"series": series, "checkpoint": self.recorder.checkpoint(t, lens),
-                      "keep_every": self.recorder.keep_every}
+            extras = {
+                "series": series,
+                "checkpoint": self.recorder.checkpoint(t, lens),
+                "keep_every": self.recorder.keep_every,
+            }
         if self.storage.append_frame(field, float(t), extras) and commits:
             self.recorder.commit(commits)
         self._t_frame = max(self._t_frame, float(t))
@@ -704,8 +797,12 @@ class _GuardedStorageTracker(StorageTracker):
     def finalize(self, info=None):
         ctrl = info.get("controller", {}) if isinstance(info, dict) else {}
         t = ctrl.get("t_final")
-        if (self.guard.failure is None and ctrl.get("successful") and self._state is not None
-                and t is not None):
+        if (
+            self.guard.failure is None
+            and ctrl.get("successful")
+            and self._state is not None
+            and t is not None
+        ):
             try:
                 self.guard._test(self._state, t)  # the final state is checked too
             except StopIteration:
@@ -729,15 +826,23 @@ def _aligned(interval: float, dt: float | None) -> float:
 
 def _check_interval(name: str, value):
     """A finite time interval > 0 (ParameterError naming `name`)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(value) or value <= 0:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not math.isfinite(value)
+        or value <= 0
+    ):
         raise ParameterError(f"{name}={value!r} must be a finite number > 0")
     return float(value)
 
 
 def _is_explicit_fixed(solver, dt, solver_kwargs) -> bool:
-    return (isinstance(solver, str) and solver in EXPLICIT_FIXED_STEP and dt is not None
-            and not solver_kwargs.get("adaptive", False))
+    return (
+        isinstance(solver, str)
+        and solver in EXPLICIT_FIXED_STEP
+        and dt is not None
+        and not solver_kwargs.get("adaptive", False)
+    )
 
 
 def check_model_dt(eq, dt: float, state, solver: str = "euler") -> float:
@@ -773,8 +878,11 @@ def check_model_dt(eq, dt: float, state, solver: str = "euler") -> float:
         if name in values:
             args[name] = values[name]
         elif par.default is inspect.Parameter.empty:
-            warnings.warn(f"{type(eq).__name__}.check_dt needs {name!r}, which simulate "
-                          "cannot provide: the time step was not checked")
+            warnings.warn(
+                f"{type(eq).__name__}.check_dt needs {name!r}, which simulate "
+                "cannot provide: the time step was not checked",
+                stacklevel=2,
+            )
             return dt
     return check(dt, **args)
 
@@ -784,15 +892,29 @@ def _nan_failure(err: BaseException) -> bool:
     if not isinstance(err, (RuntimeError, FloatingPointError)):
         return False
     msg = str(err)
-    return ("NaN" in msg or "Not-A-Number" in msg or "step size" in msg.lower()
-            or "dt < " in msg)
+    return "NaN" in msg or "Not-A-Number" in msg or "step size" in msg.lower() or "dt < " in msg
 
 
-def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float = 0.0,
-             solver: str = "euler", backend: str = "numba", trackers=(),
-             storage: str | Path | SafeFileStorage | None = None, store_interval: float | None = None,
-             info: dict | None = None, quiet: bool = True, guard_interval: float | None = None,
-             live: bool | None = None, movie=None, _restore: dict | None = None, **solver_kwargs):
+def simulate(
+    eq,
+    state,
+    t_end: float,
+    *,
+    dt: float | None = None,
+    t_start: float = 0.0,
+    solver: str = "euler",
+    backend: str = "numba",
+    trackers=(),
+    storage: str | Path | SafeFileStorage | None = None,
+    store_interval: float | None = None,
+    info: dict | None = None,
+    quiet: bool = True,
+    guard_interval: float | None = None,
+    live: bool | None = None,
+    movie=None,
+    _restore: dict | None = None,
+    **solver_kwargs,
+):
     """Solve `eq` from `state` over [t_start, t_end] with guards, trackers and storage.
 
     Returns ``(final_state, solver_info)``. Raises
@@ -819,18 +941,29 @@ def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float
     if _is_explicit_fixed(solver, dt, solver_kwargs):
         check_model_dt(eq, dt, state, solver)
     span = t_end - t_start
-    fixed_dt = dt if (dt and not solver_kwargs.get("adaptive")
-                      and solver not in ("scipy", "scipy-continuous")) else None
+    fixed_dt = (
+        dt
+        if (
+            dt and not solver_kwargs.get("adaptive") and solver not in ("scipy", "scipy-continuous")
+        )
+        else None
+    )
     if guard_interval is None:
-        guard_interval = (min(max(span / 200, 10 * fixed_dt), GUARD_MAX_STEPS * fixed_dt)
-                          if fixed_dt else span / 200)
+        guard_interval = (
+            min(max(span / 200, 10 * fixed_dt), GUARD_MAX_STEPS * fixed_dt)
+            if fixed_dt
+            else span / 200
+        )
     guard_interval = _aligned(max(guard_interval, 1e-12), fixed_dt)
     restore = _restore or {}
     progress = None
     if not quiet and RUN_OPTIONS.get("progress") is not False:
         progress = _Progress(t_start, t_end, desc=type(eq).__name__)
-    guard = BlowUpGuard(getattr(eq, "check_state", None),
-                        interrupts=restore.get("guard") or guard_interval, progress=progress)
+    guard = BlowUpGuard(
+        getattr(eq, "check_state", None),
+        interrupts=restore.get("guard") or guard_interval,
+        progress=progress,
+    )
     user = list(trackers)
     names = dict(restore.get("names") or {})
     taken = set(names.values())
@@ -845,9 +978,15 @@ def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float
         names[id(tr)] = name
         taken.add(name)
     roster = [["guard", "guard", guard]] + [["user", names[id(tr)], tr] for tr in user]
-    all_trackers = [guard, *(_ResumedTracker(tr) if isinstance(getattr(tr, "interrupt", None),
-                                                               _ResumedInterrupts) else tr
-                             for tr in user)]
+    all_trackers = [
+        guard,
+        *(
+            _ResumedTracker(tr)
+            if isinstance(getattr(tr, "interrupt", None), _ResumedInterrupts)
+            else tr
+            for tr in user
+        ),
+    ]
     store = None
     if storage is not None:
         info = dict(info or {})
@@ -861,14 +1000,29 @@ def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float
                 if seed is not None:
                     info["seed"] = seed
         store_interval = store_interval or span / 100
-        scalar_kw = {k: v for k, v in solver_kwargs.items()
-                     if isinstance(v, (int, float, str, bool)) and k != "restart"}
-        array_kw = {k: v for k, v in solver_kwargs.items() if k not in scalar_kw and k != "restart"
-                    and (isinstance(v, np.ndarray) or hasattr(v, "tocsc"))}
-        info.setdefault("solver", {"name": solver if isinstance(solver, str) else
-                                   getattr(solver, "name", str(solver)), "dt": dt,
-                                   "backend": backend, "store_interval": store_interval,
-                                   "guard_interval": guard_interval, "kwargs": scalar_kw})
+        scalar_kw = {
+            k: v
+            for k, v in solver_kwargs.items()
+            if isinstance(v, (int, float, str, bool)) and k != "restart"
+        }
+        array_kw = {
+            k: v
+            for k, v in solver_kwargs.items()
+            if k not in scalar_kw
+            and k != "restart"
+            and (isinstance(v, np.ndarray) or hasattr(v, "tocsc"))
+        }
+        info.setdefault(
+            "solver",
+            {
+                "name": solver if isinstance(solver, str) else getattr(solver, "name", str(solver)),
+                "dt": dt,
+                "backend": backend,
+                "store_interval": store_interval,
+                "guard_interval": guard_interval,
+                "kwargs": scalar_kw,
+            },
+        )
         info.setdefault("t_range", [t_start, t_end])
         if isinstance(storage, SafeFileStorage):
             store = storage
@@ -892,12 +1046,16 @@ def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float
             for name in names.values():
                 if name in stored and name not in series and "times" in stored[name]:
                     old = stored[name]["times"]
-                    series[name] = _SeriesState(len(old), 0, float(old[-1]) if len(old) else -math.inf)
+                    series[name] = _SeriesState(
+                        len(old), 0, float(old[-1]) if len(old) else -math.inf
+                    )
         frames = span / store_interval
-        recorder = _RunRecorder(eq, roster, series,
-                                keep_every=max(1, math.ceil(frames / CHECKPOINTS_KEPT)))
-        st_tracker = _GuardedStorageTracker(store, guard, interrupts=interrupts, recorder=recorder,
-                                            fixed_dt=fixed_dt)
+        recorder = _RunRecorder(
+            eq, roster, series, keep_every=max(1, math.ceil(frames / CHECKPOINTS_KEPT))
+        )
+        st_tracker = _GuardedStorageTracker(
+            store, guard, interrupts=interrupts, recorder=recorder, fixed_dt=fixed_dt
+        )
         all_trackers.append(st_tracker)
         roster.append(["storage", "storage", st_tracker])
     live = RUN_OPTIONS.get("live") if live is None else live
@@ -906,17 +1064,28 @@ def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float
     if live or movie:
         from trackers.live_plot import LivePlotTracker
 
-        live_tracker = LivePlotTracker(interrupts=_aligned(max(span / 100, 1e-9), fixed_dt), movie=movie,
-                                       frames_dir=RUN_OPTIONS.get("frames_dir"),
-                                       title=type(eq).__name__)
+        live_tracker = LivePlotTracker(
+            interrupts=_aligned(max(span / 100, 1e-9), fixed_dt),
+            movie=movie,
+            frames_dir=RUN_OPTIONS.get("frames_dir"),
+            title=type(eq).__name__,
+        )
         all_trackers.append(live_tracker)
         roster.append(["live", "live", live_tracker])
     for phantom in restore.get("tail") or ():
         all_trackers.append(phantom)
         roster.append(["other", "other", phantom])
     try:
-        final = eq.solve(state, t_range=(t_start, t_end), dt=dt, tracker=all_trackers,
-                         backend=backend, solver=solver, ret_info=True, **solver_kwargs)
+        final = eq.solve(
+            state,
+            t_range=(t_start, t_end),
+            dt=dt,
+            tracker=all_trackers,
+            backend=backend,
+            solver=solver,
+            ret_info=True,
+            **solver_kwargs,
+        )
     except BaseException as err:
         if store is not None:
             _save_after_failure(store, guard, f"failed: {type(err).__name__}: {err}")
@@ -927,8 +1096,11 @@ def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float
         if _nan_failure(err) and guard.t_last_good is not None:
             raise SimulationBlowUp(
                 f"{type(eq).__name__}: the solver failed ({err}); the run was stopped and the "
-                f"last good state (t={guard.t_last_good:g}) was kept", t=math.nan,
-                last_good_state=guard.last_good, t_last_good=guard.t_last_good) from err
+                f"last good state (t={guard.t_last_good:g}) was kept",
+                t=math.nan,
+                last_good_state=guard.last_good,
+                t_last_good=guard.t_last_good,
+            ) from err
         raise
     final, sinfo = final if isinstance(final, tuple) else (final, {})
     controller = sinfo.get("controller", {}) if isinstance(sinfo, dict) else {}
@@ -949,17 +1121,23 @@ def simulate(eq, state, t_end: float, *, dt: float | None = None, t_start: float
         name = type(eq).__name__
         raise SimulationBlowUp(
             f"{name}: {guard.failure}; the run was stopped and the last good state "
-            f"(t={guard.t_last_good:g}) was kept", t=guard.t_failure,
-            last_good_state=guard.last_good, t_last_good=guard.t_last_good)
+            f"(t={guard.t_last_good:g}) was kept",
+            t=guard.t_failure,
+            last_good_state=guard.last_good,
+            t_last_good=guard.t_last_good,
+        )
     if controller and not controller.get("successful", True):
         reason = controller.get("stop_reason")
         if store is not None:
             store.write_attributes(status=f"stopped: {reason}")
         if reason == "User interrupted simulation":
             raise KeyboardInterrupt(reason)
-        raise SimulationBlowUp(f"{type(eq).__name__}: run stopped: {reason}",
-                               t=controller.get("t_final", math.nan),
-                               last_good_state=guard.last_good, t_last_good=guard.t_last_good)
+        raise SimulationBlowUp(
+            f"{type(eq).__name__}: run stopped: {reason}",
+            t=controller.get("t_final", math.nan),
+            last_good_state=guard.last_good,
+            t_last_good=guard.t_last_good,
+        )
     return final, sinfo
 
 
@@ -973,7 +1151,7 @@ def _save_after_failure(store: SafeFileStorage, guard: BlowUpGuard, status: str)
         if store.filename.exists():
             store.write_attributes(status=status)
     except Exception as err:  # never hide the original error
-        warnings.warn(f"could not finalise {store.filename}: {err}")
+        warnings.warn(f"could not finalise {store.filename}: {err}", stacklevel=2)
 
 
 def initial_state_or(ctx, default):
@@ -997,8 +1175,11 @@ def initial_state_or(ctx, default):
         if given is None:
             return default
     if given.data.shape != default.data.shape or given.grid != default.grid:
-        warnings.warn("the given initial state does not fit this run (grid or fields differ); "
-                      "using the scene's own initial state")
+        warnings.warn(
+            "the given initial state does not fit this run (grid or fields differ); "
+            "using the scene's own initial state",
+            stacklevel=2,
+        )
         return default
     out = default.copy()
     out.data[...] = given.data
@@ -1030,8 +1211,9 @@ def _rebuild_trackers(meta, eq, stored_series: dict, path) -> tuple[dict, list, 
         interrupt = None
         if entry.get("interrupt") is not None:
             try:
-                interrupt = _ResumedInterrupts(_decode(entry["interrupt"]), entry.get("t_next"),
-                                               t_restart if handled else None)
+                interrupt = _ResumedInterrupts(
+                    _decode(entry["interrupt"]), entry.get("t_next"), t_restart if handled else None
+                )
             except Exception:  # noqa: BLE001
                 interrupt = None
         if role in ("guard", "storage"):
@@ -1046,21 +1228,27 @@ def _rebuild_trackers(meta, eq, stored_series: dict, path) -> tuple[dict, list, 
             try:
                 cls = _import_ref(entry["class"])
                 tracker = cls.__new__(cls)
-                tracker.__dict__.update({k: _decode(x, eq, series)
-                                         for k, x in state["vars"].items()})
-                tracker.interrupt = interrupt if interrupt is not None else \
-                    ConstantInterrupts(1.0)
+                tracker.__dict__.update(
+                    {k: _decode(x, eq, series) for k, x in state["vars"].items()}
+                )
+                tracker.interrupt = interrupt if interrupt is not None else ConstantInterrupts(1.0)
                 restore["series"][name] = _SeriesState(n, len(getattr(tracker, "times", []) or []))
             except Exception as err:  # noqa: BLE001
                 tracker, reason = None, f"{type(err).__name__}: {err}"
         if tracker is None:
             complete = False
-            tracker = _PhantomTracker(interrupt if interrupt is not None else math.inf,
-                                      original=str(entry.get("class")), reason=reason)
+            tracker = _PhantomTracker(
+                interrupt if interrupt is not None else math.inf,
+                original=str(entry.get("class")),
+                reason=reason,
+            )
             if role == "user":
-                warnings.warn(f"{path}: tracker {entry.get('name')} ({entry.get('class')}) could "
-                              f"not be rebuilt ({reason or 'no state stored'}): its series stop at "
-                              "the restart, its interrupt times are kept")
+                warnings.warn(
+                    f"{path}: tracker {entry.get('name')} ({entry.get('class')}) could "
+                    f"not be rebuilt ({reason or 'no state stored'}): its series stop at "
+                    "the restart, its interrupt times are kept",
+                    stacklevel=2,
+                )
         if role == "user":
             restore["names"][id(tracker)] = entry["name"]
             user.append(tracker)
@@ -1089,7 +1277,7 @@ def _prepare_append(path, n: int, t_last: float, meta) -> None:
             for key in list(f["checkpoints"]):
                 if not key.isdigit() or int(key) >= n:
                     del f["checkpoints"][key]
-        for name, grp in (f["trackers"].items() if "trackers" in f else ()):
+        for name, grp in f["trackers"].items() if "trackers" in f else ():
             if name in lengths:
                 m = lengths[name]
             elif "times" in grp:
@@ -1134,25 +1322,34 @@ def resume(path, t_end: float | None = None, *, quiet: bool = True, backend: str
         store.close()
     with _h5_read(path) as f:
         ck = _read_checkpoint(f, n - 1)
-        stored_series = {name: {k: np.asarray(v) for k, v in g.items()}
-                         for name, g in f["trackers"].items()} if "trackers" in f else {}
+        stored_series = (
+            {name: {k: np.asarray(v) for k, v in g.items()} for name, g in f["trackers"].items()}
+            if "trackers" in f
+            else {}
+        )
         array_kw = {}
         if "solver_arrays" in f:
             grp = f["solver_arrays"]
-            array_kw = _join_arrays(json.loads(grp.attrs["kwargs"]),
-                                    {k: np.asarray(grp[k][()]) for k in grp})
+            array_kw = _join_arrays(
+                json.loads(grp.attrs["kwargs"]), {k: np.asarray(grp[k][()]) for k in grp}
+            )
     solver = dict(attrs.get("solver") or {})
     t_range = list(attrs.get("t_range") or [0.0, t_last])
     if t_end is None:
         t_end = float(t_range[1])
     tol = 1e-9 * max(1.0, abs(t_end))
     kw = solver.get("kwargs") or {}
-    if solver.get("dt") and not kw.get("adaptive") and solver.get("name") not in (
-            "scipy", "scipy-continuous"):
+    if (
+        solver.get("dt")
+        and not kw.get("adaptive")
+        and solver.get("name") not in ("scipy", "scipy-continuous")
+    ):
         tol = max(tol, 0.5 * float(solver["dt"]))  # fixed steps end within half a step
     if t_end < t_last - tol:
-        raise ParameterError(f"t_end={t_end:g} is before the last stored time {t_last:g}: the "
-                             "stored run already goes further (give a larger --t-end)")
+        raise ParameterError(
+            f"t_end={t_end:g} is before the last stored time {t_last:g}: the "
+            "stored run already goes further (give a larger --t-end)"
+        )
     if t_end <= t_last + tol:
         if attrs.get("status") == "running":  # killed after its last frame
             with _retry_locked(lambda: h5py.File(path, "a")) as f:
@@ -1161,20 +1358,27 @@ def resume(path, t_end: float | None = None, *, quiet: bool = True, backend: str
     try:
         eq = GranularPDE.from_spec(attrs["model"])
     except (ImportError, AttributeError, TypeError) as err:
-        raise GranularError(f"{path}: the model {attrs['model'].get('class')!r} cannot be rebuilt "
-                            f"({type(err).__name__}: {err}); is the module that defines it "
-                            "importable?") from err
+        raise GranularError(
+            f"{path}: the model {attrs['model'].get('class')!r} cannot be rebuilt "
+            f"({type(err).__name__}: {err}); is the module that defines it "
+            "importable?"
+        ) from err
     if getattr(eq, "is_sde", False):
-        warnings.warn("this model uses py-pde's built-in noise, whose random stream restarts "
-                      "on resume: the continued run is not the uninterrupted one (use "
-                      "step_seed, see pde_granular.runner)")
+        warnings.warn(
+            "this model uses py-pde's built-in noise, whose random stream restarts "
+            "on resume: the continued run is not the uninterrupted one (use "
+            "step_seed, see pde_granular.runner)",
+            stacklevel=2,
+        )
     kwargs = dict(solver.get("kwargs") or {})
     kwargs.update(array_kw)
     dt = solver.get("dt")
     notes, restore, user = [], None, []
     if ck is None:
-        notes.append("no checkpoint stored with the last frame (an older file, or a frame "
-                     "appended after a failure): solver and trackers restart")
+        notes.append(
+            "no checkpoint stored with the last frame (an older file, or a frame "
+            "appended after a failure): solver and trackers restart"
+        )
     else:
         meta, arrays = ck
         t_last = float(meta.get("t", t_last))
@@ -1188,7 +1392,7 @@ def resume(path, t_end: float | None = None, *, quiet: bool = True, backend: str
         elif kind == "scipy-continuous":
             if sol.get("unsupported"):
                 notes.append(sol["unsupported"])
-                warnings.warn(f"{path}: {sol['unsupported']}")
+                warnings.warn(f"{path}: {sol['unsupported']}", stacklevel=2)
             else:
                 kwargs["restart"] = sol
     resumed = list(attrs.get("resumed") or [])
@@ -1196,18 +1400,38 @@ def resume(path, t_end: float | None = None, *, quiet: bool = True, backend: str
     params = dict(attrs.get("params") or {})
     if "t_end" in params:
         params["t_end"] = t_end
-    info = {"t_range": [t_range[0], t_end], "resumed": resumed, "status": "running",
-            "solver": solver, "params": params}
+    info = {
+        "t_range": [t_range[0], t_end],
+        "resumed": resumed,
+        "status": "running",
+        "solver": solver,
+        "params": params,
+    }
     _prepare_append(path, n, t_last, ck[0] if ck else None)
     storage = SafeFileStorage(path, write_mode="append", info=info)
-    final, sinfo = simulate(eq, state, t_end, t_start=t_last, dt=dt,
-                            solver=solver.get("name", "euler"),
-                            backend=backend or solver.get("backend", "numba"), trackers=user,
-                            storage=storage, store_interval=solver.get("store_interval"),
-                            guard_interval=solver.get("guard_interval"), quiet=quiet, info=info,
-                            _restore=restore, **kwargs)
+    final, sinfo = simulate(
+        eq,
+        state,
+        t_end,
+        t_start=t_last,
+        dt=dt,
+        solver=solver.get("name", "euler"),
+        backend=backend or solver.get("backend", "numba"),
+        trackers=user,
+        storage=storage,
+        store_interval=solver.get("store_interval"),
+        guard_interval=solver.get("guard_interval"),
+        quiet=quiet,
+        info=info,
+        _restore=restore,
+        **kwargs,
+    )
     sinfo = dict(sinfo) if isinstance(sinfo, dict) else {}
-    sinfo["resume"] = {"exact": not notes, "notes": notes, "trackers": [type(t).__name__ for t in user]}
+    sinfo["resume"] = {
+        "exact": not notes,
+        "notes": notes,
+        "trackers": [type(t).__name__ for t in user],
+    }
     return final, sinfo
 
 
@@ -1241,8 +1465,11 @@ def check_resume(path, *, fraction: float = 0.5, workdir=None) -> dict:
     original_series = read_trackers(path)
     cut = min(max(int(round(n * fraction)), 1), n - 2)
     with _h5_read(path) as f:  # cut at the stored checkpoint nearest to the fraction
-        kept = sorted(int(k) for k in (f["checkpoints"] if "checkpoints" in f else ())
-                      if k.isdigit() and 1 <= int(k) <= n - 2)
+        kept = sorted(
+            int(k)
+            for k in (f["checkpoints"] if "checkpoints" in f else ())
+            if k.isdigit() and 1 <= int(k) <= n - 2
+        )
     if kept:
         cut = min(kept, key=lambda k: (abs(k - n * fraction), k))
     with tempfile.TemporaryDirectory(dir=workdir) as tmp:
@@ -1283,7 +1510,14 @@ def check_resume(path, *, fraction: float = 0.5, workdir=None) -> dict:
             elif values.size:
                 ok = ~np.isnan(a)
                 tdiff = max(tdiff, float(np.max(np.abs(a[ok] - b[ok]), initial=0.0)))
-    return {"frames": n, "cut_at": float(times[cut]), "resumed_frames": m,
-            "max_abs_diff": diff, "max_time_diff": float(np.max(np.abs(rt[:k] - times[:k]))),
-            "max_tracker_diff": tdiff, "tolerance": expected, "exact": exact,
-            "ok": bool(m == n and diff <= expected and tdiff <= expected)}
+    return {
+        "frames": n,
+        "cut_at": float(times[cut]),
+        "resumed_frames": m,
+        "max_abs_diff": diff,
+        "max_time_diff": float(np.max(np.abs(rt[:k] - times[:k]))),
+        "max_tracker_diff": tdiff,
+        "tolerance": expected,
+        "exact": exact,
+        "ok": bool(m == n and diff <= expected and tdiff <= expected),
+    }

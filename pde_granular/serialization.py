@@ -38,8 +38,10 @@ def to_jsonable(obj, nonfinite: dict | None = None, path: str = ""):
     ``"nan"``) are collected in `nonfinite` when given.
     """
     if isinstance(obj, dict):
-        return {str(k): to_jsonable(v, nonfinite, f"{path}.{k}" if path else str(k))
-                for k, v in obj.items()}
+        return {
+            str(k): to_jsonable(v, nonfinite, f"{path}.{k}" if path else str(k))
+            for k, v in obj.items()
+        }
     if isinstance(obj, (list, tuple)):
         return [to_jsonable(v, nonfinite, f"{path}[{i}]") for i, v in enumerate(obj)]
     if isinstance(obj, np.ndarray):

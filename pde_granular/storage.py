@@ -25,8 +25,14 @@ from pde.tools.misc import hdf_write_attributes
 from .errors import CorruptedFileError, GranularError, ParameterError
 from .serialization import jsonable
 
-__all__ = ["SafeFileStorage", "tracker_series", "read_attributes", "read_trackers",
-           "open_trajectory", "verify_trajectory"]
+__all__ = [
+    "SafeFileStorage",
+    "tracker_series",
+    "read_attributes",
+    "read_trackers",
+    "open_trajectory",
+    "verify_trajectory",
+]
 
 
 def _is_lock_error(err: BaseException) -> bool:
@@ -59,14 +65,21 @@ def _write_rows(group, key, start: int, rows) -> None:
         if ds.maxshape[0] is not None:  # an old, fixed-size dataset: make it resizable
             old = np.asarray(ds[:start])
             del group[key]
-            ds = group.create_dataset(key, data=old, maxshape=(None, *tail),
-                                      chunks=(256, *tail), fletcher32=True)
+            ds = group.create_dataset(
+                key, data=old, maxshape=(None, *tail), chunks=(256, *tail), fletcher32=True
+            )
     else:
-        ds = group.create_dataset(key, shape=(0, *tail), maxshape=(None, *tail), dtype=rows.dtype,
-                                  chunks=(256, *tail), fletcher32=True)
+        ds = group.create_dataset(
+            key,
+            shape=(0, *tail),
+            maxshape=(None, *tail),
+            dtype=rows.dtype,
+            chunks=(256, *tail),
+            fletcher32=True,
+        )
     ds.resize((start + len(rows), *tail))
     if len(rows):
-        ds[start:start + len(rows)] = rows
+        ds[start : start + len(rows)] = rows
 
 
 def _checkpoint_blob(meta: dict, arrays: dict) -> np.ndarray:
@@ -87,13 +100,15 @@ def _read_blob(blob) -> tuple[dict, dict]:
     """Inverse of :func:`_checkpoint_blob`: ``(meta, arrays)``."""
     raw = np.asarray(blob, dtype=np.uint8).tobytes()
     n = int.from_bytes(raw[:8], "little")
-    meta = json.loads(raw[8:8 + n].decode("utf-8"))
-    body = raw[8 + n:]
+    meta = json.loads(raw[8 : 8 + n].decode("utf-8"))
+    body = raw[8 + n :]
     arrays = {}
     for name, (dtype, offset, shape) in (meta.get("layout") or {}).items():
         dt = np.dtype(dtype)
         count = int(np.prod(shape)) if shape else 1
-        arrays[name] = np.frombuffer(body, dtype=dt, count=count, offset=offset).reshape(shape).copy()
+        arrays[name] = (
+            np.frombuffer(body, dtype=dt, count=count, offset=offset).reshape(shape).copy()
+        )
     return meta, arrays
 
 
@@ -117,15 +132,27 @@ class SafeFileStorage(FileStorage):
       the already closed file and raises ``AttributeError``).
     """
 
-    def __init__(self, filename, *, info: dict | None = None, write_mode: str = "truncate_once",
-                 compression: bool = True):
+    def __init__(
+        self,
+        filename,
+        *,
+        info: dict | None = None,
+        write_mode: str = "truncate_once",
+        compression: bool = True,
+    ):
         info = dict(info or {})
         self._pending = None
         self._written = False
         self._solver_arrays = None
         self._last_checkpoint = None
-        super().__init__(filename, info=dict(info), write_mode=write_mode, max_length=None,
-                         compression=compression, keep_opened=False)
+        super().__init__(
+            filename,
+            info=dict(info),
+            write_mode=write_mode,
+            max_length=None,
+            compression=compression,
+            keep_opened=False,
+        )
         if write_mode.startswith("truncate"):
             # py-pde read an old file of the same name: forget its attributes and shape
             self.close()
@@ -167,8 +194,9 @@ class SafeFileStorage(FileStorage):
         else:
             self.filename.parent.mkdir(parents=True, exist_ok=True)
         try:
-            self._file = h5py.File(self.filename, "w", fs_strategy="fsm", fs_persist=True,
-                                   fs_threshold=1)
+            self._file = h5py.File(
+                self.filename, "w", fs_strategy="fsm", fs_persist=True, fs_threshold=1
+            )
         except (TypeError, ValueError):  # an old HDF5 library
             self._file = h5py.File(self.filename, "w")
         self._times = self._create_hdf_dataset("times")
@@ -183,8 +211,9 @@ class SafeFileStorage(FileStorage):
         kwargs = {"chunks": chunks, "fletcher32": True}
         if self.compression:
             kwargs["compression"] = "gzip"
-        return self._file.create_dataset(name, shape=(0, *shape), dtype=dtype,
-                                         maxshape=(None, *shape), **kwargs)
+        return self._file.create_dataset(
+            name, shape=(0, *shape), dtype=dtype, maxshape=(None, *shape), **kwargs
+        )
 
     # -- writing ---------------------------------------------------------------------
     # NB: py-pde reloads the file's attributes into ``self.info`` whenever it reopens the
@@ -219,8 +248,11 @@ class SafeFileStorage(FileStorage):
         self._open("appending")
         try:
             n = min(self._times.shape[0], self._data.shape[0])
-            if n > 0 and time is not None and \
-                    time <= float(self._times[n - 1]) + 1e-12 * max(1.0, abs(time)):
+            if (
+                n > 0
+                and time is not None
+                and time <= float(self._times[n - 1]) + 1e-12 * max(1.0, abs(time))
+            ):
                 return  # duplicate restart frame (py-pde append mode)
             if time is None:
                 time = float(self._times[n - 1]) + 1 if n else 0.0
@@ -343,7 +375,6 @@ def tracker_series(tracker) -> dict:
     return out
 
 
-
 def _stored_times(store) -> list:
     path = store.filename if hasattr(store, "filename") else store
     try:
@@ -385,8 +416,9 @@ def _open_h5(path):
     try:
         return _h5_read(path)
     except OSError as err:
-        raise CorruptedFileError(f"{path} is not a readable HDF5 file (truncated, damaged or "
-                                 f"not HDF5): {err}") from err
+        raise CorruptedFileError(
+            f"{path} is not a readable HDF5 file (truncated, damaged or not HDF5): {err}"
+        ) from err
 
 
 def read_attributes(path) -> dict:
@@ -425,8 +457,10 @@ def open_trajectory(path) -> FileStorage:
     path = Path(path)
     with _open_h5(path) as f:
         if "times" not in f or "data" not in f:
-            raise GranularError(f"{path} is not a readable pde-granular/py-pde trajectory "
-                                f"(no 'times' and 'data' datasets)")
+            raise GranularError(
+                f"{path} is not a readable pde-granular/py-pde trajectory "
+                f"(no 'times' and 'data' datasets)"
+            )
 
     def _open():
         store = FileStorage(path, write_mode="readonly")
@@ -436,11 +470,13 @@ def open_trajectory(path) -> FileStorage:
     try:
         store = _retry_locked(_open)
     except OSError as err:
-        raise CorruptedFileError(f"{path} is not a readable pde-granular/py-pde trajectory: "
-                                 f"{err}") from err
+        raise CorruptedFileError(
+            f"{path} is not a readable pde-granular/py-pde trajectory: {err}"
+        ) from err
     except (KeyError, ValueError) as err:
-        raise GranularError(f"{path} is not a readable pde-granular/py-pde trajectory: "
-                            f"{err}") from err
+        raise GranularError(
+            f"{path} is not a readable pde-granular/py-pde trajectory: {err}"
+        ) from err
     return store
 
 
@@ -465,11 +501,14 @@ def verify_trajectory(path, *, block_bytes: int = 1 << 26) -> dict:
                 try:
                     json.loads(v)
                 except (TypeError, ValueError) as err:
-                    raise CorruptedFileError(f"{path}: attribute {k!r} is not the JSON written "
-                                             f"({err})") from None
+                    raise CorruptedFileError(
+                        f"{path}: attribute {k!r} is not the JSON written ({err})"
+                    ) from None
             if "times" not in f or "data" not in f:
-                raise GranularError(f"{path} is not a readable pde-granular/py-pde trajectory "
-                                    "(no 'times' and 'data' datasets)")
+                raise GranularError(
+                    f"{path} is not a readable pde-granular/py-pde trajectory "
+                    "(no 'times' and 'data' datasets)"
+                )
             n = min(len(f["times"]), len(f["data"]))
             if "data_length" in f.attrs:
                 n = min(n, int(json.loads(f.attrs["data_length"])))
@@ -479,7 +518,7 @@ def verify_trajectory(path, *, block_bytes: int = 1 << 26) -> dict:
             where = "the frames"
             per = max(1, block_bytes // max(1, data.dtype.itemsize * int(np.prod(data.shape[1:]))))
             for i in range(0, n, per):
-                block = np.asarray(data[i:min(n, i + per)])
+                block = np.asarray(data[i : min(n, i + per)])
                 del block
             checked = [data.fletcher32]
 
@@ -502,9 +541,13 @@ def verify_trajectory(path, *, block_bytes: int = 1 << 26) -> dict:
         except CorruptedFileError:
             raise
         except (OSError, ValueError) as err:
-            raise CorruptedFileError(f"{path} is damaged ({where}): {err}; nothing was "
-                                     "appended") from err
+            raise CorruptedFileError(
+                f"{path} is damaged ({where}): {err}; nothing was appended"
+            ) from err
     if n and (not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0)):
         raise CorruptedFileError(f"{path} is damaged: its times are not finite and increasing")
-    return {"frames": int(n), "t_last": float(times[-1]) if n else math.nan,
-            "checksums": bool(all(checked))}
+    return {
+        "frames": int(n),
+        "t_last": float(times[-1]) if n else math.nan,
+        "checksums": bool(all(checked)),
+    }

@@ -48,8 +48,15 @@ import numpy as np
 from .errors import ParameterError
 from .parallel import _client, parallel_map
 
-__all__ = ["parse_grid", "grid_points", "run_sweep", "run_point", "point_id", "point_key",
-           "parallel_map"]
+__all__ = [
+    "parse_grid",
+    "grid_points",
+    "run_sweep",
+    "run_point",
+    "point_id",
+    "point_key",
+    "parallel_map",
+]
 
 
 def parse_grid(text: str) -> tuple[str, list]:
@@ -74,8 +81,9 @@ def parse_grid(text: str) -> tuple[str, list]:
     except ValueError as err:
         if isinstance(err, ParameterError):
             raise
-        raise ParameterError(f"--grid {key}: cannot parse {spec!r} (use start:stop:num or "
-                             f"a comma-separated list)") from None
+        raise ParameterError(
+            f"--grid {key}: cannot parse {spec!r} (use start:stop:num or a comma-separated list)"
+        ) from None
     if not values:
         raise ParameterError(f"--grid {key}: no values (the number of points must be >= 1)")
     return key, values
@@ -92,7 +100,9 @@ def _number(text: str):
             return text
 
 
-def grid_points(scene_name: str, grids: list[tuple[str, list]], fixed: dict | None = None) -> list[dict]:
+def grid_points(
+    scene_name: str, grids: list[tuple[str, list]], fixed: dict | None = None
+) -> list[dict]:
     """Cartesian product of the grids as override dicts (validated against the scene)."""
     from .scenes import get_scene
 
@@ -105,7 +115,11 @@ def grid_points(scene_name: str, grids: list[tuple[str, list]], fixed: dict | No
         over = dict(fixed or {})
         for key, value in zip(keys, combo):
             default = sc.defaults.get(key)
-            if isinstance(default, int) and not isinstance(default, bool) and float(value).is_integer():
+            if (
+                isinstance(default, int)
+                and not isinstance(default, bool)
+                and float(value).is_integer()
+            ):
                 value = int(value)
             over[key] = value
         sc.resolve(over)  # raises ParameterError naming unknown/ill-typed parameters
@@ -118,8 +132,7 @@ def point_key(scene_name: str, resolved: dict, previous: str | None = None) -> s
     a continuation) the key of the point whose final state it starts from."""
     from .serialization import dumps_json
 
-    text = dumps_json({"scene": scene_name, "params": resolved, "from": previous},
-                      sort_keys=True)
+    text = dumps_json({"scene": scene_name, "params": resolved, "from": previous}, sort_keys=True)
     return hashlib.sha1(text.encode("utf-8")).hexdigest()
 
 
@@ -142,9 +155,19 @@ def _write_json(path: Path, obj) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def run_point(scene_name: str, overrides: dict, outdir: str, pid: str, *, quick: bool = False,
-              imports=(), sys_path=(), previous=None, figures: bool = False,
-              param_key: str | None = None) -> dict:
+def run_point(
+    scene_name: str,
+    overrides: dict,
+    outdir: str,
+    pid: str,
+    *,
+    quick: bool = False,
+    imports=(),
+    sys_path=(),
+    previous=None,
+    figures: bool = False,
+    param_key: str | None = None,
+) -> dict:
     """Run one sweep point (in a Dask worker); never raises: failures are recorded.
 
     `previous`: for continuation, the record of the previous point (or a path): its final
@@ -155,15 +178,20 @@ def run_point(scene_name: str, overrides: dict, outdir: str, pid: str, *, quick:
             sys.path.append(p)
     import importlib
 
-    from .scenes.registry import run_scene_recorded
-    from .scenes.registry import RunContext
+    from .scenes.registry import RunContext, run_scene_recorded
 
     outdir = Path(outdir)
     pdir = outdir / "points"
     pdir.mkdir(parents=True, exist_ok=True)
     h5 = pdir / f"{pid}.h5"
-    record = {"id": pid, "scene": scene_name, "overrides": overrides, "status": "running",
-              "key": param_key, "quick": bool(quick)}
+    record = {
+        "id": pid,
+        "scene": scene_name,
+        "overrides": overrides,
+        "status": "running",
+        "key": param_key,
+        "quick": bool(quick),
+    }
     t0 = time.perf_counter()
     try:
         for mod in imports:
@@ -186,8 +214,9 @@ def run_point(scene_name: str, overrides: dict, outdir: str, pid: str, *, quick:
         elif start_path:  # nothing stored: pass the previous state on
             record["continued"] = False
     except BaseException as err:  # noqa: BLE001 - a failed point must not lose the others
-        record.update(status="failed", error=f"{type(err).__name__}: {err}",
-                      traceback=traceback.format_exc())
+        record.update(
+            status="failed", error=f"{type(err).__name__}: {err}", traceback=traceback.format_exc()
+        )
         if start_path := record.get("continued_from"):
             record["final_state_path"] = start_path  # the next point starts from the last good one
         if isinstance(err, KeyboardInterrupt):
@@ -227,9 +256,22 @@ def _load_done(pdir: Path, pid: str, key: str):
     return None
 
 
-def run_sweep(scene_name: str, grids, outdir, *, fixed: dict | None = None, scheduler=None,
-              n_workers=None, continuation: bool = False, back: bool = False, quick: bool = False,
-              imports=(), figures: bool = False, quiet: bool = True, client=None) -> dict:
+def run_sweep(
+    scene_name: str,
+    grids,
+    outdir,
+    *,
+    fixed: dict | None = None,
+    scheduler=None,
+    n_workers=None,
+    continuation: bool = False,
+    back: bool = False,
+    quick: bool = False,
+    imports=(),
+    figures: bool = False,
+    quiet: bool = True,
+    client=None,
+) -> dict:
     """Run the sweep; return ``{"points": n, "ran": k, "skipped": s, "failed": [...],
     "csv": path, "json": path, "h5": path, "rows": [...]}``.
 
@@ -252,8 +294,9 @@ def run_sweep(scene_name: str, grids, outdir, *, fixed: dict | None = None, sche
     pdir.mkdir(parents=True, exist_ok=True)
     keys, prev = [], None
     for over in points:  # keyed by the resolved parameters (and the chain, in a continuation)
-        keys.append(point_key(scene_name, sc.resolve(over, quick=quick),
-                              prev if continuation else None))
+        keys.append(
+            point_key(scene_name, sc.resolve(over, quick=quick), prev if continuation else None)
+        )
         prev = keys[-1]
     ids = [point_id(i, k) for i, k in enumerate(keys)]
     key_of = dict(zip(ids, keys))
@@ -266,13 +309,25 @@ def run_sweep(scene_name: str, grids, outdir, *, fixed: dict | None = None, sche
             records[pid] = rec
         else:
             todo.append((pid, over))
-    _write_json(outdir / "sweep_spec.json", {"scene": scene_name, "grids": grids, "fixed": fixed or {},
-                                             "continuation": continuation, "back": back,
-                                             "quick": quick, "points": overrides_of})
+    _write_json(
+        outdir / "sweep_spec.json",
+        {
+            "scene": scene_name,
+            "grids": grids,
+            "fixed": fixed or {},
+            "continuation": continuation,
+            "back": back,
+            "quick": quick,
+            "points": overrides_of,
+        },
+    )
     skipped = len(records)
     if not quiet:
-        print(f"[sweep] {scene_name}: {len(points)} points, {skipped} already done, "
-              f"{len(todo)} to run{' in order (continuation)' if continuation else ''}", flush=True)
+        print(
+            f"[sweep] {scene_name}: {len(points)} points, {skipped} already done, "
+            f"{len(todo)} to run{' in order (continuation)' if continuation else ''}",
+            flush=True,
+        )
     common = dict(quick=quick, imports=tuple(imports), sys_path=tuple(sys.path), figures=figures)
     if todo:
         own = client is None
@@ -289,30 +344,55 @@ def run_sweep(scene_name: str, grids, outdir, *, fixed: dict | None = None, sche
                     if pid in records:
                         prev = records[pid]
                         continue
-                    fut = client.submit(run_point, scene_name, over, str(outdir), pid,
-                                        previous=prev, pure=False, key=f"sweep-{pid}-{time.time_ns()}",
-                                        param_key=key_of[pid], **common)
+                    fut = client.submit(
+                        run_point,
+                        scene_name,
+                        over,
+                        str(outdir),
+                        pid,
+                        previous=prev,
+                        pure=False,
+                        key=f"sweep-{pid}-{time.time_ns()}",
+                        param_key=key_of[pid],
+                        **common,
+                    )
                     futures[fut] = pid
                     prev = fut
             else:
                 for pid, over in todo:
-                    fut = client.submit(run_point, scene_name, over, str(outdir), pid, pure=False,
-                                        key=f"sweep-{pid}-{time.time_ns()}",
-                                        param_key=key_of[pid], **common)
+                    fut = client.submit(
+                        run_point,
+                        scene_name,
+                        over,
+                        str(outdir),
+                        pid,
+                        pure=False,
+                        key=f"sweep-{pid}-{time.time_ns()}",
+                        param_key=key_of[pid],
+                        **common,
+                    )
                     futures[fut] = pid
             for fut in as_completed(list(futures)):
                 pid = futures[fut]
                 try:
                     rec = fut.result()
                 except Exception as err:  # worker died etc.
-                    rec = {"id": pid, "scene": scene_name, "status": "failed",
-                           "overrides": overrides_of[pid], "key": key_of[pid],
-                           "error": f"{type(err).__name__}: {err}"}
+                    rec = {
+                        "id": pid,
+                        "scene": scene_name,
+                        "status": "failed",
+                        "overrides": overrides_of[pid],
+                        "key": key_of[pid],
+                        "error": f"{type(err).__name__}: {err}",
+                    }
                     _write_json(pdir / f"{pid}.json", rec)
                 records[pid] = rec
                 if not quiet:
-                    msg = rec.get("error", "") if rec["status"] != "ok" else \
-                        f"{rec.get('wall_time_s', math.nan):.1f} s"
+                    msg = (
+                        rec.get("error", "")
+                        if rec["status"] != "ok"
+                        else f"{rec.get('wall_time_s', math.nan):.1f} s"
+                    )
                     print(f"[sweep] {pid} {rec['overrides']}: {rec['status']} {msg}", flush=True)
         finally:
             if own:
@@ -321,19 +401,35 @@ def run_sweep(scene_name: str, grids, outdir, *, fixed: dict | None = None, sche
                     cluster.close()
     rows = [_row(records[pid], points[i]) for i, pid in enumerate(ids) if pid in records]
     paths = _write_outputs(outdir, scene_name, ids, records, rows)
-    failed = [{"id": pid, "overrides": records[pid].get("overrides"), "error": records[pid].get("error")}
-              for pid in ids if pid in records and records[pid]["status"] != "ok"]
+    failed = [
+        {"id": pid, "overrides": records[pid].get("overrides"), "error": records[pid].get("error")}
+        for pid in ids
+        if pid in records and records[pid]["status"] != "ok"
+    ]
     if not quiet:
-        print(f"[sweep] wrote {paths['csv']}, {paths['h5']} ({len(points) - len(failed)} ok, "
-              f"{len(failed)} failed)", flush=True)
-    return {"points": len(points), "ran": len(todo), "skipped": skipped, "failed": failed,
-            "rows": rows, **paths}
+        print(
+            f"[sweep] wrote {paths['csv']}, {paths['h5']} ({len(points) - len(failed)} ok, "
+            f"{len(failed)} failed)",
+            flush=True,
+        )
+    return {
+        "points": len(points),
+        "ran": len(todo),
+        "skipped": skipped,
+        "failed": failed,
+        "rows": rows,
+        **paths,
+    }
 
 
 def _row(rec: dict, over: dict) -> dict:
     res = rec.get("result") or {}
     params = res.get("params") or {}
-    row = {"id": rec["id"], **{k: params.get(k, v) for k, v in over.items()}, "status": rec["status"]}
+    row = {
+        "id": rec["id"],
+        **{k: params.get(k, v) for k, v in over.items()},
+        "status": rec["status"],
+    }
     for key, value in res.items():
         if key in ("scene", "params") or key in over:
             continue
@@ -380,11 +476,13 @@ def _write_outputs(outdir: Path, scene_name: str, ids, records, rows) -> dict:
             for k in scalar_keys:
                 vals = [row.get(k) for row in rows]
                 if all(isinstance(v, (int, float, bool)) or v is None for v in vals):
-                    tab.create_dataset(k, data=np.array([np.nan if v is None else float(v)
-                                                         for v in vals]))
+                    tab.create_dataset(
+                        k, data=np.array([np.nan if v is None else float(v) for v in vals])
+                    )
                 else:  # UTF-8 strings ("−", "δ", … in notes)
-                    tab.create_dataset(k, data=["" if v is None else str(v) for v in vals],
-                                       dtype=text)
+                    tab.create_dataset(
+                        k, data=["" if v is None else str(v) for v in vals], dtype=text
+                    )
             pts = f.create_group("points")
             for pid in ids:
                 rec = records.get(pid)

@@ -55,15 +55,24 @@ class VerticalShearPDE(GranularPDE):
 
     field_names = ("rho",)
 
-    def __init__(self, L: float = 100.0, c0: float = 2.0, sigma_xy: float = 10.0,
-                 phi0: float = 0.5, phi1: float = 0.6, g: float = 1.0, P: float | None = None):
+    def __init__(
+        self,
+        L: float = 100.0,
+        c0: float = 2.0,
+        sigma_xy: float = 10.0,
+        phi0: float = 0.5,
+        phi1: float = 0.6,
+        g: float = 1.0,
+        P: float | None = None,
+    ):
         super().__init__()
         self.L = check_positive("L", L)
         self.g = check_positive("g", g)
         self.sigma_xy = check_positive("sigma_xy", sigma_xy, allow_zero=True)
         self.phi0 = check_positive("phi0", phi0)
-        self.phi1 = check_range("phi1", phi1, self.phi0, math.inf, low_inclusive=False,
-                                why="phi1 must exceed phi0")
+        self.phi1 = check_range(
+            "phi1", phi1, self.phi0, math.inf, low_inclusive=False, why="phi1 must exceed phi0"
+        )
         if P is None:
             self.c0 = check_range("c0", c0, 1.0, math.inf, low_inclusive=False)
             self.P = self.c0 * self.g * self.L
@@ -74,9 +83,17 @@ class VerticalShearPDE(GranularPDE):
         if not self.P > tau_max:
             raise ParameterError(
                 f"P={self.P:g} (c0={self.c0:g}) must exceed sqrt(g²L²+sigma_xy²)={tau_max:g}: "
-                "otherwise the minor principal stress σ3 is not positive at the walls (Eq. mcc)")
-        self._store_spec(L=self.L, c0=self.c0, sigma_xy=self.sigma_xy, phi0=self.phi0,
-                         phi1=self.phi1, g=self.g, P=self.P)
+                "otherwise the minor principal stress σ3 is not positive at the walls (Eq. mcc)"
+            )
+        self._store_spec(
+            L=self.L,
+            c0=self.c0,
+            sigma_xy=self.sigma_xy,
+            phi0=self.phi0,
+            phi1=self.phi1,
+            g=self.g,
+            P=self.P,
+        )
 
     @property
     def expression(self) -> str:
@@ -97,13 +114,21 @@ class VerticalShearPDE(GranularPDE):
         """dδ/dy (analytic): (2g²(y+L) P²/(P²−τ²)²)/(φ1²−φ0²)."""
         y = np.asarray(y, float)
         tau2 = self.g**2 * (y + self.L) ** 2 + self.sigma_xy**2
-        return 2 * self.g**2 * (y + self.L) * self.P**2 / (self.P**2 - tau2) ** 2 / (
-            self.phi1**2 - self.phi0**2)
+        return (
+            2
+            * self.g**2
+            * (y + self.L)
+            * self.P**2
+            / (self.P**2 - tau2) ** 2
+            / (self.phi1**2 - self.phi0**2)
+        )
 
     def make_initial_state(self, grid, width: float = 3.0) -> ScalarField:
         """ρ = 1 − 0.9·exp(y/width): fluidized next to the moving wall, solid inside."""
         y = grid.axes_coords[0]
-        return ScalarField(grid, 1.0 - 0.9 * np.exp(y / check_positive("width", width)), label="rho")
+        return ScalarField(
+            grid, 1.0 - 0.9 * np.exp(y / check_positive("width", width)), label="rho"
+        )
 
     def check_state(self, state) -> str | None:
         r = state.data

@@ -61,23 +61,46 @@ def c_reference(eq, state, steps, dt, repeat=3):
     nx, ny = A.shape
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for prec, dtype, ctype in (("double", np.float64, "double"),
-                                   ("single", np.float32, "float")):
+        for prec, dtype, ctype in (
+            ("double", np.float64, "double"),
+            ("single", np.float32, "float"),
+        ):
             lib_path = Path(tmp) / f"ref_{prec}.so"
-            subprocess.run([gcc, "-O3", "-march=native", "-ffast-math", "-shared", "-fPIC",
-                            f"-DREAL={ctype}", str(src), "-o", str(lib_path)], check=True)
+            subprocess.run(
+                [
+                    gcc,
+                    "-O3",
+                    "-march=native",
+                    "-ffast-math",
+                    "-shared",
+                    "-fPIC",
+                    f"-DREAL={ctype}",
+                    str(src),
+                    "-o",
+                    str(lib_path),
+                ],
+                check=True,
+            )
             lib = ctypes.CDLL(str(lib_path))
             kc, outflow = eq._constants(state.grid, dtype, 1.0, dt, sc.A_TINY_OF[prec])
             ptr = np.ctypeslib.ndpointer(dtype=dtype, flags="C_CONTIGUOUS")
-            lib.euler_steps.argtypes = [ctypes.c_int, ctypes.c_int, ptr, ptr, ptr, ptr, ptr,
-                                        ctypes.c_int, ctypes.c_int]
+            lib.euler_steps.argtypes = [
+                ctypes.c_int,
+                ctypes.c_int,
+                ptr,
+                ptr,
+                ptr,
+                ptr,
+                ptr,
+                ctypes.c_int,
+                ctypes.c_int,
+            ]
             best_c, best_nb = np.inf, np.inf
             for _ in range(repeat):
                 P = [np.ascontiguousarray(x, dtype=dtype) for x in sc._padded(A, H)]
                 Q = [x.copy() for x in P]
                 t0 = time.perf_counter()
-                which = lib.euler_steps(nx, ny, P[0], P[1], Q[0], Q[1], kc, int(outflow),
-                                        steps)
+                which = lib.euler_steps(nx, ny, P[0], P[1], Q[0], Q[1], kc, int(outflow), steps)
                 best_c = min(best_c, time.perf_counter() - t0)
                 ref = (P, Q)[which]
                 An, Hn = A.copy(), H.copy()
@@ -90,11 +113,13 @@ def c_reference(eq, state, steps, dt, repeat=3):
             diff = max(abs(ref[0][1:-1, 1:-1] - An).max(), abs(ref[1][1:-1, 1:-1] - Hn).max())
             scale = np.finfo(dtype).eps * 1e3
             ns = lambda t: t / steps / (nx * ny) * 1e9  # noqa: E731
-            print(f"C reference ({prec}, 1 thread, gcc -O3 -march=native -ffast-math): "
-                  f"{ns(best_c):.2f} ns/cell-step   package kernel, 1 thread: "
-                  f"{ns(best_nb):.2f} ns/cell-step   (C is {best_nb / best_c:.2f}× faster; "
-                  f"same state to {diff:.1e}{'' if diff < scale else '  ← MISMATCH'})",
-                  flush=True)
+            print(
+                f"C reference ({prec}, 1 thread, gcc -O3 -march=native -ffast-math): "
+                f"{ns(best_c):.2f} ns/cell-step   package kernel, 1 thread: "
+                f"{ns(best_nb):.2f} ns/cell-step   (C is {best_nb / best_c:.2f}× faster; "
+                f"same state to {diff:.1e}{'' if diff < scale else '  ← MISMATCH'})",
+                flush=True,
+            )
             out[prec] = (best_c / steps, best_nb / steps)
     return out
 
@@ -105,16 +130,19 @@ def measure(name, eq, state, steps, dt):
     stamps = []
     tr = pde.trackers.CallbackTracker(
         lambda s, t: stamps.append((time.perf_counter(), time.process_time())),
-        interrupts=[0.0, dt, steps * dt])
+        interrupts=[0.0, dt, steps * dt],
+    )
     t0 = time.perf_counter()
-    eq.solve(state.copy(), t_range=steps * dt, dt=dt, solver="euler", backend="numba",
-             tracker=[tr])
+    eq.solve(state.copy(), t_range=steps * dt, dt=dt, solver="euler", backend="numba", tracker=[tr])
     compile_s = stamps[0][0] - t0
     per_step = (stamps[-1][0] - stamps[1][0]) / (steps - 1)
     cpu_step = (stamps[-1][1] - stamps[1][1]) / (steps - 1)
     rate = state.grid.num_cells / per_step
-    print(f"{name:<34} compile {compile_s:6.2f} s   {per_step * 1e3:9.2f} ms/step wall "
-          f"({cpu_step * 1e3:8.2f} ms CPU)   {rate / 1e6:8.2f} Mcell-steps/s", flush=True)
+    print(
+        f"{name:<34} compile {compile_s:6.2f} s   {per_step * 1e3:9.2f} ms/step wall "
+        f"({cpu_step * 1e3:8.2f} ms CPU)   {rate / 1e6:8.2f} Mcell-steps/s",
+        flush=True,
+    )
     return rate, compile_s
 
 
@@ -126,13 +154,23 @@ def main(argv=None):
     ap.add_argument("--generic-steps", type=int, default=20)
     ap.add_argument("--dt", type=float, default=0.025)
     ap.add_argument("--fig4", action="store_true", help="also time Fig. 4 to t=250")
-    ap.add_argument("--threads", default="auto",
-                    help="threads of the fused step for (a) and --fig4 (default: the class "
-                         "default 'auto' = py-pde's multithreading policy)")
-    ap.add_argument("--no-c-reference", action="store_true",
-                    help="skip the C reference of the same stencil (needs gcc)")
-    ap.add_argument("--repeat", type=int, default=2,
-                    help="measure (a) and (c) this many times, alternating (load noise)")
+    ap.add_argument(
+        "--threads",
+        default="auto",
+        help="threads of the fused step for (a) and --fig4 (default: the class "
+        "default 'auto' = py-pde's multithreading policy)",
+    )
+    ap.add_argument(
+        "--no-c-reference",
+        action="store_true",
+        help="skip the C reference of the same stencil (needs gcc)",
+    )
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=2,
+        help="measure (a) and (c) this many times, alternating (load noise)",
+    )
     args = ap.parse_args(argv)
     threads = args.threads if args.threads == "auto" else int(args.threads)
 
@@ -140,62 +178,103 @@ def main(argv=None):
     eq = ShallowChutePDE(**PAR, threads=threads)
     state = eq.initial_state(grid, H0, bump_amplitude=1.0, bump_width=5.0)
     # develop an avalanche first so that all terms are active (A ≠ 0 on part of the grid)
-    state = eq.solve(state, t_range=20 * args.dt, dt=args.dt, solver="euler", backend="numba",
-                     tracker=None)
-    print(f"grid {args.nx}×{args.ny} = {grid.num_cells} cells, dt={args.dt}; "
-          f"pde {pde.__version__}; numba threads {numba.get_num_threads()}; py-pde "
-          f"multithreading '{pde.config['backend.numba.multithreading']}'")
-    gen_state = pde.FieldCollection([pde.ScalarField(grid, state[0].data, label="A"),
-                                     pde.ScalarField(grid, state[1].data, label="h")])
+    state = eq.solve(
+        state, t_range=20 * args.dt, dt=args.dt, solver="euler", backend="numba", tracker=None
+    )
+    print(
+        f"grid {args.nx}×{args.ny} = {grid.num_cells} cells, dt={args.dt}; "
+        f"pde {pde.__version__}; numba threads {numba.get_num_threads()}; py-pde "
+        f"multithreading '{pde.config['backend.numba.multithreading']}'"
+    )
+    gen_state = pde.FieldCollection(
+        [
+            pde.ScalarField(grid, state[0].data, label="A"),
+            pde.ScalarField(grid, state[1].data, label="h"),
+        ]
+    )
     gen_eq = generic_pde()
     n_thr = eq.threads_for(grid)
     serial_eq = ShallowChutePDE(**PAR, threads=1)
     single_eq = ShallowChutePDE(**PAR, threads=threads, precision="single")
     fused, generic, serial, single = [], [], [], []
     for _ in range(max(1, args.repeat)):
-        fused.append(measure(f"(a) ShallowChutePDE fused, threads={args.threads}→{n_thr}", eq,
-                             state, args.steps, args.dt)[0])
-        single.append(measure(f"(s) same, precision='single', threads→{n_thr}", single_eq,
-                              state, args.steps, args.dt)[0])
-        serial.append(measure("(a1) ShallowChutePDE fused, threads=1", serial_eq, state,
-                              args.steps, args.dt)[0])
-        generic.append(measure("(c) generic pde.PDE strings", gen_eq, gen_state,
-                               args.generic_steps, args.dt)[0])
-    unfused, _ = measure("(b) ShallowChutePDE, py-pde Euler", ShallowChutePDE(**PAR, fused=False),
-                         state, max(args.steps // 4, 5), args.dt)
+        fused.append(
+            measure(
+                f"(a) ShallowChutePDE fused, threads={args.threads}→{n_thr}",
+                eq,
+                state,
+                args.steps,
+                args.dt,
+            )[0]
+        )
+        single.append(
+            measure(
+                f"(s) same, precision='single', threads→{n_thr}",
+                single_eq,
+                state,
+                args.steps,
+                args.dt,
+            )[0]
+        )
+        serial.append(
+            measure("(a1) ShallowChutePDE fused, threads=1", serial_eq, state, args.steps, args.dt)[
+                0
+            ]
+        )
+        generic.append(
+            measure("(c) generic pde.PDE strings", gen_eq, gen_state, args.generic_steps, args.dt)[
+                0
+            ]
+        )
+    unfused, _ = measure(
+        "(b) ShallowChutePDE, py-pde Euler",
+        ShallowChutePDE(**PAR, fused=False),
+        state,
+        max(args.steps // 4, 5),
+        args.dt,
+    )
     f, g, s1, sp = max(fused), max(generic), max(serial), max(single)  # best of the repeats
-    print(f"ratio (a)/(c) = {f / g:.1f}×  [each repeat: "
-          f"{', '.join(f'{a / c:.1f}' for a, c in zip(fused, generic))}]   "
-          f"(s)/(c) = {sp / g:.1f}×  [each repeat: "
-          f"{', '.join(f'{a / c:.1f}' for a, c in zip(single, generic))}]   (s)/(a) = {sp / f:.2f}×   "
-          f"(a1)/(c) = {s1 / g:.1f}×   (a)/(a1) = {f / s1:.2f}×   (a)/(b) = {f / unfused:.1f}×   "
-          f"(b)/(c) = {unfused / g:.1f}×   (target >= 30×)")
+    print(
+        f"ratio (a)/(c) = {f / g:.1f}×  [each repeat: "
+        f"{', '.join(f'{a / c:.1f}' for a, c in zip(fused, generic))}]   "
+        f"(s)/(c) = {sp / g:.1f}×  [each repeat: "
+        f"{', '.join(f'{a / c:.1f}' for a, c in zip(single, generic))}]   (s)/(a) = {sp / f:.2f}×   "
+        f"(a1)/(c) = {s1 / g:.1f}×   (a)/(a1) = {f / s1:.2f}×   (a)/(b) = {f / unfused:.1f}×   "
+        f"(b)/(c) = {unfused / g:.1f}×   (target >= 30×)"
+    )
     if not args.no_c_reference:
         ref = c_reference(eq, state, max(args.steps // 4, 10), args.dt)
         if ref:
             for prec in ("double", "single"):
                 c_step = ref[prec][0]
-                print(f"ceiling ({prec}): the C step on 2 perfectly scaling threads would take "
-                      f"{c_step / 2 * 1e3:.2f} ms, i.e. at most {2 * grid.num_cells / (g * c_step):.1f}×"
-                      f" the generic version (its best: {grid.num_cells / g * 1e3:.2f} ms/step)")
+                print(
+                    f"ceiling ({prec}): the C step on 2 perfectly scaling threads would take "
+                    f"{c_step / 2 * 1e3:.2f} ms, i.e. at most {2 * grid.num_cells / (g * c_step):.1f}×"
+                    f" the generic version (its best: {grid.num_cells / g * 1e3:.2f} ms/step)"
+                )
     if args.fig4:
         finals = {}
         for name, model in (("double", eq), ("single", single_eq)):
             s0 = model.initial_state(grid, H0, bump_amplitude=1.0, bump_width=5.0)
             t0, c0 = time.perf_counter(), time.process_time()
-            final = model.solve(s0, t_range=250.0, dt=args.dt, solver="euler",
-                                backend="numba", tracker=None)
+            final = model.solve(
+                s0, t_range=250.0, dt=args.dt, solver="euler", backend="numba", tracker=None
+            )
             wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             finals[name] = final
-            print(f"Fig. 4 (t=250, {int(round(250 / args.dt))} steps, precision={name}, "
-                  f"threads={args.threads}→{n_thr}) via eq.solve: {wall:.1f} s wall, "
-                  f"{cpu:.1f} s CPU of this process, incl. compile (target <= 45 s wall); "
-                  f"max h = {final[1].data.max():.4f}")
+            print(
+                f"Fig. 4 (t=250, {int(round(250 / args.dt))} steps, precision={name}, "
+                f"threads={args.threads}→{n_thr}) via eq.solve: {wall:.1f} s wall, "
+                f"{cpu:.1f} s CPU of this process, incl. compile (target <= 45 s wall); "
+                f"max h = {final[1].data.max():.4f}"
+            )
         dh = abs(finals["single"][1].data - finals["double"][1].data).max()
         dA = abs(finals["single"][0].data - finals["double"][0].data).max()
         dm = abs(finals["single"][1].integral / finals["double"][1].integral - 1)
-        print(f"single − double at t=250: max|Δh| = {dh:.2e}, max|ΔA| = {dA:.2e}, "
-              f"relative mass difference {dm:.1e}")
+        print(
+            f"single − double at t=250: max|Δh| = {dh:.2e}, max|ΔA| = {dA:.2e}, "
+            f"relative mass difference {dm:.1e}"
+        )
     try:
         import os
 

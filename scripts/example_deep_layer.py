@@ -19,7 +19,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
 from pde_granular import DeepLayerPDE  # noqa: E402
 from pde_granular.runner import SafeFileStorage, simulate  # noqa: E402
@@ -38,8 +37,9 @@ def main(argv=None):
     #    convection="definition" uses G computed from the paper's definitions instead)
     eq = DeepLayerPDE(mu=0.2, beta=3.15, convection="G1")
     grid = eq.make_grid(L, dx)
-    state = eq.initial_state(grid, delta0=0.75, z0_background=1e-6, bump_amplitude=5.0,
-                             bump_x=x_bump, bump_width=20.0)
+    state = eq.initial_state(
+        grid, delta0=0.75, z0_background=1e-6, bump_amplitude=5.0, bump_x=x_bump, bump_width=20.0
+    )
 
     # 2. trackers: the uphill (first) and downhill (last) crossing of z0 = 1
     up = FrontTracker(1.0, field=0, which="first", interrupts=0.5)
@@ -47,8 +47,16 @@ def main(argv=None):
 
     # 3. run: fixed outer step 0.05, positivity-preserving sub-steps inside
     store = SafeFileStorage(args.out / "deep_layer.h5")
-    final, info = simulate(eq, state, t_end, dt=0.05, solver="deep-layer-euler",
-                           trackers=[up, down], storage=store, store_interval=t_end / 10)
+    final, info = simulate(
+        eq,
+        state,
+        t_end,
+        dt=0.05,
+        solver="deep-layer-euler",
+        trackers=[up, down],
+        storage=store,
+        store_interval=t_end / 10,
+    )
 
     # 4. analyse
     v_up, e_up = up.speed(t_min=0.3 * t_end, fit_fraction=1.0)

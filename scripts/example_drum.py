@@ -23,8 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from pde_granular import RotatingDrumPDE  # noqa: E402
 from pde_granular.runner import SafeFileStorage, simulate  # noqa: E402
-from pde_granular.scenes.deep_layer import (DRUM_DEFAULTS, classify_drum, drum_state,  # noqa: E402
-                                            drum_tracker)
+from pde_granular.scenes.deep_layer import DRUM_DEFAULTS, classify_drum, drum_state, drum_tracker  # noqa: E402
 from pde_granular.theory.drum import steady_drum_bvp, steady_drum_profile  # noqa: E402
 
 
@@ -49,20 +48,32 @@ def main(argv=None):
         # z0(0, t) and δ(0, t), sampled every 0.5
         tr = drum_tracker(dict(DRUM_DEFAULTS, avalanche_threshold=1.0, sample_interval=0.5))
         store = SafeFileStorage(args.out / f"drum_{omega:g}.h5")
-        final, _ = simulate(eq, state, t_end, dt=0.1, solver="deep-layer-euler",
-                            trackers=[tr], storage=store, store_interval=t_end / 20)
+        final, _ = simulate(
+            eq,
+            state,
+            t_end,
+            dt=0.1,
+            solver="deep-layer-euler",
+            trackers=[tr],
+            storage=store,
+            store_interval=t_end / 20,
+        )
         verdict, info = classify_drum(eq, tr, final)  # the shared classifier
         mean, std = tr.period(t_end / 2)
         results[omega] = verdict.label
-        print(f"Ω={omega:g}: {verdict.label} ({verdict.reason}); period {mean:.4g} ± {std:.2g}; "
-              f"z0(0) = {eq.center_value(final):.4g}")
+        print(
+            f"Ω={omega:g}: {verdict.label} ({verdict.reason}); period {mean:.4g} ± {std:.2g}; "
+            f"z0(0) = {eq.center_value(final):.4g}"
+        )
         a1.semilogy(tr.times, [max(v, 1e-300) for v in tr.values], lw=0.8, label=f"Ω={omega:g}")
         s = final.grid.axes_coords[0]
         a2.plot(s, final[0].data, label=f"Ω={omega:g} ({verdict.label}, t={t_end:g})")
         if verdict.label == "steady":
             bvp = steady_drum_bvp(omega, s0)
-            print(f"   steady z0(0): run {eq.center_value(final):.6g}, BVP {bvp.center:.6g}, "
-                  f"Eq. (jj) {float(steady_drum_profile(0.0, omega, s0)):.6g}")
+            print(
+                f"   steady z0(0): run {eq.center_value(final):.6g}, BVP {bvp.center:.6g}, "
+                f"Eq. (jj) {float(steady_drum_profile(0.0, omega, s0)):.6g}"
+            )
             a2.plot(s, bvp.z0_at(s), "k:", label="steady BVP (with the wall term)")
             a2.plot(s, steady_drum_profile(s, omega, s0), "k--", lw=0.7, label="Eq. (jj), full f")
     a1.set_xlabel("t")

@@ -18,7 +18,6 @@ import math
 from pathlib import Path
 
 import matplotlib
-
 import numpy as np
 import pde
 
@@ -26,7 +25,9 @@ from pde_granular import OrderParameterPDE
 from pde_granular.runner import SafeFileStorage, run_info, simulate
 from trackers import FrontTracker
 
-ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+ap = argparse.ArgumentParser(
+    description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+)
 ap.add_argument("--tiny", action="store_true", help="small and short (for tests)")
 ap.add_argument("--out", type=Path, default=Path("out/example_order_parameter"))
 args = ap.parse_args()
@@ -45,15 +46,24 @@ print("model:", eq.expression)
 
 # --- trackers: the depth of the fluidized zone (last crossing of ρ = ½ from below) ---
 front = FrontTracker(0.5, which="last", interrupts=t_end / 200)
-plot = pde.PlotTracker(interrupts=t_end / 4, output_file=str(args.out / "live.png"),
-                       show=False) if matplotlib.get_backend().lower() == "agg" else \
-    pde.PlotTracker(interrupts=t_end / 20)
+plot = (
+    pde.PlotTracker(interrupts=t_end / 4, output_file=str(args.out / "live.png"), show=False)
+    if matplotlib.get_backend().lower() == "agg"
+    else pde.PlotTracker(interrupts=t_end / 20)
+)
 
 # --- run, storing the trajectory crash-safely ---------------------------------------
 path = args.out / "trajectory.h5"
 storage = SafeFileStorage(path, info=run_info("example-order-parameter", {"delta": delta, "h": h}))
-final, info = simulate(eq, state, t_end, dt=eq.stable_dt(grid), trackers=[front, plot],
-                       storage=storage, store_interval=t_end / 100)
+final, info = simulate(
+    eq,
+    state,
+    t_end,
+    dt=eq.stable_dt(grid),
+    trackers=[front, plot],
+    storage=storage,
+    store_interval=t_end / 100,
+)
 
 # --- analysis, from the stored file alone -------------------------------------------
 stored = pde.FileStorage(path, write_mode="readonly")
@@ -64,17 +74,25 @@ print(f"stored {len(stored)} frames; J/μ(t_end) = {J[-1]:.5f}")
 # stationary state of the discrete equations nearest to the final state (Newton), its
 # decay rate γ, and the same state on dz/2 and dz/4 (the scheme is second order in dz)
 fp, newton = eq.stationary_state(final)
-near = (newton["converged"] and newton["first_step"] <= 0.1 and newton["decay_rate"] > 0
-        and np.all((fp.data > -1e-9) & (fp.data < 1 + 1e-9)))
+near = (
+    newton["converged"]
+    and newton["first_step"] <= 0.1
+    and newton["decay_rate"] > 0
+    and np.all((fp.data > -1e-9) & (fp.data < 1 + 1e-9))
+)
 estimate = None
 if not near:
-    print("not yet near a stable stationary state (Newton from the final state: first step "
-          f"{newton['first_step']:.2g}): run longer for an error estimate")
+    print(
+        "not yet near a stable stationary state (Newton from the final state: first step "
+        f"{newton['first_step']:.2g}): run longer for an error estimate"
+    )
 else:
     J_star = float(np.sum(z**2 * (1 - fp.data)) * dz)
-    print(f"relaxation still to come: ΔJ/μ = {J_star - J[-1]:.2e} "
-          f"(decay rate γ = {newton['decay_rate']:.3f}, run length {t_end:g} = "
-          f"{t_end * newton['decay_rate']:.0f}/γ)")
+    print(
+        f"relaxation still to come: ΔJ/μ = {J_star - J[-1]:.2e} "
+        f"(decay rate γ = {newton['decay_rate']:.3f}, run length {t_end:g} = "
+        f"{t_end * newton['decay_rate']:.0f}/γ)"
+    )
     Js = [J_star]
     for k in (1, 2):
         g_k = pde.CartesianGrid([[-h, 0.0]], grid.shape[0] * 2**k)
@@ -89,16 +107,23 @@ try:
     from pde_granular.theory import stationary_profiles
 
     J_th = [s.flux_over_mu for s in stationary_profiles(delta, h) if s.stable][0]
-    print(f"stationary theory (stable branch): J/μ = {J_th:.5f}; difference {abs(J[-1] - J_th):.2e}"
-          + (f", estimate {estimate:.2e} (grid + relaxation)" if estimate is not None else ""))
+    print(
+        f"stationary theory (stable branch): J/μ = {J_th:.5f}; difference {abs(J[-1] - J_th):.2e}"
+        + (f", estimate {estimate:.2e} (grid + relaxation)" if estimate is not None else "")
+    )
 except (ImportError, IndexError):
     J_th = None
 
 import matplotlib.pyplot as plt  # noqa: E402
 
 fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4))
-a1.imshow(np.array(stored.data).T, origin="lower", aspect="auto", cmap="viridis",
-          extent=[stored.times[0], stored.times[-1], -h, 0])
+a1.imshow(
+    np.array(stored.data).T,
+    origin="lower",
+    aspect="auto",
+    cmap="viridis",
+    extent=[stored.times[0], stored.times[-1], -h, 0],
+)
 a1.set(xlabel="t", ylabel="z", title="ρ(z, t)")
 a2.plot(np.asarray(stored.times), J, label="J/μ(t)")
 if J_th is not None:

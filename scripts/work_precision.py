@@ -39,7 +39,10 @@ for solver in SOLVERS:
         t0 = time.perf_counter()
         v, fit, _, _ = run_front(delta, 100.0, dz, 40.0, solver=solver, tol=1e-3 * dz**2)
         rows.append(("front", solver, dz, abs(v - V), time.perf_counter() - t0))
-        print(f"front  {solver:12s} dz={dz:<6g} error={rows[-1][3]:.3e}  wall={rows[-1][4]:.2f} s", flush=True)
+        print(
+            f"front  {solver:12s} dz={dz:<6g} error={rows[-1][3]:.3e}  wall={rows[-1][4]:.2f} s",
+            flush=True,
+        )
 
 # --- stationary flow: δ = 1.1, h = 6 ---------------------------------------------------
 from pde_granular.theory import stationary_profiles  # noqa: E402
@@ -52,8 +55,10 @@ for solver in SOLVERS:
         t0 = time.perf_counter()
         J, rho0, _, _ = relax_layer(d2, h, dz, 200.0, solver=solver, tol=1e-4 * dz**2)
         rows.append(("stationary-flow", solver, dz, abs(J - J_th), time.perf_counter() - t0))
-        print(f"stationary-flow {solver:12s} dz={dz:<6g} error={rows[-1][3]:.3e}  wall={rows[-1][4]:.2f} s",
-              flush=True)
+        print(
+            f"stationary-flow {solver:12s} dz={dz:<6g} error={rows[-1][3]:.3e}  wall={rows[-1][4]:.2f} s",
+            flush=True,
+        )
 
 # --- table and figure -----------------------------------------------------------------
 lines = ["| scene | solver | dz | error | wall time (s) |", "|---|---|---|---|---|"]
@@ -69,7 +74,9 @@ for ax, name in zip(axes, ["front", "stationary-flow"]):
         if pts:
             w, e = zip(*pts)
             ax.loglog(w, e, marker + "-", label=solver)
-    ax.set(xlabel="wall time (s, compile included)", ylabel="error vs closed form / theory", title=name)
+    ax.set(
+        xlabel="wall time (s, compile included)", ylabel="error vs closed form / theory", title=name
+    )
     ax.legend()
 fig.tight_layout()
 fig.savefig(args.out / "work_precision.png", dpi=110)

@@ -34,8 +34,15 @@ def drum_run(dx, safety, s0, omega, t_end):
     eq = RotatingDrumPDE(omega=omega, s0=s0)
     st = drum_state(eq, dx, "theory")
     t0 = time.perf_counter()
-    final = eq.solve(st, t_range=t_end, dt=0.1, solver="deep-layer-euler", backend="numba",
-                     tracker=None, safety=safety)
+    final = eq.solve(
+        st,
+        t_range=t_end,
+        dt=0.1,
+        solver="deep-layer-euler",
+        backend="numba",
+        tracker=None,
+        safety=safety,
+    )
     return time.perf_counter() - t0, final.grid.axes_coords[0], final[0].data.copy()
 
 
@@ -46,11 +53,21 @@ def deep_run(dx, safety, L, t_end):
     up = FrontTracker(1.0, field=0, which="first", interrupts=0.5)
     down = FrontTracker(1.0, field=0, which="last", interrupts=0.5)
     t0 = time.perf_counter()
-    eq.solve(st, t_range=t_end, dt=0.05, solver="deep-layer-euler", backend="numba",
-             tracker=[up, down], safety=safety)
+    eq.solve(
+        st,
+        t_range=t_end,
+        dt=0.05,
+        solver="deep-layer-euler",
+        backend="numba",
+        tracker=[up, down],
+        safety=safety,
+    )
     wall = time.perf_counter() - t0
-    return wall, -up.speed(t_min=0.3 * t_end, fit_fraction=1)[0], \
-        down.speed(t_min=0.3 * t_end, fit_fraction=1)[0]
+    return (
+        wall,
+        -up.speed(t_min=0.3 * t_end, fit_fraction=1)[0],
+        down.speed(t_min=0.3 * t_end, fit_fraction=1)[0],
+    )
 
 
 def main(argv=None):
@@ -67,10 +84,14 @@ def main(argv=None):
         L, t_deep, dxs_deep = 600.0, 30.0, [2.0, 1.0, 0.5, 0.25]
     levels = [(dx, 0.9) for dx in dxs_drum] + [(dxs_drum[-1], 0.45)]
     bvp = steady_drum_bvp(omega, s0)
-    print(f"drum s0={s0:g} Ω={omega:g} t={t_drum:g}: reference SciPy BVP z0(0) = {bvp.center:.10g} "
-          f"(± {bvp.reference_error:.1g})")
-    print(f"{'dx':>6} {'safety':>6} {'wall s':>8} {'err z0(0)':>10} {'order':>6} {'err max':>10} "
-          f"{'vs Eq.jj':>10}")
+    print(
+        f"drum s0={s0:g} Ω={omega:g} t={t_drum:g}: reference SciPy BVP z0(0) = {bvp.center:.10g} "
+        f"(± {bvp.reference_error:.1g})"
+    )
+    print(
+        f"{'dx':>6} {'safety':>6} {'wall s':>8} {'err z0(0)':>10} {'order':>6} {'err max':>10} "
+        f"{'vs Eq.jj':>10}"
+    )
     drum_rows = []
     for dx, sf in levels:
         wall, s, z = drum_run(dx, sf, s0, omega, t_drum)
@@ -92,10 +113,18 @@ def main(argv=None):
         print(f"{dx:6g} {wall:8.2f} {vu:8.4f} {vd:8.4f} {err:10.3e}")
     print(f"{dxs_deep[-1]:6g} {deep[-1][0]:8.2f} {ref_up:8.4f} {ref_down:8.4f}  (reference)")
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    ax.loglog([r[2] for r in drum_rows], [max(r[3], 1e-16) for r in drum_rows], "o-",
-              label="drum: |z0(0) − BVP|")
-    ax.loglog([r[1] for r in deep_rows], [max(r[2], 1e-16) for r in deep_rows], "s-",
-              label="deep avalanche: |Δv| vs finest")
+    ax.loglog(
+        [r[2] for r in drum_rows],
+        [max(r[3], 1e-16) for r in drum_rows],
+        "o-",
+        label="drum: |z0(0) − BVP|",
+    )
+    ax.loglog(
+        [r[1] for r in deep_rows],
+        [max(r[2], 1e-16) for r in deep_rows],
+        "s-",
+        label="deep avalanche: |Δv| vs finest",
+    )
     for r in drum_rows:
         ax.annotate(f"dx={r[0]:g}", (r[2], max(r[3], 1e-16)), fontsize=7)
     for r in deep_rows:

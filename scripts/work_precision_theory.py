@@ -46,17 +46,26 @@ def mp_h(rho0, delta, dps=50):
     d, r0 = mp.mpf(delta), mp.mpf(rho0)
 
     def Q(r):
-        return (r**3 + r * r * r0 + r * r0 * r0 + r0**3) / 2 - 2 * (d + 1) / 3 * (
-            r * r + r * r0 + r0 * r0) + d * (r + r0)
+        return (
+            (r**3 + r * r * r0 + r * r0 * r0 + r0**3) / 2
+            - 2 * (d + 1) / 3 * (r * r + r * r0 + r0 * r0)
+            + d * (r + r0)
+        )
 
-    return float(mp.quad(lambda s: 2 * mp.sqrt(1 - r0) / mp.sqrt(Q(r0 + (1 - r0) * s * s)),
-                         [0, mp.mpf("1e-4"), mp.mpf("0.01"), 0.5, mp.mpf("0.99"), 1]))
+    return float(
+        mp.quad(
+            lambda s: 2 * mp.sqrt(1 - r0) / mp.sqrt(Q(r0 + (1 - r0) * s * s)),
+            [0, mp.mpf("1e-4"), mp.mpf("0.01"), 0.5, mp.mpf("0.99"), 1],
+        )
+    )
 
 
 rows = []
 # --- 1. h at the minimiser -----------------------------------------------------------
 deltas = [0.5 + 1e-6, 0.75] if args.tiny else [0.5 + 1e-6, 0.6, 0.75, 0.95, 1.5]
-settings = [(4, 1), (8, 2), (16, 4)] if args.tiny else [(4, 1), (8, 1), (8, 2), (16, 2), (16, 4), (32, 4)]
+settings = (
+    [(4, 1), (8, 2), (16, 4)] if args.tiny else [(4, 1), (8, 1), (8, 2), (16, 2), (16, 4), (32, 4)]
+)
 for d in deltas:
     hs, ts = st._h_min(d)
     rho_s = float(st._surface(d, np.array([ts]))[0][0])
@@ -71,17 +80,25 @@ for d in deltas:
 cases = [(0.7, 8.0)] if args.tiny else [(0.7, 8.0), (0.5 + 1e-6, 25.0), (1.5, 2.15)]
 for d, h in cases:
     for k, p_ref in enumerate(st.stationary_profiles(d, h, npts=3, rtol=1e-13)):
-        for rtol in ([1e-6, 1e-9] if args.tiny else [1e-6, 1e-8, 1e-10, 1e-12]):
+        for rtol in [1e-6, 1e-9] if args.tiny else [1e-6, 1e-8, 1e-10, 1e-12]:
             p, wall = timed(lambda: st.stationary_profiles(d, h, npts=3, rtol=rtol)[k])
-            rows.append(("J/mu IVP", f"delta={d:.7g} h={h:g} {p_ref.branch} rtol={rtol:g}",
-                         abs(p.flux_over_mu - p_ref.flux_over_mu) / p_ref.flux_over_mu, wall))
+            rows.append(
+                (
+                    "J/mu IVP",
+                    f"delta={d:.7g} h={h:g} {p_ref.branch} rtol={rtol:g}",
+                    abs(p.flux_over_mu - p_ref.flux_over_mu) / p_ref.flux_over_mu,
+                    wall,
+                )
+            )
 
 # --- 3. decay length from the velocity tail ---------------------------------------------
 d = 0.6
-for dz in ([0.1, 0.05] if args.tiny else [0.1, 0.05, 0.02, 0.01, 0.005]):
+for dz in [0.1, 0.05] if args.tiny else [0.1, 0.05, 0.02, 0.01, 0.005]:
     (z, v), wall = timed(lambda: sc._deep_velocity(d, dz))
     fit, _, _ = sc._fit_tail(z, v, 1e-6, 1e-12)
-    rows.append(("d_s fit", f"delta={d} dz={dz:g}", abs(fit - decay_length(d)) / decay_length(d), wall))
+    rows.append(
+        ("d_s fit", f"delta={d} dz={dz:g}", abs(fit - decay_length(d)) / decay_length(d), wall)
+    )
 
 print(f"{'quantity':16s} {'setting':42s} {'rel. error':>11s} {'wall [s]':>10s}")
 for q, s, e, w in rows:
@@ -92,8 +109,11 @@ for q, marker in (("h_s GL", "o"), ("h_s scipy.quad", "s"), ("J/mu IVP", "^"), (
     pts = [(w, max(e, 1e-17)) for qq, _, e, w in rows if qq == q]
     if pts:
         ax.loglog(*zip(*pts), marker, label=q, alpha=0.8)
-ax.set(xlabel="wall time per evaluation [s]", ylabel="relative error",
-       title="stationary theory: work–precision")
+ax.set(
+    xlabel="wall time per evaluation [s]",
+    ylabel="relative error",
+    title="stationary theory: work–precision",
+)
 ax.legend(fontsize=8)
 fig.tight_layout()
 fig.savefig(args.out / "work_precision_theory.png", dpi=110)

@@ -31,8 +31,14 @@ class ToyReactionPDE(GranularPDE):
 
     field_names = ("u", "s")
 
-    def __init__(self, D: float = 1.0, k: float = 0.5, noise: float = 0.0, seed: int = 0,
-                 stream: bool = False):
+    def __init__(
+        self,
+        D: float = 1.0,
+        k: float = 0.5,
+        noise: float = 0.0,
+        seed: int = 0,
+        stream: bool = False,
+    ):
         super().__init__()
         self.D = check_positive("D", D)
         self.k = check_positive("k", k, allow_zero=True)
@@ -49,7 +55,9 @@ class ToyReactionPDE(GranularPDE):
 
     def initial_state(self, grid, amplitude: float = 0.3) -> pde.FieldCollection:
         x = grid.axes_coords[0]
-        u = pde.ScalarField(grid, 0.5 + amplitude * np.cos(np.pi * x / grid.axes_bounds[0][1]), label="u")
+        u = pde.ScalarField(
+            grid, 0.5 + amplitude * np.cos(np.pi * x / grid.axes_bounds[0][1]), label="u"
+        )
         s = pde.ScalarField(grid, 0.3, label="s")
         return pde.FieldCollection([u, s])
 
@@ -114,25 +122,43 @@ def make_grid(n: int = 32, L: float = 8.0):
 
 if "infra_toy" not in SCENES:
 
-    @scene("infra_toy", "test scene of the infrastructure tests (ToyReactionPDE)",
-           defaults=dict(D=1.0, k=0.5, n=16, L=8.0, dt=0.01, t_end=1.0, fail=False, seed=0),
-           quick=dict(t_end=0.5), figure="(test)", caption="no caption",
-           paper="nothing (test)")
+    @scene(
+        "infra_toy",
+        "test scene of the infrastructure tests (ToyReactionPDE)",
+        defaults=dict(D=1.0, k=0.5, n=16, L=8.0, dt=0.01, t_end=1.0, fail=False, seed=0),
+        quick=dict(t_end=0.5),
+        figure="(test)",
+        caption="no caption",
+        paper="nothing (test)",
+    )
     def infra_toy(p, ctx):
         if p["fail"]:
             raise ParameterError("fail=True: this point fails on purpose")
         grid = make_grid(p["n"], p["L"])
         eq = ToyReactionPDE(D=p["D"], k=p["k"], seed=p["seed"])
         state = initial_state_or(ctx, eq.initial_state(grid))
-        final, _ = simulate(eq, state, p["t_end"], dt=p["dt"], backend="numpy",
-                            storage=ctx.out, store_interval=p["t_end"] / 4,
-                            info=run_info(ctx.scene_name, p), quiet=ctx.quiet)
+        final, _ = simulate(
+            eq,
+            state,
+            p["t_end"],
+            dt=p["dt"],
+            backend="numpy",
+            storage=ctx.out,
+            store_interval=p["t_end"] / 4,
+            info=run_info(ctx.scene_name, p),
+            quiet=ctx.quiet,
+        )
         u, s = final
         # a non-ASCII note and a non-finite number, as real scenes report them (sweep
         # tables must be UTF-8 and strict JSON)
-        return {"mean_u": float(u.average), "s": float(s.data[0]),
-                "start_u0": float(state[0].data[0]), "error_estimate": 0.0,
-                "note": "|u − ū| at δ = 0", "growth_rate": math.nan}
+        return {
+            "mean_u": float(u.average),
+            "s": float(s.data[0]),
+            "start_u0": float(state[0].data[0]),
+            "error_estimate": 0.0,
+            "note": "|u − ū| at δ = 0",
+            "growth_rate": math.nan,
+        }
 
 
 def sigkill_when(proc, ready, timeout: float = 300.0) -> None:

@@ -39,8 +39,10 @@ def test_relaxed_run_is_steady_only_when_long_enough():
 
 
 def test_periodic_damped_and_irregular():
-    assert classify_regime(T, {"S": np.sin(2 * np.pi * T / 50)},
-                           periodic_label="stick-slip").label == "stick-slip"
+    assert (
+        classify_regime(T, {"S": np.sin(2 * np.pi * T / 50)}, periodic_label="stick-slip").label
+        == "stick-slip"
+    )
     v = classify_regime(T, {"S": np.exp(-T / 300) * np.sin(2 * np.pi * T / 50)})
     assert v.label == "undetermined" and "decays" in v.reason
     chirp = np.sin(2 * np.pi * (T / 20 + (T / 200) ** 2))
@@ -52,18 +54,22 @@ def test_periodic_damped_and_irregular():
 def test_rest_needs_every_observable_flat():
     z0 = np.full_like(T, 1e-25)
     flat = np.full_like(T, 0.8)
-    assert classify_regime(T, {"z0": z0, "delta": flat}, activity=z0,
-                           rest_level=1e-6).label == "rest"
+    assert (
+        classify_regime(T, {"z0": z0, "delta": flat}, activity=z0, rest_level=1e-6).label == "rest"
+    )
     climbing = 0.8 + 0.004 * T  # δ climbs while z0 ≈ 0: a quiescent phase, not rest
-    assert classify_regime(T, {"z0": z0, "delta": climbing}, activity=z0,
-                           rest_level=1e-6).label == "undetermined"
+    assert (
+        classify_regime(T, {"z0": z0, "delta": climbing}, activity=z0, rest_level=1e-6).label
+        == "undetermined"
+    )
 
 
 def test_richardson_error_is_exact_for_a_power_law():
     exact, C, p = 2.0, 0.3, 2.0
     coarse, fine = exact + C * 0.1**p, exact + C * 0.05**p
     assert richardson_error(coarse, fine, p) == pytest.approx(abs(fine - exact), rel=1e-12)
-    assert richardson_error(coarse, fine, p, of="coarse") == pytest.approx(abs(coarse - exact),
-                                                                           rel=1e-12)
+    assert richardson_error(coarse, fine, p, of="coarse") == pytest.approx(
+        abs(coarse - exact), rel=1e-12
+    )
     with pytest.raises(ValueError):
         richardson_error(1, 2, 0)

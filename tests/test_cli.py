@@ -26,15 +26,37 @@ from trackers import FrontTracker  # noqa: E402
 def _stored_run(path, t_end=1.0, trackers=()):
     eq = ToyReactionPDE(seed=5)
     state = eq.initial_state(make_grid())
-    return simulate(eq, state, t_end, dt=0.01, backend="numpy", storage=path,
-                    store_interval=0.1, trackers=list(trackers),
-                    info=run_info("toy", {"D": 1.0}, seed=5))
+    return simulate(
+        eq,
+        state,
+        t_end,
+        dt=0.01,
+        backend="numpy",
+        storage=path,
+        store_interval=0.1,
+        trackers=list(trackers),
+        info=run_info("toy", {"D": 1.0}, seed=5),
+    )
 
 
 def test_run_show_resume_plot(tmp_path, capsys):
     out = tmp_path / "toy.h5"
-    assert main(["run", "infra_toy", "--set", "t_end=0.5", "--out", str(out), "--json",
-                 "--outdir", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "infra_toy",
+                "--set",
+                "t_end=0.5",
+                "--out",
+                str(out),
+                "--json",
+                "--outdir",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     res = json.loads(capsys.readouterr().out)
     assert res["scene"] == "infra_toy" and res["params"]["t_end"] == 0.5
     assert main(["show", str(out)]) == 0
@@ -44,8 +66,13 @@ def test_run_show_resume_plot(tmp_path, capsys):
     assert main(["resume", str(out), "--t-end", "1.0", "--quiet"]) == 0
     assert "up to t=1" in capsys.readouterr().out
     # the resumed file equals a direct run to t=1 (same steps)
-    direct, _ = simulate(ToyReactionPDE(), ToyReactionPDE().initial_state(make_grid(16)), 1.0,
-                         dt=0.01, backend="numpy")
+    direct, _ = simulate(
+        ToyReactionPDE(),
+        ToyReactionPDE().initial_state(make_grid(16)),
+        1.0,
+        dt=0.01,
+        backend="numpy",
+    )
     store = open_trajectory(out)
     np.testing.assert_allclose(store[-1].data, direct.data, rtol=0, atol=1e-12)
     assert main(["show", str(out), "--json"]) == 0
@@ -67,8 +94,15 @@ def test_resume_check(tmp_path, capsys):
     assert path.read_bytes() == before  # the original is untouched
     # a model that breaks the contract (one random stream, restarted on resume) is caught
     eq = ToyReactionPDE(noise=0.2, stream=True)
-    simulate(eq, eq.initial_state(make_grid()), 1.0, dt=0.01, backend="numpy",
-             storage=tmp_path / "bad.h5", store_interval=0.1)
+    simulate(
+        eq,
+        eq.initial_state(make_grid()),
+        1.0,
+        dt=0.01,
+        backend="numpy",
+        storage=tmp_path / "bad.h5",
+        store_interval=0.1,
+    )
     assert main(["resume", str(tmp_path / "bad.h5"), "--check"]) == 1
     assert "NOT RESUMABLE" in capsys.readouterr().out
 
@@ -84,8 +118,15 @@ def test_plot_tracker_series_and_2d_snapshots(tmp_path):
     grid = pde.CartesianGrid([(0, 4), (0, 4)], [8, 8])
     u = pde.ScalarField.from_expression(grid, "0.5 + 0.3*cos(x)*cos(y)", label="u")
     s = pde.ScalarField(grid, 0.3, label="s")
-    simulate(ToyReactionPDE(), pde.FieldCollection([u, s]), 0.2, dt=0.01, backend="numpy",
-             storage=tmp_path / "two.h5", store_interval=0.05)
+    simulate(
+        ToyReactionPDE(),
+        pde.FieldCollection([u, s]),
+        0.2,
+        dt=0.01,
+        backend="numpy",
+        storage=tmp_path / "two.h5",
+        store_interval=0.05,
+    )
     names = {p.name for p in plot_trajectory(tmp_path / "two.h5")}
     assert names == {"two_snapshots.png", "two_scalars.png"}
 
@@ -100,8 +141,13 @@ def test_show_errors(tmp_path, capsys):
     assert "not a readable" in capsys.readouterr().err
     plain = tmp_path / "plain.h5"  # a py-pde file without our attributes cannot be resumed
     storage = pde.FileStorage(plain)
-    pde.DiffusionPDE().solve(pde.ScalarField(make_grid(), 1.0), 0.1, dt=0.01,
-                             tracker=storage.tracker(0.05), backend="numpy")
+    pde.DiffusionPDE().solve(
+        pde.ScalarField(make_grid(), 1.0),
+        0.1,
+        dt=0.01,
+        tracker=storage.tracker(0.05),
+        backend="numpy",
+    )
     assert main(["resume", str(plain)]) == 2
     assert "no model spec" in capsys.readouterr().err
     # a model whose module is not importable: a clear error, not a traceback
@@ -121,20 +167,49 @@ def test_progress_bar_and_quiet(tmp_path, capsys, monkeypatch):
     assert "t=0.5/0.5" in capsys.readouterr().err
     simulate(eq, state, 0.5, dt=0.01, backend="numpy", quiet=True)
     assert capsys.readouterr().err == ""
-    assert main(["run", "infra_toy", "--set", "t_end=0.3", "--json", "--outdir", str(tmp_path)]) == 0
+    assert (
+        main(["run", "infra_toy", "--set", "t_end=0.3", "--json", "--outdir", str(tmp_path)]) == 0
+    )
     captured = capsys.readouterr()
     json.loads(captured.out)  # --json: one JSON object, no progress output
     assert "t=" not in captured.err
 
 
 def test_live_frames_headless_and_movie_message(tmp_path, capsys):
-    assert main(["run", "infra_toy", "--set", "t_end=0.1", "--live", "--quiet",
-                 "--outdir", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "infra_toy",
+                "--set",
+                "t_end=0.1",
+                "--live",
+                "--quiet",
+                "--outdir",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     frames = sorted((tmp_path / "live").glob("frame_*.png"))
     assert len(frames) == 11  # every 1 % of the run, but at most once per step (dt = 0.01)
     movie = tmp_path / "m.mp4"
-    assert main(["run", "infra_toy", "--set", "t_end=0.05", "--movie", str(movie), "--quiet",
-                 "--outdir", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "infra_toy",
+                "--set",
+                "t_end=0.05",
+                "--movie",
+                str(movie),
+                "--quiet",
+                "--outdir",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     err = capsys.readouterr().err
     from trackers.live_plot import ffmpeg_executable
 
@@ -147,8 +222,21 @@ def test_live_frames_headless_and_movie_message(tmp_path, capsys):
 
 def test_sweep_command_local_cluster(tmp_path, capsys):
     out = tmp_path / "sw"
-    args = ["sweep", "infra_toy", "--grid", "D=0.5,1.0", "--set", "t_end=0.2", "--workers", "1",
-            "--import", "infra_models", "--out", str(out), "--json"]
+    args = [
+        "sweep",
+        "infra_toy",
+        "--grid",
+        "D=0.5,1.0",
+        "--set",
+        "t_end=0.2",
+        "--workers",
+        "1",
+        "--import",
+        "infra_models",
+        "--out",
+        str(out),
+        "--json",
+    ]
     assert main(args) == 0
     s = json.loads(capsys.readouterr().out)
     assert s["points"] == 2 and s["ran"] == 2 and not s["failed"]
@@ -161,8 +249,21 @@ def test_sweep_command_local_cluster(tmp_path, capsys):
     assert main(["plot", str(out / "sweep.h5"), "--out", str(tmp_path)]) == 0
     png = Path(capsys.readouterr().out.strip())
     assert png.name == "sweep_sweep.png" and png.stat().st_size > 5000
-    assert main(["sweep", "infra_toy", "--grid", "bogus=1,2", "--import", "infra_models",
-                 "--out", str(out)]) == 2
+    assert (
+        main(
+            [
+                "sweep",
+                "infra_toy",
+                "--grid",
+                "bogus=1,2",
+                "--import",
+                "infra_models",
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
     assert "unknown parameter 'bogus'" in capsys.readouterr().err
 
 
@@ -184,8 +285,18 @@ def test_reproduce_report(tmp_path, capsys):
 
     out = tmp_path / "rep"
     # an unknown scene is rejected before any work (formerly: the others ran first)
-    rc = main(["reproduce", "--quick", "--quiet", "--outdir", str(out), "--only", "infra_toy",
-               "no-such-scene"])
+    rc = main(
+        [
+            "reproduce",
+            "--quick",
+            "--quiet",
+            "--outdir",
+            str(out),
+            "--only",
+            "infra_toy",
+            "no-such-scene",
+        ]
+    )
     assert rc == 2 and not out.exists()
     assert "unknown scene(s) 'no-such-scene'" in capsys.readouterr().err
     rc = main(["reproduce", "--quick", "--quiet", "--outdir", str(out), "--only", "infra_toy"])
@@ -196,8 +307,10 @@ def test_reproduce_report(tmp_path, capsys):
     assert "![infra_toy](infra_toy/trajectory_kymograph.png)" in index  # figure from the trajectory
     assert (out / "infra_toy" / "trajectory_kymograph.png").stat().st_size > 5000
     assert "| mean_u |" in index and "wall time" in index
-    summary = json.loads((out / "summary.json").read_text(),
-                         parse_constant=lambda c: pytest.fail(f"not strict JSON: {c}"))
+    summary = json.loads(
+        (out / "summary.json").read_text(),
+        parse_constant=lambda c: pytest.fail(f"not strict JSON: {c}"),
+    )
     assert summary["results"]["infra_toy"]["params"]["t_end"] == 0.5  # the quick setting
     # the numbered corrections of docs/paper-notes.md, counted independently of the parser
     text = _notes_path().read_text()
@@ -212,11 +325,23 @@ def test_reproduce_report(tmp_path, capsys):
 def test_front_scene_killed_then_resumed_from_the_command_line(tmp_path):
     """End to end with the `front` scene (OrderParameterPDE, numba): kill -9 the
     `pde-granular run` process mid-run, resume the file, compare with an uninterrupted run."""
-    common = ["--set", "refine=false", "--set", "L=100", "--set", "t_end=40", "--set", "dz=0.02", "--quiet",
-              "--outdir", str(tmp_path)]
+    common = [
+        "--set",
+        "refine=false",
+        "--set",
+        "L=100",
+        "--set",
+        "t_end=40",
+        "--set",
+        "dz=0.02",
+        "--quiet",
+        "--outdir",
+        str(tmp_path),
+    ]
     path = tmp_path / "front.h5"
-    proc = subprocess.Popen([sys.executable, "-m", "pde_granular.cli", "run", "front",
-                             "--out", str(path), *common])
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pde_granular.cli", "run", "front", "--out", str(path), *common]
+    )
 
     def ten_frames():
         try:
@@ -245,8 +370,10 @@ def test_movie_calls_ffmpeg_with_the_frames(tmp_path, monkeypatch):
 
     fake = tmp_path / "bin" / "ffmpeg"
     fake.parent.mkdir()
-    fake.write_text('#!/bin/sh\necho "$@" > "$(dirname "$0")/args"\nfor a; do last="$a"; done\n'
-                    'echo movie > "$last"\n')
+    fake.write_text(
+        '#!/bin/sh\necho "$@" > "$(dirname "$0")/args"\nfor a; do last="$a"; done\n'
+        'echo movie > "$last"\n'
+    )
     fake.chmod(0o755)
     monkeypatch.setenv("PATH", f"{fake.parent}:" + __import__("os").environ["PATH"])
     (tmp_path / "frames").mkdir()
@@ -261,8 +388,14 @@ def test_run_options_fill_attributes_of_scenes_that_pass_no_info(tmp_path):
 
     eq = ToyReactionPDE()
     with run_options(info=run_info("some-scene", {"a": 1}, seed=4)):
-        simulate(eq, eq.initial_state(make_grid()), 0.1, dt=0.01, backend="numpy",
-                 storage=tmp_path / "x.h5")
+        simulate(
+            eq,
+            eq.initial_state(make_grid()),
+            0.1,
+            dt=0.01,
+            backend="numpy",
+            storage=tmp_path / "x.h5",
+        )
     attrs = read_attributes(tmp_path / "x.h5")
     assert attrs["scene"] == "some-scene" and attrs["params"] == {"a": 1} and attrs["seed"] == 4
 
@@ -283,11 +416,17 @@ def test_numeric_options_are_checked_before_any_work(tmp_path, capsys):
     assert "before the last stored time" in capsys.readouterr().err
     assert path.read_bytes() == before
     out = tmp_path / "sw"
-    for args, message in ((["--workers", "0"], "--workers=0 must be >= 1"),
-                          (["--grid", "D=nan:1:3"], "finite")):
+    for args, message in (
+        (["--workers", "0"], "--workers=0 must be >= 1"),
+        (["--grid", "D=nan:1:3"], "finite"),
+    ):
         grid = [] if "--grid" in args else ["--grid", "D=0.5,1.0"]
-        assert main(["sweep", "infra_toy", *grid, *args, "--import", "infra_models",
-                     "--out", str(out)]) == 2
+        assert (
+            main(
+                ["sweep", "infra_toy", *grid, *args, "--import", "infra_models", "--out", str(out)]
+            )
+            == 2
+        )
         assert message in capsys.readouterr().err
     assert not out.exists()
 
@@ -307,7 +446,7 @@ def test_resume_of_a_complete_run_exits_0(tmp_path, capsys, monkeypatch):
 
 
 def test_exit_codes_blow_up_and_damaged_file(tmp_path, capsys):
-    from pde_granular.cli import (EXIT_BAD_INPUT, EXIT_BLOW_UP, EXIT_DAMAGED_FILE, exit_code)
+    from pde_granular.cli import EXIT_BAD_INPUT, EXIT_BLOW_UP, EXIT_DAMAGED_FILE, exit_code
     from pde_granular.errors import CorruptedFileError, ParameterError, SimulationBlowUp
 
     assert (EXIT_BAD_INPUT, EXIT_BLOW_UP, EXIT_DAMAGED_FILE) == (2, 3, 4)
@@ -316,8 +455,24 @@ def test_exit_codes_blow_up_and_damaged_file(tmp_path, capsys):
     # dt = 0.2 > dx²/2 = 0.125 (n=16, L=8; growth ×2.2 per step from round-off): the toy
     # model has no check_dt, the guard stops it
     out = tmp_path / "b.h5"
-    assert main(["run", "infra_toy", "--set", "dt=0.2", "--set", "t_end=20", "--out", str(out),
-                 "--quiet", "--outdir", str(tmp_path)]) == 3
+    assert (
+        main(
+            [
+                "run",
+                "infra_toy",
+                "--set",
+                "dt=0.2",
+                "--set",
+                "t_end=20",
+                "--out",
+                str(out),
+                "--quiet",
+                "--outdir",
+                str(tmp_path),
+            ]
+        )
+        == 3
+    )
     assert "the run was stopped and the last good state" in capsys.readouterr().err
     assert main(["show", str(out)]) == 0
     assert "status blew_up" in capsys.readouterr().out
@@ -327,18 +482,34 @@ def test_exit_codes_blow_up_and_damaged_file(tmp_path, capsys):
     with h5py.File(good, "r") as f:
         chunk = f["data"].id.get_chunk_info(3)
     raw = bytearray(good.read_bytes())
-    raw[chunk.byte_offset: chunk.byte_offset + 8] = b"\x00\xff" * 4
+    raw[chunk.byte_offset : chunk.byte_offset + 8] = b"\x00\xff" * 4
     good.write_bytes(bytes(raw))
-    for args in (["show", str(good)], ["plot", str(good), "--out", str(tmp_path)],
-                 ["resume", str(good), "--t-end", "2"]):
+    for args in (
+        ["show", str(good)],
+        ["plot", str(good), "--out", str(tmp_path)],
+        ["resume", str(good), "--t-end", "2"],
+    ):
         assert main(args) == 4, args
         assert "damaged" in capsys.readouterr().err
     assert good.read_bytes() == bytes(raw)
 
 
 def test_run_json_is_strict(tmp_path, capsys):
-    assert main(["run", "infra_toy", "--set", "t_end=0.1", "--json", "--quiet",
-                 "--outdir", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "infra_toy",
+                "--set",
+                "t_end=0.1",
+                "--json",
+                "--quiet",
+                "--outdir",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     res = _strict(capsys.readouterr().out)
     assert res["growth_rate"] is None and res["nonfinite"]["growth_rate"] == "nan"
     assert res["note"] == "|u − ū| at δ = 0"

@@ -12,8 +12,15 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from pde_granular.closures import (F_SERIES_THRESHOLD, G_SMALL_Z0_SLOPE, convection_G_definition,
-                                   convection_G_tanh, flux_f, source_F, source_F_closed_form)
+from pde_granular.closures import (
+    F_SERIES_THRESHOLD,
+    G_SMALL_Z0_SLOPE,
+    convection_G_definition,
+    convection_G_tanh,
+    flux_f,
+    source_F,
+    source_F_closed_form,
+)
 from pde_granular.theory.drum import convection_G_quadrature
 
 SQRT8 = math.sqrt(8.0)
@@ -26,12 +33,21 @@ def F_mp(z0, delta):
         z0 = mp.mpf(z0)
         d = mp.mpf(delta)
         s = mp.exp(mp.sqrt(2) * z0)
-        return float(6 / (mp.sqrt(2) * (s - 1)) + (2 * d - 1) / mp.sqrt(2)
-                     - 2 * z0 / (s - 1) * (3 / (s - 1) + d + 1))
+        return float(
+            6 / (mp.sqrt(2) * (s - 1))
+            + (2 * d - 1) / mp.sqrt(2)
+            - 2 * z0 / (s - 1) * (3 / (s - 1) + d + 1)
+        )
 
 
-Z_VALUES = np.concatenate([np.logspace(-22, -0.5, 40), np.linspace(0.45, 0.55, 21),
-                           np.linspace(0.6, 60.0, 60), [100.0, 300.0]])
+Z_VALUES = np.concatenate(
+    [
+        np.logspace(-22, -0.5, 40),
+        np.linspace(0.45, 0.55, 21),
+        np.linspace(0.6, 60.0, 60),
+        [100.0, 300.0],
+    ]
+)
 
 
 @pytest.mark.parametrize("delta", [-0.5, 0.0, 0.5, 0.75, 0.9999, 1.0, 1.5, 2.0, 3.0])
@@ -43,8 +59,12 @@ def test_source_F_relative_accuracy_1e12(delta):
     for z0 in Z_VALUES:
         ref = F_mp(z0, delta)
         val = float(source_F(z0, delta))
-        assert abs(val - ref) <= 1e-12 * abs(ref) + 1e-15 * (1 + abs(delta)) * (z0 > 0.5), \
-            (z0, delta, val, ref)
+        assert abs(val - ref) <= 1e-12 * abs(ref) + 1e-15 * (1 + abs(delta)) * (z0 > 0.5), (
+            z0,
+            delta,
+            val,
+            ref,
+        )
 
 
 def test_source_F_tiny_z0_keeps_relative_accuracy():
@@ -109,10 +129,19 @@ def G_nested_quad(z0):
     du = lambda z: 0.5 * (tp(z + z0) + tp(z - z0))  # ∂_{z0}(1−ρ)  # noqa: E731
     lo = -(z0 + 50.0)
     vx = lambda z: -quad(lambda y: _u(y, z0) * y, lo, z, epsabs=1e-13, epsrel=1e-11, limit=200)[0]  # noqa: E731
-    vz = lambda z: quad(lambda y: (z - y) * y * du(y), lo, z, epsabs=1e-13, epsrel=1e-11, limit=200)[0]  # noqa: E731
+
+    def vz(z):
+        return quad(lambda y: (z - y) * y * du(y), lo, z, epsabs=1e-13, epsrel=1e-11, limit=200)[0]
+
     drho_dz = lambda z: -0.5 * (tp(z + z0) - tp(z - z0))  # noqa: E731
-    val, _ = quad(lambda z: vx(z) * (-du(z)) + vz(z) * drho_dz(z), lo, 0.0,
-                  epsabs=1e-12, epsrel=1e-11, limit=200)
+    val, _ = quad(
+        lambda z: vx(z) * (-du(z)) + vz(z) * drho_dz(z),
+        lo,
+        0.0,
+        epsabs=1e-12,
+        epsrel=1e-11,
+        limit=200,
+    )
     return -val
 
 
@@ -124,8 +153,10 @@ def test_G_quadrature_matches_nested_quad(z0):
 
 def test_G_quadrature_converged():
     for z0 in (0.5, 2.83, 10.0):
-        assert abs(convection_G_quadrature(z0, n=50001)
-                   - convection_G_quadrature(z0, n=100001)) < 1e-11
+        assert (
+            abs(convection_G_quadrature(z0, n=50001) - convection_G_quadrature(z0, n=100001))
+            < 1e-11
+        )
 
 
 def test_G_definition_table_matches_quadrature():
@@ -133,15 +164,17 @@ def test_G_definition_table_matches_quadrature():
     rng = np.random.default_rng(4)
     for z0 in np.concatenate([rng.uniform(0, 60, 25), [0.013, 4.999, 5.0, 5.001, 59.99]]):
         assert float(convection_G_definition(z0)) == pytest.approx(
-            convection_G_quadrature(z0), abs=2e-12), z0
+            convection_G_quadrature(z0), abs=2e-12
+        ), z0
 
 
 def test_G_definition_properties():
     # NOTES.md item 4: small-z0 slope of Eq. (Gz), sign change near 2.83, → −π²/3
-    assert float(convection_G_definition(1e-20)) == pytest.approx(G_SMALL_Z0_SLOPE * 1e-20,
-                                                                  rel=1e-9)
+    assert float(convection_G_definition(1e-20)) == pytest.approx(
+        G_SMALL_Z0_SLOPE * 1e-20, rel=1e-9
+    )
     assert float(convection_G_definition(2.8)) > 0 > float(convection_G_definition(2.86))
-    assert float(convection_G_definition(80.0)) == pytest.approx(-math.pi**2 / 3, rel=1e-12)
+    assert float(convection_G_definition(80.0)) == pytest.approx(-(math.pi**2) / 3, rel=1e-12)
     assert float(convection_G_definition(-1.3)) == -float(convection_G_definition(1.3))
 
 
@@ -151,8 +184,12 @@ def test_closures_callable_from_njit():
         return source_F(z, 0.75) + convection_G_definition(z) + convection_G_tanh(z) + flux_f(z)
 
     z = 1.7
-    ref = (float(source_F(z, 0.75)) + float(convection_G_definition(z))
-           + float(convection_G_tanh(z)) + float(flux_f(z)))
+    ref = (
+        float(source_F(z, 0.75))
+        + float(convection_G_definition(z))
+        + float(convection_G_tanh(z))
+        + float(flux_f(z))
+    )
     assert use(z) == pytest.approx(ref, rel=1e-15)
 
 

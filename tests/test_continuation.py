@@ -168,13 +168,22 @@ def test_chute_fold_converges_to_existence_thickness():
     for n in (16, 32):
         pb = chute_problem(delta, n)
         xi = -1 + (np.arange(n) + 0.5) / n
-        br = continuation(pb, np.interp(xi * h0, prof.z, prof.rho), h0, direction=-1, ds=0.2,
-                          ds_max=0.5, p_max=h0 * 1.0001, detect_hopf=False, n_eig=3)
+        br = continuation(
+            pb,
+            np.interp(xi * h0, prof.z, prof.rho),
+            h0,
+            direction=-1,
+            ds=0.2,
+            ds_max=0.5,
+            p_max=h0 * 1.0001,
+            detect_hopf=False,
+            n_eig=3,
+        )
         fold = br.first("fold")
         assert fold is not None
         errs.append(fold.param - hs)
         k = fold.index
-        assert np.all(br.n_unstable[: k + 1] == 0) and np.all(br.n_unstable[k + 1:] == 1)
+        assert np.all(br.n_unstable[: k + 1] == 0) and np.all(br.n_unstable[k + 1 :] == 1)
     assert errs[0] < 0 and errs[1] < 0 and 3.7 < errs[0] / errs[1] < 4.3
 
 
@@ -206,8 +215,16 @@ def test_couette_hopf_against_time_stepping():
         st.data[:] = eq.expand(res.u, st.data.shape)
         eq.set_scalars(st, S=res.u[-1] * 1.002)
         tr = StickSlipTracker.for_model(eq, interrupts=0.5)
-        eq.solve(st, t_range=400, backend="numba", solver="scipy-continuous", method="BDF",
-                 rtol=1e-9, atol=BDF_ATOL, tracker=[tr])
+        eq.solve(
+            st,
+            t_range=400,
+            backend="numba",
+            solver="scipy-continuous",
+            method="BDF",
+            rtol=1e-9,
+            atol=BDF_ATOL,
+            tracker=[tr],
+        )
         v = np.array(tr.V0) - W
         t = 0.5 * np.arange(v.size)
         n = v.size // 3
@@ -240,11 +257,16 @@ def _quintic_hopf(omega=2.0):
         r2 = x * x + v * v
         g = mu + r2 - r2 * r2
         gr = 1.0 - 2.0 * r2
-        return np.array([[g + 2 * x * x * gr, 2 * x * v * gr - omega],
-                         [2 * x * v * gr + omega, g + 2 * v * v * gr]])
+        return np.array(
+            [
+                [g + 2 * x * x * gr, 2 * x * v * gr - omega],
+                [2 * x * v * gr + omega, g + 2 * v * v * gr],
+            ]
+        )
 
-    return SteadyProblem(F, 2, jacobian=J, param_name="mu", param_scale=0.1,
-                         dFdp=lambda y, mu: np.array(y, float))
+    return SteadyProblem(
+        F, 2, jacobian=J, param_name="mu", param_scale=0.1, dFdp=lambda y, mu: np.array(y, float)
+    )
 
 
 def test_orbit_fold_of_the_quintic_hopf_normal_form():
@@ -259,8 +281,17 @@ def test_orbit_fold_of_the_quintic_hopf_normal_form():
     hopf = steady.first("hopf")
     assert hopf is not None and abs(hopf.param) < 1e-8 and abs(hopf.frequency - omega) < 1e-8
     sh = Shooting(pb, method="DOP853", rtol=1e-9, atol=1e-12, n_samples=4, substeps=3)
-    ob = orbit_continuation(pb, hopf, shooting=sh, amplitude=0.05, ds=0.2, ds_max=0.6,
-                            max_steps=40, stop_after_folds=1, steps_after_fold=2)
+    ob = orbit_continuation(
+        pb,
+        hopf,
+        shooting=sh,
+        amplitude=0.05,
+        ds=0.2,
+        ds_max=0.6,
+        max_steps=40,
+        stop_after_folds=1,
+        steps_after_fold=2,
+    )
     fold = ob.first("orbit-fold")
     assert fold is not None
     assert abs(fold.param + 0.25) < 1e-6
@@ -273,7 +304,9 @@ def test_orbit_fold_of_the_quintic_hopf_normal_form():
         r2 = float(np.sum(ob.states[i][:2] ** 2))
         mu = ob.param[i]
         sign = -1.0 if i <= k else 1.0
-        assert abs(r2 - (1 + sign * math.sqrt(max(1 + 4 * mu, 0.0))) / 2) < 1e-7 + 1e-3 * (abs(mu + 0.25) < 1e-4)
+        assert abs(r2 - (1 + sign * math.sqrt(max(1 + 4 * mu, 0.0))) / 2) < 1e-7 + 1e-3 * (
+            abs(mu + 0.25) < 1e-4
+        )
         mult = ob.eigenvalues[i, 0].real
         assert abs(mult - math.exp(T_exact * 2 * r2 * (1 - 2 * r2))) < 2e-5 * max(1.0, mult)
         assert ob.n_unstable[i] == (1 if r2 < 0.5 - 1e-6 else 0) or abs(r2 - 0.5) < 1e-3
@@ -289,8 +322,12 @@ def test_monodromy_of_a_linear_system_is_the_matrix_exponential():
 
     A0 = np.array([[-50.0, 1.0, 0.0], [0.0, -1.0, 2.0], [0.0, -2.0, -0.1]])
     Ap = np.diag([0.0, 1.0, 1.0])
-    pb = SteadyProblem(lambda y, p: (A0 + p * Ap) @ y, 3, jacobian=lambda y, p: A0 + p * Ap,
-                       dFdp=lambda y, p: Ap @ y)
+    pb = SteadyProblem(
+        lambda y, p: (A0 + p * Ap) @ y,
+        3,
+        jacobian=lambda y, p: A0 + p * Ap,
+        dFdp=lambda y, p: Ap @ y,
+    )
     u0, T, p = np.array([1.0, 0.5, -0.3]), 2.0, 0.2
     A = A0 + p * Ap
     M_exact = expm(A * T)
@@ -348,8 +385,16 @@ def test_couette_stick_slip_period_against_time_stepping():
         return y[n] * np.sum(y[:n]) * dz - W
 
     event.direction = 1.0
-    sol = solve_ivp(lambda t, y: pb.F(y, W), (0.0, 3000.0), y0, method="BDF", rtol=1e-10,
-                    atol=BDF_ATOL, jac=lambda t, y: pb.J(y, W), events=event)
+    sol = solve_ivp(
+        lambda t, y: pb.F(y, W),
+        (0.0, 3000.0),
+        y0,
+        method="BDF",
+        rtol=1e-10,
+        atol=BDF_ATOL,
+        jac=lambda t, y: pb.J(y, W),
+        events=event,
+    )
     te = sol.t_events[0]
     assert te.size > 30, "no stick-slip cycle reached"
     periods = np.diff(te[-12:])
@@ -357,8 +402,9 @@ def test_couette_stick_slip_period_against_time_stepping():
     assert np.ptp(periods) < 1e-5 * T_run  # settled on the cycle
     pl, _, to_log = couette_log_problem(0.1, 0.01, L=L, dz=dz)
     y_end = sol.y_events[0][-1]
-    orb = shoot(pl, to_log(y_end), T_run * 1.001, W, shooting=Shooting(pl, rtol=1e-9, atol=1e-9),
-                tol=1e-7)
+    orb = shoot(
+        pl, to_log(y_end), T_run * 1.001, W, shooting=Shooting(pl, rtol=1e-9, atol=1e-9), tol=1e-7
+    )
     assert abs(orb.T - T_run) < 1e-5 * T_run, (orb.T, T_run)
     assert orb.n_unstable == 0
     assert abs(orb.multipliers[orb.trivial] - 1.0) < 1e-4
@@ -387,9 +433,16 @@ def test_plot_command_draws_a_branch_file(tmp_path):
     from pde_granular.continuation.branch import Branch
 
     p = np.linspace(-1.0, 1.0, 11)
-    br = Branch(param_name="p", param=p, norm=p**2, observables={"x": p},
-                eigenvalues=np.zeros((11, 1), complex), n_unstable=(p > 0).astype(int),
-                tangent_p=np.ones(11), special=[])
+    br = Branch(
+        param_name="p",
+        param=p,
+        norm=p**2,
+        observables={"x": p},
+        eigenvalues=np.zeros((11, 1), complex),
+        n_unstable=(p > 0).astype(int),
+        tangent_p=np.ones(11),
+        special=[],
+    )
     path = br.save(tmp_path / "toy_branch.h5")
     assert main(["plot", str(path), "--out", str(tmp_path / "b.png")]) == 0
     assert (tmp_path / "b.png").stat().st_size > 5000

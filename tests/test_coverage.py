@@ -31,7 +31,7 @@ def test_judge_rejects_small_and_wide_estimates():
     """The coverage rule itself: a too-small estimate, a too-wide one and an undetermined
     check all fail; a bound within 10× passes."""
     assert judge(check("x", 1.0, 1.1, 0.2))[0]
-    assert not judge(check("x", 1.0, 1.1, 0.05))[0]          # estimate below the true error
-    assert not judge(check("x", 1.0, 1.1, 5.0))[0]           # 50× the true error
+    assert not judge(check("x", 1.0, 1.1, 0.05))[0]  # estimate below the true error
+    assert not judge(check("x", 1.0, 1.1, 5.0))[0]  # 50× the true error
     assert judge(check("x", 1.0, 1.0 + 1e-14, 1e-9), floor=1e-8)[0]  # round-off floor
     assert not judge(check("x", float("nan"), 1.0, 0.1))[0]  # undetermined

@@ -15,7 +15,7 @@ def _state(eq, n=64, L=64.0, seed=1):
     rng = np.random.default_rng(seed)
     grid = eq.make_grid(L, L / n)
     x = grid.axes_coords[0]
-    z0 = 4 * np.exp(-((x - L / 2) / 6) ** 2) + rng.uniform(0, 1e-3, x.size)
+    z0 = 4 * np.exp(-(((x - L / 2) / 6) ** 2)) + rng.uniform(0, 1e-3, x.size)
     z0[::7] = 0.0  # exact zeros (F/z0 limit)
     d = 0.75 + 0.2 * np.sin(2 * np.pi * x / L)
     return FieldCollection([ScalarField(grid, z0), ScalarField(grid, d)])
@@ -34,8 +34,9 @@ def test_delta_equation_conserves_integral_closed_ends():
     eq = DeepLayerPDE()
     st = _state(eq, n=128, L=128.0)
     before = st[1].integral
-    final = eq.solve(st, t_range=20.0, dt=0.05, solver="deep-layer-euler", backend="numba",
-                     tracker=None)
+    final = eq.solve(
+        st, t_range=20.0, dt=0.05, solver="deep-layer-euler", backend="numba", tracker=None
+    )
     assert abs(final[1].integral - before) < 1e-11 * abs(before)
 
 
@@ -47,8 +48,9 @@ def test_quiescent_decay_keeps_relative_accuracy_at_1e20():
     eq = DeepLayerPDE(bc="periodic")
     grid = eq.make_grid(32.0, 1.0)
     st = FieldCollection([ScalarField(grid, 1e-20), ScalarField(grid, 0.5)])
-    final = eq.solve(st, t_range=20.0, dt=0.1, solver="deep-layer-euler", backend="numba",
-                     tracker=None)
+    final = eq.solve(
+        st, t_range=20.0, dt=0.1, solver="deep-layer-euler", backend="numba", tracker=None
+    )
     exact = 1e-20 * math.exp(-0.5 * 20.0)
     assert np.all(final[0].data > 0)
     assert np.max(np.abs(final[0].data / exact - 1)) < 1e-12
@@ -68,8 +70,9 @@ def test_quiescent_mode_decay_converges_first_order():
     T = 20.0
     errs = []
     for dt in (0.1, 0.05):  # both below the sub-step bound (≈0.108 here)
-        f = eq.solve(st, t_range=T, dt=dt, solver="deep-layer-euler", backend="numba",
-                     tracker=None)[0].data
+        f = eq.solve(
+            st, t_range=T, dt=dt, solver="deep-layer-euler", backend="numba", tracker=None
+        )[0].data
         amp = 2 * np.mean(f * np.cos(k * x))
         exact = 0.5e-20 * math.exp((0.5 - 1 - kd2) * T)
         errs.append(abs(amp / exact - 1))
@@ -86,8 +89,15 @@ def test_positivity_without_clipping_in_a_hard_case():
     x = grid.axes_coords[0]
     z0 = np.where(np.abs(x - 20) < 3, 8.0, 0.0)
     st = FieldCollection([ScalarField(grid, z0), ScalarField(grid, -1.0)])
-    final, info = eq.solve(st, t_range=15.0, dt=0.2, solver="deep-layer-euler", backend="numba",
-                           tracker=None, ret_info=True)
+    final, info = eq.solve(
+        st,
+        t_range=15.0,
+        dt=0.2,
+        solver="deep-layer-euler",
+        backend="numba",
+        tracker=None,
+        ret_info=True,
+    )
     assert np.all(final[0].data >= 0)
     assert info["solver"]["post_step_data"][0] == 0.0
     assert final[0].data.max() < 1e-3  # decayed
@@ -115,10 +125,17 @@ def test_source_matches_closure_in_uniform_state():
     assert np.allclose(r[1].data, 0.0, atol=1e-12)
 
 
-@pytest.mark.parametrize("kwargs, name", [
-    (dict(mu=0.0), "mu"), (dict(mu=-1.0), "mu"), (dict(beta=0.0), "beta"),
-    (dict(beta=float("nan")), "beta"), (dict(convection="tanh"), "convection"),
-    (dict(bc="dirichlet"), "bc")])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        (dict(mu=0.0), "mu"),
+        (dict(mu=-1.0), "mu"),
+        (dict(beta=0.0), "beta"),
+        (dict(beta=float("nan")), "beta"),
+        (dict(convection="tanh"), "convection"),
+        (dict(bc="dirichlet"), "bc"),
+    ],
+)
 def test_bad_parameters(kwargs, name):
     with pytest.raises(ParameterError, match=name):
         DeepLayerPDE(**kwargs)
@@ -135,10 +152,23 @@ def test_check_state_flags_negative_depth():
 def test_deep_avalanche_scene_keys(tmp_path):
     from pde_granular.scenes import RunContext, run_scene
 
-    res = run_scene("deep-avalanche", {"L": 500.0, "bump_x": 240.0, "t_end": 15.0},
-                    RunContext(outdir=tmp_path, quiet=True), quick=True)
-    for key in ("uphill_front_speed", "downhill_front_speed", "wake_delta", "error_estimate",
-                "wall_time_s", "wake_delta_series", "wake_delta_limit", "checks", "status"):
+    res = run_scene(
+        "deep-avalanche",
+        {"L": 500.0, "bump_x": 240.0, "t_end": 15.0},
+        RunContext(outdir=tmp_path, quiet=True),
+        quick=True,
+    )
+    for key in (
+        "uphill_front_speed",
+        "downhill_front_speed",
+        "wake_delta",
+        "error_estimate",
+        "wall_time_s",
+        "wake_delta_series",
+        "wake_delta_limit",
+        "checks",
+        "status",
+    ):
         assert key in res
     # both fronts move away from the perturbation; the wake slope is reduced below δ0
     assert res["uphill_front_speed"] > 0 and res["downhill_front_speed"] > 0

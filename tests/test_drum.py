@@ -11,8 +11,13 @@ from pde_granular.closures import flux_f
 from pde_granular.rotating_drum import counter_normal
 from pde_granular.runner import simulate
 from pde_granular.scenes.deep_layer import drum_state, wall_corrected_flux
-from pde_granular.theory.drum import (cube_root_profile, steady_delta, steady_drum_bvp,
-                                      steady_drum_flux, steady_drum_profile)
+from pde_granular.theory.drum import (
+    cube_root_profile,
+    steady_delta,
+    steady_drum_bvp,
+    steady_drum_flux,
+    steady_drum_profile,
+)
 from trackers import DrumHysteresisTracker
 
 
@@ -28,8 +33,7 @@ def _random_state(eq, dx=1.0, seed=3):
 @pytest.mark.parametrize("regularization", ["walls", "printed", "none"])
 @pytest.mark.parametrize("convection", ["G1", "definition"])
 def test_rhs_numpy_matches_numba(regularization, convection):
-    eq = RotatingDrumPDE(omega=0.02, s0=30.0, regularization=regularization,
-                         convection=convection)
+    eq = RotatingDrumPDE(omega=0.02, s0=30.0, regularization=regularization, convection=convection)
     st = _random_state(eq)
     eq.check_rhs_consistency(eq.make_pde_rhs(st, backend="numba"), st)
 
@@ -56,8 +60,9 @@ def test_steady_profile_theory():
     s = np.linspace(-100, 100, 401)
     z = steady_drum_profile(s, 0.004, 100.0)
     # solves (μβ/3) f(z0) = Ω(s0²−s²)/2 (Eq. jj with the full f); z0(±s0) = 0
-    assert np.allclose(0.2 * 3.15 / 3 * flux_f(z), steady_drum_flux(s, 0.004, 100.0),
-                       rtol=1e-13, atol=1e-14)
+    assert np.allclose(
+        0.2 * 3.15 / 3 * flux_f(z), steady_drum_flux(s, 0.004, 100.0), rtol=1e-13, atol=1e-14
+    )
     assert z[0] == 0.0 and z[-1] == 0.0
     # tends to the cube-root law when z0 ≫ √(2π²) (ratio → 1 as Ω grows)
     big = steady_drum_profile(0.0, 0.9, 1000.0) / cube_root_profile(0.0, 0.9, 1000.0)
@@ -123,14 +128,22 @@ def test_run_relaxes_to_the_discrete_steady_state():
     # Newton steady state of its own discretization up to the splitting error of the
     # sub-steps, which is first order in the sub-step: halving the safety factor halves it
     eq = RotatingDrumPDE(omega=0.3, s0=20.0)
-    final, info = simulate(eq, drum_state(eq, 1.0, "theory"), 700.0, dt=0.1,
-                           solver="deep-layer-euler")
+    final, info = simulate(
+        eq, drum_state(eq, 1.0, "theory"), 700.0, dt=0.1, solver="deep-layer-euler"
+    )
     steady, newton = eq.steady_state(final)
     lam = eq.leading_eigenvalues(steady, 1)[0]
     assert newton["converged"] and lam.real < -0.02
     off1 = np.max(np.abs(final[0].data - steady[0].data))
-    half = eq.solve(final, t_range=(700.0, 950.0), dt=0.1, solver="deep-layer-euler",
-                    backend="numba", tracker=None, safety=0.45)
+    half = eq.solve(
+        final,
+        t_range=(700.0, 950.0),
+        dt=0.1,
+        solver="deep-layer-euler",
+        backend="numba",
+        tracker=None,
+        safety=0.45,
+    )
     off2 = np.max(np.abs(half[0].data - steady[0].data))
     assert 1.8 < off1 / off2 < 2.2
     assert off1 < 5e-4  # ≪ the grid error at dx = 1 (2e-2 in max norm)
@@ -188,8 +201,9 @@ def test_hopf_threshold_brackets_a_sign_change_confirmed_by_runs():
         from pde.trackers import CallbackTracker
 
         T = 3.0 / abs(lam.real)
-        cb = CallbackTracker(lambda s, t: rec.append((t, abs(eq.center_value(s) - zs))),
-                             interrupts=0.5)
+        cb = CallbackTracker(
+            lambda s, t: rec.append((t, abs(eq.center_value(s) - zs))), interrupts=0.5
+        )
         eq.solve(st, t_range=T, dt=0.1, solver="deep-layer-euler", backend="numba", tracker=[cb])
         r = np.array(rec)
         period = 2 * np.pi / abs(lam.imag)
@@ -220,8 +234,10 @@ def test_quiescent_phases_reach_tiny_z0_and_stay_positive():
     # in the two centre cells)
     eq = RotatingDrumPDE(omega=0.004, s0=50.0)
     st = drum_state(eq, 1.0, "rest")
-    tr = DrumHysteresisTracker(interrupts=1.0, aux={"delta": lambda s: float(np.interp(
-        0.0, s.grid.axes_coords[0], s[1].data))})
+    tr = DrumHysteresisTracker(
+        interrupts=1.0,
+        aux={"delta": lambda s: float(np.interp(0.0, s.grid.axes_coords[0], s[1].data))},
+    )
     final, info = simulate(eq, st, 600.0, dt=0.1, solver="deep-layer-euler", trackers=[tr])
     t = np.asarray(tr.times)
     v = np.asarray(tr.values)
@@ -243,7 +259,7 @@ def test_small_z0_uses_the_series_of_F():
     # F(z0, δ) = (δ−1) z0 + O(z0²) (Eq. Fz): the series keeps full relative accuracy at
     # z0 = 1e-25 (the closed form Eq. F1 loses every digit there: 6/(√2(s−1)) and
     # 2z0·3/(s−1)² cancel), and the exponential-Euler step uses F/z0 → δ − 1 exactly
-    from pde_granular.closures import source_F_closed_form, source_F
+    from pde_granular.closures import source_F, source_F_closed_form
 
     for z in (1e-25, 1e-60, 1e-300):
         for delta in (0.3, 0.9, 1.4):
@@ -253,8 +269,7 @@ def test_small_z0_uses_the_series_of_F():
     # a uniform quiescent drum interior: z0 ≡ 1e-30 between the walls decays at δ − 1 − k²
     eq = RotatingDrumPDE(omega=1e-9, s0=30.0, regularization="none")
     st = eq.initial_state(eq.make_grid(1.0), delta=0.5, z0=1e-30)
-    f = eq.solve(st, t_range=10.0, dt=0.1, solver="deep-layer-euler", backend="numba",
-                 tracker=None)
+    f = eq.solve(st, t_range=10.0, dt=0.1, solver="deep-layer-euler", backend="numba", tracker=None)
     assert np.all(f[0].data > 0) and np.all(np.isfinite(f[0].data))
     k2 = (np.pi / 60.0) ** 2  # the cos(πs/2s0) mode (discrete: 2(1−cos(π/60))/1)
     kd2 = 2 * (1 - np.cos(np.pi / 60.0))
@@ -270,11 +285,11 @@ def test_noise_is_reproducible_on_resume():
     full = eq.solve(st, t_range=(0.0, 20.0), dt=0.1, solver="deep-layer-euler", tracker=None)
     half = eq.solve(st, t_range=(0.0, 10.0), dt=0.1, solver="deep-layer-euler", tracker=None)
     eq2 = RotatingDrumPDE.from_spec(eq.spec())  # as a resumed run would rebuild it
-    resumed = eq2.solve(half, t_range=(10.0, 20.0), dt=0.1, solver="deep-layer-euler",
-                        tracker=None)
+    resumed = eq2.solve(half, t_range=(10.0, 20.0), dt=0.1, solver="deep-layer-euler", tracker=None)
     np.testing.assert_array_equal(full.data, resumed.data)
-    other = RotatingDrumPDE(**dict(kw, seed=8)).solve(st, t_range=(0.0, 20.0), dt=0.1,
-                                                      solver="deep-layer-euler", tracker=None)
+    other = RotatingDrumPDE(**dict(kw, seed=8)).solve(
+        st, t_range=(0.0, 20.0), dt=0.1, solver="deep-layer-euler", tracker=None
+    )
     assert not np.array_equal(full.data, other.data)
     assert np.all(full[0].data >= 0)
 
@@ -294,7 +309,7 @@ class _Fake:
 def test_tracker_extrema_and_regime():
     # synthetic signal: periodic pulses (avalanches) of period 50 with maxima at
     # t = 25 + 50 k, height 5; quiescent value 1e-20 in between
-    sig = lambda t: 5 * math.exp(-((t % 50 - 25) / 3) ** 2) + 1e-20  # noqa: E731
+    sig = lambda t: 5 * math.exp(-(((t % 50 - 25) / 3) ** 2)) + 1e-20  # noqa: E731
     holder = {}
     tr = DrumHysteresisTracker(lambda st: sig(holder["t"]), threshold=1.0, interrupts=0.5)
     for t in np.arange(0, 400, 0.5):
@@ -335,8 +350,11 @@ def test_tracker_regime_steady_rest_and_continuation():
     holder = {}
     # a decaying oscillation around 7.4 (relaxation time 20): steady after 15 time scales
     sig = lambda t: 7.4 + 0.5 * math.exp(-t / 20) * math.sin(t / 3)  # noqa: E731
-    tr = DrumHysteresisTracker(lambda st: sig(holder["t"]), interrupts=1.0,
-                               aux={"delta": lambda st: 0.5 + 0.1 * math.exp(-holder["t"] / 20)})
+    tr = DrumHysteresisTracker(
+        lambda st: sig(holder["t"]),
+        interrupts=1.0,
+        aux={"delta": lambda st: 0.5 + 0.1 * math.exp(-holder["t"] / 20)},
+    )
     for t in np.arange(0, 300, 1.0):
         holder["t"] = t
         tr.handle(_Fake(), t)
@@ -345,8 +363,9 @@ def test_tracker_regime_steady_rest_and_continuation():
     assert tr.classify(timescale=20.0).label == "steady"
     assert tr.classify(timescale=150.0).label == "undetermined"  # run < 3 time scales
     # a layer at rest: z0 decays from 1e-3 to ~1e-130, δ flat
-    tr = DrumHysteresisTracker(lambda st: 1e-3 * math.exp(-holder["t"]), interrupts=1.0,
-                               aux={"delta": lambda st: 0.1})
+    tr = DrumHysteresisTracker(
+        lambda st: 1e-3 * math.exp(-holder["t"]), interrupts=1.0, aux={"delta": lambda st: 0.1}
+    )
     for t in np.arange(0, 300, 1.0):
         holder["t"] = t
         tr.handle(_Fake(), t)
@@ -361,9 +380,14 @@ def test_a_decaying_oscillation_that_never_stops_is_not_avalanches():
 
     for decay, label in ((300.0, "undetermined"), (math.inf, "periodic")):
         holder = {}
-        tr = DrumHysteresisTracker(lambda st: 7.4 + 0.3 * math.exp(-holder["t"] / decay)
-                                   * math.sin(2 * math.pi * holder["t"] / 29.0),
-                                   interrupts=0.5, aux={"delta": lambda st: 0.5})
+        tr = DrumHysteresisTracker(
+            lambda st: (
+                7.4
+                + 0.3 * math.exp(-holder["t"] / decay) * math.sin(2 * math.pi * holder["t"] / 29.0)
+            ),
+            interrupts=0.5,
+            aux={"delta": lambda st: 0.5},
+        )
         for t in np.arange(0, 1500, 0.5):
             holder["t"] = t
             tr.handle(_Fake(), t)
@@ -374,12 +398,23 @@ def test_a_decaying_oscillation_that_never_stops_is_not_avalanches():
         assert "never stops" in v.reason or "without stopping" in v.reason
 
 
-@pytest.mark.parametrize("kwargs, name", [
-    (dict(omega=0.0), "omega"), (dict(omega=-0.01), "omega"), (dict(omega=2.0), "omega"),
-    (dict(mu=0.0), "mu"), (dict(beta=-1.0), "beta"), (dict(s0=0.0), "s0"),
-    (dict(zeta0=0.0), "zeta0"), (dict(zeta0=float("inf")), "zeta0"),
-    (dict(regularization="zeta"), "regularization"), (dict(noise=-1.0), "noise"),
-    (dict(noise=1e-8), "noise_dt"), (dict(seed=-1), "seed")])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        (dict(omega=0.0), "omega"),
+        (dict(omega=-0.01), "omega"),
+        (dict(omega=2.0), "omega"),
+        (dict(mu=0.0), "mu"),
+        (dict(beta=-1.0), "beta"),
+        (dict(s0=0.0), "s0"),
+        (dict(zeta0=0.0), "zeta0"),
+        (dict(zeta0=float("inf")), "zeta0"),
+        (dict(regularization="zeta"), "regularization"),
+        (dict(noise=-1.0), "noise"),
+        (dict(noise=1e-8), "noise_dt"),
+        (dict(seed=-1), "seed"),
+    ],
+)
 def test_bad_parameters(kwargs, name):
     with pytest.raises(ParameterError, match=name):
         RotatingDrumPDE(**kwargs)
@@ -422,9 +457,19 @@ def test_drum_scenes_quick(tmp_path):
 
     ctx = RunContext(outdir=tmp_path, quiet=True)
     r = run_scene("drum", {}, ctx, quick=True)
-    for key in ("regime", "regime_reason", "avalanche_period", "z0_center", "z0_profile",
-                "z0_profile_theory", "z0_center_bvp", "error_estimate", "wall_time_s", "checks",
-                "status"):
+    for key in (
+        "regime",
+        "regime_reason",
+        "avalanche_period",
+        "z0_center",
+        "z0_profile",
+        "z0_profile_theory",
+        "z0_center_bvp",
+        "error_estimate",
+        "wall_time_s",
+        "checks",
+        "status",
+    ):
         assert key in r
     assert r["regime"] == "steady" and r["status"] == "agrees"
     by = {c["quantity"]: c for c in r["checks"]}
@@ -433,10 +478,18 @@ def test_drum_scenes_quick(tmp_path):
     assert c["true_error"] <= c["error"] <= 10 * c["true_error"]
     # Eq. (jj) is off by the wall term (its reference_error), 2 % at s0 = 50, Ω = 0.1
     assert by["z0_center_eq_jj"]["reference_error"] == pytest.approx(
-        r["z0_center_theory"] - r["z0_center_bvp"])
+        r["z0_center_theory"] - r["z0_center_bvp"]
+    )
     h = run_scene("drum-hysteresis", {}, ctx, quick=True)
-    for key in ("omega", "z0_extrema_up", "z0_extrema_down", "omega_to_steady",
-                "omega_to_avalanches", "regime_reasons_up", "error_estimate"):
+    for key in (
+        "omega",
+        "z0_extrema_up",
+        "z0_extrema_down",
+        "omega_to_steady",
+        "omega_to_avalanches",
+        "regime_reasons_up",
+        "error_estimate",
+    ):
         assert key in h
     assert (tmp_path / "drum2.png").exists()
 
@@ -454,17 +507,34 @@ def test_short_drum_run_is_undetermined_not_rest():
     assert r["steady_state_growth_rate"] > 0  # and its steady state is unstable
 
 
-@pytest.mark.parametrize("scene_name, key, value", [
-    ("drum", "check_dx_factor", 0.0), ("drum", "check_dx_factor", -1.0),
-    ("drum", "dx", 0.0), ("drum", "dx", 5.0), ("drum", "omega", 0.0), ("drum", "omega", 2.0),
-    ("drum", "t_end", -1.0), ("drum", "s0", 1.0), ("drum", "dt", float("nan")),
-    ("drum", "seed", 1.5), ("drum", "discard_fraction", 1.0), ("drum", "noise", -1e-3),
-    ("drum-hysteresis", "n_omega", 1), ("drum-hysteresis", "omega_max", 0.0),
-    ("drum-timeseries", "omegas", [0.01, -0.02]), ("drum-timeseries", "check_dt_factor", 0.0),
-    ("drum-profile", "omegas_steady", [1.5]), ("drum-profile", "check_dx_factor", 0.0),
-    ("deep-avalanche", "check_dx_factor", 0.0), ("deep-avalanche", "dx", 0.0),
-    ("deep-avalanche", "n_profiles", 1), ("deep-avalanche", "trend_spacing", 0.9),
-    ("deep-avalanche", "t_end", 0.0)])
+@pytest.mark.parametrize(
+    "scene_name, key, value",
+    [
+        ("drum", "check_dx_factor", 0.0),
+        ("drum", "check_dx_factor", -1.0),
+        ("drum", "dx", 0.0),
+        ("drum", "dx", 5.0),
+        ("drum", "omega", 0.0),
+        ("drum", "omega", 2.0),
+        ("drum", "t_end", -1.0),
+        ("drum", "s0", 1.0),
+        ("drum", "dt", float("nan")),
+        ("drum", "seed", 1.5),
+        ("drum", "discard_fraction", 1.0),
+        ("drum", "noise", -1e-3),
+        ("drum-hysteresis", "n_omega", 1),
+        ("drum-hysteresis", "omega_max", 0.0),
+        ("drum-timeseries", "omegas", [0.01, -0.02]),
+        ("drum-timeseries", "check_dt_factor", 0.0),
+        ("drum-profile", "omegas_steady", [1.5]),
+        ("drum-profile", "check_dx_factor", 0.0),
+        ("deep-avalanche", "check_dx_factor", 0.0),
+        ("deep-avalanche", "dx", 0.0),
+        ("deep-avalanche", "n_profiles", 1),
+        ("deep-avalanche", "trend_spacing", 0.9),
+        ("deep-avalanche", "t_end", 0.0),
+    ],
+)
 def test_scene_parameters_validated_before_work(scene_name, key, value):
     # resolve() checks the limits: a bad value is a ParameterError naming the parameter,
     # before any run starts (formerly check_dx_factor=0 failed after the first run)
@@ -474,15 +544,19 @@ def test_scene_parameters_validated_before_work(scene_name, key, value):
         get_scene(scene_name).resolve({key: value}, quick=True)
 
 
-@pytest.mark.parametrize("scene_name, overrides, match", [
-    ("drum", {"check_dx_factor": 1.0}, "check_dx_factor"),
-    ("drum", {"sample_interval": 50.0, "t_end": 200.0}, "sample_interval"),
-    ("drum", {"init": "flat"}, "init"),
-    ("drum", {"regularization": "zeta"}, "regularization"),
-    ("drum-profile", {"omegas": [], "omegas_steady": []}, "empty"),
-    ("drum-timeseries", {"omegas": []}, "omegas"),
-    ("deep-avalanche", {"check_dx_factor": 1.0}, "check_dx_factor"),
-    ("deep-avalanche", {"bump_x": 2000.0}, "bump_x")])
+@pytest.mark.parametrize(
+    "scene_name, overrides, match",
+    [
+        ("drum", {"check_dx_factor": 1.0}, "check_dx_factor"),
+        ("drum", {"sample_interval": 50.0, "t_end": 200.0}, "sample_interval"),
+        ("drum", {"init": "flat"}, "init"),
+        ("drum", {"regularization": "zeta"}, "regularization"),
+        ("drum-profile", {"omegas": [], "omegas_steady": []}, "empty"),
+        ("drum-timeseries", {"omegas": []}, "omegas"),
+        ("deep-avalanche", {"check_dx_factor": 1.0}, "check_dx_factor"),
+        ("deep-avalanche", {"bump_x": 2000.0}, "bump_x"),
+    ],
+)
 def test_scene_combinations_rejected_before_work(scene_name, overrides, match, monkeypatch):
     # checks that need several parameters run first thing in the scene: no simulation
     # starts (simulate is replaced by a function that fails the test)
@@ -503,11 +577,11 @@ def test_noise_sets_the_quiescent_floor():
 
     mins = []
     for amp in (0.0, 1e-18):
-        eq = RotatingDrumPDE(omega=0.004, s0=50.0, noise=amp, seed=2,
-                             noise_dt=0.1 if amp else None)
+        eq = RotatingDrumPDE(omega=0.004, s0=50.0, noise=amp, seed=2, noise_dt=0.1 if amp else None)
         tr = DrumHysteresisTracker(interrupts=1.0)
-        simulate(eq, drum_state(eq, 1.0, "rest"), 400.0, dt=0.1, solver="deep-layer-euler",
-                 trackers=[tr])
+        simulate(
+            eq, drum_state(eq, 1.0, "rest"), 400.0, dt=0.1, solver="deep-layer-euler", trackers=[tr]
+        )
         v = np.asarray(tr.values)
         mins.append(v[np.asarray(tr.times) > 250].min())
     assert mins[0] < 1e-40
@@ -519,8 +593,14 @@ def test_printed_regularization_stops_the_flow():
     # fluidized layer dies out (no avalanches, no steady flow)
     eq = RotatingDrumPDE(omega=0.1, s0=30.0, regularization="printed")
     tr = DrumHysteresisTracker(interrupts=1.0)
-    final = eq.solve(drum_state(eq, 1.0, "theory"), t_range=400.0, dt=0.1,
-                     solver="deep-layer-euler", backend="numba", tracker=[tr])
+    final = eq.solve(
+        drum_state(eq, 1.0, "theory"),
+        t_range=400.0,
+        dt=0.1,
+        solver="deep-layer-euler",
+        backend="numba",
+        tracker=[tr],
+    )
     assert tr.regime(200.0) == "rest"
     s = final.grid.axes_coords[0]
     bulk = np.abs(s) < 10

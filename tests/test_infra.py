@@ -25,11 +25,18 @@ from pde.trackers.base import TrackerBase
 sys.path.insert(0, str(Path(__file__).parent))
 from infra_models import ToyReactionPDE, make_grid, sigkill_when  # noqa: E402
 
-from pde_granular.errors import (CorruptedFileError, ParameterError,  # noqa: E402
-                                 SimulationBlowUp)
-from pde_granular.runner import (SafeFileStorage, initial_state_or, open_trajectory,  # noqa: E402
-                                 read_attributes, read_trackers, resume, run_info, simulate,
-                                 step_seed)
+from pde_granular.errors import CorruptedFileError, ParameterError, SimulationBlowUp  # noqa: E402
+from pde_granular.runner import (  # noqa: E402
+    SafeFileStorage,
+    initial_state_or,
+    open_trajectory,
+    read_attributes,
+    read_trackers,
+    resume,
+    run_info,
+    simulate,
+    step_seed,
+)
 from trackers import FrontTracker  # noqa: E402
 
 HERE = Path(__file__).parent
@@ -38,8 +45,17 @@ HERE = Path(__file__).parent
 def _run(path, t_end, *, noise=0.0, backend="numpy", info=None, **kw):
     eq = ToyReactionPDE(noise=noise, seed=11)
     state = eq.initial_state(make_grid())
-    return simulate(eq, state, t_end, dt=0.01, backend=backend, storage=path,
-                    store_interval=0.25, info=info, **kw)
+    return simulate(
+        eq,
+        state,
+        t_end,
+        dt=0.01,
+        backend=backend,
+        storage=path,
+        store_interval=0.25,
+        info=info,
+        **kw,
+    )
 
 
 def test_attributes_readable_with_h5py_and_pypde(tmp_path):
@@ -138,8 +154,11 @@ def test_sigkill_leaves_readable_file_and_resume_matches(tmp_path):
     """kill -9 a real run mid-way; the file has every frame so far and resumes exactly."""
     path = tmp_path / "killed.h5"
     t_end = 200.0  # ~10 s at full speed: it is killed long before the end
-    proc = subprocess.Popen([sys.executable, str(_writer_script(tmp_path)), str(path), str(t_end)],
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(_writer_script(tmp_path)), str(path), str(t_end)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     # user trackers run before the storage tracker: after the 6th line (t=1.25) the
     # frames t=0 … 1.0 are on disk
     seen = []
@@ -173,10 +192,13 @@ class _HoldFile(TrackerBase):
 
     def handle(self, field, t):
         if self.proc is None and t >= 0.5:
-            code = ("import h5py, sys, time; f = h5py.File(sys.argv[1], 'r'); "
-                    "print('open', flush=True); time.sleep(1.0)")
-            self.proc = subprocess.Popen([sys.executable, "-c", code, str(self.path)],
-                                         stdout=subprocess.PIPE, text=True)
+            code = (
+                "import h5py, sys, time; f = h5py.File(sys.argv[1], 'r'); "
+                "print('open', flush=True); time.sleep(1.0)"
+            )
+            self.proc = subprocess.Popen(
+                [sys.executable, "-c", code, str(self.path)], stdout=subprocess.PIPE, text=True
+            )
             assert self.proc.stdout.readline().strip() == "open"
 
 
@@ -196,8 +218,17 @@ def test_blowup_keeps_attributes_and_last_good_state(tmp_path):
     state = eq.initial_state(make_grid())
     # dt = 0.2 > dx²/2 = 0.03: explicit diffusion is unstable and grows without bound
     with pytest.raises(SimulationBlowUp) as info:
-        simulate(eq, state, 50.0, dt=0.2, backend="numpy", storage=path, store_interval=10.0,
-                 guard_interval=0.2, info=run_info("toy", {"dt": 0.2}))
+        simulate(
+            eq,
+            state,
+            50.0,
+            dt=0.2,
+            backend="numpy",
+            storage=path,
+            store_interval=10.0,
+            guard_interval=0.2,
+            info=run_info("toy", {"dt": 0.2}),
+        )
     err = info.value
     assert err.last_good_state is not None and err.t_last_good < err.t
     attrs = read_attributes(path)
@@ -278,8 +309,9 @@ def test_initial_state_or(tmp_path):
 def dask_client():
     from dask.distributed import Client, LocalCluster
 
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=40)
+    cluster = LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
+    )
     client = Client(cluster)
     yield client
     client.close()
@@ -298,8 +330,13 @@ def test_sweep_on_dask_restarts_without_redoing_points(tmp_path, dask_client):
     ok = [r for r in rows if r["status"] == "ok"]
     assert [r["D"] for r in ok] == [0.5, 1.0, 1.5]
     # each point is an ordinary stored run: compare with a direct computation
-    direct, _ = simulate(ToyReactionPDE(D=1.0, seed=0), ToyReactionPDE().initial_state(make_grid(16)),
-                         0.4, dt=0.01, backend="numpy")
+    direct, _ = simulate(
+        ToyReactionPDE(D=1.0, seed=0),
+        ToyReactionPDE().initial_state(make_grid(16)),
+        0.4,
+        dt=0.01,
+        backend="numpy",
+    )
     assert ok[1]["mean_u"] == pytest.approx(float(direct[0].average), abs=1e-12)
     header = (out / "sweep.csv").read_text(encoding="utf-8").splitlines()[0].split(",")
     assert {"D", "fail", "status", "mean_u", "s", "note"} <= set(header)
@@ -330,8 +367,15 @@ def test_continuation_sweep_runs_in_order_from_previous_state(tmp_path, dask_cli
     out = tmp_path / "cont"
     # connect by address (as with --scheduler) to the already running cluster; there and
     # back again (k = 0.2, 0.4, 0.6, 0.4, 0.2), as for a hysteresis loop
-    s = run_sweep("infra_toy", ["k=0.2:0.6:3"], out, imports=["infra_models"], back=True,
-                  scheduler=dask_client.scheduler.address, fixed={"t_end": 0.3})
+    s = run_sweep(
+        "infra_toy",
+        ["k=0.2:0.6:3"],
+        out,
+        imports=["infra_models"],
+        back=True,
+        scheduler=dask_client.scheduler.address,
+        fixed={"t_end": 0.3},
+    )
     rows = s["rows"]
     assert [r["k"] for r in rows] == pytest.approx([0.2, 0.4, 0.6, 0.4, 0.2])
     assert [r["status"] for r in rows] == ["ok"] * 5
@@ -360,9 +404,14 @@ def test_sweep_of_a_real_scene_keys_points_by_resolved_parameters(tmp_path, dask
 
     out = tmp_path / "fronts"
     kw = dict(client=dask_client, fixed={"refine": False, "dz": 0.5})
+
     def params(summary):
-        return [json.loads((out / "points" / f"{r['id']}.json").read_text(encoding="utf-8"))
-                ["result"]["params"] for r in summary["rows"]]
+        return [
+            json.loads((out / "points" / f"{r['id']}.json").read_text(encoding="utf-8"))["result"][
+                "params"
+            ]
+            for r in summary["rows"]
+        ]
 
     quick = run_sweep("front", ["delta=0.3"], out, quick=True, **kw)
     assert quick["ran"] == 1 and not quick["failed"]
@@ -386,8 +435,12 @@ def test_sweep_outputs_leave_no_temporary_file_on_failure(tmp_path, monkeypatch)
     rows = [{"id": "p0000-x", "D": 1.0, "status": "ok", "note": "a − b", "r": math.inf}]
     records = {"p0000-x": {"id": "p0000-x", "status": "ok", "note": "δ"}}
     paths = sw._write_outputs(tmp_path, "toy", ["p0000-x"], records, rows)
-    assert json.loads(Path(paths["json"]).read_text(encoding="utf-8"),
-                      parse_constant=_no_nan)["rows"][0]["r"] is None
+    assert (
+        json.loads(Path(paths["json"]).read_text(encoding="utf-8"), parse_constant=_no_nan)["rows"][
+            0
+        ]["r"]
+        is None
+    )
     real_replace = sw.os.replace
 
     def failing_replace(src, dst):
@@ -402,7 +455,7 @@ def test_sweep_outputs_leave_no_temporary_file_on_failure(tmp_path, monkeypatch)
 
 
 def test_sweep_bad_grid():
-    from pde_granular.sweep import parse_grid, grid_points
+    from pde_granular.sweep import grid_points, parse_grid
 
     with pytest.raises(ParameterError, match="start:stop:num"):
         parse_grid("D=1:2")
@@ -448,19 +501,22 @@ def _front_example():
     return eq, eq.initial_state(grid, "front", position=30.0)
 
 
-@pytest.mark.parametrize("kw,match", [
-    (dict(t_end=1, dt=-0.01), "dt=-0.01"),  # formerly: an endless loop
-    (dict(t_end=1, dt=math.nan), "dt=nan"),  # formerly: cannot convert float NaN to integer
-    (dict(t_end=1, dt=0.0), "dt=0"),
-    (dict(t_end=math.inf, dt=0.01), "t_end"),
-    (dict(t_end=math.nan, dt=0.01), "t_end"),
-    (dict(t_end=1, t_start=2, dt=0.01), "t_end=1 must be larger"),
-    (dict(t_end=1, dt=0.01, store_interval=-1, storage="x.h5"), "store_interval"),
-    (dict(t_end=1, dt=0.01, guard_interval=math.inf), "guard_interval"),
-    # above the explicit limit dx²/2 = 0.25²/2 = 0.03125 (formerly: successful, ρ ~ 1e57)
-    (dict(t_end=60, dt=10.0), r"dt=10 .*0\.03125"),
-    (dict(t_end=60, dt=0.0313), r"dt=0\.0313 .*0\.03125"),
-])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        (dict(t_end=1, dt=-0.01), "dt=-0.01"),  # formerly: an endless loop
+        (dict(t_end=1, dt=math.nan), "dt=nan"),  # formerly: cannot convert float NaN to integer
+        (dict(t_end=1, dt=0.0), "dt=0"),
+        (dict(t_end=math.inf, dt=0.01), "t_end"),
+        (dict(t_end=math.nan, dt=0.01), "t_end"),
+        (dict(t_end=1, t_start=2, dt=0.01), "t_end=1 must be larger"),
+        (dict(t_end=1, dt=0.01, store_interval=-1, storage="x.h5"), "store_interval"),
+        (dict(t_end=1, dt=0.01, guard_interval=math.inf), "guard_interval"),
+        # above the explicit limit dx²/2 = 0.25²/2 = 0.03125 (formerly: successful, ρ ~ 1e57)
+        (dict(t_end=60, dt=10.0), r"dt=10 .*0\.03125"),
+        (dict(t_end=60, dt=0.0313), r"dt=0\.0313 .*0\.03125"),
+    ],
+)
 def test_simulate_rejects_bad_times_and_unstable_steps_before_any_work(tmp_path, kw, match):
     eq, state = _front_example()
     if "storage" in kw:
@@ -514,8 +570,9 @@ def test_guard_is_on_in_the_api_and_checks_the_final_state():
     state.data[0] += 1e-3 * np.cos(np.pi * np.arange(32))  # seed the unstable mode
     with pytest.raises(SimulationBlowUp, match="u left") as info:
         simulate(eq, state, 1.0, dt=0.2, backend="numpy")
-    assert info.value.t_last_good == 0.0 and np.array_equal(info.value.last_good_state.data,
-                                                            state.data)
+    assert info.value.t_last_good == 0.0 and np.array_equal(
+        info.value.last_good_state.data, state.data
+    )
 
 
 def test_guard_keeps_a_last_good_state_at_most_100_steps_old():
@@ -541,7 +598,11 @@ def test_strict_json_helper():
 
     text = dumps_json({"a": math.nan, "b": [1.0, -math.inf], "c": np.float64(2.5)})
     assert json.loads(text, parse_constant=_no_nan) == {
-        "a": None, "b": [1.0, None], "c": 2.5, "nonfinite": {"a": "nan", "b[1]": "-inf"}}
+        "a": None,
+        "b": [1.0, None],
+        "c": 2.5,
+        "nonfinite": {"a": "nan", "b[1]": "-inf"},
+    }
 
 
 # -- damaged files ---------------------------------------------------------------------
@@ -573,14 +634,21 @@ def test_damaged_bytes_are_detected_and_nothing_is_appended(tmp_path, compressio
     show/plot failed)."""
     path = tmp_path / "d.h5"
     eq = ToyReactionPDE()
-    simulate(eq, eq.initial_state(make_grid()), 1.0, dt=0.01, backend="numpy",
-             storage=SafeFileStorage(path, compression=compression), store_interval=0.25,
-             info={"t_range": [0.0, 2.0]})
+    simulate(
+        eq,
+        eq.initial_state(make_grid()),
+        1.0,
+        dt=0.01,
+        backend="numpy",
+        storage=SafeFileStorage(path, compression=compression),
+        store_interval=0.25,
+        info={"t_range": [0.0, 2.0]},
+    )
     with h5py.File(path, "r") as f:
         assert f["data"].fletcher32 and f["times"].fletcher32
         chunk = f["data"].id.get_chunk_info(2)
     raw = bytearray(path.read_bytes())
-    raw[chunk.byte_offset + 8: chunk.byte_offset + 16] = b"\x7f" * 8
+    raw[chunk.byte_offset + 8 : chunk.byte_offset + 16] = b"\x7f" * 8
     path.write_bytes(bytes(raw))
     with pytest.raises(CorruptedFileError, match="damaged .*frames"):
         resume(path)
@@ -613,9 +681,17 @@ def test_cut_and_resumed_run_equals_the_uninterrupted_one_for_every_solver(tmp_p
 
     eq = ToyReactionPDE(k=0.8)
     front = FrontTracker(0.5, field="u", interrupts=0.07)  # interrupts off the frame grid
-    simulate(eq, eq.initial_state(make_grid(16)), 1.2, backend="numpy", trackers=[front],
-             storage=tmp_path / "run.h5", store_interval=0.1, guard_interval=0.05,
-             **SOLVERS[name])
+    simulate(
+        eq,
+        eq.initial_state(make_grid(16)),
+        1.2,
+        backend="numpy",
+        trackers=[front],
+        storage=tmp_path / "run.h5",
+        store_interval=0.1,
+        guard_interval=0.05,
+        **SOLVERS[name],
+    )
     r = check_resume(tmp_path / "run.h5")
     assert r["exact"] and r["tolerance"] == 1e-10
     assert r["resumed_frames"] == r["frames"] >= 13
@@ -632,9 +708,19 @@ def test_a_tracker_that_cannot_be_stored_is_named_and_keeps_its_interrupts(tmp_p
     eq = ToyReactionPDE()
     front = FrontTracker(0.5, field="u", interrupts=0.07)
     front.label_of = lambda state: "u"  # not restorable
-    simulate(eq, eq.initial_state(make_grid(16)), 1.2, backend="numpy", trackers=[front],
-             storage=tmp_path / "t.h5", store_interval=0.1, solver="runge-kutta", dt=0.01,
-             adaptive=True, tolerance=1e-6)
+    simulate(
+        eq,
+        eq.initial_state(make_grid(16)),
+        1.2,
+        backend="numpy",
+        trackers=[front],
+        storage=tmp_path / "t.h5",
+        store_interval=0.1,
+        solver="runge-kutta",
+        dt=0.01,
+        adaptive=True,
+        tolerance=1e-6,
+    )
     with pytest.warns(UserWarning, match="FrontTracker .*lambda"):
         r = check_resume(tmp_path / "t.h5")
     assert not r["exact"] and r["max_abs_diff"] == 0.0
@@ -645,8 +731,17 @@ def test_lsoda_resume_is_flagged_inexact(tmp_path):
     from pde_granular.runner import check_resume
 
     eq = ToyReactionPDE()
-    simulate(eq, eq.initial_state(make_grid(16)), 1.0, backend="numpy", storage=tmp_path / "l.h5",
-             store_interval=0.1, solver="scipy-continuous", method="LSODA", rtol=1e-6)
+    simulate(
+        eq,
+        eq.initial_state(make_grid(16)),
+        1.0,
+        backend="numpy",
+        storage=tmp_path / "l.h5",
+        store_interval=0.1,
+        solver="scipy-continuous",
+        method="LSODA",
+        rtol=1e-6,
+    )
     with pytest.warns(UserWarning, match="LSODA"):
         r = check_resume(tmp_path / "l.h5")
     assert not r["exact"] and r["tolerance"] > 1e-10 and r["ok"]
@@ -660,8 +755,17 @@ def test_couette_scene_resumed_from_the_command_line_is_the_uninterrupted_run(tm
     from pde_granular.cli import main
     from pde_granular.runner import check_resume
 
-    common = ["--set", "W=2", "--set", "dz=1", "--set", "error_run=false", "--quiet",
-              "--outdir", str(tmp_path)]
+    common = [
+        "--set",
+        "W=2",
+        "--set",
+        "dz=1",
+        "--set",
+        "error_run=false",
+        "--quiet",
+        "--outdir",
+        str(tmp_path),
+    ]
     part, full = tmp_path / "part.h5", tmp_path / "full.h5"
     assert main(["run", "couette", "--set", "t_end=20", "--out", str(part), *common]) == 0
     assert main(["run", "couette", "--set", "t_end=40", "--out", str(full), *common]) == 0
@@ -698,8 +802,13 @@ class _NaNAfterHalf(ToyReactionPDE):
         return rate
 
 
-@pytest.mark.parametrize("kw", [dict(solver="scipy-continuous", method="BDF"),
-                                dict(solver="runge-kutta", dt=0.01, adaptive=True)])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(solver="scipy-continuous", method="BDF"),
+        dict(solver="runge-kutta", dt=0.01, adaptive=True),
+    ],
+)
 def test_a_solver_failing_on_nan_is_a_blow_up_with_the_last_good_state(kw):
     eq = _NaNAfterHalf()
     with pytest.raises(SimulationBlowUp, match="NaN") as info:

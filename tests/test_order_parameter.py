@@ -89,8 +89,11 @@ def test_upwind_advection_transports_a_standing_front():
     (Dρ/Dt = ∂tρ + v∂xρ). First-order upwinding: error O(dx) — measured 4e-3 at dx=0.1."""
     L, n, vel = 60.0, 600, 0.3
     g = pde.CartesianGrid([[0, L]], n)
-    eq = OrderParameterPDE(delta=0.5, velocity=np.full((1, n), vel),
-                           bc={"x-": {"derivative": 0}, "x+": {"derivative": 0}})
+    eq = OrderParameterPDE(
+        delta=0.5,
+        velocity=np.full((1, n), vel),
+        bc={"x-": {"derivative": 0}, "x+": {"derivative": 0}},
+    )
     s = eq.initial_state(g, "front", position=20.0)
     tr = FrontTracker(0.5, interrupts=1.0)
     simulate(eq, s, 40.0, dt=eq.stable_dt(g), trackers=[tr])
@@ -152,11 +155,22 @@ BAD = [
     (lambda: OrderParameterPDE(0.5).initial_state(pde.PolarSymGrid(5, 10)), "CartesianGrid"),
     (lambda: OrderParameterPDE(0.5).initial_state(pde.CartesianGrid([[0, 3]] * 3, 6)), "dimension"),
     (lambda: OrderParameterPDE(0.5).check_dt(0.1, pde.CartesianGrid([[0, 10]], 40)), "dt"),
-    (lambda: OrderParameterPDE(0.5).initial_state(pde.CartesianGrid([[0, 10]], 40), "lava"), "kind"),
-    (lambda: OrderParameterPDE(0.5, velocity=np.ones((2, 40))).stable_dt(
-        pde.CartesianGrid([[0, 10]], 40)), "velocity"),
-    (lambda: OrderParameterPDE(np.ones(7)).evolution_rate(
-        pde.ScalarField(pde.CartesianGrid([[0, 10]], 40), 1.0)), "delta"),
+    (
+        lambda: OrderParameterPDE(0.5).initial_state(pde.CartesianGrid([[0, 10]], 40), "lava"),
+        "kind",
+    ),
+    (
+        lambda: OrderParameterPDE(0.5, velocity=np.ones((2, 40))).stable_dt(
+            pde.CartesianGrid([[0, 10]], 40)
+        ),
+        "velocity",
+    ),
+    (
+        lambda: OrderParameterPDE(np.ones(7)).evolution_rate(
+            pde.ScalarField(pde.CartesianGrid([[0, 10]], 40), 1.0)
+        ),
+        "delta",
+    ),
     (lambda: run_scene("front", {"delta": 1.5}), "delta"),
     (lambda: run_scene("front", {"delta": 0.01, "L": 30.0}), "L"),
     (lambda: run_scene("front", {"speed": 1}), "speed"),
@@ -197,13 +211,16 @@ def test_stationary_flow_reaches_the_stable_branch_from_the_fluid_start(delta, h
     stationary theory (an independent SciPy computation), for δ < 1 (both phases stable;
     the former reversed start gave J/μ = 6e-13 against 79.3 at δ=0.7, h=8) and δ > 1,
     within the scene's error estimate, which is within 3× of the true error."""
-    res = run_scene("stationary-flow", {"delta": delta, "h": h, "t_end": 20.0, "refine": False},
-                    RunContext())
+    res = run_scene(
+        "stationary-flow", {"delta": delta, "h": h, "t_end": 20.0, "refine": False}, RunContext()
+    )
     prof = _stable_branch(delta, h)
     assert res["branch"] == "lower" and res["relaxed"] and res["regime"] == "steady"
     assert res["status"] == "agrees"
-    for key, ref, est in (("flux_over_mu", prof.flux_over_mu, "error_estimate"),
-                          ("rho_surface", prof.rho_surface, "rho_surface_error_estimate")):
+    for key, ref, est in (
+        ("flux_over_mu", prof.flux_over_mu, "error_estimate"),
+        ("rho_surface", prof.rho_surface, "rho_surface_error_estimate"),
+    ):
         err = abs(res[key] - ref)
         assert err <= res[est] <= 3 * err
     assert res["measured_order"] == pytest.approx(2.0, abs=0.05)
@@ -212,8 +229,9 @@ def test_stationary_flow_reaches_the_stable_branch_from_the_fluid_start(delta, h
 def test_stationary_flow_on_the_solid_state_disagrees():
     """The guard: a run that ends on the linearly stable solid state ρ≡1 (δ < 1, started
     solid) while a stable flow exists says so and disagrees — never agrees with error 0."""
-    res = run_scene("stationary-flow", {"delta": 0.7, "h": 8.0, "t_end": 10.0, "initial": "solid"},
-                    RunContext())
+    res = run_scene(
+        "stationary-flow", {"delta": 0.7, "h": 8.0, "t_end": 10.0, "initial": "solid"}, RunContext()
+    )
     assert res["branch"] == "solid" and res["flux_over_mu"] < 1e-9
     assert res["status"] == "disagrees"
     assert all(c["status"] == "disagrees" and "solid" in c["reason"] for c in res["checks"])
@@ -223,8 +241,11 @@ def test_stationary_flow_that_cannot_relax_is_undetermined():
     """δ = ½ + 1e-6: the stable branch relaxes at γ ≈ 1.9e-6 (the front inside the layer
     is almost neutral), far beyond the cap t_max: undetermined with the reason, no error
     bar that pretends otherwise."""
-    res = run_scene("stationary-flow", {"delta": 0.5 + 1e-6, "h": 25.0, "t_end": 1.0,
-                                        "refine": False}, RunContext())
+    res = run_scene(
+        "stationary-flow",
+        {"delta": 0.5 + 1e-6, "h": 25.0, "t_end": 1.0, "refine": False},
+        RunContext(),
+    )
     assert res["status"] == "undetermined" and not res["relaxed"]
     assert res["decay_rate"] == pytest.approx(1.93e-6, rel=0.02)
     assert "t_max" in res["checks"][0]["reason"]
@@ -253,8 +274,9 @@ def test_stationary_state_and_decay_rate_of_the_discrete_equations():
     g = pde.CartesianGrid([[-h, 0]], 30)
     eq = OrderParameterPDE(delta=delta)
     states = {}
-    tr = pde.trackers.CallbackTracker(lambda s, t: states.setdefault(round(t), s.copy()),
-                                      interrupts=[12.0])
+    tr = pde.trackers.CallbackTracker(
+        lambda s, t: states.setdefault(round(t), s.copy()), interrupts=[12.0]
+    )
     final, _ = simulate(eq, eq.initial_state(g, "fluid"), 60.0, dt=eq.stable_dt(g), trackers=[tr])
     fp, info = eq.stationary_state(states[12])
     predicted = _flux(fp.data, h) - _flux(states[12].data, h)
@@ -263,11 +285,18 @@ def test_stationary_state_and_decay_rate_of_the_discrete_equations():
     assert info["decay_rate"] == pytest.approx(0.648, abs=0.01)
 
 
-@pytest.mark.parametrize("params,word", [
-    ({"delta": 0.5}, "delta"), ({"h": -1.0}, "h"), ({"dz": 0.0}, "dz"),
-    ({"t_max": 10.0}, "t_max"), ({"relax_frac": 2.0}, "relax_frac"),
-    ({"initial": "lava"}, "initial"), ({"dz": 1.0, "h": 4.0}, "cells"),
-])
+@pytest.mark.parametrize(
+    "params,word",
+    [
+        ({"delta": 0.5}, "delta"),
+        ({"h": -1.0}, "h"),
+        ({"dz": 0.0}, "dz"),
+        ({"t_max": 10.0}, "t_max"),
+        ({"relax_frac": 2.0}, "relax_frac"),
+        ({"initial": "lava"}, "initial"),
+        ({"dz": 1.0, "h": 4.0}, "cells"),
+    ],
+)
 def test_stationary_flow_rejects_bad_parameters_before_work(params, word):
     with pytest.raises(ParameterError, match=word):
         run_scene("stationary-flow", params)

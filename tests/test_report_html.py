@@ -50,9 +50,19 @@ def test_markdown_to_html_structure():
 
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--enable-logging=stderr", "--v=0", "--virtual-time-budget=5000"]
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--enable-logging=stderr",
+    "--v=0",
+    "--virtual-time-budget=5000",
+]
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="no Chromium installed (apt-get install chromium)")
@@ -60,13 +70,22 @@ def test_report_in_headless_browser(tmp_path):
     from pde_granular.report import reproduce
 
     out = tmp_path / "rep"
-    assert reproduce(out, quick=True, only=["stability-diagram", "velocity-profile"],
-                     quiet=True, coverage=False) == 0
+    assert (
+        reproduce(
+            out,
+            quick=True,
+            only=["stability-diagram", "velocity-profile"],
+            quiet=True,
+            coverage=False,
+        )
+        == 0
+    )
     page = out / "index.html"
     assert page.is_file()
     base = [CHROMIUM, *FLAGS, f"--user-data-dir={tmp_path / 'profile'}"]
-    run = subprocess.run([*base, "--dump-dom", page.as_uri()], capture_output=True, text=True,
-                         timeout=120)
+    run = subprocess.run(
+        [*base, "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120
+    )
     m = re.search(r'data-check="([^"]*)"', run.stdout)
     assert m, "the page's self-check did not run: " + run.stderr[-2000:]
     check = json.loads(m.group(1).replace("&quot;", '"'))
@@ -75,7 +94,10 @@ def test_report_in_headless_browser(tmp_path):
     console = [ln for ln in run.stderr.splitlines() if "CONSOLE" in ln and "rror" in ln]
     assert not console, console
     shot = tmp_path / "shot.png"
-    subprocess.run([*base, f"--screenshot={shot}", "--window-size=1200,1600", page.as_uri()],
-                   capture_output=True, timeout=120)
+    subprocess.run(
+        [*base, f"--screenshot={shot}", "--window-size=1200,1600", page.as_uri()],
+        capture_output=True,
+        timeout=120,
+    )
     assert shot.is_file() and shot.stat().st_size > 20_000
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -10,8 +10,15 @@ import numpy as np
 import pde
 import pytest
 
-from pde_granular import (CouettePDE, DeepLayerPDE, OrderParameterPDE, RotatingDrumPDE,
-                          ShallowChutePDE, VerticalShearPDE, open_run)
+from pde_granular import (
+    CouettePDE,
+    DeepLayerPDE,
+    OrderParameterPDE,
+    RotatingDrumPDE,
+    ShallowChutePDE,
+    VerticalShearPDE,
+    open_run,
+)
 from pde_granular.errors import GranularError
 from pde_granular.runner import SafeFileStorage, simulate
 
@@ -25,29 +32,42 @@ def _op(tmp):
 def _chute(tmp):
     eq = ShallowChutePDE(alpha=0.05, beta=0.25, delta0=1.07)
     grid = ShallowChutePDE.make_grid(40.0, 40)
-    return eq, eq.initial_state(grid, 5.5, bump_amplitude=1.0, bump_width=5.0,
-                                bump_position=20.0), dict(dt=0.02), "x"
+    return (
+        eq,
+        eq.initial_state(grid, 5.5, bump_amplitude=1.0, bump_width=5.0, bump_position=20.0),
+        dict(dt=0.02),
+        "x",
+    )
 
 
 def _deep(tmp):
     eq = DeepLayerPDE(mu=0.2, beta=3.15, convection="G1")
     grid = eq.make_grid(60.0, 1.0)
-    state = eq.initial_state(grid, delta0=0.75, z0_background=1e-6, bump_amplitude=5.0,
-                             bump_x=30.0, bump_width=10.0)
+    state = eq.initial_state(
+        grid, delta0=0.75, z0_background=1e-6, bump_amplitude=5.0, bump_x=30.0, bump_width=10.0
+    )
     return eq, state, dict(dt=0.05, solver="deep-layer-euler"), "x"
 
 
 def _drum(tmp):
     eq = RotatingDrumPDE(omega=0.05, mu=0.2, beta=3.15, s0=20.0, zeta0=0.2)
-    return eq, eq.initial_state(eq.make_grid(1.0), delta=0.9, z0=1e-3), \
-        dict(dt=0.1, solver="deep-layer-euler"), "s"
+    return (
+        eq,
+        eq.initial_state(eq.make_grid(1.0), delta=0.9, z0=1e-3),
+        dict(dt=0.1, solver="deep-layer-euler"),
+        "s",
+    )
 
 
 def _couette(tmp):
     eq = CouettePDE(W=2.0, S0=0.1, Gamma=0.01)
     grid = eq.make_grid(eq.required_length(), 0.5)
-    return eq, eq.make_initial_state(grid, S=1.0), dict(dt=None, solver="scipy-continuous",
-                                                       method="BDF", rtol=1e-6, atol=1e-6), "z"
+    return (
+        eq,
+        eq.make_initial_state(grid, S=1.0),
+        dict(dt=None, solver="scipy-continuous", method="BDF", rtol=1e-6, atol=1e-6),
+        "z",
+    )
 
 
 def _shear(tmp):
@@ -56,8 +76,14 @@ def _shear(tmp):
     return eq, eq.make_initial_state(grid), dict(dt=0.05), "y"
 
 
-MODELS = {"order-parameter": _op, "shallow-chute": _chute, "deep-layer": _deep,
-          "rotating-drum": _drum, "couette": _couette, "vertical-shear": _shear}
+MODELS = {
+    "order-parameter": _op,
+    "shallow-chute": _chute,
+    "deep-layer": _deep,
+    "rotating-drum": _drum,
+    "couette": _couette,
+    "vertical-shear": _shear,
+}
 
 
 @pytest.mark.parametrize("model", sorted(MODELS))
@@ -67,8 +93,16 @@ def test_open_run_and_xarray(model, tmp_path):
     eq, state, solver, axis = MODELS[model](tmp_path)
     path = tmp_path / "run.h5"
     tracker = pde.trackers.DataTracker(lambda s, t: float(np.mean(s.data)), interrupts=0.5)
-    simulate(eq, state, 2.0, trackers=[tracker], storage=SafeFileStorage(path), quiet=True,
-             store_interval=0.5, **solver)
+    simulate(
+        eq,
+        state,
+        2.0,
+        trackers=[tracker],
+        storage=SafeFileStorage(path),
+        quiet=True,
+        store_interval=0.5,
+        **solver,
+    )
     run = open_run(path)
     with h5py.File(path, "r") as f:
         data, times = np.asarray(f["data"]), np.asarray(f["times"])
@@ -112,12 +146,16 @@ def test_sweep_table_to_dataframe_and_xarray(tmp_path):
     pytest.importorskip("xarray")
     from pde_granular.rundata import open_sweep
 
-    rows = [{"id": f"p{i}{j}", "delta": d, "h": h, "status": "ok", "flux": d * h,
-             "regime": "steady"} for i, d in enumerate((0.7, 0.8)) for j, h in enumerate((5, 6, 7))]
+    rows = [
+        {"id": f"p{i}{j}", "delta": d, "h": h, "status": "ok", "flux": d * h, "regime": "steady"}
+        for i, d in enumerate((0.7, 0.8))
+        for j, h in enumerate((5, 6, 7))
+    ]
     rows[-1].update(status="failed", flux=None)
     (tmp_path / "sweep.json").write_text(json.dumps({"scene": "stationary-flow", "rows": rows}))
-    (tmp_path / "sweep_spec.json").write_text(json.dumps(
-        {"scene": "stationary-flow", "grids": ["delta=0.7,0.8", "h=5:7:3"]}))
+    (tmp_path / "sweep_spec.json").write_text(
+        json.dumps({"scene": "stationary-flow", "grids": ["delta=0.7,0.8", "h=5:7:3"]})
+    )
     table = open_sweep(tmp_path)
     df = table.to_dataframe()
     assert len(df) == 6 and {"delta", "h", "flux", "regime"} <= set(df.columns)
@@ -135,8 +173,9 @@ def test_export_command_writes_netcdf(tmp_path):
 
     eq, state, solver, _ = _op(tmp_path)
     path = tmp_path / "run.h5"
-    simulate(eq, state, 1.0, storage=SafeFileStorage(path), quiet=True, store_interval=0.25,
-             **solver)
+    simulate(
+        eq, state, 1.0, storage=SafeFileStorage(path), quiet=True, store_interval=0.25, **solver
+    )
     assert main(["export", str(path), "--netcdf", str(tmp_path / "run.nc")]) == 0
     ds = xr.open_dataset(tmp_path / "run.nc", engine="h5netcdf")
     assert ds["rho"].dims == ("time", "z") and ds.attrs["Conventions"] == "CF-1.8"

@@ -50,14 +50,19 @@ def shoot_h(rho0, delta, rtol=1e-13):
         return y[0] - 1.0
 
     hit.terminal, hit.direction = True, 1
-    sol = integrate.solve_ivp(rhs, (0, 400), [rho0, 0.0], method="DOP853", rtol=rtol,
-                              atol=1e-14 * rho0, events=hit)
+    sol = integrate.solve_ivp(
+        rhs, (0, 400), [rho0, 0.0], method="DOP853", rtol=rtol, atol=1e-14 * rho0, events=hit
+    )
     return sol.t_events[0][0] if sol.t_events[0].size else math.inf
 
 
 def shoot_hs(delta, bracket):
-    res = optimize.minimize_scalar(lambda r: shoot_h(r, delta), bounds=bracket, method="bounded",
-                                   options={"xatol": 1e-10 * bracket[1]})
+    res = optimize.minimize_scalar(
+        lambda r: shoot_h(r, delta),
+        bounds=bracket,
+        method="bounded",
+        options={"xatol": 1e-10 * bracket[1]},
+    )
     return res.fun
 
 
@@ -67,8 +72,11 @@ def mp_h(rho0, delta, dps=40):
     d, r0 = mp.mpf(delta), mp.mpf(rho0)
 
     def Q(r):  # (P(ρ)−P(ρ0))/(ρ−ρ0), exact polynomial division
-        return (r**3 + r * r * r0 + r * r0 * r0 + r0**3) / 2 - 2 * (d + 1) / 3 * (
-            r * r + r * r0 + r0 * r0) + d * (r + r0)
+        return (
+            (r**3 + r * r * r0 + r * r0 * r0 + r0**3) / 2
+            - 2 * (d + 1) / 3 * (r * r + r * r0 + r0 * r0)
+            + d * (r + r0)
+        )
 
     f = lambda s: 2 * mp.sqrt(1 - r0) / mp.sqrt(Q(r0 + (1 - r0) * s * s))  # noqa: E731
     return float(mp.quad(f, [0, mp.mpf("1e-4"), mp.mpf("0.01"), 0.5, mp.mpf("0.99"), 1]))
@@ -109,8 +117,10 @@ def test_neutral_thickness_is_zero_of_fd_eigenvalue():
 
 
 # ---------------------------------------------------------------------------- Eq. (hmin)
-@pytest.mark.parametrize("delta,rho0", [(0.5 + 1e-6, 5e-4), (0.6, 1e-8), (0.6, 0.3), (0.9, 0.7),
-                                        (1.0, 0.5), (1.5, 0.95), (3.0, 1e-3)])
+@pytest.mark.parametrize(
+    "delta,rho0",
+    [(0.5 + 1e-6, 5e-4), (0.6, 1e-8), (0.6, 0.3), (0.9, 0.7), (1.0, 0.5), (1.5, 0.95), (3.0, 1e-3)],
+)
 def test_thickness_of_surface_value_vs_mpmath(delta, rho0):
     # measured: < 3e-16 relative (mpmath 40 digits)
     assert thickness_of_surface_value(rho0, delta) == pytest.approx(mp_h(rho0, delta), rel=1e-13)
@@ -158,8 +168,11 @@ def test_existence_thickness_equals_hc_for_delta_ge_2():
     # for δ < 2 a bistable band h_s < h < h_c exists
     for delta in (1.2, 1.9):
         assert existence_thickness(delta) < neutral_thickness(delta) * (1 - 1e-6)
-    np.testing.assert_allclose(existence_thickness([0.6, 3.0]),
-                               [existence_thickness(0.6), neutral_thickness(3.0)], rtol=1e-15)
+    np.testing.assert_allclose(
+        existence_thickness([0.6, 3.0]),
+        [existence_thickness(0.6), neutral_thickness(3.0)],
+        rtol=1e-15,
+    )
 
 
 # ---------------------------------------------------------------------------- profiles
@@ -179,12 +192,15 @@ def _bvp_check(delta, h, prof):
 
     sol = integrate.solve_bvp(f, bc, z, y, tol=1e-10, max_nodes=200000)
     assert sol.success, sol.message
-    J = integrate.quad(lambda s: s * s * (1 - sol.sol(s)[0]), -h, 0, epsabs=0, epsrel=1e-12,
-                       limit=200)[0]
+    J = integrate.quad(
+        lambda s: s * s * (1 - sol.sol(s)[0]), -h, 0, epsabs=0, epsrel=1e-12, limit=200
+    )[0]
     return sol.sol(0.0)[0], J
 
 
-@pytest.mark.parametrize("delta,h,nsol", [(0.7, 8.0, 2), (1.5, 2.15, 2), (1.5, 3.0, 1), (3.0, 1.3, 1)])
+@pytest.mark.parametrize(
+    "delta,h,nsol", [(0.7, 8.0, 2), (1.5, 2.15, 2), (1.5, 3.0, 1), (3.0, 1.3, 1)]
+)
 def test_stationary_profiles_vs_solve_bvp(delta, h, nsol):
     profs = stationary_profiles(delta, h)
     assert len(profs) == nsol
@@ -249,18 +265,27 @@ def test_upper_branch_tends_to_deep_layer():
         up = stationary_profiles(delta, 60.0)[1]
         assert up.flux_over_mu == pytest.approx(deep_layer_flux(delta), rel=1e-8)
         z = up.z[up.z > -15]
-        np.testing.assert_allclose(np.interp(z, up.z, up.one_minus_rho),
-                                   deep_layer_profile(z, delta, complement=True), atol=1e-8)
+        np.testing.assert_allclose(
+            np.interp(z, up.z, up.one_minus_rho),
+            deep_layer_profile(z, delta, complement=True),
+            atol=1e-8,
+        )
 
 
 def test_flux_thickness_curve():
     c = flux_thickness_curve(0.7, h_max=12.0, n=15)
     low, up = c["lower"], c["upper"]
-    assert low["h"][0] == pytest.approx(c["h_s"], rel=1e-12) and up["h"][0] == pytest.approx(c["h_s"])
-    assert low["h"][-1] == pytest.approx(12.0, rel=1e-8) and up["h"][-1] == pytest.approx(12.0, rel=1e-8)
+    assert low["h"][0] == pytest.approx(c["h_s"], rel=1e-12) and up["h"][0] == pytest.approx(
+        c["h_s"]
+    )
+    assert low["h"][-1] == pytest.approx(12.0, rel=1e-8) and up["h"][-1] == pytest.approx(
+        12.0, rel=1e-8
+    )
     # the two branches: at equal h, the lower one carries more flux
     for hq in (6.0, 10.0):
-        assert np.interp(hq, low["h"], low["flux_over_mu"]) > np.interp(hq, up["h"], up["flux_over_mu"])
+        assert np.interp(hq, low["h"], low["flux_over_mu"]) > np.interp(
+            hq, up["h"], up["flux_over_mu"]
+        )
     # fold: the point at h_s is the minimum flux of the whole curve among these samples
     assert up["flux_over_mu"][-1] < c["deep_flux"]
     # a point of the curve against an independent BVP solution
@@ -278,14 +303,19 @@ def test_flux_envelope():
     delta = 0.8
     h_e, J_e, err = flux_envelope(delta)
     assert 10 < h_e < 20 and err < 1e-4 * h_e
-    J = {d: stationary_profiles(d, h_e, npts=3)[-1].flux_over_mu for d in (delta - 2e-3, delta, delta + 2e-3)}
+    J = {
+        d: stationary_profiles(d, h_e, npts=3)[-1].flux_over_mu
+        for d in (delta - 2e-3, delta, delta + 2e-3)
+    }
     assert J[delta] == pytest.approx(J_e, rel=1e-10)
     slope = (J[delta + 2e-3] - J[delta - 2e-3]) / 4e-3
     curv = (J[delta + 2e-3] - 2 * J[delta] + J[delta - 2e-3]) / 4e-6
     assert abs(slope) < 1e-3 * abs(curv)  # zero derivative up to the O(ε²) FD error
     # below h_e the upper branch has ∂J/∂δ < 0 (unstable to slope perturbations), above > 0
     for h, sgn in ((0.8 * h_e, -1), (1.3 * h_e, 1)):
-        Jp, Jm = (stationary_profiles(d, h, npts=3)[-1].flux_over_mu for d in (delta + 1e-3, delta - 1e-3))
+        Jp, Jm = (
+            stationary_profiles(d, h, npts=3)[-1].flux_over_mu for d in (delta + 1e-3, delta - 1e-3)
+        )
         assert np.sign(Jp - Jm) == sgn
 
 
@@ -318,10 +348,14 @@ def test_deep_layer_integrals(delta):
     ds = 1 / math.sqrt(1 - delta)
     brk = [-50 * ds, -10 * ds, -30.0, -10.0]
     brk = sorted(b for b in brk if b < 0)
-    I0 = sum(integrate.quad(w, a, b, epsabs=0, epsrel=1e-13, limit=400)[0]
-             for a, b in zip([-np.inf] + brk, brk + [0.0]))
-    J = sum(integrate.quad(lambda z: z * z * w(z), a, b, epsabs=0, epsrel=1e-13, limit=400)[0]
-            for a, b in zip([-np.inf] + brk, brk + [0.0]))
+    I0 = sum(
+        integrate.quad(w, a, b, epsabs=0, epsrel=1e-13, limit=400)[0]
+        for a, b in zip([-np.inf] + brk, brk + [0.0])
+    )
+    J = sum(
+        integrate.quad(lambda z: z * z * w(z), a, b, epsabs=0, epsrel=1e-13, limit=400)[0]
+        for a, b in zip([-np.inf] + brk, brk + [0.0])
+    )
     t = math.acosh((2 - delta) / math.sqrt((delta + 1) * (delta - 0.5)))
     assert I0 == pytest.approx(SQ2 * t, rel=1e-10)
     assert deep_layer_flux(delta) == pytest.approx(J, rel=1e-10)
@@ -364,28 +398,31 @@ def test_velocity_profile():
 
 
 # ---------------------------------------------------------------------------- bad input
-@pytest.mark.parametrize("call,match", [
-    (lambda: front_speed(1.5), r"delta=1\.5 is outside the allowed range \(0, 1\)"),
-    (lambda: front_speed("x"), "delta must be a real number"),
-    (lambda: front_speed([0.2, -0.1]), "delta=-0.1"),
-    (lambda: neutral_thickness(0.9), r"delta=0\.9 .*\(1, inf\)"),
-    (lambda: existence_thickness(0.5), r"delta=0\.5 .*\(0\.5, inf\)"),
-    (lambda: existence_thickness(float("nan")), "delta must be finite"),
-    (lambda: stationary_profiles(0.7, -1.0), "h=-1"),
-    (lambda: stationary_profiles(0.4, 5.0), "delta=0.4"),
-    (lambda: stationary_profiles(0.7, 5000.0), "h=5000 is too large"),
-    (lambda: stationary_profiles(0.7, 5.0, npts=2), "npts"),
-    (lambda: thickness_of_surface_value(0.5, 0.6), "rho0=0.5"),
-    (lambda: flux_thickness_curve(0.7, h_max=3.0), "h_max=3"),
-    (lambda: deep_layer_profile(1.0, 0.7), "z=1"),
-    (lambda: deep_layer_flux(1.0), r"delta=1 .*\(0\.5, 1\)"),
-    (lambda: decay_length(0.3), "delta=0.3"),
-    (lambda: flux_envelope(0.7), r"delta=0\.7 .*delta_c<delta<1"),
-    (lambda: velocity_profile([0, -1, -2], [1, 1, 1], 1.0), "strictly increasing"),
-    (lambda: velocity_profile([-2, -1, 0], [1, 1, 1], -1.0), "mu=-1"),
-    (lambda: velocity_profile([-2, -1, 0], [1, 1], 1.0), "shape"),
-    (lambda: velocity_profile([-2, -1, 0], [1, 1.5, 1], 1.0), "0 <= rho <= 1"),
-])
+@pytest.mark.parametrize(
+    "call,match",
+    [
+        (lambda: front_speed(1.5), r"delta=1\.5 is outside the allowed range \(0, 1\)"),
+        (lambda: front_speed("x"), "delta must be a real number"),
+        (lambda: front_speed([0.2, -0.1]), "delta=-0.1"),
+        (lambda: neutral_thickness(0.9), r"delta=0\.9 .*\(1, inf\)"),
+        (lambda: existence_thickness(0.5), r"delta=0\.5 .*\(0\.5, inf\)"),
+        (lambda: existence_thickness(float("nan")), "delta must be finite"),
+        (lambda: stationary_profiles(0.7, -1.0), "h=-1"),
+        (lambda: stationary_profiles(0.4, 5.0), "delta=0.4"),
+        (lambda: stationary_profiles(0.7, 5000.0), "h=5000 is too large"),
+        (lambda: stationary_profiles(0.7, 5.0, npts=2), "npts"),
+        (lambda: thickness_of_surface_value(0.5, 0.6), "rho0=0.5"),
+        (lambda: flux_thickness_curve(0.7, h_max=3.0), "h_max=3"),
+        (lambda: deep_layer_profile(1.0, 0.7), "z=1"),
+        (lambda: deep_layer_flux(1.0), r"delta=1 .*\(0\.5, 1\)"),
+        (lambda: decay_length(0.3), "delta=0.3"),
+        (lambda: flux_envelope(0.7), r"delta=0\.7 .*delta_c<delta<1"),
+        (lambda: velocity_profile([0, -1, -2], [1, 1, 1], 1.0), "strictly increasing"),
+        (lambda: velocity_profile([-2, -1, 0], [1, 1, 1], -1.0), "mu=-1"),
+        (lambda: velocity_profile([-2, -1, 0], [1, 1], 1.0), "shape"),
+        (lambda: velocity_profile([-2, -1, 0], [1, 1.5, 1], 1.0), "0 <= rho <= 1"),
+    ],
+)
 def test_bad_inputs(call, match):
     with pytest.raises(ParameterError, match=match):
         call()
@@ -400,15 +437,22 @@ def test_scenes(tmp_path):
     assert (tmp_path / "stability_diagram.png").stat().st_size > 1000
     assert r["status"] == "agrees" and len(r["checks"]) == len(r["check_deltas"])
     # the envelope (∂J/∂δ = 0, seconds per point) is tested in test_flux_envelope
-    r = run_scene("flux-thickness", {"deltas": [0.55, 0.6, 1.1], "n": 8, "n_envelope": 0},
-                  RunContext(outdir=tmp_path), quick=True)
+    r = run_scene(
+        "flux-thickness",
+        {"deltas": [0.55, 0.6, 1.1], "n": 8, "n_envelope": 0},
+        RunContext(outdir=tmp_path),
+        quick=True,
+    )
     assert r["critical_delta"] == pytest.approx(0.7283, abs=5e-5)
     assert r["curve_error_estimate"] < 1e-8 and r["error_estimate"] < 1e-8
     assert len(r["envelope_h"]) == 0 and len(r["curves"][0]["lower_h"]) == 8
     assert len(r["curves"]) == 3 and (tmp_path / "flux_thickness.png").exists()
     assert r["status"] == "agrees"
-    assert {c["quantity"] for c in r["checks"]} >= {"flux_s(delta=0.55)", "critical_delta",
-                                                     "deep_flux(delta=0.95)"}
+    assert {c["quantity"] for c in r["checks"]} >= {
+        "flux_s(delta=0.55)",
+        "critical_delta",
+        "deep_flux(delta=0.95)",
+    }
     r = run_scene("velocity-profile", {"delta": 0.6}, RunContext(outdir=tmp_path))
     assert r["decay_length"] == pytest.approx(1 / math.sqrt(0.4))
     # the (1+|z|/d)e^{-|z|/d} fit recovers d_s; a pure exponential would be biased by ~4 %
@@ -423,15 +467,18 @@ def test_scenes(tmp_path):
         run_scene("velocity-profile", {"delta": 1.2}, RunContext())
 
 
-@pytest.mark.parametrize("name,params,word", [
-    ("stability-diagram", {"n_delta": 3}, "n_delta"),
-    ("stability-diagram", {"check_deltas": [0.4]}, "check_deltas"),
-    ("stability-diagram", {"delta_max": 1.0}, "delta_max"),
-    ("flux-thickness", {"deltas": [0.6], "h_max": 5.0}, "h_max"),
-    ("flux-thickness", {"n_envelope": 2.5}, "n_envelope"),
-    ("velocity-profile", {"dz": 0.5}, "dz"),
-    ("velocity-profile", {"delta2": 1.0}, "delta2"),
-])
+@pytest.mark.parametrize(
+    "name,params,word",
+    [
+        ("stability-diagram", {"n_delta": 3}, "n_delta"),
+        ("stability-diagram", {"check_deltas": [0.4]}, "check_deltas"),
+        ("stability-diagram", {"delta_max": 1.0}, "delta_max"),
+        ("flux-thickness", {"deltas": [0.6], "h_max": 5.0}, "h_max"),
+        ("flux-thickness", {"n_envelope": 2.5}, "n_envelope"),
+        ("velocity-profile", {"dz": 0.5}, "dz"),
+        ("velocity-profile", {"delta2": 1.0}, "delta2"),
+    ],
+)
 def test_theory_scenes_reject_bad_parameters(name, params, word):
     with pytest.raises(ParameterError, match=word):
         run_scene(name, params, RunContext())
@@ -459,8 +506,12 @@ def test_work_precision_script_tiny(tmp_path):
     from pathlib import Path
 
     script = Path(__file__).resolve().parents[1] / "scripts" / "work_precision_theory.py"
-    proc = subprocess.run([sys.executable, str(script), "--tiny", "--out", str(tmp_path)],
-                          env=dict(os.environ, MPLBACKEND="Agg"), capture_output=True, text=True,
-                          timeout=300)
+    proc = subprocess.run(
+        [sys.executable, str(script), "--tiny", "--out", str(tmp_path)],
+        env=dict(os.environ, MPLBACKEND="Agg"),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "h_s GL" in proc.stdout and (tmp_path / "work_precision_theory.png").exists()

@@ -19,7 +19,7 @@ onsets.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from pde.trackers.base import TrackerBase
@@ -35,8 +35,11 @@ def centre_value(state, field: int = 0) -> float:
     """Value of field `field` at the grid centre (linear interpolation)."""
     f = state[field]
     x = f.grid.axes_coords[0]
-    return float(np.interp(0.5 * (f.grid.axes_bounds[0][0] + f.grid.axes_bounds[0][1]), x,
-                           np.asarray(f.data)))
+    return float(
+        np.interp(
+            0.5 * (f.grid.axes_bounds[0][0] + f.grid.axes_bounds[0][1]), x, np.asarray(f.data)
+        )
+    )
 
 
 class DrumHysteresisTracker(TrackerBase):
@@ -60,9 +63,16 @@ class DrumHysteresisTracker(TrackerBase):
     last one is ignored.
     """
 
-    def __init__(self, signal: Callable | None = None, *, threshold: float = 1.0,
-                 off_threshold: float | None = None, min_prominence: float = 0.0,
-                 interrupts=1.0, aux: dict | None = None):
+    def __init__(
+        self,
+        signal: Callable | None = None,
+        *,
+        threshold: float = 1.0,
+        off_threshold: float | None = None,
+        min_prominence: float = 0.0,
+        interrupts=1.0,
+        aux: dict | None = None,
+    ):
         super().__init__(interrupts=interrupts)
         self.signal = signal if signal is not None else centre_value
         if not callable(self.signal):
@@ -71,8 +81,9 @@ class DrumHysteresisTracker(TrackerBase):
             raise ValueError(f"threshold={threshold!r} must be > 0")
         off = threshold / 10 if off_threshold is None else off_threshold
         self.min_prominence = float(min_prominence)
-        self.avalanches = AvalancheTracker(self.signal, threshold=threshold, off_threshold=off,
-                                           interrupts=interrupts)
+        self.avalanches = AvalancheTracker(
+            self.signal, threshold=threshold, off_threshold=off, interrupts=interrupts
+        )
         self.extrema: list[tuple[float, float, str]] = []
         self.times: list[float] = []
         self.values: list[float] = []
@@ -110,12 +121,21 @@ class DrumHysteresisTracker(TrackerBase):
     # -- analysis ---------------------------------------------------------------------
     def extrema_values(self, t_min: float = -math.inf, kind: str | None = None) -> np.ndarray:
         """Values of the extrema after `t_min` (all, or only ``"max"``/``"min"``)."""
-        return np.array([v for (t, v, k) in self.extrema
-                         if t >= t_min and (kind is None or k == kind)])
+        return np.array(
+            [v for (t, v, k) in self.extrema if t >= t_min and (kind is None or k == kind)]
+        )
 
-    def classify(self, t_min: float = -math.inf, *, timescale: float | None = None,
-                 rest_level: float = 1e-6, period_tol: float = 0.5, drift_tol: float = 1e-3,
-                 min_cycles: int = 3, min_timescales: float = 3.0):
+    def classify(
+        self,
+        t_min: float = -math.inf,
+        *,
+        timescale: float | None = None,
+        rest_level: float = 1e-6,
+        period_tol: float = 0.5,
+        drift_tol: float = 1e-3,
+        min_cycles: int = 3,
+        min_timescales: float = 3.0,
+    ):
         """Regime of the samples at t >= `t_min` by the shared classifier
         (:func:`pde_granular.analysis.classify_regime`): observables the signal and every
         ``aux`` series, activity the signal (``rest`` needs it below `rest_level` and
@@ -130,10 +150,18 @@ class DrumHysteresisTracker(TrackerBase):
         obs = {"z0_center": v}
         for name, vals in self.aux_values.items():
             obs[name] = np.asarray(vals, float)[sel]
-        return classify_regime(t[sel], obs, timescale=timescale, min_timescales=min_timescales,
-                               drift_tol=drift_tol, activity=v, rest_level=rest_level,
-                               periodic_label="avalanches", min_cycles=min_cycles,
-                               period_tol=period_tol)
+        return classify_regime(
+            t[sel],
+            obs,
+            timescale=timescale,
+            min_timescales=min_timescales,
+            drift_tol=drift_tol,
+            activity=v,
+            rest_level=rest_level,
+            periodic_label="avalanches",
+            min_cycles=min_cycles,
+            period_tol=period_tol,
+        )
 
     def regime(self, t_min: float = -math.inf, **kwargs) -> str:
         """The label of :meth:`classify` (steady / rest / avalanches / undetermined)."""
@@ -152,10 +180,15 @@ class DrumHysteresisTracker(TrackerBase):
     def summary(self, t_min: float = -math.inf, **kwargs) -> dict:
         mean, std = self.period(t_min)
         verdict = self.classify(t_min, **kwargs)
-        return {"regime": verdict.label, "regime_reason": verdict.reason,
-                "n_avalanches": self.avalanches.onsets(t_min).size,
-                "period": mean, "period_std": std, "irregularity": self.irregularity(t_min),
-                "extrema": self.extrema_values(t_min).tolist()}
+        return {
+            "regime": verdict.label,
+            "regime_reason": verdict.reason,
+            "n_avalanches": self.avalanches.onsets(t_min).size,
+            "period": mean,
+            "period_std": std,
+            "irregularity": self.irregularity(t_min),
+            "extrema": self.extrema_values(t_min).tolist(),
+        }
 
 
 def _parabola_vertex(t0, t1, t2, y0, y1, y2) -> tuple[float, float]:

@@ -13,13 +13,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from pde.trackers.base import TrackerBase
 
-__all__ = ["FrontTracker", "level_crossing", "fit_speed", "richardson_three_level",
-           "RefinedEstimate", "speed_by_refinement"]
+__all__ = [
+    "FrontTracker",
+    "level_crossing",
+    "fit_speed",
+    "richardson_three_level",
+    "RefinedEstimate",
+    "speed_by_refinement",
+]
 
 
 def level_crossing(x: np.ndarray, y: np.ndarray, level: float, which: str = "first") -> float:
@@ -85,8 +91,16 @@ class FrontTracker(TrackerBase):
     Composable with any other py-pde tracker.
     """
 
-    def __init__(self, level: float = 0.5, *, field=None, axis: int = 0, which: str = "first",
-                 reduce: str = "mean", interrupts=1.0):
+    def __init__(
+        self,
+        level: float = 0.5,
+        *,
+        field=None,
+        axis: int = 0,
+        which: str = "first",
+        reduce: str = "mean",
+        interrupts=1.0,
+    ):
         super().__init__(interrupts=interrupts)
         if which not in ("first", "last"):
             raise ValueError(f"which must be 'first' or 'last', got {which!r}")
@@ -178,8 +192,9 @@ class RefinedEstimate:
         return abs(v - float(self.values[-1])) + self.error
 
 
-def richardson_three_level(values, *, ratio: float = 2.0, noise: float = 0.0,
-                           safety: float = 1.25, order_range=(0.5, 6.0)) -> RefinedEstimate:
+def richardson_three_level(
+    values, *, ratio: float = 2.0, noise: float = 0.0, safety: float = 1.25, order_range=(0.5, 6.0)
+) -> RefinedEstimate:
     """Error of the finest of three values at spacings Δ, Δ/r, Δ/r² from the *measured*
     order of convergence.
 
@@ -200,25 +215,52 @@ def richardson_three_level(values, *, ratio: float = 2.0, noise: float = 0.0,
     if not all(math.isfinite(v) for v in vals):
         return RefinedEstimate(v3, nan, nan, nan, vals, "a value is not finite", **kw)
     if max(abs(d1), abs(d2)) <= 2.0 * noise:
-        return RefinedEstimate(v3, max(abs(d1), abs(d2)) + noise, nan, nan, vals,
-                               "differences between the levels at the noise level", **kw)
+        return RefinedEstimate(
+            v3,
+            max(abs(d1), abs(d2)) + noise,
+            nan,
+            nan,
+            vals,
+            "differences between the levels at the noise level",
+            **kw,
+        )
     if d2 == 0.0 or d1 * d2 < 0.0 or abs(d2) >= abs(d1):
-        return RefinedEstimate(v3, max(abs(d1), abs(d2)) + noise, nan, nan, vals,
-                               "not in the asymptotic range (differences "
-                               f"{d1:.3g}, {d2:.3g} do not shrink monotonically)", **kw)
+        return RefinedEstimate(
+            v3,
+            max(abs(d1), abs(d2)) + noise,
+            nan,
+            nan,
+            vals,
+            "not in the asymptotic range (differences "
+            f"{d1:.3g}, {d2:.3g} do not shrink monotonically)",
+            **kw,
+        )
     p = math.log(abs(d1) / abs(d2)) / math.log(ratio)
     lo, hi = order_range
     ext = v3 + d2 / (ratio**p - 1.0)
     if not lo <= p <= hi:
-        return RefinedEstimate(v3, abs(d2) + noise, p, ext, vals,
-                               f"measured order {p:.3g} outside [{lo:g}, {hi:g}]: "
-                               "the error is bounded by the last difference", **kw)
+        return RefinedEstimate(
+            v3,
+            abs(d2) + noise,
+            p,
+            ext,
+            vals,
+            f"measured order {p:.3g} outside [{lo:g}, {hi:g}]: "
+            "the error is bounded by the last difference",
+            **kw,
+        )
     err = safety * abs(d2) / (ratio**p - 1.0) + noise
     return RefinedEstimate(v3, err, p, ext, vals, "", **kw)
 
 
-def speed_by_refinement(run: Callable[[float], FrontTracker], dx: float, *, ratio: float = 2.0,
-                        fit_fraction: float = 0.5, t_min: float | None = None):
+def speed_by_refinement(
+    run: Callable[[float], FrontTracker],
+    dx: float,
+    *,
+    ratio: float = 2.0,
+    fit_fraction: float = 0.5,
+    t_min: float | None = None,
+):
     """Front speed with an error bar that covers the discretisation.
 
     `run(spacing)` sets up and runs the same problem at grid spacing `spacing` (with its
@@ -234,6 +276,7 @@ def speed_by_refinement(run: Callable[[float], FrontTracker], dx: float, *, rati
         trackers.append(tr)
         speeds.append(v)
         fits.append(e)
-    est = richardson_three_level(speeds, ratio=ratio, noise=max(fits[-1], 0.0)
-                                 if math.isfinite(fits[-1]) else 0.0)
+    est = richardson_three_level(
+        speeds, ratio=ratio, noise=max(fits[-1], 0.0) if math.isfinite(fits[-1]) else 0.0
+    )
     return est, trackers

@@ -25,7 +25,9 @@ def has_display() -> bool:
     backend = matplotlib.get_backend().lower()
     if backend in ("agg", "pdf", "ps", "svg", "cairo", "template") or "inline" in backend:
         return False
-    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
         return False
     return True
 
@@ -58,17 +60,32 @@ def frames_to_movie(frames_dir, movie, fps: int = 10) -> Path | None:
     ffmpeg = ffmpeg_executable()
     frames_dir = Path(frames_dir)
     if ffmpeg is None:
-        print(f"pde-granular: cannot write the movie {movie}: the ffmpeg program is not "
-              f"installed (`apt-get install ffmpeg`, or `pip install imageio-ffmpeg`). "
-              f"The frames are in {frames_dir}/ "
-              f"(frame_*.png); run `ffmpeg -framerate {fps} -i {frames_dir}/frame_%05d.png "
-              f"-pix_fmt yuv420p {movie}` once ffmpeg is available.", file=sys.stderr)
+        print(
+            f"pde-granular: cannot write the movie {movie}: the ffmpeg program is not "
+            f"installed (`apt-get install ffmpeg`, or `pip install imageio-ffmpeg`). "
+            f"The frames are in {frames_dir}/ "
+            f"(frame_*.png); run `ffmpeg -framerate {fps} -i {frames_dir}/frame_%05d.png "
+            f"-pix_fmt yuv420p {movie}` once ffmpeg is available.",
+            file=sys.stderr,
+        )
         return None
     movie = Path(movie)
     movie.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [ffmpeg, "-y", "-loglevel", "error", "-framerate", str(fps), "-i",
-           str(frames_dir / "frame_%05d.png"), "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2",
-           "-pix_fmt", "yuv420p", str(movie)]
+    cmd = [
+        ffmpeg,
+        "-y",
+        "-loglevel",
+        "error",
+        "-framerate",
+        str(fps),
+        "-i",
+        str(frames_dir / "frame_%05d.png"),
+        "-vf",
+        "pad=ceil(iw/2)*2:ceil(ih/2)*2",
+        "-pix_fmt",
+        "yuv420p",
+        str(movie),
+    ]
     subprocess.run(cmd, check=True)
     return movie
 
@@ -84,13 +101,17 @@ class LivePlotTracker(TrackerBase):
         interactive: force (True/False) a window instead of auto-detection
     """
 
-    def __init__(self, interrupts=1.0, *, frames_dir=None, movie=None, interactive=None,
-                 title: str = ""):
+    def __init__(
+        self, interrupts=1.0, *, frames_dir=None, movie=None, interactive=None, title: str = ""
+    ):
         super().__init__(interrupts=interrupts)
         self.movie = Path(movie) if movie else None
         if frames_dir is None:
-            frames_dir = (self.movie.with_name(self.movie.stem + "_frames") if self.movie
-                          else Path("live_frames"))
+            frames_dir = (
+                self.movie.with_name(self.movie.stem + "_frames")
+                if self.movie
+                else Path("live_frames")
+            )
         self.frames_dir = Path(frames_dir)
         self.interactive = has_display() if interactive is None else interactive
         self.write_frames = self.movie is not None or not self.interactive
@@ -134,8 +155,11 @@ class LivePlotTracker(TrackerBase):
             x = f.grid.axes_coords[0]
             self._rows.append(np.array(f.data, copy=True))
             self._times.append(float(t))
-            others = [g for g in (list(field) if hasattr(field, "fields") else [field])
-                      if g is not f and np.ptp(g.data) > 0]
+            others = [
+                g
+                for g in (list(field) if hasattr(field, "fields") else [field])
+                if g is not f and np.ptp(g.data) > 0
+            ]
             axes[0].plot(x, f.data, label=label)
             for g in others:  # the other spatial fields of the state, for context
                 axes[0].plot(x, g.data, label=g.label, lw=1)
@@ -144,8 +168,12 @@ class LivePlotTracker(TrackerBase):
             axes[0].set_ylabel("" if others else label)
             axes[0].set_title(f"{self.title} t={t:.4g} (kymograph: {label})")
             if len(self._rows) > 1:
-                axes[1].imshow(np.array(self._rows), origin="lower", aspect="auto",
-                               extent=[*f.grid.axes_bounds[0], self._times[0], self._times[-1]])
+                axes[1].imshow(
+                    np.array(self._rows),
+                    origin="lower",
+                    aspect="auto",
+                    extent=[*f.grid.axes_bounds[0], self._times[0], self._times[-1]],
+                )
             axes[1].set_xlabel(f.grid.axes[0])
             axes[1].set_ylabel("t")
         else:

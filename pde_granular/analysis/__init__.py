@@ -14,5 +14,15 @@ from .regime import RegimeVerdict, classify_regime
 from .richardson import richardson_error
 from .verdict import AGREES, DISAGREES, STATUSES, UNDETERMINED, attach_checks, check, worst_status
 
-__all__ = ["AGREES", "DISAGREES", "UNDETERMINED", "STATUSES", "check", "attach_checks",
-           "worst_status", "classify_regime", "RegimeVerdict", "richardson_error"]
+__all__ = [
+    "AGREES",
+    "DISAGREES",
+    "UNDETERMINED",
+    "STATUSES",
+    "check",
+    "attach_checks",
+    "worst_status",
+    "classify_regime",
+    "RegimeVerdict",
+    "richardson_error",
+]

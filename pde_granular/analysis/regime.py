@@ -57,11 +57,22 @@ def _scale(y: np.ndarray, floor: float) -> float:
     return max(float(np.max(np.abs(y))) if y.size else 0.0, floor)
 
 
-def classify_regime(t, observables: dict, *, timescale: float | None = None,
-                    min_timescales: float = 3.0, tail: float = 0.25, drift_tol: float = 1e-3,
-                    scale_floor: float = 1e-12, activity=None, rest_level: float | None = None,
-                    periodic_label: str = "periodic", min_cycles: int = 3,
-                    period_tol: float = 0.1, amplitude_tol: float = 0.1) -> RegimeVerdict:
+def classify_regime(
+    t,
+    observables: dict,
+    *,
+    timescale: float | None = None,
+    min_timescales: float = 3.0,
+    tail: float = 0.25,
+    drift_tol: float = 1e-3,
+    scale_floor: float = 1e-12,
+    activity=None,
+    rest_level: float | None = None,
+    periodic_label: str = "periodic",
+    min_cycles: int = 3,
+    period_tol: float = 0.1,
+    amplitude_tol: float = 0.1,
+) -> RegimeVerdict:
     """Classify a run from its recorded observables.
 
     Args:
@@ -100,19 +111,25 @@ def classify_regime(t, observables: dict, *, timescale: float | None = None,
     steady = all(d <= drift_tol for d in drift.values())
     if steady:
         if short:
-            verdict.reason = (f"observables are flat over the last {tail:.0%} of the run, but the "
-                              f"run (T={T:.4g}) is shorter than {min_timescales:g} × the time "
-                              f"scale {timescale:.4g}")
+            verdict.reason = (
+                f"observables are flat over the last {tail:.0%} of the run, but the "
+                f"run (T={T:.4g}) is shorter than {min_timescales:g} × the time "
+                f"scale {timescale:.4g}"
+            )
             return verdict
         if activity is not None and rest_level is not None:
             act = np.asarray(activity, float)[in_tail]
             if np.max(np.abs(act)) <= rest_level:
                 verdict.label = "rest"
-                verdict.reason = (f"drift ≤ {drift_tol:g} and activity ≤ {rest_level:g} over the "
-                                  f"last {tail:.0%} of T={T:.4g}")
+                verdict.reason = (
+                    f"drift ≤ {drift_tol:g} and activity ≤ {rest_level:g} over the "
+                    f"last {tail:.0%} of T={T:.4g}"
+                )
                 return verdict
         verdict.label = "steady"
-        verdict.reason = f"every observable drifts ≤ {drift_tol:g} over the last {tail:.0%} of T={T:.4g}"
+        verdict.reason = (
+            f"every observable drifts ≤ {drift_tol:g} over the last {tail:.0%} of T={T:.4g}"
+        )
         return verdict
     # periodic: regular upward mean crossings of the primary observable in the second half
     name = next(iter(obs))
@@ -125,25 +142,36 @@ def classify_regime(t, observables: dict, *, timescale: float | None = None,
         mean = float(np.mean(periods))
         spread = float(np.ptp(periods) / mean)
         verdict.period, verdict.period_spread = mean, spread
-        swings = [float(np.ptp(ys[(ts >= a) & (ts <= b)])) for a, b in
-                  zip(crossings[:-1], crossings[1:])]
+        swings = [
+            float(np.ptp(ys[(ts >= a) & (ts <= b)])) for a, b in zip(crossings[:-1], crossings[1:])
+        ]
         decay = swings[-1] / swings[0] if swings[0] > 0 else 1.0
         if spread <= period_tol and decay < 1.0 - amplitude_tol:
-            verdict.reason = (f"{periods.size} cycles of {name}, but the oscillation decays (swing "
-                              f"of the last cycle {decay:.3g} × the first's)")
+            verdict.reason = (
+                f"{periods.size} cycles of {name}, but the oscillation decays (swing "
+                f"of the last cycle {decay:.3g} × the first's)"
+            )
             return verdict
         if spread <= period_tol:
             verdict.label = periodic_label
-            verdict.reason = (f"{periods.size} cycles of {name} in the second half of the run, "
-                              f"period {mean:.4g} (spread {spread:.2g} ≤ {period_tol:g})")
+            verdict.reason = (
+                f"{periods.size} cycles of {name} in the second half of the run, "
+                f"period {mean:.4g} (spread {spread:.2g} ≤ {period_tol:g})"
+            )
             return verdict
-        verdict.reason = (f"{periods.size} cycles of {name} but their periods spread by "
-                          f"{spread:.2g} > {period_tol:g}")
+        verdict.reason = (
+            f"{periods.size} cycles of {name} but their periods spread by "
+            f"{spread:.2g} > {period_tol:g}"
+        )
         return verdict
     worst = max(drift, key=drift.get)
-    verdict.reason = (f"not steady ({worst} changes by {drift[worst]:.3g} > {drift_tol:g} over the "
-                      f"last {tail:.0%} of the run) and only {periods.size} complete cycles of "
-                      f"{name} in its second half (≥ {min_cycles} needed)")
+    verdict.reason = (
+        f"not steady ({worst} changes by {drift[worst]:.3g} > {drift_tol:g} over the "
+        f"last {tail:.0%} of the run) and only {periods.size} complete cycles of "
+        f"{name} in its second half (≥ {min_cycles} needed)"
+    )
     if short:
-        verdict.reason += f"; the run (T={T:.4g}) is shorter than {min_timescales:g} × {timescale:.4g}"
+        verdict.reason += (
+            f"; the run (T={T:.4g}) is shorter than {min_timescales:g} × {timescale:.4g}"
+        )
     return verdict

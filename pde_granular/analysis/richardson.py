@@ -5,8 +5,15 @@ from __future__ import annotations
 __all__ = ["richardson_error"]
 
 
-def richardson_error(coarse: float, fine: float, order: float, *, ratio: float = 2.0,
-                     of: str = "fine", safety: float = 1.0) -> float:
+def richardson_error(
+    coarse: float,
+    fine: float,
+    order: float,
+    *,
+    ratio: float = 2.0,
+    of: str = "fine",
+    safety: float = 1.0,
+) -> float:
     """Error estimate from a run at spacing Δ (`coarse`) and Δ/`ratio` (`fine`).
 
     For an error C Δ^p, the fine run's error is |fine − coarse| / (ratio^p − 1) and the

@@ -18,8 +18,15 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["AGREES", "DISAGREES", "UNDETERMINED", "STATUSES", "check", "attach_checks",
-           "worst_status"]
+__all__ = [
+    "AGREES",
+    "DISAGREES",
+    "UNDETERMINED",
+    "STATUSES",
+    "check",
+    "attach_checks",
+    "worst_status",
+]
 
 AGREES = "agrees"
 DISAGREES = "disagrees"
@@ -35,9 +42,19 @@ def _finite(x) -> bool:
         return False
 
 
-def check(quantity: str, value, reference, error, *, reference_error: float = 0.0,
-          units: str = "", source: str = "", reason: str = "", floor: float = 0.0,
-          explanation: str = "") -> dict:
+def check(
+    quantity: str,
+    value,
+    reference,
+    error,
+    *,
+    reference_error: float = 0.0,
+    units: str = "",
+    source: str = "",
+    reason: str = "",
+    floor: float = 0.0,
+    explanation: str = "",
+) -> dict:
     """One verdict record: `value` ± `error` against `reference` ± `reference_error`.
 
     Args:
@@ -59,19 +76,31 @@ def check(quantity: str, value, reference, error, *, reference_error: float = 0.
     Returns:
         dict with the arguments, ``true_error`` = |value − reference| and ``status``
     """
-    rec = {"quantity": quantity, "units": units, "value": value, "reference": reference,
-           "error": error, "reference_error": reference_error, "source": source,
-           "floor": floor, "explanation": explanation}
+    rec = {
+        "quantity": quantity,
+        "units": units,
+        "value": value,
+        "reference": reference,
+        "error": error,
+        "reference_error": reference_error,
+        "source": source,
+        "floor": floor,
+        "explanation": explanation,
+    }
     if reason:
         rec.update(status=UNDETERMINED, reason=reason, true_error=None)
         return rec
     if not _finite(value):
-        rec.update(status=UNDETERMINED, reason=f"{quantity} was not measured (value {value!r})",
-                   true_error=None)
+        rec.update(
+            status=UNDETERMINED,
+            reason=f"{quantity} was not measured (value {value!r})",
+            true_error=None,
+        )
         return rec
     if not _finite(reference):
-        rec.update(status=UNDETERMINED, reason=f"no reference value ({reference!r})",
-                   true_error=None)
+        rec.update(
+            status=UNDETERMINED, reason=f"no reference value ({reference!r})", true_error=None
+        )
         return rec
     true = abs(float(value) - float(reference))
     rec["true_error"] = true
@@ -82,9 +111,11 @@ def check(quantity: str, value, reference, error, *, reference_error: float = 0.
     if true <= bound:
         rec.update(status=AGREES, reason="")
     else:
-        rec.update(status=DISAGREES,
-                   reason=f"|{quantity} − reference| = {true:.3g} exceeds the error estimate "
-                          f"{float(error):.3g} + reference error {float(reference_error):.3g}")
+        rec.update(
+            status=DISAGREES,
+            reason=f"|{quantity} − reference| = {true:.3g} exceeds the error estimate "
+            f"{float(error):.3g} + reference error {float(reference_error):.3g}",
+        )
     return rec
 
 

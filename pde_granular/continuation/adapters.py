@@ -84,16 +84,24 @@ def chute_problem(delta: float, n: int) -> SteadyProblem:
         return _rhs_1d(full, dfield, v, False, h / n, np.empty(n))
 
     return SteadyProblem(
-        residual=F, n=n, sparsity=eq.jacobian_sparsity(grid), param_name="h",
-        param_scale=1.0, norm=lambda u: float(np.sqrt(np.mean((1.0 - u) ** 2))),
-        observables={"rho_surface": lambda u, h: chute_surface_value(u),
-                     "flux_over_mu": lambda u, h: chute_flux(u, h)},
-        description=f"stationary OP chute layer, delta={d:g}, n={n} cells in z/h")
+        residual=F,
+        n=n,
+        sparsity=eq.jacobian_sparsity(grid),
+        param_name="h",
+        param_scale=1.0,
+        norm=lambda u: float(np.sqrt(np.mean((1.0 - u) ** 2))),
+        observables={
+            "rho_surface": lambda u, h: chute_surface_value(u),
+            "flux_over_mu": lambda u, h: chute_flux(u, h),
+        },
+        description=f"stationary OP chute layer, delta={d:g}, n={n} cells in z/h",
+    )
 
 
 # ------------------------------------------------------------------ Couette
-def couette_problem(S0: float = 0.1, Gamma: float = 0.01, L: float = 40.0, dz: float = 0.25,
-                    eta: float = 0.0):
+def couette_problem(
+    S0: float = 0.1, Gamma: float = 0.01, L: float = 40.0, dz: float = 0.25, eta: float = 0.0
+):
     """(problem, grid, factory): the reduced Couette system y = [u, S] with parameter W.
 
     The residual at W is ``CouettePDE(W, ...).make_reduced_rhs`` (its cached kernels),
@@ -119,14 +127,21 @@ def couette_problem(S0: float = 0.1, Gamma: float = 0.01, L: float = 40.0, dz: f
         return rhs_at(float(W))(0.0, y)
 
     pb = SteadyProblem(
-        residual=F, n=n + 1, sparsity=jac(0.0, np.ones(n + 1)) != 0,
-        jacobian=lambda y, W: jac(0.0, y), param_name="W", param_scale=1.0,
+        residual=F,
+        n=n + 1,
+        sparsity=jac(0.0, np.ones(n + 1)) != 0,
+        jacobian=lambda y, W: jac(0.0, y),
+        param_name="W",
+        param_scale=1.0,
         norm=lambda y: float(y[n]),
-        observables={"S": lambda y, W: float(y[n]),
-                     "V0": lambda y, W: float(y[n] * np.sum(y[:n]) * dzz),
-                     "deficit": lambda y, W: float(np.sum(y[:n]) * dzz)},
+        observables={
+            "S": lambda y, W: float(y[n]),
+            "V0": lambda y, W: float(y[n] * np.sum(y[:n]) * dzz),
+            "deficit": lambda y, W: float(np.sum(y[:n]) * dzz),
+        },
         dFdp=lambda y, W: np.concatenate([np.zeros(n), [Gamma]]),
-        description=f"Couette sliding state, S0={S0:g}, Gamma={Gamma:g}, L={L:g}, dz={dzz:g}")
+        description=f"Couette sliding state, S0={S0:g}, Gamma={Gamma:g}, L={L:g}, dz={dzz:g}",
+    )
 
     def start(W):
         eq = CouettePDE(W=W, S0=S0, Gamma=Gamma, eta=eta)
@@ -135,8 +150,9 @@ def couette_problem(S0: float = 0.1, Gamma: float = 0.01, L: float = 40.0, dz: f
     return pb, grid, start
 
 
-def couette_log_problem(S0: float = 0.1, Gamma: float = 0.01, L: float = 40.0, dz: float = 0.25,
-                        eta: float = 0.0):
+def couette_log_problem(
+    S0: float = 0.1, Gamma: float = 0.01, L: float = 40.0, dz: float = 0.25, eta: float = 0.0
+):
     """(problem, grid, to_log): the same discrete Couette model in w = ln u
     (:class:`~pde_granular.couette.CouetteLogPDE`), state y = [w, S], parameter W, with its
     exact reduced Jacobian. For periodic orbits: in the stick phase u is exponentially
@@ -167,13 +183,18 @@ def couette_log_problem(S0: float = 0.1, Gamma: float = 0.01, L: float = 40.0, d
         return float(y[n] * np.sum(np.exp(np.minimum(y[:n], 700.0))) * dzz)
 
     pb = SteadyProblem(
-        residual=F, n=n + 1, sparsity=jac(0.0, np.full(n + 1, -1.0)) != 0,
-        jacobian=lambda y, W: jac(0.0, y), param_name="W", param_scale=1.0,
+        residual=F,
+        n=n + 1,
+        sparsity=jac(0.0, np.full(n + 1, -1.0)) != 0,
+        jacobian=lambda y, W: jac(0.0, y),
+        param_name="W",
+        param_scale=1.0,
         norm=lambda y: float(y[n]),
         observables={"S": lambda y, W: float(y[n]), "V0": V0},
         dFdp=lambda y, W: np.concatenate([np.zeros(n), [Gamma]]),
         description=f"Couette (w = ln(1-rho) form), S0={S0:g}, Gamma={Gamma:g}, L={L:g}, "
-                    f"dz={dzz:g}")
+        f"dz={dzz:g}",
+    )
 
     def to_log(y):
         y = np.asarray(y, float)
@@ -185,14 +206,22 @@ def couette_log_problem(S0: float = 0.1, Gamma: float = 0.01, L: float = 40.0, d
 
 
 # ------------------------------------------------------------------ rotating drum
-def drum_problem(s0: float = 100.0, mu: float = 0.2, beta: float = 3.15, zeta0: float = 0.2,
-                 dx: float = 1.0, regularization: str = "walls", convection: str = "G1"):
+def drum_problem(
+    s0: float = 100.0,
+    mu: float = 0.2,
+    beta: float = 3.15,
+    zeta0: float = 0.2,
+    dx: float = 1.0,
+    regularization: str = "walls",
+    convection: str = "G1",
+):
     """(problem, grid, start): the drum's steady state [z0, δ] with parameter Ω."""
     from ..rotating_drum import RotatingDrumPDE
     from ..theory.drum import steady_delta, steady_drum_profile
 
-    kw = dict(mu=mu, beta=beta, s0=s0, zeta0=zeta0, regularization=regularization,
-              convection=convection)
+    kw = dict(
+        mu=mu, beta=beta, s0=s0, zeta0=zeta0, regularization=regularization, convection=convection
+    )
     base = RotatingDrumPDE(omega=0.01, **kw)
     grid = base.make_grid(dx)
     state = base.initial_state(grid)
@@ -214,13 +243,20 @@ def drum_problem(s0: float = 100.0, mu: float = 0.2, beta: float = 3.15, zeta0: 
     s = grid.axes_coords[0]
     dxx = float(grid.discretization[0])
     pb = SteadyProblem(
-        residual=F, n=2 * n, sparsity=pattern, param_name="omega", param_scale=0.01,
+        residual=F,
+        n=2 * n,
+        sparsity=pattern,
+        param_name="omega",
+        param_scale=0.01,
         norm=lambda y: float(np.sqrt(np.mean(y[:n] ** 2))),
-        observables={"z0_center": lambda y, om: float(np.interp(0.0, s, y[:n])),
-                     "z0_max": lambda y, om: float(np.max(y[:n])),
-                     "delta_center": lambda y, om: float(np.interp(0.0, s, y[n:]))},
+        observables={
+            "z0_center": lambda y, om: float(np.interp(0.0, s, y[:n])),
+            "z0_max": lambda y, om: float(np.max(y[:n])),
+            "delta_center": lambda y, om: float(np.interp(0.0, s, y[n:])),
+        },
         description=f"rotating drum steady flow, s0={s0:g}, mu={mu:g}, beta={beta:g}, "
-                    f"zeta0={zeta0:g}, dx={dxx:g}, {regularization}")
+        f"zeta0={zeta0:g}, dx={dxx:g}, {regularization}",
+    )
 
     def start(omega):
         z0 = steady_drum_profile(s, omega, s0, mu, beta)
@@ -238,6 +274,7 @@ def brusselator_problem(a: float = 1.0, n: int = 1, D: float = 1.0, length: floa
     no Turing or non-uniform Hopf mode comes first). A reference for tests."""
     a = check_positive("a", a)
     if n == 1:
+
         def F(y, b):
             u, v = y
             return np.array([a - (b + 1) * u + u * u * v, b * u - u * u * v])
@@ -254,6 +291,6 @@ def brusselator_problem(a: float = 1.0, n: int = 1, D: float = 1.0, length: floa
 
     T = sp.diags([1.0, 1.0, 1.0], [-1, 0, 1], shape=(n, n))
     pattern = sp.bmat([[T, sp.identity(n)], [sp.identity(n), T]])
-    return SteadyProblem(F, 2 * n, sparsity=pattern, param_name="b",
-                         description=f"Brusselator, {n} cells, D={D:g}")
-
+    return SteadyProblem(
+        F, 2 * n, sparsity=pattern, param_name="b", description=f"Brusselator, {n} cells, D={D:g}"
+    )

@@ -62,8 +62,9 @@ class ContinuationSettings:
 
     def validate(self):
         if not 0 < self.ds_min <= abs(self.ds) <= self.ds_max:
-            raise ParameterError(f"need 0 < ds_min={self.ds_min:g} <= |ds|={self.ds:g} <= "
-                                 f"ds_max={self.ds_max:g}")
+            raise ParameterError(
+                f"need 0 < ds_min={self.ds_min:g} <= |ds|={self.ds:g} <= ds_max={self.ds_max:g}"
+            )
         if not 0 < self.theta < 1:
             raise ParameterError(f"theta={self.theta:g} must be in (0, 1)")
         if self.max_steps < 1:
@@ -122,8 +123,9 @@ class ArclengthStepper:
                 return u, p, False, k
             u = u + d[:-1]
             p = p + d[-1]
-            small = (float(np.max(np.abs(d[:-1]))) <= 1e-12 * (1 + float(np.max(np.abs(u))))
-                     and abs(d[-1]) <= 1e-12 * (abs(p) + self.pb.param_scale))
+            small = float(np.max(np.abs(d[:-1]))) <= 1e-12 * (1 + float(np.max(np.abs(u)))) and abs(
+                d[-1]
+            ) <= 1e-12 * (abs(p) + self.pb.param_scale)
             if small or float(np.max(np.abs(F))) <= tol * 1e-2:
                 F = self.pb.F(u, p)
                 if float(np.max(np.abs(F))) <= tol:
@@ -142,8 +144,15 @@ def _pad(lam, k):
     return out
 
 
-def continuation(problem, u0, p0: float, *, direction: int = +1,
-                 settings: ContinuationSettings | None = None, **overrides) -> Branch:
+def continuation(
+    problem,
+    u0,
+    p0: float,
+    *,
+    direction: int = +1,
+    settings: ContinuationSettings | None = None,
+    **overrides,
+) -> Branch:
     """Continue the solution through (u0, p0) of ``problem`` in its parameter.
 
     `u0` is first corrected by Newton at fixed p0. `direction` (+1/−1) is the initial
@@ -160,15 +169,23 @@ def continuation(problem, u0, p0: float, *, direction: int = +1,
     st = ArclengthStepper(problem, s)
     res = newton(problem, u0, p0, tol=s.newton_tol)
     if not res.converged:
-        raise ParameterError(f"the starting guess at {problem.param_name}={p0:g} did not converge "
-                             f"(Newton residual {res.residual_norm:.3g}: {res.message})")
+        raise ParameterError(
+            f"the starting guess at {problem.param_name}={p0:g} did not converge "
+            f"(Newton residual {res.residual_norm:.3g}: {res.message})"
+        )
     u, p = res.u, float(p0)
     tu, tp = st.tangent(u, p, np.zeros(problem.n), float(direction) * problem.param_scale)
     J = problem.J(u, p)
     lam = st.eigen(u, p, J)
-    rec = dict(param=[p], norm=[problem.measure_norm(u)], obs=[problem.measure(u, p)],
-               eig=[_pad(lam, s.n_eig)], nun=[int(np.sum(lam.real > 0))], tp=[tp],
-               states=[u.copy()])
+    rec = dict(
+        param=[p],
+        norm=[problem.measure_norm(u)],
+        obs=[problem.measure(u, p)],
+        eig=[_pad(lam, s.n_eig)],
+        nun=[int(np.sum(lam.real > 0))],
+        tp=[tp],
+        states=[u.copy()],
+    )
     special = []
     ds = abs(s.ds)
     stop = "max_steps"
@@ -180,13 +197,20 @@ def continuation(problem, u0, p0: float, *, direction: int = +1,
             if ok:
                 # reject steps that turn the tangent by more than max_angle or whose
                 # corrector moved far from the predictor (a jump to another branch)
-                dist = math.sqrt(st.dot(un - u0_ - ds * tu0, pn - p0_ - ds * tp0,
-                                        un - u0_ - ds * tu0, pn - p0_ - ds * tp0))
+                dist = math.sqrt(
+                    st.dot(
+                        un - u0_ - ds * tu0,
+                        pn - p0_ - ds * tp0,
+                        un - u0_ - ds * tu0,
+                        pn - p0_ - ds * tp0,
+                    )
+                )
                 Jn = problem.J(un, pn)
                 tun, tpn = st.tangent(un, pn, tu0, tp0, Jn)
                 cosang = st.dot(tun, tpn, tu0, tp0)
-                if (cosang >= math.cos(s.max_angle) and dist <= s.max_correction * ds) \
-                        or ds <= s.ds_min:
+                if (
+                    cosang >= math.cos(s.max_angle) and dist <= s.max_correction * ds
+                ) or ds <= s.ds_min:
                     break
                 ok = False
             ds *= 0.5
@@ -225,11 +249,21 @@ def continuation(problem, u0, p0: float, *, direction: int = +1,
                 stop = str(msg)
                 break
     obs = {k: np.array([o[k] for o in rec["obs"]]) for k in problem.observables}
-    return Branch(param_name=problem.param_name, param=np.array(rec["param"]),
-                  norm=np.array(rec["norm"]), observables=obs, eigenvalues=np.array(rec["eig"]),
-                  n_unstable=np.array(rec["nun"]), tangent_p=np.array(rec["tp"]),
-                  special=sorted(special, key=lambda sp_: sp_.index),
-                  states=np.array(rec["states"]) if s.keep_states else None,
-                  info={"description": problem.description, "n": problem.n,
-                        "theta": s.theta, "newton_tol": s.newton_tol},
-                  stop_reason=stop)
+    return Branch(
+        param_name=problem.param_name,
+        param=np.array(rec["param"]),
+        norm=np.array(rec["norm"]),
+        observables=obs,
+        eigenvalues=np.array(rec["eig"]),
+        n_unstable=np.array(rec["nun"]),
+        tangent_p=np.array(rec["tp"]),
+        special=sorted(special, key=lambda sp_: sp_.index),
+        states=np.array(rec["states"]) if s.keep_states else None,
+        info={
+            "description": problem.description,
+            "n": problem.n,
+            "theta": s.theta,
+            "newton_tol": s.newton_tol,
+        },
+        stop_reason=stop,
+    )

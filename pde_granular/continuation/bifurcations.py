@@ -120,16 +120,33 @@ def locate_between(st, kind: str, prev, ds: float, index: int) -> SpecialPoint:
     lam = eig(root)
     tp = tangent_p(root) if kind == "fold" else (q.get("tp") if "tp" in q else tangent_p(root))
     tol = abs(tp) * width + (width**2 if kind == "fold" else 0.0)
-    return SpecialPoint(kind=kind, param=float(q["p"]), index=index,
-                        norm=pb.measure_norm(q["u"]), frequency=freq,
-                        observables=pb.measure(q["u"], q["p"]), tolerance=float(tol),
-                        eigenvalues=np.asarray(lam), u=np.array(q["u"]))
+    return SpecialPoint(
+        kind=kind,
+        param=float(q["p"]),
+        index=index,
+        norm=pb.measure_norm(q["u"]),
+        frequency=freq,
+        observables=pb.measure(q["u"], q["p"]),
+        tolerance=float(tol),
+        eigenvalues=np.asarray(lam),
+        u=np.array(q["u"]),
+    )
 
 
-def hopf_in_parameter(problem, u_guess, p_lo: float, p_hi: float, *, n_eig: int = 10,
-                      sigma=0.0, xtol: float = 1e-10, im_tol: float = 1e-7,
-                      method: str = "auto", newton_tol: float = 1e-10,
-                      keep: str = "hi") -> SpecialPoint:
+def hopf_in_parameter(
+    problem,
+    u_guess,
+    p_lo: float,
+    p_hi: float,
+    *,
+    n_eig: int = 10,
+    sigma=0.0,
+    xtol: float = 1e-10,
+    im_tol: float = 1e-7,
+    method: str = "auto",
+    newton_tol: float = 1e-10,
+    keep: str = "hi",
+) -> SpecialPoint:
     """Locate a Hopf point in p ∈ [p_lo, p_hi] on a branch that is a graph over p
     (no fold in the bracket): Newton at fixed p (started from the last solution),
     bisection on the number of unstable complex eigenvalues, then Brent's method on
@@ -157,8 +174,10 @@ def hopf_in_parameter(problem, u_guess, p_lo: float, p_hi: float, *, n_eig: int 
     a, b = float(p_lo), float(p_hi)
     na, nb = complex_unstable(at(a)[1], im_tol), complex_unstable(at(b)[1], im_tol)
     if na == nb:
-        raise ValueError(f"no Hopf point between {problem.param_name}={a:g} and {b:g} "
-                         f"({na} unstable complex eigenvalues at both ends)")
+        raise ValueError(
+            f"no Hopf point between {problem.param_name}={a:g} and {b:g} "
+            f"({na} unstable complex eigenvalues at both ends)"
+        )
     width0 = b - a
     while b - a > 1e-3 * width0:
         m = 0.5 * (a + b)
@@ -183,7 +202,14 @@ def hopf_in_parameter(problem, u_guess, p_lo: float, p_hi: float, *, n_eig: int 
     else:
         root, tol = 0.5 * (a + b), 0.5 * (b - a)
     u, lam = at(root)
-    return SpecialPoint(kind="hopf", param=float(root), index=-1, norm=problem.measure_norm(u),
-                        frequency=abs(hopf_test(lam, im_tol)[1]),
-                        observables=problem.measure(u, root), tolerance=float(tol),
-                        eigenvalues=np.asarray(lam), u=np.array(u))
+    return SpecialPoint(
+        kind="hopf",
+        param=float(root),
+        index=-1,
+        norm=problem.measure_norm(u),
+        frequency=abs(hopf_test(lam, im_tol)[1]),
+        observables=problem.measure(u, root),
+        tolerance=float(tol),
+        eigenvalues=np.asarray(lam),
+        u=np.array(u),
+    )

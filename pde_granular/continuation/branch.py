@@ -40,9 +40,15 @@ class SpecialPoint:
     u: np.ndarray | None = None
 
     def to_dict(self) -> dict:
-        d = {"kind": self.kind, "param": self.param, "index": self.index, "norm": self.norm,
-             "frequency": self.frequency, "observables": dict(self.observables),
-             "tolerance": self.tolerance}
+        d = {
+            "kind": self.kind,
+            "param": self.param,
+            "index": self.index,
+            "norm": self.norm,
+            "frequency": self.frequency,
+            "observables": dict(self.observables),
+            "tolerance": self.tolerance,
+        }
         if self.eigenvalues is not None:
             lam = np.asarray(self.eigenvalues)
             d["eigenvalues_real"] = lam.real.tolist()
@@ -98,15 +104,20 @@ class Branch:
     # ------------------------------------------------------------------ I/O
     def to_dict(self, *, states: bool = False) -> dict:
         lam = np.asarray(self.eigenvalues)
-        d = {"param_name": self.param_name, "param": np.asarray(self.param).tolist(),
-             "norm": np.asarray(self.norm).tolist(),
-             "observables": {k: np.asarray(v).tolist() for k, v in self.observables.items()},
-             "stable": self.stable.tolist(), "n_unstable": np.asarray(self.n_unstable).tolist(),
-             "tangent_p": np.asarray(self.tangent_p).tolist(),
-             "leading_eigenvalue_real": lam[:, 0].real.tolist() if lam.size else [],
-             "leading_eigenvalue_imag": lam[:, 0].imag.tolist() if lam.size else [],
-             "special": [s.to_dict() for s in self.special],
-             "info": self.info, "stop_reason": self.stop_reason}
+        d = {
+            "param_name": self.param_name,
+            "param": np.asarray(self.param).tolist(),
+            "norm": np.asarray(self.norm).tolist(),
+            "observables": {k: np.asarray(v).tolist() for k, v in self.observables.items()},
+            "stable": self.stable.tolist(),
+            "n_unstable": np.asarray(self.n_unstable).tolist(),
+            "tangent_p": np.asarray(self.tangent_p).tolist(),
+            "leading_eigenvalue_real": lam[:, 0].real.tolist() if lam.size else [],
+            "leading_eigenvalue_imag": lam[:, 0].imag.tolist() if lam.size else [],
+            "special": [s.to_dict() for s in self.special],
+            "info": self.info,
+            "stop_reason": self.stop_reason,
+        }
         if states and self.states is not None:
             d["states"] = np.asarray(self.states).tolist()
         return d
@@ -155,19 +166,32 @@ class Branch:
             for key in sorted(g["special"]):
                 gi = g["special"][key]
                 meta = json.loads(gi.attrs["meta"])
-                special.append(SpecialPoint(
-                    kind=meta["kind"], param=meta["param"], index=meta["index"],
-                    norm=meta["norm"], frequency=meta["frequency"],
-                    observables=meta["observables"], tolerance=meta["tolerance"],
-                    eigenvalues=gi["eigenvalues"][()] if "eigenvalues" in gi else None,
-                    u=gi["u"][()] if "u" in gi else None))
-            return cls(param_name=str(g.attrs["param_name"]), param=g["param"][()],
-                       norm=g["norm"][()],
-                       observables={k: g["observables"][k][()] for k in g["observables"]},
-                       eigenvalues=g["eigenvalues"][()], n_unstable=g["n_unstable"][()],
-                       tangent_p=g["tangent_p"][()], special=special,
-                       states=g["states"][()] if "states" in g else None,
-                       info=json.loads(g.attrs["info"]), stop_reason=str(g.attrs["stop_reason"]))
+                special.append(
+                    SpecialPoint(
+                        kind=meta["kind"],
+                        param=meta["param"],
+                        index=meta["index"],
+                        norm=meta["norm"],
+                        frequency=meta["frequency"],
+                        observables=meta["observables"],
+                        tolerance=meta["tolerance"],
+                        eigenvalues=gi["eigenvalues"][()] if "eigenvalues" in gi else None,
+                        u=gi["u"][()] if "u" in gi else None,
+                    )
+                )
+            return cls(
+                param_name=str(g.attrs["param_name"]),
+                param=g["param"][()],
+                norm=g["norm"][()],
+                observables={k: g["observables"][k][()] for k in g["observables"]},
+                eigenvalues=g["eigenvalues"][()],
+                n_unstable=g["n_unstable"][()],
+                tangent_p=g["tangent_p"][()],
+                special=special,
+                states=g["states"][()] if "states" in g else None,
+                info=json.loads(g.attrs["info"]),
+                stop_reason=str(g.attrs["stop_reason"]),
+            )
 
 
 def _json_default(obj):

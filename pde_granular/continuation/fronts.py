@@ -17,8 +17,9 @@ from .branch import Branch, SpecialPoint
 __all__ = ["front_branch"]
 
 
-def front_branch(alpha: float, beta: float, *, delta0: float | None = None,
-                 h0: float | None = None, **kw) -> Branch:
+def front_branch(
+    alpha: float, beta: float, *, delta0: float | None = None, h0: float | None = None, **kw
+) -> Branch:
     """The branch of uphill fronts and its fold, from
     :func:`~pde_granular.theory.travelling_front.uphill_front_existence_limit` (SciPy's
     BVP solver continued in V; the fold refined by parabolas on finer V grids).
@@ -36,21 +37,37 @@ def front_branch(alpha: float, beta: float, *, delta0: float | None = None,
     V, vals = (np.asarray(a, float) for a in lim["branch"])
     key = lim["unknown"]
     i = int(np.argmin(vals))
-    fold = SpecialPoint(kind="fold", param=float(lim["value"]), index=max(i - 1, 0),
-                        norm=float(lim["V0"]),
-                        observables={"V": float(lim["V0"]), "V0_error": float(lim["V0_error"])},
-                        tolerance=float(lim["value_error"]))
+    fold = SpecialPoint(
+        kind="fold",
+        param=float(lim["value"]),
+        index=max(i - 1, 0),
+        norm=float(lim["V0"]),
+        observables={"V": float(lim["V0"]), "V0_error": float(lim["V0_error"])},
+        tolerance=float(lim["value_error"]),
+    )
     tp = np.gradient(vals) if vals.size > 1 else np.zeros_like(vals)
     fixed = {"delta0": delta0} if delta0 is not None else {"h0": h0}
-    return Branch(param_name=key, param=vals, norm=V, observables={"V": V},
-                  eigenvalues=np.full((vals.size, 1), np.nan + 0j),
-                  n_unstable=np.full(vals.size, -1), tangent_p=-np.sign(tp) if vals.size else tp,
-                  special=[fold],
-                  info={"description": f"uphill travelling fronts (A-h model, alpha={alpha:g}, "
-                                       f"beta={beta:g}, {key} unknown), parametrised by V",
-                        "alpha": alpha, "beta": beta, **fixed,
-                        "refinement_change": lim["refinement_change"],
-                        "domain_change": lim["domain_change"],
-                        "V0": float(lim["V0"]), "V0_error": float(lim["V0_error"])},
-                  stop_reason="passed the minimum of the unknown" if math.isfinite(lim["value"])
-                  else "no fold")
+    return Branch(
+        param_name=key,
+        param=vals,
+        norm=V,
+        observables={"V": V},
+        eigenvalues=np.full((vals.size, 1), np.nan + 0j),
+        n_unstable=np.full(vals.size, -1),
+        tangent_p=-np.sign(tp) if vals.size else tp,
+        special=[fold],
+        info={
+            "description": f"uphill travelling fronts (A-h model, alpha={alpha:g}, "
+            f"beta={beta:g}, {key} unknown), parametrised by V",
+            "alpha": alpha,
+            "beta": beta,
+            **fixed,
+            "refinement_change": lim["refinement_change"],
+            "domain_change": lim["domain_change"],
+            "V0": float(lim["V0"]),
+            "V0_error": float(lim["V0_error"]),
+        },
+        stop_reason="passed the minimum of the unknown"
+        if math.isfinite(lim["value"])
+        else "no fold",
+    )

@@ -31,9 +31,9 @@ def color_columns(pattern) -> np.ndarray:
     n = A.shape[1]
     colors = np.full(n, -1, dtype=np.int64)
     for j in range(n):
-        rows = A.indices[A.indptr[j]:A.indptr[j + 1]]
+        rows = A.indices[A.indptr[j] : A.indptr[j + 1]]
         if rows.size:
-            neigh = np.concatenate([R.indices[R.indptr[r]:R.indptr[r + 1]] for r in rows])
+            neigh = np.concatenate([R.indices[R.indptr[r] : R.indptr[r + 1]] for r in rows])
             used = set(colors[neigh].tolist())
         else:
             used = set()

@@ -28,8 +28,16 @@ def solve_sparse(A, b):
     return spla.splu(A).solve(np.asarray(b, float))
 
 
-def newton(problem, u0, p, *, tol: float = 1e-10, xtol: float = 1e-12, maxiter: int = 30,
-           damping: bool = True) -> NewtonResult:
+def newton(
+    problem,
+    u0,
+    p,
+    *,
+    tol: float = 1e-10,
+    xtol: float = 1e-12,
+    maxiter: int = 30,
+    damping: bool = True,
+) -> NewtonResult:
     """Solve F(u; p) = 0 from `u0` at fixed `p`.
 
     Converged when ‖F‖∞ ≤ tol·(1 + ‖F(u0)‖∞ scale ignored) — i.e. ‖F‖∞ ≤ tol — or the
@@ -57,6 +65,9 @@ def newton(problem, u0, p, *, tol: float = 1e-10, xtol: float = 1e-12, maxiter: 
                 break
             lam *= 0.5
         u, f, r = un, fn, rn
-        if float(np.max(np.abs(lam * du))) <= xtol * (1.0 + float(np.max(np.abs(u)))) and r <= 1e3 * tol:
+        if (
+            float(np.max(np.abs(lam * du))) <= xtol * (1.0 + float(np.max(np.abs(u))))
+            and r <= 1e3 * tol
+        ):
             return NewtonResult(u, True, k, r)
     return NewtonResult(u, r <= tol, maxiter, r, "" if r <= tol else "no convergence")

@@ -47,8 +47,17 @@ from scipy.optimize import brentq
 from ..errors import ParameterError
 from .branch import Branch, SpecialPoint
 
-__all__ = ["FlowResult", "OrbitSettings", "PeriodicOrbit", "Shooting", "floquet",
-           "hopf_start", "orbit_branch_dict", "orbit_continuation", "shoot"]
+__all__ = [
+    "FlowResult",
+    "OrbitSettings",
+    "PeriodicOrbit",
+    "Shooting",
+    "floquet",
+    "hopf_start",
+    "orbit_branch_dict",
+    "orbit_continuation",
+    "shoot",
+]
 
 
 @dataclasses.dataclass
@@ -116,9 +125,17 @@ class Shooting:
         substeps: Magnus steps per solver step
     """
 
-    def __init__(self, problem, *, method: str = "BDF", rtol: float = 1e-9,
-                 atol: float = 1e-9, n_samples: int = 200, variational: str = "magnus",
-                 substeps: int = 1):
+    def __init__(
+        self,
+        problem,
+        *,
+        method: str = "BDF",
+        rtol: float = 1e-9,
+        atol: float = 1e-9,
+        n_samples: int = 200,
+        variational: str = "magnus",
+        substeps: int = 1,
+    ):
         if not 0 < rtol < 1 or not atol > 0:
             raise ParameterError(f"need 0 < rtol < 1 and atol > 0 (rtol={rtol!r}, atol={atol!r})")
         if variational not in ("magnus", "augmented"):
@@ -146,8 +163,16 @@ class Shooting:
         t_eval = np.linspace(0.0, T, self.n_samples + 1)
         kw = dict(jac=lambda t, y: pb.J(y, p)) if implicit else {}
         with np.errstate(over="ignore", invalid="ignore"):
-            sol = solve_ivp(lambda t, y: pb.F(y, p), (0.0, float(T)), u0, method=self.method,
-                            rtol=self.rtol, atol=self.atol, dense_output=variational, **kw)
+            sol = solve_ivp(
+                lambda t, y: pb.F(y, p),
+                (0.0, float(T)),
+                u0,
+                method=self.method,
+                rtol=self.rtol,
+                atol=self.atol,
+                dense_output=variational,
+                **kw,
+            )
         self.nflows += 1
         if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
             raise FloatingPointError(f"integration failed at p={p:.8g}, T={T:.6g}: {sol.message}")
@@ -155,7 +180,11 @@ class Shooting:
         M = dp = None
         if variational:
             M, dp = self._magnus(sol, p)
-        Y = sol.sol(t_eval) if variational else np.array([np.interp(t_eval, sol.t, row) for row in sol.y])
+        Y = (
+            sol.sol(t_eval)
+            if variational
+            else np.array([np.interp(t_eval, sol.t, row) for row in sol.y])
+        )
         Y[:, 0], Y[:, -1] = u0, yT
         return FlowResult(yT=yT, M=M, dp=dp, fT=pb.F(yT, p), t=t_eval, y=Y, nfev=int(sol.nfev))
 
@@ -173,8 +202,13 @@ class Shooting:
         A2 = np.zeros((n + 1, n + 1))
         ts = sol.t
         if self.substeps > 1:
-            ts = np.concatenate([np.linspace(a, b, self.substeps, endpoint=False)
-                                 for a, b in itertools.pairwise(ts)] + [ts[-1:]])
+            ts = np.concatenate(
+                [
+                    np.linspace(a, b, self.substeps, endpoint=False)
+                    for a, b in itertools.pairwise(ts)
+                ]
+                + [ts[-1:]]
+            )
         for a, b in itertools.pairwise(ts):
             h = b - a
             if h <= 0:
@@ -215,16 +249,31 @@ class Shooting:
         Z0 = np.concatenate([u0, P0.ravel()])
         kw = dict(jac=jac) if implicit else {}
         with np.errstate(over="ignore", invalid="ignore"):
-            sol = solve_ivp(rhs, (0.0, float(T)), Z0, method=self.method, rtol=self.rtol,
-                            atol=self.atol, t_eval=t_eval, **kw)
+            sol = solve_ivp(
+                rhs,
+                (0.0, float(T)),
+                Z0,
+                method=self.method,
+                rtol=self.rtol,
+                atol=self.atol,
+                t_eval=t_eval,
+                **kw,
+            )
         self.nflows += 1
         if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
             raise FloatingPointError(f"integration failed at p={p:.8g}, T={T:.6g}: {sol.message}")
         ZT = sol.y[:, -1]
         yT = ZT[:n]
         P = ZT[n:].reshape(n + 1, n).T
-        return FlowResult(yT=yT, M=P[:, :n].copy(), dp=P[:, n].copy(), fT=pb.F(yT, p),
-                          t=sol.t, y=sol.y[:n], nfev=int(sol.nfev))
+        return FlowResult(
+            yT=yT,
+            M=P[:, :n].copy(),
+            dp=P[:, n].copy(),
+            fT=pb.F(yT, p),
+            t=sol.t,
+            y=sol.y[:n],
+            nfev=int(sol.nfev),
+        )
 
 
 # ====================================================================== continuation
@@ -258,7 +307,9 @@ class _OrbitStepper:
         self.pb = shooting.pb
         self.s = s
         n = self.pb.n
-        self.w = np.concatenate([np.full(n, 1.0 / n), [1.0 / T_scale**2, 1.0 / self.pb.param_scale**2]])
+        self.w = np.concatenate(
+            [np.full(n, 1.0 / n), [1.0 / T_scale**2, 1.0 / self.pb.param_scale**2]]
+        )
 
     def dot(self, a, b) -> float:
         return float(np.sum(self.w * a * b))
@@ -347,15 +398,29 @@ def hopf_start(problem, hopf, *, u=None, p=None, omega=None):
     omega = float(lam[k].imag)
     v = V[:, k]
     # phase φ maximising |Re(e^{iφ} v)|: a ⊥ b there
-    aa, bb, ab = float(np.dot(v.real, v.real)), float(np.dot(v.imag, v.imag)), float(np.dot(v.real, v.imag))
+    aa, bb, ab = (
+        float(np.dot(v.real, v.real)),
+        float(np.dot(v.imag, v.imag)),
+        float(np.dot(v.real, v.imag)),
+    )
     phi = 0.5 * math.atan2(-2 * ab, aa - bb)
     v = v * np.exp(1j * phi)
     return u, float(p), omega, v.real.copy(), v.imag.copy()
 
 
-def orbit_continuation(problem, hopf=None, *, u=None, p=None, omega=None, direction: int = 0,
-                       shooting: Shooting | None = None, settings: OrbitSettings | None = None,
-                       start_orbit: PeriodicOrbit | None = None, **overrides) -> Branch:
+def orbit_continuation(
+    problem,
+    hopf=None,
+    *,
+    u=None,
+    p=None,
+    omega=None,
+    direction: int = 0,
+    shooting: Shooting | None = None,
+    settings: OrbitSettings | None = None,
+    start_orbit: PeriodicOrbit | None = None,
+    **overrides,
+) -> Branch:
     """Continue the periodic orbits born at a Hopf point (or through `start_orbit`).
 
     `hopf`: a SpecialPoint of kind "hopf" (from a steady continuation), or u/p/omega.
@@ -396,8 +461,10 @@ def orbit_continuation(problem, hopf=None, *, u=None, p=None, omega=None, direct
         ref = (y_pred, pb.F(y_pred, pH))
         X, GX, fl, ok, _ = st.correct(X0, t0, eps, ref)
         if not ok:
-            raise RuntimeError(f"no periodic orbit of amplitude {eps:g} found next to the Hopf "
-                               f"point {pb.param_name}={pH:.8g} (reduce `amplitude`)")
+            raise RuntimeError(
+                f"no periodic orbit of amplitude {eps:g} found next to the Hopf "
+                f"point {pb.param_name}={pH:.8g} (reduce `amplitude`)"
+            )
         tX = st.tangent(GX, t0, pb.F(X[:n], X[-1]))
         if direction and np.sign(tX[-1]) != direction:
             tX = -tX
@@ -416,9 +483,16 @@ def orbit_continuation(problem, hopf=None, *, u=None, p=None, omega=None, direct
 
     def make_orbit(X, fl):
         lam, k, nun = floquet(fl.M, pb.F(X[:n], X[-1]), s.floquet_tol)
-        return PeriodicOrbit(u0=X[:n].copy(), T=float(X[n]), p=float(X[-1]), multipliers=lam,
-                             trivial=k, n_unstable=nun,
-                             residual=float(np.max(np.abs(fl.yT - X[:n]))), flow=fl)
+        return PeriodicOrbit(
+            u0=X[:n].copy(),
+            T=float(X[n]),
+            p=float(X[-1]),
+            multipliers=lam,
+            trivial=k,
+            n_unstable=nun,
+            residual=float(np.max(np.abs(fl.yT - X[:n]))),
+            flow=fl,
+        )
 
     orbits = [make_orbit(X, fl)]
     tps = [float(tX[-1])]
@@ -437,8 +511,9 @@ def orbit_continuation(problem, hopf=None, *, u=None, p=None, omega=None, direct
                 tn = st.tangent(GXn, t0, pb.F(Xn[:n], Xn[-1]))
                 d = Xn - X0 - ds * t0
                 dist = math.sqrt(st.dot(d, d))
-                if (st.dot(tn, t0) >= math.cos(s.max_angle) and dist <= s.max_correction * ds) \
-                        or ds <= s.ds_min:
+                if (
+                    st.dot(tn, t0) >= math.cos(s.max_angle) and dist <= s.max_correction * ds
+                ) or ds <= s.ds_min:
                     break
                 ok = False
             ds *= 0.5
@@ -448,8 +523,9 @@ def orbit_continuation(problem, hopf=None, *, u=None, p=None, omega=None, direct
             stop = f"orbit corrector failed at {pb.param_name}={X0[-1]:.8g} (ds < ds_min)"
             break
         if t0[-1] * tn[-1] < 0:
-            special.append(_locate_orbit_fold(st, X0, t0, ds, ref, len(orbits) - 1, make_orbit,
-                                              GX_cur))
+            special.append(
+                _locate_orbit_fold(st, X0, t0, ds, ref, len(orbits) - 1, make_orbit, GX_cur)
+            )
             since_fold = 0
         orbits.append(make_orbit(Xn, fln))
         tps.append(float(tn[-1]))
@@ -466,8 +542,11 @@ def orbit_continuation(problem, hopf=None, *, u=None, p=None, omega=None, direct
             stop = f"period {Xn[n]:.6g} > T_max={s.T_max:g}"
             break
         if since_fold is not None:
-            if s.stop_after_folds and len(special) >= s.stop_after_folds \
-                    and since_fold >= s.steps_after_fold:
+            if (
+                s.stop_after_folds
+                and len(special) >= s.stop_after_folds
+                and since_fold >= s.steps_after_fold
+            ):
                 stop = f"{len(special)} orbit fold(s) found"
                 break
             since_fold += 1
@@ -498,16 +577,30 @@ def _orbit_branch(pb, orbits, tps, special, stop, s, pH, sh):
         amps.append(a)
         obs.append(ob)
     names = list(obs[0]) if obs else ["period"]
-    info = {"description": f"periodic orbits (shooting) of: {pb.description}",
-            "n": pb.n, "hopf_param": pH, "method": sh.method, "rtol": sh.rtol,
-            "atol": sh.atol, "newton_tol": s.newton_tol, "flows": sh.nflows,
-            "trivial_multiplier_error": [float(abs(o.multipliers[o.trivial] - 1.0)) for o in orbits]}
-    br = Branch(param_name=pb.param_name, param=np.array([o.p for o in orbits]),
-                norm=np.array(amps), observables={k_: np.array([ob[k_] for ob in obs]) for k_ in names},
-                eigenvalues=eig, n_unstable=np.array([o.n_unstable for o in orbits]),
-                tangent_p=np.array(tps), special=sorted(special, key=lambda q: q.index),
-                states=np.array([np.concatenate([o.u0, [o.T]]) for o in orbits]),
-                info=info, stop_reason=stop)
+    info = {
+        "description": f"periodic orbits (shooting) of: {pb.description}",
+        "n": pb.n,
+        "hopf_param": pH,
+        "method": sh.method,
+        "rtol": sh.rtol,
+        "atol": sh.atol,
+        "newton_tol": s.newton_tol,
+        "flows": sh.nflows,
+        "trivial_multiplier_error": [float(abs(o.multipliers[o.trivial] - 1.0)) for o in orbits],
+    }
+    br = Branch(
+        param_name=pb.param_name,
+        param=np.array([o.p for o in orbits]),
+        norm=np.array(amps),
+        observables={k_: np.array([ob[k_] for ob in obs]) for k_ in names},
+        eigenvalues=eig,
+        n_unstable=np.array([o.n_unstable for o in orbits]),
+        tangent_p=np.array(tps),
+        special=sorted(special, key=lambda q: q.index),
+        states=np.array([np.concatenate([o.u0, [o.T]]) for o in orbits]),
+        info=info,
+        stop_reason=stop,
+    )
     if s.keep_orbits:
         br.info["orbits"] = orbits  # not JSON: removed by orbit_branch_dict
     return br
@@ -540,10 +633,17 @@ def _locate_orbit_fold(st, X0, t0, ds, ref, index, make_orbit, GX0=None) -> Spec
     # p(σ) is extremal at the root: its error is ~ curvature × xtol², below the
     # integration error; report the change of p over the final bracket
     tol = abs(tX[-1]) * xtol + xtol**2
-    return SpecialPoint(kind="orbit-fold", param=float(X[-1]), index=index, norm=amp,
-                        frequency=2 * math.pi / float(X[-2]), observables=obs,
-                        tolerance=float(tol), eigenvalues=np.delete(orb.multipliers, orb.trivial),
-                        u=np.array(X[:-1]))
+    return SpecialPoint(
+        kind="orbit-fold",
+        param=float(X[-1]),
+        index=index,
+        norm=amp,
+        frequency=2 * math.pi / float(X[-2]),
+        observables=obs,
+        tolerance=float(tol),
+        eigenvalues=np.delete(orb.multipliers, orb.trivial),
+        u=np.array(X[:-1]),
+    )
 
 
 def orbit_branch_dict(branch: Branch) -> dict:
@@ -554,13 +654,26 @@ def orbit_branch_dict(branch: Branch) -> dict:
     b2 = dataclasses.replace(branch, info=info)
     d = b2.to_dict()
     if orbits is not None:
-        d["max_abs_multiplier"] = [float(np.max(np.abs(np.delete(o.multipliers, o.trivial))))
-                                   if len(o.multipliers) > 1 else None for o in orbits]
+        d["max_abs_multiplier"] = [
+            float(np.max(np.abs(np.delete(o.multipliers, o.trivial))))
+            if len(o.multipliers) > 1
+            else None
+            for o in orbits
+        ]
     return d
 
 
-def shoot(problem, u0, T, p, *, shooting: Shooting | None = None, tol: float = 1e-8,
-          maxiter: int = 12, floquet_tol: float = 1e-6) -> PeriodicOrbit:
+def shoot(
+    problem,
+    u0,
+    T,
+    p,
+    *,
+    shooting: Shooting | None = None,
+    tol: float = 1e-8,
+    maxiter: int = 12,
+    floquet_tol: float = 1e-6,
+) -> PeriodicOrbit:
     """Newton for the periodic orbit at fixed p from the guess (u0, T) (phase condition
     through the guess). Raises RuntimeError if it does not converge."""
     sh = shooting or Shooting(problem)
@@ -574,8 +687,16 @@ def shoot(problem, u0, T, p, *, shooting: Shooting | None = None, tol: float = 1
         G = np.concatenate([fl.yT - u, [ref[1] @ (u - ref[0])]])
         if float(np.max(np.abs(G))) <= tol:
             lam, k, nun = floquet(fl.M, pb.F(u, p), floquet_tol)
-            return PeriodicOrbit(u0=u, T=T, p=float(p), multipliers=lam, trivial=k,
-                                 n_unstable=nun, residual=float(np.max(np.abs(G[:n]))), flow=fl)
+            return PeriodicOrbit(
+                u0=u,
+                T=T,
+                p=float(p),
+                multipliers=lam,
+                trivial=k,
+                n_unstable=nun,
+                residual=float(np.max(np.abs(G[:n]))),
+                flow=fl,
+            )
         A = np.zeros((n + 1, n + 1))
         A[:n, :n] = fl.M - np.eye(n)
         A[:n, n] = fl.fT
@@ -585,5 +706,7 @@ def shoot(problem, u0, T, p, *, shooting: Shooting | None = None, tol: float = 1
         T = T + d[n]
         if not T > 0:
             break
-    raise RuntimeError(f"shooting did not converge at {pb.param_name}={p:.8g} (|G| = "
-                       f"{float(np.max(np.abs(G))):.3g})")
+    raise RuntimeError(
+        f"shooting did not converge at {pb.param_name}={p:.8g} (|G| = "
+        f"{float(np.max(np.abs(G))):.3g})"
+    )

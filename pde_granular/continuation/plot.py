@@ -15,8 +15,9 @@ __all__ = ["plot_branch"]
 _MARKERS = {"fold": ("rs", "fold"), "hopf": ("k^", "Hopf"), "orbit-fold": ("mD", "orbit fold")}
 
 
-def plot_branch(path_or_branch, out_png, *, y: str = "norm", extra=(), title: str | None = None,
-                dpi: int = 120) -> Path:
+def plot_branch(
+    path_or_branch, out_png, *, y: str = "norm", extra=(), title: str | None = None, dpi: int = 120
+) -> Path:
     """Draw a branch (a Branch, or the path of an HDF5 file written by
     :meth:`Branch.save`) and more branches in `extra` (e.g. the orbit branch beside the
     steady branch, or paths) on one axis; write `out_png` and return its path.
@@ -36,19 +37,28 @@ def plot_branch(path_or_branch, out_png, *, y: str = "norm", extra=(), title: st
     try:
         for k, br in enumerate(branches):
             p = np.asarray(br.param, float)
-            v = np.asarray(br.observables[y] if y != "norm" and y in br.observables else br.norm,
-                           float)
+            v = np.asarray(
+                br.observables[y] if y != "norm" and y in br.observables else br.norm, float
+            )
             nun = np.asarray(br.n_unstable)
             c = f"C{k}"
             name = br.info.get("description", br.param_name) if isinstance(br.info, dict) else ""
             short = (name[:40] + "…") if len(name) > 41 else name
-            for mask, ls, lab in ((nun == 0, "-", "stable"), (nun > 0, "--", "unstable"),
-                                  (nun < 0, ":", "")):
+            for mask, ls, lab in (
+                (nun == 0, "-", "stable"),
+                (nun > 0, "--", "unstable"),
+                (nun < 0, ":", ""),
+            ):
                 if np.any(mask):
                     # keep the line connected across one point of each part
                     m = mask | np.concatenate([mask[1:], [False]])
-                    ax.plot(np.where(m, p, np.nan), np.where(m, v, np.nan), c + ls, lw=1.5,
-                            label=f"{short} {lab}".strip())
+                    ax.plot(
+                        np.where(m, p, np.nan),
+                        np.where(m, v, np.nan),
+                        c + ls,
+                        lw=1.5,
+                        label=f"{short} {lab}".strip(),
+                    )
             for sp_ in br.special:
                 mk, lab = _MARKERS.get(sp_.kind, ("ko", sp_.kind))
                 yv = sp_.norm if y == "norm" else sp_.observables.get(y, np.nan)

@@ -57,7 +57,9 @@ class SteadyProblem:
             self.sparsity = np.ones((self.n, self.n), dtype=bool)
         self.sparsity = sp.csc_matrix(self.sparsity, dtype=bool)
         if self.sparsity.shape != (self.n, self.n):
-            raise ParameterError(f"sparsity has shape {self.sparsity.shape}, expected {(self.n, self.n)}")
+            raise ParameterError(
+                f"sparsity has shape {self.sparsity.shape}, expected {(self.n, self.n)}"
+            )
         if not self.param_scale > 0:
             raise ParameterError(f"param_scale={self.param_scale!r} must be > 0")
 

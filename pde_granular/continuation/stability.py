@@ -25,8 +25,15 @@ def _sort(lam):
     return lam[np.lexsort((-lam.imag, -lam.real))]
 
 
-def leading_eigenvalues(J, k: int = 10, *, sigma=0.0, dense_max: int = DENSE_MAX,
-                        tol: float = 1e-13, method: str = "auto") -> np.ndarray:
+def leading_eigenvalues(
+    J,
+    k: int = 10,
+    *,
+    sigma=0.0,
+    dense_max: int = DENSE_MAX,
+    tol: float = 1e-13,
+    method: str = "auto",
+) -> np.ndarray:
     """The `k` eigenvalues of J nearest the shift(s) `sigma`, sorted by descending real
     part (complex pairs adjacent, positive imaginary part first).
 
@@ -45,11 +52,24 @@ def leading_eigenvalues(J, k: int = 10, *, sigma=0.0, dense_max: int = DENSE_MAX
         shift = s if s != 0 else 1e-9
         A = sp.csc_matrix(J, dtype=complex if s.imag else float)
         try:
-            vals = spla.eigs(A, k=k, sigma=shift if s.imag else shift.real, which="LM",
-                             tol=tol, return_eigenvectors=False)
+            vals = spla.eigs(
+                A,
+                k=k,
+                sigma=shift if s.imag else shift.real,
+                which="LM",
+                tol=tol,
+                return_eigenvectors=False,
+            )
         except (RuntimeError, spla.ArpackNoConvergence):
-            vals = spla.eigs(A, k=k, sigma=(shift * 1.01 + 1e-6) if s.imag else shift.real + 1e-6,
-                             which="LM", tol=tol * 100, maxiter=50 * n, return_eigenvectors=False)
+            vals = spla.eigs(
+                A,
+                k=k,
+                sigma=(shift * 1.01 + 1e-6) if s.imag else shift.real + 1e-6,
+                which="LM",
+                tol=tol * 100,
+                maxiter=50 * n,
+                return_eigenvectors=False,
+            )
         out.append(vals)
     lam = np.concatenate(out)
     if len(out) > 1:  # merge duplicates found by two shifts

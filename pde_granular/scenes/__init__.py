@@ -16,8 +16,14 @@ from .registry import SCENES, RunContext, Scene, get_scene, run_scene, scene
 
 __all__ = ["SCENES", "RunContext", "Scene", "get_scene", "run_scene", "scene", "load_all"]
 
-SCENE_MODULES = ("order_parameter", "stationary_theory", "shallow_chute", "deep_layer", "shear",
-                 "bifurcation")
+SCENE_MODULES = (
+    "order_parameter",
+    "stationary_theory",
+    "shallow_chute",
+    "deep_layer",
+    "shear",
+    "bifurcation",
+)
 
 
 def load_all() -> dict:

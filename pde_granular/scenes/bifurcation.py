@@ -41,8 +41,11 @@ def grid_convergence(values, ratio: float = 2.0) -> dict:
         err = richardson_error(v[-2], v[-1], p, ratio=ratio, safety=SAFETY)
         out.update(order=p, error=err, note="")
     else:
-        out.update(order=None, error=abs(d1) + abs(d2),
-                   note=f"differences {d1:.3g}, {d2:.3g} do not shrink: no asymptotic order")
+        out.update(
+            order=None,
+            error=abs(d1) + abs(d2),
+            note=f"differences {d1:.3g}, {d2:.3g} do not shrink: no asymptotic order",
+        )
     return out
 
 
@@ -66,8 +69,17 @@ def _chute_one(delta, n, h_start, h_check, theory_lower):
     def stop(u, h):
         return "upper branch reached rho == 1" if u[-1] > 1.0 - 1e-4 else None
 
-    br = continuation(pb, u0, h_start, direction=-1, ds=0.1, ds_max=0.5,
-                      p_max=h_start * (1 + 1e-9), max_steps=600, stop=stop)
+    br = continuation(
+        pb,
+        u0,
+        h_start,
+        direction=-1,
+        ds=0.1,
+        ds_max=0.5,
+        p_max=h_start * (1 + 1e-9),
+        max_steps=600,
+        stop=stop,
+    )
     fold = br.first("fold")
     out = {"branch": br, "fold": fold}
     if fold is None:
@@ -88,7 +100,9 @@ def _chute_one(delta, n, h_start, h_check, theory_lower):
             continue
         i = int(np.argmin(np.abs(hs_ - h_check))) + sl.start
         res = newton(pb, br.states[i], h_check, tol=1e-12)
-        out[f"flux_{name}"] = pb.measure(res.u, h_check)["flux_over_mu"] if res.converged else math.nan
+        out[f"flux_{name}"] = (
+            pb.measure(res.u, h_check)["flux_over_mu"] if res.converged else math.nan
+        )
     lam = leading_eigenvalues(pb.J(np.ones(n), h_check), 4, method="dense" if n <= 400 else "auto")
     out["static_eigenvalue"] = float(lam[0].real)
     return out
@@ -102,35 +116,49 @@ def _minimiser_error(delta, rho_s, hs):
     from ..theory import thickness_of_surface_value
 
     e = 1e-3 * min(rho_s, 1.0 - rho_s)
-    hpp = (thickness_of_surface_value(rho_s + e, delta) - 2 * hs
-           + thickness_of_surface_value(rho_s - e, delta)) / e**2
+    hpp = (
+        thickness_of_surface_value(rho_s + e, delta)
+        - 2 * hs
+        + thickness_of_surface_value(rho_s - e, delta)
+    ) / e**2
     return float(max(math.sqrt(2 * 4e-16 * hs / max(abs(hpp), 1e-300)), 1e-11))
 
 
 _CHUTE_COVERAGE = [
     CoveragePoint(dict(delta=0.8), quick=True, floor=1e-9, label="delta=0.8"),
     CoveragePoint(dict(delta=1.5), quick=True, floor=1e-9, label="delta=1.5 (fold below h_c)"),
-    CoveragePoint(dict(delta=0.5 + 1e-3, n=40), quick=True, slow=True, floor=1e-9,
-                  label="delta=1/2+1e-3"),
+    CoveragePoint(
+        dict(delta=0.5 + 1e-3, n=40), quick=True, slow=True, floor=1e-9, label="delta=1/2+1e-3"
+    ),
     CoveragePoint(dict(delta=1.0 - 1e-6), quick=True, floor=1e-9, label="delta=1-1e-6"),
 ]
 
 
-@scene("chute-branch",
-       "stationary OP chute branch at fixed δ continued in h through its fold h_s (discretised PDE)",
-       defaults=dict(delta=0.8, n=40, levels=3, h_start=0.0, h_check=0.0),
-       quick=dict(n=20),
-       figure="Fig. h_j", caption="Thickness h of the stationary flow against J/μ: the lower "
-       "branch is stable, the upper (dashed) unstable; they meet at the existence limit h_s.",
-       paper="h_s from Eq. (hmin); lower branch stable, upper unstable (Sec. III A)",
-       time_dependent=False,
-       limits=dict(delta=Limit(0.5, 2.0, low_inclusive=False, high_inclusive=False,
-                               why="the fold h_s < h_c exists for 1/2 < delta < 2"),
-                   n=Limit(8, 4000, integer=True, why="cells across the layer (coarsest grid)"),
-                   levels=Limit(3, 6, integer=True, why="grids n, 2n, 4n, ... for the order"),
-                   h_start=Limit(0.0, 200.0, why="0 = twice h_s"),
-                   h_check=Limit(0.0, 200.0, why="0 = automatic")),
-       coverage=_CHUTE_COVERAGE)
+@scene(
+    "chute-branch",
+    "stationary OP chute branch at fixed δ continued in h through its fold h_s (discretised PDE)",
+    defaults=dict(delta=0.8, n=40, levels=3, h_start=0.0, h_check=0.0),
+    quick=dict(n=20),
+    figure="Fig. h_j",
+    caption="Thickness h of the stationary flow against J/μ: the lower "
+    "branch is stable, the upper (dashed) unstable; they meet at the existence limit h_s.",
+    paper="h_s from Eq. (hmin); lower branch stable, upper unstable (Sec. III A)",
+    time_dependent=False,
+    limits=dict(
+        delta=Limit(
+            0.5,
+            2.0,
+            low_inclusive=False,
+            high_inclusive=False,
+            why="the fold h_s < h_c exists for 1/2 < delta < 2",
+        ),
+        n=Limit(8, 4000, integer=True, why="cells across the layer (coarsest grid)"),
+        levels=Limit(3, 6, integer=True, why="grids n, 2n, 4n, ... for the order"),
+        h_start=Limit(0.0, 200.0, why="0 = twice h_s"),
+        h_check=Limit(0.0, 200.0, why="0 = automatic"),
+    ),
+    coverage=_CHUTE_COVERAGE,
+)
 def chute_branch(p, ctx):
     """error_estimate: Richardson error of the fold thickness on the finest grid with
     the order measured from the three finest grids (×2); location tolerance ~1e-20."""
@@ -149,22 +177,29 @@ def chute_branch(p, ctx):
         raise ParameterError(f"h_start={h_start:g} must exceed h_s={hs:.6g} (delta={delta:g})")
     h_check = p["h_check"] or (0.5 * (hs + hc) if delta > 1 else 1.3 * hs)
     if not hs < h_check < min(hc, h_start):
-        raise ParameterError(f"h_check={h_check:g} must lie in (h_s, min(h_c, h_start)) = "
-                             f"({hs:.6g}, {min(hc, h_start):.6g})")
+        raise ParameterError(
+            f"h_check={h_check:g} must lie in (h_s, min(h_c, h_start)) = "
+            f"({hs:.6g}, {min(hc, h_start):.6g})"
+        )
     ns = [int(p["n"]) * 2**k for k in range(int(p["levels"]))]
     if h_start / ns[0] > 1.0:
-        raise ParameterError(f"n={ns[0]} too coarse: dz = h_start/n = {h_start / ns[0]:.3g} > 1 "
-                             f"(the model's max_dx); use n >= {math.ceil(h_start)}")
+        raise ParameterError(
+            f"n={ns[0]} too coarse: dz = h_start/n = {h_start / ns[0]:.3g} > 1 "
+            f"(the model's max_dx); use n >= {math.ceil(h_start)}"
+        )
     theory_lower = stationary_profiles(delta, h_start)[0]
     runs = [_chute_one(delta, n, h_start, h_check, theory_lower) for n in ns]
     if any(r["fold"] is None for r in runs):
         missing = [n for n, r in zip(ns, runs) if r["fold"] is None]
-        raise RuntimeError(f"no fold found on the grids n={missing} "
-                           f"(stop: {runs[0]['branch'].stop_reason})")
+        raise RuntimeError(
+            f"no fold found on the grids n={missing} (stop: {runs[0]['branch'].stop_reason})"
+        )
     conv = {
         "fold_h": grid_convergence([r["fold"].param for r in runs]),
         "fold_rho_surface": grid_convergence([r["fold"].observables["rho_surface"] for r in runs]),
-        "fold_flux_over_mu": grid_convergence([r["fold"].observables["flux_over_mu"] for r in runs]),
+        "fold_flux_over_mu": grid_convergence(
+            [r["fold"].observables["flux_over_mu"] for r in runs]
+        ),
         "flux_over_mu_lower": grid_convergence([r["flux_lower"] for r in runs]),
         "static_eigenvalue": grid_convergence([r["static_eigenvalue"] for r in runs]),
     }
@@ -178,20 +213,33 @@ def chute_branch(p, ctx):
     rho_s = float(curve["lower"]["rho_surface"][0])
     ref = {
         "fold_h": (hs, 1e-13 * hs, "theory.existence_thickness (Eq. hmin)"),
-        "fold_rho_surface": (rho_s, _minimiser_error(delta, rho_s, hs),
-                             "theory.flux_thickness_curve (surface value at the fold)"),
-        "fold_flux_over_mu": (float(curve["flux_s"]), 1e-9 * float(curve["flux_s"]),
-                              "theory.flux_thickness_curve (flux_s)"),
-        "flux_over_mu_lower": (float(profs[0].flux_over_mu),
-                               float(profs[0].error_estimate * profs[0].flux_over_mu),
-                               "theory.stationary_profiles (lower branch)"),
-        "static_eigenvalue": (delta - 1.0 - math.pi**2 / (4.0 * h_check**2), 0.0,
-                              "λ = δ − 1 − π²/(4h²) of ρ ≡ 1"),
+        "fold_rho_surface": (
+            rho_s,
+            _minimiser_error(delta, rho_s, hs),
+            "theory.flux_thickness_curve (surface value at the fold)",
+        ),
+        "fold_flux_over_mu": (
+            float(curve["flux_s"]),
+            1e-9 * float(curve["flux_s"]),
+            "theory.flux_thickness_curve (flux_s)",
+        ),
+        "flux_over_mu_lower": (
+            float(profs[0].flux_over_mu),
+            float(profs[0].error_estimate * profs[0].flux_over_mu),
+            "theory.stationary_profiles (lower branch)",
+        ),
+        "static_eigenvalue": (
+            delta - 1.0 - math.pi**2 / (4.0 * h_check**2),
+            0.0,
+            "λ = δ − 1 − π²/(4h²) of ρ ≡ 1",
+        ),
     }
     if has_upper and len(profs) > 1:
-        ref["flux_over_mu_upper"] = (float(profs[1].flux_over_mu),
-                                     float(profs[1].error_estimate * profs[1].flux_over_mu),
-                                     "theory.stationary_profiles (upper branch)")
+        ref["flux_over_mu_upper"] = (
+            float(profs[1].flux_over_mu),
+            float(profs[1].error_estimate * profs[1].flux_over_mu),
+            "theory.stationary_profiles (upper branch)",
+        )
     result = {
         "fold_h": conv["fold_h"]["values"][-1],
         "fold_rho_surface": conv["fold_rho_surface"]["values"][-1],
@@ -199,11 +247,14 @@ def chute_branch(p, ctx):
         "flux_over_mu_lower": conv["flux_over_mu_lower"]["values"][-1],
         "flux_over_mu_upper": conv["flux_over_mu_upper"]["values"][-1] if has_upper else None,
         "static_eigenvalue": conv["static_eigenvalue"]["values"][-1],
-        "h_check": h_check, "h_start": h_start, "grids_n": ns,
+        "h_check": h_check,
+        "h_start": h_start,
+        "grids_n": ns,
         "grid_spacing_at_fold": [r["fold"].param / n for r, n in zip(runs, ns)],
         "convergence": {k: {kk: vv for kk, vv in c.items()} for k, c in conv.items()},
         "measured_order_fold_h": conv["fold_h"]["order"],
-        "fold_h_theory": hs, "h_c": hc if math.isfinite(hc) else None,
+        "fold_h_theory": hs,
+        "h_c": hc if math.isfinite(hc) else None,
         "lower_branch_stable": all(r["lower_stable"] for r in runs),
         "upper_branch_unstable": all(r["upper_unstable_one"] for r in runs),
         "branch": fine["branch"].to_dict(),
@@ -213,13 +264,32 @@ def chute_branch(p, ctx):
     for key, (refv, referr, src) in ref.items():
         err = conv[key]["error"] + (loc_tol if key == "fold_h" else 0.0)
         result[f"{key}_error_estimate"] = err
-        recs.append(check(key, result[key], refv, err, reference_error=referr, source=src,
-                          floor=1e-9 * max(1.0, abs(refv))))
-    stab_reason = "" if (result["lower_branch_stable"] and result["upper_branch_unstable"]) else \
-        "stability along the branch is not lower-stable / upper-one-unstable"
-    recs.append(check("upper_branch_unstable_count", 1.0 if result["upper_branch_unstable"] else 0.0,
-                      1.0, 0.0, source="Sec. III A: lower branch stable, upper unstable",
-                      reason=stab_reason))
+        recs.append(
+            check(
+                key,
+                result[key],
+                refv,
+                err,
+                reference_error=referr,
+                source=src,
+                floor=1e-9 * max(1.0, abs(refv)),
+            )
+        )
+    stab_reason = (
+        ""
+        if (result["lower_branch_stable"] and result["upper_branch_unstable"])
+        else "stability along the branch is not lower-stable / upper-one-unstable"
+    )
+    recs.append(
+        check(
+            "upper_branch_unstable_count",
+            1.0 if result["upper_branch_unstable"] else 0.0,
+            1.0,
+            0.0,
+            source="Sec. III A: lower branch stable, upper unstable",
+            reason=stab_reason,
+        )
+    )
     attach_checks(result, *recs)
     br = fine["branch"]
     fold = fine["fold"]
@@ -228,14 +298,35 @@ def chute_branch(p, ctx):
     def draw(fig, ax):
         J = br.observables["flux_over_mu"]
         st = br.stable
-        ax.plot(np.where(st, J, np.nan), np.where(st, br.param, np.nan), "C0-", label="stable (discrete)")
-        ax.plot(np.where(~st, J, np.nan), np.where(~st, br.param, np.nan), "C0--", label="unstable (discrete)")
+        ax.plot(
+            np.where(st, J, np.nan),
+            np.where(st, br.param, np.nan),
+            "C0-",
+            label="stable (discrete)",
+        )
+        ax.plot(
+            np.where(~st, J, np.nan),
+            np.where(~st, br.param, np.nan),
+            "C0--",
+            label="unstable (discrete)",
+        )
         for part in ("lower", "upper"):
             c = curve.get(part)
             if c is not None:
-                ax.plot(c["flux_over_mu"], c["h"], "k:", lw=1, label="theory" if part == "lower" else None)
-        ax.plot([fold.observables["flux_over_mu"]], [fold.param], "ro", ms=4,
-                label=f"fold h={fold.param:.6f} (h_s={hs:.6f})")
+                ax.plot(
+                    c["flux_over_mu"],
+                    c["h"],
+                    "k:",
+                    lw=1,
+                    label="theory" if part == "lower" else None,
+                )
+        ax.plot(
+            [fold.observables["flux_over_mu"]],
+            [fold.param],
+            "ro",
+            ms=4,
+            label=f"fold h={fold.param:.6f} (h_s={hs:.6f})",
+        )
         ax.set(xlabel="J/μ", ylabel="h", title=f"chute branch, δ={delta:g}, n={ns[-1]}")
         ax.legend(fontsize=7)
 
@@ -256,14 +347,24 @@ def couette_orbit_branch(S0, Gamma, L, dz, W_guess, *, rtol=1e-8, max_steps=40, 
     _, _, start = couette_problem(S0, Gamma, L, dz)
     hl = hopf_in_parameter(pl, to_log(start(W_guess)), W_guess - 0.1, W_guess + 0.1)
     sh = Shooting(pl, rtol=rtol, atol=rtol, n_samples=100)
-    ob = orbit_continuation(pl, hl, shooting=sh, amplitude=0.05, ds=0.05, ds_max=ds_max,
-                            max_steps=max_steps, stop_after_folds=1, steps_after_fold=2,
-                            newton_tol=100 * rtol)
+    ob = orbit_continuation(
+        pl,
+        hl,
+        shooting=sh,
+        amplitude=0.05,
+        ds=0.05,
+        ds_max=ds_max,
+        max_steps=max_steps,
+        stop_after_folds=1,
+        steps_after_fold=2,
+        newton_tol=100 * rtol,
+    )
     return ob, hl
 
 
-def couette_refine_orbit_fold(S0, Gamma, L, dz, fold, coarse_L, coarse_dz, *, rtol=1e-8,
-                              dW=0.02, ds=0.05):
+def couette_refine_orbit_fold(
+    S0, Gamma, L, dz, fold, coarse_L, coarse_dz, *, rtol=1e-8, dW=0.02, ds=0.05
+):
     """The orbit fold on grid (L, dz) from the fold `fold` (SpecialPoint, u = [w, S, T])
     found on the grid (coarse_L, coarse_dz): its orbit interpolated in z (w = ln u is
     smooth), shot at fixed W = W_fold − dW, then continued up in W through the fold.
@@ -280,13 +381,24 @@ def couette_refine_orbit_fold(S0, Gamma, L, dz, fold, coarse_L, coarse_dz, *, rt
     y0 = np.concatenate([w, [fold.u[nc]]])
     sh = Shooting(pl, rtol=rtol, atol=rtol, n_samples=100)
     orb = shoot(pl, y0, fold.u[-1], fold.param - dW, shooting=sh, tol=100 * rtol)
-    ob = orbit_continuation(pl, start_orbit=orb, direction=+1, shooting=sh, ds=ds,
-                            ds_max=0.2, max_steps=30, stop_after_folds=1, steps_after_fold=0,
-                            newton_tol=100 * rtol)
+    ob = orbit_continuation(
+        pl,
+        start_orbit=orb,
+        direction=+1,
+        shooting=sh,
+        ds=ds,
+        ds_max=0.2,
+        max_steps=30,
+        stop_after_folds=1,
+        steps_after_fold=0,
+        newton_tol=100 * rtol,
+    )
     f = ob.first("orbit-fold")
     if f is None:
-        raise RuntimeError(f"no orbit fold found on the grid dz={dz:g}, L={L:g} near "
-                           f"W={fold.param:.6g} (stop: {ob.stop_reason})")
+        raise RuntimeError(
+            f"no orbit fold found on the grid dz={dz:g}, L={L:g} near "
+            f"W={fold.param:.6g} (stop: {ob.stop_reason})"
+        )
     return f
 
 
@@ -294,8 +406,13 @@ _COUETTE_COVERAGE = [
     CoveragePoint(dict(orbit_levels=0), quick=True, floor=1e-4, label="S0=0.1, Gamma=0.01"),
     CoveragePoint(dict(Gamma=1e-3, orbit_levels=0), quick=True, floor=1e-4, label="Gamma=1e-3"),
     CoveragePoint(dict(S0=0.2, orbit_levels=0), quick=True, floor=1e-4, label="S0=0.2"),
-    CoveragePoint(dict(), quick=False, slow=True, floor=1e-4,
-                  label="S0=0.1, Gamma=0.01 with the orbit fold on 3 grids"),
+    CoveragePoint(
+        dict(),
+        quick=False,
+        slow=True,
+        floor=1e-4,
+        label="S0=0.1, Gamma=0.01 with the orbit fold on 3 grids",
+    ),
 ]
 
 #: the time-stepping sweep of the couette-bifurcation scene (dz = 0.25, W step 0.1,
@@ -325,8 +442,13 @@ def _couette_orbits(p, W_H_coarse, S0, Gamma, L):
     # are unstable -> subcritical; on the unstable side (W < W_H) and stable -> super
     first_side = float(ob.param[1] - hl.param) if len(ob) > 1 else float(ob.param[0] - hl.param)
     crit = "subcritical" if first_side > 0 else "supercritical"
-    out = {"orbit_branch": ob, "criticality": crit, "orbit_hopf_W_coarse": hl.param,
-           "first_orbits_unstable": bool(ob.n_unstable[0] >= 1), "orbit_grids_dz": odzs}
+    out = {
+        "orbit_branch": ob,
+        "criticality": crit,
+        "orbit_hopf_W_coarse": hl.param,
+        "first_orbits_unstable": bool(ob.n_unstable[0] >= 1),
+        "orbit_grids_dz": odzs,
+    }
     if f0 is None:
         out["orbit_fold"] = None
         out["orbit_note"] = f"no orbit fold found (stop: {ob.stop_reason})"
@@ -344,44 +466,74 @@ def _couette_orbits(p, W_H_coarse, S0, Gamma, L):
         cW, cT = grid_convergence(Wf), grid_convergence(Tf)
         out.update(conv_W=cW, conv_T=cT, grid_err_W=cW["error"], grid_err_T=cT["error"])
     elif len(Wf) == 2:  # no measured order: the whole last difference (> the error for p > 1)
-        out.update(grid_err_W=abs(Wf[1] - Wf[0]), grid_err_T=abs(Tf[1] - Tf[0]),
-                   orbit_note="two orbit grids: error = last difference, order not measured")
+        out.update(
+            grid_err_W=abs(Wf[1] - Wf[0]),
+            grid_err_T=abs(Tf[1] - Tf[0]),
+            orbit_note="two orbit grids: error = last difference, order not measured",
+        )
     else:
-        out.update(grid_err_W=None, grid_err_T=None,
-                   orbit_note="one orbit grid: no grid error estimate (run with orbit_levels >= 2)")
+        out.update(
+            grid_err_W=None,
+            grid_err_T=None,
+            orbit_note="one orbit grid: no grid error estimate (run with orbit_levels >= 2)",
+        )
     if p["orbit_checks"] and levels >= 1:
         # integration tolerance: the coarsest fold again with rtol/10
         fr = couette_refine_orbit_fold(S0, Gamma, L, odzs[0], f0, L, odzs[0], rtol=rtol / 10)
         # depth of the layer: the whole orbit branch at L·L_factor on the coarsest grid
         obL, _ = couette_orbit_branch(S0, Gamma, L * p["L_factor"], odzs[0], W_H_coarse, rtol=rtol)
         fL = obL.first("orbit-fold")
-        out.update(rtol_err_W=abs(fr.param - f0.param),
-                   rtol_err_T=abs(2 * math.pi / fr.frequency - Tf[0]),
-                   depth_err_W=abs(fL.param - f0.param) if fL else math.nan,
-                   depth_err_T=abs(2 * math.pi / fL.frequency - Tf[0]) if fL else math.nan)
+        out.update(
+            rtol_err_W=abs(fr.param - f0.param),
+            rtol_err_T=abs(2 * math.pi / fr.frequency - Tf[0]),
+            depth_err_W=abs(fL.param - f0.param) if fL else math.nan,
+            depth_err_T=abs(2 * math.pi / fL.frequency - Tf[0]) if fL else math.nan,
+        )
     return out
 
 
-
-@scene("couette-branch", "Couette sliding branch against W: Hopf point W_H and its frequency",
-       defaults=dict(S0=0.1, Gamma=0.01, L=40.0, dz=0.5, levels=3, W_start=5.0, W_min=2.0,
-                     L_factor=1.5, orbit_dz=1.0, orbit_levels=3, orbit_rtol=1e-8,
-                     orbit_checks=True),
-       quick=dict(orbit_levels=1, orbit_checks=False),
-       figure="Fig. bifurc", caption="Sliding branch S(W) with its stability; the Hopf point "
-       "W_H is the lower edge of the bistable range.",
-       paper="subcritical transition; oscillations coexist with sliding for 2.6 < W < 3.6",
-       time_dependent=False,
-       limits=dict(S0=Limit(0.0, 1.0), Gamma=Limit(0.0, 10.0, low_inclusive=False),
-                   L=Limit(10.0, 1000.0), dz=Limit(0.0, 1.0, low_inclusive=False),
-                   levels=Limit(3, 5, integer=True), W_start=Limit(0.5, 50.0),
-                   W_min=Limit(0.1, 50.0), L_factor=Limit(1.0, 4.0, low_inclusive=False),
-                   orbit_dz=Limit(0.0, 2.0, low_inclusive=False,
-                                  why="coarsest grid of the periodic-orbit continuation"),
-                   orbit_levels=Limit(0, 4, integer=True,
-                                      why="orbit grids orbit_dz, orbit_dz/2, ... (0: no orbits)"),
-                   orbit_rtol=Limit(1e-12, 1e-5, why="integration tolerance of the shooting")),
-       coverage=_COUETTE_COVERAGE)
+@scene(
+    "couette-branch",
+    "Couette sliding branch against W: Hopf point W_H and its frequency",
+    defaults=dict(
+        S0=0.1,
+        Gamma=0.01,
+        L=40.0,
+        dz=0.5,
+        levels=3,
+        W_start=5.0,
+        W_min=2.0,
+        L_factor=1.5,
+        orbit_dz=1.0,
+        orbit_levels=3,
+        orbit_rtol=1e-8,
+        orbit_checks=True,
+    ),
+    quick=dict(orbit_levels=1, orbit_checks=False),
+    figure="Fig. bifurc",
+    caption="Sliding branch S(W) with its stability; the Hopf point "
+    "W_H is the lower edge of the bistable range.",
+    paper="subcritical transition; oscillations coexist with sliding for 2.6 < W < 3.6",
+    time_dependent=False,
+    limits=dict(
+        S0=Limit(0.0, 1.0),
+        Gamma=Limit(0.0, 10.0, low_inclusive=False),
+        L=Limit(10.0, 1000.0),
+        dz=Limit(0.0, 1.0, low_inclusive=False),
+        levels=Limit(3, 5, integer=True),
+        W_start=Limit(0.5, 50.0),
+        W_min=Limit(0.1, 50.0),
+        L_factor=Limit(1.0, 4.0, low_inclusive=False),
+        orbit_dz=Limit(
+            0.0, 2.0, low_inclusive=False, why="coarsest grid of the periodic-orbit continuation"
+        ),
+        orbit_levels=Limit(
+            0, 4, integer=True, why="orbit grids orbit_dz, orbit_dz/2, ... (0: no orbits)"
+        ),
+        orbit_rtol=Limit(1e-12, 1e-5, why="integration tolerance of the shooting"),
+    ),
+    coverage=_COUETTE_COVERAGE,
+)
 def couette_branch(p, ctx):
     """error_estimate: Richardson error of W_H in dz (order measured from three grids,
     ×2) plus |W_H(L·L_factor) − W_H(L)| on the coarsest grid (the depth of the layer).
@@ -401,12 +553,22 @@ def couette_branch(p, ctx):
     S0, Gamma, L = p["S0"], p["Gamma"], p["L"]
     dzs = [p["dz"] / 2**k for k in range(int(p["levels"]))]
     pb, _grid, start = couette_problem(S0, Gamma, L, dzs[0])
-    br = continuation(pb, start(p["W_start"]), p["W_start"], direction=-1, ds=0.1, ds_max=0.3,
-                      p_min=p["W_min"], max_steps=400)
+    br = continuation(
+        pb,
+        start(p["W_start"]),
+        p["W_start"],
+        direction=-1,
+        ds=0.1,
+        ds_max=0.3,
+        p_min=p["W_min"],
+        max_steps=400,
+    )
     hopfs = br.points("hopf")
     if not hopfs:
-        raise RuntimeError(f"no Hopf point on the sliding branch between W={p['W_min']:g} and "
-                           f"{p['W_start']:g} (stop: {br.stop_reason})")
+        raise RuntimeError(
+            f"no Hopf point on the sliding branch between W={p['W_min']:g} and "
+            f"{p['W_start']:g} (stop: {br.stop_reason})"
+        )
     h0 = max(hopfs, key=lambda s: s.param)
     Ws, freqs, tols = [h0.param], [h0.frequency], [h0.tolerance]
     for dz in dzs[1:]:
@@ -425,65 +587,103 @@ def couette_branch(p, ctx):
 
     W_ref = hopf_point(S0, Gamma, L=L, dz=dzs[0], W_bracket=(Ws[0] - 0.2, Ws[0] + 0.2))
     result = {
-        "hopf_W": Ws[-1], "hopf_frequency": freqs[-1], "hopf_period": 2 * math.pi / freqs[-1],
-        "hopf_W_error_estimate": err_W, "hopf_frequency_error_estimate": err_f,
-        "hopf_W_coarsest": Ws[0], "hopf_W_depth_check": hL.param,
-        "grids_dz": dzs, "convergence": {"hopf_W": cW, "hopf_frequency": cf},
+        "hopf_W": Ws[-1],
+        "hopf_frequency": freqs[-1],
+        "hopf_period": 2 * math.pi / freqs[-1],
+        "hopf_W_error_estimate": err_W,
+        "hopf_frequency_error_estimate": err_f,
+        "hopf_W_coarsest": Ws[0],
+        "hopf_W_depth_check": hL.param,
+        "grids_dz": dzs,
+        "convergence": {"hopf_W": cW, "hopf_frequency": cf},
         "measured_order_hopf_W": cW["order"],
         "stress_at_hopf": h0.observables["S"],
         "bistable_window": None,
         "bistable_window_note": "orbits not computed (orbit_levels=0); the lower edge is hopf_W "
-                                "(the steady branch is stable for W > W_H); paper: 2.6–3.6",
+        "(the steady branch is stable for W > W_H); paper: 2.6–3.6",
         "W_bistable_paper": [2.6, 3.6],
         "branch": br.to_dict(),
         "error_estimate": err_W,
     }
-    recs = [check("hopf_W_coarsest", Ws[0], W_ref, tols[0], reference_error=1e-4,
-                  source="scenes.shear.hopf_point (same grid; brentq xtol 1e-4)", floor=1e-4)]
+    recs = [
+        check(
+            "hopf_W_coarsest",
+            Ws[0],
+            W_ref,
+            tols[0],
+            reference_error=1e-4,
+            source="scenes.shear.hopf_point (same grid; brentq xtol 1e-4)",
+            floor=1e-4,
+        )
+    ]
     orb = None
     if int(p["orbit_levels"]) > 0:
         orb = _couette_orbits(p, Ws[0], S0, Gamma, L)
         fold = orb.get("orbit_fold")
-        result.update(criticality=orb["criticality"],
-                      first_orbits_unstable=orb["first_orbits_unstable"],
-                      orbit_grids_dz=orb["orbit_grids_dz"],
-                      orbit_branch=orbit_branch_dict(orb["orbit_branch"]))
+        result.update(
+            criticality=orb["criticality"],
+            first_orbits_unstable=orb["first_orbits_unstable"],
+            orbit_grids_dz=orb["orbit_grids_dz"],
+            orbit_branch=orbit_branch_dict(orb["orbit_branch"]),
+        )
         if fold is not None:
             Wf, Tf = orb["orbit_fold_W_grids"], orb["orbit_fold_period_grids"]
             extra = [orb.get(k, 0.0) for k in ("rtol_err_W", "depth_err_W")]
-            err_fold = (orb["grid_err_W"] + sum(extra) + fold.tolerance
-                        if orb["grid_err_W"] is not None else None)
-            err_T = (orb["grid_err_T"] + orb.get("rtol_err_T", 0.0) + orb.get("depth_err_T", 0.0)
-                     if orb["grid_err_T"] is not None else None)
+            err_fold = (
+                orb["grid_err_W"] + sum(extra) + fold.tolerance
+                if orb["grid_err_W"] is not None
+                else None
+            )
+            err_T = (
+                orb["grid_err_T"] + orb.get("rtol_err_T", 0.0) + orb.get("depth_err_T", 0.0)
+                if orb["grid_err_T"] is not None
+                else None
+            )
             result.update(
-                orbit_fold_W=Wf[-1], orbit_fold_W_error_estimate=err_fold,
-                orbit_fold_period=Tf[-1], orbit_fold_period_error_estimate=err_T,
-                orbit_fold_W_grids=Wf, orbit_fold_period_grids=Tf,
+                orbit_fold_W=Wf[-1],
+                orbit_fold_W_error_estimate=err_fold,
+                orbit_fold_period=Tf[-1],
+                orbit_fold_period_error_estimate=err_T,
+                orbit_fold_W_grids=Wf,
+                orbit_fold_period_grids=Tf,
                 orbit_fold_convergence={"W": orb.get("conv_W"), "period": orb.get("conv_T")},
                 measured_order_orbit_fold_W=(orb.get("conv_W") or {}).get("order"),
-                orbit_fold_error_parts={k: orb.get(k) for k in ("grid_err_W", "rtol_err_W",
-                                                               "depth_err_W")},
+                orbit_fold_error_parts={
+                    k: orb.get(k) for k in ("grid_err_W", "rtol_err_W", "depth_err_W")
+                },
                 bistable_window=[Ws[-1], Wf[-1]],
                 bistable_window_error=[err_W, err_fold],
                 bistable_window_note="[W_H, W_fold]: the sliding state is stable for W > W_H; "
-                                     "the subcritical Hopf point sheds unstable orbits that "
-                                     "turn at the fold W_fold into the stable stick-slip cycle",
-                W_bistable_sweep={"low": list(_SWEEP_LOW_RANGE), "high": _SWEEP_HIGH,
-                                  "high_error": _SWEEP_HIGH_ERR})
+                "the subcritical Hopf point sheds unstable orbits that "
+                "turn at the fold W_fold into the stable stick-slip cycle",
+                W_bistable_sweep={
+                    "low": list(_SWEEP_LOW_RANGE),
+                    "high": _SWEEP_HIGH,
+                    "high_error": _SWEEP_HIGH_ERR,
+                },
+            )
             reason = "" if err_fold is not None else orb.get("orbit_note", "no grid error")
-            recs.append(check("orbit_fold_W_vs_sweep", Wf[-1], _SWEEP_HIGH,
-                              err_fold if err_fold is not None else 0.0,
-                              reference_error=_SWEEP_HIGH_ERR,
-                              source="couette-bifurcation sweep (dz=0.25, W step 0.1: "
-                                     "stick-slip at 3.6, decaying at 3.7)",
-                              reason=reason, floor=1e-4))
+            recs.append(
+                check(
+                    "orbit_fold_W_vs_sweep",
+                    Wf[-1],
+                    _SWEEP_HIGH,
+                    err_fold if err_fold is not None else 0.0,
+                    reference_error=_SWEEP_HIGH_ERR,
+                    source="couette-bifurcation sweep (dz=0.25, W step 0.1: "
+                    "stick-slip at 3.6, decaying at 3.7)",
+                    reason=reason,
+                    floor=1e-4,
+                )
+            )
         else:
             result["bistable_window_note"] = orb.get("orbit_note")
     attach_checks(result, *recs)
     result["branch_file"] = _save_branch(ctx, br, "couette_branch.h5")
     if orb is not None:
-        result["orbit_branch_file"] = _save_branch(ctx, _strip_orbits(orb["orbit_branch"]),
-                                                   "couette_orbit_branch.h5")
+        result["orbit_branch_file"] = _save_branch(
+            ctx, _strip_orbits(orb["orbit_branch"]), "couette_orbit_branch.h5"
+        )
 
     def draw(fig, ax):
         st = br.stable
@@ -497,13 +697,25 @@ def couette_branch(p, ctx):
             ost = ob.stable
             for key_, lab_ in (("S_max", "orbit S max"), ("S_min", "orbit S min")):
                 v_ = ob.observables[key_]
-                ax.plot(np.where(ost, ob.param, np.nan), np.where(ost, v_, np.nan), "C2-",
-                        label=f"stable {lab_}" if key_ == "S_max" else None)
-                ax.plot(np.where(~ost, ob.param, np.nan), np.where(~ost, v_, np.nan), "C1--",
-                        label=f"unstable {lab_}" if key_ == "S_max" else None)
+                ax.plot(
+                    np.where(ost, ob.param, np.nan),
+                    np.where(ost, v_, np.nan),
+                    "C2-",
+                    label=f"stable {lab_}" if key_ == "S_max" else None,
+                )
+                ax.plot(
+                    np.where(~ost, ob.param, np.nan),
+                    np.where(~ost, v_, np.nan),
+                    "C1--",
+                    label=f"unstable {lab_}" if key_ == "S_max" else None,
+                )
             if orb.get("orbit_fold") is not None:
-                ax.axvline(orb["orbit_fold_W_grids"][-1], color="m", ls=":",
-                           label=f"orbit fold W={orb['orbit_fold_W_grids'][-1]:.5f}")
+                ax.axvline(
+                    orb["orbit_fold_W_grids"][-1],
+                    color="m",
+                    ls=":",
+                    label=f"orbit fold W={orb['orbit_fold_W_grids'][-1]:.5f}",
+                )
         ax.set(xlabel="W", ylabel="S (sliding state)", title=f"Couette S0={S0:g}, Γ={Gamma:g}")
         ax.legend(fontsize=7)
 
@@ -523,36 +735,62 @@ def _detect_drum_hopf(s0, dx, kw, omega_start=0.5, omega_min=1e-4):
     if not r0.converged:
         raise RuntimeError(f"no steady drum flow found at omega={omega_start:g}, s0={s0:g}")
 
-    br = continuation(pb, r0.u, omega_start, direction=-1, ds=0.1, ds_max=0.5,
-                      p_min=omega_min, max_steps=300, stop_after_special=1)
+    br = continuation(
+        pb,
+        r0.u,
+        omega_start,
+        direction=-1,
+        ds=0.1,
+        ds_max=0.5,
+        p_min=omega_min,
+        max_steps=300,
+        stop_after_special=1,
+    )
     hopfs = br.points("hopf")
     if not hopfs:
         raise RuntimeError(f"no Hopf point for s0={s0:g} in [{omega_min:g}, {omega_start:g}]")
     return max(h.param for h in hopfs)
 
 
-@scene("drum-branch", "drum steady flow against Ω: Hopf point Ω_c (loss of steady flow) and "
-       "its frequency; Ω_c(s0)",
-       defaults=dict(s0=100.0, mu=0.2, beta=3.15, zeta0=0.2, dx=0.5, dx_detect=2.0, levels=3,
-                     omega_start=0.08, omega_min=0.01, s0_scan=[50.0, 100.0, 200.0],
-                     zeta0_scan=[0.1, 0.2, 0.4]),
-       quick=dict(s0_scan=[], zeta0_scan=[]),
-       figure="Fig. drum2", caption="Steady drum flow z0(0) against Ω with its stability; below "
-       "the Hopf point Ω_c the steady flow is unstable (avalanches).",
-       paper="hysteretic transition between avalanches (low Ω) and steady flow; profiles shown "
-             "at Ω = 0.004–0.005, s0 = 100",
-       time_dependent=False,
-       limits=dict(s0=Limit(10.0, 1000.0), mu=Limit(0.0, 10.0, low_inclusive=False),
-                   beta=Limit(0.0, 100.0, low_inclusive=False),
-                   zeta0=Limit(0.0, 10.0, low_inclusive=False),
-                   dx=Limit(0.0, 5.0, low_inclusive=False),
-                   dx_detect=Limit(0.0, 5.0, low_inclusive=False),
-                   levels=Limit(3, 5, integer=True),
-                   omega_start=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
-                   omega_min=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
-                   s0_scan=Limit(10.0, 1000.0),
-                   zeta0_scan=Limit(0.0, 10.0, low_inclusive=False,
-                                    why="wall-friction coefficients of the Ω_c(ζ0) scan")))
+@scene(
+    "drum-branch",
+    "drum steady flow against Ω: Hopf point Ω_c (loss of steady flow) and its frequency; Ω_c(s0)",
+    defaults=dict(
+        s0=100.0,
+        mu=0.2,
+        beta=3.15,
+        zeta0=0.2,
+        dx=0.5,
+        dx_detect=2.0,
+        levels=3,
+        omega_start=0.08,
+        omega_min=0.01,
+        s0_scan=[50.0, 100.0, 200.0],
+        zeta0_scan=[0.1, 0.2, 0.4],
+    ),
+    quick=dict(s0_scan=[], zeta0_scan=[]),
+    figure="Fig. drum2",
+    caption="Steady drum flow z0(0) against Ω with its stability; below "
+    "the Hopf point Ω_c the steady flow is unstable (avalanches).",
+    paper="hysteretic transition between avalanches (low Ω) and steady flow; profiles shown "
+    "at Ω = 0.004–0.005, s0 = 100",
+    time_dependent=False,
+    limits=dict(
+        s0=Limit(10.0, 1000.0),
+        mu=Limit(0.0, 10.0, low_inclusive=False),
+        beta=Limit(0.0, 100.0, low_inclusive=False),
+        zeta0=Limit(0.0, 10.0, low_inclusive=False),
+        dx=Limit(0.0, 5.0, low_inclusive=False),
+        dx_detect=Limit(0.0, 5.0, low_inclusive=False),
+        levels=Limit(3, 5, integer=True),
+        omega_start=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
+        omega_min=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
+        s0_scan=Limit(10.0, 1000.0),
+        zeta0_scan=Limit(
+            0.0, 10.0, low_inclusive=False, why="wall-friction coefficients of the Ω_c(ζ0) scan"
+        ),
+    ),
+)
 def drum_branch(p, ctx):
     """The branch is continued on the grid dx_detect (Hopf points detected there), Ω_c is
     then refined on dx, dx/2, dx/4 (Newton at fixed Ω, Brent on Re λ).
@@ -567,7 +805,9 @@ def drum_branch(p, ctx):
     from ..continuation.stability import leading_eigenvalues
 
     if not p["omega_min"] < p["omega_start"]:
-        raise ParameterError(f"need omega_min={p['omega_min']:g} < omega_start={p['omega_start']:g}")
+        raise ParameterError(
+            f"need omega_min={p['omega_min']:g} < omega_start={p['omega_start']:g}"
+        )
     kw = dict(mu=p["mu"], beta=p["beta"], zeta0=p["zeta0"])
     dxs = [p["dx"] / 2**k for k in range(int(p["levels"]))]
     pb, _grid, start = drum_problem(s0=p["s0"], dx=p["dx_detect"], **kw)
@@ -576,12 +816,22 @@ def drum_branch(p, ctx):
     r0 = newton(pb, start(p["omega_start"]), p["omega_start"])
     if not r0.converged:
         raise RuntimeError(f"no steady drum flow found at omega={p['omega_start']:g}")
-    br = continuation(pb, r0.u, p["omega_start"], direction=-1, ds=0.05, ds_max=0.3,
-                      p_min=p["omega_min"], max_steps=300)
+    br = continuation(
+        pb,
+        r0.u,
+        p["omega_start"],
+        direction=-1,
+        ds=0.05,
+        ds_max=0.3,
+        p_min=p["omega_min"],
+        max_steps=300,
+    )
     hopfs = br.points("hopf")
     if not hopfs:
-        raise RuntimeError(f"no Hopf point on the steady branch for omega in "
-                           f"[{p['omega_min']:g}, {p['omega_start']:g}] (stop: {br.stop_reason})")
+        raise RuntimeError(
+            f"no Hopf point on the steady branch for omega in "
+            f"[{p['omega_min']:g}, {p['omega_start']:g}] (stop: {br.stop_reason})"
+        )
     h0 = max(hopfs, key=lambda s: s.param)
     # the shift-invert eigenvalues see only the k nearest 0: check the full spectrum at
     # the Hopf point on the coarsest grid (no other eigenvalue in the right half plane)
@@ -592,8 +842,7 @@ def drum_branch(p, ctx):
 
     def refine(s0, dx, om_guess):
         pbf, _, startf = drum_problem(s0=s0, dx=dx, **kw)
-        return hopf_in_parameter(pbf, startf(om_guess), 0.8 * om_guess, 1.25 * om_guess,
-                                 keep="hi")
+        return hopf_in_parameter(pbf, startf(om_guess), 0.8 * om_guess, 1.25 * om_guess, keep="hi")
 
     for dx in dxs:
         hp = refine(p["s0"], dx, om[-1] if om else h0.param)
@@ -601,13 +850,18 @@ def drum_branch(p, ctx):
     c_om, c_fr = grid_convergence(om), grid_convergence(fr)
     err_om = c_om["error"] + max(tol)
     result = {
-        "hopf_omega": om[-1], "hopf_frequency": fr[-1], "hopf_period": 2 * math.pi / fr[-1],
+        "hopf_omega": om[-1],
+        "hopf_frequency": fr[-1],
+        "hopf_period": 2 * math.pi / fr[-1],
         "hopf_omega_error_estimate": err_om,
         "hopf_frequency_error_estimate": c_fr["error"] + 1e-9,
-        "grids_dx": dxs, "convergence": {"hopf_omega": c_om, "hopf_frequency": c_fr},
+        "grids_dx": dxs,
+        "convergence": {"hopf_omega": c_om, "hopf_frequency": c_fr},
         "measured_order_hopf_omega": c_om["order"],
         "z0_center_at_hopf": h0.observables["z0_center"],
-        "max_real_other_eigenvalues_at_hopf": float(lam_others.real.max()) if lam_others.size else None,
+        "max_real_other_eigenvalues_at_hopf": float(lam_others.real.max())
+        if lam_others.size
+        else None,
         "hopf_points_detect_grid": [s.param for s in hopfs],
         "hopf_omega_detect_grid": h0.param,
         "branch": br.to_dict(),
@@ -621,8 +875,15 @@ def drum_branch(p, ctx):
             a = refine(s0, p["dx"], guess)
             b = refine(s0, p["dx"] / 2, a.param)
             err = richardson_error(a.param, b.param, order, safety=SAFETY)
-            scan.append({"s0": s0, "hopf_omega": b.param, "hopf_omega_coarse": a.param,
-                         "hopf_frequency": b.frequency, "error_estimate": err})
+            scan.append(
+                {
+                    "s0": s0,
+                    "hopf_omega": b.param,
+                    "hopf_omega_coarse": a.param,
+                    "hopf_frequency": b.frequency,
+                    "error_estimate": err,
+                }
+            )
         except (ValueError, RuntimeError) as e:
             scan.append({"s0": s0, "hopf_omega": None, "error": str(e)})
     result["hopf_omega_vs_s0"] = scan
@@ -634,8 +895,9 @@ def drum_branch(p, ctx):
 
             def refine_z(dx, om_guess, kz=kz):
                 pbf, _, startf = drum_problem(s0=p["s0"], dx=dx, **kz)
-                return hopf_in_parameter(pbf, startf(om_guess), 0.8 * om_guess,
-                                         1.25 * om_guess, keep="hi")
+                return hopf_in_parameter(
+                    pbf, startf(om_guess), 0.8 * om_guess, 1.25 * om_guess, keep="hi"
+                )
 
             a = refine_z(p["dx"], guess)
             b = refine_z(p["dx"] / 2, a.param)
@@ -644,11 +906,20 @@ def drum_branch(p, ctx):
             # times larger means the bisection found different crossings on the two grids
             # (several complex pairs cross close together, e.g. ζ0 = 0.1)
             ok = abs(a.param - b.param) <= 10 * abs(om[0] - om[1])
-            zscan.append({"zeta0": float(z0), "hopf_omega": b.param, "hopf_omega_coarse": a.param,
-                          "hopf_frequency": b.frequency, "error_estimate": err,
-                          "grid_consistent": bool(ok),
-                          "note": "" if ok else "the two grids found different Hopf crossings: "
-                                                "the largest-Omega one is undetermined"})
+            zscan.append(
+                {
+                    "zeta0": float(z0),
+                    "hopf_omega": b.param,
+                    "hopf_omega_coarse": a.param,
+                    "hopf_frequency": b.frequency,
+                    "error_estimate": err,
+                    "grid_consistent": bool(ok),
+                    "note": ""
+                    if ok
+                    else "the two grids found different Hopf crossings: "
+                    "the largest-Omega one is undetermined",
+                }
+            )
         except (ValueError, RuntimeError) as e:
             zscan.append({"zeta0": float(z0), "hopf_omega": None, "error": str(e)})
     result["hopf_omega_vs_zeta0"] = zscan
@@ -657,7 +928,12 @@ def drum_branch(p, ctx):
     def draw(fig, ax):
         st = br.stable
         z = br.observables["z0_center"]
-        ax.plot(np.where(st, br.param, np.nan), np.where(st, z, np.nan), "C0-", label="stable steady flow")
+        ax.plot(
+            np.where(st, br.param, np.nan),
+            np.where(st, z, np.nan),
+            "C0-",
+            label="stable steady flow",
+        )
         ax.plot(np.where(~st, br.param, np.nan), np.where(~st, z, np.nan), "C3--", label="unstable")
         ax.axvline(om[-1], color="k", ls=":", label=f"Hopf Ω_c={om[-1]:.5f}")
         ax.set(xlabel="Ω", ylabel="z0(s=0)", xscale="log", title=f"drum s0={p['s0']:g}")

@@ -32,12 +32,25 @@ from ..deep_layer import DeepLayerPDE
 from ..errors import ParameterError
 from ..rotating_drum import RotatingDrumPDE, hopf_threshold, steady_from_theory
 from ..runner import initial_state_or, run_info, simulate
-from ..theory.drum import (cube_root_profile, steady_delta, steady_drum_bvp, steady_drum_flux,
-                           steady_drum_profile)
+from ..theory.drum import (
+    cube_root_profile,
+    steady_delta,
+    steady_drum_bvp,
+    steady_drum_flux,
+    steady_drum_profile,
+)
 from .registry import CoveragePoint, Limit, scene
 
-__all__ = ["run_drum", "drum_state", "drum_tracker", "classify_drum", "rotation_time",
-           "steady_drum_checks", "wall_corrected_flux", "wake_trend"]
+__all__ = [
+    "run_drum",
+    "drum_state",
+    "drum_tracker",
+    "classify_drum",
+    "rotation_time",
+    "steady_drum_checks",
+    "wall_corrected_flux",
+    "wake_trend",
+]
 
 SOLVER = "deep-layer-euler"
 
@@ -45,6 +58,7 @@ SOLVER = "deep-layer-euler"
 # ---------------------------------------------------------------------------------------
 # deep-avalanche
 # ---------------------------------------------------------------------------------------
+
 
 class _WakeTracker:
     """δ and z0 averaged over the middle 60 % of the fluidized region (z0 > level) and
@@ -64,8 +78,9 @@ class _WakeTracker:
         i0, i1 = on[0], on[-1]
         m = (i1 - i0) // 5
         mid = slice(i0 + m, i1 - m + 1)
-        self.rows.append((float(t), float(np.mean(d[mid])), float(np.mean(z0[mid])),
-                          float(x[i0]), float(x[i1])))
+        self.rows.append(
+            (float(t), float(np.mean(d[mid])), float(np.mean(z0[mid])), float(x[i0]), float(x[i1]))
+        )
 
     def arrays(self):
         a = np.array(self.rows, float).reshape(-1, 5)
@@ -79,30 +94,51 @@ def _run_deep(p, dx, ctx=None, store=False):
 
     eq = DeepLayerPDE(mu=p["mu"], beta=p["beta"], convection=p["convection"])
     grid = eq.make_grid(p["L"], dx)
-    state = eq.initial_state(grid, delta0=p["delta0"], z0_background=p["z0_background"],
-                             bump_amplitude=p["bump_amplitude"], bump_x=p["bump_x"],
-                             bump_width=p["bump_width"])
+    state = eq.initial_state(
+        grid,
+        delta0=p["delta0"],
+        z0_background=p["z0_background"],
+        bump_amplitude=p["bump_amplitude"],
+        bump_x=p["bump_x"],
+        bump_width=p["bump_width"],
+    )
     interval = p["sample_interval"]
     up = FrontTracker(p["front_level"], field=0, which="first", interrupts=interval)
     down = FrontTracker(p["front_level"], field=0, which="last", interrupts=interval)
     wake = _WakeTracker(p["front_level"])
     frames = []
-    snap = CallbackTracker(lambda s, t: frames.append((t, s.copy())),
-                           interrupts=p["t_end"] / max(p["n_profiles"] - 1, 1))
-    final, info = simulate(eq, state, p["t_end"], dt=p["dt"], solver=SOLVER,
-                           trackers=[up, down, snap, CallbackTracker(wake.add, interrupts=interval)],
-                           storage=ctx.out if (store and ctx is not None) else None,
-                           info=run_info(ctx.scene_name if ctx else "deep-avalanche", p),
-                           quiet=True if ctx is None else ctx.quiet)
+    snap = CallbackTracker(
+        lambda s, t: frames.append((t, s.copy())),
+        interrupts=p["t_end"] / max(p["n_profiles"] - 1, 1),
+    )
+    final, info = simulate(
+        eq,
+        state,
+        p["t_end"],
+        dt=p["dt"],
+        solver=SOLVER,
+        trackers=[up, down, snap, CallbackTracker(wake.add, interrupts=interval)],
+        storage=ctx.out if (store and ctx is not None) else None,
+        info=run_info(ctx.scene_name if ctx else "deep-avalanche", p),
+        quiet=True if ctx is None else ctx.quiet,
+    )
     t_min = p["t_end"] * p["fit_after"]
     v_up, e_up = up.speed(fit_fraction=1.0, t_min=t_min)
     v_down, e_down = down.speed(fit_fraction=1.0, t_min=t_min)
     x = grid.axes_coords[0]
     w = wake.arrays()
-    return {"eq": eq, "final": final, "frames": frames, "v_up": -v_up, "v_down": v_down,
-            "fit_err": max(e_up, e_down), "x": x, "wake": w,
-            "wake_final": float(w["delta"][-1]) if w["t"].size else math.nan,
-            "clipped": float(np.sum(info.get("solver", {}).get("post_step_data", [0.0])))}
+    return {
+        "eq": eq,
+        "final": final,
+        "frames": frames,
+        "v_up": -v_up,
+        "v_down": v_down,
+        "fit_err": max(e_up, e_down),
+        "x": x,
+        "wake": w,
+        "wake_final": float(w["delta"][-1]) if w["t"].size else math.nan,
+        "clipped": float(np.sum(info.get("solver", {}).get("post_step_data", [0.0]))),
+    }
 
 
 #: changes of δ_w below this over a trend spacing count as a plateau (coarse grids, dx = 2,
@@ -146,10 +182,14 @@ def wake_trend(t, delta, spacing):
             # a plateau with small non-monotone changes: the limit is the last value, its
             # error the changes over the last two spacings
             return float(y[-1]), float(steps.sum()), slope, ""
-        return (math.nan, math.nan, slope,
-                f"δ_w(t) is not converging geometrically over the last {2 * spacing:g} time units "
-                f"(ratios of successive changes {r1:.3g}, {r2:.3g}; slope {slope:.3g} at the end): "
-                "run longer")
+        return (
+            math.nan,
+            math.nan,
+            slope,
+            f"δ_w(t) is not converging geometrically over the last {2 * spacing:g} time units "
+            f"(ratios of successive changes {r1:.3g}, {r2:.3g}; slope {slope:.3g} at the end): "
+            "run longer",
+        )
     err = max(abs(far - near), abs(near - d[-1]))
     return near, err, slope, ""
 
@@ -170,27 +210,49 @@ _DEEP_LIMITS = dict(
     fit_after=Limit(0.0, 1.0, high_inclusive=False, why="fraction of the run before the fits"),
     n_profiles=Limit(2, 1000, integer=True, why="number of stored profiles"),
     check_dx_factor=Limit(0.0, 4.0, low_inclusive=False, why="check-run grid factor ≠ 1"),
-    trend_spacing=Limit(0.0, 0.5, low_inclusive=False, why="fraction of t_end between the "
-                        "samples of the wake extrapolation"),
+    trend_spacing=Limit(
+        0.0,
+        0.5,
+        low_inclusive=False,
+        why="fraction of t_end between the samples of the wake extrapolation",
+    ),
 )
 
 
-@scene("deep-avalanche",
-       "Avalanche in a deep layer, Eqs. (z0),(delta): uphill/downhill fronts, wake slope",
-       defaults=dict(delta0=0.75, mu=0.2, beta=3.15, L=1000.0, dx=0.5, dt=0.05, t_end=90.0,
-                     bump_x=480.0, bump_amplitude=5.0, bump_width=20.0, z0_background=1e-6,
-                     front_level=1.0, convection="G1", sample_interval=0.5, fit_after=0.3,
-                     n_profiles=7, check_dx_factor=2.0, trend_spacing=0.1),
-       quick=dict(dx=1.0, t_end=90.0, check_dx_factor=2.0),
-       figure="Fig. deep_aval",
-       caption="Evolution of a free surface profile during an avalanche within a simplified "
-               "model (z0),(delta) for δ0=0.75, μ=0.2, β=3.15 [...]. In the wake of the "
-               "avalanche the slope of the free surface is reduced and approaches the "
-               "equilibrium value 1/2.",
-       paper="Avalanche from a localized perturbation at x=480 propagates both uphill and "
-             "downhill; in the wake the slope approaches the equilibrium value 1/2 "
-             "(no front speeds given).",
-       limits=_DEEP_LIMITS)
+@scene(
+    "deep-avalanche",
+    "Avalanche in a deep layer, Eqs. (z0),(delta): uphill/downhill fronts, wake slope",
+    defaults=dict(
+        delta0=0.75,
+        mu=0.2,
+        beta=3.15,
+        L=1000.0,
+        dx=0.5,
+        dt=0.05,
+        t_end=90.0,
+        bump_x=480.0,
+        bump_amplitude=5.0,
+        bump_width=20.0,
+        z0_background=1e-6,
+        front_level=1.0,
+        convection="G1",
+        sample_interval=0.5,
+        fit_after=0.3,
+        n_profiles=7,
+        check_dx_factor=2.0,
+        trend_spacing=0.1,
+    ),
+    quick=dict(dx=1.0, t_end=90.0, check_dx_factor=2.0),
+    figure="Fig. deep_aval",
+    caption="Evolution of a free surface profile during an avalanche within a simplified "
+    "model (z0),(delta) for δ0=0.75, μ=0.2, β=3.15 [...]. In the wake of the "
+    "avalanche the slope of the free surface is reduced and approaches the "
+    "equilibrium value 1/2.",
+    paper="Avalanche from a localized perturbation at x=480 propagates both uphill and "
+    "downhill; in the wake the slope approaches the equilibrium value 1/2 "
+    "(no front speeds given).",
+    limits=_DEEP_LIMITS,
+)
 def deep_avalanche(p, ctx):
     """Both fronts are followed at the level z0 = front_level; speeds are straight-line
     fits after fit_after·t_end (the fronts accelerate slowly as z0 grows behind them:
@@ -213,8 +275,9 @@ def deep_avalanche(p, ctx):
     if p["convection"] not in ("G1", "definition", "none"):
         raise ParameterError(f"convection={p['convection']!r} must be 'G1', 'definition' or 'none'")
     if p["dx"] > p["L"] / 20 or p["dx"] * p["check_dx_factor"] > p["L"] / 20:
-        raise ParameterError(f"dx={p['dx']:g} (and check_dx_factor·dx) must be ≤ L/20 = "
-                             f"{p['L'] / 20:g}")
+        raise ParameterError(
+            f"dx={p['dx']:g} (and check_dx_factor·dx) must be ≤ L/20 = {p['L'] / 20:g}"
+        )
     if p["sample_interval"] > p["t_end"] / 10:
         raise ParameterError(f"sample_interval={p['sample_interval']:g} must be ≤ t_end/10")
     r = _run_deep(p, p["dx"], ctx, store=True)
@@ -224,8 +287,12 @@ def deep_avalanche(p, ctx):
     w, w2 = r["wake"], r2["wake"]
     x0, x1 = float(r["x"][0]), float(r["x"][-1])
     reason = ""
-    if w["t"].size and (w["x_first"].min() <= x0 + 10 * p["dx"] or w["x_last"].max() >= x1 - 10 * p["dx"]):
-        reason = "a front reached an end of the chute: the wake is no longer that of a free avalanche"
+    if w["t"].size and (
+        w["x_first"].min() <= x0 + 10 * p["dx"] or w["x_last"].max() >= x1 - 10 * p["dx"]
+    ):
+        reason = (
+            "a front reached an end of the chute: the wake is no longer that of a free avalanche"
+        )
     lim, lim_err, slope, why = wake_trend(w["t"], w["delta"], spacing)
     lim2, lim_err2, _, why2 = wake_trend(w2["t"], w2["delta"], spacing)
     # the overshoot: the largest δ_w after its first minimum (the initial collapse); the
@@ -233,13 +300,18 @@ def deep_avalanche(p, ctx):
     i_min = int(np.argmin(w["delta"])) if w["t"].size else 0
     i_peak = i_min + int(np.argmax(w["delta"][i_min:])) if w["t"].size else 0
     if w["t"].size and w["t"][i_peak] > w["t"][-1] - 2 * spacing:
-        why = (f"δ_w(t) has not passed its overshoot (maximum {w['delta'][i_peak]:.3g} at "
-               f"t = {w['t'][i_peak]:.3g}, within the last {2 * spacing:g} time units): run longer")
+        why = (
+            f"δ_w(t) has not passed its overshoot (maximum {w['delta'][i_peak]:.3g} at "
+            f"t = {w['t'][i_peak]:.3g}, within the last {2 * spacing:g} time units): run longer"
+        )
     reason = reason or why or why2
     f = p["check_dx_factor"]
     if math.isfinite(lim) and math.isfinite(lim2):
-        grid = (richardson_error(lim, lim2, 1.0, ratio=1.0 / f, of="coarse") if f < 1
-                else richardson_error(lim2, lim, 1.0, ratio=f, of="fine"))
+        grid = (
+            richardson_error(lim, lim2, 1.0, ratio=1.0 / f, of="coarse")
+            if f < 1
+            else richardson_error(lim2, lim, 1.0, ratio=f, of="fine")
+        )
     else:
         grid = math.nan
     lim_total = lim_err + grid
@@ -247,36 +319,60 @@ def deep_avalanche(p, ctx):
     tail = w["t"] >= w["t"][-1] - spacing if w["t"].size else np.zeros(0, bool)
     growth = float(np.polyfit(w["t"][tail], w["z0"][tail], 1)[0]) if tail.sum() > 2 else math.nan
     growth_F = math.sqrt(2.0) * (w["delta"][-1] - 0.5) if w["t"].size else math.nan
-    expl = (f"in this model the wake slope does not relax to ½: after its overshoot "
-            f"(δ_w max {w['delta'][i_peak]:.3g} at t = {w['t'][i_peak]:.3g}) δ_w(t) settles at "
-            f"{lim:.4g} ± {lim_total:.2g} (slope {slope:.2g} at t_end), where the fluidized depth "
-            f"grows uniformly at dz0/dt = {growth:.4g} ≈ √2(δ_w − ½) = {growth_F:.4g} (large-z0 "
-            f"limit of F, Eq. Fz) and a uniform z0 leaves δ unchanged (∂x² f = 0). The paper's "
-            f"'approaches 1/2' holds only as the reduction from δ0 = {p['delta0']:g} toward ½"
-            if w["t"].size else "")
+    expl = (
+        f"in this model the wake slope does not relax to ½: after its overshoot "
+        f"(δ_w max {w['delta'][i_peak]:.3g} at t = {w['t'][i_peak]:.3g}) δ_w(t) settles at "
+        f"{lim:.4g} ± {lim_total:.2g} (slope {slope:.2g} at t_end), where the fluidized depth "
+        f"grows uniformly at dz0/dt = {growth:.4g} ≈ √2(δ_w − ½) = {growth_F:.4g} (large-z0 "
+        f"limit of F, Eq. Fz) and a uniform z0 leaves δ unchanged (∂x² f = 0). The paper's "
+        f"'approaches 1/2' holds only as the reduction from δ0 = {p['delta0']:g} toward ½"
+        if w["t"].size
+        else ""
+    )
     if not abs(lim - 0.5) > lim_total:
         expl = ""
-    rec = check("wake_delta_limit", lim, 0.5, lim_total, units="",
-                source="paper (Fig. deep_aval caption): 'approaches the equilibrium value 1/2' "
-                       "(δ of F(z0, δ) = 0 for z0 → ∞)",
-                reason=reason, explanation=expl)
+    rec = check(
+        "wake_delta_limit",
+        lim,
+        0.5,
+        lim_total,
+        units="",
+        source="paper (Fig. deep_aval caption): 'approaches the equilibrium value 1/2' "
+        "(δ of F(z0, δ) = 0 for z0 → ∞)",
+        reason=reason,
+        explanation=expl,
+    )
     z0 = r["final"][0].data
     step = max(1, w["t"].size // 200)
-    res = {"uphill_front_speed": r["v_up"], "downhill_front_speed": r["v_down"],
-           "wake_delta": r["wake_final"], "wake_delta_check": r2["wake_final"],
-           "wake_delta_limit": lim, "wake_delta_limit_error": lim_total,
-           "wake_delta_limit_check": lim2, "wake_delta_slope_end": slope,
-           "wake_delta_max": float(w["delta"][i_peak]) if w["t"].size else math.nan,
-           "wake_delta_series": {"t": w["t"][::step], "delta": w["delta"][::step],
-                                 "z0": w["z0"][::step]},
-           "wake_depth_growth_rate": growth, "wake_growth_rate_from_F": growth_F,
-           "uphill_front_speed_check": r2["v_up"], "downhill_front_speed_check": r2["v_down"],
-           "check_dx": p["dx"] * p["check_dx_factor"], "z0_max_final": float(z0.max()),
-           "z0_clipped": r["clipped"], "front_speed_spread": r["fit_err"],
-           "error_estimate": err}
+    res = {
+        "uphill_front_speed": r["v_up"],
+        "downhill_front_speed": r["v_down"],
+        "wake_delta": r["wake_final"],
+        "wake_delta_check": r2["wake_final"],
+        "wake_delta_limit": lim,
+        "wake_delta_limit_error": lim_total,
+        "wake_delta_limit_check": lim2,
+        "wake_delta_slope_end": slope,
+        "wake_delta_max": float(w["delta"][i_peak]) if w["t"].size else math.nan,
+        "wake_delta_series": {
+            "t": w["t"][::step],
+            "delta": w["delta"][::step],
+            "z0": w["z0"][::step],
+        },
+        "wake_depth_growth_rate": growth,
+        "wake_growth_rate_from_F": growth_F,
+        "uphill_front_speed_check": r2["v_up"],
+        "downhill_front_speed_check": r2["v_down"],
+        "check_dx": p["dx"] * p["check_dx_factor"],
+        "z0_max_final": float(z0.max()),
+        "z0_clipped": r["clipped"],
+        "front_speed_spread": r["fit_err"],
+        "error_estimate": err,
+    }
     attach_checks(res, rec)
-    ctx.save_figure("deep_aval.png", lambda fig, axes: _draw_deep(axes, r, p), nrows=3,
-                    figsize=(7, 9))
+    ctx.save_figure(
+        "deep_aval.png", lambda fig, axes: _draw_deep(axes, r, p), nrows=3, figsize=(7, 9)
+    )
     return res
 
 
@@ -296,8 +392,11 @@ def _draw_deep(axes, r, p):
         ax2.plot(x, h, lw=1)
     ax1.set_xlabel("$x_*$")
     ax1.set_ylabel("$z_*$")
-    ax1.set_title(f"free surface, rotated by φ={math.degrees(phi):.1f}° "
-                  f"(δ0={p['delta0']}, μ={p['mu']}, β={p['beta']})", fontsize=9)
+    ax1.set_title(
+        f"free surface, rotated by φ={math.degrees(phi):.1f}° "
+        f"(δ0={p['delta0']}, μ={p['mu']}, β={p['beta']})",
+        fontsize=9,
+    )
     ax1.legend(fontsize=7)
     ax2.set_xlabel("x (along the chute, downhill →)")
     ax2.set_ylabel("h(x,t) − h(0,t)  [∂x h = −(δ−δ0)/β]")
@@ -325,6 +424,7 @@ PERIOD_TOL = 0.5
 #: grid error is estimated with p = min(order measured on dx, f·dx, f²·dx; STEADY_ORDER).
 STEADY_ORDER = 1.0
 
+
 def drum_state(eq: RotatingDrumPDE, dx: float, init: str = "theory"):
     """Initial drum state: ``"theory"`` = the steady profile of Eq. (jj) with δ from
     F(z0, δ) = 0; ``"rest"`` = δ = 0.9, z0 = 1e-3 cos(πs/2s0)."""
@@ -342,10 +442,18 @@ def drum_state(eq: RotatingDrumPDE, dx: float, init: str = "theory"):
 
 
 def _drum_eq(p, omega):
-    return RotatingDrumPDE(omega=omega, mu=p["mu"], beta=p["beta"], s0=p["s0"],
-                           zeta0=p["zeta0"], regularization=p["regularization"],
-                           convection=p["convection"], noise=p["noise"], seed=p["seed"],
-                           noise_dt=p["dt"] if p["noise"] > 0 else None)
+    return RotatingDrumPDE(
+        omega=omega,
+        mu=p["mu"],
+        beta=p["beta"],
+        s0=p["s0"],
+        zeta0=p["zeta0"],
+        regularization=p["regularization"],
+        convection=p["convection"],
+        noise=p["noise"],
+        seed=p["seed"],
+        noise_dt=p["dt"] if p["noise"] > 0 else None,
+    )
 
 
 def _delta_center(state) -> float:
@@ -358,21 +466,29 @@ def drum_tracker(p):
     """DrumHysteresisTracker of z0(0, t) that also records δ(0, t) (``delta_center``)."""
     from trackers import DrumHysteresisTracker
 
-    return DrumHysteresisTracker(threshold=p["avalanche_threshold"],
-                                 interrupts=p["sample_interval"],
-                                 aux={"delta_center": _delta_center})
+    return DrumHysteresisTracker(
+        threshold=p["avalanche_threshold"],
+        interrupts=p["sample_interval"],
+        aux={"delta_center": _delta_center},
+    )
 
 
-def run_drum(eq, state, t_start, t_end, p, ctx=None, store=False, extra_trackers=(),
-             tracker=None):
+def run_drum(eq, state, t_start, t_end, p, ctx=None, store=False, extra_trackers=(), tracker=None):
     """Run the drum from `state` over [t_start, t_end] with a DrumHysteresisTracker
     (a new one from :func:`drum_tracker`, or `tracker`); returns (final, tracker)."""
     tr = tracker if tracker is not None else drum_tracker(p)
-    final, info = simulate(eq, state, t_end, t_start=t_start, dt=p["dt"], solver=SOLVER,
-                           trackers=[tr, *extra_trackers],
-                           storage=ctx.out if (store and ctx is not None) else None,
-                           info=run_info(ctx.scene_name if ctx else "drum", p),
-                           quiet=True if ctx is None else ctx.quiet)
+    final, info = simulate(
+        eq,
+        state,
+        t_end,
+        t_start=t_start,
+        dt=p["dt"],
+        solver=SOLVER,
+        trackers=[tr, *extra_trackers],
+        storage=ctx.out if (store and ctx is not None) else None,
+        info=run_info(ctx.scene_name if ctx else "drum", p),
+        quiet=True if ctx is None else ctx.quiet,
+    )
     return final, tr
 
 
@@ -425,15 +541,19 @@ def classify_drum(eq, tr, final, t_min: float = -math.inf) -> tuple:
     steady, newton = eq.steady_state(final)
     if not newton["converged"]:
         verdict.label = "undetermined"
-        verdict.reason = (f"flat over the end of the run, but Newton found no discrete steady "
-                          f"state near it (residual {newton['residual']:.2g})")
+        verdict.reason = (
+            f"flat over the end of the run, but Newton found no discrete steady "
+            f"state near it (residual {newton['residual']:.2g})"
+        )
         return verdict, info
     lam = complex(eq.leading_eigenvalues(steady, 1)[0])
     info.update(steady_state=steady, growth_rate=lam.real, frequency=abs(lam.imag))
     if lam.real >= 0:
         verdict.label = "undetermined"
-        verdict.reason = (f"flat over the end of the run, but its steady state is linearly "
-                          f"unstable (Re λ1 = {lam.real:.3g}): the run has not left it yet")
+        verdict.reason = (
+            f"flat over the end of the run, but its steady state is linearly "
+            f"unstable (Re λ1 = {lam.real:.3g}): the run has not left it yet"
+        )
         return verdict, info
     info["relaxation_time"] = 1.0 / abs(lam.real)
     verdict = tr.classify(t_min, timescale=max(tau, info["relaxation_time"]), **kw)
@@ -448,7 +568,7 @@ def _oscillation_or_avalanches(verdict, tr, t_min):
     sustained ``periodic`` flow."""
     t = np.asarray(tr.times)
     t = t[t >= t_min]
-    z = np.asarray(tr.values)[-t.size:]
+    z = np.asarray(tr.values)[-t.size :]
     T = t[-1] - t[0]
     second = t >= t[0] + 0.5 * T
     off = tr.avalanches.off_threshold
@@ -463,17 +583,21 @@ def _oscillation_or_avalanches(verdict, tr, t_min):
         scale = max(float(np.max(np.abs(z))), 1e-12)
         extra = max(math.log(a_late / (1e-3 * scale)), 0.0) / rate
         verdict.label = "undetermined"
-        verdict.reason = (f"z0(0) oscillates with period {period:.4g} without stopping (min "
-                          f"{z[second].min():.3g} > {off:g}) and the oscillation decays "
-                          f"(peak-to-peak {a_prev:.3g} → {a_late:.3g}, rate {rate:.3g}): the "
-                          f"flow approaches a steady state but has not reached it; a run of "
-                          f"about t_end = {t[-1] + extra + 0.25 * T:.4g} would reach the "
-                          f"drift tolerance 1e-3")
+        verdict.reason = (
+            f"z0(0) oscillates with period {period:.4g} without stopping (min "
+            f"{z[second].min():.3g} > {off:g}) and the oscillation decays "
+            f"(peak-to-peak {a_prev:.3g} → {a_late:.3g}, rate {rate:.3g}): the "
+            f"flow approaches a steady state but has not reached it; a run of "
+            f"about t_end = {t[-1] + extra + 0.25 * T:.4g} would reach the "
+            f"drift tolerance 1e-3"
+        )
     else:
         verdict.label = "periodic"
-        verdict.reason = (f"sustained oscillation of z0(0) with period {period:.4g} that never "
-                          f"stops (min {z[second].min():.3g} > {off:g}; peak-to-peak "
-                          f"{a_prev:.3g} → {a_late:.3g}): continuous, unsteady flow")
+        verdict.reason = (
+            f"sustained oscillation of z0(0) with period {period:.4g} that never "
+            f"stops (min {z[second].min():.3g} > {off:g}; peak-to-peak "
+            f"{a_prev:.3g} → {a_late:.3g}): continuous, unsteady flow"
+        )
 
 
 def _steady_growth_rate(eq, dx):
@@ -500,8 +624,10 @@ def _check_grid_state(eq, steady, dx):
     guess[1].data[:] = np.interp(s2, s, steady[1].data)
     st2, info = eq.steady_state(guess)
     if not info["converged"]:
-        raise ParameterError(f"no discrete steady state on the check grid dx={dx:g} "
-                             f"(residual {info['residual']:.2g})")
+        raise ParameterError(
+            f"no discrete steady state on the check grid dx={dx:g} "
+            f"(residual {info['residual']:.2g})"
+        )
     return st2
 
 
@@ -516,8 +642,7 @@ def _spline_on(state, s, s0):
 def _richardson(value_dx, value_check, factor, order=STEADY_ORDER):
     """Error of the dx value from the check run at dx·factor (at the given order)."""
     if factor < 1:
-        return richardson_error(value_dx, value_check, order, ratio=1.0 / factor,
-                                of="coarse")
+        return richardson_error(value_dx, value_check, order, ratio=1.0 / factor, of="coarse")
     return richardson_error(value_check, value_dx, order, ratio=factor, of="fine")
 
 
@@ -565,62 +690,123 @@ def steady_drum_checks(eq, final, steady, p, *, label: str = "", bvp=None) -> tu
     prof_run = float(np.max(np.abs(z_run - z_n)[bulk]))
     err_prof = prof_grid + prof_run
     if bvp is None:
-        bvp = steady_drum_bvp(eq.omega, eq.s0, eq.mu, eq.beta, eq.zeta0,
-                              regularization=eq.regularization, convection=eq.convection)
+        bvp = steady_drum_bvp(
+            eq.omega,
+            eq.s0,
+            eq.mu,
+            eq.beta,
+            eq.zeta0,
+            regularization=eq.regularization,
+            convection=eq.convection,
+        )
     z_ref = bvp.z0_at(s)
     jj = float(steady_drum_profile(0.0, eq.omega, eq.s0, eq.mu, eq.beta))
     wall_term = abs(jj - bvp.center)
     sfx = f"[{label}]" if label else ""
     src = "theory.drum.steady_drum_bvp (SciPy solve_bvp of the steady Eqs. z00, delta0)"
     checks = [
-        check("z0_center" + sfx, zc_run, bvp.center, err, reference_error=bvp.reference_error,
-              source=src, floor=1e-6),
-        check("z0_bulk_profile_max_deviation" + sfx, float(np.max(np.abs(z_run - z_ref)[bulk])),
-              0.0, err_prof, reference_error=bvp.reference_error,
-              source=src + ", max over |s| ≤ 0.8 s0", floor=1e-6),
-        check("z0_center_eq_jj" + sfx, zc_run, jj, err, reference_error=wall_term,
-              source="theory.drum.steady_drum_profile: Eq. (jj) with the full f",
-              explanation=(f"Eq. (jj), J = Ω(s0²−s²)/2, is the bulk balance without the wall "
-                           f"regularization −(1−ζ)δ; the model's exact steady state (BVP) has "
-                           f"z0(0) = {bvp.center:.5g}, Eq. (jj) {jj:.5g} "
-                           f"({100 * (jj / bvp.center - 1):+.2g} %): that difference "
-                           f"({wall_term:.3g}) is Eq. (jj)'s own error as a prediction of this "
-                           f"model and is its reference_error")),
+        check(
+            "z0_center" + sfx,
+            zc_run,
+            bvp.center,
+            err,
+            reference_error=bvp.reference_error,
+            source=src,
+            floor=1e-6,
+        ),
+        check(
+            "z0_bulk_profile_max_deviation" + sfx,
+            float(np.max(np.abs(z_run - z_ref)[bulk])),
+            0.0,
+            err_prof,
+            reference_error=bvp.reference_error,
+            source=src + ", max over |s| ≤ 0.8 s0",
+            floor=1e-6,
+        ),
+        check(
+            "z0_center_eq_jj" + sfx,
+            zc_run,
+            jj,
+            err,
+            reference_error=wall_term,
+            source="theory.drum.steady_drum_profile: Eq. (jj) with the full f",
+            explanation=(
+                f"Eq. (jj), J = Ω(s0²−s²)/2, is the bulk balance without the wall "
+                f"regularization −(1−ζ)δ; the model's exact steady state (BVP) has "
+                f"z0(0) = {bvp.center:.5g}, Eq. (jj) {jj:.5g} "
+                f"({100 * (jj / bvp.center - 1):+.2g} %): that difference "
+                f"({wall_term:.3g}) is Eq. (jj)'s own error as a prediction of this "
+                f"model and is its reference_error"
+            ),
+        ),
     ]
-    numbers = {"z0_center_bvp": bvp.center, "z0_center_steady_dx": zc_n,
-               "z0_center_steady_check_dx": zc_2, "z0_center_steady_check_dx2": zc_4,
-               "grid_order": order, "grid_order_profile": order_prof, "error_grid": err_grid,
-               "error_relaxation": err_run, "z0_profile_bvp": {"s": s, "z0": z_ref},
-               "z0_center_error_estimate": err, "z0_profile_error_estimate": err_prof,
-               "eq_jj_minus_bvp_center": jj - bvp.center}
+    numbers = {
+        "z0_center_bvp": bvp.center,
+        "z0_center_steady_dx": zc_n,
+        "z0_center_steady_check_dx": zc_2,
+        "z0_center_steady_check_dx2": zc_4,
+        "grid_order": order,
+        "grid_order_profile": order_prof,
+        "error_grid": err_grid,
+        "error_relaxation": err_run,
+        "z0_profile_bvp": {"s": s, "z0": z_ref},
+        "z0_center_error_estimate": err,
+        "z0_profile_error_estimate": err_prof,
+        "eq_jj_minus_bvp_center": jj - bvp.center,
+    }
     return checks, numbers
 
 
-DRUM_DEFAULTS = dict(mu=0.2, beta=3.15, s0=100.0, zeta0=0.2, dx=1.0, dt=0.1,
-                     regularization="walls", convection="G1", noise=0.0, seed=0,
-                     avalanche_threshold=1.0, sample_interval=0.5, discard_fraction=0.5)
+DRUM_DEFAULTS = dict(
+    mu=0.2,
+    beta=3.15,
+    s0=100.0,
+    zeta0=0.2,
+    dx=1.0,
+    dt=0.1,
+    regularization="walls",
+    convection="G1",
+    noise=0.0,
+    seed=0,
+    avalanche_threshold=1.0,
+    sample_interval=0.5,
+    discard_fraction=0.5,
+)
 
 DRUM_LIMITS = dict(
     mu=Limit(0.0, 10.0, low_inclusive=False, why="friction coefficient μ > 0"),
     beta=Limit(0.0, 100.0, low_inclusive=False, why="β > 0"),
-    s0=Limit(10.0, 2000.0, why="half-length of the free surface; ≥ 10 so that the wall "
-             "layers (width 1/ζ0) do not fill the drum"),
+    s0=Limit(
+        10.0,
+        2000.0,
+        why="half-length of the free surface; ≥ 10 so that the wall "
+        "layers (width 1/ζ0) do not fill the drum",
+    ),
     zeta0=Limit(0.01, 10.0, why="wall-layer steepness ζ0 of ζ = tanh(ζ0(s0−|s|))"),
-    dx=Limit(0.0, 2.0, low_inclusive=False, why="grid spacing; ≤ 2 (the wall layer 1/ζ0 = 5 "
-             "must be resolved, dx ≤ 1 recommended)"),
+    dx=Limit(
+        0.0,
+        2.0,
+        low_inclusive=False,
+        why="grid spacing; ≤ 2 (the wall layer 1/ζ0 = 5 must be resolved, dx ≤ 1 recommended)",
+    ),
     dt=Limit(0.0, 1.0, low_inclusive=False, why="outer time step (sub-steps adapt inside)"),
     noise=Limit(0.0, 1.0, why="noise amplitude ≥ 0"),
     seed=Limit(0, 2**63 - 1, integer=True, why="non-negative integer seed"),
     avalanche_threshold=Limit(0.0, 1e3, low_inclusive=False, why="z0 level of an avalanche"),
     sample_interval=Limit(0.0, 100.0, low_inclusive=False, why="sampling interval of z0(0,t)"),
-    discard_fraction=Limit(0.0, 1.0, high_inclusive=False, why="fraction of the run discarded "
-                           "before averaging periods"),
+    discard_fraction=Limit(
+        0.0, 1.0, high_inclusive=False, why="fraction of the run discarded before averaging periods"
+    ),
     t_end=Limit(0.0, 1e7, low_inclusive=False, why="run length"),
 )
 _OMEGA = Limit(0.0, 1.0, low_inclusive=False, why="rotation rate Ω must be positive and small")
 _FACTOR = Limit(0.0, 4.0, low_inclusive=False, why="check-run refinement factor ≠ 1")
-_REFINE = Limit(0.1, 1.0, high_inclusive=False, why="the check grids are check_dx_factor·dx "
-                "and check_dx_factor²·dx (finer)")
+_REFINE = Limit(
+    0.1,
+    1.0,
+    high_inclusive=False,
+    why="the check grids are check_dx_factor·dx and check_dx_factor²·dx (finer)",
+)
 
 
 def _validate_common(p, factor_key=None):
@@ -628,11 +814,14 @@ def _validate_common(p, factor_key=None):
     if factor_key is not None and p[factor_key] == 1.0:
         raise ParameterError(f"{factor_key}=1 gives no independent check run; use e.g. 0.5")
     if p["sample_interval"] > p["t_end"] / 8:
-        raise ParameterError(f"sample_interval={p['sample_interval']:g} must be ≤ t_end/8 = "
-                             f"{p['t_end'] / 8:g} (the regime needs a sampled time series)")
+        raise ParameterError(
+            f"sample_interval={p['sample_interval']:g} must be ≤ t_end/8 = "
+            f"{p['t_end'] / 8:g} (the regime needs a sampled time series)"
+        )
     if p["regularization"] not in ("walls", "printed", "none"):
-        raise ParameterError(f"regularization={p['regularization']!r} must be 'walls', "
-                             "'printed' or 'none'")
+        raise ParameterError(
+            f"regularization={p['regularization']!r} must be 'walls', 'printed' or 'none'"
+        )
     if p["convection"] not in ("G1", "definition", "none"):
         raise ParameterError(f"convection={p['convection']!r} must be 'G1', 'definition' or 'none'")
     if p.get("init", "theory") not in ("theory", "rest"):
@@ -640,39 +829,64 @@ def _validate_common(p, factor_key=None):
 
 
 def _regime_keys(verdict, info):
-    out = {"regime": verdict.label, "regime_reason": verdict.reason,
-           "regime_timescale": verdict.timescale, "rotation_time": info.get("rotation_time")}
+    out = {
+        "regime": verdict.label,
+        "regime_reason": verdict.reason,
+        "regime_timescale": verdict.timescale,
+        "rotation_time": info.get("rotation_time"),
+    }
     for key in ("growth_rate", "frequency", "relaxation_time"):
         if key in info:
             out["steady_state_" + key] = info[key]
     return out
 
 
-@scene("drum", "Rotating drum, Eqs. (z00),(delta0): regime, avalanche period, steady profile "
-       "vs the steady BVP and Eq. (jj)",
-       defaults=dict(DRUM_DEFAULTS, omega=0.05, t_end=8000.0, init="theory",
-                     check_dx_factor=0.5),
-       quick=dict(s0=50.0, omega=0.1, t_end=2500.0),
-       figure="Fig. drum4",
-       caption="Width of fluidized layer z0 vs s in the stationary flow regime.",
-       paper="Steady flow for larger Ω with J = Ω(s0²−s²)/2 (Eq. jj), z0 ∝ Ω^{1/3}(s0²−s²)^{1/3} "
-             "far from the edges; avalanches separated by quiescent states (z0 down to 1e-20) "
-             "at small Ω; profiles shown for Ω = 0.004–0.005, s0 = 100.",
-       limits=dict(DRUM_LIMITS, omega=_OMEGA, check_dx_factor=_REFINE),
-       coverage=[
-           CoveragePoint(dict(s0=20.0, omega=0.3, t_end=800.0), quick=True, floor=1e-5,
-                         label="s0=20,Omega=0.3 (small drum)"),
-           CoveragePoint(dict(s0=30.0, omega=0.3, t_end=1500.0), quick=True, floor=1e-5,
-                         label="s0=30,Omega=0.3 (deep layer, stiff delta flux)"),
-           CoveragePoint(dict(s0=30.0, omega=0.12, t_end=3000.0), quick=True, floor=1e-5,
-                         label="s0=30,Omega=0.12 (shallower, z0(0) = 5)"),
-           CoveragePoint(dict(), quick=True, slow=True, floor=1e-5,
-                         label="s0=50,Omega=0.1 (quick settings)"),
-           CoveragePoint(dict(s0=50.0, omega=0.075, t_end=8000.0), quick=True, slow=True,
-                         floor=1e-5, label="s0=50,Omega=0.075 (near the Hopf threshold 0.062)"),
-           CoveragePoint(dict(), quick=False, slow=True, floor=1e-5,
-                         label="s0=100,Omega=0.05 (full settings)"),
-       ])
+@scene(
+    "drum",
+    "Rotating drum, Eqs. (z00),(delta0): regime, avalanche period, steady profile "
+    "vs the steady BVP and Eq. (jj)",
+    defaults=dict(DRUM_DEFAULTS, omega=0.05, t_end=8000.0, init="theory", check_dx_factor=0.5),
+    quick=dict(s0=50.0, omega=0.1, t_end=2500.0),
+    figure="Fig. drum4",
+    caption="Width of fluidized layer z0 vs s in the stationary flow regime.",
+    paper="Steady flow for larger Ω with J = Ω(s0²−s²)/2 (Eq. jj), z0 ∝ Ω^{1/3}(s0²−s²)^{1/3} "
+    "far from the edges; avalanches separated by quiescent states (z0 down to 1e-20) "
+    "at small Ω; profiles shown for Ω = 0.004–0.005, s0 = 100.",
+    limits=dict(DRUM_LIMITS, omega=_OMEGA, check_dx_factor=_REFINE),
+    coverage=[
+        CoveragePoint(
+            dict(s0=20.0, omega=0.3, t_end=800.0),
+            quick=True,
+            floor=1e-5,
+            label="s0=20,Omega=0.3 (small drum)",
+        ),
+        CoveragePoint(
+            dict(s0=30.0, omega=0.3, t_end=1500.0),
+            quick=True,
+            floor=1e-5,
+            label="s0=30,Omega=0.3 (deep layer, stiff delta flux)",
+        ),
+        CoveragePoint(
+            dict(s0=30.0, omega=0.12, t_end=3000.0),
+            quick=True,
+            floor=1e-5,
+            label="s0=30,Omega=0.12 (shallower, z0(0) = 5)",
+        ),
+        CoveragePoint(
+            dict(), quick=True, slow=True, floor=1e-5, label="s0=50,Omega=0.1 (quick settings)"
+        ),
+        CoveragePoint(
+            dict(s0=50.0, omega=0.075, t_end=8000.0),
+            quick=True,
+            slow=True,
+            floor=1e-5,
+            label="s0=50,Omega=0.075 (near the Hopf threshold 0.062)",
+        ),
+        CoveragePoint(
+            dict(), quick=False, slow=True, floor=1e-5, label="s0=100,Omega=0.05 (full settings)"
+        ),
+    ],
+)
 def drum(p, ctx):
     """Default Ω = 0.05 (steady in this model for s0 = 100; the paper's Ω = 0.004 avalanches
     here, see the module docstring). Starts from the Eq. (jj) profile (init='theory').
@@ -699,43 +913,68 @@ def drum(p, ctx):
     z0 = np.asarray(final[0].data)
     theory = steady_drum_profile(s, p["omega"], p["s0"], p["mu"], p["beta"])
     period, period_std = tr.period(t_min)
-    res = {**_regime_keys(verdict, info), "avalanche_period": period,
-           "avalanche_period_std": period_std, "irregularity": tr.irregularity(t_min),
-           "z0_center": eq.center_value(final), "z0_min": float(z0.min()),
-           "z0_profile": {"s": s, "z0": z0},
-           "z0_profile_theory": {"s": s, "z0": theory},
-           "z0_center_theory": float(steady_drum_profile(0.0, p["omega"], p["s0"], p["mu"],
-                                                         p["beta"])),
-           "z0_center_cube_root_law": float(cube_root_profile(0.0, p["omega"], p["s0"], p["mu"],
-                                                              p["beta"])),
-           "check_dx": p["dx"] * p["check_dx_factor"]}
+    res = {
+        **_regime_keys(verdict, info),
+        "avalanche_period": period,
+        "avalanche_period_std": period_std,
+        "irregularity": tr.irregularity(t_min),
+        "z0_center": eq.center_value(final),
+        "z0_min": float(z0.min()),
+        "z0_profile": {"s": s, "z0": z0},
+        "z0_profile_theory": {"s": s, "z0": theory},
+        "z0_center_theory": float(
+            steady_drum_profile(0.0, p["omega"], p["s0"], p["mu"], p["beta"])
+        ),
+        "z0_center_cube_root_law": float(
+            cube_root_profile(0.0, p["omega"], p["s0"], p["mu"], p["beta"])
+        ),
+        "check_dx": p["dx"] * p["check_dx_factor"],
+    }
     checks = []
     if verdict.label == "steady" and p["regularization"] != "none":
         checks, numbers = steady_drum_checks(eq, final, info["steady_state"], p)
         res.update(numbers)
         c = p["mu"] * p["beta"] / 3.0
         J = c * z0 * (z0**2 + 2 * math.pi**2)
-        Jw = wall_corrected_flux(s, np.asarray(final[1].data), eq.regularization_rate(s),
-                                 p["omega"], p["s0"])
+        Jw = wall_corrected_flux(
+            s, np.asarray(final[1].data), eq.regularization_rate(s), p["omega"], p["s0"]
+        )
         bulk = np.abs(s) <= 0.8 * p["s0"]
-        res.update({"jj_max_deviation_bulk": float(np.max(np.abs(z0 - theory)[bulk])),
-                    "flux_vs_wall_corrected_max_rel": float(np.max(np.abs(J - Jw)) /
-                                                            (0.5 * p["omega"] * p["s0"]**2))})
+        res.update(
+            {
+                "jj_max_deviation_bulk": float(np.max(np.abs(z0 - theory)[bulk])),
+                "flux_vs_wall_corrected_max_rel": float(
+                    np.max(np.abs(J - Jw)) / (0.5 * p["omega"] * p["s0"] ** 2)
+                ),
+            }
+        )
         err = numbers["z0_center_error_estimate"]
     else:
-        why = (f"regime {verdict.label} ({verdict.reason}): Eq. (jj) and the steady BVP "
-               "describe steady flow only")
+        why = (
+            f"regime {verdict.label} ({verdict.reason}): Eq. (jj) and the steady BVP "
+            "describe steady flow only"
+        )
         if p["regularization"] == "none":
             why = "regularization='none' has no steady state regular at the walls"
         if verdict.label != "steady" and p["regularization"] == "walls":
             g, w = _steady_growth_rate(eq, p["dx"])
             res["steady_state_growth_rate"], res["steady_state_frequency"] = g, w
             if math.isfinite(g) and g > 0:
-                why += (f"; the steady state at this Ω is linearly unstable (Re λ1 = {g:.3g}, "
-                        f"|Im λ1| = {w:.3g}): this model flows steadily only above its Hopf "
-                        "threshold (drum-profile reports it)")
-        checks = [check("z0_center", res["z0_center"], res["z0_center_theory"], math.nan,
-                        reason=why, source="theory.drum.steady_drum_bvp")]
+                why += (
+                    f"; the steady state at this Ω is linearly unstable (Re λ1 = {g:.3g}, "
+                    f"|Im λ1| = {w:.3g}): this model flows steadily only above its Hopf "
+                    "threshold (drum-profile reports it)"
+                )
+        checks = [
+            check(
+                "z0_center",
+                res["z0_center"],
+                res["z0_center_theory"],
+                math.nan,
+                reason=why,
+                source="theory.drum.steady_drum_bvp",
+            )
+        ]
         err = math.nan
         if verdict.label == "avalanches":
             p2 = dict(p, dx=p["dx"] * p["check_dx_factor"])
@@ -745,14 +984,18 @@ def drum(p, ctx):
             n_av = tr.avalanches.onsets(t_min).size
             res["avalanche_period_check"] = per2
             if math.isfinite(period) and math.isfinite(per2):
-                stat = period_std / math.sqrt(max(n_av - 1, 1)) if math.isfinite(period_std) else 0.0
+                stat = (
+                    period_std / math.sqrt(max(n_av - 1, 1)) if math.isfinite(period_std) else 0.0
+                )
                 # onsets are resolved to the sampling interval: the mean of n−1 intervals
                 # to sample_interval/(n−1)
                 resolution = p["sample_interval"] / max(n_av - 1, 1)
                 err = _richardson(period, per2, p["check_dx_factor"]) + stat + resolution
                 res["avalanche_period_error_parts"] = {
                     "grid": _richardson(period, per2, p["check_dx_factor"]),
-                    "statistical": stat, "sampling": resolution}
+                    "statistical": stat,
+                    "sampling": resolution,
+                }
     res["error_estimate"] = err
     attach_checks(res, *checks)
 
@@ -761,8 +1004,13 @@ def drum(p, ctx):
         ax.plot(s, theory, "--", label="Eq. (jj) with full f")
         if "z0_profile_bvp" in res:
             ax.plot(s, res["z0_profile_bvp"]["z0"], ":", label="steady BVP (with wall term)")
-        ax.plot(s, cube_root_profile(s, p["omega"], p["s0"], p["mu"], p["beta"]), "-.", lw=0.8,
-                label="cube-root law")
+        ax.plot(
+            s,
+            cube_root_profile(s, p["omega"], p["s0"], p["mu"], p["beta"]),
+            "-.",
+            lw=0.8,
+            label="cube-root law",
+        )
         ax.set_xlabel("s")
         ax.set_ylabel("$z_0$")
         ax.set_title(f"drum Ω={p['omega']:g}, s0={p['s0']:g}", fontsize=9)
@@ -770,7 +1018,6 @@ def drum(p, ctx):
 
     ctx.save_figure("drum_profile.png", draw)
     return res
-
 
 
 def _sweep(p, omegas, state, t0, ctx):
@@ -783,27 +1030,41 @@ def _sweep(p, omegas, state, t0, ctx):
         verdict, info = classify_drum(eq, tr, final, t)
         t_min = t + p["discard_fraction"] * p["t_end"]
         period, _ = tr.period(t_min)
-        out.append({"omega": om, **_regime_keys(verdict, info), "period": period,
-                    "irregularity": tr.irregularity(t_min),
-                    "extrema": tr.extrema_values(t_min).tolist()})
+        out.append(
+            {
+                "omega": om,
+                **_regime_keys(verdict, info),
+                "period": period,
+                "irregularity": tr.irregularity(t_min),
+                "extrema": tr.extrema_values(t_min).tolist(),
+            }
+        )
         state = final
         t += p["t_end"]
     return out, state, t
 
 
-@scene("drum-hysteresis", "Ω swept up then down with continuation: hysteresis loop of the drum",
-       defaults=dict(DRUM_DEFAULTS, omega_min=0.01, omega_max=0.12, n_omega=12,
-                     t_end=3000.0, init="rest"),
-       quick=dict(s0=20.0, omega_min=0.05, omega_max=0.35, n_omega=4, t_end=800.0),
-       figure="Fig. drum2",
-       caption="Bifurcation diagram for rotating drum [...] μ=0.2, β=3.15, s0=100. The symbols "
-               "show z0 at the center of the drum at the moments of time corresponding to "
-               "dz0/dt=0, • increase of Ω, □ decrease of Ω. The arrows illustrate the "
-               "hysteretic transition between stationary and avalanche flow.",
-       paper="Hysteretic transition between avalanches (low Ω) and steady flow (higher Ω); "
-             "steady profiles shown at Ω = 0.004–0.005 (transition values not stated).",
-       limits=dict(DRUM_LIMITS, omega_min=_OMEGA, omega_max=_OMEGA,
-                   n_omega=Limit(2, 200, integer=True, why="number of Ω values")))
+@scene(
+    "drum-hysteresis",
+    "Ω swept up then down with continuation: hysteresis loop of the drum",
+    defaults=dict(
+        DRUM_DEFAULTS, omega_min=0.01, omega_max=0.12, n_omega=12, t_end=3000.0, init="rest"
+    ),
+    quick=dict(s0=20.0, omega_min=0.05, omega_max=0.35, n_omega=4, t_end=800.0),
+    figure="Fig. drum2",
+    caption="Bifurcation diagram for rotating drum [...] μ=0.2, β=3.15, s0=100. The symbols "
+    "show z0 at the center of the drum at the moments of time corresponding to "
+    "dz0/dt=0, • increase of Ω, □ decrease of Ω. The arrows illustrate the "
+    "hysteretic transition between stationary and avalanche flow.",
+    paper="Hysteretic transition between avalanches (low Ω) and steady flow (higher Ω); "
+    "steady profiles shown at Ω = 0.004–0.005 (transition values not stated).",
+    limits=dict(
+        DRUM_LIMITS,
+        omega_min=_OMEGA,
+        omega_max=_OMEGA,
+        n_omega=Limit(2, 200, integer=True, why="number of Ω values"),
+    ),
+)
 def drum_hysteresis(p, ctx):
     """n_omega values between omega_min and omega_max, up then down; each run lasts
     t_end (continuation from the previous run's final state); regime of each run by
@@ -817,8 +1078,9 @@ def drum_hysteresis(p, ctx):
     _validate_common(p)
     if not p["omega_min"] < p["omega_max"]:
         raise ParameterError("need 0 < omega_min < omega_max")
-    omegas = [round(float(w), 12) for w in np.linspace(p["omega_min"], p["omega_max"],
-                                                        p["n_omega"])]
+    omegas = [
+        round(float(w), 12) for w in np.linspace(p["omega_min"], p["omega_max"], p["n_omega"])
+    ]
     eq0 = _drum_eq(p, omegas[0])
     state = drum_state(eq0, p["dx"], p["init"])
     up, state, t = _sweep(p, omegas, state, 0.0, ctx)
@@ -827,11 +1089,16 @@ def drum_hysteresis(p, ctx):
     om_aval = next((r["omega"] for r in down if r["regime"] == "avalanches"), None)
     # bistability: an Ω at which the up sweep avalanches and the down sweep flows steadily
     down_by = {r["omega"]: r["regime"] for r in down}
-    bistable = [r["omega"] for r in up
-                if {r["regime"], down_by[r["omega"]]} == {"avalanches", "steady"}]
+    bistable = [
+        r["omega"] for r in up if {r["regime"], down_by[r["omega"]]} == {"avalanches", "steady"}
+    ]
     d_om = omegas[1] - omegas[0]
-    undetermined = [(d, r["omega"]) for d, rs in (("up", up), ("down", down)) for r in rs
-                    if r["regime"] == "undetermined"]
+    undetermined = [
+        (d, r["omega"])
+        for d, rs in (("up", up), ("down", down))
+        for r in rs
+        if r["regime"] == "undetermined"
+    ]
 
     def draw(fig, ax):
         for r in up:
@@ -839,49 +1106,62 @@ def drum_hysteresis(p, ctx):
             ax.plot(np.full(e.size, r["omega"] - 0.08 * d_om), e, "o", color="k", ms=3)
         for r in down:
             e = np.asarray(r["extrema"])
-            ax.plot(np.full(e.size, r["omega"] + 0.08 * d_om), e, "s", mfc="none", color="C3",
-                    ms=4)
+            ax.plot(np.full(e.size, r["omega"] + 0.08 * d_om), e, "s", mfc="none", color="C3", ms=4)
         ax.plot([], [], "o", color="k", ms=3, label="Ω increasing")
         ax.plot([], [], "s", mfc="none", color="C3", label="Ω decreasing")
         ax.set_xlabel("Ω")
         ax.set_ylabel("$z_0(s=0)$ at $dz_0/dt = 0$")
         fmt = lambda w: "none" if w is None else f"{w:g}"  # noqa: E731
-        ax.set_title(f"drum s0={p['s0']:g}: to steady at Ω={fmt(om_steady)}, "
-                     f"to avalanches at Ω={fmt(om_aval)}", fontsize=9)
+        ax.set_title(
+            f"drum s0={p['s0']:g}: to steady at Ω={fmt(om_steady)}, "
+            f"to avalanches at Ω={fmt(om_aval)}",
+            fontsize=9,
+        )
         ax.legend(fontsize=8)
 
-    res = {"omega": omegas, "z0_extrema_up": [r["extrema"] for r in up],
-           "z0_extrema_down": [r["extrema"] for r in down[::-1]],
-           "regimes_up": [r["regime"] for r in up],
-           "regimes_down": [r["regime"] for r in down[::-1]],
-           "regime_reasons_up": [r["regime_reason"] for r in up],
-           "regime_reasons_down": [r["regime_reason"] for r in down[::-1]],
-           "periods_up": [r["period"] for r in up], "periods_down": [r["period"] for r in down[::-1]],
-           "omega_to_steady": om_steady, "omega_to_avalanches": om_aval,
-           "undetermined_runs": undetermined,
-           "bistable_omegas": bistable, "hysteresis": bool(bistable),
-           "hysteresis_reason": (f"avalanches on the way up and steady flow on the way down at "
-                                 f"Ω = {', '.join(f'{w:g}' for w in bistable)}" if bistable else
-                                 "no Ω with avalanches on the up sweep and steady flow on the "
-                                 "down sweep" + (" (some runs undetermined: lengthen t_end)"
-                                                 if undetermined else "")),
-           "error_estimate": d_om}
+    res = {
+        "omega": omegas,
+        "z0_extrema_up": [r["extrema"] for r in up],
+        "z0_extrema_down": [r["extrema"] for r in down[::-1]],
+        "regimes_up": [r["regime"] for r in up],
+        "regimes_down": [r["regime"] for r in down[::-1]],
+        "regime_reasons_up": [r["regime_reason"] for r in up],
+        "regime_reasons_down": [r["regime_reason"] for r in down[::-1]],
+        "periods_up": [r["period"] for r in up],
+        "periods_down": [r["period"] for r in down[::-1]],
+        "omega_to_steady": om_steady,
+        "omega_to_avalanches": om_aval,
+        "undetermined_runs": undetermined,
+        "bistable_omegas": bistable,
+        "hysteresis": bool(bistable),
+        "hysteresis_reason": (
+            f"avalanches on the way up and steady flow on the way down at "
+            f"Ω = {', '.join(f'{w:g}' for w in bistable)}"
+            if bistable
+            else "no Ω with avalanches on the up sweep and steady flow on the "
+            "down sweep" + (" (some runs undetermined: lengthen t_end)" if undetermined else "")
+        ),
+        "error_estimate": d_om,
+    }
     ctx.save_figure("drum2.png", draw, figsize=(6, 4.5))
     return res
 
 
-
-@scene("drum-timeseries", "z0 at the drum centre vs time for three Ω in the avalanche regime",
-       defaults=dict(DRUM_DEFAULTS, omegas=[0.004, 0.01, 0.02], t_end=8000.0, init="rest",
-                     check_dt_factor=0.5),
-       quick=dict(s0=50.0, omegas=[0.01, 0.02, 0.04], t_end=3000.0, check_dt_factor=2.0),
-       figure="Fig. drum2a",
-       caption="The width of fluidized layer z0 vs time at the center of the drum in the "
-               "regime of avalanche flow for three different values of Ω.",
-       paper="Avalanches separated by quiescent states (z0 as small as 1e-20); at low Ω the "
-             "timing is not strictly periodic (attributed to noise amplification) but has a "
-             "well-defined characteristic time.",
-       limits=dict(DRUM_LIMITS, omegas=_OMEGA, check_dt_factor=_FACTOR))
+@scene(
+    "drum-timeseries",
+    "z0 at the drum centre vs time for three Ω in the avalanche regime",
+    defaults=dict(
+        DRUM_DEFAULTS, omegas=[0.004, 0.01, 0.02], t_end=8000.0, init="rest", check_dt_factor=0.5
+    ),
+    quick=dict(s0=50.0, omegas=[0.01, 0.02, 0.04], t_end=3000.0, check_dt_factor=2.0),
+    figure="Fig. drum2a",
+    caption="The width of fluidized layer z0 vs time at the center of the drum in the "
+    "regime of avalanche flow for three different values of Ω.",
+    paper="Avalanches separated by quiescent states (z0 as small as 1e-20); at low Ω the "
+    "timing is not strictly periodic (attributed to noise amplification) but has a "
+    "well-defined characteristic time.",
+    limits=dict(DRUM_LIMITS, omegas=_OMEGA, check_dt_factor=_FACTOR),
+)
 def drum_timeseries(p, ctx):
     """For each Ω: the sampled z0(0, t), regime (:func:`classify_drum`), avalanche period (mean, std),
     irregularity (std/mean) and the smallest z0 reached (positive and finite: the
@@ -908,26 +1188,42 @@ def drum_timeseries(p, ctx):
             err = max(err, abs(mean - m2))
         vals = np.asarray(tr.values)
         late = vals[np.asarray(tr.times) >= t_min]
-        series.append({"omega": om, "t": tr.times, "z0_center": vals.tolist(),
-                       **_regime_keys(verdict, info), "period": mean, "period_std": std,
-                       "period_check": m2, "irregularity": tr.irregularity(t_min),
-                       "z0_min": float(late.min()), "z0_min_positive": bool(late.min() > 0),
-                       "z0_final_min": float(np.min(final[0].data))})
+        series.append(
+            {
+                "omega": om,
+                "t": tr.times,
+                "z0_center": vals.tolist(),
+                **_regime_keys(verdict, info),
+                "period": mean,
+                "period_std": std,
+                "period_check": m2,
+                "irregularity": tr.irregularity(t_min),
+                "z0_min": float(late.min()),
+                "z0_min_positive": bool(late.min() > 0),
+                "z0_final_min": float(np.min(final[0].data)),
+            }
+        )
 
     def draw(fig, axes):
         axes = np.atleast_1d(axes)
         for ax, r in zip(axes, series):
             ax.semilogy(r["t"], np.maximum(r["z0_center"], 1e-300), lw=0.8)
             ax.set_ylabel("$z_0(0,t)$")
-            ax.set_title(f"Ω={r['omega']:g} ({r['regime']}): period {r['period']:.4g} "
-                         f"± {r['period_std']:.2g}", fontsize=8)
+            ax.set_title(
+                f"Ω={r['omega']:g} ({r['regime']}): period {r['period']:.4g} "
+                f"± {r['period_std']:.2g}",
+                fontsize=8,
+            )
         axes[-1].set_xlabel("t")
 
     ctx.save_figure("drum2a.png", draw, nrows=len(series), figsize=(7, 2.2 * len(series)))
-    return {"series": series, "periods": [r["period"] for r in series],
-            "regimes": [r["regime"] for r in series],
-            "irregularity": [r["irregularity"] for r in series], "error_estimate": err}
-
+    return {
+        "series": series,
+        "periods": [r["period"] for r in series],
+        "regimes": [r["regime"] for r in series],
+        "irregularity": [r["irregularity"] for r in series],
+        "error_estimate": err,
+    }
 
 
 class _TimeMean:
@@ -949,38 +1245,64 @@ class _TimeMean:
 def drum_hopf(p, rtol=0.01):
     """Hopf threshold Ω_H of the steady drum flow for the scene's parameters (bisection on
     the leading eigenvalue of the linearized semi-discrete equations, bracket [1e-3, 0.5])."""
-    kw = dict(mu=p["mu"], beta=p["beta"], s0=p["s0"], zeta0=p["zeta0"],
-              regularization=p["regularization"], convection=p["convection"])
+    kw = dict(
+        mu=p["mu"],
+        beta=p["beta"],
+        s0=p["s0"],
+        zeta0=p["zeta0"],
+        regularization=p["regularization"],
+        convection=p["convection"],
+    )
     return hopf_threshold(1e-3, 0.5, dx=p["dx"], rtol=rtol, **kw)
 
 
-@scene("drum-profile", "Fluidized depth z0(s) in the drum for several Ω vs the steady BVP and "
-       "Eq. (jj)",
-       defaults=dict(DRUM_DEFAULTS, omegas=[0.004, 0.0045, 0.005],
-                     omegas_steady=[0.05, 0.075, 0.1], t_end=8000.0, init="theory",
-                     check_dx_factor=0.5, hopf=True),
-       quick=dict(s0=50.0, omegas=[0.004], omegas_steady=[0.1], t_end=2500.0),
-       figure="Fig. drum4",
-       caption="Width of fluidized layer z0 vs s in the stationary flow regime for "
-               "Ω = 0.004; 0.0045; 0.005.",
-       paper="z0(s) practically symmetric about the centre, increasing with Ω, "
-             "z0 ∝ Ω^{1/3}(s0²−s²)^{1/3} away from the edges.",
-       limits=dict(DRUM_LIMITS, omegas=_OMEGA, omegas_steady=_OMEGA,
-                   check_dx_factor=_REFINE),
-       coverage=[
-           CoveragePoint(dict(s0=20.0, omegas=[], omegas_steady=[0.3], hopf=False,
-                              t_end=800.0), quick=True, floor=1e-5,
-                         label="s0=20,Omega=0.3 (small drum)"),
-           CoveragePoint(dict(s0=20.0, omegas=[], omegas_steady=[1.0], hopf=False,
-                              t_end=800.0), quick=True, floor=1e-5,
-                         label="s0=20,Omega=1 (largest Omega, z0(0) = 8)"),
-           CoveragePoint(dict(s0=30.0, omegas=[], omegas_steady=[0.5], hopf=False,
-                              t_end=1500.0), quick=True, floor=1e-5,
-                         label="s0=30,Omega=0.5 (deep layer, z0(0) = 9.5)"),
-           CoveragePoint(dict(s0=50.0, omegas=[], omegas_steady=[0.2], hopf=False,
-                              t_end=2500.0), quick=True, slow=True, floor=1e-5,
-                         label="s0=50,Omega=0.2"),
-       ])
+@scene(
+    "drum-profile",
+    "Fluidized depth z0(s) in the drum for several Ω vs the steady BVP and Eq. (jj)",
+    defaults=dict(
+        DRUM_DEFAULTS,
+        omegas=[0.004, 0.0045, 0.005],
+        omegas_steady=[0.05, 0.075, 0.1],
+        t_end=8000.0,
+        init="theory",
+        check_dx_factor=0.5,
+        hopf=True,
+    ),
+    quick=dict(s0=50.0, omegas=[0.004], omegas_steady=[0.1], t_end=2500.0),
+    figure="Fig. drum4",
+    caption="Width of fluidized layer z0 vs s in the stationary flow regime for "
+    "Ω = 0.004; 0.0045; 0.005.",
+    paper="z0(s) practically symmetric about the centre, increasing with Ω, "
+    "z0 ∝ Ω^{1/3}(s0²−s²)^{1/3} away from the edges.",
+    limits=dict(DRUM_LIMITS, omegas=_OMEGA, omegas_steady=_OMEGA, check_dx_factor=_REFINE),
+    coverage=[
+        CoveragePoint(
+            dict(s0=20.0, omegas=[], omegas_steady=[0.3], hopf=False, t_end=800.0),
+            quick=True,
+            floor=1e-5,
+            label="s0=20,Omega=0.3 (small drum)",
+        ),
+        CoveragePoint(
+            dict(s0=20.0, omegas=[], omegas_steady=[1.0], hopf=False, t_end=800.0),
+            quick=True,
+            floor=1e-5,
+            label="s0=20,Omega=1 (largest Omega, z0(0) = 8)",
+        ),
+        CoveragePoint(
+            dict(s0=30.0, omegas=[], omegas_steady=[0.5], hopf=False, t_end=1500.0),
+            quick=True,
+            floor=1e-5,
+            label="s0=30,Omega=0.5 (deep layer, z0(0) = 9.5)",
+        ),
+        CoveragePoint(
+            dict(s0=50.0, omegas=[], omegas_steady=[0.2], hopf=False, t_end=2500.0),
+            quick=True,
+            slow=True,
+            floor=1e-5,
+            label="s0=50,Omega=0.2",
+        ),
+    ],
+)
 def drum_profile(p, ctx):
     """Each Ω starts from the Eq. (jj) profile and runs t_end; regime by
     :func:`classify_drum`.
@@ -1007,23 +1329,45 @@ def drum_profile(p, ctx):
         t_min = p["discard_fraction"] * p["t_end"]
         acc = _TimeMean(t_min)
         mean_tr = CallbackTracker(acc.add, interrupts=p["sample_interval"] * 4)
-        final, tr = run_drum(eq, drum_state(eq, p["dx"], p["init"]), 0.0, p["t_end"], p, ctx,
-                             extra_trackers=[mean_tr])
+        final, tr = run_drum(
+            eq,
+            drum_state(eq, p["dx"], p["init"]),
+            0.0,
+            p["t_end"],
+            p,
+            ctx,
+            extra_trackers=[mean_tr],
+        )
         verdict, info = classify_drum(eq, tr, final)
         s = final.grid.axes_coords[0]
         z = np.asarray(final[0].data).copy()
-        rec = {"omega": om, **_regime_keys(verdict, info), "s": s, "z0": z,
-               "z0_theory": steady_drum_profile(s, om, p["s0"], p["mu"], p["beta"]),
-               "z0_center": float(np.interp(0.0, s, z)),
-               "z0_center_theory": float(steady_drum_profile(0.0, om, p["s0"], p["mu"], p["beta"])),
-               "compared": False}
+        rec = {
+            "omega": om,
+            **_regime_keys(verdict, info),
+            "s": s,
+            "z0": z,
+            "z0_theory": steady_drum_profile(s, om, p["s0"], p["mu"], p["beta"]),
+            "z0_center": float(np.interp(0.0, s, z)),
+            "z0_center_theory": float(steady_drum_profile(0.0, om, p["s0"], p["mu"], p["beta"])),
+            "compared": False,
+        }
         if verdict.label == "steady" and p["regularization"] != "none":
-            cks, numbers = steady_drum_checks(eq, final, info["steady_state"], p,
-                                              label=f"Omega={om:g}")
+            cks, numbers = steady_drum_checks(
+                eq, final, info["steady_state"], p, label=f"Omega={om:g}"
+            )
             checks += cks
-            rec.update({k: numbers[k] for k in ("z0_center_bvp", "z0_center_error_estimate",
-                                                "z0_profile_error_estimate", "error_grid",
-                                                "error_relaxation")})
+            rec.update(
+                {
+                    k: numbers[k]
+                    for k in (
+                        "z0_center_bvp",
+                        "z0_center_error_estimate",
+                        "z0_profile_error_estimate",
+                        "error_grid",
+                        "error_relaxation",
+                    )
+                }
+            )
             rec["z0_bvp"] = numbers["z0_profile_bvp"]["z0"]
             rec["asymmetry"] = float(np.max(np.abs(z - z[::-1])) / max(z.max(), 1e-300))
             rec["compared"] = True
@@ -1034,40 +1378,64 @@ def drum_profile(p, ctx):
                 g, w = _steady_growth_rate(eq, p["dx"])
                 rec["steady_state_growth_rate"], rec["steady_state_frequency"] = g, w
         profiles.append(rec)
-    res = {"profiles": profiles, "omegas": [r["omega"] for r in profiles],
-           "regimes": [r["regime"] for r in profiles],
-           "compared_omegas": [r["omega"] for r in profiles if r["compared"]]}
+    res = {
+        "profiles": profiles,
+        "omegas": [r["omega"] for r in profiles],
+        "regimes": [r["regime"] for r in profiles],
+        "compared_omegas": [r["omega"] for r in profiles if r["compared"]],
+    }
     skipped = [r for r in profiles if not r["compared"]]
     if p["hopf"] and p["regularization"] == "walls":
         try:
             h = drum_hopf(p)
-            res.update({"omega_hopf": h["omega_hopf"], "omega_hopf_bracket": list(h["bracket"]),
-                        "hopf_frequency": h["frequency"]})
+            res.update(
+                {
+                    "omega_hopf": h["omega_hopf"],
+                    "omega_hopf_bracket": list(h["bracket"]),
+                    "hopf_frequency": h["frequency"],
+                }
+            )
         except ParameterError as e:
             res["omega_hopf"] = math.nan
             res["omega_hopf_reason"] = str(e)
     note = []
     if skipped:
-        txt = ", ".join(f"Ω={r['omega']:g} ({r['regime']}"
-                        + (f", steady state unstable: Re λ1 = {r['steady_state_growth_rate']:.3g}"
-                           if math.isfinite(r.get("steady_state_growth_rate", math.nan))
-                           and r["steady_state_growth_rate"] > 0 else "") + ")"
-                        for r in skipped)
+        txt = ", ".join(
+            f"Ω={r['omega']:g} ({r['regime']}"
+            + (
+                f", steady state unstable: Re λ1 = {r['steady_state_growth_rate']:.3g}"
+                if math.isfinite(r.get("steady_state_growth_rate", math.nan))
+                and r["steady_state_growth_rate"] > 0
+                else ""
+            )
+            + ")"
+            for r in skipped
+        )
         note.append(f"not compared with Eq. (jj) / the steady BVP (not steady): {txt}")
     if math.isfinite(res.get("omega_hopf", math.nan)):
-        note.append(f"in this model steady drum flow needs Ω above the Hopf threshold "
-                    f"Ω_H = {res['omega_hopf']:.3g} (s0 = {p['s0']:g}, dx = {p['dx']:g}; leading "
-                    f"eigenvalue of the linearized equations at the steady state crosses "
-                    f"Re λ = 0)" + ("" if p["s0"] == 100.0 else
-                                    "; at the paper's s0 = 100 it is Ω_H = 0.0295 (dx = 1)")
-                    + "; the paper's Ω = 0.004–0.005 lie below it and avalanche")
+        note.append(
+            f"in this model steady drum flow needs Ω above the Hopf threshold "
+            f"Ω_H = {res['omega_hopf']:.3g} (s0 = {p['s0']:g}, dx = {p['dx']:g}; leading "
+            f"eigenvalue of the linearized equations at the steady state crosses "
+            f"Re λ = 0)"
+            + ("" if p["s0"] == 100.0 else "; at the paper's s0 = 100 it is Ω_H = 0.0295 (dx = 1)")
+            + "; the paper's Ω = 0.004–0.005 lie below it and avalanche"
+        )
     res["note"] = "; ".join(note)
     res["error_estimate"] = err if checks else math.nan
     if checks:
         attach_checks(res, *checks)
     else:
-        attach_checks(res, check("z0_center", math.nan, math.nan, math.nan,
-                                 reason="no run reached a steady state: nothing to compare"))
+        attach_checks(
+            res,
+            check(
+                "z0_center",
+                math.nan,
+                math.nan,
+                math.nan,
+                reason="no run reached a steady state: nothing to compare",
+            ),
+        )
 
     def draw(fig, ax):
         for i, r in enumerate(profiles):
@@ -1075,15 +1443,18 @@ def drum_profile(p, ctx):
                 ax.plot(r["s"], r["z0"], "-", color=f"C{i}", label=f"Ω={r['omega']:g} (steady)")
                 ax.plot(r["s"], r["z0_bvp"], ":", color="k", lw=0.8)
             else:
-                ax.plot(r["s"], r["z0_time_mean"], "-.", color=f"C{i}",
-                        label=f"Ω={r['omega']:g} ({r['regime']}, time mean, not compared)")
+                ax.plot(
+                    r["s"],
+                    r["z0_time_mean"],
+                    "-.",
+                    color=f"C{i}",
+                    label=f"Ω={r['omega']:g} ({r['regime']}, time mean, not compared)",
+                )
             ax.plot(r["s"], r["z0_theory"], "--", color=f"C{i}", lw=0.8)
         ax.set_xlabel("s")
         ax.set_ylabel("$z_0$")
-        ax.set_title("drum profiles (dashed: Eq. (jj) with full f; dotted: steady BVP)",
-                     fontsize=9)
+        ax.set_title("drum profiles (dashed: Eq. (jj) with full f; dotted: steady BVP)", fontsize=9)
         ax.legend(fontsize=7)
 
     ctx.save_figure("drum4.png", draw, figsize=(6.5, 4.5))
     return res
-

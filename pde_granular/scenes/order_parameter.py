@@ -42,9 +42,20 @@ def _solver_args(name: str, eq, grid, dt: float, tol: float) -> dict:
         eq.check_dt(dt, grid)
         return {"solver": "euler", "dt": dt}
     if name == "runge-kutta":
-        return {"solver": "runge-kutta", "dt": dt or eq.stable_dt(grid), "adaptive": True, "tolerance": tol}
-    return {"solver": "scipy", "dt": None, "method": "BDF", "rtol": tol, "atol": tol * 1e-2,
-            "jac_sparsity": eq.jacobian_sparsity(grid)}
+        return {
+            "solver": "runge-kutta",
+            "dt": dt or eq.stable_dt(grid),
+            "adaptive": True,
+            "tolerance": tol,
+        }
+    return {
+        "solver": "scipy",
+        "dt": None,
+        "method": "BDF",
+        "rtol": tol,
+        "atol": tol * 1e-2,
+        "jac_sparsity": eq.jacobian_sparsity(grid),
+    }
 
 
 def _check_solver(name):
@@ -58,15 +69,32 @@ def _storage(ctx, suffix=""):
     return ctx.out if not suffix else ctx.out.with_name(ctx.out.stem + suffix + ctx.out.suffix)
 
 
-_TIME = dict(t_end=Limit(0.0, 1e6, low_inclusive=False, why="simulated time"),
-             dt=Limit(0.0, 1.0, why="0 = the stable explicit step; else at most the "
-                      "explicit stability limit dz²/2"),
-             tol=Limit(0.0, 0.1, low_inclusive=False, why="tolerance of the adaptive solvers"))
+_TIME = dict(
+    t_end=Limit(0.0, 1e6, low_inclusive=False, why="simulated time"),
+    dt=Limit(
+        0.0,
+        1.0,
+        why="0 = the stable explicit step; else at most the explicit stability limit dz²/2",
+    ),
+    tol=Limit(0.0, 0.1, low_inclusive=False, why="tolerance of the adaptive solvers"),
+)
 
 
 # ----------------------------------------------------------------------------------
-def run_front(delta: float, L: float, dz: float, t_end: float, *, solver="euler", dt=0.0,
-              tol=1e-6, quiet=True, storage=None, info=None, ctx=None):
+def run_front(
+    delta: float,
+    L: float,
+    dz: float,
+    t_end: float,
+    *,
+    solver="euler",
+    dt=0.0,
+    tol=1e-6,
+    quiet=True,
+    storage=None,
+    info=None,
+    ctx=None,
+):
     """Run one 1D front and return (speed, fit uncertainty, tracker, final state).
 
     The uncertainty is that of the fit only (see :meth:`FrontTracker.speed`); the
@@ -77,7 +105,8 @@ def run_front(delta: float, L: float, dz: float, t_end: float, *, solver="euler"
     if travel > room:
         raise ParameterError(
             f"L={L:g} too short: a front moving at |V|={abs(V):.3g} for t_end={t_end:g} travels "
-            f"{travel:.3g}, but only {room:.3g} is available; use L >= {2 * (travel + 3 * FRONT_WIDTH):.3g}")
+            f"{travel:.3g}, but only {room:.3g} is available; use L >= {2 * (travel + 3 * FRONT_WIDTH):.3g}"
+        )
     n = int(round(L / dz))
     grid = pde.CartesianGrid([[0.0, L]], n)
     eq = OrderParameterPDE(delta=delta, bc={"x-": {"derivative": 0.0}, "x+": {"derivative": 0.0}})
@@ -87,8 +116,9 @@ def run_front(delta: float, L: float, dz: float, t_end: float, *, solver="euler"
         state = initial_state_or(ctx, state)  # continuation sweeps
     tracker = FrontTracker(0.5, interrupts=t_end / 100)
     args = _solver_args(solver, eq, grid, dt, tol)
-    final, _ = simulate(eq, state, t_end, trackers=[tracker], quiet=quiet, storage=storage,
-                        info=info, **args)
+    final, _ = simulate(
+        eq, state, t_end, trackers=[tracker], quiet=quiet, storage=storage, info=info, **args
+    )
     v, err = tracker.speed(fit_fraction=0.5)
     return v, err, tracker, final
 
@@ -101,7 +131,7 @@ def wall_interaction_error(tracker, L, fit_fraction=0.5):
     C ≈ 8.4 (d = 9–15), less for a front moving away from the wall. Bound:
     12 e^{−√2 d_min}, d_min the smallest distance during the fit window."""
     x = np.asarray(tracker.positions, float)
-    x = x[int(round(x.size * (1 - fit_fraction))):]
+    x = x[int(round(x.size * (1 - fit_fraction))) :]
     x = x[np.isfinite(x)]
     if x.size == 0:
         return math.nan
@@ -117,32 +147,49 @@ def _front_travel_check(p):
         raise ParameterError(
             f"L={p['L']:g} too short: a front moving at |V|={abs(V):.3g} for t_end={p['t_end']:g} "
             f"travels {abs(V) * p['t_end']:.3g}, but only {room:.3g} is available; use L >= "
-            f"{2 * (abs(V) * p['t_end'] + 3 * FRONT_WIDTH):.3g}")
+            f"{2 * (abs(V) * p['t_end'] + 3 * FRONT_WIDTH):.3g}"
+        )
     cells = p["L"] / p["dz"] * (4 if p["refine"] else 1)
     if cells > MAX_CELLS:
-        raise ParameterError(f"L/dz = {p['L'] / p['dz']:.4g} cells ({cells:.4g} on the finest grid with "
-                             f"refine) exceeds {MAX_CELLS}; increase dz or decrease L")
+        raise ParameterError(
+            f"L/dz = {p['L'] / p['dz']:.4g} cells ({cells:.4g} on the finest grid with "
+            f"refine) exceeds {MAX_CELLS}; increase dz or decrease L"
+        )
 
 
-@scene("front", "1D solid/fluid front of Eq. (op-eq1a); speed vs V=(1-2δ)/√2",
-       defaults=dict(delta=0.3, L=120.0, dz=0.25, t_end=60.0, solver="euler", dt=0.0, tol=1e-6,
-                     refine=True),
-       quick=dict(L=100.0, t_end=40.0),
-       figure="Sec. II", caption="The speed of the front in the direction of ρ=0 is "
-       "V=(1−2δ)/√2; at δ=1/2 both phases co-exist.",
-       paper="V = (1−2δ)/√2 (closed form)",
-       limits=dict(delta=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False,
-                               why="both phases must be linearly stable for a front"),
-                   L=Limit(0.0, 1e5, low_inclusive=False, why="domain length"),
-                   dz=Limit(0.0, 1.0, low_inclusive=False,
-                            why="the front has width √8 ≈ 2.8 and needs dz <= 1"),
-                   **_TIME),
-       coverage=[CoveragePoint(dict(delta=0.3, L=60.0, t_end=20.0), label="delta=0.3"),
-                 CoveragePoint(dict(delta=0.999999, L=60.0, t_end=15.0), label="delta=1-1e-6"),
-                 CoveragePoint(dict(delta=0.500001, L=60.0, t_end=20.0), floor=1e-8,
-                               label="delta=1/2+1e-6"),
-                 CoveragePoint(dict(delta=0.02, L=80.0, t_end=20.0), slow=True, label="delta=0.02"),
-                 CoveragePoint(dict(delta=0.3), quick=False, slow=True, label="delta=0.3 full")])
+@scene(
+    "front",
+    "1D solid/fluid front of Eq. (op-eq1a); speed vs V=(1-2δ)/√2",
+    defaults=dict(
+        delta=0.3, L=120.0, dz=0.25, t_end=60.0, solver="euler", dt=0.0, tol=1e-6, refine=True
+    ),
+    quick=dict(L=100.0, t_end=40.0),
+    figure="Sec. II",
+    caption="The speed of the front in the direction of ρ=0 is "
+    "V=(1−2δ)/√2; at δ=1/2 both phases co-exist.",
+    paper="V = (1−2δ)/√2 (closed form)",
+    limits=dict(
+        delta=Limit(
+            0.0,
+            1.0,
+            low_inclusive=False,
+            high_inclusive=False,
+            why="both phases must be linearly stable for a front",
+        ),
+        L=Limit(0.0, 1e5, low_inclusive=False, why="domain length"),
+        dz=Limit(
+            0.0, 1.0, low_inclusive=False, why="the front has width √8 ≈ 2.8 and needs dz <= 1"
+        ),
+        **_TIME,
+    ),
+    coverage=[
+        CoveragePoint(dict(delta=0.3, L=60.0, t_end=20.0), label="delta=0.3"),
+        CoveragePoint(dict(delta=0.999999, L=60.0, t_end=15.0), label="delta=1-1e-6"),
+        CoveragePoint(dict(delta=0.500001, L=60.0, t_end=20.0), floor=1e-8, label="delta=1/2+1e-6"),
+        CoveragePoint(dict(delta=0.02, L=80.0, t_end=20.0), slow=True, label="delta=0.02"),
+        CoveragePoint(dict(delta=0.3), quick=False, slow=True, label="delta=0.3 full"),
+    ],
+)
 def front_scene(p, ctx):
     """Front speed at dz, dz/2, dz/4; the headline is the finest run, its error the
     Richardson estimate with the measured order plus the fit uncertainty."""
@@ -156,10 +203,19 @@ def front_scene(p, ctx):
     def run(dzk):
         first = dzk == dz
         f = (dzk / dz) ** 2  # Euler: dt ∝ dz²; adaptive: tolerance ∝ dz² as well
-        v, e, tr, fin = run_front(delta, L, dzk, t_end, solver=p["solver"], dt=p["dt"] * f,
-                                  tol=p["tol"] * f, quiet=ctx.quiet or not first,
-                                  storage=_storage(ctx) if first else None,
-                                  info=info if first else None, ctx=ctx if first else None)
+        v, e, tr, fin = run_front(
+            delta,
+            L,
+            dzk,
+            t_end,
+            solver=p["solver"],
+            dt=p["dt"] * f,
+            tol=p["tol"] * f,
+            quiet=ctx.quiet or not first,
+            storage=_storage(ctx) if first else None,
+            info=info if first else None,
+            ctx=ctx if first else None,
+        )
         finals[dzk], fits[dzk] = fin, e
         return tr
 
@@ -170,23 +226,53 @@ def front_scene(p, ctx):
         tracker, final = trs[0], finals[dz]
         wall = wall_interaction_error(trs[-1], L)
         err = est.error + wall
-        result.update(front_speed=est.value, front_speed_levels=list(est.values),
-                      dz_levels=[dz, dz / 2, dz / 4], measured_order=est.order,
-                      front_speed_extrapolated=est.extrapolated, fit_uncertainty=fits[dz / 4],
-                      grid_error=est.error - fits[dz / 4], wall_error=wall, error_estimate=err,
-                      error_note=(est.note + "; " if est.note else
-                                  f"grid: Richardson over dz, dz/2, dz/4 with the measured order "
-                                  f"{est.order:.3f} (×1.25); ") +
-                      "plus the fit uncertainty of the finest run and the bound 12·exp(−√2 d) "
-                      "of the pull of the ρ_x=0 walls at the distance d of the front")
-        rec = check("front_speed", est.value, theory, err, reference_error=1e-15,
-                    units="l/τ", source=source, floor=1e-9)
+        result.update(
+            front_speed=est.value,
+            front_speed_levels=list(est.values),
+            dz_levels=[dz, dz / 2, dz / 4],
+            measured_order=est.order,
+            front_speed_extrapolated=est.extrapolated,
+            fit_uncertainty=fits[dz / 4],
+            grid_error=est.error - fits[dz / 4],
+            wall_error=wall,
+            error_estimate=err,
+            error_note=(
+                est.note + "; "
+                if est.note
+                else f"grid: Richardson over dz, dz/2, dz/4 with the measured order "
+                f"{est.order:.3f} (×1.25); "
+            )
+            + "plus the fit uncertainty of the finest run and the bound 12·exp(−√2 d) "
+            "of the pull of the ρ_x=0 walls at the distance d of the front",
+        )
+        rec = check(
+            "front_speed",
+            est.value,
+            theory,
+            err,
+            reference_error=1e-15,
+            units="l/τ",
+            source=source,
+            floor=1e-9,
+        )
     else:
-        v, e, tracker, final = run_front(delta, L, dz, t_end, solver=p["solver"], dt=p["dt"],
-                                         tol=p["tol"], quiet=ctx.quiet, storage=_storage(ctx),
-                                         info=info, ctx=ctx)
-        note = ("refine=false: only the fit uncertainty is known, not the discretisation "
-                "error (run with refine=true for an error bar)")
+        v, e, tracker, final = run_front(
+            delta,
+            L,
+            dz,
+            t_end,
+            solver=p["solver"],
+            dt=p["dt"],
+            tol=p["tol"],
+            quiet=ctx.quiet,
+            storage=_storage(ctx),
+            info=info,
+            ctx=ctx,
+        )
+        note = (
+            "refine=false: only the fit uncertainty is known, not the discretisation "
+            "error (run with refine=true for an error bar)"
+        )
         result.update(front_speed=v, fit_uncertainty=e, error_estimate=math.nan, error_note=note)
         rec = check("front_speed", v, theory, math.nan, units="l/τ", source=source, reason=note)
     result["error_vs_theory"] = abs(result["front_speed"] - theory)
@@ -232,8 +318,21 @@ def _resample(rho, h, n_new):
     return np.interp(_cells(h, n_new)[0], zz, rr)
 
 
-def relax_layer(delta: float, h: float, dz: float, t_end: float, *, solver="euler", dt=0.0,
-                tol=1e-6, quiet=True, storage=None, info=None, initial="fluid", ctx=None):
+def relax_layer(
+    delta: float,
+    h: float,
+    dz: float,
+    t_end: float,
+    *,
+    solver="euler",
+    dt=0.0,
+    tol=1e-6,
+    quiet=True,
+    storage=None,
+    info=None,
+    initial="fluid",
+    ctx=None,
+):
     """Relax a 1D layer −h<z<0 (ρ(−h)=1, ρ_z(0)=0) for a fixed time; return
     (J/μ, ρ(0), final, track). No relaxation check: the `stationary-flow` scene runs
     until relaxed and measures what is left."""
@@ -245,10 +344,12 @@ def relax_layer(delta: float, h: float, dz: float, t_end: float, *, solver="eule
         state = initial_state_or(ctx, state)  # continuation sweeps
     track_data: list = []
     track = pde.trackers.CallbackTracker(
-        lambda s, t: track_data.append((t, _flux(s.data, h))), interrupts=t_end / 50)
+        lambda s, t: track_data.append((t, _flux(s.data, h))), interrupts=t_end / 50
+    )
     args = _solver_args(solver, eq, grid, dt, tol)
-    final, _ = simulate(eq, state, t_end, trackers=[track], quiet=quiet, storage=storage,
-                        info=info, **args)
+    final, _ = simulate(
+        eq, state, t_end, trackers=[track], quiet=quiet, storage=storage, info=info, **args
+    )
     return _flux(final.data, h), surface_value(final.data), final, track_data
 
 
@@ -274,13 +375,20 @@ def _sequence(delta, h, n, rho):
     for k in range(3):
         nk = n * 2**k
         grid = pde.CartesianGrid([[-h, 0.0]], nk)
-        st = _Stationary(OrderParameterPDE(delta=delta), grid, h,
-                         guess if k == 0 else _resample(states[-1].rho, h, nk))
+        st = _Stationary(
+            OrderParameterPDE(delta=delta),
+            grid,
+            h,
+            guess if k == 0 else _resample(states[-1].rho, h, nk),
+        )
         states.append(st)
         if not st.ok:
             return states, None, None
-    return (states, richardson_three_level([s.J for s in states], noise=1e-13 * h**3),
-            richardson_three_level([s.rho0 for s in states], noise=1e-13))
+    return (
+        states,
+        richardson_three_level([s.J for s in states], noise=1e-13 * h**3),
+        richardson_three_level([s.rho0 for s in states], noise=1e-13),
+    )
 
 
 class _RelaxationMonitor(TrackerBase):
@@ -309,22 +417,36 @@ def _judge_factory(eq, grid, h, records, *, t_origin, t_min_len, tol_J, tol_r, t
     def judge(rho, t):
         st = _Stationary(eq, grid, h, rho)
         J, r0 = _flux(rho, h), surface_value(rho)
-        out = {"t": float(t), "stationary": st, "relaxed": False, "remaining_J": math.nan,
-               "remaining_rho0": math.nan, "decay_rate": st.gamma, "regime": None}
+        out = {
+            "t": float(t),
+            "stationary": st,
+            "relaxed": False,
+            "remaining_J": math.nan,
+            "remaining_rho0": math.nan,
+            "decay_rate": st.gamma,
+            "regime": None,
+        }
         if not st.ok or not st.info["first_step"] <= 0.1:
-            out["reason"] = ("the state is not yet near a stationary state of the discrete "
-                             f"equations (Newton from it: first step {st.info['first_step']:.3g}, "
-                             f"converged {st.info['converged']})")
+            out["reason"] = (
+                "the state is not yet near a stationary state of the discrete "
+                f"equations (Newton from it: first step {st.info['first_step']:.3g}, "
+                f"converged {st.info['converged']})"
+            )
             return out
         out["remaining_J"], out["remaining_rho0"] = abs(J - st.J), abs(r0 - st.rho0)
         if not st.gamma > 0:
-            out["reason"] = (f"the nearest stationary state is linearly unstable (largest growth "
-                             f"rate {-st.gamma:.3g})")
+            out["reason"] = (
+                f"the nearest stationary state is linearly unstable (largest growth "
+                f"rate {-st.gamma:.3g})"
+            )
             return out
         t_arr = np.array([r[0] for r in records])
-        verdict = classify_regime(t_arr, {"flux_over_mu": [r[1] for r in records],
-                                          "rho_surface": [r[2] for r in records]},
-                                  timescale=1.0 / st.gamma, min_timescales=3.0)
+        verdict = classify_regime(
+            t_arr,
+            {"flux_over_mu": [r[1] for r in records], "rho_surface": [r[2] for r in records]},
+            timescale=1.0 / st.gamma,
+            min_timescales=3.0,
+        )
         out["regime"] = verdict
         missing = []
         if t - t_origin < t_min_len - 1e-9:
@@ -344,8 +466,24 @@ def _judge_factory(eq, grid, h, records, *, t_origin, t_min_len, tol_J, tol_r, t
     return judge
 
 
-def _relax_until_steady(delta, h, n, state_data, p, ctx, *, t_start, t_min_len, tol_J, tol_r,
-                        records, quiet, storage=None, info=None, use_ctx=False):
+def _relax_until_steady(
+    delta,
+    h,
+    n,
+    state_data,
+    p,
+    ctx,
+    *,
+    t_start,
+    t_min_len,
+    tol_J,
+    tol_r,
+    records,
+    quiet,
+    storage=None,
+    info=None,
+    use_ctx=False,
+):
     """One run on n cells from `state_data` until relaxed (≥ t_min_len, ≤ t_max)."""
     grid = pde.CartesianGrid([[-h, 0.0]], n)
     eq = OrderParameterPDE(delta=delta)
@@ -353,19 +491,40 @@ def _relax_until_steady(delta, h, n, state_data, p, ctx, *, t_start, t_min_len, 
     if use_ctx:
         state = initial_state_or(ctx, state)  # continuation sweeps
     t_max_len = max(p["t_max"], t_min_len)
-    judge = _judge_factory(eq, grid, h, records, t_origin=t_start, t_min_len=t_min_len,
-                           tol_J=tol_J, tol_r=tol_r, t_max_len=t_max_len)
+    judge = _judge_factory(
+        eq,
+        grid,
+        h,
+        records,
+        t_origin=t_start,
+        t_min_len=t_min_len,
+        tol_J=tol_J,
+        tol_r=tol_r,
+        t_max_len=t_max_len,
+    )
     every = max(p["t_end"] / 50, 1e-3)
-    monitor = _RelaxationMonitor(h, judge, t_start + t_min_len, records,
-                                 interrupts=ConstantInterrupts(every, t_start))
+    monitor = _RelaxationMonitor(
+        h, judge, t_start + t_min_len, records, interrupts=ConstantInterrupts(every, t_start)
+    )
     f = (n / int(round(h / p["dz"]))) ** -2  # dt, tol ∝ dz² relative to the user's dz
     args = _solver_args(p["solver"], eq, grid, p["dt"] * f, p["tol"] * f)
-    final, sinfo = simulate(eq, state, t_start + t_max_len, t_start=t_start, trackers=[monitor],
-                            quiet=quiet, storage=storage, info=info,
-                            store_interval=p["t_end"] / 100 if storage is not None else None,
-                            **args)
-    t_final = float(sinfo.get("controller", {}).get("t_final", t_start + t_max_len)) \
-        if isinstance(sinfo, dict) else t_start + t_max_len
+    final, sinfo = simulate(
+        eq,
+        state,
+        t_start + t_max_len,
+        t_start=t_start,
+        trackers=[monitor],
+        quiet=quiet,
+        storage=storage,
+        info=info,
+        store_interval=p["t_end"] / 100 if storage is not None else None,
+        **args,
+    )
+    t_final = (
+        float(sinfo.get("controller", {}).get("t_final", t_start + t_max_len))
+        if isinstance(sinfo, dict)
+        else t_start + t_max_len
+    )
     rho = np.array(final.data)
     if not records or t_final > records[-1][0] + 1e-12:
         records.append((t_final, _flux(rho, h), surface_value(rho)))
@@ -396,39 +555,65 @@ _BRANCH_TEXT = {
 }
 
 
-@scene("stationary-flow", "chute layer relaxed to its stationary flow; J/μ and ρ(0) vs theory",
-       defaults=dict(delta=1.1, h=6.0, dz=0.1, t_end=300.0, t_max=3000.0, relax_frac=0.2,
-                     initial="fluid", solver="euler", dt=0.0, tol=1e-7, refine=True),
-       quick=dict(t_end=200.0),
-       figure="Fig. h_j", caption="Thickness of the stationary flow h as a function of "
-       "supplied granular flux J/μ at several δ.",
-       paper="J/μ = ∫z²(1−ρ)dz of the stationary solution (lower branch stable)",
-       limits=dict(delta=Limit(0.5, 100.0, low_inclusive=False,
-                               why="no stationary flow exists for δ ≤ ½"),
-                   h=Limit(0.0, 200.0, low_inclusive=False, why="layer thickness"),
-                   dz=Limit(0.0, 1.0, low_inclusive=False,
-                            why="the order parameter varies on the scale l = 1"),
-                   t_max=Limit(0.0, 1e6, low_inclusive=False,
-                               why="cap of the run length (per run)"),
-                   relax_frac=Limit(0.0, 1.0, low_inclusive=False,
-                                    why="remaining relaxation allowed, as a fraction of the "
-                                    "grid error"),
-                   **_TIME),
-       coverage=[
-           CoveragePoint(dict(delta=0.7, h=8.0, t_end=20.0), label="delta=0.7,h=8 fluid start"),
-           CoveragePoint(dict(delta=1.1, t_end=20.0, refine=False), label="delta=1.1,h=6"),
-           CoveragePoint(dict(delta=0.999999, h=4.0, t_end=20.0, refine=False),
-                         label="delta=1-1e-6,h=4"),
-           CoveragePoint(dict(delta=3.0, h=1.1118, dz=0.02), slow=True,
-                         label="delta=3,h=1.1118 (near onset)"),
-           CoveragePoint(dict(delta=0.7, h=4.9310, t_end=20.0), slow=True,
-                         label="delta=0.7,h=1.01h_s"),
-           CoveragePoint(dict(delta=1.5, h=2.2437, dz=0.05, t_end=20.0), slow=True,
-                         label="delta=1.5,h=1.01h_c"),
-           CoveragePoint(dict(delta=0.55, h=10.0, t_end=50.0), slow=True, label="delta=0.55,h=10"),
-           CoveragePoint(dict(delta=3.0, h=1.1218, dz=0.02, t_end=50.0, refine=False), slow=True,
-                         label="delta=3,h=1.01h_c"),
-       ])
+@scene(
+    "stationary-flow",
+    "chute layer relaxed to its stationary flow; J/μ and ρ(0) vs theory",
+    defaults=dict(
+        delta=1.1,
+        h=6.0,
+        dz=0.1,
+        t_end=300.0,
+        t_max=3000.0,
+        relax_frac=0.2,
+        initial="fluid",
+        solver="euler",
+        dt=0.0,
+        tol=1e-7,
+        refine=True,
+    ),
+    quick=dict(t_end=200.0),
+    figure="Fig. h_j",
+    caption="Thickness of the stationary flow h as a function of "
+    "supplied granular flux J/μ at several δ.",
+    paper="J/μ = ∫z²(1−ρ)dz of the stationary solution (lower branch stable)",
+    limits=dict(
+        delta=Limit(0.5, 100.0, low_inclusive=False, why="no stationary flow exists for δ ≤ ½"),
+        h=Limit(0.0, 200.0, low_inclusive=False, why="layer thickness"),
+        dz=Limit(
+            0.0, 1.0, low_inclusive=False, why="the order parameter varies on the scale l = 1"
+        ),
+        t_max=Limit(0.0, 1e6, low_inclusive=False, why="cap of the run length (per run)"),
+        relax_frac=Limit(
+            0.0,
+            1.0,
+            low_inclusive=False,
+            why="remaining relaxation allowed, as a fraction of the grid error",
+        ),
+        **_TIME,
+    ),
+    coverage=[
+        CoveragePoint(dict(delta=0.7, h=8.0, t_end=20.0), label="delta=0.7,h=8 fluid start"),
+        CoveragePoint(dict(delta=1.1, t_end=20.0, refine=False), label="delta=1.1,h=6"),
+        CoveragePoint(
+            dict(delta=0.999999, h=4.0, t_end=20.0, refine=False), label="delta=1-1e-6,h=4"
+        ),
+        CoveragePoint(
+            dict(delta=3.0, h=1.1118, dz=0.02), slow=True, label="delta=3,h=1.1118 (near onset)"
+        ),
+        CoveragePoint(
+            dict(delta=0.7, h=4.9310, t_end=20.0), slow=True, label="delta=0.7,h=1.01h_s"
+        ),
+        CoveragePoint(
+            dict(delta=1.5, h=2.2437, dz=0.05, t_end=20.0), slow=True, label="delta=1.5,h=1.01h_c"
+        ),
+        CoveragePoint(dict(delta=0.55, h=10.0, t_end=50.0), slow=True, label="delta=0.55,h=10"),
+        CoveragePoint(
+            dict(delta=3.0, h=1.1218, dz=0.02, t_end=50.0, refine=False),
+            slow=True,
+            label="delta=3,h=1.01h_c",
+        ),
+    ],
+)
 def stationary_flow_scene(p, ctx):
     """Relax the layer from `initial` until it has relaxed (t ≥ t_end, and ≥ 3 relaxation
     times, and the change still to come below relax_frac × the grid error), capped at
@@ -446,14 +631,17 @@ def stationary_flow_scene(p, ctx):
     if 4 * n > MAX_CELLS:
         raise ParameterError(f"h/dz = {n} cells: the grid-error states need 4·h/dz <= {MAX_CELLS}")
     if p["t_max"] < t_end:
-        raise ParameterError(f"t_max={p['t_max']:g} must be >= t_end={t_end:g} (t_end is the "
-                             "minimum run length, t_max its cap)")
+        raise ParameterError(
+            f"t_max={p['t_max']:g} must be >= t_end={t_end:g} (t_end is the "
+            "minimum run length, t_max its cap)"
+        )
     profiles = list(stationary_profiles(delta, h))
     stable = [s for s in profiles if s.stable]
     if not stable:
         raise ParameterError(
             f"h={h:g} has no stationary flow at delta={delta:g} (h must exceed the existence "
-            f"thickness h_s(δ), Eq. hmin)")
+            f"thickness h_s(δ), Eq. hmin)"
+        )
     low = stable[0]
     up = next((s for s in profiles if not s.stable), None)
     J_th, rho0_th = float(low.flux_over_mu), float(low.rho_surface)
@@ -470,16 +658,23 @@ def stationary_flow_scene(p, ctx):
         grid_n = pde.CartesianGrid([[-h, 0.0]], n)
         upper = _Stationary(OrderParameterPDE(delta=delta), grid_n, h, np.interp(zc, up.z, up.rho))
     if J_grid is None or not lower.ok or not lower.gamma > 0:
-        raise ParameterError("the stable stationary state of the discrete equations was not found "
-                             f"(delta={delta:g}, h={h:g}, dz={dz:g}): h is probably within the "
-                             "grid error of the existence thickness h_s; decrease dz or increase h")
+        raise ParameterError(
+            "the stable stationary state of the discrete equations was not found "
+            f"(delta={delta:g}, h={h:g}, dz={dz:g}): h is probably within the "
+            "grid error of the existence thickness h_s; decrease dz or increase h"
+        )
     gamma = lower.gamma
     t_relax = 1.0 / gamma
     t_min = max(t_end, 3.0 * t_relax)
     feasible = t_min <= p["t_max"]
     rf = p["relax_frac"]
-    result = {"flux_over_mu_theory": J_th, "rho_surface_theory": rho0_th,
-              "decay_rate": gamma, "relaxation_time": t_relax, "t_max": p["t_max"]}
+    result = {
+        "flux_over_mu_theory": J_th,
+        "rho_surface_theory": rho0_th,
+        "decay_rate": gamma,
+        "relaxation_time": t_relax,
+        "t_max": p["t_max"],
+    }
 
     eq0 = OrderParameterPDE(delta=delta)
     grid0 = pde.CartesianGrid([[-h, 0.0]], n)
@@ -488,44 +683,105 @@ def stationary_flow_scene(p, ctx):
     info = run_info(ctx.scene_name, p)
     if feasible:
         rho, t_fin, verdict, eq, grid = _relax_until_steady(
-            delta, h, n, init, p, ctx, t_start=0.0, t_min_len=t_min,
-            tol_J=rf * J_grid.error_of(0) + 1e-13 * h**3, tol_r=rf * r_grid.error_of(0) + 1e-13,
-            records=records, quiet=ctx.quiet, storage=_storage(ctx), info=info, use_ctx=True)
+            delta,
+            h,
+            n,
+            init,
+            p,
+            ctx,
+            t_start=0.0,
+            t_min_len=t_min,
+            tol_J=rf * J_grid.error_of(0) + 1e-13 * h**3,
+            tol_r=rf * r_grid.error_of(0) + 1e-13,
+            records=records,
+            quiet=ctx.quiet,
+            storage=_storage(ctx),
+            info=info,
+            use_ctx=True,
+        )
     else:  # relaxing needs longer than the cap: show the dynamics up to t_end only
         p_short = dict(p, t_max=t_end)
         rho, t_fin, verdict, eq, grid = _relax_until_steady(
-            delta, h, n, init, p_short, ctx, t_start=0.0, t_min_len=t_end, tol_J=0.0, tol_r=0.0,
-            records=records, quiet=ctx.quiet, storage=_storage(ctx), info=info, use_ctx=True)
-        verdict = dict(verdict, relaxed=False,
-                       reason=f"the stable branch relaxes at the rate γ={gamma:.3g} (time "
-                       f"{t_relax:.3g}): relaxing needs t ≥ 3/γ = {3 * t_relax:.3g} > t_max="
-                       f"{p['t_max']:g}; raise t_max (the run stopped at t_end={t_end:g})")
+            delta,
+            h,
+            n,
+            init,
+            p_short,
+            ctx,
+            t_start=0.0,
+            t_min_len=t_end,
+            tol_J=0.0,
+            tol_r=0.0,
+            records=records,
+            quiet=ctx.quiet,
+            storage=_storage(ctx),
+            info=info,
+            use_ctx=True,
+        )
+        verdict = dict(
+            verdict,
+            relaxed=False,
+            reason=f"the stable branch relaxes at the rate γ={gamma:.3g} (time "
+            f"{t_relax:.3g}): relaxing needs t ≥ 3/γ = {3 * t_relax:.3g} > t_max="
+            f"{p['t_max']:g}; raise t_max (the run stopped at t_end={t_end:g})",
+        )
     st = verdict["stationary"]
     branch = _branch_of(st, lower, upper)
-    level, levels_run = 0, [{"dz": h / n, "t_final": t_fin, "relaxed": verdict["relaxed"],
-                             "flux_over_mu": _flux(rho, h), "rho_surface": surface_value(rho),
-                             "remaining_flux": verdict["remaining_J"],
-                             "remaining_rho_surface": verdict["remaining_rho0"],
-                             "reason": verdict.get("reason", "")}]
+    level, levels_run = (
+        0,
+        [
+            {
+                "dz": h / n,
+                "t_final": t_fin,
+                "relaxed": verdict["relaxed"],
+                "flux_over_mu": _flux(rho, h),
+                "rho_surface": surface_value(rho),
+                "remaining_flux": verdict["remaining_J"],
+                "remaining_rho_surface": verdict["remaining_rho0"],
+                "reason": verdict.get("reason", ""),
+            }
+        ],
+    )
     final_rho, final_n = rho, n
     if p["refine"] and verdict["relaxed"] and branch == "lower":
         # continue on dz/2 from the relaxed state (the time axis continues)
         rho2, t_fin2, verdict2, _, _ = _relax_until_steady(
-            delta, h, 2 * n, _resample(rho, h, 2 * n), p, ctx, t_start=t_fin, t_min_len=0.0,
-            tol_J=rf * J_grid.error_of(1) + 1e-13 * h**3, tol_r=rf * r_grid.error_of(1) + 1e-13,
-            records=records, quiet=True)
+            delta,
+            h,
+            2 * n,
+            _resample(rho, h, 2 * n),
+            p,
+            ctx,
+            t_start=t_fin,
+            t_min_len=0.0,
+            tol_J=rf * J_grid.error_of(1) + 1e-13 * h**3,
+            tol_r=rf * r_grid.error_of(1) + 1e-13,
+            records=records,
+            quiet=True,
+        )
         st2 = verdict2["stationary"]
-        branch2 = "lower" if (st2.ok and np.max(np.abs(st2.rho - lower_seq[1].rho)) <= 1e-7) \
+        branch2 = (
+            "lower"
+            if (st2.ok and np.max(np.abs(st2.rho - lower_seq[1].rho)) <= 1e-7)
             else _branch_of(st2, None, None)
-        levels_run.append({"dz": h / (2 * n), "t_final": t_fin2, "relaxed": verdict2["relaxed"],
-                           "flux_over_mu": _flux(rho2, h), "rho_surface": surface_value(rho2),
-                           "remaining_flux": verdict2["remaining_J"],
-                           "remaining_rho_surface": verdict2["remaining_rho0"],
-                           "reason": verdict2.get("reason", "")})
+        )
+        levels_run.append(
+            {
+                "dz": h / (2 * n),
+                "t_final": t_fin2,
+                "relaxed": verdict2["relaxed"],
+                "flux_over_mu": _flux(rho2, h),
+                "rho_surface": surface_value(rho2),
+                "remaining_flux": verdict2["remaining_J"],
+                "remaining_rho_surface": verdict2["remaining_rho0"],
+                "reason": verdict2.get("reason", ""),
+            }
+        )
         level, verdict, branch, final_rho, final_n = 1, verdict2, branch2, rho2, 2 * n
     elif p["refine"]:
         result["refine_note"] = "the run on dz/2 was skipped: the run on dz " + (
-            "did not relax" if not verdict["relaxed"] else f"ended on branch {branch!r}")
+            "did not relax" if not verdict["relaxed"] else f"ended on branch {branch!r}"
+        )
 
     # grid error of the state the run is on: its discrete stationary states on n, 2n, 4n
     if branch == "lower":
@@ -543,33 +799,60 @@ def stationary_flow_scene(p, ctx):
     reason = "" if verdict["relaxed"] else "not relaxed: " + verdict.get("reason", "")
     regime = verdict.get("regime")
     result.update(
-        flux_over_mu=J, rho_surface=rho0, branch=branch,
-        branch_reason="" if branch == "lower" else
-        f"the run ended on {_BRANCH_TEXT.get(branch, branch)}, not on the stable flowing branch "
+        flux_over_mu=J,
+        rho_surface=rho0,
+        branch=branch,
+        branch_reason=""
+        if branch == "lower"
+        else f"the run ended on {_BRANCH_TEXT.get(branch, branch)}, not on the stable flowing branch "
         f"(J/μ={J_th:.6g}, ρ(0)={rho0_th:.4g}) of the theory; initial state {p['initial']!r}",
-        relaxed=bool(verdict["relaxed"]), relaxation_error=run["remaining_flux"],
+        relaxed=bool(verdict["relaxed"]),
+        relaxation_error=run["remaining_flux"],
         rho_surface_relaxation_error=run["remaining_rho_surface"],
-        grid_error=grid_J, rho_surface_grid_error=grid_r,
+        grid_error=grid_J,
+        rho_surface_grid_error=grid_r,
         measured_order=Jg.order if Jg is not None else math.nan,
         rho_surface_measured_order=rg.order if rg is not None else math.nan,
-        run_length=run["t_final"], runs=levels_run,
+        run_length=run["t_final"],
+        runs=levels_run,
         regime=(regime.label if regime is not None else "undetermined"),
         regime_reason=(regime.reason if regime is not None else verdict.get("reason", "")),
-        error_estimate=err_J, rho_surface_error_estimate=err_r,
-        error_note=("grid: Richardson over the discrete stationary states on dz, dz/2, dz/4 with "
-                    "the measured order (×1.25); relaxation: the change of J/μ still to come, "
-                    "from the stationary state nearest to the final state (Newton); no time-step "
-                    "error in a stationary state"),
+        error_estimate=err_J,
+        rho_surface_error_estimate=err_r,
+        error_note=(
+            "grid: Richardson over the discrete stationary states on dz, dz/2, dz/4 with "
+            "the measured order (×1.25); relaxation: the change of J/μ still to come, "
+            "from the stationary state nearest to the final state (Newton); no time-step "
+            "error in a stationary state"
+        ),
     )
     if len(levels_run) > 1:
-        result.update(flux_over_mu_coarse=levels_run[0]["flux_over_mu"],
-                      rho_surface_coarse=levels_run[0]["rho_surface"])
+        result.update(
+            flux_over_mu_coarse=levels_run[0]["flux_over_mu"],
+            rho_surface_coarse=levels_run[0]["rho_surface"],
+        )
     result["error_vs_theory"] = abs(J - J_th)
     src = "theory.stationary_profiles (stable, lower branch)"
-    recJ = check("flux_over_mu", J, J_th, err_J, reference_error=J_th_err, source=src,
-                 reason=reason, floor=1e-12 * h**3)
-    recr = check("rho_surface", rho0, rho0_th, err_r, reference_error=rho0_th_err, source=src,
-                 reason=reason, floor=1e-12)
+    recJ = check(
+        "flux_over_mu",
+        J,
+        J_th,
+        err_J,
+        reference_error=J_th_err,
+        source=src,
+        reason=reason,
+        floor=1e-12 * h**3,
+    )
+    recr = check(
+        "rho_surface",
+        rho0,
+        rho0_th,
+        err_r,
+        reference_error=rho0_th_err,
+        source=src,
+        reason=reason,
+        floor=1e-12,
+    )
     for rec in (recJ, recr):
         if branch != "lower" and rec["status"] == "disagrees":
             rec["reason"] += "; " + result["branch_reason"]
@@ -581,8 +864,12 @@ def stationary_flow_scene(p, ctx):
         a1, a2 = axes
         a1.plot(final_rho, zf, label="relaxed (py-pde)")
         for s in profiles:
-            a1.plot(s.rho, s.z, "--" if s.stable else ":",
-                    label=("stable" if s.stable else "unstable") + " stationary solution")
+            a1.plot(
+                s.rho,
+                s.z,
+                "--" if s.stable else ":",
+                label=("stable" if s.stable else "unstable") + " stationary solution",
+            )
         a1.set(xlabel="ρ", ylabel="z", title=f"δ={delta:g}, h={h:g}")
         a1.legend(fontsize=7)
         t = [r[0] for r in records]

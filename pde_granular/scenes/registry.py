@@ -29,16 +29,27 @@ import math
 import sys
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from ..errors import ParameterError
 from ..serialization import summarise_nonfinite, to_jsonable
 
-__all__ = ["Scene", "RunContext", "Limit", "CoveragePoint", "scene", "SCENES", "get_scene",
-           "run_scene", "run_scene_recorded", "parse_assignment"]
+__all__ = [
+    "Scene",
+    "RunContext",
+    "Limit",
+    "CoveragePoint",
+    "scene",
+    "SCENES",
+    "get_scene",
+    "run_scene",
+    "run_scene_recorded",
+    "parse_assignment",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,8 +92,10 @@ class Limit:
                 ok = ok and (not self.integer or float(x).is_integer())
             if not ok:
                 extra = f" ({self.why})" if self.why else ""
-                raise ParameterError(f"{scene_name}: parameter {key}={v!r} is outside the "
-                                     f"allowed range {self.describe()}{extra}")
+                raise ParameterError(
+                    f"{scene_name}: parameter {key}={v!r} is outside the "
+                    f"allowed range {self.describe()}{extra}"
+                )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,8 +151,9 @@ class RunContext:
         self.outdir.mkdir(parents=True, exist_ok=True)
         return self.outdir / name
 
-    def save_figure(self, name: str, draw, *, nrows: int = 1, ncols: int = 1,
-                    figsize=(6.0, 4.0), dpi: int = 110) -> Path | None:
+    def save_figure(
+        self, name: str, draw, *, nrows: int = 1, ncols: int = 1, figsize=(6.0, 4.0), dpi: int = 110
+    ) -> Path | None:
         """Draw a figure with ``draw(fig, axes)`` and save it as `name` (PNG, Agg).
 
         Does nothing (returns None) when figures are disabled (``outdir`` is None). A
@@ -205,9 +219,20 @@ class Scene:
 SCENES: dict[str, Scene] = {}
 
 
-def scene(name: str, description: str, *, defaults: dict, quick: dict | None = None,
-          figure: str = "", caption: str = "", paper: str = "", time_dependent: bool = True,
-          notes: tuple = (), limits: dict | None = None, coverage=()):
+def scene(
+    name: str,
+    description: str,
+    *,
+    defaults: dict,
+    quick: dict | None = None,
+    figure: str = "",
+    caption: str = "",
+    paper: str = "",
+    time_dependent: bool = True,
+    notes: tuple = (),
+    limits: dict | None = None,
+    coverage=(),
+):
     """Decorator registering a scene function under `name`.
 
     `limits` maps parameter names to :class:`Limit` (or ``(low, high)`` tuples,
@@ -232,8 +257,20 @@ def scene(name: str, description: str, *, defaults: dict, quick: dict | None = N
             for key in point.params:
                 if key not in defaults:
                     raise RuntimeError(f"scene {name!r}: coverage key {key!r} not in defaults")
-        SCENES[name] = Scene(name, func, description, dict(defaults), dict(quick or {}),
-                             figure, caption, paper, time_dependent, tuple(notes), lim, cov)
+        SCENES[name] = Scene(
+            name,
+            func,
+            description,
+            dict(defaults),
+            dict(quick or {}),
+            figure,
+            caption,
+            paper,
+            time_dependent,
+            tuple(notes),
+            lim,
+            cov,
+        )
         return func
 
     return register
@@ -248,8 +285,9 @@ def get_scene(name: str) -> Scene:
     return SCENES[name]
 
 
-def run_scene(name: str, overrides: dict | None = None, ctx: RunContext | None = None,
-              *, quick: bool = False) -> dict:
+def run_scene(
+    name: str, overrides: dict | None = None, ctx: RunContext | None = None, *, quick: bool = False
+) -> dict:
     """Run scene `name` with parameter `overrides` and return its result dict.
 
     The result always holds ``scene``, ``params``, ``wall_time_s`` and
@@ -276,13 +314,17 @@ def run_scene(name: str, overrides: dict | None = None, ctx: RunContext | None =
         out["nonfinite"] = summarise_nonfinite(nonfinite)
     for rec in out.get("checks", []):
         if rec.get("status") == "disagrees":
-            print(f"pde-granular: {name}: {rec['quantity']} disagrees with its reference "
-                  f"({rec.get('source') or 'reference'}): {rec.get('reason', '')}", file=sys.stderr)
+            print(
+                f"pde-granular: {name}: {rec['quantity']} disagrees with its reference "
+                f"({rec.get('source') or 'reference'}): {rec.get('reason', '')}",
+                file=sys.stderr,
+            )
     return out
 
 
-def run_scene_recorded(name: str, overrides: dict | None = None, ctx=None, *, quick: bool = False,
-                       **options) -> dict:
+def run_scene_recorded(
+    name: str, overrides: dict | None = None, ctx=None, *, quick: bool = False, **options
+) -> dict:
     """``run_scene`` with :func:`run_options`: every trajectory the scene stores gets
     the scene name, its resolved parameters, seed and versions as attributes, even if the
     scene passes no ``info``; `options` are further run options (``live``, ``movie``, …)."""
@@ -323,5 +365,7 @@ def _coerce(scene_name: str, key: str, value, default):
             return [float(x) for x in text.strip().strip("[]").split(",") if x.strip()]
     except ValueError:
         kind = type(default).__name__ if default is not None else "float"
-        raise ParameterError(f"{scene_name}: parameter {key} must be of type {kind}, got {text!r}") from None
+        raise ParameterError(
+            f"{scene_name}: parameter {key} must be of type {kind}, got {text!r}"
+        ) from None
     return text

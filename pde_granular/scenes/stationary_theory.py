@@ -43,8 +43,11 @@ def _plain_integrand(delta, rho0, u0):
 
     def f(s):
         r = 1.0 - u0 * (1.0 - s * s) if near_one else rho0 + u0 * s * s
-        Q = 0.5 * (r**3 + r * r * rho0 + r * rho0**2 + rho0**3) + a * (r * r + r * rho0 + rho0**2) \
+        Q = (
+            0.5 * (r**3 + r * r * rho0 + r * rho0**2 + rho0**3)
+            + a * (r * r + r * rho0 + rho0**2)
             + delta * (r + rho0)
+        )
         return 2.0 * math.sqrt(u0 / Q)
 
     return f
@@ -59,7 +62,9 @@ def _h_reference_with_error(delta, tau):
     mpmath's tanh-sinh quadrature at 30 digits (error: its own estimate, at least 1e-14 h).
     (Measured at δ = ½+1e-6: quad is off by 1.4e-10 while it claims 1.6e-11.)"""
     rho0, u0, _ = (float(v[0]) for v in st._surface(delta, np.array([tau])))
-    dP = (delta - 0.5) / 3.0 - (0.5 * rho0**4 - 2.0 * (delta + 1.0) * rho0**3 / 3.0 + delta * rho0**2)
+    dP = (delta - 0.5) / 3.0 - (
+        0.5 * rho0**4 - 2.0 * (delta + 1.0) * rho0**3 / 3.0 + delta * rho0**2
+    )
     h_guess = float(st._h_of_tau(delta, np.array([tau]))[0])
     roundoff = 50.0 * EPS * h_guess / max(abs(dP), 1e-300)
     if roundoff > 1e-11 * h_guess:
@@ -76,16 +81,36 @@ def _h_reference_with_error(delta, tau):
                 u = 1 - r0
 
             def Q(r):
-                return (r**3 + r * r * r0 + r * r0 * r0 + r0**3) / 2 - 2 * (d + 1) / 3 * (
-                    r * r + r * r0 + r0 * r0) + d * (r + r0)
+                return (
+                    (r**3 + r * r * r0 + r * r0 * r0 + r0**3) / 2
+                    - 2 * (d + 1) / 3 * (r * r + r * r0 + r0 * r0)
+                    + d * (r + r0)
+                )
 
-            pts = [mp.mpf(x) for x in ("1e-6", "1e-5", "1e-4", "1e-3", "0.01", "0.1", "0.5",
-                                       "0.9", "0.99", "0.999", "0.9999")]
-            val, err = mp.quad(lambda s: 2 * mp.sqrt(u) / mp.sqrt(Q(r0 + u * s * s)),
-                               [0, *pts, 1], error=True)
+            pts = [
+                mp.mpf(x)
+                for x in (
+                    "1e-6",
+                    "1e-5",
+                    "1e-4",
+                    "1e-3",
+                    "0.01",
+                    "0.1",
+                    "0.5",
+                    "0.9",
+                    "0.99",
+                    "0.999",
+                    "0.9999",
+                )
+            ]
+            val, err = mp.quad(
+                lambda s: 2 * mp.sqrt(u) / mp.sqrt(Q(r0 + u * s * s)), [0, *pts, 1], error=True
+            )
         return float(val), max(float(err), 1e-14 * float(val))
     f = _plain_integrand(delta, rho0, u0)
-    pts = sorted({min(max(x, 1e-12), 1 - 1e-12) for x in (1e-6, 1e-4, 1e-2, 0.5, 1 - 1e-2, 1 - 1e-4)})
+    pts = sorted(
+        {min(max(x, 1e-12), 1 - 1e-12) for x in (1e-6, 1e-4, 1e-2, 0.5, 1 - 1e-2, 1 - 1e-4)}
+    )
     with warnings.catch_warnings():  # quad flags round-off at epsrel=1e-13; result checked
         warnings.simplefilter("ignore", integrate.IntegrationWarning)  # against mpmath
         val, qerr = integrate.quad(f, 0.0, 1.0, points=pts, epsabs=0.0, epsrel=1e-13, limit=500)
@@ -100,20 +125,38 @@ def _flux_reference_with_error(delta, tau):
     :func:`_h_reference_with_error`); for δ−½ ≲ 1e-3 that bound is large and honest."""
     rho0, u0, _ = (float(v[0]) for v in st._surface(delta, np.array([tau])))
     f = _plain_integrand(delta, rho0, u0)
-    dP = (delta - 0.5) / 3.0 - (0.5 * rho0**4 - 2.0 * (delta + 1.0) * rho0**3 / 3.0 + delta * rho0**2)
-    pts = sorted({min(max(x, 1e-12), 1 - 1e-12) for x in (1e-6, 1e-4, 1e-2, 0.5, 1 - 1e-2, 1 - 1e-4)})
+    dP = (delta - 0.5) / 3.0 - (
+        0.5 * rho0**4 - 2.0 * (delta + 1.0) * rho0**3 / 3.0 + delta * rho0**2
+    )
+    pts = sorted(
+        {min(max(x, 1e-12), 1 - 1e-12) for x in (1e-6, 1e-4, 1e-2, 0.5, 1 - 1e-2, 1 - 1e-4)}
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", integrate.IntegrationWarning)
         inner_err = [0.0]
 
         def depth(s):
-            v, e = integrate.quad(f, 0.0, s, points=[x for x in pts if x < s] or None,
-                                  epsabs=0.0, epsrel=1e-12, limit=200)
+            v, e = integrate.quad(
+                f,
+                0.0,
+                s,
+                points=[x for x in pts if x < s] or None,
+                epsabs=0.0,
+                epsrel=1e-12,
+                limit=200,
+            )
             inner_err[0] = max(inner_err[0], e / max(v, 1e-300))
             return v
 
-        J, qerr = integrate.quad(lambda s: depth(s) ** 2 * u0 * (1.0 - s * s) * f(s), 0.0, 1.0,
-                                 points=pts, epsabs=0.0, epsrel=1e-11, limit=200)
+        J, qerr = integrate.quad(
+            lambda s: depth(s) ** 2 * u0 * (1.0 - s * s) * f(s),
+            0.0,
+            1.0,
+            points=pts,
+            epsabs=0.0,
+            epsrel=1e-11,
+            limit=200,
+        )
     rel = 2.0 * inner_err[0] + 100.0 * EPS / max(abs(dP), 1e-300)
     return J, qerr + rel * abs(J)
 
@@ -133,23 +176,40 @@ SQ2 = math.sqrt(2.0)
 
 
 # --------------------------------------------------------------------------------------
-@scene("stability-diagram", "h_c(δ) (Eq. stab1) and existence limit h_s(δ) (Eq. hmin) of chute flows",
-       defaults=dict(delta_max=3.0, n_delta=200,
-                     check_deltas=[0.500001, 0.51, 0.6, 0.75, 0.9, 0.999999, 1.3, 1.9]),
-       quick=dict(n_delta=60), time_dependent=False,
-       figure="Fig. stab", caption="Stability diagram. Dashed line shows neutral curve (stab1), "
-       "solid line shows the existence limit of fluidized state (hmin).",
-       paper="h_c = π/(2√(δ−1)); h_s → h_c for large δ (exactly for δ ≥ 2, NOTES.md); "
-       "h_s = −√2 log(δ−1/2) + const for δ → 1/2; bistable band h_s < h < h_c",
-       limits=dict(delta_max=Limit(1.0, 100.0, low_inclusive=False, why="upper end of the δ axis"),
-                   n_delta=Limit(10, 5000, integer=True, why="points on the δ axis"),
-                   check_deltas=Limit(0.5, 2.0, low_inclusive=False, high_inclusive=False,
-                                      why="h_s is a minimum over ρ(0) for ½ < δ < 2 (= h_c above)")),
-       coverage=[CoveragePoint(dict(check_deltas=[0.500001, 0.51]), floor=1e-11, label="delta->1/2"),
-                 CoveragePoint(dict(check_deltas=[0.999999, 1.000001]), floor=1e-11,
-                               label="delta->1"),
-                 CoveragePoint(dict(check_deltas=[0.75, 1.3, 1.999]), floor=1e-11,
-                               label="delta=0.75,1.3,1.999")])
+@scene(
+    "stability-diagram",
+    "h_c(δ) (Eq. stab1) and existence limit h_s(δ) (Eq. hmin) of chute flows",
+    defaults=dict(
+        delta_max=3.0,
+        n_delta=200,
+        check_deltas=[0.500001, 0.51, 0.6, 0.75, 0.9, 0.999999, 1.3, 1.9],
+    ),
+    quick=dict(n_delta=60),
+    time_dependent=False,
+    figure="Fig. stab",
+    caption="Stability diagram. Dashed line shows neutral curve (stab1), "
+    "solid line shows the existence limit of fluidized state (hmin).",
+    paper="h_c = π/(2√(δ−1)); h_s → h_c for large δ (exactly for δ ≥ 2, NOTES.md); "
+    "h_s = −√2 log(δ−1/2) + const for δ → 1/2; bistable band h_s < h < h_c",
+    limits=dict(
+        delta_max=Limit(1.0, 100.0, low_inclusive=False, why="upper end of the δ axis"),
+        n_delta=Limit(10, 5000, integer=True, why="points on the δ axis"),
+        check_deltas=Limit(
+            0.5,
+            2.0,
+            low_inclusive=False,
+            high_inclusive=False,
+            why="h_s is a minimum over ρ(0) for ½ < δ < 2 (= h_c above)",
+        ),
+    ),
+    coverage=[
+        CoveragePoint(dict(check_deltas=[0.500001, 0.51]), floor=1e-11, label="delta->1/2"),
+        CoveragePoint(dict(check_deltas=[0.999999, 1.000001]), floor=1e-11, label="delta->1"),
+        CoveragePoint(
+            dict(check_deltas=[0.75, 1.3, 1.999]), floor=1e-11, label="delta=0.75,1.3,1.999"
+        ),
+    ],
+)
 def stability_diagram(p, ctx):
     """h_s(δ), h_c(δ); verdicts: h_s at `check_deltas` against the independent quadrature
     (:func:`_h_reference_with_error`), with the package's own estimate (Gauss–Legendre
@@ -160,8 +220,9 @@ def stability_diagram(p, ctx):
     if not 1 <= len(check_deltas) <= 20:
         raise ParameterError(f"check_deltas: give 1 to 20 values, got {len(check_deltas)}")
     n1 = n // 2
-    delta = np.concatenate([0.5 + np.geomspace(1e-4, 0.5, n1, endpoint=False),
-                            np.linspace(1.0, dmax, n - n1)])
+    delta = np.concatenate(
+        [0.5 + np.geomspace(1e-4, 0.5, n1, endpoint=False), np.linspace(1.0, dmax, n - n1)]
+    )
     h_s = st.existence_thickness(delta)
     h_c = np.full_like(delta, np.nan)
     h_c[delta > 1] = st.neutral_thickness(delta[delta > 1])
@@ -172,9 +233,17 @@ def stability_diagram(p, ctx):
         h_fine = float(st._h_of_tau(d, np.array([ts]), n=48, panels=8)[0])
         err = abs(h_fine - hs) + 8.0 * EPS * hs
         ref, ref_err = _h_reference_with_error(d, ts)
-        recs.append(check(f"h_s(delta={d:.7g})", hs, ref, err, reference_error=ref_err,
-                          source="independent quadrature of Eq. (hmin) (SciPy quad; mpmath "
-                          "near δ=½)", floor=1e-12 * hs))
+        recs.append(
+            check(
+                f"h_s(delta={d:.7g})",
+                hs,
+                ref,
+                err,
+                reference_error=ref_err,
+                source="independent quadrature of Eq. (hmin) (SciPy quad; mpmath near δ=½)",
+                floor=1e-12 * hs,
+            )
+        )
         rel.append(err / hs)
     result = {
         "delta": delta,
@@ -187,7 +256,7 @@ def stability_diagram(p, ctx):
         "check_deltas": check_deltas,
         "error_estimate": max(rel),
         "error_note": "relative: Gauss–Legendre 32×4 against 48×8 nodes at the minimiser plus "
-                      "round-off, the largest over check_deltas",
+        "round-off, the largest over check_deltas",
     }
     attach_checks(result, *recs)
 
@@ -195,8 +264,13 @@ def stability_diagram(p, ctx):
         ax.plot(delta, h_s, "k-", label="$h_s$ (existence limit, Eq. hmin)")
         ax.plot(delta, h_c, "k--", label="$h_c$ (neutral curve, Eq. stab1)")
         dl = delta[delta < 0.62]
-        ax.plot(dl, -SQ2 * np.log(dl - 0.5) + C, ":", color="gray",
-                label=rf"$-\sqrt{{2}}\ln(\delta-1/2)+{C:.4f}$")
+        ax.plot(
+            dl,
+            -SQ2 * np.log(dl - 0.5) + C,
+            ":",
+            color="gray",
+            label=rf"$-\sqrt{{2}}\ln(\delta-1/2)+{C:.4f}$",
+        )
         ax.set(xlabel=r"$\delta$", ylabel="h", ylim=(0, 12), xlim=(0.5, dmax))
         ax.text(0.6, 1.0, "static only", fontsize=8)
         ax.text(1.6, 8.0, "flow", fontsize=8)
@@ -208,29 +282,47 @@ def stability_diagram(p, ctx):
 
 
 # --------------------------------------------------------------------------------------
-@scene("flux-thickness", "h(J/μ) of stationary chute flows at several δ; inset δ(J) of the deep layer",
-       defaults=dict(deltas=[0.55, 0.6, 0.7, 0.8, 0.9, 1.1], h_max=25.0, n=60, n_fold=40,
-                     n_envelope=8),
-       quick=dict(n=20, n_fold=15, n_envelope=3), time_dependent=False,
-       figure="Fig. h_j", caption="Thickness of the stationary flow h as a function of supplied "
-       "granular flux J/μ at several δ. Dashed: unstable parts. Thick dashed: stability exchange "
-       "line ∂J/∂h=0. Inset: δ vs J/μ for the infinitely deep chute, Eq. (dip); the branch below "
-       "the dashed line dJ/dδ=0 is unstable.",
-       paper="two branches h(J) for fixed J meeting at h_s; lower branch stable; deep layer: "
-       "J ~ 1/√(1−δ) for δ→1, J ~ |log(δ−1/2)|³ for δ→1/2, minimum J_c at δ_c ≈ 0.72 "
-       "(0.7283…, NOTES.md)",
-       limits=dict(deltas=Limit(0.5, 100.0, low_inclusive=False,
-                                why="stationary flows exist only for δ > ½"),
-                   h_max=Limit(0.0, 200.0, low_inclusive=False, why="largest thickness shown"),
-                   n=Limit(5, 2000, integer=True, why="points per branch"),
-                   n_fold=Limit(5, 2000, integer=True, why="points on the fold line"),
-                   n_envelope=Limit(0, 100, integer=True, why="points on the envelope")),
-       coverage=[CoveragePoint(dict(deltas=[0.55, 0.6], n=5, n_fold=5, n_envelope=0),
-                               floor=1e-11, label="delta=0.55,0.6"),
-                 CoveragePoint(dict(deltas=[0.500001], h_max=25.0, n=5, n_fold=5, n_envelope=0),
-                               floor=1e-11, label="delta=1/2+1e-6"),
-                 CoveragePoint(dict(deltas=[0.999999, 1.5, 1.999], n=5, n_fold=5, n_envelope=0),
-                               floor=1e-11, label="delta=1-1e-6,1.5,1.999")])
+@scene(
+    "flux-thickness",
+    "h(J/μ) of stationary chute flows at several δ; inset δ(J) of the deep layer",
+    defaults=dict(
+        deltas=[0.55, 0.6, 0.7, 0.8, 0.9, 1.1], h_max=25.0, n=60, n_fold=40, n_envelope=8
+    ),
+    quick=dict(n=20, n_fold=15, n_envelope=3),
+    time_dependent=False,
+    figure="Fig. h_j",
+    caption="Thickness of the stationary flow h as a function of supplied "
+    "granular flux J/μ at several δ. Dashed: unstable parts. Thick dashed: stability exchange "
+    "line ∂J/∂h=0. Inset: δ vs J/μ for the infinitely deep chute, Eq. (dip); the branch below "
+    "the dashed line dJ/dδ=0 is unstable.",
+    paper="two branches h(J) for fixed J meeting at h_s; lower branch stable; deep layer: "
+    "J ~ 1/√(1−δ) for δ→1, J ~ |log(δ−1/2)|³ for δ→1/2, minimum J_c at δ_c ≈ 0.72 "
+    "(0.7283…, NOTES.md)",
+    limits=dict(
+        deltas=Limit(0.5, 100.0, low_inclusive=False, why="stationary flows exist only for δ > ½"),
+        h_max=Limit(0.0, 200.0, low_inclusive=False, why="largest thickness shown"),
+        n=Limit(5, 2000, integer=True, why="points per branch"),
+        n_fold=Limit(5, 2000, integer=True, why="points on the fold line"),
+        n_envelope=Limit(0, 100, integer=True, why="points on the envelope"),
+    ),
+    coverage=[
+        CoveragePoint(
+            dict(deltas=[0.55, 0.6], n=5, n_fold=5, n_envelope=0),
+            floor=1e-11,
+            label="delta=0.55,0.6",
+        ),
+        CoveragePoint(
+            dict(deltas=[0.500001], h_max=25.0, n=5, n_fold=5, n_envelope=0),
+            floor=1e-11,
+            label="delta=1/2+1e-6",
+        ),
+        CoveragePoint(
+            dict(deltas=[0.999999, 1.5, 1.999], n=5, n_fold=5, n_envelope=0),
+            floor=1e-11,
+            label="delta=1-1e-6,1.5,1.999",
+        ),
+    ],
+)
 def flux_thickness(p, ctx):
     deltas = [float(d) for d in np.atleast_1d(p["deltas"])]
     if not 1 <= len(deltas) <= 20:
@@ -247,14 +339,20 @@ def flux_thickness(p, ctx):
         c = st.flux_thickness_curve(d, h_max=h_max, n=n)
         # upper branch: stable above its tangent point with the envelope (δ_c < δ < 1)
         h_e = st.flux_envelope(d)[0] if dc + 0.005 < d < 0.99 else None
-        curves.append({
-            "delta": d, "h_s": c["h_s"], "flux_s": c["flux_s"], "h_c": c["h_c"],
-            "deep_flux": c["deep_flux"],
-            "lower_h": c["lower"]["h"], "lower_flux_over_mu": c["lower"]["flux_over_mu"],
-            "upper_h": None if c["upper"] is None else c["upper"]["h"],
-            "upper_flux_over_mu": None if c["upper"] is None else c["upper"]["flux_over_mu"],
-            "upper_stable_above_h": h_e,
-        })
+        curves.append(
+            {
+                "delta": d,
+                "h_s": c["h_s"],
+                "flux_s": c["flux_s"],
+                "h_c": c["h_c"],
+                "deep_flux": c["deep_flux"],
+                "lower_h": c["lower"]["h"],
+                "lower_flux_over_mu": c["lower"]["flux_over_mu"],
+                "upper_h": None if c["upper"] is None else c["upper"]["h"],
+                "upper_flux_over_mu": None if c["upper"] is None else c["upper"]["flux_over_mu"],
+                "upper_stable_above_h": h_e,
+            }
+        )
     # stability exchange line ∂J/∂h = 0: the folds (J_s(δ), h_s(δ))
     fold_delta = 0.5 + np.geomspace(0.02, 1.45, n_fold)
     fold_h, fold_J = [], []
@@ -287,38 +385,77 @@ def flux_thickness(p, ctx):
         J13 = st._integrate(d, hs, rho0, u0, R0, True, 1e-13, 3)[3]
         err = 1.25 * abs(J13 - c["flux_s"]) + 1e-13 * abs(J13)
         ref, ref_err = _flux_reference_with_error(d, ts)
-        recs.append(check(f"flux_s(delta={d:.7g})", c["flux_s"], ref, err, reference_error=ref_err,
-                          source="nested quadrature of the first integral of Eq. (op-eq1)",
-                          floor=1e-12 * abs(ref)))
+        recs.append(
+            check(
+                f"flux_s(delta={d:.7g})",
+                c["flux_s"],
+                ref,
+                err,
+                reference_error=ref_err,
+                source="nested quadrature of the first integral of Eq. (op-eq1)",
+                floor=1e-12 * abs(ref),
+            )
+        )
         rels.append(err / abs(J13))
     deep_deltas = sorted({0.55, dc, 0.95, *[d for d in deltas if 0.5 < d < 1.0]})
     for d in deep_deltas:
         Jq, Jq_err = _deep_flux_quad(d)
         J = float(st.deep_layer_flux(d))
         err = _deep_flux_roundoff(d) * J
-        recs.append(check(f"deep_flux(delta={d:.7g})", J, Jq, err, reference_error=Jq_err,
-                          source="adaptive quadrature of z²(1−ρ), Eqs. (j), (dip)",
-                          floor=1e-12 * abs(Jq)))
+        recs.append(
+            check(
+                f"deep_flux(delta={d:.7g})",
+                J,
+                Jq,
+                err,
+                reference_error=Jq_err,
+                source="adaptive quadrature of z²(1−ρ), Eqs. (j), (dip)",
+                floor=1e-12 * abs(Jq),
+            )
+        )
         rels.append(err / J)
     (Jc_ref, Jc_ref_err), (dc_ref, dc_ref_err) = _critical_flux_reference()
-    recs.append(check("critical_flux_over_mu", Jc, Jc_ref, 1e-13 * Jc, reference_error=Jc_ref_err,
-                      source="bounded minimisation of the quadrature deep-layer flux",
-                      floor=1e-12 * Jc))
-    recs.append(check("critical_delta", dc, dc_ref, 1e-12, reference_error=dc_ref_err,
-                      source="bounded minimisation of the quadrature deep-layer flux", floor=1e-9))
+    recs.append(
+        check(
+            "critical_flux_over_mu",
+            Jc,
+            Jc_ref,
+            1e-13 * Jc,
+            reference_error=Jc_ref_err,
+            source="bounded minimisation of the quadrature deep-layer flux",
+            floor=1e-12 * Jc,
+        )
+    )
+    recs.append(
+        check(
+            "critical_delta",
+            dc,
+            dc_ref,
+            1e-12,
+            reference_error=dc_ref_err,
+            source="bounded minimisation of the quadrature deep-layer flux",
+            floor=1e-9,
+        )
+    )
     curve_err = max(rels)
     result = {
         "curves": curves,
-        "fold_delta": fold_delta, "fold_h": fold_h, "fold_flux_over_mu": fold_J,
-        "inset_delta": inset_delta, "inset_flux_over_mu": inset_J,
-        "envelope_delta": env_delta, "envelope_h": env_h, "envelope_flux_over_mu": env_J,
+        "fold_delta": fold_delta,
+        "fold_h": fold_h,
+        "fold_flux_over_mu": fold_J,
+        "inset_delta": inset_delta,
+        "inset_flux_over_mu": inset_J,
+        "envelope_delta": env_delta,
+        "envelope_h": env_h,
+        "envelope_flux_over_mu": env_J,
         "envelope_error_estimate": env_err,
-        "critical_flux_over_mu": Jc, "critical_delta": dc,
+        "critical_flux_over_mu": Jc,
+        "critical_delta": dc,
         "curve_error_estimate": curve_err,
         "error_estimate": max(curve_err, env_err),
         "error_note": "relative; curves: J/μ at the folds against rtol 1e-13, deep flux: round-off "
-                      "of the closed form; envelope: steps eta and 2 eta of ∂J/∂δ (no independent "
-                      "reference, no verdict)",
+        "of the closed form; envelope: steps eta and 2 eta of ∂J/∂δ (no independent "
+        "reference, no verdict)",
     }
     attach_checks(result, *recs)
 
@@ -331,8 +468,14 @@ def flux_thickness(p, ctx):
                 ax.plot(uj[uh <= he], uh[uh <= he], "--", color=line.get_color())
                 if np.any(uh > he):
                     ax.plot(uj[uh >= he], uh[uh >= he], "-", color=line.get_color())
-            ax.annotate(f"{c['delta']:g}", (c["flux_s"], c["h_s"]), fontsize=7,
-                        xytext=(-14, -8), textcoords="offset points", color=line.get_color())
+            ax.annotate(
+                f"{c['delta']:g}",
+                (c["flux_s"], c["h_s"]),
+                fontsize=7,
+                xytext=(-14, -8),
+                textcoords="offset points",
+                color=line.get_color(),
+            )
         ax.plot(fold_J, fold_h, "k--", lw=2, label=r"$\partial J/\partial h=0$ (fold)")
         if env_h:
             ax.plot(env_J, env_h, "k-", lw=2.5, label=r"envelope $\partial J/\partial\delta=0$")
@@ -364,9 +507,15 @@ def _deep_flux_quad(d):
     pts = [-zf, -zf - ds, -zf - 5 * ds, -zf - 20 * ds]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", integrate.IntegrationWarning)
-        val, err = integrate.quad(lambda z: z * z * st.deep_layer_profile(z, d, complement=True),
-                                  -zf - 80 * ds, 0.0, points=pts, epsabs=0.0, epsrel=1e-13,
-                                  limit=1000)
+        val, err = integrate.quad(
+            lambda z: z * z * st.deep_layer_profile(z, d, complement=True),
+            -zf - 80 * ds,
+            0.0,
+            points=pts,
+            epsabs=0.0,
+            epsrel=1e-13,
+            limit=1000,
+        )
     return val, err + 1e-14 * abs(val)
 
 
@@ -384,8 +533,7 @@ def _critical_flux_reference():
     :func:`_deep_flux_quad` (no closed form, no derivative). δ_c's error follows from the
     flatness of the minimum: √(2 σ J/J''), σ the relative noise of the quadrature values."""
     f = lambda d: _deep_flux_quad(d)[0]  # noqa: E731
-    res = optimize.minimize_scalar(f, bounds=(0.65, 0.8), method="bounded",
-                                   options={"xatol": 1e-9})
+    res = optimize.minimize_scalar(f, bounds=(0.65, 0.8), method="bounded", options={"xatol": 1e-9})
     d0, J0 = float(res.x), float(res.fun)
     step = 1e-3
     curv = (f(d0 + step) - 2 * J0 + f(d0 - step)) / step**2
@@ -422,25 +570,44 @@ def _fit_tail(z, v, lo, hi):
     return float(d), float(d0), float(np.exp(logC) / v[-1])
 
 
-@scene("velocity-profile", "deep-layer velocity v(z)/v(0) (Eqs. dip, vel) and its decay length",
-       defaults=dict(delta=0.51, delta2=0.8, dz=0.01), quick=dict(dz=0.02), time_dependent=False,
-       figure="Fig. nasuno", caption="Stationary velocity profiles v(z) vs the distance from free "
-       "surface z/d ... Solid lines show theoretical results for two different values of δ.",
-       paper="exponential tail v ~ exp(−|z|/d_s), d_s = 1/√(1−δ); on the lower branch δ → 1/2, "
-       "d_s = √2 l ≈ l/0.707 (experiment d/0.72, so l = d); the upper branch δ > 0.72 gives "
-       "longer decay lengths",
-       limits=dict(delta=Limit(0.5, 1.0, low_inclusive=False, high_inclusive=False,
-                               why="the deep-layer solution Eq. (dip) exists only for ½ < δ < 1"),
-                   delta2=Limit(0.5, 1.0, low_inclusive=False, high_inclusive=False,
-                                why="the deep-layer solution Eq. (dip) exists only for ½ < δ < 1"),
-                   dz=Limit(0.0, 0.1, low_inclusive=False, why="the tail fit needs dz <= 0.1 l")),
-       coverage=[CoveragePoint(dict(), floor=1e-12, label="delta=0.51,0.8"),
-                 CoveragePoint(dict(delta=0.500001, delta2=0.95), floor=1e-12,
-                               label="delta=1/2+1e-6,0.95"),
-                 CoveragePoint(dict(delta=0.6, delta2=0.99), floor=1e-12,
-                               label="delta=0.6,0.99"),
-                 CoveragePoint(dict(delta=0.6, delta2=0.999999), floor=1e-12, slow=True,
-                               label="delta=0.6,1-1e-6")])
+@scene(
+    "velocity-profile",
+    "deep-layer velocity v(z)/v(0) (Eqs. dip, vel) and its decay length",
+    defaults=dict(delta=0.51, delta2=0.8, dz=0.01),
+    quick=dict(dz=0.02),
+    time_dependent=False,
+    figure="Fig. nasuno",
+    caption="Stationary velocity profiles v(z) vs the distance from free "
+    "surface z/d ... Solid lines show theoretical results for two different values of δ.",
+    paper="exponential tail v ~ exp(−|z|/d_s), d_s = 1/√(1−δ); on the lower branch δ → 1/2, "
+    "d_s = √2 l ≈ l/0.707 (experiment d/0.72, so l = d); the upper branch δ > 0.72 gives "
+    "longer decay lengths",
+    limits=dict(
+        delta=Limit(
+            0.5,
+            1.0,
+            low_inclusive=False,
+            high_inclusive=False,
+            why="the deep-layer solution Eq. (dip) exists only for ½ < δ < 1",
+        ),
+        delta2=Limit(
+            0.5,
+            1.0,
+            low_inclusive=False,
+            high_inclusive=False,
+            why="the deep-layer solution Eq. (dip) exists only for ½ < δ < 1",
+        ),
+        dz=Limit(0.0, 0.1, low_inclusive=False, why="the tail fit needs dz <= 0.1 l"),
+    ),
+    coverage=[
+        CoveragePoint(dict(), floor=1e-12, label="delta=0.51,0.8"),
+        CoveragePoint(dict(delta=0.500001, delta2=0.95), floor=1e-12, label="delta=1/2+1e-6,0.95"),
+        CoveragePoint(dict(delta=0.6, delta2=0.99), floor=1e-12, label="delta=0.6,0.99"),
+        CoveragePoint(
+            dict(delta=0.6, delta2=0.999999), floor=1e-12, slow=True, label="delta=0.6,1-1e-6"
+        ),
+    ],
+)
 def velocity_profile_scene(p, ctx):
     """Deep-layer velocity profiles at δ and δ2. Verdicts: the fitted decay length against
     d_s = 1/√(1−δ) (error: the fit's bias, Richardson over the tail windows with upper
@@ -462,8 +629,13 @@ def velocity_profile_scene(p, ctx):
         sv = richardson_three_level([v4[-1], v2[-1], v[-1]], noise=4 * EPS * abs(v[-1]))
         # v(0)/μ = ∫|z|(1−ρ)dz by adaptive quadrature (independent of the grid)
         v0_ref, v0_qerr = integrate.quad(
-            lambda s: -s * st.deep_layer_profile(s, d, complement=True), -np.inf, 0.0,
-            epsabs=0.0, epsrel=1e-12, limit=200)
+            lambda s: -s * st.deep_layer_profile(s, d, complement=True),
+            -np.inf,
+            0.0,
+            epsabs=0.0,
+            epsrel=1e-12,
+            limit=200,
+        )
         out[f"decay_length{key}"] = ds
         out[f"fitted_decay_length{key}"] = fit
         out[f"fitted_decay_length_pure_exponential{key}"] = fit_exp
@@ -472,22 +644,42 @@ def velocity_profile_scene(p, ctx):
         out[f"surface_velocity_over_mu{key}"] = float(v[-1])
         out[f"surface_velocity_error{key}"] = sv.error / abs(v[-1])  # relative
         out[f"surface_velocity_order{key}"] = sv.order
-        recs.append(check(f"fitted_decay_length{key}", fit, ds, fit_err, reference_error=4 * EPS * ds,
-                          units="l", source="d_s = 1/√(1−δ), linearisation about ρ=1 (Sec. III A)",
-                          floor=1e-12 * ds))
-        recs.append(check(f"surface_velocity_over_mu{key}", float(v[-1]), v0_ref, sv.error,
-                          reference_error=v0_qerr + 4 * EPS * v0_ref, units="l²",
-                          source="adaptive quadrature of |z|(1−ρ), Eqs. (vel), (dip)",
-                          floor=1e-12 * v0_ref))
+        recs.append(
+            check(
+                f"fitted_decay_length{key}",
+                fit,
+                ds,
+                fit_err,
+                reference_error=4 * EPS * ds,
+                units="l",
+                source="d_s = 1/√(1−δ), linearisation about ρ=1 (Sec. III A)",
+                floor=1e-12 * ds,
+            )
+        )
+        recs.append(
+            check(
+                f"surface_velocity_over_mu{key}",
+                float(v[-1]),
+                v0_ref,
+                sv.error,
+                reference_error=v0_qerr + 4 * EPS * v0_ref,
+                units="l²",
+                source="adaptive quadrature of |z|(1−ρ), Eqs. (vel), (dip)",
+                floor=1e-12 * v0_ref,
+            )
+        )
         curves[d] = (z, v, fit, amp)
     out["delta"], out["delta2"] = delta, delta2
-    out["error_estimate"] = max(out["fit_error_estimate"] / out["decay_length"],
-                                out["fit_error_estimate2"] / out["decay_length2"],
-                                out["surface_velocity_error"], out["surface_velocity_error2"])
+    out["error_estimate"] = max(
+        out["fit_error_estimate"] / out["decay_length"],
+        out["fit_error_estimate2"] / out["decay_length2"],
+        out["surface_velocity_error"],
+        out["surface_velocity_error2"],
+    )
     out["error_note"] = "relative, the largest of the decay-length fits and surface velocities"
     m = curves[delta][0] >= -12.0
-    out["z"] = curves[delta][0][m][::max(1, int(0.1 / dz))]
-    out["v_over_v0"] = (curves[delta][1] / curves[delta][1][-1])[m][::max(1, int(0.1 / dz))]
+    out["z"] = curves[delta][0][m][:: max(1, int(0.1 / dz))]
+    out["v_over_v0"] = (curves[delta][1] / curves[delta][1][-1])[m][:: max(1, int(0.1 / dz))]
     attach_checks(out, *recs)
 
     def draw(fig, axes):
@@ -497,8 +689,14 @@ def velocity_profile_scene(p, ctx):
             (ln,) = a1.plot(-z[sel], v[sel] / v[-1], label=f"δ={d:g}")
             a2.semilogy(-z[sel], v[sel] / v[-1], color=ln.get_color(), label=f"δ={d:g}")
             a = -z[sel]
-            a2.semilogy(a, amp * (1 + a / fit) * np.exp(-a / fit), ":", color="k", lw=0.8,
-                        label=f"fit C(1+|z|/d)exp(−|z|/d), d={fit:.4f}")
+            a2.semilogy(
+                a,
+                amp * (1 + a / fit) * np.exp(-a / fit),
+                ":",
+                color="k",
+                lw=0.8,
+                label=f"fit C(1+|z|/d)exp(−|z|/d), d={fit:.4f}",
+            )
         a1.set(xlabel="depth −z (units of l)", ylabel="v(z)/v(0)", xlim=(0, 12))
         a2.set(xlabel="depth −z", ylabel="v(z)/v(0)", ylim=(1e-8, 2))
         a1.legend(fontsize=8)

@@ -13,5 +13,10 @@ from .drum import *  # noqa: F401,F403
 from .stationary import *  # noqa: F401,F403
 from .travelling_front import *  # noqa: F401,F403
 
-__all__ = [*stationary.__all__, *chute.__all__, *travelling_front.__all__, *drum.__all__,
-           *couette.__all__]
+__all__ = [
+    *stationary.__all__,
+    *chute.__all__,
+    *travelling_front.__all__,
+    *drum.__all__,
+    *couette.__all__,
+]

@@ -27,9 +27,17 @@ import numpy as np
 from ..closures import convection_G_definition, convection_G_tanh, source_F
 from ..errors import ParameterError, check_positive, check_range
 
-__all__ = ["steady_drum_flux", "depth_from_flux", "steady_drum_profile", "cube_root_profile", "steady_delta",
-           "steady_drum_bvp", "DrumSteadyState", "convection_G_quadrature",
-           "build_G_definition_table"]
+__all__ = [
+    "steady_drum_flux",
+    "depth_from_flux",
+    "steady_drum_profile",
+    "cube_root_profile",
+    "steady_delta",
+    "steady_drum_bvp",
+    "DrumSteadyState",
+    "convection_G_quadrature",
+    "build_G_definition_table",
+]
 
 _PI2 = math.pi**2
 
@@ -60,8 +68,9 @@ def depth_from_flux(J, mu: float = 0.2, beta: float = 3.15) -> np.ndarray:
     return 2.0 * np.sqrt(p / 3.0) * np.sinh(np.arcsinh(1.5 * q / p * np.sqrt(3.0 / p)) / 3.0)
 
 
-def steady_drum_profile(s, omega: float, s0: float = 100.0, mu: float = 0.2,
-                        beta: float = 3.15) -> np.ndarray:
+def steady_drum_profile(
+    s, omega: float, s0: float = 100.0, mu: float = 0.2, beta: float = 3.15
+) -> np.ndarray:
     """Steady fluidized depth z0(s) solving (μβ/3) z0 (z0² + 2π²) = Ω(s0² − s²)/2.
 
     Eq. (jj) with the full f of Eq. (ff), solved by :func:`depth_from_flux`.
@@ -70,8 +79,9 @@ def steady_drum_profile(s, omega: float, s0: float = 100.0, mu: float = 0.2,
     return depth_from_flux(steady_drum_flux(s, omega, s0), mu, beta)
 
 
-def cube_root_profile(s, omega: float, s0: float = 100.0, mu: float = 0.2,
-                      beta: float = 3.15) -> np.ndarray:
+def cube_root_profile(
+    s, omega: float, s0: float = 100.0, mu: float = 0.2, beta: float = 3.15
+) -> np.ndarray:
     """Large-z0 limit z0 = (3Ω/(2μβ))^{1/3} (s0² − s²)^{1/3} (text after Eq. jj)."""
     _check(omega, mu, beta, s0)
     s = np.asarray(s, float)
@@ -146,13 +156,24 @@ def _drum_steady_delta(s, z, zp, *, omega, s0, mu, beta, zeta0, regularization, 
     b = source_F(z, 1.0) - a
     fp = 3.0 * z * z + 2.0 * _PI2
     r = _regularization(s, s0, zeta0, regularization)
-    return (omega + 6.0 * c * z * zp * zp + c * fp * (mu * _G(z, convection) * zp - a)) / (c * fp * b + r)
+    return (omega + 6.0 * c * z * zp * zp + c * fp * (mu * _G(z, convection) * zp - a)) / (
+        c * fp * b + r
+    )
 
 
-def steady_drum_bvp(omega: float, s0: float = 100.0, mu: float = 0.2, beta: float = 3.15,
-                    zeta0: float = 0.2, *, regularization: str = "walls",
-                    convection: str = "G1", tol: float = 1e-8, n: int = 2001,
-                    refine: bool = True) -> DrumSteadyState:
+def steady_drum_bvp(
+    omega: float,
+    s0: float = 100.0,
+    mu: float = 0.2,
+    beta: float = 3.15,
+    zeta0: float = 0.2,
+    *,
+    regularization: str = "walls",
+    convection: str = "G1",
+    tol: float = 1e-8,
+    n: int = 2001,
+    refine: bool = True,
+) -> DrumSteadyState:
     r"""Steady state of the drum equations (z00), (delta0) with the wall regularization,
     as a boundary-value problem solved by SciPy ``solve_bvp``.
 
@@ -182,12 +203,21 @@ def steady_drum_bvp(omega: float, s0: float = 100.0, mu: float = 0.2, beta: floa
     check_positive("zeta0", zeta0)
     check_range("tol", tol, 1e-14, 1e-3)
     if regularization not in ("walls", "printed"):
-        raise ParameterError(f"regularization={regularization!r}: the steady BVP needs 'walls' or "
-                             "'printed' (without the term δ diverges at the walls, where z0 → 0)")
+        raise ParameterError(
+            f"regularization={regularization!r}: the steady BVP needs 'walls' or "
+            "'printed' (without the term δ diverges at the walls, where z0 → 0)"
+        )
     if convection not in ("G1", "definition", "none"):
         raise ParameterError(f"convection={convection!r} must be 'G1', 'definition' or 'none'")
-    params = dict(omega=float(omega), s0=float(s0), mu=float(mu), beta=float(beta),
-                  zeta0=float(zeta0), regularization=regularization, convection=convection)
+    params = dict(
+        omega=float(omega),
+        s0=float(s0),
+        mu=float(mu),
+        beta=float(beta),
+        zeta0=float(zeta0),
+        regularization=regularization,
+        convection=convection,
+    )
 
     def rhs(s, y):
         z, zp = y
@@ -223,21 +253,32 @@ def steady_drum_bvp(omega: float, s0: float = 100.0, mu: float = 0.2, beta: floa
                 s, y = sol.x, sol.y
             params["omega"] = float(omega)
     if sol.status != 0:
-        raise ParameterError(f"steady_drum_bvp did not converge for omega={omega:g}, s0={s0:g} "
-                             f"(tol={tol:g}): {sol.message}")
+        raise ParameterError(
+            f"steady_drum_bvp did not converge for omega={omega:g}, s0={s0:g} "
+            f"(tol={tol:g}): {sol.message}"
+        )
     sols = [sol]
     if refine:
         s, y = sol.x, sol.y
         sol = solve_bvp(rhs, bc, s, y, tol=tol / 100.0, max_nodes=80000)
         if sol.status != 0:
-            raise ParameterError(f"steady_drum_bvp: the refined solve (tol={tol / 100:g}) did "
-                                 f"not converge for omega={omega:g}, s0={s0:g}: {sol.message}")
+            raise ParameterError(
+                f"steady_drum_bvp: the refined solve (tol={tol / 100:g}) did "
+                f"not converge for omega={omega:g}, s0={s0:g}: {sol.message}"
+            )
         sols.append(sol)
     fine = sols[-1]
     ref_err = float(np.max(np.abs(sols[0].sol(fine.x)[0] - fine.y[0]))) if refine else math.nan
     z, zp = fine.y
-    return DrumSteadyState(s=fine.x, z0=z, dz0=zp, delta=_drum_steady_delta(fine.x, z, zp, **params),
-                           sol=fine, reference_error=ref_err, params=params)
+    return DrumSteadyState(
+        s=fine.x,
+        z0=z,
+        dz0=zp,
+        delta=_drum_steady_delta(fine.x, z, zp, **params),
+        sol=fine,
+        reference_error=ref_err,
+        params=params,
+    )
 
 
 def convection_G_quadrature(z0: float, n: int = 100001, depth: float = 60.0) -> float:
@@ -268,8 +309,9 @@ def convection_G_quadrature(z0: float, n: int = 100001, depth: float = 60.0) -> 
     return float(-simpson(vx * (-du_dz0) + vz * drho_dz, x=z))
 
 
-def build_G_definition_table(n_segments: int = 12, width: float = 5.0, n_coef: int = 24,
-                             n: int = 100001) -> np.ndarray:
+def build_G_definition_table(
+    n_segments: int = 12, width: float = 5.0, n_coef: int = 24, n: int = 100001
+) -> np.ndarray:
     """Piecewise Chebyshev coefficients of G (segment 0: of G/z0) as stored in
     :data:`pde_granular.closures.G_DEFINITION_TABLE` (takes ~5 s)."""
     from numpy.polynomial import chebyshev as C

@@ -68,13 +68,22 @@ def _check_array(name, value, low, high, *, low_inclusive=True, high_inclusive=T
     if arr.dtype == object or arr.dtype.kind not in "biuf" or arr.dtype.kind == "b":
         if arr.ndim == 0:
             check_finite(name, value)  # raises with the standard message
-        raise ParameterError(f"{name} must be a real number or an array of real numbers, got {value!r}")
+        raise ParameterError(
+            f"{name} must be a real number or an array of real numbers, got {value!r}"
+        )
     arr = arr.astype(float)
     high_inclusive = high_inclusive and high != math.inf
     flat = arr.ravel()
     for v in flat:
-        check_range(name, float(v), low, high, low_inclusive=low_inclusive,
-                    high_inclusive=high_inclusive, why=why)
+        check_range(
+            name,
+            float(v),
+            low,
+            high,
+            low_inclusive=low_inclusive,
+            high_inclusive=high_inclusive,
+            why=why,
+        )
     return arr, arr.ndim == 0
 
 
@@ -92,8 +101,15 @@ def front_speed(delta):
     uniform phases only for 0 < δ < 1 (ρ=0 is unstable for δ < 0, ρ=1 for δ > 1), so
     this is the allowed range (open interval).
     """
-    d, sc = _check_array("delta", delta, 0.0, 1.0, low_inclusive=False, high_inclusive=False,
-                         why="both phases rho=0 and rho=1 are linearly stable only for 0<delta<1")
+    d, sc = _check_array(
+        "delta",
+        delta,
+        0.0,
+        1.0,
+        low_inclusive=False,
+        high_inclusive=False,
+        why="both phases rho=0 and rho=1 are linearly stable only for 0<delta<1",
+    )
     return _out((1.0 - 2.0 * d) / SQRT2, sc)
 
 
@@ -103,8 +119,14 @@ def neutral_thickness(delta):
     From the growth rate λ(h) = δ − 1 − π²/(4h²) of the mode 1 − ρ ∝ cos(πz/2h),
     Eq. (lambda0). Defined for δ > 1 (for δ ≤ 1 the static state is stable at any h).
     """
-    d, sc = _check_array("delta", delta, 1.0, math.inf, low_inclusive=False,
-                         why="the static state rho=1 loses stability only for delta>1")
+    d, sc = _check_array(
+        "delta",
+        delta,
+        1.0,
+        math.inf,
+        low_inclusive=False,
+        why="the static state rho=1 loses stability only for delta>1",
+    )
     return _out(math.pi / (2.0 * np.sqrt(d - 1.0)), sc)
 
 
@@ -173,7 +195,9 @@ def _h_of_tau(delta, tau, n=32, panels=4):
     rho0, u0, R0 = _surface(delta, np.atleast_1d(tau))
     # δ − ρ0 without cancellation: δ − ρ* = (1−δ)(1−q)/(1+q) for δ < 1, δ − 1 for δ ≥ 1
     if delta < 1.0:
-        d_minus = (1.0 - delta) * (1.0 - c.q) / (1.0 + c.q) + c.S * special.expit(-np.atleast_1d(tau))
+        d_minus = (1.0 - delta) * (1.0 - c.q) / (1.0 + c.q) + c.S * special.expit(
+            -np.atleast_1d(tau)
+        )
     else:
         d_minus = (delta - 1.0) + u0
     P1 = 2.0 * rho0 * u0 * d_minus  # P'(ρ0) > 0
@@ -202,8 +226,15 @@ def _h_of_tau(delta, tau, n=32, panels=4):
 
 
 def _check_delta_flow(delta):
-    return check_range("delta", delta, 0.5, math.inf, low_inclusive=False, high_inclusive=False,
-                       why="stationary flows (Eq. hmin) exist only for delta>1/2")
+    return check_range(
+        "delta",
+        delta,
+        0.5,
+        math.inf,
+        low_inclusive=False,
+        high_inclusive=False,
+        why="stationary flows (Eq. hmin) exist only for delta>1/2",
+    )
 
 
 def thickness_of_surface_value(rho0, delta):
@@ -218,8 +249,15 @@ def thickness_of_surface_value(rho0, delta):
     """
     delta = _check_delta_flow(delta)
     c = _consts(delta)
-    r, sc = _check_array("rho0", rho0, 0.0, c.S, low_inclusive=False, high_inclusive=False,
-                         why=f"surface values of flows reaching rho=1 at the bottom for delta={delta:g}")
+    r, sc = _check_array(
+        "rho0",
+        rho0,
+        0.0,
+        c.S,
+        low_inclusive=False,
+        high_inclusive=False,
+        why=f"surface values of flows reaching rho=1 at the bottom for delta={delta:g}",
+    )
     y = r.ravel() / c.S
     tau = np.log(y) - np.log1p(-y)
     return _out(_h_of_tau(delta, tau).reshape(r.shape), sc)
@@ -234,8 +272,12 @@ def _h_min(delta):
     if i == len(grid) - 1:  # minimum at ρ0 → 1 (δ ≥ 2 or numerically there)
         return min(float(hs[i]), neutral_thickness(delta) if delta > 1 else math.inf), math.inf
     lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
-    res = optimize.minimize_scalar(lambda t: float(_h_of_tau(delta, t)[0]), bounds=(lo, hi),
-                                   method="bounded", options={"xatol": 1e-11})
+    res = optimize.minimize_scalar(
+        lambda t: float(_h_of_tau(delta, t)[0]),
+        bounds=(lo, hi),
+        method="bounded",
+        options={"xatol": 1e-11},
+    )
     return float(res.fun), float(res.x)
 
 
@@ -252,8 +294,14 @@ def existence_thickness(delta):
     1 − 1e-6 (tests/test_theory_stationary.py). Asymptotically (found numerically, to
     2e-12): h_s = √2 ln(12/(δ−½)) + O(√(δ−½)). About 5–30 ms per δ. Accepts arrays.
     """
-    d, sc = _check_array("delta", delta, 0.5, math.inf, low_inclusive=False,
-                         why="stationary flows (Eq. hmin) exist only for delta>1/2")
+    d, sc = _check_array(
+        "delta",
+        delta,
+        0.5,
+        math.inf,
+        low_inclusive=False,
+        why="stationary flows (Eq. hmin) exist only for delta>1/2",
+    )
     out = np.empty(d.shape)
     for idx, dv in np.ndenumerate(d):
         out[idx] = math.pi / (2.0 * math.sqrt(dv - 1.0)) if dv >= 2.0 else _h_min(float(dv))[0]
@@ -336,8 +384,16 @@ def _integrate(delta, h, rho0, u0, R0, from_top, rtol, npts):
         top.terminal, top.direction = True, -1
         events = top
     atol = [rtol * scale] * 4 + [rtol * 1e-3 * u0 * min(h, 1.0) ** 3]
-    sol = integrate.solve_ivp(rhs, (0.0, 3.0 * h + 10.0), y0, method="DOP853", rtol=rtol,
-                              atol=atol, events=events, dense_output=True)
+    sol = integrate.solve_ivp(
+        rhs,
+        (0.0, 3.0 * h + 10.0),
+        y0,
+        method="DOP853",
+        rtol=rtol,
+        atol=atol,
+        events=events,
+        dense_output=True,
+    )
     if sol.status != 1:
         raise RuntimeError(f"stationary profile integration did not reach its end: {sol.message}")
     h_ode = float(sol.t_events[0][0])
@@ -369,7 +425,8 @@ def _branch_roots(delta, h):
     if g(lo_edge) < 0:
         raise ParameterError(
             f"h={h:g} is too large: the lower-branch surface value rho(0) would be below 1e-304 "
-            f"(allowed h < {g(lo_edge) + h:.4g} for delta={delta:g})")
+            f"(allowed h < {g(lo_edge) + h:.4g} for delta={delta:g})"
+        )
     if math.isfinite(ts) or g(hi_low) < 0:
         t_low = optimize.brentq(g, lo_edge, hi_low, xtol=1e-13, rtol=1e-15)
         roots.append((t_low, "lower"))
@@ -382,7 +439,8 @@ def _branch_roots(delta, h):
         elif delta < 1.0:
             raise ParameterError(
                 f"h={h:g} is too large: the upper-branch surface value would be within 1e-304 of "
-                f"its limit (allowed h < {g_hi + h:.4g} for delta={delta:g})")
+                f"its limit (allowed h < {g_hi + h:.4g} for delta={delta:g})"
+            )
     return roots, hs
 
 
@@ -419,9 +477,19 @@ def stationary_profiles(delta, h, npts: int = 401, rtol: float = 1e-12):
         rtol2 = max(rtol / 100.0, 1e-13) if rtol > 1e-13 else 1e-11  # comparison run
         J2 = _integrate(delta, h, rho0, u0, R0, from_top, rtol2, 3)[3]
         err = abs(h_ode - h) / h + abs(J2 - J) / max(abs(J), 1e-300)
-        out.append(StationaryProfile(z=z, rho=rho, one_minus_rho=w, rho_surface=rho0,
-                                     flux_over_mu=J, stable=branch == "lower", h=h,
-                                     branch=branch, error_estimate=err))
+        out.append(
+            StationaryProfile(
+                z=z,
+                rho=rho,
+                one_minus_rho=w,
+                rho_surface=rho0,
+                flux_over_mu=J,
+                stable=branch == "lower",
+                h=h,
+                branch=branch,
+                error_estimate=err,
+            )
+        )
     out.sort(key=lambda p: p.rho_surface)
     return out
 
@@ -498,9 +566,12 @@ def _upper_flux(delta, h, rtol=1e-12):
     """J/μ of the upper-branch stationary flow (δ < 1) of thickness h."""
     hs, ts = _h_min(delta)
     if h <= hs:
-        raise ParameterError(f"h={h:g} is below h_s={hs:.6g}: no stationary flow at delta={delta:g}")
-    t_up = optimize.brentq(lambda t: float(_h_of_tau(delta, t)[0]) - h, ts, _TAU_MAX,
-                           xtol=1e-13, rtol=1e-15)
+        raise ParameterError(
+            f"h={h:g} is below h_s={hs:.6g}: no stationary flow at delta={delta:g}"
+        )
+    t_up = optimize.brentq(
+        lambda t: float(_h_of_tau(delta, t)[0]) - h, ts, _TAU_MAX, xtol=1e-13, rtol=1e-15
+    )
     rho0, u0, R0 = (float(v[0]) for v in _surface(delta, np.array([t_up])))
     return _integrate(delta, h, rho0, u0, R0, False, rtol, 3)[3]
 
@@ -518,8 +589,15 @@ def flux_envelope(delta, eta: float = 1e-4):
     Returns (h_e, J_e/μ, error estimate of h_e from steps eta and 2 eta).
     """
     _, dc = deep_layer_critical_flux()
-    delta = check_range("delta", delta, dc, 1.0, low_inclusive=False, high_inclusive=False,
-                        why="the envelope touches the upper branches only for delta_c<delta<1")
+    delta = check_range(
+        "delta",
+        delta,
+        dc,
+        1.0,
+        low_inclusive=False,
+        high_inclusive=False,
+        why="the envelope touches the upper branches only for delta_c<delta<1",
+    )
     eta = check_range("eta", eta, 1e-7, 1e-2)
     eta = min(eta, 0.25 * (delta - dc), 0.25 * (1.0 - delta))
 
@@ -530,8 +608,10 @@ def flux_envelope(delta, eta: float = 1e-4):
     lo = max(lo, 1.05 * _h_min(delta - eta)[0])
     hi = 200.0
     if not (dJ(lo, eta) < 0 < dJ(hi, eta)):
-        raise ParameterError(f"delta={delta:g}: no envelope point found for h in [{lo:.4g}, {hi:g}] "
-                             "(delta too close to delta_c or to 1)")
+        raise ParameterError(
+            f"delta={delta:g}: no envelope point found for h in [{lo:.4g}, {hi:g}] "
+            "(delta too close to delta_c or to 1)"
+        )
     h_e = optimize.brentq(lambda h: dJ(h, eta), lo, hi, xtol=1e-7)
     h_e2 = optimize.brentq(lambda h: dJ(h, 2 * eta), 0.95 * h_e, 1.05 * h_e, xtol=1e-7)
     return h_e, _upper_flux(delta, h_e), abs(h_e2 - h_e) / 3.0
@@ -540,8 +620,15 @@ def flux_envelope(delta, eta: float = 1e-4):
 # --------------------------------------------------------------------------------------
 # the infinitely deep layer, Eq. (dip)
 def _check_delta_deep(delta):
-    return _check_array("delta", delta, 0.5, 1.0, low_inclusive=False, high_inclusive=False,
-                        why="the deep-layer solution Eq. (dip) exists only for 1/2<delta<1")
+    return _check_array(
+        "delta",
+        delta,
+        0.5,
+        1.0,
+        low_inclusive=False,
+        high_inclusive=False,
+        why="the deep-layer solution Eq. (dip) exists only for 1/2<delta<1",
+    )
 
 
 def _deep_consts(d):
@@ -562,7 +649,9 @@ def deep_layer_profile(z, delta, complement: bool = False):
     exponentially small tail). Allowed: ½ < δ < 1 (scalar), z ≤ 0 (array).
     """
     delta = float(_check_delta_deep(delta)[0])
-    zz, sc = _check_array("z", z, -math.inf, 0.0, why="the layer is z<=0 with the free surface at z=0")
+    zz, sc = _check_array(
+        "z", z, -math.inf, 0.0, why="the layer is z<=0 with the free surface at z=0"
+    )
     A, B, k = _deep_consts(delta)
     E = np.exp(-k * np.abs(zz))
     den = A * (1.0 + E * E) + 2.0 * B * E
