@@ -202,16 +202,73 @@ class CouettePDE(ODECoupledPDE):
             u = check_range("seed", seed, 0.0, 1.0) * np.exp(z)
             S = 0.0 if S is None else S
         elif kind == "stationary":
-            from .theory.couette import couette_stationary_deficit, couette_stationary_stress
+            from .theory.couette import couette_stationary_deficit, couette_stationary_state
 
             if self.W <= 0:
                 raise ParameterError("kind='stationary' needs W > 0")
-            S_st = couette_stationary_stress(self.W, self.S0)
-            u = couette_stationary_deficit(z, S_st, self.S0)
+            # in ε = δ − ½: at large W, S rounds to its limit √(½+S0²) while ε does not
+            S_st, eps = couette_stationary_state(self.W, self.S0)
+            u = couette_stationary_deficit(z, S_st, self.S0, eps=eps)
             S = S_st if S is None else S
         else:
             raise ParameterError(f"kind={kind!r} must be 'solid' or 'stationary'")
         return self.make_state(grid, [self._from_u(u)], {"S": check_positive("S", S, allow_zero=True)})
+
+    # ------------------------------------------------------------------ linear stability
+    def _u_model(self) -> "CouettePDE":
+        return CouettePDE(W=self.W, S0=self.S0, Gamma=self.Gamma, eta=self.eta)
+
+    def sliding_state(self, grid, *, tol: float = 1e-12, maxiter: int = 40):
+        """The discrete stationary sliding state on `grid`: Newton's method on the reduced
+        system y = [u_0..u_{n−1}, S] of the u form (exact sparse Jacobian), started from
+        Eq. (dip) with the exact S(W).
+
+        Returns ``(u, S, converged)``. Not converged (e.g. for W ≳ 18 at S0=0.1, where
+        δ − ½ of the state is below the double-precision resolution of δ = S² − S0²) or
+        W = 0 gives ``converged=False``.
+        """
+        from scipy.sparse.linalg import spsolve
+
+        n = grid.shape[0]
+        if self.W <= 0:
+            return np.zeros(n), math.nan, False
+        m = self._u_model()
+        st = m.make_initial_state(grid, kind="stationary")
+        f, J = m.make_reduced_rhs(st), m.make_reduced_jacobian(st)
+        y = m.compress(st.data)
+        ok = False
+        with np.errstate(all="ignore"):
+            for _ in range(maxiter):
+                dy = spsolve(J(0.0, y), -f(0.0, y))
+                if not np.all(np.isfinite(dy)):
+                    break
+                y = y + dy
+                if np.abs(dy).max() <= tol * (1.0 + np.abs(y).max()):
+                    ok = bool(np.abs(f(0.0, y)).max() < 1e-8 and y[:n].min() >= -1e-12
+                              and y[:n].max() <= 1 + 1e-12)
+                    break
+        return y[:n], float(y[n]), ok
+
+    def relaxation_modes(self, grid, u, S, k: int = 6) -> np.ndarray:
+        """The `k` eigenvalues with the largest real parts of the Jacobian of the u form at
+        (u = 1−ρ, S), sorted by decreasing real part. At the sliding state, the first one
+        decides its linear stability (and its real part the relaxation rate); near a steady
+        state, |Ṡ|/|λ_1| estimates the remaining distance of S from it."""
+        m = self._u_model()
+        st = m.make_state(grid, [np.asarray(u, float)], {"S": float(S)})
+        Jm = m.make_reduced_jacobian(st)(0.0, m.compress(st.data))
+        size = Jm.shape[0]
+        if size <= 600:
+            lam = np.linalg.eigvals(Jm.toarray())
+        else:
+            from scipy.sparse.linalg import eigs
+
+            # shift-invert about 0: the slow modes (the coupled front/stress mode) lie
+            # closest to 0; the diffusive modes of the solid have Re λ ≤ −(1−δ)
+            lam = eigs(Jm.tocsc(), k=min(max(k, 6), size - 2), sigma=0.0,
+                       return_eigenvectors=False)
+        lam = lam[np.argsort(-lam.real)]
+        return lam[:k]
 
     # the state field -> u = 1−ρ (overridden by the log form)
     def _u(self, state) -> np.ndarray:

@@ -212,6 +212,59 @@ def _euler_steps(A, H, work, steps, kc, outflow):
     H[:, :] = work[src + 1, 1:nx + 1, 1:ny + 1]
 
 
+@numba.njit(cache=True, error_model="numpy", fastmath={"contract", "reassoc", "nsz", "arcp"})
+def _euler_steps_1d(A, H, work, steps, kc, outflow):
+    """`_euler_steps` for a 1D chute (ny = 1): the same stencil and arithmetic as `_rows`,
+    written as whole-chute loops over x, which LLVM vectorises (the row kernel's inner
+    loops over y have length 1 here and stay scalar; this path is several times faster).
+
+    A, H: (nx,) arrays, updated in place; `work` (5, nx + 2): two padded pairs of the
+    ping-pong and the face fluxes. The y Laplacian of `_rows` is exactly 0 for ny = 1
+    (its periodic ghosts are the cell itself) and is left out."""
+    nx = A.shape[0]
+    c0, c1, tiny = kc[_K_C0], kc[_K_C1], kc[_K_TINY]
+    inv_dx, inv_dx2 = kc[_K_INV_DX], kc[_K_INV_DX2]
+    alpha, alpha_bar, beta, delta0 = kc[_K_ALPHA], kc[_K_ALPHA_BAR], kc[_K_BETA], kc[_K_DELTA0]
+    J_in, source = kc[_K_J_IN], kc[_K_SOURCE]
+    half, one, two, three_quarters = kc[_K_HALF], kc[_K_ONE], kc[_K_TWO], kc[_K_THREE_QUARTERS]
+    pi2_4, c_quad, zero = kc[_K_PI2_4], kc[_K_C_QUAD], kc[_K_ZERO]
+    F = work[4]  # F[i]: flux through the face between padded cells i and i+1
+    for i in range(nx):
+        work[0, i + 1] = A[i]
+        work[1, i + 1] = H[i]
+    src, dst = 0, 2
+    for _ in range(steps):
+        PA, PH, QA, QH = work[src], work[src + 1], work[dst], work[dst + 1]
+        PA[0], PH[0], PA[nx + 1], PH[nx + 1] = PA[1], PH[1], PA[nx], PH[nx]
+        for i in range(1, nx + 1):  # α h³ A of each cell, kept in QH until it is overwritten
+            QH[i] = alpha * PH[i] * PH[i] * PH[i] * PA[i]
+        F[0] = J_in
+        for i in range(1, nx):
+            F[i] = QH[i] if PA[i] + PA[i + 1] >= zero else QH[i + 1]
+        F[nx] = QH[nx] if (outflow and PA[nx] > zero) else zero
+        for i in range(1, nx + 1):
+            a = PA[i]
+            h = PH[i]
+            d = delta0 - beta * (half * (PH[i + 1] - PH[i - 1]) * inv_dx)
+            lap = (PA[i + 1] - two * a + PA[i - 1]) * inv_dx2
+            lam = d - one - pi2_4 / (h * h)
+            cq = c_quad * (two - d)
+            r = lam * a + lap + cq * a * a - three_quarters * a * a * a + source
+            v = c0 * a + c1 * r
+            QA[i] = zero if abs(v) < tiny else v
+            QH[i] = c0 * h - c1 * (F[i] - F[i - 1]) * inv_dx
+        if alpha_bar != zero:
+            for i in range(1, nx + 1):
+                a = PA[i]
+                u = alpha_bar * PH[i] * PH[i] * a
+                v = QA[i] - c1 * u * ((a - PA[i - 1]) if u >= zero else (PA[i + 1] - a)) * inv_dx
+                QA[i] = zero if abs(v) < tiny else v
+        src, dst = dst, src
+    for i in range(nx):
+        A[i] = work[src, i + 1]
+        H[i] = work[src + 1, i + 1]
+
+
 @numba.njit(**_FAST)
 def _block_take(P, work, i0, i1, halo):
     """Copy rows [i0, i1) plus `halo` rows per side (and ghost rows) of the shared padded
@@ -647,6 +700,15 @@ class ShallowChutePDE(GranularPDE):
         if nblocks > 1:
             priv = np.empty((nblocks, 4, nx + 2, ny + 2), dtype)
             rounds_of = max(1, min(32, nx // (4 * nblocks)))  # ≤ 25 % redundant rows
+
+        if state.grid.dim == 1 and nblocks == 1:  # whole-chute loops (`_euler_steps_1d`)
+            work1 = np.empty((5, nx + 2), dtype)
+
+            def advance(state_data, steps):
+                _euler_steps_1d(state_data[0], state_data[1], work1, int(steps), kc, outflow)
+                return state_data
+
+            return advance
 
         def advance(state_data, steps):
             A, H = _as_2d(state_data)

@@ -4,7 +4,9 @@
     python scripts/example_couette.py --tiny     # seconds (used by the tests)
 
 1. Build the model: ρ on −L<z<0 plus the global stress S carried as a uniform field.
-2. Attach a StickSlipTracker (extrema of V(0,t) and S(t) on the fly).
+2. Attach a StickSlipTracker (V(0,t) and S(t) on the fly); label the regime with the
+   shared classifier (pde_granular.analysis.classify_regime) and take the period from the
+   slips (V(0) crossing W upwards, trackers.level_crossings).
 3. Run with the default stiff solver (SciPy BDF that is not restarted at every
    tracker interrupt, with the model's exact sparse Jacobian) and store the trajectory
    crash-safely, incl. S.
@@ -26,9 +28,11 @@ from pde.storage import FileStorage  # noqa: E402
 from pde_granular import CouettePDE  # noqa: E402
 from pde_granular.couette import BDF_ATOL  # noqa: E402
 from pde_granular.model_base import GranularPDE  # noqa: E402
+from pde_granular.analysis import classify_regime  # noqa: E402
 from pde_granular.runner import read_attributes, simulate  # noqa: E402
 from pde_granular.theory.couette import couette_stationary_stress  # noqa: E402
 from trackers import StickSlipTracker  # noqa: E402
+from trackers.stick_slip import level_crossings  # noqa: E402
 
 
 def main(argv=None):
@@ -54,8 +58,13 @@ def main(argv=None):
     print(f"stored S = {eq2.get_scalars(last)['S']:.6f} (live {eq.get_scalars(state)['S']:.6f})")
     state, _ = simulate(eq2, last, t_start=t_end / 2, t_end=t_end, trackers=[tracker], **solver)
     s = tracker.summary()
-    print(f"W=2: regime {s['regime']}, period {s['period']:.2f}, V0 in [{s['V0_min']:.3g}, "
-          f"{s['V0_max']:.3g}], S in [{s['S_min']:.3f}, {s['S_max']:.3f}]")
+    verdict = classify_regime(tracker.times, {"S": tracker.S, "V0": tracker.V0},
+                              periodic_label="stick-slip")
+    slips = level_crossings(tracker.times, tracker.V0, 2.0)
+    period = (slips[-1] - slips[-2]) if slips.size >= 2 else float("nan")
+    print(f"W=2: regime {verdict.label} ({verdict.reason}); last period {period:.3f}, "
+          f"V0 in [{s['V0_min']:.3g}, {s['V0_max']:.3g}], S in [{s['S_min']:.3f}, {s['S_max']:.3f}]")
+    s["regime_verdict"] = verdict.label
     fig, ax = plt.subplots(2, 1, sharex=True, figsize=(6, 4))
     ax[0].plot(tracker.times, tracker.S)
     ax[0].set_ylabel("S")

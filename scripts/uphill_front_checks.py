@@ -15,10 +15,12 @@ A = 0.1) next to pde_granular.theory.travelling_front:
           collapses (no A = 0.1 left: NaN) — the fast branch is unstable near its fold.
 
 The bisections of the front-triggered line are the transition-line scene itself, e.g.
+(runs of fixed length, as measured in those notes; the scene's default, decide=deceleration,
+runs each front in a moving window until it has converged or collapsed)
 
     pde-granular run transition-line-fig8 --set trigger=front --set deltas=[0.6,0.65,0.7] \\
-        --set L=2000 --set x0=1750 --set t_end=1200 --set dx=0.25 --set h_tol=0.001 \\
-        --set checks= --set workers=1 --json
+        --set decide=fixed --set L=2000 --set x0=1750 --set t_end=1200 --set dx=0.25 \\
+        --set h_tol=0.001 --set checks= --set workers=1 --json
 
     python scripts/uphill_front_checks.py [--tiny] [--only speed|ghost|int6|collapse]
 """

@@ -7,7 +7,8 @@
 Error of the stationary boundary stress S at W=5 (S0=0.1, Γ=0.01) against the exact
 S(W) = root of W = √2 S arccosh[(2−δ)/√((δ+1)(δ−½))] (NOTES.md item 1). Stiff cases
 (Γ=1e-3): W=50 (sliding; error of S against the exact value) and W=2 (slow–fast stick-
-slip; error of the period against a BDF reference at rtol=1e-10). Wall times include
+slip; error of the last period, from the slips V(0) = W, against a BDF reference at
+rtol=1e-10). Wall times include
 py-pde's per-solve compilation where the solver needs it (explicit solvers and the
 stock "scipy" solver); "scipy-continuous" calls cached kernels and compiles nothing.
 "LOG FORM" rows use CouetteLogPDE (w = ln(1−ρ), the scenes' default with BDF).
@@ -25,6 +26,7 @@ from pde_granular import CouettePDE
 from pde_granular.couette import BDF_ATOL, CouetteLogPDE
 from pde_granular.theory.couette import couette_stationary_stress
 from trackers import StickSlipTracker
+from trackers.stick_slip import level_crossings
 
 S0 = 0.1
 
@@ -45,6 +47,9 @@ def run(W, Gamma, dz, L, t_end, solver, sample=1.0, S_init=1.0, log=False, **kw)
         return dict(wall=time.perf_counter() - t0, failed=str(err)[:80])
     wall = time.perf_counter() - t0
     s = tr.summary()
+    # period from the last two slips (V(0) crossing W upwards, cubic refinement)
+    slips = level_crossings(tr.times, tr.V0, W)
+    s["period"] = float(slips[-1] - slips[-2]) if slips.size >= 2 else math.nan
     steps = info["solver"].get("steps")
     return dict(wall=wall, S=eq.get_scalars(final)["S"], summary=s, steps=steps, failed=None)
 

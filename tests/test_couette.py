@@ -13,12 +13,15 @@ from pde_granular.theory.couette import (
     _dip_profile,
     couette_asymptote_stress,
     couette_required_length,
+    couette_stationary_deficit,
+    couette_stationary_dW_dS,
     couette_stationary_profile,
+    couette_stationary_state,
     couette_stationary_stress,
     couette_stationary_velocity,
     couette_stationary_W,
 )
-from trackers.stick_slip import StickSlipTracker, local_extrema
+from trackers.stick_slip import StickSlipTracker, level_crossings, local_extrema
 
 S0 = 0.1
 
@@ -60,6 +63,37 @@ def test_limits_and_corrected_asymptote():
     assert errs[0] > errs[1] > errs[2] and errs[2] < 1e-3
     # S(W) is NOT flat down to W≈0.5 (NOTES.md item 1): S(0.5) is far above S(∞)
     assert couette_stationary_stress(0.5, S0) - math.sqrt(0.5 + S0**2) > 0.25
+
+
+@pytest.mark.parametrize("W", [2.0, 20.0, 50.0])
+def test_stationary_state_in_eps_form_at_large_W(W):
+    """Where S rounds to its limit √(½+S0²) (W ≳ 18), the state is carried by ε = δ−½
+    (6e-43 at W=50): profile and velocity from ε against quadrature of the deficit
+    1−ρ = 6(½−ε)E/[A(1+E²)+2(3/2−ε)E] (written here from Eq. dip), and dW/dS against a
+    difference quotient of the stationary relation."""
+    S, eps = couette_stationary_state(W, S0)
+    assert S == couette_stationary_stress(W, S0)
+    assert 0 < eps < 0.5
+
+    def deficit(z):
+        A = math.sqrt((1.5 + eps) * eps)
+        E = math.exp(-math.sqrt(0.5 - eps) * abs(z))
+        return 6 * (0.5 - eps) * E / (A * (1 + E * E) + 2 * (1.5 - eps) * E)
+
+    for z in (-2.0 * W, -W, -3.0, -0.5):
+        assert couette_stationary_deficit(z, S, S0, eps=eps) == pytest.approx(deficit(z), rel=1e-13)
+        v = quad(deficit, -np.inf, z, limit=400, epsrel=1e-12, epsabs=0)[0] * S
+        assert couette_stationary_velocity(z, S, S0, eps=eps) == pytest.approx(v, rel=1e-9)
+    assert couette_stationary_velocity(0.0, S, S0, eps=eps) == pytest.approx(W, rel=1e-12)
+    assert couette_stationary_profile(0.0, S, S0, eps=eps) == pytest.approx(1 - deficit(0.0), abs=1e-15)
+    if W > 18:
+        # δ = S²−S0² has rounded to ½: without ε the state is not defined (clear error)
+        with pytest.raises(ParameterError, match="eps"):
+            couette_stationary_profile(-1.0, S, S0)
+    else:
+        h = 1e-6
+        fd = 2 * h / (couette_stationary_stress(W + h, S0) - couette_stationary_stress(W - h, S0))
+        assert couette_stationary_dW_dS(W, S0) == pytest.approx(fd, rel=1e-5)
 
 
 # ---------------------------------------------------------------------- model
@@ -169,7 +203,10 @@ def test_store_and_resume_gives_same_answer(tmp_path, solver):
     stored = FileStorage(path, write_mode="readonly")
     assert stored.times[-1] == pytest.approx(10.0)
     last = stored[-1]
-    assert eq2.get_scalars(last)["S"] == pytest.approx(eq.get_scalars(full)["S"], abs=1.0)  # sanity
+    # the stored frame is the state of an uninterrupted run at t=10 (same solver calls)
+    at10, _ = simulate(eq, st, t_end=10.0, **kw)
+    assert eq2.get_scalars(last)["S"] == pytest.approx(eq.get_scalars(at10)["S"], abs=1e-12)
+    np.testing.assert_allclose(last.data, at10.data, atol=1e-12)
     resumed, _ = simulate(eq2, last, t_start=10.0, t_end=20.0, **kw)
     # same fixed steps -> identical up to round-off
     assert eq2.get_scalars(resumed)["S"] == pytest.approx(eq.get_scalars(full)["S"], abs=tol)
@@ -222,27 +259,171 @@ def test_local_extrema_and_tracker_on_synthetic_sawtooth():
     assert steady.summary()["regime"] == "steady"
 
 
+# ---------------------------------------------------------------------- regime, errors
+def test_regime_classifier_on_synthetic_signals():
+    """The Couette regime: shared classifier plus the amplitude of a regular oscillation.
+    Flat → steady (only after 3 time scales); constant sawtooth → stick-slip; decaying
+    oscillation → decaying; growing → undetermined; a ramp shorter than a cycle →
+    undetermined with the reason."""
+    from pde_granular.scenes.shear import _regime
+
+    t = np.arange(0.0, 700.0, 0.25)
+    flat_S, flat_V = 0.7 + 0 * t, 5.0 + 0 * t
+    assert _regime(t, flat_S, flat_V, timescale=30.0)[0] == "steady"
+    label, reason, _, _ = _regime(t, flat_S, flat_V, timescale=300.0)
+    assert label == "undetermined" and "shorter" in reason
+    phase = (t % 50.0) / 50.0
+    saw = np.where(phase < 0.9, phase, 9 * (1 - phase))
+    assert _regime(t, 0.7 + 0.5 * saw, 5 * (saw < 0.05) + 0.1, timescale=10.0)[0] == "stick-slip"
+    osc = np.exp(-t / 300.0) * np.sin(2 * np.pi * t / 50.0)
+    assert _regime(t, 0.7 + 0.1 * osc, 5 + osc, timescale=10.0)[0] == "decaying"
+    grow = np.exp(t / 300.0) * np.sin(2 * np.pi * t / 50.0)
+    assert _regime(t, 0.7 + 0.01 * grow, 5 + grow, timescale=10.0)[0] == "undetermined"
+    ramp = 0.7 + 1e-3 * t
+    label, reason, _, _ = _regime(t, ramp, 0 * t + 1e-30, timescale=100.0)
+    assert label == "undetermined" and "cycles" in reason
+
+
+def test_grid_error_uses_the_measured_order():
+    """Three-grid Richardson: for x(h) = X + C h^p (+ a higher-order term, p ≤ 2) the
+    estimate of the error of x(h) bounds it and is within 1.3× (safety factor 1.25); the
+    measured order is p; differences that do not decrease give 2 × the larger one."""
+    from pde_granular.scenes.shear import _grid_error
+
+    for p_true in (1.0, 2.0):
+        x = {h: 1.0 + 0.3 * h**p_true + 0.02 * h ** (p_true + 1) for h in (1.0, 0.5, 0.25)}
+        err, order, _ = _grid_error(x[1.0], x[0.5], x[0.25])
+        true = abs(x[0.5] - 1.0)
+        assert true <= err <= 1.3 * true
+        assert order == pytest.approx(p_true, abs=0.15)
+        err_f, _, _ = _grid_error(x[1.0], x[0.5], x[0.25], of="fine")
+        assert abs(x[0.25] - 1.0) <= err_f <= 1.3 * abs(x[0.25] - 1.0)
+    # a measured order above the formal 2 (pre-asymptotic coarse value) is capped at 2:
+    # W=3.5, dz=1 (discrete S − S_exact = 7.77e-4, 8.20e-5, 2.11e-5 at dz = 2, 1, 0.5)
+    err, order, _ = _grid_error(7.77e-4, 8.20e-5, 2.11e-5)
+    assert order > 3 and 8.20e-5 < err < 10 * 8.20e-5
+    err, order, how = _grid_error(1.0, 1.1, 1.3)
+    assert math.isnan(order) and err == pytest.approx(0.4) and "do not decrease" in how
+    # oscillatory convergence (W=4, dz=1: discrete S − S_exact = −1.17e-3, 6.08e-5,
+    # 1.55e-5 at dz = 2, 1, 0.5): the finest pair with order 1, bounding 6.08e-5
+    err, order, how = _grid_error(-1.17e-3, 6.08e-5, 1.55e-5)
+    assert math.isnan(order) and "oscillatory" in how and 6.08e-5 < err < 10 * 6.08e-5
+
+
+def test_level_crossings_find_slip_times_of_a_smooth_signal():
+    """Cubic refinement of the crossings of a sampled signal: error ≪ linear interpolation."""
+    t = np.arange(0.0, 60.0, 0.5)
+    x = np.sin(2 * np.pi * t / 7.3 + 0.4)
+    exact = (np.arange(9) * 7.3) + 7.3 * (1 - 0.4 / (2 * np.pi))
+    got = level_crossings(t, x, 0.0)
+    exact = exact[(exact > t[0]) & (exact < t[-1])]
+    assert got.size == exact.size
+    assert np.abs(got - exact).max() < 2e-4
+
+
 # ---------------------------------------------------------------------- scenes, scripts
-def test_couette_scene_steady_keys_and_error():
+def _no_work(monkeypatch):
+    """Make any simulation a test failure (validation must come before work)."""
+    import pde_granular.scenes.shear as shear
+
+    def fail(*a, **k):
+        raise AssertionError("a simulation started before the parameters were validated")
+
+    monkeypatch.setattr(shear, "simulate", fail)
+
+
+@pytest.mark.parametrize("scene_name,overrides,match", [
+    ("couette", {"dz": 100.0}, r"dz=100.*\[0\.02, 1\]"),
+    ("couette", {"dz": 0.0}, "dz=0"),
+    ("couette", {"W": -1.0}, "W=-1"),
+    ("couette", {"Gamma": 0.0}, "Gamma=0"),
+    ("couette", {"S0": float("nan")}, "S0=nan"),
+    ("couette", {"sample": 0.0}, "sample=0"),
+    ("couette", {"t_end": 2.0}, "t_end=2 must be at least 20"),
+    ("couette", {"solver": "magic"}, "solver='magic'"),
+    ("couette", {"form": "x"}, "form='x'"),
+    ("couette", {"init": "foam"}, "init='foam'"),
+    ("couette", {"W": 0.0, "init": "stationary"}, "needs W > 0"),
+    ("couette", {"L": 5.0}, "L=5"),
+    ("couette", {"W": 5.0, "L": 12.0}, "too short"),
+    ("couette", {"transient": 800.0}, "transient=800"),
+    ("couette", {"solver": "euler", "dt": 0.1}, "dt=0.1 exceeds"),
+    ("couette-stress", {"W_min": 5.0, "W_max": 4.0}, "W_min=5 must not exceed"),
+    ("couette-stress", {"W_step": 0.0}, "W_step=0"),
+    ("couette-bifurcation", {"W_max": 500.0}, "W_max=500"),
+    ("shear-3d", {"dz": 2.0}, "dz=2"),
+    ("shear-3d", {"phi0": 0.7, "phi1": 0.6}, "phi1"),
+    ("shear-3d", {"c0": 1.01, "sigma_xy": 80.0}, "P="),
+    ("shear-3d", {"u_fit_min": 1e-4, "u_fit_max": 5e-4}, "at least 10"),
+])
+def test_bad_scene_parameters_are_rejected_before_any_work(monkeypatch, scene_name, overrides, match):
     from pde_granular.scenes import run_scene
 
-    r = run_scene("couette", {"W": 5.0, "error_run": False}, quick=True)
-    for key in ("regime", "S_mean", "S_stationary_theory", "V0_min", "V0_max",
-                "error_estimate", "wall_time_s"):
-        assert key in r, key
-    assert r["regime"] == "steady"
-    # measured 4.2e-6 at dz=0.5 (quick), O(dz²)
-    assert r["error_estimate"] < 2e-5
-    assert abs(r["S_mean"] - r["S_stationary_theory"]) == pytest.approx(r["error_estimate"])
+    _no_work(monkeypatch)
+    with pytest.raises(ParameterError, match=match):
+        run_scene(scene_name, overrides, quick=True)
 
 
-def test_scene_parameter_errors():
+def test_couette_steady_error_estimate_bounds_the_true_error():
+    """W=8 (quick): S_final against the exact stationary S(W). The estimate is a grid
+    error from runs at 2·dz and dz/2 with the *measured* order (≈2, never 0 by
+    construction) plus relaxation and depth; it must bound the true error and be within
+    10× of it (measured: true 2.9e-8, estimate 4.7e-8; W=5: 4.28e-6, 5.3e-6, order 2.01)."""
     from pde_granular.scenes import run_scene
 
-    with pytest.raises(ParameterError, match="Gamma"):
-        run_scene("couette", {"Gamma": 0.0}, quick=True)
-    with pytest.raises(ParameterError, match="too short"):
-        run_scene("couette", {"W": 5.0, "L": 8.0}, quick=True)
+    r = run_scene("couette", {"W": 8.0, "t_end": 500.0, "sample": 0.5}, quick=True)
+    assert r["regime"] == "steady" and r["status"] == "agrees"
+    d = r["error_details"]
+    assert d["dz"] > 0 and 1.3 < d["dz_order"] < 2.5  # W=8: 1.64 (2·dz = 1 pre-asymptotic)
+    (rec,) = r["checks"]
+    assert rec["true_error"] <= rec["error"] <= 10 * rec["true_error"]
+    assert rec["error"] == r["error_estimate"]
+    assert rec["reference"] == pytest.approx(couette_stationary_stress(8.0, S0), rel=1e-15)
+
+
+def test_couette_small_gamma_short_run_is_undetermined():
+    """Γ=1e-3, W=2 in 700 time units (period ≈ 700–900 > half the run): S only ramps, so
+    the label is undetermined with the reason (no steady label, no check that agrees)."""
+    from pde_granular.scenes import run_scene
+
+    r = run_scene("couette", {"Gamma": 1e-3, "dz": 1.0, "sample": 0.5}, quick=True)
+    assert r["regime"] == "undetermined"
+    assert "cycles" in r["regime_reason"] and "t_end" in r["regime_reason"]
+    assert r["S_max"] > 1.3 and r["error_estimate"] is None
+    assert r.get("status") != "agrees"
+
+
+def test_couette_large_W_result_and_figures(tmp_path):
+    """W=50: S is √(½+S0²) to all digits (ε = 6e-43). The figures are drawn through
+    ctx.save_figure with the ε-form of Eq. (dip) (the rounded S used to make the scene exit
+    with an error and lose the result); the result holds a check that agrees."""
+    from pde_granular.scenes import RunContext, run_scene
+
+    r = run_scene("couette", {"W": 50.0, "t_end": 500.0, "sample": 0.5, "dz": 1.0},
+                  RunContext(outdir=tmp_path, quiet=True), quick=True)
+    assert "figure_errors" not in r
+    assert (tmp_path / "couette_profiles.png").stat().st_size > 0
+    assert r["regime"] == "steady" and r["status"] == "agrees"
+    (rec,) = r["checks"]
+    assert rec["true_error"] <= rec["error"] <= 10 * rec["true_error"] + 1e-12
+
+
+def test_couette_figure_failure_keeps_the_result(tmp_path, monkeypatch):
+    """A figure that fails to draw is a warning and a ``figure_errors`` entry, not a lost
+    result."""
+    import pde_granular.theory.couette as th
+    from pde_granular.scenes import RunContext, run_scene
+
+    def broken(*a, **k):
+        raise ValueError("drawing failed")
+
+    monkeypatch.setattr(th, "couette_stationary_profile", broken)
+    with pytest.warns(RuntimeWarning, match="could not be drawn"):
+        r = run_scene("couette", {"W": 5.0, "t_end": 300.0, "sample": 0.5, "error_run": False},
+                      RunContext(outdir=tmp_path, quiet=True), quick=True)
+    assert any("drawing failed" in e for e in r["figure_errors"])
+    assert r["regime"] == "steady" and r["S_final"] > 0.7
+    assert (tmp_path / "couette_timeseries.png").exists()
 
 
 def test_scripts_tiny(tmp_path):
@@ -256,28 +437,189 @@ def test_scripts_tiny(tmp_path):
     summary, err = mod.main(["--tiny", "--outdir", str(tmp_path)])
     assert (tmp_path / "oscill.png").exists() and (tmp_path / "shear.png").exists()
     assert summary["S_max"] > 1.0 and summary["V0_max"] > 10  # a slip happened
-    assert err < 1e-4  # W=5, dz=0.5, t=250: transient not fully over (measured 3.9e-5)
+    # W=5, dz=0.5, t=250 against the exact S(W): the O(dz²) error of the discrete steady
+    # state is 4.28e-6 (Newton on the same grid, test_sliding_state_converges_at_second_order)
+    assert 4e-6 < err < 1e-4
 
 
-def test_stiff_small_gamma_slips_recur_with_default_solver():
-    """Γ=1e-3, W=2: each slip is triggered by an exponentially small remnant of 1−ρ
-    (≈1e-119 before the 2nd slip). The default solver (BDF, exact Jacobian, pure
-    relative tolerance) must see it: slips recur with period ≈ 880 (measured 877.6).
-    With atol=1e-30 the solid never failed again (S grew to 12 by t=6000)."""
-    from pde_granular.scenes.shear import _COUETTE_DEFAULTS, _solver_kwargs
+def test_sliding_state_converges_at_second_order():
+    """The discrete sliding state (Newton, exact Jacobian) converges to the exact S(W) at
+    second order in dz (error ratio 4 per halving, measured 3.97–3.99 at W=5), and its
+    slowest eigenvalue converges too (stable at W=5)."""
+    eq = CouettePDE(W=5.0, S0=S0, Gamma=0.01)
+    S_ex = couette_stationary_stress(5.0, S0)
+    errs, lams = [], []
+    for dz in (1.0, 0.5, 0.25):
+        g = eq.make_grid(60.0, dz)
+        u, S, ok = eq.sliding_state(g)
+        assert ok
+        errs.append(S - S_ex)
+        lam = eq.relaxation_modes(g, u, S, k=1)[0]
+        lams.append(complex(lam.real, abs(lam.imag)))  # one of the complex pair
+    assert all(e > 0 for e in errs)
+    assert errs[0] / errs[1] == pytest.approx(4.0, rel=0.05)
+    assert errs[1] / errs[2] == pytest.approx(4.0, rel=0.03)
+    assert all(lam.real < 0 for lam in lams)
+    assert abs(lams[2] - lams[1]) < abs(lams[1] - lams[0])
 
-    eq = CouettePDE(W=2.0, S0=S0, Gamma=1e-3)
-    g = eq.make_grid(60.0, 0.25)
-    tr = StickSlipTracker.for_model(eq, interrupts=1.0)
-    kw = _solver_kwargs(dict(_COUETTE_DEFAULTS, dz=0.25))
-    eq.solve(eq.make_initial_state(g, S=1.0), t_range=2600, backend="numba", tracker=[tr], **kw)
-    S = np.array(tr.S)
-    slips = np.nonzero((S[1:] < S[:-1] - 0.05) & (S[:-1] > 1.2))[0]
-    t = np.array(tr.times)[slips]
-    starts = t[np.concatenate([[True], np.diff(t) > 50])]
-    assert len(starts) >= 3, starts
-    assert np.diff(starts)[-1] == pytest.approx(877.6, rel=0.02)
-    assert S.max() < 2.0
+
+# ---------------------------------------------------------------------- independent references
+def _mol_u(y, W, n, dz, Gamma):
+    """Method-of-lines rates of the u = 1−ρ form, written here from Eqs. (op-eq_couette1),
+    (v1), (sigma3): u_t = u_zz − u(1−u)(1−u−δ), δ = S²−S0²; u(−L)=0 (antisymmetric ghost),
+    u_z(0)=0 (symmetric ghost); Ṡ = Γ(W − S Σu dz)."""
+    u, S = y[:n], y[n]
+    d = S * S - S0 * S0
+    ghost = np.concatenate([[-u[0]], u, [u[-1]]])
+    out = np.empty(n + 1)
+    out[:n] = (ghost[:-2] - 2 * u + ghost[2:]) / dz**2 - u * (1 - u) * (1 - u - d)
+    out[n] = Gamma * (W - S * u.sum() * dz)
+    return out
+
+
+def _hopf_reference(Gamma, L, dz):
+    """W where the discrete sliding state loses stability, from scipy's root (its own
+    finite-difference Jacobian) and eigenvalues of a central-difference Jacobian."""
+    from scipy.optimize import brentq, root
+
+    n = int(round(L / dz))
+    z = -L + dz * (np.arange(n) + 0.5)
+
+    def growth(W):
+        S = couette_stationary_stress(W, S0)
+        y0 = np.concatenate([1 - couette_stationary_profile(z, S, S0), [S]])
+        sol = root(lambda y: _mol_u(y, W, n, dz, Gamma), y0, method="hybr", tol=1e-13)
+        assert sol.success
+        h = 1e-7
+        J = np.column_stack([(_mol_u(sol.x + h * e, W, n, dz, Gamma)
+                              - _mol_u(sol.x - h * e, W, n, dz, Gamma)) / (2 * h)
+                             for e in np.eye(n + 1)])
+        return np.linalg.eigvals(J).real.max()
+
+    return brentq(growth, 2.0, 4.0, xtol=1e-6)
+
+
+def test_hopf_point_against_independent_linear_stability_and_runs():
+    """W_H (loss of stability of sliding) from hopf_point against an independent linear
+    stability computation written here (scipy root + finite-difference Jacobian of the
+    method-of-lines system); time-stepped runs from the slightly perturbed steady state
+    decay above W_H and grow below it (the time-stepping value is bracketed)."""
+    from pde_granular.scenes.shear import hopf_point
+
+    W_ref = _hopf_reference(0.01, 40.0, 0.5)
+    W_H = hopf_point(S0, 0.01, L=40.0, dz=0.5, xtol=1e-6)
+    assert W_H == pytest.approx(W_ref, abs=1e-4)
+    growth = {}
+    for W in (W_H - 0.1, W_H + 0.1):
+        eq = CouettePDE(W=W, S0=S0, Gamma=0.01)
+        g = eq.make_grid(40.0, 0.5)
+        st = eq.make_initial_state(g, kind="stationary")
+        eq.set_scalars(st, S=eq.get_scalars(st)["S"] * 1.002)
+        tr = StickSlipTracker.for_model(eq, interrupts=0.5)
+        eq.solve(st, t_range=600, backend="numba", solver="scipy-continuous", method="BDF",
+                 rtol=1e-9, atol=BDF_ATOL, tracker=[tr])
+        v = np.array(tr.V0)
+        n = len(v) // 3
+        growth[W > W_H] = np.ptp(v[-n:]) / np.ptp(v[:n])
+    assert growth[True] < 0.8 and growth[False] > 1.25, growth
+
+
+def _mol_log_reference(Gamma, T, L=30.0, dz=0.5, W=2.0, rtol=1e-9):
+    """Independent SciPy solve_ivp (BDF, analytic sparse Jacobian) of the method-of-lines
+    system in w = ln(1−ρ), written here; returns the slip times (V(0) = W upwards)."""
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import brentq
+    from scipy.sparse import csc_matrix
+
+    n = int(round(L / dz))
+    i = np.arange(n)
+    rows = np.concatenate([i, i[1:], i[:-1], i, np.full(n, n), [n]])
+    cols = np.concatenate([i, i[:-1], i[1:], np.full(n, n), i, [n]])
+
+    def rhs(t, y):
+        w, S = y[:n], y[n]
+        u = np.exp(np.minimum(w, 700.0))
+        d = S * S - S0 * S0
+        left = np.concatenate([[-1.0], np.exp(np.minimum(w[:-1] - w[1:], 700.0))])
+        right = np.concatenate([np.exp(np.minimum(w[1:] - w[:-1], 700.0)), [1.0]])
+        return np.concatenate([(left + right - 2) / dz**2 - (1 - u) * (1 - u - d),
+                               [Gamma * (W - S * u.sum() * dz)]])
+
+    def jac(t, y):
+        w, S = y[:n], y[n]
+        u = np.exp(np.minimum(w, 700.0))
+        d = S * S - S0 * S0
+        lo = np.exp(np.minimum(w[:-1] - w[1:], 700.0)) / dz**2
+        up = np.exp(np.minimum(w[1:] - w[:-1], 700.0)) / dz**2
+        diag = u * (1 - u - d) + u * (1 - u)
+        diag[1:] -= lo
+        diag[:-1] -= up
+        vals = np.concatenate([diag, lo, up, 2 * S * (1 - u), -Gamma * S * u * dz,
+                               [-Gamma * u.sum() * dz]])
+        return csc_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
+
+    z = -L + dz * (i + 0.5)
+    y0 = np.concatenate([np.log(1e-3) + z, [1.0]])
+    sol = solve_ivp(rhs, (0.0, T), y0, method="BDF", rtol=rtol, atol=rtol, jac=jac,
+                    dense_output=True)
+    assert sol.status == 0
+
+    def V(t):
+        y = sol.sol(t)
+        return y[n] * np.exp(y[:n]).sum(axis=0) * dz
+
+    tt = np.linspace(0.0, T, int(20 * T) + 1)
+    g = V(tt) - W
+    idx = np.nonzero((g[:-1] < 0) & (g[1:] >= 0))[0]
+    return np.array([brentq(lambda t: V(t) - W, tt[k], tt[k + 1], xtol=1e-10) for k in idx])
+
+
+def _code_slip_times(cls, Gamma, T, L=30.0, dz=0.5, **solver):
+    from pde_granular.runner import simulate
+
+    eq = cls(W=2.0, S0=S0, Gamma=Gamma)
+    g = eq.make_grid(L, dz)
+    tr = StickSlipTracker.for_model(eq, interrupts=0.5, transient=0.0)
+    _, info = simulate(eq, eq.make_initial_state(g, S=1.0), t_end=T, trackers=[tr], **solver)
+    return level_crossings(tr.times, tr.V0, 2.0), info
+
+
+def test_slip_times_against_independent_solve_ivp():
+    """Γ=0.01, W=2: the slips of the log-form model run by the package (scipy-continuous,
+    reduced system, cached kernels) fall at the times of an independent solve_ivp of the
+    same method-of-lines system written in this test. Measured agreement 3e-4..7e-4
+    (sampling 0.5 with cubic refinement; tolerances 1e-9)."""
+    from pde_granular.couette import CouetteLogPDE
+
+    ref = _mol_log_reference(0.01, 240.0)
+    got, _ = _code_slip_times(CouetteLogPDE, 0.01, 240.0, solver="scipy-continuous",
+                              method="BDF", rtol=1e-9, atol=1e-9)
+    assert got.size == ref.size >= 3
+    assert np.abs(got - ref).max() < 5e-3
+
+
+@pytest.mark.slow
+def test_small_gamma_period_against_independent_solve_ivp():
+    """Γ=1e-3, W=2 (each slip triggered by an exponentially small remnant of 1−ρ,
+    ≈1e-119): the u form (BDF, pure relative tolerance) and the log form give the slips of
+    the independent solve_ivp reference (measured period 686.478 at L=30, dz=0.5; the
+    period depends on L here: 877.5 at L=60, dz=0.25, see notes/couette.md), and the log
+    form needs far fewer steps. With atol=1e-30 the u form's solid never failed again."""
+    from pde_granular.couette import CouetteLogPDE
+
+    ref = _mol_log_reference(1e-3, 2300.0)
+    assert ref.size >= 4
+    P_ref = np.diff(ref)[-1]
+    w_times, w_info = _code_slip_times(CouetteLogPDE, 1e-3, 2300.0, solver="scipy-continuous",
+                                       method="BDF", rtol=1e-8, atol=1e-8)
+    u_times, u_info = _code_slip_times(CouettePDE, 1e-3, 2300.0, solver="scipy-continuous",
+                                       method="BDF", rtol=1e-8, atol=BDF_ATOL)
+    for times in (w_times, u_times):
+        assert times.size == ref.size
+        assert np.abs(times - ref).max() < 0.05
+        assert np.diff(times)[-1] == pytest.approx(P_ref, rel=1e-4)
+    steps = [info.get("solver", info)["steps"] for info in (w_info, u_info)]
+    assert steps[0] < steps[1]
 
 
 @numba.njit(cache=True)
@@ -348,34 +690,9 @@ def test_ode_coupling_generic_toy_conserves_mass():
     assert res[0].integral == pytest.approx(total0 * math.exp(-0.3 * 5.0), rel=1e-5)
 
 
-def test_hopf_point_matches_direct_runs():
-    """Linear stability (eigenvalues of the exact reduced Jacobian at the Newton steady
-    state) gives W_H = 2.8801 at dz=0.5, L=40 (2.8833 at dz=0.125). Direct runs from
-    the slightly perturbed steady state: the oscillation of V(0) decays above W_H and
-    grows below it."""
-    from pde_granular.scenes.shear import hopf_point
-
-    W_H = hopf_point(S0, 0.01, L=40.0, dz=0.5)
-    assert W_H == pytest.approx(2.8801, abs=2e-3)
-    growth = {}
-    for W in (W_H - 0.1, W_H + 0.1):
-        eq = CouettePDE(W=W, S0=S0, Gamma=0.01)
-        g = eq.make_grid(40.0, 0.5)
-        st = eq.make_initial_state(g, kind="stationary")
-        eq.set_scalars(st, S=eq.get_scalars(st)["S"] * 1.002)
-        tr = StickSlipTracker.for_model(eq, interrupts=0.5)
-        eq.solve(st, t_range=600, backend="numba", solver="scipy-continuous", method="BDF",
-                 rtol=1e-9, atol=BDF_ATOL, tracker=[tr])
-        v = np.array(tr.V0)
-        n = len(v) // 3
-        growth[W > W_H] = np.ptp(v[-n:]) / np.ptp(v[:n])
-    assert growth[True] < 0.8 and growth[False] > 1.25, growth
-
-
-def test_log_form_same_discrete_model_and_fast_at_small_gamma():
-    """CouetteLogPDE (w = ln(1−ρ)) is the u-scheme divided by u: same rates, exact
-    reduced Jacobian, and at Γ=1e-3, W=2 the same period as the u form (877.5368 in u,
-    877.5370 in w, measured) in ~10× fewer BDF steps (2736 vs 28332)."""
+def test_log_form_is_the_same_discrete_model():
+    """CouetteLogPDE (w = ln(1−ρ)) is the u-scheme divided by u: same rates (w_t·u = u_t),
+    consistent compiled rhs, and an exact reduced Jacobian (against central differences)."""
     from pde_granular.couette import CouetteLogPDE
 
     # η small enough that η e^{−w} (≤ ~1e2 here) does not swamp the FD Jacobian check
@@ -394,14 +711,3 @@ def test_log_form_same_discrete_model_and_fast_at_small_gamma():
     h = 1e-6
     Jfd = np.column_stack([(f(0, y + h * e) - f(0, y - h * e)) / (2 * h) for e in np.eye(y.size)])
     assert (np.abs(J - Jfd) / (1 + np.abs(J))).max() < 1e-6
-    # the stiff slow-fast case
-    eq = CouetteLogPDE(W=2.0, S0=S0, Gamma=1e-3)
-    g = eq.make_grid(60.0, 0.25)
-    tr = StickSlipTracker.for_model(eq, interrupts=0.5)
-    _, info = eq.solve(eq.make_initial_state(g, S=1.0), t_range=3000, backend="numba",
-                       solver="scipy-continuous", method="BDF", rtol=1e-7, atol=1e-7,
-                       tracker=[tr], ret_info=True)
-    s = tr.summary()
-    assert s["regime"] == "stick-slip"
-    assert s["period"] == pytest.approx(877.537, abs=0.05)
-    assert info["solver"]["steps"] < 6000

@@ -58,6 +58,31 @@ def test_fused_euler_step_equals_pypde_euler(dim):
     np.testing.assert_allclose(a.data, b.data, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("kw", [dict(alpha=0.05, beta=0.25, delta0=1.07),
+                                dict(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.2,
+                                     influx=0.05, source=1e-6),
+                                dict(alpha=0.05, outflow=False, influx=0.1),
+                                dict(alpha=0.05, beta=0.25, delta0=1.07, precision="single")])
+def test_1d_kernel_equals_row_kernel(kw):
+    # 1D chutes step with whole-chute loops (`_euler_steps_1d`, 4–8× faster than the row
+    # kernel, whose inner loops over y have length 1 there); it is the same arithmetic
+    # (measured: bit-identical after 2000 steps), checked here to 1e-13
+    import pde_granular.shallow_chute as m
+
+    eq = ShallowChutePDE(**kw, threads=1)
+    grid = ShallowChutePDE.make_grid(100.0, 200)
+    s = _random_state(eq, grid, seed=3)
+    a = s.copy()
+    eq.make_fused_euler_steps(a, 0.01)(a.data, 500)
+    prec = kw.get("precision", "double")
+    kc, outflow = eq._constants(grid, m.PRECISIONS[prec], 1.0, 0.01, m.A_TINY_OF[prec])
+    A, H = s.data[0].reshape(-1, 1).copy(), s.data[1].reshape(-1, 1).copy()
+    m._euler_steps(A, H, np.empty((4, 202, 3), m.PRECISIONS[prec]), 500, kc, outflow)
+    assert np.isfinite(a.data).all() and np.abs(a.data[1] - 3.0).max() > 1e-3
+    np.testing.assert_allclose(a.data[0], A[:, 0], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(a.data[1], H[:, 0], rtol=0, atol=1e-13)
+
+
 @pytest.mark.parametrize("dim,outflow,precision", [(1, True, "double"), (2, True, "double"),
                                                    (2, False, "double"), (2, True, "single")])
 def test_parallel_fused_step_equals_serial(dim, outflow, precision):
@@ -372,18 +397,83 @@ def test_velocity_gap_validity_range():
 
 # --- scenes and scripts ----------------------------------------------------------------------
 
-def test_scene_avalanche_1d_quick_keys():
-    from pde_granular.scenes import run_scene
+def test_uphill_front_speed_converges_to_the_travelling_wave_at_first_order():
+    # avalanche-1d's uphill speed: runs in a window moving with the front until the speed
+    # has converged, at dx = 2, 1, 0.5 (dt ∝ dx). The exact reference is the travelling
+    # front of the same continuum model (SciPy BVP, independent of the time stepper):
+    # the errors must shrink at about first order (upwind fluxes; measured 0.0338,
+    # 0.0207, 0.0114: ratios 1.6, 1.8) and the Richardson estimate from the three must
+    # bound the error of the finest
+    from pde_granular.scenes.shallow_chute import _fold_run, richardson3
+    from pde_granular.theory.travelling_front import uphill_front
 
-    r = run_scene("avalanche-1d", {"t_end": 80.0, "L": 400.0, "x0": 250.0}, quick=True)
-    for key in ("kind", "uphill_front_speed", "downhill_front_speed", "error_estimate"):
-        assert key in r
-    assert r["kind"] == "uphill" and r["uphill_front_speed"] > 0.3
-    # the error estimate (2×|Δ| to dx/2: first order) against the true error, the distance
-    # to the exact travelling front of the BVP: measured 0.0231 vs 0.0179 (dx=1, the
-    # front at t=80 not yet quite steady); |Δ| alone (the old estimate) was 2.6× too small
-    true = r["error_vs_travelling_wave"]
-    assert 0.5 * r["error_estimate"] < true < 1.5 * r["error_estimate"]
+    V = uphill_front(0.05, 0.25, 1.07, 5.5).V
+    speeds = []
+    for dx in (2.0, 1.0, 0.5):
+        r = _fold_run(dict(delta=1.07, h0=5.5, alpha=0.05, beta=0.25, dx=dx, dt=0.02 * dx,
+                           window=300.0, bump=1.0, width=5.0, level=0.1, t_max=3000.0,
+                           accel_tol=1e-6))
+        assert r["outcome"] == "converged"
+        speeds.append(r["speed"])
+    err = [abs(s - V) for s in speeds]
+    assert err[0] > err[1] > err[2]
+    assert 1.4 < err[0] / err[1] < 2.6 and 1.4 < err[1] / err[2] < 2.6
+    rich = richardson3(speeds)
+    assert err[2] <= rich["error"] <= 10 * err[2]
+
+
+def test_moving_window_is_the_long_chute():
+    # the fold runs shift the state downhill as the front climbs; cutting off the uniform
+    # flowing layer at the bottom must not change the front: the same run in a 300-long
+    # window and in a 1000-long one give the same speed (measured: equal to 1e-15)
+    from pde_granular.scenes.shallow_chute import _fold_run
+
+    kw = dict(delta=1.06, h0=5.5, alpha=0.05, beta=0.25, dx=1.0, dt=0.02, bump=1.0,
+              width=5.0, level=0.1, t_max=1200.0, accel_tol=1e-9)
+    a = _fold_run(dict(kw, window=300.0))
+    b = _fold_run(dict(kw, window=1000.0))
+    assert a["t_stop"] == b["t_stop"] == 1200.0  # not decided: both ran to t_max
+    assert a["speed"] == pytest.approx(b["speed"], abs=1e-9)
+
+
+def test_front_below_the_fold_climbs_past_t400_and_collapses():
+    # Fig. 9 parameters at dx = 1 (discrete fold δ ≈ 1.05238): 0.0004 below it the front
+    # still climbs at t = 400 (a run of fixed length calls it uphill: the old scene's
+    # bias) but it is passing the fold's ghost and collapses later; its slowest speed is
+    # the fold speed of the BVP (0.3558) to the grid's error (measured 0.3607)
+    from pde_granular.scenes.shallow_chute import _fold_run, _ghost_vertex
+    from pde_granular.theory.travelling_front import uphill_front_existence_limit
+
+    r = _fold_run(dict(delta=1.052, h0=5.5, alpha=0.05, beta=0.25, dx=1.0, dt=0.02,
+                       window=300.0, bump=1.0, width=5.0, level=0.1, t_max=3000.0,
+                       accel_tol=1e-6))
+    assert r["kind"] == "not-uphill" and r["t_stop"] > 400.0
+    climbing_at_400 = [s for t, s, a in r["history"] if 350 <= t <= 400]
+    assert climbing_at_400 and min(climbing_at_400) > 0.3
+    V0 = uphill_front_existence_limit(0.05, 0.25, h0=5.5, seed=1.07)["V0"]
+    assert _ghost_vertex(r) == pytest.approx(V0, rel=0.03)
+    up = _fold_run(dict(delta=1.053, h0=5.5, alpha=0.05, beta=0.25, dx=1.0, dt=0.02,
+                        window=300.0, bump=1.0, width=5.0, level=0.1, t_max=3000.0,
+                        accel_tol=1e-6))
+    assert up["outcome"] == "converged" and up["speed"] > V0
+
+
+def test_richardson3_bounds_a_first_order_error():
+    # synthetic first-order values x(h) = 1 + 0.3 h ± 0.05 h² at h = 4, 2, 1. With the
+    # h² term adding, the measured order is 1.4 > 1 (pre-asymptotic): the estimate uses
+    # the scheme's order 1 instead (with 1.4 it would be 0.34 < the true 0.35); with it
+    # subtracting, the measured 0.6 is used. Either way the estimate bounds the true error
+    # of x(1) within 10×, and bracket uncertainties lower the order used
+    from pde_granular.scenes.shallow_chute import richardson3
+
+    for b, p_meas in ((0.05, 1.415), (-0.02, 0.585)):
+        x = [1 + 0.3 * h + b * h * h for h in (4.0, 2.0, 1.0)]
+        r = richardson3(x)
+        true = abs(x[-1] - 1.0)
+        assert true <= r["error"] <= 10 * true
+        assert r["order"] == pytest.approx(p_meas, abs=1e-3)
+        assert r["order_used"] == pytest.approx(min(p_meas, 1.0), abs=1e-3)
+    assert richardson3(x, [0.01, 0.01, 0.01])["order_used"] < r["order_used"]
 
 
 def test_avalanche_2d_kinds_no_track_no_angle():
@@ -423,14 +513,69 @@ def test_example_script_tiny(tmp_path):
     assert (tmp_path / "example_shallow_chute.png").exists()
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", ["chute-flux", "velocity-gap", "avalanche-2d", "opening-angle",
-                                  "transition-line"])
-def test_scenes_quick_run(name):
+def test_track_width_is_subcell_exact():
+    # a Gaussian valley h = 3 − exp(−y²/2s²) cut at 2.94 is 2 s √(2 ln(1/0.06)) wide:
+    # counted in whole cells the width jumps in steps of 2·dy; interpolated it converges
+    # at second order (the old cell count locked a 90° track at ψ = 90.0° on every grid)
+    from pde_granular.scenes.shallow_chute import track_width
+
+    for s in (5.0, 7.3, 11.1):
+        exact = 2 * s * math.sqrt(2 * math.log(1 / 0.06))
+        err = []
+        for dy in (1.0, 0.5):
+            y = np.arange(-50.0, 50.0, dy) + dy / 2
+            h = 3.0 - np.exp(-y[None, :] ** 2 / (2 * s * s))
+            err.append(abs(track_width(h, dy, 2.94)[0] - exact))
+        assert err[0] < 0.01 * exact and err[1] < err[0] / 3
+    assert track_width(np.full((1, 50), 3.0), 2.0, 2.94)[0] == 0.0
+    assert track_width(np.full((1, 50), 2.0), 2.0, 2.94)[0] == pytest.approx(100.0)
+
+
+def test_saturated_track_gives_no_angle_or_a_larger_domain():
+    # δ=1.2, α=0.015 (inset of Fig. stab): the track opens at ≈ 90° and is ≈ 150 wide at
+    # t = 250. On a 100-wide chute it meets its periodic images: no angle from that run
+    # (NaN with the reason); the scene point enlarges the domain and measures ψ there
+    from pde_granular.scenes.shallow_chute import _opening_angle_point, _run_2d
+
+    q = dict(alpha=0.015, beta=0.25, delta=1.2, h0=3.0, Lx=400.0, Ly=100.0, bump=1.0,
+             bump_width=5.0, level=0.1, alpha_bar=0.0)
+    r = _run_2d(q, Nx=200, Ny=50, dt=0.15, t_end=250.0)
+    assert math.isnan(r["opening_angle_deg"]) and "periodic width" in r["opening_angle_reason"]
+    pt = _opening_angle_point((q, 200, 50, 0.15, 250.0))
+    assert pt["Ly"] == 200.0 and "enlarged" in pt["reason"]
+    assert 80.0 < pt["psi"] < 100.0 and pt["error"] > 0.5  # a real error bar, not 0
+
+
+@pytest.mark.parametrize("scene_name,over,name", [
+    ("avalanche-2d", dict(Nx=0), "Nx"),
+    ("avalanche-2d", dict(Ny=3), "Ny"),
+    ("avalanche-2d", dict(threads=0), "threads"),
+    ("avalanche-2d", dict(dt=-1.0), "dt"),
+    ("opening-angle", dict(Nx=10), "Nx"),
+    ("opening-angle", dict(precision="half"), "precision"),
+    ("avalanche-1d", dict(dx=0.0), "dx"),
+    ("avalanche-1d", dict(x0=900.0), "x0"),
+    ("avalanche-1d", dict(dt=0.5), "dt"),
+    ("velocity-gap", dict(deltas=[0.4, 1.1]), "deltas"),
+    ("velocity-gap", dict(delta_tol=0.0), "delta_tol"),
+    ("velocity-gap", dict(t_end=100.0), "t_end"),
+    ("chute-flux", dict(N=0), "N"),
+    ("chute-flux", dict(J=-0.1), "J"),
+    ("chute-flux", dict(sweep=True, J_min=0.5, J_max=0.4), "J_max"),
+    ("transition-line", dict(h_tol=0.0), "h_tol"),
+    ("transition-line", dict(decide="guess"), "decide"),
+])
+def test_bad_scene_parameters_are_rejected_before_work(scene_name, over, name):
+    # each bad value is a ParameterError naming the parameter, raised before any run
+    # (avalanche-2d with Nx=0 used to end in a ZeroDivisionError)
+    import time
+
     from pde_granular.scenes import run_scene
 
-    r = run_scene(name, {}, quick=True)
-    assert "error_estimate" in r
+    t0 = time.perf_counter()
+    with pytest.raises(ParameterError, match=name):
+        run_scene(scene_name, over, quick=True)
+    assert time.perf_counter() - t0 < 5.0  # no simulation was started
 
 
 def test_chute_flux_loading_chute_is_not_called_steady():
@@ -438,9 +583,34 @@ def test_chute_flux_loading_chute_is_not_called_steady():
     outflux is far below the influx: the scene must not report 'steady' flow."""
     from pde_granular.scenes import RunContext, run_scene
 
-    res = run_scene("chute-flux", {"J": 0.4, "t_end": 300.0}, RunContext())
+    res = run_scene("chute-flux", {"J": 0.4, "t_end": 300.0, "workers": 1}, RunContext())
     assert res["outflux_mean"] < 0.5 * 0.4
-    assert res["regime"] == "undetermined"
+    assert res["regime"] == "undetermined" and res["regime_reason"]
+    assert res["avalanche_period"] is None  # NaN → strict-JSON null: no period measured
+
+
+def test_chute_flux_period_leaves_out_the_start_up():
+    # J=0.4 (Fig. aval_fl), N=500: the onsets of the outflux come at intervals 220 (the
+    # start-up), 151.5, then 154.0 … The quick scene used to average the first one in
+    # (169.9). Reference: the period of the limit cycle, the last intervals of an
+    # independent run three times as long; the scene's period at each resolution must
+    # agree with it within the spread the classifier reports, and the start-up value
+    # must lie far outside the error bar
+    from pde_granular.scenes import run_scene
+    from pde_granular.scenes.shallow_chute import _flux_eq, _flux_run
+
+    res = run_scene("chute-flux", {"workers": 1}, quick=True)
+    assert res["regime"] == "avalanches"
+    at_N = next(x for x in res["by_resolution"] if x["N"] == 500)
+    p = dict(alpha=0.025, beta=3.15, delta=1.0, source=1e-6, sample_interval=0.5)
+    grid = ShallowChutePDE.make_grid(500.0, 500)
+    _, tr, _, _ = _flux_run(p, 0.4, _flux_eq(p, 0.4).initial_state(grid, 3.0), 0.0, 4500.0, 0.1)
+    limit_cycle = float(np.mean(np.diff(tr.onsets())[-5:]))
+    assert abs(at_N["period"] - limit_cycle) <= at_N["period_spread"] + 0.5
+    assert abs(169.9 - res["avalanche_period"]) > 3 * res["avalanche_period_error"]
+    # the period converges in dx: N/2, N, 2N move towards smaller T0 (first order)
+    T = [x["period"] for x in res["by_resolution"]]
+    assert T[0] > T[1] > T[2] and 0.5 < res["period_order"] < 2.0
 
 
 def test_fed_chute_period_law_is_measured_to_enough_intervals():

@@ -81,7 +81,7 @@ def test_fixed_thickness_gives_the_velocity_gap_of_fig9():
     # Fig. 9 (h0=5.5, α=0.05, β=0.25): the fold in δ0 at fixed h0 is the velocity gap;
     # the paper reads V0 ≈ 0.35, the BVP gives 0.3558 at δ_thr = 1.05632, just above
     # δ*(h0) of Eq. (cond0) = α → 0
-    r = uphill_front_existence_limit(0.05, 0.25, h0=5.5)
+    r = uphill_front_existence_limit(0.05, 0.25, h0=5.5, seed=1.09)  # the default seeds: 4× slower
     assert r["unknown"] == "delta0"
     assert r["V0"] == pytest.approx(0.35, abs=0.02)
     assert r["value"] > transition_delta_single_mode(5.5)
@@ -104,3 +104,29 @@ def test_bad_inputs():
         uphill_front(0.025, 3.15, 0.8, -1.0)
     with pytest.raises(ParameterError, match="trigger"):
         sc._resolve_transition(dict(sc._TL_DEFAULTS, trigger="kick"))
+
+
+def test_h_behind_solves_the_flux_balance():
+    # h(A) of Eq. (front2), h − h0 + q h³ A = 0: the Newton iteration stops once converged
+    # (a fixed 60 steps were 80 % of a BVP's time); the root must satisfy the balance to
+    # round-off and equal 60 full Newton steps
+    from pde_granular.theory.travelling_front import h_behind
+
+    A = np.linspace(0.0, 2.5, 101)
+    for h0, q in ((5.5, 0.05 / 0.35), (3.0, 0.025 / 1.2), (9.5, 0.1 / 0.6)):
+        h = h_behind(A, h0, q)
+        assert np.abs(h - h0 + q * h**3 * A).max() < 1e-12 * h0
+        ref = np.full_like(A, h0)
+        for _ in range(60):
+            ref = ref - (ref - h0 + q * ref**3 * A) / (1.0 + 3.0 * q * ref**2 * A)
+        np.testing.assert_allclose(h, ref, rtol=1e-14)
+
+
+def test_fold_speed_has_its_own_error():
+    # the fold of Fig. 9 (h0=5.5): V0 and its numerical error (refinement ⊕ 2× domain);
+    # two different seeds of the branch give the same fold within those errors
+    a = uphill_front_existence_limit(0.05, 0.25, h0=5.5, seed=1.07)
+    b = uphill_front_existence_limit(0.05, 0.25, h0=5.5, seed=1.1)
+    assert 0 < a["V0_error"] < 1e-3 and 0 < a["value_error"] < 1e-5
+    assert abs(a["V0"] - b["V0"]) <= a["V0_error"] + b["V0_error"]
+    assert abs(a["value"] - b["value"]) <= a["value_error"] + b["value_error"]

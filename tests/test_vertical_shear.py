@@ -89,14 +89,63 @@ def test_bad_parameters():
         wkb_gaussian_coefficient(1.2, 0.1)
 
 
-def test_shear3d_scene_keys():
+def test_gaussian_tail_fit_recovers_an_exact_gaussian():
+    """The continuous-window fit returns b, c of ln(1−ρ) = a − b s − c s² exactly and the
+    window ends where 1−ρ crosses u_min and u_max."""
+    from pde_granular.theory.couette import gaussian_tail_fit
+
+    a, b, c, yf = -1.0, 0.8, 0.012, -3.5
+
+    def lnu(y):
+        s = yf - np.asarray(y, float)
+        return a - b * s - c * s * s
+
+    b_fit, c_fit, (s_lo, s_hi) = gaussian_tail_fit(lnu, yf, -60.0, 1e-9, 1e-3)
+    assert b_fit == pytest.approx(b, rel=1e-10) and c_fit == pytest.approx(c, rel=1e-9)
+    assert lnu(yf - s_lo) == pytest.approx(math.log(1e-3), abs=1e-9)
+    assert lnu(yf - s_hi) == pytest.approx(math.log(1e-9), abs=1e-9)
+    with pytest.raises(ParameterError, match="window"):
+        gaussian_tail_fit(lnu, yf, -10.0, 1e-30, 1e-3)
+
+
+def test_stationary_bvp_matches_the_time_stepped_steady_state(steady):
+    """Independent reference of shear-3d: the stationary BVP solved by collocation
+    (solve_bvp, in w = ln(1−ρ)) satisfies the ODE and its boundary conditions, and the
+    finite-difference steady state (dz=0.1) is within its O(dz²) grid error of it
+    (measured max |Δρ| = 5.8e-5, front 1.0e-4 apart)."""
+    from trackers.front import level_crossing
+
+    from pde_granular.theory.couette import vertical_shear_stationary_state
+
+    eq, g, res = steady
+    y = g.axes_coords[0]
+    w = vertical_shear_stationary_state(eq.delta, eq.L, y, 1.0 - res.data, tol=1e-10)
+    x = np.linspace(-eq.L + 0.5, -0.5, 400)
+    h = 1e-3
+    wpp = (w(x + h) - 2 * w(x) + w(x - h)) / h**2
+    wp = (w(x + h) - w(x - h)) / (2 * h)
+    u = np.exp(w(x))
+    resid = wpp + wp**2 - (1 - u) * (1 - u - eq.delta(x))
+    assert np.abs(resid).max() < 1e-5
+    assert abs(w(-eq.L, 1)) < 1e-10 and abs(w(0.0, 1)) < 1e-10
+    rho_bvp = -np.expm1(w(y))
+    assert np.abs(res.data - rho_bvp).max() < 2e-4
+    assert abs(level_crossing(y, res.data, 0.5, which="last") - w.yf) < 1e-3
+
+
+@pytest.mark.slow
+def test_shear3d_scene_against_the_bvp():
+    """The scene's Gaussian coefficient against the BVP reference: the estimate (grid from
+    runs at 2·dz, 4·dz with the measured order, relaxation, tolerance) bounds the true
+    error and is within 10× of it (measured 2.2e-5 true, 2.9e-5 estimate at dz=0.1)."""
     from pde_granular.scenes import run_scene
 
     r = run_scene("shear-3d", {"t_end": 300.0}, quick=True)
-    for key in ("front_position", "gaussian_coefficient", "wkb_coefficient", "error_estimate"):
+    for key in ("front_position", "gaussian_coefficient", "wkb_coefficient", "error_estimate",
+                "gaussian_coefficient_exact", "status"):
         assert key in r, key
     assert -10 < r["front_position"] < -1
-    # fitted Gaussian coefficient vs the WKB solution (with its (1−δ)^{−1/4} amplitude)
-    # fitted the same way over the same window: measured 0.011594 vs 0.011587 (6e-4)
-    assert r["gaussian_coefficient"] == pytest.approx(r["wkb_coefficient_fit_range"], rel=5e-3)
-    assert r["error_estimate"] < 1e-3
+    (rec,) = r["checks"]
+    assert rec["status"] == "agrees"
+    assert rec["true_error"] <= rec["error"] <= 10 * rec["true_error"]
+    assert 1.7 < r["error_details"]["dz_order"] < 2.3

@@ -2,12 +2,46 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 from pde.trackers.base import TrackerBase
 
-__all__ = ["StickSlipTracker", "local_extrema"]
+__all__ = ["StickSlipTracker", "local_extrema", "level_crossings"]
+
+
+def scalar_of(eq, name: str, state) -> float:
+    """The ODE scalar `name` of `state` (``eq.get_scalars(state)[name]``)."""
+    return eq.get_scalars(state)[name]
+
+
+def level_crossings(t, x, level: float, *, direction: int = 1, points: int = 6) -> np.ndarray:
+    """Times where the sampled signal x(t) crosses `level` (upwards for ``direction=1``,
+    downwards for −1), each refined by a cubic spline through the `points` samples
+    around it (error ~ Δt⁴ instead of the Δt² of linear interpolation).
+
+    In Couette flow Ṡ = Γ(W − V(0)): the maxima of S are the upward crossings of V(0)
+    through W, found this way to ~1e−3 of a time unit at a sampling interval of 0.5
+    (parabolic refinement of the sampled maxima of S: ~3e−2).
+    """
+    from scipy.interpolate import CubicSpline
+
+    t = np.asarray(t, float)
+    g = (np.asarray(x, float) - level) * (1 if direction >= 0 else -1)
+    idx = np.nonzero((g[:-1] < 0) & (g[1:] >= 0))[0]
+    out = []
+    half = max(points // 2, 2)
+    for i in idx:
+        lo, hi = max(i - half + 1, 0), min(i + half + 1, t.size)
+        root = t[i] - g[i] * (t[i + 1] - t[i]) / (g[i + 1] - g[i])  # linear fallback
+        if hi - lo >= 4:
+            cands = [r for r in CubicSpline(t[lo:hi], g[lo:hi]).roots(extrapolate=False)
+                     if t[i] <= r <= t[i + 1]]
+            if cands:
+                root = min(cands, key=lambda r: abs(r - root))
+        out.append(float(root))
+    return np.asarray(out)
 
 
 def local_extrema(t, x, *, rel_prominence: float = 1e-3):
@@ -55,9 +89,12 @@ class StickSlipTracker(TrackerBase):
             is below rel_tol·(1 + mean V(0))
 
     Use :meth:`for_model` for a model with ``surface_velocity`` and ``get_scalars``.
-    After the run: :meth:`summary` (regime ``steady`` | ``stick-slip``, or
+    After the run: :meth:`summary` (period, amplitudes, extrema, times of the maxima of S
+    ``S_max_times``; and a quick regime guess ``steady`` | ``stick-slip``, or
     ``decaying``/``growing`` while the oscillation amplitude still changes by more than
-    ×2 across the analysis window; period, amplitudes, extrema).
+    ×2 across the analysis window). The scenes label the regime with the shared
+    classifier (:func:`pde_granular.analysis.classify_regime`) instead, which also
+    demands a run long enough for the label.
     """
 
     def __init__(self, velocity, stress, *, interrupts=0.5, transient: float = 0.5,
@@ -74,7 +111,9 @@ class StickSlipTracker(TrackerBase):
 
     @classmethod
     def for_model(cls, eq, scalar: str = "S", **kwargs) -> "StickSlipTracker":
-        return cls(eq.surface_velocity, lambda s: eq.get_scalars(s)[scalar],
+        # a partial of a module-level function, not a lambda: a stored run can rebuild
+        # the tracker on resume (pde_granular.runner, resume contract item 4)
+        return cls(eq.surface_velocity, functools.partial(scalar_of, eq, scalar),
                    stress_name=scalar, **kwargs)
 
     def handle(self, field, t):
@@ -129,6 +168,7 @@ class StickSlipTracker(TrackerBase):
         if tSM.size >= 2:
             out["period"] = float(np.mean(np.diff(tSM)))
             out["n_periods"] = int(tSM.size - 1)
+            out["S_max_times"] = tSM.tolist()
             out["regime"] = "stick-slip"
             # means over whole cycles (first to last maximum of S), time-weighted
             cyc = (t >= tSM[0]) & (t <= tSM[-1])

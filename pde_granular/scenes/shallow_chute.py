@@ -4,7 +4,8 @@ chute-flux       1D chute fed by a fixed influx J: steady flow or periodic avala
                  with sweep=1 the hysteresis in J and T0(J)             Fig. aval_fl
 avalanche-1d     1D evolution of a localized perturbation: downhill or uphill avalanche,
                  front speeds                                           Fig. 7
-velocity-gap     uphill front speed vs δ and its cutoff V0              Fig. 9
+velocity-gap     uphill front speed vs δ and its cutoff V0 (the travelling-wave
+                 fold, beside the threshold of long runs at three resolutions) Fig. 9
 avalanche-2d     2D triangular (preset triangular) or uphill (preset uphill) avalanche,
                  opening angle, front speeds, grey-coded h snapshots    Figs. 4, 5
 opening-angle    ψ(δ) of triangular avalanches (β=0.25, α=0.015)        inset of Fig. stab
@@ -32,12 +33,13 @@ from ..closures import growth_rate  # noqa: E402
 from ..errors import ParameterError, SimulationBlowUp, check_positive, check_range  # noqa: E402
 from ..runner import initial_state_or, run_info, simulate  # noqa: E402
 from ..shallow_chute import ShallowChutePDE  # noqa: E402
-from ..sweep import parallel_map  # noqa: E402
+from ..parallel import parallel_map  # noqa: E402
 from ..theory.chute import (HD_DELTA_MIN, transition_thickness,  # noqa: E402
                              uphill_front_amplitude, velocity_gap_small_alpha)
 from ..theory.travelling_front import (uphill_front, uphill_front_existence_limit,  # noqa: E402
                                        uphill_front_existence_line)
-from .registry import scene  # noqa: E402
+from ..analysis import attach_checks, check, classify_regime, richardson_error  # noqa: E402
+from .registry import CoveragePoint, Limit, scene  # noqa: E402
 
 PRESETS_2D = {
     # dt at the paper's grid (dx = 1/3); the uphill avalanche piles up h ≈ 26 at its front,
@@ -47,21 +49,6 @@ PRESETS_2D = {
     "uphill": dict(alpha=0.05, beta=0.25, delta=1.07, h0=5.5, t_end=180.0, dt=0.0125,
                    snapshots=(40.0, 100.0, 180.0)),  # Fig. 5, point B of Fig. stab
 }
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path, dpi=120):
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    _plt().close(fig)
 
 
 def _max_finite(values):
@@ -106,6 +93,15 @@ def _reset_tracker(tr):
 # differs from the run at dx by about *half* the latter's error: the error estimate of a
 # value computed at dx from the same computation at dx/2 is 2·|Δ| (Richardson, order 1).
 UPWIND_ORDER = 1
+# Richardson estimates from three resolutions (`richardson3`) are widened by this factor:
+# the measured orders rise towards 1 from below (the uphill threshold of velocity-gap:
+# 0.94, 0.98, 0.99, 1.0 from dx = 2 … 0.125; notes/shallow-chute.md), so the differences
+# beyond the finest run shrink a little less than the measured order says
+RICHARDSON_SAFETY = 1.25
+# the order of the fold of the uphill fronts in dx (velocity-gap's threshold in δ: 0.94,
+# 0.98, 0.99, 1.0; transition-line's in h: 1.0, 1.0 (stab, bump), 1.0, 1.0 (Fig. 8,
+# front)): a conservative value for Richardson estimates from two resolutions
+FRONT_FOLD_ORDER = 0.9
 
 
 def _error_from_finer(value, finer, order=UPWIND_ORDER):
@@ -218,9 +214,40 @@ def _front_kwargs(p, **over):
     return kw
 
 
+FOLD_WINDOW = 100.0  # W: the speed is compared over consecutive windows of this length
+FOLD_SAMPLE = 2.0  # sampling interval of the rear edge
+
+#: accuracy of the travelling-wave BVP speed (uphill_front, X=150, n=1500, tol=1e-6): its
+#: change on a 2× longer domain with 2× the points and tol=1e-8 is ≤ 1.3e-7 at the four
+#: coverage points of avalanche-1d (notes/shallow-chute.md)
+BVP_SPEED_ERROR = 1e-6
+
+_A1D_LIMITS = dict(
+    delta=Limit(0.0, 3.0), h0=Limit(0.0, 100.0, low_inclusive=False),
+    alpha=Limit(0.0, 10.0, low_inclusive=False), beta=Limit(0.0, 100.0),
+    alpha_bar=Limit(0.0, 10.0), L=Limit(50.0, 1e5),
+    dx=Limit(0.05, 4.0, why="the error needs runs at 2·dx and dx/2"),
+    dt=Limit(0.0, 1.0, low_inclusive=False, why="also ≤ 0.9 dx²/2 (capped there)"),
+    t_end=Limit(0.0, 1e6, low_inclusive=False), x0=Limit(0.0, 1e5),
+    bump=Limit(0.0, 10.0, low_inclusive=False), bump_width=Limit(0.5, 50.0),
+    level=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
+    v_min=Limit(0.0, 10.0), speed_t_max=Limit(4 * FOLD_WINDOW, 1e6),
+    window=Limit(100.0, 1e5))
+
+
 @scene("avalanche-1d", "1D avalanche from a localized perturbation: downhill or uphill, front speeds",
-       defaults=dict(delta=1.07, **_FRONT_DEFAULTS),
+       defaults=dict(delta=1.07, **_FRONT_DEFAULTS, speed_t_max=5000.0, window=300.0),
        quick=dict(L=600.0, dx=1.0, dt=0.02, t_end=150.0),
+       limits=_A1D_LIMITS,
+       coverage=[
+           CoveragePoint(dict(), quick=True, label="delta=1.07,h0=5.5 (Fig. 7b)"),
+           CoveragePoint(dict(h0=5.9), quick=True,
+                         label="h0=5.9 just below h_c=5.94 (delta=1.07)"),
+           CoveragePoint(dict(alpha=0.1, delta=1.0, h0=9.5), quick=True,
+                         label="alpha=0.1,delta=1,h0=9.5: large α h² advection (9)"),
+           CoveragePoint(dict(delta=1.1, h0=4.95), quick=True,
+                         label="delta=1.1,h0=4.95: just below h_c=4.97, 2 % above the fold"),
+       ],
        figure="Fig. 7",
        caption="1D evolution of a localized perturbation in a long shallow chute for two values "
                "of δ, (a) δ=1.02; (b) δ=1.07. Height profiles at 10 consecutive moments of time "
@@ -228,147 +255,603 @@ def _front_kwargs(p, **over):
        paper="δ=1.02: downhill avalanche (growing in height as it goes); δ=1.07: the fluidized "
              "region also grows uphill; the uphill front is a travelling wave with V > V0 ≈ 0.35.")
 def avalanche_1d(p, ctx):
-    check_range("delta", p["delta"], 0.0, 3.0)
-    check_positive("h0", p["h0"])
+    """kind and the figure from the run at dx (the paper's set-up). Uphill: the speed of
+    the travelling front, from runs at 2·dx, dx, dx/2 (dt ∝ dx) in a window that moves
+    with the front until its speed has converged (`_fold_run`), at dx/2 with the
+    Richardson error (measured order), checked against the travelling-wave BVP speed.
+    Downhill: the downhill front speed at dx, its error from the run at dx/2."""
+    check_range("x0", p["x0"], 0.0, p["L"], low_inclusive=False, high_inclusive=False,
+                why="the bump must lie on the chute [0, L]")
+    check_range("dt", p["dt"], 0.0, 0.9 * p["dx"] ** 2 / 2, low_inclusive=False,
+                why="the explicit diffusion limit 0.9·dx²/2 at the scene's dx")
     res = _front_run_1d(**_front_kwargs(p), storage=ctx.out,
                         info=run_info(ctx.scene_name, p), quiet=ctx.quiet, n_snap=10)
-    # error estimate: the same run at dx/2 (dt/4 keeps dt/dx² fixed)
-    fine = _front_run_1d(**_front_kwargs(p, dx=p["dx"] / 2, dt=res["dt"] / 4))
-    key = "uphill_front_speed" if res["kind"] == "uphill" else "downhill_front_speed"
-    err = _error_from_finer(res[key], fine[key])
-    tw = math.nan  # the exact speed of the travelling uphill front into h0 (BVP)
-    if res["kind"] == "uphill" and p["alpha_bar"] == 0:
-        f = uphill_front(p["alpha"], p["beta"], p["delta"], p["h0"])
-        tw = f.V if f is not None else math.nan
-    path = ctx.figure_path("avalanche_1d.png")
-    if path is not None:
-        plt = _plt()
+    checks, levels, tw = [], [], math.nan
+    if res["kind"] == "uphill":
+        key = "uphill_front_speed"
+        for f in (2.0, 1.0, 0.5):
+            dxl = p["dx"] * f
+            levels.append(_fold_run(dict(
+                delta=p["delta"], h0=p["h0"], alpha=p["alpha"], beta=p["beta"],
+                alpha_bar=p["alpha_bar"], dx=dxl, dt=min(p["dt"] * f, 0.9 * dxl * dxl / 2),
+                window=p["window"], bump=p["bump"], width=p["bump_width"], level=p["level"],
+                t_max=p["speed_t_max"], accel_tol=1e-6)))
+        speeds = [lv["speed"] if lv["kind"] == "uphill" else math.nan for lv in levels]
+        why = ("" if all(lv["outcome"] == "converged" for lv in levels) else
+               "the front speed did not converge at every resolution: " +
+               ", ".join(f"dx={p['dx'] * f:g}: {lv['outcome']}"
+                         for f, lv in zip((2, 1, 0.5), levels)))
+        rich = richardson3(speeds) if not why else {"value": speeds[-1], "error": math.nan,
+                                                     "order": math.nan}
+        value, err = rich["value"], rich["error"]
+        of = ("uphill_front_speed: the converged speed at dx/2, Richardson error from 2·dx, "
+              "dx, dx/2 with the measured order")
+        if p["alpha_bar"] == 0:
+            f1 = uphill_front(p["alpha"], p["beta"], p["delta"], p["h0"])
+            tw = f1.V if f1 is not None else math.nan
+            checks.append(check("uphill_front_speed", value, tw, err,
+                                reference_error=BVP_SPEED_ERROR,
+                                source="theory.travelling_front.uphill_front (BVP)",
+                                reason=why or ("" if f1 is not None else
+                                               "the travelling-wave BVP found no front")))
+    else:
+        key = "downhill_front_speed"
+        fine = _front_run_1d(**_front_kwargs(p, dx=p["dx"] / 2, dt=res["dt"] / 2))
+        value = res[key]
+        err = richardson_error(res[key], fine[key], UPWIND_ORDER, of="coarse",
+                               safety=RICHARDSON_SAFETY)
+        of = ("downhill_front_speed at dx (Richardson from dx/2, first order; no reference: "
+              "the downhill front accelerates, its speed depends on the fit window)")
+        rich = {}
+
+    def draw(fig, ax):
         times, x, hs = res["snapshots"]
-        fig, ax = plt.subplots(figsize=(7, 4))
         for k, (t, h) in enumerate(zip(times, hs)):
-            ax.plot(x, h + 0.0 * k, lw=1, color=plt.cm.viridis(k / max(len(hs) - 1, 1)),
+            ax.plot(x, h, lw=1, color=matplotlib_cm_viridis(k / max(len(hs) - 1, 1)),
                     label=f"t={t:.0f}" if k in (0, len(hs) - 1) else None)
         ax.set_xlabel("x (downhill)")
         ax.set_ylabel("h")
         ax.set_title(f"δ={p['delta']:g}, h0={p['h0']:g}, α={p['alpha']:g}, β={p['beta']:g}: "
                      f"{res['kind']} avalanche")
         ax.legend()
-        _save(fig, path, 120)
-    return {"kind": res["kind"], "uphill_front_speed": res["uphill_front_speed"],
-            "downhill_front_speed": res["downhill_front_speed"],
-            "uphill_front_speed_fit_error": res["uphill_front_speed_error"],
-            "error_estimate": err,
-            "error_estimate_of": key + " (2×|Δ| to the run at dx/2, dt/4: first order)",
-            "uphill_front_speed_travelling_wave": tw,
-            "error_vs_travelling_wave": abs(res["uphill_front_speed"] - tw),
-            "dx": res["dx"], "dt": res["dt"]}
+
+    ctx.save_figure("avalanche_1d.png", draw, figsize=(7, 4))
+    out = {"kind": res["kind"], key: value,
+           "uphill_front_speed_at_dx": res["uphill_front_speed"],
+           "downhill_front_speed": res["downhill_front_speed"],
+           "uphill_front_speed_fit_error": res["uphill_front_speed_error"],
+           "speed_by_dx": [{"dx": p["dx"] * f, "outcome": lv["outcome"], "speed": lv["speed"],
+                            "t_stop": lv["t_stop"]} for f, lv in zip((2, 1, 0.5), levels)],
+           "speed_order": rich.get("order", math.nan),
+           "error_estimate": err, "error_estimate_of": of,
+           "uphill_front_speed_travelling_wave": tw,
+           "dx": res["dx"], "dt": res["dt"]}
+    attach_checks(out, *checks)
+    return out
 
 
-@scene("velocity-gap", "uphill front speed vs δ at h0=5.5, α=0.05, β=0.25; cutoff V0",
-       defaults=dict(deltas=[1.03, 1.04, 1.05, 1.06, 1.07, 1.08, 1.1, 1.12, 1.15], bisect=4,
-                     workers=0, scheduler="",
-                     **{**_FRONT_DEFAULTS, "L": 1000.0, "x0": 750.0, "t_end": 400.0}),
-       quick=dict(deltas=[1.04, 1.06, 1.08, 1.1], bisect=2, dx=1.0, dt=0.02, t_end=300.0,
-                  L=800.0, x0=600.0),
+def matplotlib_cm_viridis(x):
+    import matplotlib
+
+    return matplotlib.colormaps["viridis"](x)
+
+
+_VG_DEFAULTS = dict(deltas=[1.03, 1.04, 1.05, 1.06, 1.07, 1.08, 1.1, 1.12, 1.15], h0=5.5,
+                    alpha=0.05, beta=0.25, alpha_bar=0.0, dx=0.5, dt=0.01, window=300.0,
+                    t_end=5000.0, bump=1.0, bump_width=5.0, level=0.1, delta_tol=2e-5,
+                    accel_tol=1e-6, workers=0, scheduler="")
+
+
+@scene("velocity-gap", "uphill front speed vs δ at h0=5.5, α=0.05, β=0.25; cutoff V0 (the "
+       "travelling-wave fold, beside the threshold of long 1D runs at three resolutions)",
+       defaults=_VG_DEFAULTS,
+       quick=dict(deltas=[1.04, 1.06, 1.08, 1.1], dx=1.0, dt=0.02, delta_tol=1e-4,
+                  t_end=4000.0),
+       limits=dict(
+           deltas=Limit(0.5, 2.0, low_inclusive=False, high_inclusive=False,
+                        why="uphill fronts need δ in (½, 2): a fluidized state and c(δ) > 0"),
+           h0=Limit(0.0, 100.0, low_inclusive=False), alpha=Limit(0.0, 10.0, low_inclusive=False),
+           beta=Limit(0.0, 100.0), alpha_bar=Limit(0.0, 10.0),
+           dx=Limit(0.05, 4.0, why="the front (width ≈ 5) needs cells ≤ 4; dx/2 runs "
+                                   "below 0.05 are too costly"),
+           dt=Limit(0.0, 1.0, low_inclusive=False, why="also ≤ 0.9 dx²/2 (checked per run)"),
+           window=Limit(100.0, 1e5, why="the moving window must hold the front, its trigger "
+                                        "100 above the outflow and the flowing layer behind"),
+           t_end=Limit(4 * FOLD_WINDOW, 1e6, why="runs are decided after ≥ 3 windows of 100"),
+           bump=Limit(0.0, 10.0, low_inclusive=False), bump_width=Limit(0.5, 50.0),
+           level=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
+           delta_tol=Limit(1e-6, 0.01), accel_tol=Limit(0.0, 1e-3, low_inclusive=False),
+           workers=Limit(0, 64, integer=True)),
+       coverage=[
+           CoveragePoint(dict(workers=1), quick=True, slow=True,
+                         label="h0=5.5,alpha=0.05 (Fig. 9)"),
+           CoveragePoint(dict(h0=7.0, deltas=[0.95, 0.97, 0.99, 1.01, 1.04], workers=1),
+                         quick=True, slow=True, label="h0=7 (BVP fold δ=0.9831, V0=0.3575)"),
+           CoveragePoint(dict(h0=9.0, deltas=[0.88, 0.9, 0.92, 0.94, 0.97, 1.0], workers=1),
+                         quick=True, slow=True,
+                         label="h0=9: α h² = 4 (large advection; BVP fold δ=0.9177)"),
+       ],
        figure="Fig. 9",
        caption="The velocity of uphill front vs δ for h0=5.5, α=0.05, β=0.25. The cutoff value "
                "of velocity V0 ≈ 0.35.",
        paper="V0 ≈ 0.35 (the uphill front speed stays finite at the transition: a velocity gap)")
 def velocity_gap(p, ctx):
+    """The uphill front speed V(δ) of Fig. 9 and its cutoff V0 at the threshold δ_thr.
+
+    Headline (V0, delta_threshold): the fold of the branch of travelling uphill fronts
+    (SciPy BVP, theory.travelling_front), with its own numerical error. Beside it, the
+    same two numbers from the time-dependent model (``*_simulated``): the threshold is
+    bisected with long runs that are decided by the front's deceleration (`_fold_run`;
+    a run of fixed length counts the fold's ghost as uphill), at dx, dx/2 and 2·dx (dt
+    scaled with dx: both errors are first order), and its error is the Richardson
+    estimate from the two finest with the order measured from all three; V0_simulated is
+    the speed of the slowest deceleration (the ghost) just below the threshold. The
+    checks compare the simulated pair with the BVP pair."""
     deltas = sorted(float(d) for d in p["deltas"])
     if len(deltas) < 2:
-        raise ParameterError("deltas needs at least two values")
-    runs = {}
+        raise ParameterError("velocity-gap: deltas needs at least two values")
+    check_range("dt", p["dt"], 0.0, 0.9 * p["dx"] ** 2 / 2, low_inclusive=False,
+                why="the explicit diffusion limit 0.9·dx²/2 at the scene's dx")
 
-    def run(d, **over):
-        r = _front_run_1d(**_front_kwargs(p, delta=d, **over))
-        return r
+    def kw(d, level_dx, level_dt):
+        return dict(delta=d, h0=p["h0"], alpha=p["alpha"], beta=p["beta"],
+                    alpha_bar=p["alpha_bar"], dx=level_dx, dt=level_dt, window=p["window"],
+                    bump=p["bump"], width=p["bump_width"], level=p["level"],
+                    t_max=p["t_end"], accel_tol=p["accel_tol"])
 
-    # the first scan over δ is a set of independent runs: on Dask (parallel_map)
-    scan = parallel_map(_front_point, [_front_kwargs(p, delta=d) for d in deltas],
+    # Fig. 9: the speed each front converges to (NaN where no uphill front), at dx
+    scan = parallel_map(_fold_run, [kw(d, p["dx"], p["dt"]) for d in deltas],
                         workers=p["workers"], scheduler=p["scheduler"])
-    runs.update(zip(deltas, scan))
-    up = [d for d in deltas if runs[d]["kind"] == "uphill"]
-    down = [d for d in deltas if runs[d]["kind"] != "uphill" and (not up or d < up[0])]
-    V0 = d_thr = d_err = math.nan
-    err = math.nan
+    speeds = [r["speed"] if r["kind"] == "uphill" else math.nan for r in scan]
+    kinds = [r["kind"] for r in scan]
+    up = [d for d, r in zip(deltas, scan) if r["kind"] == "uphill"]
+    down = [d for d, r in zip(deltas, scan) if r["kind"] == "not-uphill" and (not up or d < up[0])]
+    levels, sim = [], {}
     if up and down:
+        # 2·dx first (cheap), then dx, then dx/2, each bracket seeded by the previous
+        # threshold (it moves up as dx → 0: first order) and checked by its own runs
         lo, hi = max(down), min(up)
-        for _ in range(int(p["bisect"])):
-            mid = 0.5 * (lo + hi)
-            runs[mid] = run(mid)
-            if runs[mid]["kind"] == "uphill":
-                hi = mid
-            else:
-                lo = mid
-        d_thr, d_err = 0.5 * (lo + hi), 0.5 * (hi - lo)
-        V0 = runs[hi]["uphill_front_speed"]
-        # error estimate: the same threshold search at dx/2, dt/4 (bracket widened until
-        # it brackets the fine-grid threshold)
-        fine = dict(dx=p["dx"] / 2, dt=runs[hi]["dt"] / 4)
-        flo, fhi = lo - 2 * d_err, hi + 2 * d_err
-        for _ in range(4):
-            if run(flo, **fine)["kind"] == "uphill":
-                flo -= 4 * d_err
-            elif run(fhi, **fine)["kind"] != "uphill":
-                fhi += 4 * d_err
-            else:
+        for f in (2.0, 1.0, 0.5):
+            dxl, dtl = p["dx"] * f, min(p["dt"] * f, 0.9 * (p["dx"] * f) ** 2 / 2)
+            r = _fold_threshold(lambda d: _fold_run(kw(d, dxl, dtl)), lo, hi, p["delta_tol"])
+            r.update(dx=dxl, dt=dtl)
+            levels.append(r)
+            if not math.isfinite(r["delta_threshold"]):
                 break
-        rf = None
-        for _ in range(int(p["bisect"]) + 1):
-            mid = 0.5 * (flo + fhi)
-            r = run(mid, **fine)
-            if r["kind"] == "uphill":
-                fhi, rf = mid, r
-            else:
-                flo = mid
-        if rf is None:
-            rf = run(fhi, **fine)
-        err = (_error_from_finer(V0, rf["uphill_front_speed"])
-               + _error_from_finer(d_thr, 0.5 * (flo + fhi)))
-    ds = sorted(runs)
-    speeds = [runs[d]["uphill_front_speed"] if runs[d]["kind"] == "uphill" else math.nan for d in ds]
-    tw, branch = _travelling_wave_check(p)
-    path = ctx.figure_path("velocity_gap.png")
-    if path is not None:
-        plt = _plt()
-        fig, ax = plt.subplots(figsize=(5, 4))
-        ax.plot(ds, speeds, "o-", label="1D A–h runs")
+            if len(levels) == 1:  # the next threshold lies above this one
+                lo = r["lo"] - 2 * p["delta_tol"]
+            else:  # first order: the next one ≈ this one + half the last change
+                step = r["delta_threshold"] - levels[-2]["delta_threshold"]
+                lo = r["delta_threshold"] + 0.25 * step - 2 * p["delta_tol"]
+                hi = r["delta_threshold"] + 0.8 * step + 2 * p["delta_tol"]
+        sim = _fold_richardson(levels, p["accel_tol"])
+    # the BVP branch is followed from a δ where the runs found a front (faster than
+    # from its default seeds far above the threshold)
+    seeds = [d for d in up if d >= min(up) + 0.005]
+    tw, branch = _travelling_wave_check(p, seed=seeds[0] if seeds else None)
+    d_sim, d_err = sim.get("delta_threshold", math.nan), sim.get("delta_threshold_error", math.nan)
+    V_sim, V_err = sim.get("V0", math.nan), sim.get("V0_error", math.nan)
+    why = sim.get("reason", "" if levels else "the scan has no not-uphill/uphill pair: "
+                  "extend deltas across the threshold")
+    src = "theory.travelling_front.uphill_front_existence_limit (fold at fixed h0)"
+    checks = []
+    if tw.get("available"):
+        checks = [check("delta_threshold_simulated", d_sim, tw["delta_threshold"], d_err,
+                        reference_error=tw["delta_threshold_error"], source=src, reason=why),
+                  check("V0_simulated", V_sim, tw["V0"], V_err,
+                        reference_error=tw["V0_error"], source=src, reason=why)]
+        V0, V0_err = tw["V0"], tw["V0_error"]
+        d_thr, d_thr_err = tw["delta_threshold"], tw["delta_threshold_error"]
+        of = "V0: the travelling-wave BVP fold (its refinement ⊕ domain change)"
+    else:
+        checks = [check("delta_threshold_simulated", d_sim, math.nan, d_err,
+                        reason=f"no BVP reference: {tw.get('reason', '')}")]
+        V0, V0_err, d_thr, d_thr_err = V_sim, V_err, d_sim, d_err
+        of = "V0: the simulated fold speed (Richardson over dx, measured order)"
+    res = {"delta": deltas, "front_speed": speeds, "kind": kinds,
+           "V0": V0, "V0_error": V0_err, "delta_threshold": d_thr,
+           "delta_threshold_error": d_thr_err,
+           "V0_simulated": V_sim, "V0_simulated_error": V_err,
+           "delta_threshold_simulated": d_sim, "delta_threshold_simulated_error": d_err,
+           "delta_threshold_extrapolated": sim.get("delta_threshold_extrapolated", math.nan),
+           "convergence_order": sim.get("order", math.nan),
+           "threshold_by_dx": [{k: v for k, v in lv.items() if k != "runs"} for lv in levels],
+           "threshold_runs": [lv["runs"] for lv in levels],
+           "app_c_check": _app_c_check(p), "travelling_wave": tw,
+           "error_estimate": V0_err, "error_estimate_of": of}
+    attach_checks(res, *checks)
+
+    def draw(fig, ax):
+        ax.plot(deltas, speeds, "o", label="1D A–h runs (converged speed)")
         if branch is not None:
             ax.plot(branch[1], branch[0], "-", lw=0.8, color="C2",
-                    label=f"travelling-wave BVP: V0={tw['V0']:.3f}")
-        if np.isfinite(V0):
-            ax.axhline(V0, ls=":", color="k", label=f"V0={V0:.3f}")
-            ax.axvline(d_thr, ls="--", color="gray", label=f"δ_thr={d_thr:.4f}")
+                    label=f"travelling-wave BVP: V0={tw['V0']:.4f}")
+        if math.isfinite(V_sim):
+            ax.errorbar([d_sim], [V_sim], xerr=[d_err], yerr=[V_err], fmt="s", color="C3",
+                        label=f"runs' threshold: V0={V_sim:.4f}")
         ax.legend(fontsize=8)
         ax.set_xlabel("δ")
         ax.set_ylabel("uphill front speed V")
         ax.set_title(f"h0={p['h0']:g}, α={p['alpha']:g}, β={p['beta']:g}")
-        _save(fig, path, 120)
-    return {"delta": ds, "front_speed": speeds, "V0": V0, "delta_threshold": d_thr,
-            "delta_threshold_error": d_err, "app_c_check": _app_c_check(p),
-            "travelling_wave": tw,
-            "error_estimate": err,
-            "error_estimate_of": "2(|ΔV0| + |Δδ_threshold|) between the search at dx and at "
-                                 "dx/2, dt/4 (first order)"}
+
+    ctx.save_figure("velocity_gap.png", draw, figsize=(5, 4))
+    return res
 
 
-def _travelling_wave_check(p):
+def _fold_threshold(run, lo, hi, tol, max_expand=6):
+    """Bisection of the threshold between `lo` (not uphill) and `hi` (uphill) with
+    ``run(delta)`` (a `_fold_run`), each end first checked by a run and moved outwards
+    (by the bracket width, doubling) until it is on its side. Stops at hi − lo ≤ 2·tol
+    or at an undetermined run (its δ is then within the run's reach of the threshold,
+    inside the bracket). Returns dict(delta_threshold, half_width, lo, hi, V0 (the ghost
+    vertex speed of the run at lo), V0_spread, V_plus (converged speed at hi), n_runs,
+    runs, reason)."""
+    runs = {}
+
+    def kind(d):
+        if d not in runs:
+            runs[d] = run(d)
+        return runs[d]["kind"]
+
+    width = max(hi - lo, 4 * tol)
+    for _ in range(max_expand):
+        k = kind(lo)
+        if k == "not-uphill":
+            break
+        hi = lo if k == "uphill" else hi
+        lo -= width
+        width *= 2
+    else:
+        return _fold_fail(runs, f"no run below the threshold found down to δ={lo:.6g}")
+    width = max(hi - lo, 4 * tol)
+    for _ in range(max_expand):
+        k = kind(hi)
+        if k == "uphill":
+            break
+        lo = hi if k == "not-uphill" else lo
+        hi += width
+        width *= 2
+    else:
+        return _fold_fail(runs, f"no converged uphill front found up to δ={hi:.6g}")
+    reason = ""
+    while hi - lo > 2 * tol:
+        mid = 0.5 * (lo + hi)
+        k = kind(mid)
+        if k == "uphill":
+            hi = mid
+        elif k == "not-uphill":
+            lo = mid
+        else:  # mid is within the runs' reach of the threshold: decide mid ± 2·tol
+            s = 2 * tol
+            kl, kh = kind(mid - s), kind(mid + s)
+            if kl == "uphill":
+                hi = mid - s
+                continue
+            if kh == "not-uphill":
+                lo = mid + s
+                continue
+            lo = mid - s if kl == "not-uphill" else lo
+            hi = mid + s if kh == "uphill" else hi
+            reason = (f"the run at δ={mid:.7g} was not decided by t_max (it lies within the "
+                      f"runs' reach of the threshold): bracket [{lo:.7g}, {hi:.7g}]")
+            break
+    V0, spread = _fold_speed(runs.values())
+    return {"delta_threshold": 0.5 * (lo + hi), "half_width": 0.5 * (hi - lo), "lo": lo,
+            "hi": hi, "V0": V0, "V0_spread": spread, "V_plus": runs[hi]["speed"],
+            "n_runs": len(runs), "note": reason,
+            "runs": [{k: r[k] for k in ("delta", "kind", "outcome", "speed", "t_stop",
+                                        "vertex_speed", "vertex_acceleration")}
+                     for r in sorted(runs.values(), key=lambda r: r["delta"])]}
+
+
+def _fold_fail(runs, why):
+    return {"delta_threshold": math.nan, "half_width": math.nan, "lo": math.nan,
+            "hi": math.nan, "V0": math.nan, "V0_spread": math.nan, "V_plus": math.nan,
+            "n_runs": len(runs), "note": why,
+            "runs": [{k: r[k] for k in ("delta", "kind", "outcome", "speed", "t_stop")}
+                     for r in sorted(runs.values(), key=lambda r: r["delta"])]}
+
+
+def _ghost_vertex(r):
+    """The speed where the deceleration of a not-uphill run was smallest (the fold's
+    ghost): the vertex of a parabola through the checks with |acceleration| ≤ 1.5× the
+    smallest one, or that check's speed. NaN for an uphill run or a short history."""
+    hist = [h for h in r.get("history", []) if h[2] < 0]
+    if r.get("kind") != "not-uphill" or len(hist) < 3:
+        return math.nan
+    V = np.array([h[1] for h in hist])
+    D = np.array([h[2] for h in hist])
+    j = int(np.argmax(D))
+    sel = np.abs(D) <= 1.5 * abs(D[j])
+    if sel.sum() >= 5:
+        c2, c1, _ = np.polyfit(V[sel], D[sel], 2)
+        if c2 < 0 and V[sel].min() <= -c1 / (2 * c2) <= V[sel].max():
+            return float(-c1 / (2 * c2))
+    return float(V[j])
+
+
+def _fold_speed(runs):
+    """The fold speed V0 from the ghosts of the runs below the threshold: the vertex of
+    the run nearest the fold (the smallest vertex deceleration c). A vertex moves with the
+    distance to the fold, δ_thr − δ ∝ c (higher orders of the saddle-node), so
+    V0 is extrapolated linearly in c to c = 0 from the two nearest ghosts, and the
+    change from the nearest ghost's vertex is its spread. (V0, spread), NaN if fewer than
+    two ghosts."""
+    ghosts = []
+    for r in runs:
+        v = _ghost_vertex(r)
+        c = abs(r.get("vertex_acceleration", math.nan))
+        if math.isfinite(v) and math.isfinite(c) and r.get("outcome") == "ghost":
+            ghosts.append((c, v))
+    ghosts.sort()
+    if len(ghosts) < 2:
+        return (ghosts[0][1], math.nan) if ghosts else (math.nan, math.nan)
+    (c1, v1), (c2, v2) = ghosts[:2]
+    if c2 <= c1:
+        return v1, abs(v2 - v1)
+    v0 = v1 - (v2 - v1) * c1 / (c2 - c1)
+    return float(v0), float(abs(v0 - v1))
+
+
+def richardson3(values, errors=(0.0, 0.0, 0.0), *, safety=RICHARDSON_SAFETY,
+                max_order=UPWIND_ORDER):
+    """Error of the finest of three values at spacings 4h, 2h, h (coarse to fine), with
+    the order of convergence measured from them.
+
+    The estimate is |x(2h) − x(h)| / (2^p − 1) (the rest of a geometric series of
+    differences), × `safety`, plus the finest value's own uncertainty; p is the smallest
+    order the three values allow within their own uncertainties `errors` (bisection
+    half-widths, spreads): log2((d1 − e1 − e2) / (d2 + e2 + e3)), kept in
+    [0.25, max_order] — a measured order above the scheme's own (1, upwind) is a
+    pre-asymptotic accident and would make the estimate too small.
+    Returns dict(value, error, order (measured), order_used, extrapolated (with the
+    measured order))."""
+    x = [float(v) for v in values]
+    e = [float(v) if math.isfinite(v) else 0.0 for v in errors]
+    d1, d2 = abs(x[1] - x[0]), abs(x[2] - x[1])
+    if not (math.isfinite(d1) and math.isfinite(d2)):
+        return {"value": x[2], "error": math.nan, "order": math.nan, "order_used": math.nan,
+                "extrapolated": math.nan}
+    lo1, hi2 = max(d1 - e[0] - e[1], 0.0), d2 + e[1] + e[2]
+    p_low = math.log2(lo1 / hi2) if lo1 > 0 and hi2 > 0 else 0.0
+    p_meas = math.log2(d1 / d2) if d1 > 0 and d2 > 0 else math.nan
+    p = min(max(p_low, 0.25), max_order)  # below 0.25 the estimate is meaningless anyway
+    ext = (x[2] + (x[2] - x[1]) / (2**p_meas - 1)
+           if math.isfinite(p_meas) and p_meas > 0 else math.nan)
+    return {"value": x[2], "error": safety * d2 / (2**p - 1) + e[2], "order": p_meas,
+            "order_used": p, "extrapolated": ext}
+
+
+def _fold_richardson(levels, accel_tol):
+    """Simulated threshold and fold speed from the bisections at 2·dx, dx, dx/2:
+    `richardson3` of the three levels (errors: bracket half-widths, ghost spreads); for
+    δ also the classification reach accel_tol / a (a ≥ 0.2: the smallest vertex rate
+    per unit δ measured, notes/shallow-chute.md). Fewer than three decided levels give
+    NaN with the reason."""
+    ok = [lv for lv in levels if math.isfinite(lv["delta_threshold"])]
+    if len(ok) < 3:
+        why = next((lv["note"] for lv in levels if lv["note"]), "")
+        return {"reason": f"the threshold was found at {len(ok)} of 3 resolutions: {why}"}
+    d = richardson3([lv["delta_threshold"] for lv in ok], [lv["half_width"] for lv in ok])
+    v = richardson3([lv["V0"] for lv in ok], [lv["V0_spread"] for lv in ok])
+    return {"delta_threshold": d["value"], "delta_threshold_error": d["error"] + accel_tol / 0.2,
+            "order": d["order"], "order_used": d["order_used"],
+            "delta_threshold_extrapolated": d["extrapolated"], "V0": v["value"],
+            "V0_error": v["error"], "V0_order": v["order"]}
+
+
+def _travelling_wave_check(p, seed=None):
     """The exact cutoff of the continuum model at the scene's α, β, h0: the fold (V0,
     δ_threshold) of the branch of travelling uphill fronts (SciPy BVP,
-    pde_granular.theory.travelling_front), independent of the time stepper. Returns (dict,
-    branch (V, δ0) or None); the dict says why it is missing if it is (ᾱ ≠ 0: the BVP has
-    no convective term; or no fold found)."""
+    pde_granular.theory.travelling_front), independent of the time stepper. `seed`: a δ0
+    where the runs found an uphill front (the branch is followed from there; default:
+    the BVP's own seeds). Returns (dict, branch (V, δ0) or None); the dict says why it
+    is missing if it is (ᾱ ≠ 0: the BVP has no convective term; or no fold found)."""
     if p["alpha_bar"] != 0:
         return {"available": False, "reason": "alpha_bar != 0 (the BVP has no ᾱ term)"}, None
     t0 = time.perf_counter()
-    try:
-        r = uphill_front_existence_limit(p["alpha"], p["beta"], h0=p["h0"])
-    except ParameterError as err:
-        return {"available": False, "reason": str(err)}, None
-    return ({"available": True, "V0": r["V0"], "delta_threshold": r["value"],
-             "delta_threshold_error": r["value_error"],
+    r = None
+    for sd in ([seed, None] if seed is not None else [None]):
+        try:
+            r = uphill_front_existence_limit(p["alpha"], p["beta"], h0=p["h0"], seed=sd)
+            break
+        except ParameterError as err:
+            why = str(err)
+    if r is None:
+        return {"available": False, "reason": why}, None
+    return ({"available": True, "V0": r["V0"], "V0_error": r["V0_error"],
+             "delta_threshold": r["value"], "delta_threshold_error": r["value_error"],
              "wall_time_s": time.perf_counter() - t0}, r["branch"])
+
+
+# --- the threshold of uphill fronts from long runs in a moving window -------------------
+#
+# Near the threshold δ_thr the uphill front passes the fold of its branch (a saddle-node):
+# just below it a front climbs for a long time at nearly the fold speed V0 and only then
+# collapses (the fold's "ghost": the passage takes π/√(ab|δ − δ_thr|), ≈ 900 time units
+# at δ_thr − 3e-4 for Fig. 9's parameters); just above it the front relaxes to the stable
+# speed V+ > V0 at the rate 2√(ab(δ − δ_thr)). A run of fixed length therefore counts
+# ghosts as uphill (the old scene at t = 400: δ_thr 2e-3 too low). Here each run goes on
+# in a window that moves with the front until the front is decided: it *collapsed* (not
+# uphill) or it *converged* — its speed changed by less than `accel_tol`·W over each of
+# two windows W in a row. A ghost decelerates at least at its vertex rate a|δ − δ_thr|
+# (a ≈ 0.3 here), so a ghost passes the convergence test only within accel_tol/a of the
+# threshold (3e-6 for accel_tol = 1e-6). A run that is neither at t_max is undetermined.
+
+
+
+def _rear_edge(A, x, level):
+    """Uphill (first) crossing of A = level, from the cubic through the 4 cells around
+    it (a linear interpolation locks the edge to the grid: its speed over a window of
+    100 then wobbles by ~1e-3 at dx = 1); NaN if A nowhere exceeds `level`."""
+    above = np.nonzero(A > level)[0]
+    if above.size == 0:
+        return math.nan
+    i = int(above[0])
+    if i == 0:
+        return float(x[0])
+    xl = float(x[i - 1] + (level - A[i - 1]) / (A[i] - A[i - 1]) * (x[i] - x[i - 1]))
+    if i < 2 or i + 1 >= A.size:
+        return xl
+    dx = x[1] - x[0]
+    s = (xl - x[i - 1]) / dx  # in [0, 1]: Newton on the cubic through cells i−2 … i+1
+    a0, a1, a2, a3 = A[i - 2], A[i - 1], A[i], A[i + 1]
+    for _ in range(4):
+        # Lagrange cubic in u = s + 1 at nodes 0, 1, 2, 3
+        u = s + 1.0
+        f = (-a0 * (u - 1) * (u - 2) * (u - 3) / 6 + a1 * u * (u - 2) * (u - 3) / 2
+             - a2 * u * (u - 1) * (u - 3) / 2 + a3 * u * (u - 1) * (u - 2) / 6) - level
+        fp = (-a0 * ((u - 2) * (u - 3) + (u - 1) * (u - 3) + (u - 1) * (u - 2)) / 6
+              + a1 * ((u - 2) * (u - 3) + u * (u - 3) + u * (u - 2)) / 2
+              - a2 * ((u - 1) * (u - 3) + u * (u - 3) + u * (u - 1)) / 2
+              + a3 * ((u - 1) * (u - 2) + u * (u - 2) + u * (u - 1)) / 6)
+        if fp <= 0:
+            return xl
+        s = min(max(s - f / fp, 0.0), 1.0)
+    return float(x[i - 1] + s * dx)
+
+
+def _fold_run(kw, retries=3):
+    """`_fold_run_once`, retried with dt/2 (up to `retries` times) when a step breaks the
+    advective CFL condition (a thick pile behind a fast front)."""
+    for k in range(retries + 1):
+        try:
+            return _fold_run_once(kw)
+        except SimulationBlowUp as err:
+            if k == retries or "CFL" not in str(err):
+                raise
+            kw = dict(kw, dt=kw["dt"] / 2)
+    raise AssertionError  # pragma: no cover
+
+
+def _fold_run_once(kw):
+    """One long 1D run of a bump-triggered avalanche in a window moving with its rear edge
+    (module level, for Dask).
+
+    kw: delta, h0, alpha, beta, alpha_bar, dx, dt, window (chute length), bump, width,
+    level, t_max, accel_tol, optionally trigger ('bump', default, or 'front', as in
+    `_rear_edge_run`) and front_width. The trigger sits max(100, 3·width) above the
+    outflow end; whenever the rear
+    edge is less than a third of the window from the top the state is shifted downhill
+    by a third of the window (the top refilled with the static layer h0, A = 0; what is
+    cut off at the bottom is the uniform flowing layer behind the front, which leaves
+    through the free outflow anyway: the speed is the one of a 1000-long chute to 1e-12).
+
+    Every half window (after 3 windows of start-up) the least-squares speeds v1, v2 of
+    the rear edge over the last two windows W give its acceleration (v2 − v1)/W. The run
+    stops when the front is decided:
+
+    * ``converged`` (uphill): |acceleration| ≤ accel_tol and not growing, twice in a row;
+    * ``collapsed`` (not uphill): the rear edge retreats by 20 or A dies out;
+    * ``ghost`` (not uphill): the front decelerates without a break since the start-up
+      and its deceleration, after passing a minimum m, has grown to more than 2m and
+      m + accel_tol, twice in a row — past the fold's ghost, where a front only speeds
+      down to its collapse (near the fold the front's dynamics is the saddle-node
+      V' = c − b(V − V0)²: above the fold |V'| falls monotonically to 0, below it has its
+      minimum |c| > 0 at V = V0);
+    * ``t_max`` otherwise (undetermined).
+
+    Returns dict(kind: 'uphill' | 'not-uphill' | 'undetermined', outcome, speed (the
+    mean of v1, v2 at the end or, if collapsed, before the collapse began), acceleration,
+    t_stop, vertex_speed / vertex_acceleration (where the deceleration was smallest: for
+    a front just below the threshold the fold speed V0 and the vertex rate c), history
+    (t, speed, acceleration at the checks, t at the join of the two windows))."""
+    L, dx = float(kw["window"]), float(kw["dx"])
+    N = int(round(L / dx))
+    eq = ShallowChutePDE(alpha=kw["alpha"], beta=kw["beta"], delta0=kw["delta"],
+                         alpha_bar=kw.get("alpha_bar", 0.0), threads=1)
+    grid = ShallowChutePDE.make_grid(L, N)
+    x = grid.axes_coords[0]
+    h0, level = float(kw["h0"]), float(kw["level"])
+    x_trigger = L - max(100.0, 3.0 * float(kw["width"]))
+    if kw.get("trigger", "bump") == "front":  # the layer below x_trigger fluidized (A = A3)
+        try:
+            amp = uphill_front_amplitude(kw["delta"], h0)
+        except ParameterError:
+            amp = 1.0
+        state = eq.initial_state(grid, h0, front_amplitude=amp, front_position=x_trigger,
+                                 front_width=kw.get("front_width", FRONT_TRIGGER_WIDTH))
+    else:
+        state = eq.initial_state(grid, h0, bump_amplitude=kw["bump"],
+                                 bump_position=x_trigger, bump_width=kw["width"])
+    dt = _safe_dt(kw["dt"], grid.discretization[0], 1)
+    eq._dt = dt  # the advective CFL check of check_state
+    advance = eq.make_fused_euler_steps(state, dt)
+    n = max(1, int(round(FOLD_SAMPLE / dt)))
+    ts = n * dt
+    w = int(round(FOLD_WINDOW / ts))  # samples per window
+    t_max, accel_tol = float(kw["t_max"]), float(kw["accel_tol"])
+    shift = int(round(L / 3 / dx))
+    offset, t = 0.0, 0.0
+    T, X = [0.0], [_rear_edge(state.data[0], x, level)]
+    hist = []  # (t, v2, acc) at the checks
+    outcome, conv, grow = "t_max", 0, 0
+    monotone, m_min = True, math.inf
+    while t < t_max - 1e-9:
+        advance(state.data, n)
+        t += ts
+        bad = eq.check_state(state)
+        if bad:
+            raise SimulationBlowUp(f"fold run at delta={kw['delta']:g}: {bad}", t=t)
+        A = state.data[0]
+        xr = _rear_edge(A, x, level)
+        T.append(t)
+        X.append(xr + offset)
+        if not np.isfinite(xr) or float(A.max()) < 0.25 * level:
+            outcome = "collapsed"
+            break
+        if X[-1] > np.nanmin(X) + 20.0:  # the rear edge retreats downhill
+            outcome = "collapsed"
+            break
+        if xr < L / 3:
+            state.data[:, shift:] = state.data[:, :-shift].copy()
+            state.data[0, :shift] = 0.0
+            state.data[1, :shift] = h0
+            offset -= shift * dx
+        k = len(T) - 1
+        if k >= 3 * w and k % (w // 2) == 0:
+            v1, v2 = _window_speeds(T, X, k, w)
+            acc = (v2 - v1) / FOLD_WINDOW
+            prev = abs(hist[-1][2]) if hist else math.inf
+            hist.append((t - FOLD_WINDOW, 0.5 * (v1 + v2), acc))  # at the windows' join
+            conv = conv + 1 if (abs(acc) <= accel_tol and abs(acc) <= prev and v2 > 0) else 0
+            if conv >= 2:
+                outcome = "converged"
+                break
+            monotone = monotone and acc < 0
+            m_min = min(m_min, abs(acc))
+            grow = grow + 1 if (monotone and abs(acc) > 2 * m_min
+                                and abs(acc) > m_min + accel_tol) else 0
+            if grow >= 2:
+                outcome = "ghost"
+                break
+    T, X = np.asarray(T), np.asarray(X)
+    speed = acc = math.nan
+    if outcome == "collapsed":  # the last check before the collapse began
+        k_top = int(np.argmin(np.where(np.isfinite(X), X, np.inf)))
+        before = [hh for hh in hist if hh[0] <= T[k_top]]
+        if before:
+            speed, acc = before[-1][1], before[-1][2]
+    elif hist:
+        speed, acc = hist[-1][1], hist[-1][2]
+    vertex = vertex_acc = math.nan
+    if hist:
+        j = int(np.argmin([abs(hh[2]) for hh in hist]))
+        vertex, vertex_acc = float(hist[j][1]), float(hist[j][2])
+    kind = {"converged": "uphill", "collapsed": "not-uphill",
+            "ghost": "not-uphill"}.get(outcome, "undetermined")
+    return dict(kind=kind, outcome=outcome, speed=speed, acceleration=acc, t_stop=float(t),
+                vertex_speed=vertex, vertex_acceleration=vertex_acc, dt=dt, dx=dx,
+                delta=float(kw["delta"]), history=hist)
+
+
+def _window_speeds(T, X, k, w):
+    """Least-squares uphill speeds over the windows of w samples before sample k and
+    before that (a fit averages the rest of the grid-locking wobble)."""
+    T, X = np.asarray(T[k - 2 * w:k + 1]), np.asarray(X[k - 2 * w:k + 1])
+    v1 = -np.polyfit(T[:w + 1], X[:w + 1], 1)[0]
+    v2 = -np.polyfit(T[w:], X[w:], 1)[0]
+    return float(v1), float(v2)
 
 
 # --- chute fed with a fixed flux -------------------------------------------------------
@@ -378,14 +861,49 @@ def _flux_eq(p, J):
                            source=p["source"])
 
 
-def _flux_run(p, J, state, t0, t1, dt, *, storage=None, info=None, quiet=True):
+def _flux_run(p, J, state, t0, t1, dt, *, storage=None, info=None, quiet=True, extra=()):
+    """Run the fed chute from `state` over [t0, t1]; returns (state, AvalancheTracker of
+    the outflux, eq, mean thickness at the tracker's times)."""
     eq = _flux_eq(p, J)
     tr = AvalancheTracker(eq.outflux, threshold=0.1 * J if J > 0 else 1e-3,
                           off_threshold=0.05 * J if J > 0 else 5e-4, mass=eq.mass,
                           interrupts=p["sample_interval"])
-    state, _ = simulate(eq, state, t1, t_start=t0, dt=dt, trackers=[tr], storage=storage,
-                        info=info, quiet=quiet)
-    return state, tr, eq
+    hbar = []
+    hb = pde.trackers.CallbackTracker(lambda s, t: hbar.append(float(s[1].average)),
+                                      interrupts=p["sample_interval"])
+    state, _ = simulate(eq, state, t1, t_start=t0, dt=dt, trackers=[tr, hb, *extra],
+                        storage=storage, info=info, quiet=quiet)
+    n = min(len(hbar), len(tr.times))
+    return state, tr, eq, np.asarray(hbar[:n])
+
+
+def _flux_regime(tr, hbar, J, L, t_from=-math.inf):
+    """The shared classifier (analysis.classify_regime) on the outflux at x = L (primary)
+    and the mean thickness of a fed chute, from `t_from` on. Time scale: the transit time
+    L/c of the kinematic wave c ≈ 3J/h̄ (the flux α h³ A at fixed A); a steady label needs
+    three of them, avalanches three regular cycles in the second half."""
+    t = np.asarray(tr.times[:hbar.size])
+    f = np.asarray(tr.values[:hbar.size])
+    sel = t >= t_from
+    t, f, h = t[sel], f[sel], hbar[sel]
+    scale = L * float(h[-1]) / (3.0 * J) if J > 0 and h.size else None
+    return classify_regime(t, {"outflux": f, "mean_thickness": h}, timescale=scale,
+                           periodic_label="avalanches", activity=f,
+                           rest_level=(1e-3 * J if J > 0 else 1e-9))
+
+
+def _flux_level(point):
+    """One fed-chute run at N cells (module level, for Dask): (regime verdict as dict,
+    period, period spread (ptp), mean thickness at the end, outflux mean over the
+    second half)."""
+    p, J, N, dt = point
+    grid = ShallowChutePDE.make_grid(p["L"], N)
+    final, tr, eq, hbar = _flux_run(p, J, _flux_eq(p, J).initial_state(grid, p["h0"]), 0.0,
+                                    p["t_end"], dt)
+    v = _flux_regime(tr, hbar, J, p["L"])
+    return dict(N=N, dt=dt, regime=v.label, regime_reason=v.reason, period=v.period,
+                period_spread=(v.period * v.period_spread if v.period else math.nan),
+                cycles=v.cycles, mean_thickness=float(final[1].average))
 
 
 def _balance(p, J, state, t0, dt, n_steps=200):
@@ -408,11 +926,25 @@ def _balance(p, J, state, t0, dt, n_steps=200):
 @scene("chute-flux", "1D chute with fixed influx J: steady flow or periodic avalanches (sweep=1: hysteresis, T0(J))",
        defaults=dict(J=0.4, alpha=0.025, beta=3.15, delta=1.0, L=500.0, N=1000, h0=3.0, dt=0.05,
                      t_end=3000.0, source=1e-6, sample_interval=0.5, sweep=False,
-                     J_min=0.1, J_max=0.7, n_J=7, t_per_J=2500.0,
+                     J_min=0.1, J_max=0.7, n_J=7, t_per_J=3500.0,
                      T0_law_J=[0.1, 0.05, 0.03], T0_law_intervals=3, T0_law_t_max=60000.0,
                      workers=0, scheduler=""),
-       quick=dict(t_end=1200.0, N=500, dt=0.1, n_J=4, t_per_J=1200.0, J_min=0.2,
-                  T0_law_J=[0.1, 0.05]),
+       quick=dict(t_end=1500.0, N=500, dt=0.1, n_J=4, J_min=0.2, T0_law_J=[0.1, 0.05]),
+       limits=dict(
+           J=Limit(0.0, 10.0, why="the influx α h³ A at x = 0"),
+           alpha=Limit(0.0, 10.0, low_inclusive=False), beta=Limit(0.0, 100.0),
+           delta=Limit(-10.0, 10.0), L=Limit(10.0, 1e5),
+           N=Limit(8, 1e6, integer=True, why="the error needs runs at N/2 and 2N"),
+           h0=Limit(0.0, 100.0, low_inclusive=False),
+           dt=Limit(0.0, 10.0, low_inclusive=False, why="also ≤ 0.9 dx²/2 (it is capped there)"),
+           t_end=Limit(0.0, 1e7, low_inclusive=False), source=Limit(0.0, 1.0),
+           sample_interval=Limit(0.0, 100.0, low_inclusive=False),
+           J_min=Limit(0.0, 10.0), J_max=Limit(0.0, 10.0), n_J=Limit(1, 1000, integer=True),
+           t_per_J=Limit(0.0, 1e7, low_inclusive=False),
+           T0_law_J=Limit(0.0, 10.0, low_inclusive=False),
+           T0_law_intervals=Limit(1, 1000, integer=True),
+           T0_law_t_max=Limit(0.0, 1e8, low_inclusive=False),
+           workers=Limit(0, 64, integer=True)),
        figure="Fig. aval_fl",
        caption="Space-time surfaces showing the 1D evolution of height h in a shallow chute for "
                "two values of the fixed supplied flux J=0.6 (a) and J=0.4 (b); α=0.025, β=3.15, "
@@ -420,57 +952,66 @@ def _balance(p, J, state, t0, dt, n_steps=200):
        paper="J=0.6: steady flow (after transients); J=0.4: periodic avalanches; T0 ∝ 1/J as "
              "J→0; abrupt hysteretic transition from avalanches to steady flow as J increases.")
 def chute_flux(p, ctx):
-    check_positive("J", p["J"], allow_zero=True)
+    """regime: the shared classifier on the outflux and the mean thickness (periods from
+    the second half of the run only: the start-up intervals, e.g. 220 then 151.5 before
+    154 at N=500, are not averaged in). avalanche_period: at 2N cells (the finest run),
+    its error the Richardson estimate from N/2, N, 2N with the measured order ⊕ the
+    spread of its periods (a bound on what is left of the transient)."""
     L, N = p["L"], int(p["N"])
     grid = ShallowChutePDE.make_grid(L, N)
     dx = grid.discretization[0]
     dt = _safe_dt(p["dt"], dx, 1)
     if p["sweep"]:
+        if not p["J_max"] > p["J_min"]:
+            raise ParameterError(f"chute-flux: J_max={p['J_max']:g} must exceed "
+                                 f"J_min={p['J_min']:g}")
         return _chute_flux_sweep(p, ctx, grid, dt)
     J = p["J"]
     eq = _flux_eq(p, J)
     state = initial_state_or(ctx, eq.initial_state(grid, p["h0"]))  # continuation sweeps
     t_end = p["t_end"]
     hist = pde.trackers.DataTracker(lambda s: s[1].data.copy(), interrupts=t_end / 300)
-    tr = AvalancheTracker(eq.outflux, threshold=0.1 * J, off_threshold=0.05 * J, mass=eq.mass,
-                          interrupts=p["sample_interval"])
     m0 = eq.mass(state)
-    final, _ = simulate(eq, state, t_end, dt=dt, trackers=[tr, hist], storage=ctx.out,
-                        info=run_info(ctx.scene_name, p), quiet=ctx.quiet)
-    t_min = t_end / 3
-    T0, T0_std = tr.period(t_min)
-    regime = tr.regime(t_min)
-    n_av = int(tr.onsets(t_min).size)
-    # a steady chute passes its influx on: if the mean outflux over the analysed window is
-    # far below J the chute is still loading (at J ≲ 0.06 the first avalanche comes only
-    # after ~2500, notes/issue-3-T0.md) and "steady" would be wrong
-    win = np.asarray(tr.times) >= t_min
-    outflux_mean = float(np.mean(np.asarray(tr.values)[win])) if win.any() else math.nan
-    # likewise one avalanche in the window is no steady flow, but no period either
-    if regime == "steady" and (n_av >= 1 or not outflux_mean >= 0.5 * J):
-        regime = "undetermined"  # raise t_end (T0 ∝ J^-2 here: T0(0.05) ≈ 2600)
-    # mass balance over the whole run from the sampled outflux (limited by the sampling)
+    final, tr, eq, hbar = _flux_run(p, J, state, 0.0, t_end, dt, storage=ctx.out,
+                                    info=run_info(ctx.scene_name, p), quiet=ctx.quiet,
+                                    extra=(hist,))
+    verdict = _flux_regime(tr, hbar, J, L)
+    regime, reason = verdict.label, verdict.reason
     tt = np.asarray(tr.times)
     out = np.asarray(tr.values)
+    second = tt >= 0.5 * t_end
+    outflux_mean = float(np.mean(out[second])) if second.any() else math.nan
+    if regime == "steady" and not outflux_mean >= 0.5 * J:
+        regime = "undetermined"  # a flat outflux far below J: the chute is still loading
+        reason += f"; but the outflux {outflux_mean:.3g} is below J/2 (still loading)"
+    n_av = int(tr.onsets(0.5 * t_end).size)
+    # mass balance over the whole run from the sampled outflux (limited by the sampling)
     sampled = abs(eq.mass(final) - m0 - (J * t_end - np.trapezoid(out, tt))) / m0
     exact, _ = _balance(p, J, final, t_end, dt)
-    # error estimate: period at dx/2, dt/4
-    # error estimate: the same run at dx/2, dt/4 — the period (avalanches) or the mean
-    # final thickness (steady flow)
-    pf = dict(p, N=2 * N)
-    gf = ShallowChutePDE.make_grid(L, 2 * N)
-    final_f, trf, _ = _flux_run(pf, J, _flux_eq(pf, J).initial_state(gf, p["h0"]), 0.0, t_end,
-                                dt / 4)
-    if regime == "avalanches":
-        err, err_of = _error_from_finer(T0, trf.period(t_min)[0]), "avalanche_period"
+    # the same run at N/2 (dt·4, capped at the diffusion limit) and 2N (dt/4)
+    pts = [(dict(p), J, N // 2, _safe_dt(4 * dt, L / (N // 2), 1)), (dict(p), J, 2 * N, dt / 4)]
+    coarse, fine = parallel_map(_flux_level, pts, workers=p["workers"], scheduler=p["scheduler"])
+    here = dict(N=N, dt=dt, regime=verdict.label, period=verdict.period,
+                period_spread=(verdict.period * verdict.period_spread if verdict.period
+                               else math.nan), mean_thickness=float(final[1].average))
+    lv = [coarse, here, fine]
+    T0 = T0_err = math.nan
+    if all(x["regime"] == "avalanches" for x in lv):
+        rich = richardson3([x["period"] for x in lv], [x["period_spread"] for x in lv])
+        T0, T0_err = rich["value"], rich["error"]
+        err, err_of = T0_err, ("avalanche_period (at 2N: Richardson from N/2, N, 2N with the "
+                               "measured order ⊕ the spread of its periods)")
+    elif all(x["regime"] in ("steady", "rest") for x in lv):
+        rich = richardson3([x["mean_thickness"] for x in lv])
+        err, err_of = rich["error"], "mean_thickness (at 2N: Richardson from N/2, N, 2N)"
     else:
-        err = _error_from_finer(final[1].average, final_f[1].average)
-        err_of = "mean thickness of the steady layer"
-    path = ctx.figure_path("chute_flux.png")
-    if path is not None:
-        plt = _plt()
+        rich = {}
+        err = math.nan
+        err_of = ("undetermined: the regime is " + "/".join(x["regime"] for x in lv) +
+                  f" at N/2, N, 2N ({reason})")
+
+    def draw(fig, ax):
         H = np.array(hist.data)
-        fig, ax = plt.subplots(1, 2, figsize=(10, 4))
         ax[0].imshow(H, aspect="auto", origin="lower", cmap="gray",
                      extent=[0, L, hist.times[0], hist.times[-1]])
         ax[0].set_xlabel("x")
@@ -480,14 +1021,15 @@ def chute_flux(p, ctx):
         ax[1].set_xlabel("t")
         ax[1].set_ylabel("outflux at x=L")
         ax[1].set_title(f"{regime}, T0={T0:.1f}")
-        _save(fig, path, 120)
-    # the onsets are resolved to the sampling interval: the period is not known better
-    T0_err = max(T0_std, 0.5 * p["sample_interval"]) if np.isfinite(T0_std) else T0_std
-    return {"regime": regime, "avalanche_period": T0, "avalanche_period_error": T0_err,
-            "n_avalanches": n_av, "outflux_mean": outflux_mean, "mass_balance_error": exact,
+
+    ctx.save_figure("chute_flux.png", draw, ncols=2, figsize=(10, 4))
+    return {"regime": regime, "regime_reason": reason, "avalanche_period": T0,
+            "avalanche_period_error": T0_err, "avalanche_period_at_N": verdict.period,
+            "period_order": rich.get("order", math.nan),
+            "by_resolution": lv, "n_avalanches": n_av, "cycles": verdict.cycles,
+            "outflux_mean": outflux_mean, "mass_balance_error": exact,
             "mass_balance_error_sampled": sampled, "error_estimate": err,
-            "error_estimate_of": err_of + " (2×|Δ| to the run at dx/2, dt/4: first order)",
-            "mean_thickness": final[1].average}
+            "error_estimate_of": err_of, "mean_thickness": final[1].average}
 
 
 def _period_law_point(point):
@@ -546,11 +1088,14 @@ def _chute_flux_sweep(p, ctx, grid, dt):
     t = 0.0
     T = p["t_per_J"]
     rec = {"up": [], "down": []}
+    reasons = {"up": [], "down": []}
     for direction, J in seq:
-        state, tr, _ = _flux_run(p, J, state, t, t + T, dt)
-        t_min = t + T / 3
-        T0, T0s = tr.period(t_min)
-        rec[direction].append((J, tr.regime(t_min), T0, T0s))
+        state, tr, _, hbar = _flux_run(p, J, state, t, t + T, dt)
+        v = _flux_regime(tr, hbar, J, p["L"])  # the shared classifier, per J segment
+        T0 = v.period if v.label == "avalanches" else math.nan
+        T0s = v.period * v.period_spread if v.label == "avalanches" else math.nan
+        rec[direction].append((J, v.label, T0, T0s))
+        reasons[direction].append(v.reason)
         t += T
     up, down = rec["up"], rec["down"]
     J_up = next((J for J, r, *_ in up if r == "steady"), math.nan)
@@ -563,10 +1108,8 @@ def _chute_flux_sweep(p, ctx, grid, dt):
         k = -float(np.polyfit(jj[:3], tt[:3], 1)[0])
     dJ = Js[1] - Js[0] if len(Js) > 1 else math.nan
     law = _period_law(p, grid.shape[0], dt) if p["T0_law_J"] else None
-    path = ctx.figure_path("chute_flux_sweep.png")
-    if path is not None and pts:
-        plt = _plt()
-        fig, ax = plt.subplots(figsize=(5, 4))
+
+    def draw(fig, ax):
         for d, m in (("up", "o-"), ("down", "s--")):
             x = [J for J, r, T0, _ in rec[d] if r == "avalanches"]
             y = [T0 for J, r, T0, _ in rec[d] if r == "avalanches"]
@@ -579,11 +1122,15 @@ def _chute_flux_sweep(p, ctx, grid, dt):
         ax.set_xlabel("J")
         ax.set_ylabel("T0")
         ax.legend(fontsize=8)
-        _save(fig, path, 120)
+
+    if pts:
+        ctx.save_figure("chute_flux_sweep.png", draw, figsize=(5, 4))
     return {"J_onset_up": J_up, "J_onset_down": J_down,
             "J_up": [q[0] for q in up], "regime_up": [q[1] for q in up],
             "T0_up": [q[2] for q in up], "J_down": [q[0] for q in down],
             "regime_down": [q[1] for q in down], "T0_down": [q[2] for q in down],
+            "regime_reason_up": reasons["up"], "regime_reason_down": reasons["down"],
+            "T0_spread_up": [q[3] for q in up], "T0_spread_down": [q[3] for q in down],
             "T0_exponent": k, "T0_law": law,
             "T0_exponent_small_J": law["exponent"] if law else math.nan,
             "error_estimate": dJ,
@@ -593,25 +1140,71 @@ def _chute_flux_sweep(p, ctx, grid, dt):
 
 # --- 2D avalanches -----------------------------------------------------------------------
 
+def track_width(field, dy, threshold, below=True):
+    """Width along y (periodic) of the set field < threshold (or > with below=False) in
+    every row x, with sub-cell resolution: between two neighbouring cells the crossing is
+    placed by linear interpolation (counting whole cells quantises W to 2·dy steps, which
+    locked the fitted slope of a 90° track at exactly 2, i.e. ψ = 90.0° on every grid)."""
+    f = np.asarray(field, float)
+    g = (threshold - f) if below else (f - threshold)  # > 0 inside the set
+    a, b = g, np.roll(g, -1, axis=1)  # the segment between cell j and j+1 (periodic)
+    inside = np.where((a > 0) & (b > 0), 1.0, 0.0)
+    cross = (a > 0) != (b > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(a > 0, a / (a - b), b / (b - a))
+    inside = np.where(cross, frac, inside)
+    return inside.sum(axis=1) * dy
+
+
 def opening_angle(h, x, y, h0, x_start, x_front, drop=0.02):
     """Opening angle ψ (degrees) of the track where h < (1−drop)·h0: the width W(x) of
-    that region (along y) is fitted linearly between 15 % and 75 % of the way from
-    x_start to x_front (the rear edge of the active zone), ψ = 2 atan(dW/dx / 2).
-    NaN if the track is too short (e.g. uphill avalanches) or fills the periodic width
-    (≥ 95 % of Ly in the fitted range)."""
+    that region (along y, `track_width`) is fitted linearly between 15 % and 75 % of the
+    way from x_start to x_front (the rear edge of the active zone), ψ = 2 atan(dW/dx / 2).
+    Returns (ψ, fit error, why): NaN with the reason if the fitted stretch is shorter than
+    5 cells or the track fills the periodic width (≥ 95 % of Ly there)."""
     dy = y[1] - y[0]
-    W = (h < (1 - drop) * h0).sum(axis=1) * dy
+    W = track_width(h, dy, (1 - drop) * h0)
     a = x_start + 0.15 * (x_front - x_start)
     b = x_start + 0.75 * (x_front - x_start)
     sel = (x >= a) & (x <= b) & (W > 0)
     if sel.sum() < 5:
-        return math.nan, math.nan
-    if W[sel].max() >= 0.95 * len(y) * dy:  # the track fills the periodic width: no angle
-        return math.nan, math.nan
+        return math.nan, math.nan, (f"the track between x={a:.4g} and {b:.4g} spans fewer "
+                                    f"than 5 cells")
+    if W[sel].max() >= 0.95 * len(y) * dy:
+        return math.nan, math.nan, "the track fills the periodic width in the fitted range"
     coef, cov = np.polyfit(x[sel], W[sel], 1, cov=True)
     slope, se = coef[0], math.sqrt(cov[0, 0])
     psi = math.degrees(2 * math.atan(slope / 2))
-    return psi, math.degrees(2 * se / (4 + slope**2) * 2)
+    return psi, math.degrees(2 * se / (4 + slope**2) * 2), ""
+
+
+#: a track whose lateral extent reaches this fraction of the periodic width Ly feels its
+#: periodic images (measured at δ=1.2, α=0.015: ψ changes by … when Ly is doubled at
+#: 0.79 Ly; notes/shallow-chute.md)
+TRACK_SIDE_FRACTION = 0.9
+
+
+def track_saturation(final, grid, track, q, level):
+    """Why the avalanche's track is cut by the domain ('' if it is not): its lateral
+    extent (depleted region h < 0.98 h0 or active zone A > level) reaching
+    TRACK_SIDE_FRACTION of the periodic width, or the track itself reaching the outflow
+    end: the rear edge of the active zone (where the measured track ends) within 10 of
+    x = Lx, or the active zone gone at the end of the run (then its track runs out at the
+    end). The downhill front leaving the chute does not cut the track behind it."""
+    x, y = grid.axes_coords
+    dy = y[1] - y[0]
+    Ly = len(y) * dy
+    w = max(float(track_width(final[1].data, dy, 0.98 * q["h0"]).max()),
+            float(track_width(final[0].data, dy, level, below=False).max()))
+    why = []
+    if w >= TRACK_SIDE_FRACTION * Ly:
+        why.append(f"the track is {w:.4g} wide, ≥ {TRACK_SIDE_FRACTION:g} of the periodic "
+                   f"width Ly={Ly:g} (it meets its periodic images)")
+    t, xu, xd = track
+    if xu.size and (not np.isfinite(xu[-1]) or float(xu[-1]) >= q["Lx"] - 10.0):
+        why.append(f"the track reaches the outflow end x={q['Lx']:g} (the active zone "
+                   f"{'left the chute' if not np.isfinite(xu[-1]) else 'is at its end'})")
+    return "; ".join(why)
 
 
 def avalanche_kind(h0, delta, A_final, v_up, v_down, level):
@@ -664,11 +1257,17 @@ def _run_2d(q, *, Nx, Ny, dt, t_end, snapshots=(), storage=None, info=None, quie
     # the track is the region the avalanche has left behind: from the trigger point to
     # the rear (uphill) edge of the active zone (where A > level)
     xr = xu[np.isfinite(xu)][-1] if np.isfinite(xu).any() else Lx
-    psi, psi_err = opening_angle(final[1].data, x, y, q["h0"], x0 + 2 * q["bump_width"], xr)
+    psi, psi_err, why = opening_angle(final[1].data, x, y, q["h0"], x0 + 2 * q["bump_width"], xr)
     kind = avalanche_kind(q["h0"], q["delta"], final[0].data, vu, vd, q["level"])
+    saturated = track_saturation(final, grid, (t, xu, xd), q, q["level"])
     if kind in ("unstable-layer", "none"):  # no avalanche track: no angle
         psi = psi_err = math.nan
+        why = f"no avalanche track ({kind})"
+    elif saturated:
+        psi = psi_err = math.nan
+        why = saturated
     return dict(kind=kind, opening_angle_deg=psi, opening_angle_fit_error=psi_err,
+                opening_angle_reason=why, saturated=saturated,
                 uphill_front_speed=vu, downhill_front_speed=vd, wall=wall, dt=dt,
                 snaps=snaps, grid=grid, final=final, track=(t, xu, xd))
 
@@ -679,9 +1278,18 @@ def _threads(p):
     return t if t == "auto" else int(t)
 
 
+def _check_precision(p):
+    from ..shallow_chute import PRECISIONS
+
+    if p["precision"] not in PRECISIONS:
+        raise ParameterError(f"precision must be one of {sorted(PRECISIONS)}, "
+                             f"got {p['precision']!r}")
+
+
 def _resolve_preset(p):
     if p["preset"] not in PRESETS_2D:
         raise ParameterError(f"unknown preset {p['preset']!r}; allowed: {', '.join(PRESETS_2D)}")
+    _check_precision(p)
     q = dict(PRESETS_2D[p["preset"]])
     for k in ("alpha", "beta", "delta", "h0", "t_end"):
         if p.get(k) is not None:
@@ -701,6 +1309,17 @@ def _resolve_preset(p):
                      t_end=None, alpha_bar=0.0, Lx=400.0, Ly=200.0, Nx=1200, Ny=600, dt=None,
                      bump=1.0, bump_width=5.0, level=0.1, threads="auto", precision="double"),
        quick=dict(Nx=300, Ny=150),
+       limits=dict(
+           alpha=Limit(0.0, 10.0, low_inclusive=False), beta=Limit(0.0, 100.0),
+           delta=Limit(-10.0, 10.0), h0=Limit(0.0, 100.0, low_inclusive=False),
+           t_end=Limit(0.0, 1e6, low_inclusive=False), alpha_bar=Limit(0.0, 10.0),
+           Lx=Limit(10.0, 1e5), Ly=Limit(1.0, 1e5),
+           Nx=Limit(32, 1e5, integer=True, why="the error needs runs at Nx/2 and Nx/4"),
+           Ny=Limit(8, 1e5, integer=True, why="the error needs runs at Ny/2 and Ny/4"),
+           dt=Limit(0.0, 10.0, low_inclusive=False),
+           bump=Limit(0.0, 10.0, low_inclusive=False), bump_width=Limit(0.1, 1e3),
+           level=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
+           threads=Limit(1, 64, integer=True, allow=("auto",))),
        figure="Figs. 4, 5",
        caption="Fig. 4: grey-coded h of a triangular avalanche at t=50, 200, 250 (α=0.15, β=0.25, "
                "δ=1.2, h0=3, point A of Fig. stab). Fig. 5: uphill avalanche at t=40, 100, 180 "
@@ -716,38 +1335,93 @@ def avalanche_2d(p, ctx):
     res = _run_2d(q, Nx=Nx, Ny=Ny, dt=dt, t_end=q["t_end"], snapshots=q["snapshots"],
                   storage=ctx.out, info=run_info(ctx.scene_name, p), quiet=ctx.quiet,
                   threads=_threads(p))
-    coarse = _run_2d(q, Nx=Nx // 2, Ny=Ny // 2, dt=2 * res["dt"], t_end=q["t_end"],
-                     threads=_threads(p))
-    key = "opening_angle_deg" if res["kind"] == "triangular" else "uphill_front_speed"
-    err = abs(res[key] - coarse[key])
-    path = ctx.figure_path(f"avalanche_2d_{p['preset']}.png")
-    if path is not None and res["snaps"] is not None:
-        plt = _plt()
+    runs = [res]
+    for f in (2, 4):  # the error: the same run at 1/2 and 1/4 of the resolution
+        if Nx // f >= 8 and Ny // f >= 4:
+            runs.insert(0, _run_2d(q, Nx=Nx // f, Ny=Ny // f, dt=f * res["dt"],
+                                   t_end=q["t_end"], threads=_threads(p)))
+    if res["kind"] == "triangular":
+        key = "opening_angle_deg"
+        _, err = _angle_error(runs)
+        of = ("opening_angle_deg (Richardson from 1/4, 1/2 and full resolution, measured "
+              "order, ⊕ the fit's error)")
+    else:
+        key = "uphill_front_speed"
+        v = [r[key] for r in runs]
+        err = (richardson3(v)["error"] if len(v) == 3 and all(map(math.isfinite, v))
+               else richardson_error(v[-2], v[-1], UPWIND_ORDER, safety=RICHARDSON_SAFETY)
+               if len(v) >= 2 else math.nan)
+        of = "uphill_front_speed (Richardson from 1/4, 1/2 and full resolution)"
+
+    def draw(fig, axs):
         snaps = res["snaps"]
-        n = len(snaps.data)
-        fig, axs = plt.subplots(n, 1, figsize=(6, 3 * n), squeeze=False)
         lo = min(float(d[1].min()) for d in snaps.data)
         hi = max(float(d[1].max()) for d in snaps.data)
-        for ax, t, d in zip(axs[:, 0], snaps.times, snaps.data):  # one grey scale for all
+        for ax, t, d in zip(np.atleast_1d(axs), snaps.times, snaps.data):  # one grey scale
             ax.imshow(d[1].T, origin="lower", cmap="gray", extent=[0, q["Lx"], 0, q["Ly"]],
                       vmin=lo, vmax=hi)
             ax.set_title(f"h at t={t:g}")
         fig.suptitle(f"{res['kind']} avalanche: α={q['alpha']:g}, β={q['beta']:g}, "
                      f"δ={q['delta']:g}, h0={q['h0']:g}")
-        _save(fig, path, 110)
+
+    if res["snaps"] is not None and res["snaps"].data:
+        n = len(res["snaps"].data)
+        ctx.save_figure(f"avalanche_2d_{p['preset']}.png", draw, nrows=n,
+                        figsize=(6, 3 * n))
     return {"kind": res["kind"], "opening_angle_deg": res["opening_angle_deg"],
+            "opening_angle_reason": res["opening_angle_reason"],
             "uphill_front_speed": res["uphill_front_speed"],
             "downhill_front_speed": res["downhill_front_speed"], "error_estimate": err,
-            "error_estimate_of": key + " (difference to the run at half resolution)",
-            "wall_time_s": res["wall"], "dt": res["dt"]}
+            "error_estimate_of": of, "wall_time_s": res["wall"], "dt": res["dt"]}
+
+
+#: the smallest order of convergence of ψ measured (first-order scheme): 0.87 at δ=1.2 and
+#: 1.11 at δ=1.15 (α=0.015, 150×75, 300×150, 600×300; notes/shallow-chute.md); used when
+#: only two resolutions give an angle
+ANGLE_ORDER_MIN = 0.87
+
+
+def _angle_error(runs):
+    """(ψ at the finest of `runs` (coarse to fine, spacing halved each), its error): the
+    Richardson estimate with the measured order (`richardson3`, three angles) or with
+    ANGLE_ORDER_MIN (two), plus the finest fit's own error; NaN if fewer than two."""
+    psi = [r["opening_angle_deg"] for r in runs]
+    fit = [r["opening_angle_fit_error"] for r in runs]
+    ok = [i for i, v in enumerate(psi) if math.isfinite(v)]
+    if not math.isfinite(psi[-1]):
+        return math.nan, math.nan
+    if len(ok) == 3:
+        return psi[-1], richardson3(psi, fit)["error"]
+    if len(runs) >= 2 and math.isfinite(psi[-2]):
+        return psi[-1], (richardson_error(psi[-2], psi[-1], ANGLE_ORDER_MIN,
+                                          safety=RICHARDSON_SAFETY) + fit[-1])
+    return psi[-1], math.nan
 
 
 def _opening_angle_point(point):
-    """ψ at one δ and its difference to half resolution (module level, for Dask)."""
+    """ψ at one δ with its error from the runs at 1/2 and 1/4 of the resolution (module
+    level, for Dask). A track cut by the domain (`track_saturation`) is run once more on
+    a domain twice as wide (side) or 1.5× as long (end); if it is still cut, ψ is NaN with
+    the reason. Returns dict(psi, error, kind, reason, Lx, Ly)."""
     q, Nx, Ny, dt, t_end = point
+    q = dict(q)
     r = _run_2d(q, Nx=Nx, Ny=Ny, dt=dt, t_end=t_end)
-    c = _run_2d(q, Nx=Nx // 2, Ny=Ny // 2, dt=2 * r["dt"], t_end=t_end)
-    return r["opening_angle_deg"], r["kind"], abs(r["opening_angle_deg"] - c["opening_angle_deg"])
+    note = ""
+    if r["kind"] == "triangular" and r["saturated"]:
+        note = f"domain enlarged: {r['saturated']}"
+        if "periodic width" in r["saturated"]:
+            q["Ly"], Ny = 2 * q["Ly"], 2 * Ny
+        if "outflow end" in r["saturated"]:  # a longer chute (same dx)
+            q["Lx"], Nx = 1.5 * q["Lx"], int(round(1.5 * Nx))
+        r = _run_2d(q, Nx=Nx, Ny=Ny, dt=dt, t_end=t_end)
+    runs = [r]
+    if math.isfinite(r["opening_angle_deg"]):
+        for f in (2, 4):
+            if Nx // f >= 8 and Ny // f >= 4:
+                runs.insert(0, _run_2d(q, Nx=Nx // f, Ny=Ny // f, dt=f * r["dt"], t_end=t_end))
+    psi, err = _angle_error(runs)
+    reason = "; ".join(s for s in (note, r["opening_angle_reason"]) if s)
+    return dict(psi=psi, error=err, kind=r["kind"], reason=reason, Lx=q["Lx"], Ly=q["Ly"])
 
 
 @scene("opening-angle", "opening angle ψ of triangular avalanches vs δ (β=0.25, α=0.015)",
@@ -756,9 +1430,21 @@ def _opening_angle_point(point):
                      bump_width=5.0, level=0.1, alpha_bar=0.0, workers=0, scheduler="",
                      precision="double"),
        quick=dict(deltas=[1.15, 1.2], Nx=200, Ny=100, dt=0.15, t_end=250.0),
+       limits=dict(
+           deltas=Limit(-10.0, 10.0), alpha=Limit(0.0, 10.0, low_inclusive=False),
+           beta=Limit(0.0, 100.0), h0=Limit(0.0, 100.0, low_inclusive=False),
+           t_end=Limit(0.0, 1e6, low_inclusive=False), Lx=Limit(10.0, 1e5),
+           Ly=Limit(1.0, 1e5),
+           Nx=Limit(32, 1e5, integer=True, why="the error needs runs at Nx/2 and Nx/4"),
+           Ny=Limit(8, 1e5, integer=True, why="the error needs runs at Ny/2 and Ny/4"),
+           dt=Limit(0.0, 10.0, low_inclusive=False),
+           bump=Limit(0.0, 10.0, low_inclusive=False), bump_width=Limit(0.1, 1e3),
+           level=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
+           alpha_bar=Limit(0.0, 10.0), workers=Limit(0, 64, integer=True)),
        figure="inset of Fig. stab", caption="Inset: ψ (in degrees) vs δ for β=0.25 and α=0.015.",
        paper="ψ(δ) of the triangular track (the inset's numbers are not given in the text)")
 def opening_angle_scene(p, ctx):
+    _check_precision(p)
     points = []
     for d in p["deltas"]:
         q = dict(alpha=p["alpha"], beta=p["beta"], delta=float(d), h0=p["h0"], Lx=p["Lx"],
@@ -768,21 +1454,24 @@ def opening_angle_scene(p, ctx):
     res = parallel_map(_opening_angle_point, points, workers=p["workers"],
                        scheduler=p["scheduler"])
     out_d = [float(d) for d in p["deltas"]]
-    out_psi = [r[0] for r in res]
-    kinds = [r[1] for r in res]
-    errs = [r[2] for r in res]
-    path = ctx.figure_path("opening_angle.png")
-    if path is not None:
-        plt = _plt()
-        fig, ax = plt.subplots(figsize=(4.5, 3.5))
+    out_psi = [r["psi"] for r in res]
+    errs = [r["error"] for r in res]
+
+    def draw(fig, ax):
         ax.errorbar(out_d, out_psi, yerr=errs, fmt="o-")
         ax.set_xlabel("δ")
         ax.set_ylabel("ψ (degrees)")
         ax.set_title(f"β={p['beta']:g}, α={p['alpha']:g}, h0={p['h0']:g}")
-        _save(fig, path, 120)
-    return {"delta": out_d, "opening_angle_deg": out_psi, "kind": kinds,
+
+    ctx.save_figure("opening_angle.png", draw, figsize=(4.5, 3.5))
+    return {"delta": out_d, "opening_angle_deg": out_psi, "opening_angle_error": errs,
+            "kind": [r["kind"] for r in res], "opening_angle_reason": [r["reason"] for r in res],
+            "domain": [[r["Lx"], r["Ly"]] for r in res],
             "error_estimate": _max_finite(errs),
-            "error_estimate_of": "opening_angle_deg (max difference to half resolution)"}
+            "error_estimate_of": "opening_angle_deg (the largest of opening_angle_error: "
+                                 "Richardson from 1/4, 1/2 and full resolution with the "
+                                 "measured order ⊕ the fit's error; NaN where the track was "
+                                 "cut by the domain, see opening_angle_reason)"}
 
 
 # --- transition line ---------------------------------------------------------------------
@@ -810,16 +1499,18 @@ TRANSITION_PRESETS = {
     # Fig. stab (dot-dashed line, circles): β=0.25, α=0.05 (μ=0.4)
     "stab": dict(alpha=0.05, beta=0.25, deltas=[1.0, 1.05, 1.1, 1.15, 1.2], bump=1.0,
                  bump_width=5.0, check_deltas=[1.05], check_bump=1.5, check_bump_width=10.0,
-                 bvp_deltas=[0.9, 0.95, 1.0, 1.05, 1.1, 1.15]),
+                 bvp_deltas=[0.9, 0.95, 1.0, 1.05, 1.1, 1.15], window=300.0),
     # Fig. 8 (dot-dashed line): β=3.15, α=0.025 (μ=0.2). A perturbation of amplitude 1
     # and width 5 decays in the subcritical layer at this β (see above): use 2 and 40.
     # (A still larger one, 3 and 80, reaches the outflow end at x = L and is not used.)
     "fig8": dict(alpha=0.025, beta=3.15, deltas=[0.65, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2], bump=2.0,
                  bump_width=40.0, check_deltas=[0.65, 0.8], check_bump=1.0, check_bump_width=20.0,
-                 bvp_deltas=[0.58, 0.6, 0.62, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0, 1.1, 1.2]),
+                 bvp_deltas=[0.58, 0.6, 0.62, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0, 1.1, 1.2],
+                 window=600.0),  # the bump (±3 widths) must fit between the top and x0
 }
 TRANSITION_CHECKS = ("resolution", "perturbation", "duration")
 TRIGGERS = ("bump", "front")
+DECISIONS = ("deceleration", "fixed")  # how a run is called uphill (`_is_uphill`)
 FRONT_TRIGGER_WIDTH = 5.0  # width of the tanh step of trigger='front' (its check: 4×)
 
 
@@ -898,10 +1589,23 @@ def _rear_edge_run(kw):
 
 
 def _is_uphill(p, delta, h0, **over):
-    """Whether a perturbation of a layer h0 at δ gives an uphill avalanche (one run)."""
+    """Whether a perturbation of a layer h0 at δ gives an uphill avalanche (one run).
+
+    decide='deceleration' (default): a `_fold_run` in a window moving with the front,
+    until it has converged (uphill) or collapsed / passed the fold's ghost (not uphill),
+    capped at t_end (a run still climbing then counts as uphill and is recorded in
+    `undecided` of `p`, if given). decide='fixed': `_rear_edge_run`, the rear edge's
+    speed over the last third of a chute of length L at t_end (counts fronts that
+    collapse after t_end as uphill: the ghost of the fold)."""
     kw = _front_kwargs(p, delta=delta, h0=h0, trigger=p.get("trigger", "bump"))
     kw.update(over)
-    return _rear_edge_run(kw)["kind"] == "uphill"
+    if p.get("decide", "fixed") == "fixed":
+        return _rear_edge_run(kw)["kind"] == "uphill"
+    kw.update(window=p["window"], t_max=kw["t_end"], accel_tol=p["accel_tol"])
+    r = _fold_run(kw)
+    if r["kind"] == "undetermined" and isinstance(p.get("undecided"), list):
+        p["undecided"].append((float(delta), float(h0)))
+    return r["kind"] != "not-uphill"
 
 
 def _transition_point(point):
@@ -915,6 +1619,7 @@ def _transition_point(point):
     (no uphill run below 0.98 h_c; the line lies in [0.98, 1] h_c), 'uphill-at-lower-limit'
     or 'no-uphill-below-upper-limit' (both give NaN)."""
     p, d, *rest = point
+    p = dict(p, undecided=[])  # runs not decided by t_end (decide='deceleration')
     over = dict(rest[0]) if rest else {}
     guess = rest[1] if len(rest) > 1 else None
     iv = transition_thickness(d, "infinite-viscosity")
@@ -958,8 +1663,10 @@ def _transition_point(point):
             hi = mid
         else:
             lo = mid
+    und = [h for _, h in p["undecided"]]
     return dict(res, h=0.5 * (lo + hi), error=0.5 * (hi - lo), lo=lo, hi=hi,
-                status="bracketed", n_runs=len(runs))
+                status="bracketed", n_runs=len(runs), undecided=und,
+                hi_undecided=hi in und)
 
 
 def _front_existence(p, deltas):
@@ -1010,6 +1717,8 @@ def _resolve_transition(p):
     q["bvp_deltas"] = [float(d) for d in q["bvp_deltas"]]
     if q["trigger"] not in TRIGGERS:
         raise ParameterError(f"unknown trigger {q['trigger']!r}; allowed: {', '.join(TRIGGERS)}")
+    if q["decide"] not in DECISIONS:
+        raise ParameterError(f"unknown decide={q['decide']!r}; allowed: {', '.join(DECISIONS)}")
     for d in q["deltas"] + q["check_deltas"] + q["bvp_deltas"]:
         check_range("deltas", d, 0.56, 1.99)  # Eq. (int6) has a root for δ > ½ (NOTES 7)
     checks = [c for c in str(q["checks"]).replace(" ", "").split("+") if c]
@@ -1024,17 +1733,47 @@ def _resolve_transition(p):
 _TL_DEFAULTS = dict(preset="stab", deltas=[], alpha=None, beta=None, alpha_bar=0.0,
                     bump=None, bump_width=None, check_bump=None, check_bump_width=None,
                     bisect=12, h_tol=0.005, check_h_tol=0.001, step=1.1,
-                    h_max_factor=4.0, v_min=0.1, L=1000.0, dx=0.5, dt=0.01, t_end=400.0,
+                    h_max_factor=4.0, v_min=0.1, L=1000.0, dx=0.5, dt=0.01, t_end=5000.0,
                     x0=750.0, level=0.1, check_deltas=[],
-                    checks="resolution+perturbation+duration", workers=0, scheduler="",
-                    trigger="bump", bvp=1, bvp_deltas=[])
-_TL_QUICK = dict(deltas=[1.0, 1.1], h_tol=0.02, check_h_tol=0.005, dx=1.0, dt=0.02,
-                 t_end=250.0, L=700.0, x0=525.0, checks="resolution", bvp_deltas=[1.0, 1.1])
+                    checks="resolution+perturbation", workers=0, scheduler="",
+                    trigger="bump", bvp=1, bvp_deltas=[], decide="deceleration",
+                    window=None, accel_tol=1e-6, alpha0_check=1)
+_TL_QUICK = dict(deltas=[1.0, 1.1], h_tol=0.005, check_h_tol=0.002, dx=1.0, dt=0.02,
+                 t_end=4000.0, L=700.0, x0=525.0, checks="resolution", bvp_deltas=[1.0, 1.1])
+_TL_LIMITS = dict(
+    deltas=Limit(0.56, 1.99, why="Eq. (int6) has a root for δ > ½ (NOTES 7); c(δ) > 0"),
+    check_deltas=Limit(0.56, 1.99), bvp_deltas=Limit(0.56, 1.99),
+    alpha=Limit(0.0, 10.0, low_inclusive=False), beta=Limit(0.0, 100.0),
+    alpha_bar=Limit(0.0, 10.0), bump=Limit(0.0, 10.0, low_inclusive=False),
+    bump_width=Limit(0.5, 100.0), check_bump=Limit(0.0, 10.0, low_inclusive=False),
+    check_bump_width=Limit(0.5, 100.0), bisect=Limit(1, 100, integer=True),
+    h_tol=Limit(1e-4, 0.5), check_h_tol=Limit(1e-4, 0.5), step=Limit(1.01, 2.0),
+    h_max_factor=Limit(1.0, 20.0), v_min=Limit(0.0, 10.0, low_inclusive=False),
+    L=Limit(50.0, 1e5), dx=Limit(0.05, 4.0, why="the resolution check runs at dx/2"),
+    dt=Limit(0.0, 1.0, low_inclusive=False, why="also ≤ 0.9 dx²/2 (capped there)"),
+    t_end=Limit(4 * FOLD_WINDOW, 1e6, why="decide='deceleration' needs ≥ 3 windows of 100"),
+    x0=Limit(0.0, 1e5), level=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
+    workers=Limit(0, 64, integer=True), bvp=Limit(0, 1, integer=True),
+    window=Limit(100.0, 1e5), accel_tol=Limit(0.0, 1e-3, low_inclusive=False),
+    alpha0_check=Limit(0, 1, integer=True))
+
+
+def _tl_coverage(preset_deltas, **extra):
+    """Coverage points of the transition line: one δ each, against the BVP existence
+    limit (the α → 0 check, an understood disagreement, is off), bisected finely so that
+    the estimate is the resolution error, not the bracket."""
+    return [CoveragePoint(dict(deltas=[d], check_deltas=[d], bvp_deltas=[d], alpha0_check=0,
+                               h_tol=0.001, check_h_tol=0.001, workers=1, **extra), quick=True,
+                          slow=True, label=f"delta={d:g}" + "".join(f",{k}={v}" for k, v
+                                                                   in extra.items()))
+            for d in preset_deltas]
 
 
 @scene("transition-line-fig8", "Fig. 8: triangular/uphill boundary for β=3.15, α=0.025 (= transition-line preset=fig8)",
        defaults=dict(_TL_DEFAULTS, preset="fig8"),
        quick=dict(_TL_QUICK, deltas=[0.8, 1.0], check_deltas=[0.8], bvp_deltas=[0.8, 1.0]),
+       limits=_TL_LIMITS,
+       coverage=_tl_coverage([0.9, 1.0, 1.2], trigger="front"),
        figure="Fig. 8",
        caption="Comparison of theoretical and experimental phase diagrams; dot-dashed: the "
                "boundary between triangular and uphill avalanches for β=3.15, α=0.025 (μ=0.2); "
@@ -1042,7 +1781,8 @@ _TL_QUICK = dict(deltas=[1.0, 1.1], h_tol=0.02, check_h_tol=0.005, dx=1.0, dt=0.
        paper="the finite-α line (β=3.15, α=0.025) lies close above the dotted α→0 line "
              "(Eq. int6) over the experimental range (no numbers in the text).")
 @scene("transition-line", "triangular/uphill boundary h(δ) from 1D A–h runs vs the α→0 lines (Eqs. int6, hd)",
-       defaults=_TL_DEFAULTS, quick=_TL_QUICK,
+       defaults=_TL_DEFAULTS, quick=_TL_QUICK, limits=_TL_LIMITS,
+       coverage=_tl_coverage([1.0, 1.05, 1.1]),
        figure="Figs. stab, 8",
        caption="Fig. stab dot-dashed/circles: transition line triangular→uphill from the A–h "
                "model for β=0.25, α=0.05 (μ=0.4); Fig. 8: the same for β=3.15, α=0.025 beside "
@@ -1080,7 +1820,7 @@ def transition_line(p, ctx):
                              dict(front_width=4 * FRONT_TRIGGER_WIDTH)),
             "duration": dict(t_end=1.5 * p["t_end"])}
     t1 = time.perf_counter()
-    checks = {c: [] for c in p["checks"]}
+    sens = {c: [] for c in p["checks"]}
     rel2_at = {}
     if p["checks"]:
         pc = dict(p, h_tol=p["check_h_tol"])
@@ -1094,26 +1834,32 @@ def transition_line(p, ctx):
             rel2_at[dc] = 0.0
             for c, r in zip(names[1:], chk[1:]):
                 diff = abs(r["h"] - ref["h"])
-                checks[c].append(dict(delta=dc, change=over[c], h=ref["h"], h_error=ref["error"],
-                                      h_changed=r["h"], h_changed_error=r["error"],
-                                      difference=diff, relative_difference=diff / ref["h"],
-                                      status=r["status"]))
-                # the resolution check's change is half the error at dx (first order)
-                scale = 2 ** UPWIND_ORDER / (2 ** UPWIND_ORDER - 1) if c == "resolution" else 1
-                rel2_at[dc] += (scale * diff / ref["h"]) ** 2
+                sens[c].append(dict(delta=dc, change=over[c], h=ref["h"], h_error=ref["error"],
+                                    h_changed=r["h"], h_changed_error=r["error"],
+                                    difference=diff, relative_difference=diff / ref["h"],
+                                    bracket_status=r["status"]))
+                # the resolution change dx → dx/2 is the Richardson estimate's |Δ|: the error
+                # at dx is |Δ|·2^p/(2^p − 1) (p = FRONT_FOLD_ORDER, measured), × the safety;
+                # |Δ| is known only to the two bisection half-widths: the largest one counts
+                if c == "resolution":
+                    k = 2.0**FRONT_FOLD_ORDER
+                    scale = RICHARDSON_SAFETY * k / (k - 1.0)
+                    diff_max = diff + ref["error"] + r["error"]
+                else:
+                    scale, diff_max = 1.0, diff
+                rel2_at[dc] += (scale * diff_max / ref["h"]) ** 2
     wall_checks = time.perf_counter() - t1
     # total error of each point: bisection half-width and the relative changes of the
-    # checks at the nearest of check_deltas (scaled to h; the resolution change ×2, first
-    # order), added in quadrature
+    # checks at the nearest of check_deltas (scaled to h; the resolution change by the
+    # Richardson factor), added in quadrature
     h_tot = []
     for d, h, e in zip(deltas, h_fin, h_fin_err):
         rel2 = rel2_at[min(rel2_at, key=lambda c: abs(c - d))] if rel2_at else 0.0
         h_tot.append(math.sqrt(e * e + rel2 * h * h))
     fe, fe_keys = _front_existence(p, deltas)
-    path = ctx.figure_path("transition_line.png")
-    if path is not None:
-        plt = _plt()
-        fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    verdicts = _transition_verdicts(p, deltas, res, h_fin, h_tot, fe_keys, bool(rel2_at))
+
+    def draw(fig, ax):
         if fe is not None:
             ax.plot(fe["delta"], fe["h"], "s-", ms=3, lw=1, color="C5",
                     label="front existence limit (BVP)")
@@ -1135,18 +1881,89 @@ def transition_line(p, ctx):
         ax.set_ylabel("h")
         ax.legend(fontsize=8)
         ax.set_title(f"triangular/uphill transition, β={p['beta']:g}, α={p['alpha']:g}")
-        _save(fig, path, 120)
-    errs = h_tot + [c["difference"] for cs in checks.values() for c in cs]
-    return {**fe_keys, "delta": deltas, "h_finite_alpha": h_fin, "h_finite_alpha_error": h_fin_err,
-            "h_finite_alpha_total_error": h_tot,
-            "h_infinite_viscosity": [r["h_infinite_viscosity"] for r in res],
-            "h_single_mode": [r["h_single_mode"] for r in res],
-            "h_c": [r["h_c"] for r in res], "status": [r["status"] for r in res],
-            "n_runs": [r["n_runs"] for r in res], "checks": checks,
-            "alpha": p["alpha"], "beta": p["beta"], "bump": p["bump"],
-            "bump_width": p["bump_width"],
-            "wall_time_line_s": wall_main, "wall_time_checks_s": wall_checks,
-            "error_estimate": _max_finite(errs),
-            "error_estimate_of": "h_finite_alpha: max of h_finite_alpha_total_error (bisection "
-                                 "half-width ⊕ relative changes under the checks at "
-                                 "the nearest of check_deltas: dx/2 and dt/2 (×2, first order), other perturbation, 1.5× t_end)"}
+
+    ctx.save_figure("transition_line.png", draw, figsize=(5.5, 4.5))
+    errs = h_tot + [c["difference"] for cs in sens.values() for c in cs]
+    out = {**fe_keys, "delta": deltas, "h_finite_alpha": h_fin,
+           "h_finite_alpha_error": h_fin_err, "h_finite_alpha_total_error": h_tot,
+           "h_infinite_viscosity": [r["h_infinite_viscosity"] for r in res],
+           "h_single_mode": [r["h_single_mode"] for r in res],
+           "h_c": [r["h_c"] for r in res], "bracket_status": [r["status"] for r in res],
+           "n_runs": [r["n_runs"] for r in res],
+           "undecided_runs": [len(r.get("undecided", [])) for r in res],
+           "sensitivity": sens, "alpha": p["alpha"], "beta": p["beta"], "bump": p["bump"],
+           "bump_width": p["bump_width"], "trigger": p["trigger"], "decide": p["decide"],
+           "wall_time_line_s": wall_main, "wall_time_checks_s": wall_checks,
+           "error_estimate": _max_finite(errs),
+           "error_estimate_of": "h_finite_alpha: max of h_finite_alpha_total_error (bisection "
+                                "half-width ⊕ relative changes under the checks at the nearest "
+                                "of check_deltas: dx/2 and dt/2 (Richardson factor, measured "
+                                "order), other perturbation, 1.5× t_end)"}
+    attach_checks(out, *verdicts)
+    return out
+
+
+def _transition_verdicts(p, deltas, res, h_fin, h_tot, fe_keys, have_checks):
+    """The verdicts of the transition line at each δ: against the existence limit of the
+    uphill front (the travelling-wave BVP; the sharp line of the continuum model) and,
+    with alpha0_check, against the α → 0 line Eq. (int6) (an understood disagreement at
+    finite α: its explanation gives the numbers)."""
+    out = []
+    hb = fe_keys.get("h_front_existence", [])
+    hbe = fe_keys.get("h_front_existence_error", [])
+    src = "theory.travelling_front.uphill_front_existence_line (BVP fold at fixed δ)"
+    for k, (d, r) in enumerate(zip(deltas, res)):
+        why = ""
+        if r["status"] != "bracketed":
+            why = f"the runs' line at δ={d:g} is {r['status']}"
+        elif not have_checks:
+            why = "no resolution check (checks='' ): the error estimate is the bisection only"
+        elif r.get("hi_undecided"):
+            why = (f"the run at the upper bracket h={r['hi']:.5g} was not decided by "
+                   f"t_end={p['t_end']:g}")
+        name = f"h_finite_alpha[delta={d:g}]"
+        ref = hb[k] if k < len(hb) else math.nan
+        rec = check(name, h_fin[k], ref, h_tot[k],
+                    reference_error=hbe[k] if k < len(hbe) and math.isfinite(hbe[k]) else 0.0,
+                    source=src, reason=why or ("" if math.isfinite(ref) else
+                                               "no BVP existence limit at this δ"))
+        if rec["status"] == "disagrees" and h_fin[k] > ref:
+            if p["trigger"] == "bump":
+                rec["explanation"] = (
+                    f"the bump ({p['bump']:g}, width {p['bump_width']:g}) line is a "
+                    f"nucleation threshold, a different quantity from the existence limit: "
+                    f"between the two, fronts exist and climb (started from a front, "
+                    f"trigger='front', runs climb down to the limit: δ=1.0 3.916, 3.940, "
+                    f"3.951 at dx=1, 0.5, 0.25 → 3.963 vs the BVP 3.960 at β=3.15, "
+                    f"α=0.025), but this bump does not start one (at δ=0.8 the bump line is "
+                    f"5.726 at dx=0.5 vs the limit 5.492: +4.3 %, growing as dx → 0); "
+                    f"notes/shallow-chute.md")
+            elif d <= 0.85:
+                rec["explanation"] = (
+                    "at δ ≲ 0.8 the fronts just above the fold are unstable: the limit of "
+                    "stable fronts lies above the existence limit (δ=0.8: 5.431, 5.480, "
+                    "5.505 at dx=1, 0.5, 0.25 → 5.53, +0.7 % above the BVP 5.492; "
+                    "+1.1…1.4 % at δ ≤ 0.7); notes/shallow-chute.md")
+        out.append(rec)
+        if int(p["alpha0_check"]):
+            iv = r["h_infinite_viscosity"]
+            a = float(p["alpha"])
+            bvp_here = (f"the exact existence limit of the continuum model at this α (BVP) "
+                        f"is {ref:.4g}, {100 * (ref / iv - 1):.1f} % above Eq. int6"
+                        if math.isfinite(ref) else "")
+            out.append(check(
+                f"h_finite_alpha_vs_alpha0[delta={d:g}]", h_fin[k], iv, h_tot[k],
+                source="theory.chute.transition_thickness (Eq. int6, α → 0)",
+                reason="" if r["status"] == "bracketed" else why,
+                explanation=(
+                    f"α={a:g} is not α → 0: the runs' line is {h_fin[k]:.4g}, "
+                    f"{100 * (h_fin[k] / iv - 1):.1f} % above Eq. int6 ({iv:.4g}); "
+                    f"{bvp_here}{'; ' if bvp_here else ''}the line approaches α → 0 as √α "
+                    f"(App. C: the velocity gap is O(√α)): at δ=1, β=3.15 the runs give "
+                    f"h − h_hd = 0.18, 0.29, 0.61 at α = 0.0025, 0.00625, 0.025 (≈ 3.6–3.8 √α; "
+                    f"their √α extrapolation 3.396 ± 0.034 is Eq. hd, 3.3997), while "
+                    f"resolution (dx 0.5 → 0.25: +0.3 %), run length (t_end 400 → 600, or "
+                    f"until decided: ≤ 0.1 %) and trigger (bump vs front: 1.8 %) move it by "
+                    f"≤ 2 %; notes/shallow-chute.md")))
+    return out
+

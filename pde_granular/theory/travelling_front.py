@@ -54,8 +54,11 @@ def h_behind(A, h0, q):
     h0 (the left side is increasing and convex in h for A >= 0: one root, monotone)."""
     A = np.asarray(A, float)
     h = np.full_like(A, float(h0))
-    for _ in range(60):
-        h = h - (h - h0 + q * h**3 * A) / (1.0 + 3.0 * q * h**2 * A)
+    for _ in range(60):  # converged in ≤ 10 steps; a fixed 60 was 80 % of a BVP's time
+        step = (h - h0 + q * h**3 * A) / (1.0 + 3.0 * q * h**2 * A)
+        h = h - step
+        if not np.any(np.abs(step) > 1e-15 * np.abs(h)):
+            break
     return h
 
 
@@ -255,7 +258,8 @@ def uphill_front_existence_limit(alpha, beta, *, delta0=None, h0=None, seed=None
     refined twice (×1/5).
 
     Returns a dict: value (h0 or δ0 at the fold), V0, value_error (the change of the last
-    refinement ⊕ the change on a 2× longer BVP domain with 2× the points), unknown,
+    refinement ⊕ the change on a 2× longer BVP domain with 2× the points), V0_error (the
+    same for V0), unknown,
     branch (V, value) of the coarse scan, fronts (its :class:`UphillFront`).
     `start` (an :class:`UphillFront`, e.g. the fold of a nearby δ0 or h0) replaces the
     seed: the first front is then the one at start's speed, continued from its profile.
@@ -335,18 +339,23 @@ def uphill_front_existence_limit(alpha, beta, *, delta0=None, h0=None, seed=None
     if not math.isfinite(val):
         raise ParameterError(f"the fold of the branch of uphill fronts near V={Vs[i]:.4g} "
                              f"could not be refined (alpha={alpha:g}, beta={beta:g})")
-    history = [val]
+    history, v_history = [val], [V0]
     for h_v in (dv / 5, dv / 25):
         V0n, valn, f0n = refine(V0, h_v, f0)
         if not math.isfinite(valn):
             break
         V0, val, f0 = V0n, valn, f0n
         history.append(val)
+        v_history.append(V0)
     # the BVP's own discretisation: the same fold on a 2× longer domain with 2× the points
-    _, val2, _ = refine(V0, dv / 25, f0, X=2 * X, n=2 * n)
+    V02, val2, _ = refine(V0, dv / 25, f0, X=2 * X, n=2 * n)
     err_ref = abs(history[-1] - history[-2]) if len(history) > 1 else math.nan
     err_dom = abs(val2 - val) if math.isfinite(val2) else math.nan
+    # the fold speed: a parabola's vertex is less sharp in V than its value in the unknown
+    v_ref = abs(v_history[-1] - v_history[-2]) if len(v_history) > 1 else math.nan
+    v_dom = abs(V02 - V0) if math.isfinite(V02) else math.nan
     return {"value": val, "V0": V0, "value_error": math.hypot(err_ref, err_dom),
+            "V0_error": math.hypot(v_ref, v_dom),
             "refinement_change": err_ref, "domain_change": err_dom, "unknown": key,
             "branch": (np.array(Vs), vals), "fronts": fronts, "fold_front": f0}
 
