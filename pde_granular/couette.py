@@ -38,7 +38,11 @@ def _u_rate(u, S, S0, eta, dz, out):
     for i in range(n):
         left = u[i - 1] if i > 0 else -u[0]
         right = u[i + 1] if i < n - 1 else u[n - 1]
-        out[i] = (left - 2.0 * u[i] + right) * inv + op_reaction_deficit(u[i], delta) + eta * (1.0 - u[i])
+        out[i] = (
+            (left - 2.0 * u[i] + right) * inv
+            + op_reaction_deficit(u[i], delta)
+            + eta * (1.0 - u[i])
+        )
 
 
 @numba.njit(cache=True)
@@ -150,8 +154,10 @@ class CouettePDE(ODECoupledPDE):
 
     @property
     def expression(self) -> str:
-        return (f"d_t u = laplace(u) - u*(1-u)*(1-u - S**2 + {self.S0:g}**2) + {self.eta:g}*(1-u); "
-                f"d_t S = {self.Gamma:g}*({self.W:g} - S*integral(u));  u = 1 - rho")
+        return (
+            f"d_t u = laplace(u) - u*(1-u)*(1-u - S**2 + {self.S0:g}**2) + {self.eta:g}*(1-u); "
+            f"d_t S = {self.Gamma:g}*({self.W:g} - S*integral(u));  u = 1 - rho"
+        )
 
     # ------------------------------------------------------------------ grid & state
     @staticmethod
@@ -176,7 +182,8 @@ class CouettePDE(ODECoupledPDE):
             raise ParameterError(
                 f"L={L:g} is too short for W={self.W:g}, S0={self.S0:g}: the stationary "
                 f"fluidized layer needs L >= {need:.4g} (1-rho < {tol:g} at z=-L); "
-                f"use e.g. L={math.ceil(self.required_length()):d}")
+                f"use e.g. L={math.ceil(self.required_length()):d}"
+            )
 
     def check_dt(self, dt: float, grid, solver: str = "euler") -> float:
         """Explicit stability: dt <= dz²/2 for the fixed-step explicit solvers."""
@@ -185,12 +192,14 @@ class CouettePDE(ODECoupledPDE):
         if solver in ("euler", "runge-kutta", "rk", "explicit", "adams-bashforth"):
             lim = dz * dz / 2.0
             if dt > lim:
-                raise ParameterError(f"dt={dt:g} exceeds the explicit diffusion limit dz^2/2="
-                                     f"{lim:g} (dz={dz:g})")
+                raise ParameterError(
+                    f"dt={dt:g} exceeds the explicit diffusion limit dz^2/2={lim:g} (dz={dz:g})"
+                )
         return dt
 
-    def make_initial_state(self, grid, *, kind: str = "solid", S: float | None = None,
-                           seed: float = 1e-3):
+    def make_initial_state(
+        self, grid, *, kind: str = "solid", S: float | None = None, seed: float = 1e-3
+    ):
         """Initial state on `grid`.
 
         kind="solid": 1−ρ = seed·exp(z) (a solid layer with a small fluidized seed at
@@ -212,10 +221,12 @@ class CouettePDE(ODECoupledPDE):
             S = S_st if S is None else S
         else:
             raise ParameterError(f"kind={kind!r} must be 'solid' or 'stationary'")
-        return self.make_state(grid, [self._from_u(u)], {"S": check_positive("S", S, allow_zero=True)})
+        return self.make_state(
+            grid, [self._from_u(u)], {"S": check_positive("S", S, allow_zero=True)}
+        )
 
     # ------------------------------------------------------------------ linear stability
-    def _u_model(self) -> "CouettePDE":
+    def _u_model(self) -> CouettePDE:
         return CouettePDE(W=self.W, S0=self.S0, Gamma=self.Gamma, eta=self.eta)
 
     def sliding_state(self, grid, *, tol: float = 1e-12, maxiter: int = 40):
@@ -244,8 +255,11 @@ class CouettePDE(ODECoupledPDE):
                     break
                 y = y + dy
                 if np.abs(dy).max() <= tol * (1.0 + np.abs(y).max()):
-                    ok = bool(np.abs(f(0.0, y)).max() < 1e-8 and y[:n].min() >= -1e-12
-                              and y[:n].max() <= 1 + 1e-12)
+                    ok = bool(
+                        np.abs(f(0.0, y)).max() < 1e-8
+                        and y[:n].min() >= -1e-12
+                        and y[:n].max() <= 1 + 1e-12
+                    )
                     break
         return y[:n], float(y[n]), ok
 
@@ -265,8 +279,7 @@ class CouettePDE(ODECoupledPDE):
 
             # shift-invert about 0: the slow modes (the coupled front/stress mode) lie
             # closest to 0; the diffusive modes of the solid have Re λ ≤ −(1−δ)
-            lam = eigs(Jm.tocsc(), k=min(max(k, 6), size - 2), sigma=0.0,
-                       return_eigenvectors=False)
+            lam = eigs(Jm.tocsc(), k=min(max(k, 6), size - 2), sigma=0.0, return_eigenvectors=False)
         lam = lam[np.argsort(-lam.real)]
         return lam[:k]
 
@@ -404,8 +417,14 @@ class CouettePDE(ODECoupledPDE):
         d[-1] += inv
         d -= (1.0 - 2.0 * u) * (1.0 - u - delta) - u * (1.0 - u) + self.eta
         off = np.full(u.size - 1, inv)
-        return (d, off, off, 2.0 * S * u * (1.0 - u), np.full(u.size, -self.Gamma * S * dz),
-                [-self.Gamma * u.sum() * dz])
+        return (
+            d,
+            off,
+            off,
+            2.0 * S * u * (1.0 - u),
+            np.full(u.size, -self.Gamma * S * dz),
+            [-self.Gamma * u.sum() * dz],
+        )
 
     def jac_sparsity(self, state):
         """Structural nonzeros of the Jacobian (for SciPy's finite-difference Jacobian):
@@ -473,9 +492,11 @@ class CouetteLogPDE(CouettePDE):
 
     @property
     def expression(self) -> str:
-        return ("d_t w = exp(-w)*laplace(exp(w)) - (1-exp(w))*(1-exp(w) - S**2 + "
-                f"{self.S0:g}**2) + {self.eta:g}*(exp(-w)-1); d_t S = {self.Gamma:g}*"
-                f"({self.W:g} - S*integral(exp(w)));  w = ln(1 - rho)")
+        return (
+            "d_t w = exp(-w)*laplace(exp(w)) - (1-exp(w))*(1-exp(w) - S**2 + "
+            f"{self.S0:g}**2) + {self.eta:g}*(exp(-w)-1); d_t S = {self.Gamma:g}*"
+            f"({self.W:g} - S*integral(exp(w)));  w = ln(1 - rho)"
+        )
 
     def _u(self, state) -> np.ndarray:
         return np.exp(state[0].data)
@@ -498,8 +519,14 @@ class CouetteLogPDE(CouettePDE):
     def field_rates(self, fields, scalars, t):
         w = fields[0].data
         out = np.empty_like(w)
-        _w_rate(np.ascontiguousarray(w), scalars["S"], self.S0, self.eta,
-                float(fields[0].grid.discretization[0]), out)
+        _w_rate(
+            np.ascontiguousarray(w),
+            scalars["S"],
+            self.S0,
+            self.eta,
+            float(fields[0].grid.discretization[0]),
+            out,
+        )
         return [out]
 
     def scalar_rates(self, fields, scalars, t):
@@ -522,8 +549,14 @@ class CouetteLogPDE(CouettePDE):
         d += u * (2.0 - 2.0 * u - delta)
         if self.eta > 0:
             d -= self.eta * np.exp(np.minimum(-w, 700.0))
-        return (d, lo, up, 2.0 * S * (1.0 - u), -self.Gamma * S * u * dz,
-                [-self.Gamma * u.sum() * dz])
+        return (
+            d,
+            lo,
+            up,
+            2.0 * S * (1.0 - u),
+            -self.Gamma * S * u * dz,
+            [-self.Gamma * u.sum() * dz],
+        )
 
     def make_jacobian(self, state):  # pragma: no cover - only the reduced form is provided
         raise NotImplementedError("CouetteLogPDE provides make_reduced_jacobian only")

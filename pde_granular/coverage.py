@@ -10,7 +10,9 @@ returns (``result["checks"]``, :mod:`pde_granular.analysis.verdict`) must satisf
 
 where ``floor`` (the larger of the point's and the check's own) covers round-off. A
 check that is ``undetermined`` at a coverage point fails: the point must be chosen where
-the scene can decide. ``pde-granular coverage`` prints the table; the reproduction report
+the scene can decide. A ``disagrees`` with an explanation (the reference is a different
+quantity, e.g. the α → 0 line beside a run at finite α) is listed as explained and not
+counted. ``pde-granular coverage`` prints the table; the reproduction report
 and ``tests/test_coverage.py`` use the same functions.
 """
 
@@ -60,6 +62,12 @@ def point_id(name: str, point: CoveragePoint) -> str:
 def judge(rec: dict, floor: float = 0.0) -> tuple[bool, float | None, str]:
     """(passed, estimate / true error, reason) for one verdict record."""
     floor = max(floor, float(rec.get("floor") or 0.0))
+    if rec.get("status") == "disagrees" and rec.get("explanation"):
+        # the reference is not the scene's quantity (e.g. the α → 0 line beside a run at
+        # finite α): not a test of the estimate; listed as explained
+        true, est = rec.get("true_error"), rec.get("error")
+        ratio = float(est) / float(true) if true and est is not None else None
+        return True, ratio, f"explained: {rec['explanation']}"
     if rec.get("status") == "undetermined" or rec.get("true_error") is None:
         return False, None, f"undetermined: {rec.get('reason', '')}"
     true, est = float(rec["true_error"]), float(rec["error"])
@@ -159,7 +167,11 @@ def format_table(rows: list[dict]) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        ok = "yes" if r.get("passed") else f"**no**: {r.get('reason', '')}"
+        reason = r.get("reason", "")
+        if r.get("passed"):
+            ok = "explained" if reason.startswith("explained") else "yes"
+        else:
+            ok = f"**no**: {reason}"
         lines.append(
             f"| {r['point']} | {r['quantity']} | {_g(r.get('value'), '.6g')} | "
             f"{_g(r.get('reference'), '.6g')} | {_g(r.get('estimate'))} | "

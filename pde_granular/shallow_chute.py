@@ -5,15 +5,21 @@ Sec. III B–D of Aranson & Tsimring, PRE 65, 061303 (2002); see :class:`Shallow
 
 from __future__ import annotations
 
-
 import numba
 import numpy as np
 from pde import CartesianGrid, FieldCollection, ScalarField
 from pde.backends import get_backend
 from pde.solvers import EulerSolver
 
-from .closures import (_C_QUAD, _PI2_4, alpha_bar_from_mu, alpha_from_mu, growth_rate,
-                       quadratic_coefficient, slope_delta)
+from .closures import (
+    _C_QUAD,
+    _PI2_4,
+    alpha_bar_from_mu,
+    alpha_from_mu,
+    growth_rate,
+    quadratic_coefficient,
+    slope_delta,
+)
 from .errors import ParameterError, check_finite, check_positive, check_range
 from .model_base import GranularPDE
 
@@ -79,8 +85,8 @@ def _padded(A, H):
 def _pad_into(A, H, PA, PH):
     """Copy (nx, ny) arrays A, h into the padded pair and fill all its ghost cells."""
     nx, ny = A.shape
-    PA[1:nx + 1, 1:ny + 1] = A
-    PH[1:nx + 1, 1:ny + 1] = H
+    PA[1 : nx + 1, 1 : ny + 1] = A
+    PH[1 : nx + 1, 1 : ny + 1] = H
     for i in range(1, nx + 1):
         PA[i, 0], PA[i, ny + 1] = PA[i, ny], PA[i, 1]
         PH[i, 0], PH[i, ny + 1] = PH[i, ny], PH[i, 1]
@@ -92,24 +98,63 @@ def _pad_into(A, H, PA, PH):
 # a single-precision step needs every constant as a float32 value (that is why the kernel
 # writes λ, c(δ) and δ out instead of calling the closures; the NumPy reference
 # `evolution_rate` uses the closures, and the tests compare the two).
-(_K_C0, _K_C1, _K_TINY, _K_INV_DX, _K_INV_DX2, _K_INV_DY2, _K_ALPHA, _K_ALPHA_BAR, _K_BETA,
- _K_DELTA0, _K_J_IN, _K_SOURCE, _K_HALF, _K_ONE, _K_TWO, _K_THREE_QUARTERS, _K_PI2_4,
- _K_C_QUAD, _K_ZERO, _K_N) = range(20)
+(
+    _K_C0,
+    _K_C1,
+    _K_TINY,
+    _K_INV_DX,
+    _K_INV_DX2,
+    _K_INV_DY2,
+    _K_ALPHA,
+    _K_ALPHA_BAR,
+    _K_BETA,
+    _K_DELTA0,
+    _K_J_IN,
+    _K_SOURCE,
+    _K_HALF,
+    _K_ONE,
+    _K_TWO,
+    _K_THREE_QUARTERS,
+    _K_PI2_4,
+    _K_C_QUAD,
+    _K_ZERO,
+    _K_N,
+) = range(20)
 
 PRECISIONS = {"double": np.float64, "single": np.float32}
 A_TINY_OF = {"double": A_TINY, "single": 1e-30}  # float32: normal numbers end at 1.2e-38
 
 
-def kernel_constants(dtype, c0, c1, tiny, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in,
-                     source):
+def kernel_constants(
+    dtype, c0, c1, tiny, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, source
+):
     """The constants vector `kc` of `_rows` in `dtype` ((c0, c1) as in `_rows`)."""
     kc = np.empty(_K_N, dtype=dtype)
     kc[[_K_C0, _K_C1, _K_TINY, _K_INV_DX, _K_INV_DX2, _K_INV_DY2]] = (
-        c0, c1, tiny, 1.0 / dx, 1.0 / dx**2, inv_dy2)
+        c0,
+        c1,
+        tiny,
+        1.0 / dx,
+        1.0 / dx**2,
+        inv_dy2,
+    )
     kc[[_K_ALPHA, _K_ALPHA_BAR, _K_BETA, _K_DELTA0, _K_J_IN, _K_SOURCE]] = (
-        alpha, alpha_bar, beta, delta0, J_in, source)
+        alpha,
+        alpha_bar,
+        beta,
+        delta0,
+        J_in,
+        source,
+    )
     kc[[_K_HALF, _K_ONE, _K_TWO, _K_THREE_QUARTERS, _K_PI2_4, _K_C_QUAD, _K_ZERO]] = (
-        0.5, 1.0, 2.0, 0.75, _PI2_4, _C_QUAD, 0.0)
+        0.5,
+        1.0,
+        2.0,
+        0.75,
+        _PI2_4,
+        _C_QUAD,
+        0.0,
+    )
     return kc
 
 
@@ -191,8 +236,8 @@ def _rates(A, H, outA, outH, kc, outflow):
     PA, PH = _padded(A, H)
     QA, QH = np.empty_like(PA), np.empty_like(PH)
     _rows(PA, PH, QA, QH, 0, nx, kc, outflow)
-    outA[:, :] = QA[1:nx + 1, 1:ny + 1]
-    outH[:, :] = QH[1:nx + 1, 1:ny + 1]
+    outA[:, :] = QA[1 : nx + 1, 1 : ny + 1]
+    outH[:, :] = QH[1 : nx + 1, 1 : ny + 1]
 
 
 @numba.njit(**_FAST)
@@ -208,8 +253,8 @@ def _euler_steps(A, H, work, steps, kc, outflow):
         _rows(work[src], work[src + 1], work[dst], work[dst + 1], 0, nx, kc, outflow)
         _fill_x_ghosts(work[dst], work[dst + 1])
         src, dst = dst, src
-    A[:, :] = work[src, 1:nx + 1, 1:ny + 1]
-    H[:, :] = work[src + 1, 1:nx + 1, 1:ny + 1]
+    A[:, :] = work[src, 1 : nx + 1, 1 : ny + 1]
+    H[:, :] = work[src + 1, 1 : nx + 1, 1 : ny + 1]
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath={"contract", "reassoc", "nsz", "arcp"})
@@ -280,10 +325,10 @@ def _block_fetch(P, work, i0, i1, m, cur):
     """The m rows on either side of block [i0, i1) from the shared pair into P[cur:cur+2]."""
     nx = work.shape[1] - 2
     lo, hi = max(1, i0 + 1 - m), min(nx + 1, i1 + 1 + m)  # padded rows
-    P[cur, lo:i0 + 1] = work[0, lo:i0 + 1]
-    P[cur + 1, lo:i0 + 1] = work[1, lo:i0 + 1]
-    P[cur, i1 + 1:hi] = work[0, i1 + 1:hi]
-    P[cur + 1, i1 + 1:hi] = work[1, i1 + 1:hi]
+    P[cur, lo : i0 + 1] = work[0, lo : i0 + 1]
+    P[cur + 1, lo : i0 + 1] = work[1, lo : i0 + 1]
+    P[cur, i1 + 1 : hi] = work[0, i1 + 1 : hi]
+    P[cur + 1, i1 + 1 : hi] = work[1, i1 + 1 : hi]
 
 
 @numba.njit(**_FAST)
@@ -304,14 +349,14 @@ def _block_round(P, work, A, H, i0, i1, m, cur, kc, outflow, last, publish):
             P[dst + 1, nx + 1] = P[dst + 1, nx]
         src, dst = dst, src
     if last:
-        A[i0:i1, :] = P[src, i0 + 1:i1 + 1, 1:ny + 1]
-        H[i0:i1, :] = P[src + 1, i0 + 1:i1 + 1, 1:ny + 1]
+        A[i0:i1, :] = P[src, i0 + 1 : i1 + 1, 1 : ny + 1]
+        H[i0:i1, :] = P[src + 1, i0 + 1 : i1 + 1, 1 : ny + 1]
     else:
         k0, k1 = min(i1, i0 + publish), max(i0, i1 - publish)
-        work[0, i0 + 1:k0 + 1] = P[src, i0 + 1:k0 + 1]
-        work[1, i0 + 1:k0 + 1] = P[src + 1, i0 + 1:k0 + 1]
-        work[0, k1 + 1:i1 + 1] = P[src, k1 + 1:i1 + 1]
-        work[1, k1 + 1:i1 + 1] = P[src + 1, k1 + 1:i1 + 1]
+        work[0, i0 + 1 : k0 + 1] = P[src, i0 + 1 : k0 + 1]
+        work[1, i0 + 1 : k0 + 1] = P[src + 1, i0 + 1 : k0 + 1]
+        work[0, k1 + 1 : i1 + 1] = P[src, k1 + 1 : i1 + 1]
+        work[1, k1 + 1 : i1 + 1] = P[src + 1, k1 + 1 : i1 + 1]
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
@@ -347,8 +392,9 @@ def _euler_steps_parallel(A, H, work, priv, steps, kc, outflow, nblocks, rounds_
                 _block_fetch(priv[b], work, bounds[b], bounds[b + 1], m, cur)
         last = done + m >= steps
         for b in numba.prange(nblocks):
-            _block_round(priv[b], work, A, H, bounds[b], bounds[b + 1], m, cur, kc, outflow,
-                         last, rounds_of)
+            _block_round(
+                priv[b], work, A, H, bounds[b], bounds[b + 1], m, cur, kc, outflow, last, rounds_of
+            )
         if m % 2 == 1:
             cur = 2 - cur
         done += m
@@ -378,8 +424,7 @@ class _FusedEulerSolver(EulerSolver):
         if dt is None or self.pde.is_sde or self.adaptive:  # pragma: no cover - guarded
             return super().make_stepper(state, dt)
         dt = float(dt)
-        self.info.update(dt=dt, steps=0, dt_adaptive=False, stochastic=False,
-                         post_step_data=None)
+        self.info.update(dt=dt, steps=0, dt_adaptive=False, stochastic=False, post_step_data=None)
         self._select_backend(state)
         advance = self.pde.make_fused_euler_steps(state, dt)
 
@@ -454,10 +499,21 @@ class ShallowChutePDE(GranularPDE):
 
     field_names = ("A", "h")
 
-    def __init__(self, alpha: float | None = None, beta: float = 0.25, delta0: float = 1.0, *,
-                 alpha_bar: float | None = None, mu: float | None = None, influx: float = 0.0,
-                 outflow: bool = True, source: float = 0.0, fused: bool = True,
-                 threads: int | str = "auto", precision: str = "double"):
+    def __init__(
+        self,
+        alpha: float | None = None,
+        beta: float = 0.25,
+        delta0: float = 1.0,
+        *,
+        alpha_bar: float | None = None,
+        mu: float | None = None,
+        influx: float = 0.0,
+        outflow: bool = True,
+        source: float = 0.0,
+        fused: bool = True,
+        threads: int | str = "auto",
+        precision: str = "double",
+    ):
         super().__init__()
         if mu is not None:
             if alpha is not None:
@@ -472,8 +528,9 @@ class ShallowChutePDE(GranularPDE):
             alpha_bar_v = 0.0 if alpha_bar is None else alpha_bar
         self.alpha = check_positive("alpha", alpha_v, why="α = 0.12 μ > 0 of Eq. (conser)")
         self.alpha_bar = check_positive("alpha_bar", alpha_bar_v, allow_zero=True)
-        self.beta = check_positive("beta", beta, allow_zero=True,
-                                   why="β = 1/(φ1−φ0) >= 0 of Eq. (beta)")
+        self.beta = check_positive(
+            "beta", beta, allow_zero=True, why="β = 1/(φ1−φ0) >= 0 of Eq. (beta)"
+        )
         self.delta0 = check_range("delta0", delta0, -10.0, 10.0)
         self.influx = check_positive("influx", influx, allow_zero=True)
         if not isinstance(outflow, (bool, np.bool_)):
@@ -483,18 +540,30 @@ class ShallowChutePDE(GranularPDE):
         self.fused = bool(fused)
         if threads != "auto":
             if isinstance(threads, str) or check_range("threads", threads, 1, 64) != int(threads):
-                raise ParameterError(f"threads must be 'auto' or an integer in [1, 64], "
-                                     f"got {threads!r}")
+                raise ParameterError(
+                    f"threads must be 'auto' or an integer in [1, 64], got {threads!r}"
+                )
             threads = int(threads)
         self.threads = threads
         if precision not in PRECISIONS:
-            raise ParameterError(f"precision must be one of {sorted(PRECISIONS)}, "
-                                 f"got {precision!r}")
+            raise ParameterError(
+                f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}"
+            )
         self.precision = precision
         self.mu = mu
-        self._store_spec(alpha=alpha, beta=beta, delta0=delta0, alpha_bar=alpha_bar, mu=mu,
-                         influx=influx, outflow=outflow, source=source, fused=fused,
-                         threads=threads, precision=precision)
+        self._store_spec(
+            alpha=alpha,
+            beta=beta,
+            delta0=delta0,
+            alpha_bar=alpha_bar,
+            mu=mu,
+            influx=influx,
+            outflow=outflow,
+            source=source,
+            fused=fused,
+            threads=threads,
+            precision=precision,
+        )
 
     # -- description --------------------------------------------------------------------
     @property
@@ -502,14 +571,18 @@ class ShallowChutePDE(GranularPDE):
         conv = f" - {self.alpha_bar:g}*h**2*A*d_dx(A)" if self.alpha_bar else ""
         src = f" + {self.source:g}" if self.source else ""
         d = f"({self.delta0:g} - {self.beta:g}*d_dx(h))"
-        return (f"d_t(A) = (delta - 1 - pi**2/(4*h**2))*A + laplace(A) + 8*(2-delta)/(3*pi)*A**2"
-                f" - 3/4*A**3{conv}{src},  delta = {d};  "
-                f"d_t(h) = -d_dx({self.alpha:g}*h**3*A)  [influx J={self.influx:g} at x=0, "
-                f"{'free outflow' if self.outflow else 'closed'} at x=L]")
+        return (
+            f"d_t(A) = (delta - 1 - pi**2/(4*h**2))*A + laplace(A) + 8*(2-delta)/(3*pi)*A**2"
+            f" - 3/4*A**3{conv}{src},  delta = {d};  "
+            f"d_t(h) = -d_dx({self.alpha:g}*h**3*A)  [influx J={self.influx:g} at x=0, "
+            f"{'free outflow' if self.outflow else 'closed'} at x=L]"
+        )
 
     # -- grids and states -----------------------------------------------------------------
     @staticmethod
-    def make_grid(L: float, N: int, Ly: float | None = None, Ny: int | None = None) -> CartesianGrid:
+    def make_grid(
+        L: float, N: int, Ly: float | None = None, Ny: int | None = None
+    ) -> CartesianGrid:
         """1D grid [0, L] with N cells, or 2D [0, L]×[0, Ly] with N×Ny cells (y periodic)."""
         L = check_positive("L", L)
         N = int(check_range("N", N, 3, 1e8))
@@ -521,17 +594,27 @@ class ShallowChutePDE(GranularPDE):
 
     def _check_grid(self, grid) -> None:
         if not isinstance(grid, CartesianGrid) or grid.dim not in (1, 2):
-            raise ParameterError("ShallowChutePDE needs a 1D or 2D CartesianGrid "
-                                 "(use ShallowChutePDE.make_grid)")
+            raise ParameterError(
+                "ShallowChutePDE needs a 1D or 2D CartesianGrid (use ShallowChutePDE.make_grid)"
+            )
         if grid.periodic[0]:
             raise ParameterError("the downhill axis x must not be periodic")
         if grid.dim == 2 and not grid.periodic[1]:
             raise ParameterError("the cross-slope axis y must be periodic")
 
-    def initial_state(self, grid, h0: float, A0: float = 0.0, *, bump_amplitude: float = 0.0,
-                      bump_position=None, bump_width: float = 5.0,
-                      front_amplitude: float = 0.0, front_position=None,
-                      front_width: float = 5.0) -> FieldCollection:
+    def initial_state(
+        self,
+        grid,
+        h0: float,
+        A0: float = 0.0,
+        *,
+        bump_amplitude: float = 0.0,
+        bump_position=None,
+        bump_width: float = 5.0,
+        front_amplitude: float = 0.0,
+        front_position=None,
+        front_width: float = 5.0,
+    ) -> FieldCollection:
         """Uniform layer h = h0 with amplitude A0, plus an optional Gaussian bump of A
         (the paper's localized perturbation) of height `bump_amplitude` and width
         `bump_width` at `bump_position` (x or (x, y); default x = L/4, y = Ly/2), and/or
@@ -563,8 +646,9 @@ class ShallowChutePDE(GranularPDE):
             xf = x0 + 0.25 * (x1 - x0) if front_position is None else float(front_position)
             step = front_amplitude * 0.5 * (1.0 + np.tanh((coords[0] - xf) / front_width))
             A = A + np.where(step < A_TINY, 0.0, step)
-        return FieldCollection([ScalarField(grid, A, label="A"),
-                                ScalarField(grid, np.full(grid.shape, h0), label="h")])
+        return FieldCollection(
+            [ScalarField(grid, A, label="A"), ScalarField(grid, np.full(grid.shape, h0), label="h")]
+        )
 
     def check_state(self, state) -> str | None:
         h = state[1].data
@@ -578,8 +662,10 @@ class ShallowChutePDE(GranularPDE):
         if dt:
             cfl = self.cfl_number(state, dt)
             if cfl > 1.0:
-                return (f"the advective CFL number max(3αh²|A| + ᾱh²|A|)·dt/dx = {cfl:.4g} > 1 "
-                        f"(dt={dt:g}): the explicit upwind step is unstable; reduce dt")
+                return (
+                    f"the advective CFL number max(3αh²|A| + ᾱh²|A|)·dt/dx = {cfl:.4g} > 1 "
+                    f"(dt={dt:g}): the explicit upwind step is unstable; reduce dt"
+                )
         return None
 
     def cfl_number(self, state, dt: float) -> float:
@@ -609,16 +695,25 @@ class ShallowChutePDE(GranularPDE):
         self._check_grid(grid)
         dx = grid.discretization[0]
         inv_dy2 = 1.0 / grid.discretization[1] ** 2 if grid.dim == 2 else 0.0
-        return (float(dx), float(inv_dy2), self.alpha, self.alpha_bar, self.beta,
-                self.delta0, self.influx, self.outflow, self.source)
+        return (
+            float(dx),
+            float(inv_dy2),
+            self.alpha,
+            self.alpha_bar,
+            self.beta,
+            self.delta0,
+            self.influx,
+            self.outflow,
+            self.source,
+        )
 
     def _constants(self, grid, dtype, c0, c1, tiny):
         """(`kc`, outflow): the constants vector of the kernel `_rows` for this model on
         `grid` in `dtype` ((c0, c1) = (0, 1) for the rate, (1, dt) for an Euler step)."""
-        dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source = \
-            self._kernel_args(grid)
-        return kernel_constants(dtype, c0, c1, tiny, dx, inv_dy2, alpha, alpha_bar, beta,
-                                delta0, J_in, source), outflow
+        dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source = self._kernel_args(grid)
+        return kernel_constants(
+            dtype, c0, c1, tiny, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, source
+        ), outflow
 
     def evolution_rate(self, state, t: float = 0):
         """NumPy reference implementation of the same finite-volume scheme."""
@@ -634,8 +729,7 @@ class ShallowChutePDE(GranularPDE):
         lap = (Ag[2:] - 2 * A + Ag[:-2]) / dx**2
         lap = lap + (np.roll(A, -1, axis=1) - 2 * A + np.roll(A, 1, axis=1)) * inv_dy2
         delta = slope_delta(delta0, beta, (hg[2:] - hg[:-2]) / (2 * dx))
-        rate_A = (growth_rate(h, delta) * A + lap + quadratic_coefficient(delta) * A**2
-                  - 0.75 * A**3)
+        rate_A = growth_rate(h, delta) * A + lap + quadratic_coefficient(delta) * A**2 - 0.75 * A**3
         if alpha_bar:
             u = alpha_bar * h**2 * A
             back = (A - Ag[:-2]) / dx
@@ -645,13 +739,14 @@ class ShallowChutePDE(GranularPDE):
         J = alpha * h**3 * A
         inner = np.where(A[:-1] + A[1:] >= 0, J[:-1], J[1:])
         first = np.full((1, A.shape[1]), J_in)
-        last = (np.where(A[-1:] > 0, J[-1:], 0.0) if outflow else np.zeros((1, A.shape[1])))
+        last = np.where(A[-1:] > 0, J[-1:], 0.0) if outflow else np.zeros((1, A.shape[1]))
         F = np.concatenate([first, inner, last])
         rate_h = -(F[1:] - F[:-1]) / dx
         if grid.dim == 1:
             rate_A, rate_h = rate_A[:, 0], rate_h[:, 0]
-        return FieldCollection([ScalarField(grid, rate_A, label="A"),
-                                ScalarField(grid, rate_h, label="h")])
+        return FieldCollection(
+            [ScalarField(grid, rate_A, label="A"), ScalarField(grid, rate_h, label="h")]
+        )
 
     def make_evolution_rate(self, state, backend="numba"):
         """Compiled right-hand side (plain function calling the cached numba kernel; always
@@ -659,12 +754,20 @@ class ShallowChutePDE(GranularPDE):
         kc, outflow = self._constants(state.grid, np.float64, 0.0, 1.0, 0.0)
 
         if state.grid.dim == 1:  # (nx,) fields as (nx, 1) arrays (py-pde jits rhs)
+
             def rhs(state_data, t):
                 out = np.empty_like(state_data)
-                _rates(state_data[0][:, None], state_data[1][:, None], out[0][:, None],
-                       out[1][:, None], kc, outflow)
+                _rates(
+                    state_data[0][:, None],
+                    state_data[1][:, None],
+                    out[0][:, None],
+                    out[1][:, None],
+                    kc,
+                    outflow,
+                )
                 return out
         else:
+
             def rhs(state_data, t):
                 out = np.empty_like(state_data)
                 _rates(state_data[0], state_data[1], out[0], out[1], kc, outflow)
@@ -678,8 +781,9 @@ class ShallowChutePDE(GranularPDE):
         if self.threads != "auto":
             return self.threads
         backend = get_backend("numba")
-        if (backend.use_multithreading()
-                and grid.num_cells >= backend._config_parameter("multithreading_threshold")):
+        if backend.use_multithreading() and grid.num_cells >= backend._config_parameter(
+            "multithreading_threshold"
+        ):
             return max(1, numba.get_num_threads())
         return 1
 
@@ -689,8 +793,7 @@ class ShallowChutePDE(GranularPDE):
         threads if threads > 1), computed in `precision` (the state stays float64). This is
         what ``solve(..., solver="euler", dt=dt)`` runs."""
         dtype = PRECISIONS[self.precision]
-        kc, outflow = self._constants(state.grid, dtype, 1.0, float(dt),
-                                      A_TINY_OF[self.precision])
+        kc, outflow = self._constants(state.grid, dtype, 1.0, float(dt), A_TINY_OF[self.precision])
         nblocks = min(self.threads_for(state.grid), state.grid.shape[0])
 
         nx, ny = (state.grid.shape + (1,))[:2]
@@ -713,8 +816,7 @@ class ShallowChutePDE(GranularPDE):
         def advance(state_data, steps):
             A, H = _as_2d(state_data)
             if nblocks > 1:
-                _euler_steps_parallel(A, H, work, priv, int(steps), kc, outflow, nblocks,
-                                      rounds_of)
+                _euler_steps_parallel(A, H, work, priv, int(steps), kc, outflow, nblocks, rounds_of)
             else:
                 _euler_steps(A, H, work, int(steps), kc, outflow)
             return state_data
@@ -726,30 +828,62 @@ class ShallowChutePDE(GranularPDE):
         """Explicit diffusion limit dx²/(2·dim) of the A equation (smallest spacing)."""
         return float(min(grid.discretization) ** 2 / (2 * grid.dim))
 
-    def solve(self, state, t_range, dt=None, tracker="auto", *, backend="auto",
-              solver="euler", ret_info=False, **kwargs):
+    def solve(
+        self,
+        state,
+        t_range,
+        dt=None,
+        tracker="auto",
+        *,
+        backend="auto",
+        solver="euler",
+        ret_info=False,
+        **kwargs,
+    ):
         """py-pde ``solve``; validates dt and, for ``solver="euler"`` with a fixed dt on
         the numba backend, uses the fused in-place Euler step (same scheme)."""
         self._check_grid(state.grid)
-        if dt is not None and solver in ("euler", "runge-kutta", "rk", "explicit",
-                                         "adams-bashforth", "explicit_mpi"):
+        if dt is not None and solver in (
+            "euler",
+            "runge-kutta",
+            "rk",
+            "explicit",
+            "adams-bashforth",
+            "explicit_mpi",
+        ):
             dt = check_positive("dt", dt)
             lim = self.max_stable_dt(state.grid)
             if dt > lim * (1 + 1e-12):
-                raise ParameterError(f"dt={dt:g} exceeds the explicit stability limit "
-                                     f"dx²/(2·dim)={lim:g} of the A equation")
+                raise ParameterError(
+                    f"dt={dt:g} exceeds the explicit stability limit "
+                    f"dx²/(2·dim)={lim:g} of the A equation"
+                )
         self._dt = dt if solver in ("euler", "runge-kutta", "rk", "adams-bashforth") else None
-        use_fused = (self.fused and solver == "euler" and dt is not None
-                     and not kwargs.get("adaptive", False) and backend in ("auto", "numba"))
+        use_fused = (
+            self.fused
+            and solver == "euler"
+            and dt is not None
+            and not kwargs.get("adaptive", False)
+            and backend in ("auto", "numba")
+        )
         if self.precision != "double" and not use_fused:
             raise ParameterError(
                 f"precision={self.precision!r} applies only to the fused explicit Euler step "
                 f"(solver='euler' with a fixed dt, fused=True, backend 'auto' or 'numba'); "
                 f"got solver={solver!r}, dt={dt!r}, fused={self.fused}, backend={backend!r}. "
-                f"Use precision='double' for other solvers")
+                f"Use precision='double' for other solvers"
+            )
         if use_fused:
             solver = _FusedEulerSolver
             backend = "numba"
             kwargs.setdefault("adaptive", False)
-        return super().solve(state, t_range, dt=dt, tracker=tracker, backend=backend,
-                             solver=solver, ret_info=ret_info, **kwargs)
+        return super().solve(
+            state,
+            t_range,
+            dt=dt,
+            tracker=tracker,
+            backend=backend,
+            solver=solver,
+            ret_info=ret_info,
+            **kwargs,
+        )

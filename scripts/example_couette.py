@@ -26,9 +26,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 from pde.storage import FileStorage  # noqa: E402
 
 from pde_granular import CouettePDE  # noqa: E402
+from pde_granular.analysis import classify_regime  # noqa: E402
 from pde_granular.couette import BDF_ATOL  # noqa: E402
 from pde_granular.model_base import GranularPDE  # noqa: E402
-from pde_granular.analysis import classify_regime  # noqa: E402
 from pde_granular.runner import read_attributes, simulate  # noqa: E402
 from pde_granular.theory.couette import couette_stationary_stress  # noqa: E402
 from trackers import StickSlipTracker  # noqa: E402
@@ -36,9 +36,13 @@ from trackers.stick_slip import level_crossings  # noqa: E402
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--tiny", action="store_true")
-    ap.add_argument("--outdir", "--out", dest="outdir", type=Path, default=Path("out/example_couette"))
+    ap.add_argument(
+        "--outdir", "--out", dest="outdir", type=Path, default=Path("out/example_couette")
+    )
     args = ap.parse_args(argv)
     dz, t_end = (0.5, 250.0) if args.tiny else (0.25, 1500.0)
     args.outdir.mkdir(parents=True, exist_ok=True)
@@ -46,24 +50,28 @@ def main(argv=None):
 
     # --- stick-slip at W=2 ------------------------------------------------------------
     eq = CouettePDE(W=2.0, S0=0.1, Gamma=0.01)
-    grid = eq.make_grid(eq.required_length(), dz)          # L from the decay length
-    state = eq.make_initial_state(grid, S=1.0)              # solid, stress near threshold
+    grid = eq.make_grid(eq.required_length(), dz)  # L from the decay length
+    state = eq.make_initial_state(grid, S=1.0)  # solid, stress near threshold
     tracker = StickSlipTracker.for_model(eq, interrupts=0.25)
     path = args.outdir / "couette.h5"
-    state, _ = simulate(eq, state, t_end=t_end / 2, trackers=[tracker], storage=path,
-                        store_interval=5.0, **solver)
+    state, _ = simulate(
+        eq, state, t_end=t_end / 2, trackers=[tracker], storage=path, store_interval=5.0, **solver
+    )
     # resume from the stored file: the model and S come back from the file
     eq2 = GranularPDE.from_spec(read_attributes(path)["model"])
     last = FileStorage(path, write_mode="readonly")[-1]
     print(f"stored S = {eq2.get_scalars(last)['S']:.6f} (live {eq.get_scalars(state)['S']:.6f})")
     state, _ = simulate(eq2, last, t_start=t_end / 2, t_end=t_end, trackers=[tracker], **solver)
     s = tracker.summary()
-    verdict = classify_regime(tracker.times, {"S": tracker.S, "V0": tracker.V0},
-                              periodic_label="stick-slip")
+    verdict = classify_regime(
+        tracker.times, {"S": tracker.S, "V0": tracker.V0}, periodic_label="stick-slip"
+    )
     slips = level_crossings(tracker.times, tracker.V0, 2.0)
     period = (slips[-1] - slips[-2]) if slips.size >= 2 else float("nan")
-    print(f"W=2: regime {verdict.label} ({verdict.reason}); last period {period:.3f}, "
-          f"V0 in [{s['V0_min']:.3g}, {s['V0_max']:.3g}], S in [{s['S_min']:.3f}, {s['S_max']:.3f}]")
+    print(
+        f"W=2: regime {verdict.label} ({verdict.reason}); last period {period:.3f}, "
+        f"V0 in [{s['V0_min']:.3g}, {s['V0_max']:.3g}], S in [{s['S_min']:.3f}, {s['S_max']:.3f}]"
+    )
     s["regime_verdict"] = verdict.label
     fig, ax = plt.subplots(2, 1, sharex=True, figsize=(6, 4))
     ax[0].plot(tracker.times, tracker.S)

@@ -53,8 +53,15 @@ def main(argv=None):
 
     # 4. run with guards (h <= 0, NaN, CFL) and crash-safe storage of the trajectory
     storage = SafeFileStorage(args.outdir / "example_shallow_chute.h5")
-    final, info = simulate(eq, state, t_end, dt=0.02, trackers=[up, down, outflow],
-                           storage=storage, store_interval=t_end / 10)
+    final, info = simulate(
+        eq,
+        state,
+        t_end,
+        dt=0.02,
+        trackers=[up, down, outflow],
+        storage=storage,
+        store_interval=t_end / 10,
+    )
 
     # 5. analysis: the uphill front is a travelling wave, its far field is A3 of Eq. (A_infty)
     v_up, err = up.speed(t_min=t_end / 3)
@@ -62,14 +69,16 @@ def main(argv=None):
     a_far = float(np.median(final[0].data[behind]))
     h_far = float(np.median(final[1].data[behind]))
     print(f"uphill front speed V = {-v_up:.4f} ± {err:.1e} (paper: V > V0 ≈ 0.35)")
-    print(f"behind the uphill front: h = {h_far:.4f}, A = {a_far:.4f}; the fluidized root of "
-          f"Eq. (A_infty) at that h: {uphill_front_amplitude(1.07, h_far):.4f}, at h0: "
-          f"{uphill_front_amplitude(1.07, h0):.4f} (h_far != h0 for α > 0, NOTES item 10)")
+    print(
+        f"behind the uphill front: h = {h_far:.4f}, A = {a_far:.4f}; the fluidized root of "
+        f"Eq. (A_infty) at that h: {uphill_front_amplitude(1.07, h_far):.4f}, at h0: "
+        f"{uphill_front_amplitude(1.07, h0):.4f} (h_far != h0 for α > 0, NOTES item 10)"
+    )
     print(f"outflux avalanches: {len(outflow.events)} events, regime {outflow.regime()}")
 
     # 6. figure: stored h profiles
     fig, ax = plt.subplots(figsize=(7, 3.5))
-    for k, (t, s) in enumerate(storage.items()):
+    for k, (_t, s) in enumerate(storage.items()):
         ax.plot(grid.axes_coords[0], s[1].data, color=plt.cm.viridis(k / 11), lw=1)
     ax.set_xlabel("x (downhill)")
     ax.set_ylabel("h")

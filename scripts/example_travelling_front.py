@@ -29,8 +29,7 @@ import numpy as np  # noqa: E402
 
 from pde_granular import ShallowChutePDE  # noqa: E402
 from pde_granular.runner import SafeFileStorage, simulate  # noqa: E402
-from pde_granular.theory import (uphill_front, uphill_front_amplitude,  # noqa: E402
-                                 uphill_front_existence_limit)
+from pde_granular.theory import uphill_front, uphill_front_amplitude, uphill_front_existence_limit  # noqa: E402
 from trackers import FrontTracker  # noqa: E402
 
 
@@ -44,31 +43,44 @@ def main(argv=None):
 
     # 1. the existence limit: the thinnest layer an uphill front climbs into
     lim = uphill_front_existence_limit(alpha, beta, delta0=delta)
-    print(f"existence limit h_fold = {lim['value']:.4f} ± {lim['value_error']:.1e}, "
-          f"V0 = {lim['V0']:.4f}")
+    print(
+        f"existence limit h_fold = {lim['value']:.4f} ± {lim['value_error']:.1e}, "
+        f"V0 = {lim['V0']:.4f}"
+    )
 
     # 2. the front in a layer 5 % thicker
     h0 = 1.05 * lim["value"]
     front = uphill_front(alpha, beta, delta, h0)
-    print(f"BVP front at h0 = {h0:.4f}: V = {front.V:.4f}, behind it A∞ = {front.A_inf:.4f}, "
-          f"h∞ = {front.h_inf:.4f}")
+    print(
+        f"BVP front at h0 = {h0:.4f}: V = {front.V:.4f}, behind it A∞ = {front.A_inf:.4f}, "
+        f"h∞ = {front.h_inf:.4f}"
+    )
 
     # 3. the simulation: 1D chute, x downhill, the layer below x0 fluidized
     L, dx, t_end = (400.0, 1.0, 100.0) if args.tiny else (1000.0, 0.25, 300.0)
     x0 = L - 150.0
     eq = ShallowChutePDE(alpha=alpha, beta=beta, delta0=delta)
     grid = ShallowChutePDE.make_grid(L, int(L / dx))
-    state = eq.initial_state(grid, h0, front_amplitude=uphill_front_amplitude(delta, h0),
-                             front_position=x0)
+    state = eq.initial_state(
+        grid, h0, front_amplitude=uphill_front_amplitude(delta, h0), front_position=x0
+    )
     rear = FrontTracker(0.1, field=0, which="first", interrupts=1.0)
     t0 = time.perf_counter()
-    final, _ = simulate(eq, state, t_end, dt=min(0.01, 0.4 * dx * dx), trackers=[rear],
-                           storage=SafeFileStorage(args.outdir / "example_travelling_front.h5"),
-                           store_interval=t_end / 10)
+    final, _ = simulate(
+        eq,
+        state,
+        t_end,
+        dt=min(0.01, 0.4 * dx * dx),
+        trackers=[rear],
+        storage=SafeFileStorage(args.outdir / "example_travelling_front.h5"),
+        store_interval=t_end / 10,
+    )
     v_sim, err = rear.speed(t_min=t_end / 2)
     v_sim = -v_sim  # x runs downhill: the rear edge moves to −x
-    print(f"simulation (dx={dx:g}): V = {v_sim:.4f} ± {err:.1e}, "
-          f"{100 * (v_sim / front.V - 1):+.1f} % against the BVP; wall {time.perf_counter() - t0:.1f} s")
+    print(
+        f"simulation (dx={dx:g}): V = {v_sim:.4f} ± {err:.1e}, "
+        f"{100 * (v_sim / front.V - 1):+.1f} % against the BVP; wall {time.perf_counter() - t0:.1f} s"
+    )
 
     # 4. profiles in the co-moving frame, both shifted so that A = 0.1 is at ξ = 0
     x = grid.axes_coords[0]

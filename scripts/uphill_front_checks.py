@@ -35,8 +35,12 @@ import numpy as np
 
 from pde_granular import ShallowChutePDE
 from pde_granular.runner import simulate
-from pde_granular.theory import (transition_thickness, uphill_front, uphill_front_amplitude,
-                                 uphill_front_existence_limit)
+from pde_granular.theory import (
+    transition_thickness,
+    uphill_front,
+    uphill_front_amplitude,
+    uphill_front_existence_limit,
+)
 from trackers import FrontTracker
 
 FIG8 = dict(alpha=0.025, beta=3.15)
@@ -48,8 +52,9 @@ def rear_edge(par, delta, h0, *, L, x0, dx, t_end, trigger="front", every=50.0):
     eq = ShallowChutePDE(**par, delta0=delta)
     grid = ShallowChutePDE.make_grid(L, int(round(L / dx)))
     if trigger == "front":
-        s = eq.initial_state(grid, h0, front_amplitude=uphill_front_amplitude(delta, h0),
-                             front_position=x0)
+        s = eq.initial_state(
+            grid, h0, front_amplitude=uphill_front_amplitude(delta, h0), front_position=x0
+        )
     else:
         s = eq.initial_state(grid, h0, bump_amplitude=1.0, bump_width=5.0, bump_position=x0)
     tr = FrontTracker(0.1, field=0, which="first", interrupts=every)
@@ -61,7 +66,7 @@ def rear_edge(par, delta, h0, *, L, x0, dx, t_end, trigger="front", every=50.0):
 def speed(tiny):
     f = uphill_front(**FIG8, delta0=0.8, h0=6.0)
     print(f"[speed] δ=0.8, h0=6: BVP V = {f.V:.4f}")
-    for dx in ((0.5, 0.25) if tiny else (0.5, 0.25, 0.125)):
+    for dx in (0.5, 0.25) if tiny else (0.5, 0.25, 0.125):
         v = rear_edge(FIG8, 0.8, 6.0, L=1000.0, x0=750.0, dx=dx, t_end=300.0)
         print(f"[speed]   dx={dx:<6g} V = {v[-1]:.4f} ({100 * (v[-1] / f.V - 1):+.2f} %)")
 
@@ -69,29 +74,32 @@ def speed(tiny):
 def ghost(tiny):
     lim = uphill_front_existence_limit(**STAB, delta0=1.05)["value"]
     h0, T = 5.57, (600.0 if tiny else 2000.0)
-    v = rear_edge(STAB, 1.05, h0, L=2000.0, x0=1750.0, dx=0.5, t_end=T, trigger="bump",
-                  every=100.0)
-    print(f"[ghost] δ=1.05, h0={h0} (BVP limit {lim:.4f}): rear-edge speed per 100 time "
-          f"units: {' '.join('nan' if not math.isfinite(a) else f'{a:.3f}' for a in v)}")
+    v = rear_edge(STAB, 1.05, h0, L=2000.0, x0=1750.0, dx=0.5, t_end=T, trigger="bump", every=100.0)
+    print(
+        f"[ghost] δ=1.05, h0={h0} (BVP limit {lim:.4f}): rear-edge speed per 100 time "
+        f"units: {' '.join('nan' if not math.isfinite(a) else f'{a:.3f}' for a in v)}"
+    )
 
 
 def int6(tiny):
     iv = transition_thickness(0.6, "infinite-viscosity")
     lim = uphill_front_existence_limit(**FIG8, delta0=0.6)["value"]
     print(f"[int6] δ=0.6: Eq. (int6) {iv:.3f}, BVP existence limit {lim:.3f}")
-    for h0 in ((9.6,) if tiny else (9.3, 9.6, 10.0)):
-        v = rear_edge(FIG8, 0.6, h0, L=2000.0, x0=1750.0, dx=0.5,
-                      t_end=200.0 if tiny else 800.0)
-        print(f"[int6]   h0={h0}: rear-edge speed per 50 time units: "
-              f"{' '.join(f'{a:.3f}' for a in v)}")
+    for h0 in (9.6,) if tiny else (9.3, 9.6, 10.0):
+        v = rear_edge(FIG8, 0.6, h0, L=2000.0, x0=1750.0, dx=0.5, t_end=200.0 if tiny else 800.0)
+        print(
+            f"[int6]   h0={h0}: rear-edge speed per 50 time units: "
+            f"{' '.join(f'{a:.3f}' for a in v)}"
+        )
 
 
 def collapse(tiny):
     lim = uphill_front_existence_limit(**FIG8, delta0=0.65)["value"]
-    v = rear_edge(FIG8, 0.65, 7.83, L=2000.0, x0=1750.0, dx=0.5 if tiny else 0.25,
-                  t_end=300.0)
-    print(f"[collapse] δ=0.65, h0=7.83 (BVP limit {lim:.4f}): rear-edge speed per 50 time "
-          f"units: {' '.join('nan' if not math.isfinite(a) else f'{a:.3f}' for a in v)}")
+    v = rear_edge(FIG8, 0.65, 7.83, L=2000.0, x0=1750.0, dx=0.5 if tiny else 0.25, t_end=300.0)
+    print(
+        f"[collapse] δ=0.65, h0=7.83 (BVP limit {lim:.4f}): rear-edge speed per 50 time "
+        f"units: {' '.join('nan' if not math.isfinite(a) else f'{a:.3f}' for a in v)}"
+    )
 
 
 def main(argv=None):
@@ -99,8 +107,7 @@ def main(argv=None):
     ap.add_argument("--tiny", action="store_true", help="fewer and shorter runs")
     ap.add_argument("--only", choices=("speed", "ghost", "int6", "collapse"))
     args = ap.parse_args(argv)
-    for name, fn in (("speed", speed), ("ghost", ghost), ("int6", int6),
-                     ("collapse", collapse)):
+    for name, fn in (("speed", speed), ("ghost", ghost), ("int6", int6), ("collapse", collapse)):
         if args.only in (None, name):
             t0 = time.perf_counter()
             fn(args.tiny)

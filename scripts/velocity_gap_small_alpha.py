@@ -56,13 +56,12 @@ from pde.trackers.base import FinishedSimulation  # noqa: E402
 from pde_granular import ShallowChutePDE  # noqa: E402
 from pde_granular.runner import simulate  # noqa: E402
 from pde_granular.theory.chute import velocity_gap_small_alpha  # noqa: E402
-from pde_granular.theory.travelling_front import (alpha0_front_speed, far_field,  # noqa: E402
-                                                  front_problem)
+from pde_granular.theory.travelling_front import alpha0_front_speed, far_field, front_problem  # noqa: E402
 from trackers import FrontTracker  # noqa: E402
 from trackers.front import fit_speed  # noqa: E402
 
-
 # --- theory ---------------------------------------------------------------------------
+
 
 def app_c(alpha, beta, h0, delta=None):
     """App. C prediction (no validity check: the study goes beyond it on purpose)."""
@@ -84,6 +83,7 @@ def v4_with_c0(alpha, beta, h0, delta):
 # pde_granular.theory.travelling_front; here it is solved for the unknown δ0 at given V and
 # h0. Parametrized by V the branch δ0(V) is regular through the fold, whose minimum is
 # (V0, δ_thr) of the continuum model: the exact values App. C approximates.
+
 
 def _tw_problem(alpha, beta, h0, V, a_left):
     """rhs, bc (unknown p = δ0) and A∞(δ0) of the travelling-front BVP at speed V: the
@@ -123,12 +123,12 @@ def tw_branch(alpha, beta, h0, speeds, *, X=300.0, n=3000, a_left=1e-5, tol=1e-8
         first.sol = None
         for a_k in [alpha * 10.0 ** (-e / 2) for e in range(4, -1, -1)]:
             if first.sol is None:
-                th = app_c(a_k, beta, h0)
                 d0 = _guess_delta(a_k, beta, h0, V)
                 A3 = _tw_problem(a_k, beta, h0, V, a_left)[2](d0)
                 k = math.sqrt(3.0 / 8.0) * A3 / 2
-                y = np.vstack([A3 / 2 * (1 + np.tanh(k * (x - 60))),
-                               A3 / 2 * k / np.cosh(k * (x - 60)) ** 2])
+                y = np.vstack(
+                    [A3 / 2 * (1 + np.tanh(k * (x - 60))), A3 / 2 * k / np.cosh(k * (x - 60)) ** 2]
+                )
                 p = [d0]
             else:
                 y, p = first.sol.sol(x), first.sol.p
@@ -161,10 +161,10 @@ def tw_fold(alpha, beta, h0, **kw):
         if not np.isfinite(ds).any():
             return math.nan, math.nan
         i = int(np.nanargmin(ds))
-        if i in (0, m - 1) or not np.isfinite(ds[max(i - 2, 0):i + 3]).all():
+        if i in (0, m - 1) or not np.isfinite(ds[max(i - 2, 0) : i + 3]).all():
             return math.nan, math.nan  # no interior minimum found: fold not resolved
         i = min(max(i, 2), m - 3)
-        c2, c1, c0 = np.polyfit(Vs[i - 2:i + 3], ds[i - 2:i + 3], 2)
+        c2, c1, c0 = np.polyfit(Vs[i - 2 : i + 3], ds[i - 2 : i + 3], 2)
         v0 = -c1 / (2 * c2)
         step = Vs[0] - Vs[1]
         lo, hi = v0 - 2.5 * step, v0 + 2.5 * step
@@ -182,6 +182,7 @@ def tw_speed(alpha, beta, h0, deltas, v_max, n=40, **kw):
 
 
 # --- simulation -----------------------------------------------------------------------
+
 
 class _StopFront(FrontTracker):
     """FrontTracker of the uphill edge that ends the run when the front reaches the top
@@ -209,8 +210,21 @@ class _StopFront(FrontTracker):
             raise FinishedSimulation("the front retreats downhill")
 
 
-def front_run(alpha, beta, h0, delta, *, dx=0.5, dt=None, L=800.0, t_max=20000.0,
-              level=0.1, bump=1.0, width=5.0, n_samples=400):
+def front_run(
+    alpha,
+    beta,
+    h0,
+    delta,
+    *,
+    dx=0.5,
+    dt=None,
+    L=800.0,
+    t_max=20000.0,
+    level=0.1,
+    bump=1.0,
+    width=5.0,
+    n_samples=400,
+):
     """One 1D A–h run from a static layer with a bump of A at x0 = L − 60.
 
     Returns dict(kind, speed, speed_error, stop, t_stop, n_fit, wall). kind = "uphill"
@@ -237,9 +251,17 @@ def front_run(alpha, beta, h0, delta, *, dx=0.5, dt=None, L=800.0, t_max=20000.0
         v, err = fit_speed(t[ok], -x[ok], 0.5)
         v_last = fit_speed(t[ok], -x[ok], 0.25)[0]
     uphill = tr.stop_reason in ("top", "t_end") and v > 0 and v_last > 0
-    return dict(kind="uphill" if uphill else "no-uphill", speed=v, speed_error=err,
-                stop=tr.stop_reason, t_stop=float(t[-1]), n_fit=int(ok.sum()), wall=wall,
-                dx=dx, dt=dt)
+    return dict(
+        kind="uphill" if uphill else "no-uphill",
+        speed=v,
+        speed_error=err,
+        stop=tr.stop_reason,
+        t_stop=float(t[-1]),
+        n_fit=int(ok.sum()),
+        wall=wall,
+        dx=dx,
+        dt=dt,
+    )
 
 
 def run_params(alpha, beta, h0, res):
@@ -276,8 +298,14 @@ def threshold_search(alpha, beta, h0, res, *, rel_tol=0.01, log=print):
         else:
             lo = mid
     log(f"    threshold bracket [{lo:.6f}, {hi:.6f}] after {len(runs)} runs")
-    return dict(lo=lo, hi=hi, delta_thr=0.5 * (lo + hi), delta_thr_err=0.5 * (hi - lo),
-                run_hi=runs[hi], runs=runs)
+    return dict(
+        lo=lo,
+        hi=hi,
+        delta_thr=0.5 * (lo + hi),
+        delta_thr_err=0.5 * (hi - lo),
+        run_hi=runs[hi],
+        runs=runs,
+    )
 
 
 def cutoff_speed(alpha, beta, h0, res, thr, fractions=(0.02, 0.04, 0.08, 0.16)):
@@ -302,8 +330,13 @@ def cutoff_speed(alpha, beta, h0, res, thr, fractions=(0.02, 0.04, 0.08, 0.16)):
         eta = dd[m] - dc
         M = np.vstack([np.ones_like(eta), np.sqrt(eta), eta]).T
         v0s.append(float(np.linalg.lstsq(M, vv[m], rcond=None)[0][0]))
-    return dict(V0=float(np.mean(v0s)), V0_err=0.5 * abs(v0s[0] - v0s[1]) + float(np.max(ee)),
-                V0_hi=float(vv[0]), deltas=list(dd), speeds=list(vv))
+    return dict(
+        V0=float(np.mean(v0s)),
+        V0_err=0.5 * abs(v0s[0] - v0s[1]) + float(np.max(ee)),
+        V0_hi=float(vv[0]),
+        deltas=list(dd),
+        speeds=list(vv),
+    )
 
 
 def curve(alpha, beta, h0, deltas, res):
@@ -318,13 +351,17 @@ def curve(alpha, beta, h0, deltas, res):
 
 # --- main -----------------------------------------------------------------------------
 
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tiny", action="store_true", help="coarse and short (seconds)")
     ap.add_argument("--out", "--outdir", dest="outdir", type=Path, default=Path("out"))
     ap.add_argument("--no-validity", action="store_true", help="skip the validity study")
-    ap.add_argument("--skip-resolution", action="store_true",
-                    help="threshold of the main set at the coarse resolution only")
+    ap.add_argument(
+        "--skip-resolution",
+        action="store_true",
+        help="threshold of the main set at the coarse resolution only",
+    )
     args = ap.parse_args(argv)
     args.outdir.mkdir(parents=True, exist_ok=True)
     w_start = time.perf_counter()
@@ -332,19 +369,27 @@ def main(argv=None):
     # 1. the parameter set inside the validity range √α·h0² ≪ 1 (NOTES.md item 6)
     alpha, beta, h0 = 1e-4, 0.25, 2.0
     th = app_c(alpha, beta, h0)
-    print(f"App. C at α={alpha:g}, β={beta:g}, h0={h0:g}: √α·h0² = {th['validity_parameter']:.3g}, "
-          f"δ* = {th['delta_star']:.5f}, A2 = {th['A2']:.4f}, d1 = {th['d1']:.4f}, "
-          f"d2 = {th['d2']:.4f}, V0 = {th['V0']:.4f}, δ_thr = {th['delta_threshold']:.5f}")
+    print(
+        f"App. C at α={alpha:g}, β={beta:g}, h0={h0:g}: √α·h0² = {th['validity_parameter']:.3g}, "
+        f"δ* = {th['delta_star']:.5f}, A2 = {th['A2']:.4f}, d1 = {th['d1']:.4f}, "
+        f"d2 = {th['d2']:.4f}, V0 = {th['V0']:.4f}, δ_thr = {th['delta_threshold']:.5f}"
+    )
 
     # resolutions: coarse, dx halved (dt/4: dt/dx² fixed) and dt halved at coarse dx
     if args.tiny:
         levels = {"coarse": dict(dx=1.0, L=300.0, t_factor=1.0)}
     else:
-        levels = {"coarse": dict(dx=0.5), "dx/2": dict(dx=0.25),
-                  "dt/2": dict(dx=0.5, dt=0.5 * 0.45 * 0.25)}
+        levels = {
+            "coarse": dict(dx=0.5),
+            "dx/2": dict(dx=0.25),
+            "dt/2": dict(dx=0.5, dt=0.5 * 0.45 * 0.25),
+        }
     gap = th["delta_threshold"] - th["delta_star"]
-    rel = np.array([-0.5, 0.5, 0.9, 1.02, 1.1, 1.3, 1.6, 2.0, 3.0, 4.0]) if not args.tiny \
+    rel = (
+        np.array([-0.5, 0.5, 0.9, 1.02, 1.1, 1.3, 1.6, 2.0, 3.0, 4.0])
+        if not args.tiny
         else np.array([0.5, 1.3, 2.0])
+    )
     deltas = [float(th["delta_star"] + r * gap) for r in rel]
 
     # 2. V(δ) at each resolution
@@ -353,10 +398,13 @@ def main(argv=None):
         w0 = time.perf_counter()
         runs = curve(alpha, beta, h0, deltas, res)
         speeds[name] = [r["speed"] if r["kind"] == "uphill" else math.nan for r in runs]
-        speeds[name + "_fit_err"] = [r["speed_error"] if r["kind"] == "uphill" else math.nan
-                                     for r in runs]
-        print(f"  V(δ) at {name} (dx={runs[0]['dx']:g}, dt={runs[0]['dt']:g}): "
-              f"{time.perf_counter() - w0:.1f} s wall")
+        speeds[name + "_fit_err"] = [
+            r["speed_error"] if r["kind"] == "uphill" else math.nan for r in runs
+        ]
+        print(
+            f"  V(δ) at {name} (dx={runs[0]['dx']:g}, dt={runs[0]['dt']:g}): "
+            f"{time.perf_counter() - w0:.1f} s wall"
+        )
     base = np.array(speeds["coarse"])
     num_err = np.zeros_like(base)
     for name in levels:
@@ -368,26 +416,43 @@ def main(argv=None):
     c0 = [alpha0_front_speed(d, h0) if d > th["delta_star"] else math.nan for d in deltas]
     w0 = time.perf_counter()
     use_tw = not args.tiny
-    v_tw = (tw_speed(alpha, beta, h0, deltas, 1.1 * np.nanmax(base)) if use_tw
-            else [math.nan] * len(deltas))
+    v_tw = (
+        tw_speed(alpha, beta, h0, deltas, 1.1 * np.nanmax(base))
+        if use_tw
+        else [math.nan] * len(deltas)
+    )
     print(f"  travelling-front BVP branch: {time.perf_counter() - w0:.1f} s wall")
     print("\n  δ         (δ−δ*)/gap  V_sim      ±err      V_BVP      V_AppC(v5)  c0-V4     c0(α=0)")
     for k, d in enumerate(deltas):
-        print(f"  {d:.5f}   {rel[k]:6.2f}   {base[k]:9.5f}  {num_err[k]:8.1e}  {v_tw[k]:9.5f}  "
-              f"{v_th[k]:9.5f}  {v_c0[k]:9.5f}  {c0[k]:9.5f}")
+        print(
+            f"  {d:.5f}   {rel[k]:6.2f}   {base[k]:9.5f}  {num_err[k]:8.1e}  {v_tw[k]:9.5f}  "
+            f"{v_th[k]:9.5f}  {v_c0[k]:9.5f}  {c0[k]:9.5f}"
+        )
 
     # 3. threshold and cutoff speed: simulation (bisection, coarse; its error from dx/2, dt/2
     #    and a chute twice as long), the exact travelling-front fold (BVP), App. C
     table = []
     study = [(alpha, h0, True)]
     if not args.tiny and not args.no_validity:
-        study += [(1e-6, 2.0, False), (1e-5, 2.0, True), (1e-3, 2.0, True), (1e-2, 2.0, True),
-                  ((0.04 / 9) ** 2, 3.0, True), ((0.4 / 9) ** 2, 3.0, True)]
+        study += [
+            (1e-6, 2.0, False),
+            (1e-5, 2.0, True),
+            (1e-3, 2.0, True),
+            (1e-2, 2.0, True),
+            ((0.04 / 9) ** 2, 3.0, True),
+            ((0.4 / 9) ** 2, 3.0, True),
+        ]
     for k, (a, h, do_sim) in enumerate(study):
         t_a = app_c(a, beta, h)
         print(f"\n  threshold α={a:.4g}, h0={h:g} (√α·h0² = {t_a['validity_parameter']:.3g})")
-        row = dict(alpha=a, h0=h, validity=t_a["validity_parameter"], delta_star=t_a["delta_star"],
-                   delta_thr_th=t_a["delta_threshold"], V0_th=t_a["V0"])
+        row = dict(
+            alpha=a,
+            h0=h,
+            validity=t_a["validity_parameter"],
+            delta_star=t_a["delta_star"],
+            delta_thr_th=t_a["delta_threshold"],
+            V0_th=t_a["V0"],
+        )
         w0 = time.perf_counter()
         if use_tw:
             row["V0_tw"], row["delta_thr_tw"] = tw_fold(a, beta, h)
@@ -404,22 +469,32 @@ def main(argv=None):
                 thr = threshold_search(a, beta, h, res, rel_tol=0.01 if not args.tiny else 0.1)
                 cs = cutoff_speed(a, beta, h, res, thr)
                 found.append((thr, cs))
-                print(f"    sim dx={res['dx']:g} dt={thr['run_hi']['dt']:g} L={res.get('L', 800.0):g}:"
-                      f" δ_thr in [{thr['lo']:.6f}, {thr['hi']:.6f}], V0 (extrapolated) = "
-                      f"{cs['V0']:.5f} ± {cs['V0_err']:.1e}, speed at the bracket top "
-                      f"{cs['V0_hi']:.5f}")
+                print(
+                    f"    sim dx={res['dx']:g} dt={thr['run_hi']['dt']:g} L={res.get('L', 800.0):g}:"
+                    f" δ_thr in [{thr['lo']:.6f}, {thr['hi']:.6f}], V0 (extrapolated) = "
+                    f"{cs['V0']:.5f} ± {cs['V0_err']:.1e}, speed at the bracket top "
+                    f"{cs['V0_hi']:.5f}"
+                )
             row["wall_sim"] = time.perf_counter() - w0
             thr, cs = found[0]
             row["delta_thr_sim"] = thr["delta_thr"]
             row["delta_thr_err"] = thr["delta_thr_err"] + max(
-                [abs(f[0]["delta_thr"] - thr["delta_thr"]) for f in found[1:]], default=0.0)
+                [abs(f[0]["delta_thr"] - thr["delta_thr"]) for f in found[1:]], default=0.0
+            )
             row["V0_sim"] = cs["V0"]
             row["V0_hi"] = cs["V0_hi"]
-            row["V0_err"] = cs["V0_err"] + max([abs(f[1]["V0"] - cs["V0"]) for f in found[1:]],
-                                               default=0.0)
+            row["V0_err"] = cs["V0_err"] + max(
+                [abs(f[1]["V0"] - cs["V0"]) for f in found[1:]], default=0.0
+            )
         else:
-            row.update(delta_thr_sim=math.nan, delta_thr_err=math.nan, V0_sim=math.nan,
-                       V0_hi=math.nan, V0_err=math.nan, wall_sim=0.0)
+            row.update(
+                delta_thr_sim=math.nan,
+                delta_thr_err=math.nan,
+                V0_sim=math.nan,
+                V0_hi=math.nan,
+                V0_err=math.nan,
+                wall_sim=0.0,
+            )
         ref_d = row["delta_thr_tw"] if use_tw else row["delta_thr_sim"]
         ref_v = row["V0_tw"] if use_tw else row["V0_sim"]
         g_ref = ref_d - row["delta_star"]
@@ -431,21 +506,27 @@ def main(argv=None):
         row["V0_rel_err"] = (row["V0_th"] - ref_v) / ref_v
         row["gap_sim_vs_tw"] = (row["delta_thr_sim"] - ref_d) / g_ref
         table.append(row)
-        print(f"    δ_thr: sim {row['delta_thr_sim']:.6f} ± {row['delta_thr_err']:.1e}, BVP "
-              f"{row['delta_thr_tw']:.6f}, App. C {row['delta_thr_th']:.6f};  V0: sim "
-              f"{row['V0_sim']:.5f} ± {row['V0_err']:.1e}, BVP {row['V0_tw']:.5f}, App. C "
-              f"{row['V0_th']:.5f}  [BVP {row['wall_tw']:.1f} s, sim {row['wall_sim']:.1f} s]")
+        print(
+            f"    δ_thr: sim {row['delta_thr_sim']:.6f} ± {row['delta_thr_err']:.1e}, BVP "
+            f"{row['delta_thr_tw']:.6f}, App. C {row['delta_thr_th']:.6f};  V0: sim "
+            f"{row['V0_sim']:.5f} ± {row['V0_err']:.1e}, BVP {row['V0_tw']:.5f}, App. C "
+            f"{row['V0_th']:.5f}  [BVP {row['wall_tw']:.1f} s, sim {row['wall_sim']:.1f} s]"
+        )
 
     ref = "BVP" if use_tw else "sim"
     print(f"\n  App. C errors relative to the exact fold ({ref}); gap = δ_thr − δ*")
-    print("  α          h0  √α·h0²  δ*       δ_thr sim ± err        δ_thr BVP  δ_thr AppC  gap err"
-          "   V0 sim ± err        V0 BVP   V0 AppC  V0 err")
+    print(
+        "  α          h0  √α·h0²  δ*       δ_thr sim ± err        δ_thr BVP  δ_thr AppC  gap err"
+        "   V0 sim ± err        V0 BVP   V0 AppC  V0 err"
+    )
     for r in table:
-        print(f"  {r['alpha']:.3e}  {r['h0']:g}  {r['validity']:.4f}  {r['delta_star']:.5f}  "
-              f"{r['delta_thr_sim']:.6f} ± {r['delta_thr_err']:.1e}  {r['delta_thr_tw']:.6f}  "
-              f"{r['delta_thr_th']:.6f}  {100 * r['gap_rel_err']:+6.1f} %  "
-              f"{r['V0_sim']:.5f} ± {r['V0_err']:.1e}  {r['V0_tw']:.5f}  {r['V0_th']:.5f}  "
-              f"{100 * r['V0_rel_err']:+6.1f} %")
+        print(
+            f"  {r['alpha']:.3e}  {r['h0']:g}  {r['validity']:.4f}  {r['delta_star']:.5f}  "
+            f"{r['delta_thr_sim']:.6f} ± {r['delta_thr_err']:.1e}  {r['delta_thr_tw']:.6f}  "
+            f"{r['delta_thr_th']:.6f}  {100 * r['gap_rel_err']:+6.1f} %  "
+            f"{r['V0_sim']:.5f} ± {r['V0_err']:.1e}  {r['V0_tw']:.5f}  {r['V0_th']:.5f}  "
+            f"{100 * r['V0_rel_err']:+6.1f} %"
+        )
 
     # 4. the universal App. C curve: with r = (δ − δ*)/(δ_thr − δ*), Eq. (v5) is
     #    V/V0 = r + √(r² − 1) for every α, β, h0. If App. C is the correct leading order,
@@ -461,8 +542,11 @@ def main(argv=None):
         w0 = time.perf_counter()
         runs = curve(a, beta, h0, [t_a["delta_star"] + r * g_a for r in r_list], levels["coarse"])
         universal[a] = [r["speed"] / t_a["V0"] if r["kind"] == "uphill" else math.nan for r in runs]
-        print(f"  {a:.0e}  " + "".join(f"  {u:7.4f}       " for u in universal[a])
-              + f"  {time.perf_counter() - w0:.1f} s")
+        print(
+            f"  {a:.0e}  "
+            + "".join(f"  {u:7.4f}       " for u in universal[a])
+            + f"  {time.perf_counter() - w0:.1f} s"
+        )
     print("  App. C   " + "".join(f"  {r + math.sqrt(r * r - 1):7.4f}       " for r in r_list))
 
     # 5. figure: V vs δ simulated vs App. C (and the c0 diagnostic)
@@ -472,16 +556,32 @@ def main(argv=None):
     ax = axes[0]
     dfine = np.linspace(th["delta_star"], deltas[-1], 400)
     ax.plot(dfine, [app_c(alpha, beta, h0, d)["V"] for d in dfine], "k-", label="App. C, Eq. (v5)")
-    ax.plot(dfine, [v4_with_c0(alpha, beta, h0, d) for d in dfine], "k:",
-            label="Eq. (V4) with exact c0(δ)")
-    ax.plot(dfine, [alpha0_front_speed(d, h0) for d in dfine], color="gray", lw=0.8,
-            label="α = 0 front speed c0(δ)")
+    ax.plot(
+        dfine,
+        [v4_with_c0(alpha, beta, h0, d) for d in dfine],
+        "k:",
+        label="Eq. (V4) with exact c0(δ)",
+    )
+    ax.plot(
+        dfine,
+        [alpha0_front_speed(d, h0) for d in dfine],
+        color="gray",
+        lw=0.8,
+        label="α = 0 front speed c0(δ)",
+    )
     if use_tw:
         ax.plot(deltas, v_tw, "C1^", label="travelling front (BVP)")
     ax.errorbar(deltas, base, yerr=num_err, fmt="o", color="C0", mfc="none", label="simulation")
     r0 = table[0]
-    ax.errorbar([r0["delta_thr_sim"]], [r0["V0_sim"]], xerr=[r0["delta_thr_err"]],
-                yerr=[r0["V0_err"]], fmt="s", color="C3", label="sim. threshold (δ_thr, V0)")
+    ax.errorbar(
+        [r0["delta_thr_sim"]],
+        [r0["V0_sim"]],
+        xerr=[r0["delta_thr_err"]],
+        yerr=[r0["V0_err"]],
+        fmt="s",
+        color="C3",
+        label="sim. threshold (δ_thr, V0)",
+    )
     ax.plot([th["delta_threshold"]], [th["V0"]], "kx", ms=9, label="App. C (δ_thr, V0)")
     ax.set_xlabel("δ")
     ax.set_ylabel("uphill front speed V")
@@ -491,10 +591,18 @@ def main(argv=None):
     for h in sorted({r["h0"] for r in table}):
         rows = [r for r in table if r["h0"] == h]
         rows.sort(key=lambda r: r["validity"])
-        ax.plot([r["validity"] for r in rows], [abs(r["gap_rel_err"]) for r in rows], "o-",
-                label=f"|δ_thr − δ*| rel. error, h0={h:g}")
-        ax.plot([r["validity"] for r in rows], [abs(r["V0_rel_err"]) for r in rows], "s--",
-                label=f"|V0| rel. error, h0={h:g}")
+        ax.plot(
+            [r["validity"] for r in rows],
+            [abs(r["gap_rel_err"]) for r in rows],
+            "o-",
+            label=f"|δ_thr − δ*| rel. error, h0={h:g}",
+        )
+        ax.plot(
+            [r["validity"] for r in rows],
+            [abs(r["V0_rel_err"]) for r in rows],
+            "s--",
+            label=f"|V0| rel. error, h0={h:g}",
+        )
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("√α·h0²")
@@ -513,8 +621,14 @@ def main(argv=None):
     path = args.outdir / "velocity_gap_small_alpha.png"
     fig.savefig(path, dpi=110)
     print(f"\nwrote {path}; total wall {time.perf_counter() - w_start:.1f} s")
-    return dict(deltas=deltas, speeds=list(base), speed_err=list(num_err), app_c=v_th, table=table,
-                universal=universal)
+    return dict(
+        deltas=deltas,
+        speeds=list(base),
+        speed_err=list(num_err),
+        app_c=v_th,
+        table=table,
+        universal=universal,
+    )
 
 
 if __name__ == "__main__":

@@ -78,8 +78,10 @@ def main(argv=None):
         rows.append(("flux period", "euler", dx, dtp, T, w))
 
     fig, axs = plt.subplots(1, 2, figsize=(10, 4))
-    print(f"{'observable':<12} {'method':<6} {'dx':>6} {'dt':>8} {'value':>12} {'error':>10} "
-          f"{'wall s':>8}")
+    print(
+        f"{'observable':<12} {'method':<6} {'dx':>6} {'dt':>8} {'value':>12} {'error':>10} "
+        f"{'wall s':>8}"
+    )
     for ax, obs in zip(axs, ("front speed", "flux period")):
         eul = [r for r in rows if r[0] == obs and r[1] == "euler"]
         # first-order Richardson extrapolation from the two finest Euler runs
@@ -95,8 +97,10 @@ def main(argv=None):
                 continue
             err = [abs(r[4] - ref) for r in sel]
             for r, e in zip(sel, err):
-                print(f"{obs:<12} {method:<6} {r[2]:6.3f} {r[3]:8.4f} {r[4]:12.6f} {e:10.2e} "
-                      f"{r[5]:8.2f}")
+                print(
+                    f"{obs:<12} {method:<6} {r[2]:6.3f} {r[3]:8.4f} {r[4]:12.6f} {e:10.2e} "
+                    f"{r[5]:8.2f}"
+                )
             ax.loglog([r[5] for r in sel], np.maximum(err, 1e-16), "o-", label=method)
         ax.set_xlabel("wall time (s)")
         ax.set_ylabel(f"|{obs} − reference|")

@@ -21,7 +21,6 @@ import math
 import time
 from pathlib import Path
 
-
 from pde_granular import CouettePDE
 from pde_granular.couette import BDF_ATOL, CouetteLogPDE
 from pde_granular.theory.couette import couette_stationary_stress
@@ -41,8 +40,9 @@ def run(W, Gamma, dz, L, t_end, solver, sample=1.0, S_init=1.0, log=False, **kw)
         eq.check_dt(kw["dt"], grid, solver)
     t0 = time.perf_counter()
     try:
-        final, info = eq.solve(state, t_range=t_end, backend="numba", solver=solver, tracker=[tr],
-                               ret_info=True, **kw)
+        final, info = eq.solve(
+            state, t_range=t_end, backend="numba", solver=solver, tracker=[tr], ret_info=True, **kw
+        )
     except Exception as err:  # noqa: BLE001 - a failing solver is a result here
         return dict(wall=time.perf_counter() - t0, failed=str(err)[:80])
     wall = time.perf_counter() - t0
@@ -65,7 +65,9 @@ def table(rows, title):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--tiny", action="store_true")
     ap.add_argument("--stiff", action="store_true")
     ap.add_argument("--stiff-only", action="store_true", help="only the stiff cases")
@@ -83,7 +85,9 @@ def main(argv=None):
     rows = []
     for dz in dzs:
         r = run(W, 0.01, dz, L_auto, t_end, "scipy-continuous", rtol=1e-9, **bdf)
-        rows.append((f"dz={dz:g} L={L_auto:.1f} BDF rtol=1e-9", abs(r["S"] - S_ex), r["wall"], r["steps"]))
+        rows.append(
+            (f"dz={dz:g} L={L_auto:.1f} BDF rtol=1e-9", abs(r["S"] - S_ex), r["wall"], r["steps"])
+        )
     table(rows, f"grid spacing (stationary S at W={W:g}, exact {S_ex:.10f})")
     results["dz"] = rows
 
@@ -91,24 +95,38 @@ def main(argv=None):
     Ls = () if args.stiff_only else (12.0,) if args.tiny else (12.0, 15.0, 20.0, 25.0, L_auto)
     rows = []
     for L in Ls:
-        r = run(W, 0.01, 0.5 if args.tiny else 0.125, L, t_end, "scipy-continuous", rtol=1e-9, **bdf)
+        r = run(
+            W, 0.01, 0.5 if args.tiny else 0.125, L, t_end, "scipy-continuous", rtol=1e-9, **bdf
+        )
         rows.append((f"L={L:.1f}", abs(r["S"] - S_ex), r["wall"], r["steps"]))
     table(rows, "layer depth L (truncation of the tail, ρ=1 at z=−L)")
     results["L"] = rows
 
     # solvers and tolerances (dz = 0.5 tiny / 0.25)
     dz = 0.5 if args.tiny else 0.25
-    cases = [("scipy-continuous BDF rtol=1e-5", "scipy-continuous", dict(rtol=1e-5, **bdf)),
-             ("LOG FORM scipy-continuous BDF rtol=1e-7", "scipy-continuous",
-              dict(method="BDF", rtol=1e-7, atol=1e-7, log=True)),
-             ("scipy-continuous BDF rtol=1e-7", "scipy-continuous", dict(rtol=1e-7, **bdf)),
-             ("scipy-continuous BDF rtol=1e-9", "scipy-continuous", dict(rtol=1e-9, **bdf)),
-             ("scipy-continuous Radau rtol=1e-7", "scipy-continuous",
-              dict(method="Radau", rtol=1e-7, atol=BDF_ATOL)),
-             ("scipy (py-pde, restarted/50) BDF rtol=1e-7", "scipy", dict(rtol=1e-7, **bdf)),
-             ("runge-kutta RK4 dt=0.4dz²", "runge-kutta", {}),
-             ("runge-kutta adaptive tol=1e-6", "runge-kutta", dict(adaptive=True, tolerance=1e-6, dt=1e-3)),
-             ("euler dt=0.4dz²", "euler", {})]
+    cases = [
+        ("scipy-continuous BDF rtol=1e-5", "scipy-continuous", dict(rtol=1e-5, **bdf)),
+        (
+            "LOG FORM scipy-continuous BDF rtol=1e-7",
+            "scipy-continuous",
+            dict(method="BDF", rtol=1e-7, atol=1e-7, log=True),
+        ),
+        ("scipy-continuous BDF rtol=1e-7", "scipy-continuous", dict(rtol=1e-7, **bdf)),
+        ("scipy-continuous BDF rtol=1e-9", "scipy-continuous", dict(rtol=1e-9, **bdf)),
+        (
+            "scipy-continuous Radau rtol=1e-7",
+            "scipy-continuous",
+            dict(method="Radau", rtol=1e-7, atol=BDF_ATOL),
+        ),
+        ("scipy (py-pde, restarted/50) BDF rtol=1e-7", "scipy", dict(rtol=1e-7, **bdf)),
+        ("runge-kutta RK4 dt=0.4dz²", "runge-kutta", {}),
+        (
+            "runge-kutta adaptive tol=1e-6",
+            "runge-kutta",
+            dict(adaptive=True, tolerance=1e-6, dt=1e-3),
+        ),
+        ("euler dt=0.4dz²", "euler", {}),
+    ]
     todo = [] if args.stiff_only else cases[1:3] if args.tiny else cases
     rows = []
     for name, solver, kw in todo:
@@ -137,7 +155,9 @@ def main(argv=None):
         for name, solver, kw in cases[0:3] + cases[6:7]:
             r = run(2.0, 1e-3, 0.25, 60.0, 6000.0, solver, sample=0.5, **kw)
             err = math.nan if r["failed"] else abs(r["summary"]["period"] - P_ref) / P_ref
-            rows.append((f"W=2 Γ=1e-3 (period {P_ref:.2f}): {name}", err, r["wall"], r.get("steps")))
+            rows.append(
+                (f"W=2 Γ=1e-3 (period {P_ref:.2f}): {name}", err, r["wall"], r.get("steps"))
+            )
         table(rows, "stiff slow-fast cases (Γ=1e-3); W=2: relative error of the period")
         results["stiff"] = rows
 

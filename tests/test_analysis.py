@@ -43,8 +43,13 @@ def test_periodic_damped_and_irregular():
         classify_regime(T, {"S": np.sin(2 * np.pi * T / 50)}, periodic_label="stick-slip").label
         == "stick-slip"
     )
-    v = classify_regime(T, {"S": np.exp(-T / 300) * np.sin(2 * np.pi * T / 50)})
+    damped = np.exp(-T / 300) * np.sin(2 * np.pi * T / 50)
+    v = classify_regime(T, {"S": damped}, amplitude_tol=0.1)
     assert v.label == "undetermined" and "decays" in v.reason
+    v = classify_regime(T, {"S": damped})  # not tested, but recorded
+    assert v.label == "periodic" and v.decay == pytest.approx(
+        np.exp(-250 / 300), rel=0.05
+    )  # 5 periods apart
     chirp = np.sin(2 * np.pi * (T / 20 + (T / 200) ** 2))
     assert classify_regime(T, {"S": chirp}).label == "undetermined"
     v = classify_regime(T, {"S": np.sin(2 * np.pi * T / 50)})

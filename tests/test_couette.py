@@ -37,7 +37,9 @@ def test_stationary_relation_against_quadrature(W):
     assert couette_stationary_W(S, S0) == pytest.approx(W, rel=1e-9)
     # closed-form velocity profile vs quadrature at one depth
     v = couette_stationary_velocity(-2.0, S, S0)
-    assert v == pytest.approx(S * quad(lambda z: 1 - _dip_profile(z, d), -np.inf, -2.0)[0], rel=1e-9)
+    assert v == pytest.approx(
+        S * quad(lambda z: 1 - _dip_profile(z, d), -np.inf, -2.0)[0], rel=1e-9
+    )
 
 
 def test_dip_profile_solves_stationary_equation():
@@ -85,7 +87,9 @@ def test_stationary_state_in_eps_form_at_large_W(W):
         v = quad(deficit, -np.inf, z, limit=400, epsrel=1e-12, epsabs=0)[0] * S
         assert couette_stationary_velocity(z, S, S0, eps=eps) == pytest.approx(v, rel=1e-9)
     assert couette_stationary_velocity(0.0, S, S0, eps=eps) == pytest.approx(W, rel=1e-12)
-    assert couette_stationary_profile(0.0, S, S0, eps=eps) == pytest.approx(1 - deficit(0.0), abs=1e-15)
+    assert couette_stationary_profile(0.0, S, S0, eps=eps) == pytest.approx(
+        1 - deficit(0.0), abs=1e-15
+    )
     if W > 18:
         # δ = S²−S0² has rounded to ½: without ε the state is not defined (clear error)
         with pytest.raises(ParameterError, match="eps"):
@@ -131,8 +135,16 @@ def test_steady_state_is_eq_dip():
     eq = CouettePDE(W=5, S0=S0, Gamma=0.01)
     g = _grid()
     st = eq.make_initial_state(g, kind="stationary", S=0.75)
-    res = eq.solve(st, t_range=1500, backend="numba", solver="scipy-continuous",
-                   method="BDF", rtol=1e-8, atol=1e-12, tracker=None)
+    res = eq.solve(
+        st,
+        t_range=1500,
+        backend="numba",
+        solver="scipy-continuous",
+        method="BDF",
+        rtol=1e-8,
+        atol=1e-12,
+        tracker=None,
+    )
     S = eq.get_scalars(res)["S"]
     assert S == pytest.approx(couette_stationary_stress(5, S0), abs=1e-5)
     z = g.axes_coords[0]
@@ -145,14 +157,22 @@ def _solve_all(solvers):
     eq = CouettePDE(W=2, S0=S0, Gamma=0.01)
     g = _grid(30.0, 0.5)
     st = eq.make_initial_state(g, S=0.9)
-    table = {"runge-kutta": dict(dt=0.02),
-             "runge-kutta-adaptive": dict(adaptive=True, dt=0.01, tolerance=1e-8),
-             "scipy": dict(method="BDF", rtol=1e-9, atol=1e-14),
-             "scipy-continuous": dict(method="BDF", rtol=1e-9, atol=1e-14)}
+    table = {
+        "runge-kutta": dict(dt=0.02),
+        "runge-kutta-adaptive": dict(adaptive=True, dt=0.01, tolerance=1e-8),
+        "scipy": dict(method="BDF", rtol=1e-9, atol=1e-14),
+        "scipy-continuous": dict(method="BDF", rtol=1e-9, atol=1e-14),
+    }
     out = {}
     for name in solvers:
-        res = eq.solve(st, t_range=20, backend="numba", solver=name.replace("-adaptive", ""),
-                       tracker=None, **table[name])
+        res = eq.solve(
+            st,
+            t_range=20,
+            backend="numba",
+            solver=name.replace("-adaptive", ""),
+            tracker=None,
+            **table[name],
+        )
         assert eq.scalar_nonuniformity(res) < 1e-12
         out[name] = (eq.get_scalars(res)["S"], res[0].data.copy())
     return out
@@ -178,7 +198,9 @@ def test_coupling_with_fixed_and_adaptive_solvers():
         assert np.abs(u - ref[1]).max() < 1e-6, name
 
 
-@pytest.mark.parametrize("solver", ["scipy-continuous", pytest.param("runge-kutta", marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "solver", ["scipy-continuous", pytest.param("runge-kutta", marks=pytest.mark.slow)]
+)
 def test_store_and_resume_gives_same_answer(tmp_path, solver):
     """Run 0→20 uninterrupted vs 0→10 stored, reload the last frame and the model from
     the file, continue 10→20. Fixed-step RK4: identical to round-off; BDF (restarted at
@@ -191,8 +213,11 @@ def test_store_and_resume_gives_same_answer(tmp_path, solver):
     eq = CouettePDE(W=2, S0=S0, Gamma=0.05)
     g = _grid(30.0, 0.5)
     st = eq.make_initial_state(g, S=1.0, seed=1e-2)
-    kw = (dict(dt=0.05, solver="runge-kutta") if solver == "runge-kutta" else
-          dict(solver=solver, method="BDF", rtol=1e-10, atol=BDF_ATOL))
+    kw = (
+        dict(dt=0.05, solver="runge-kutta")
+        if solver == "runge-kutta"
+        else dict(solver=solver, method="BDF", rtol=1e-10, atol=BDF_ATOL)
+    )
     tol = 1e-12 if solver == "runge-kutta" else 1e-7
     full, _ = simulate(eq, st, t_end=20.0, **kw)
     path = tmp_path / "run.h5"
@@ -332,31 +357,36 @@ def _no_work(monkeypatch):
     monkeypatch.setattr(shear, "simulate", fail)
 
 
-@pytest.mark.parametrize("scene_name,overrides,match", [
-    ("couette", {"dz": 100.0}, r"dz=100.*\[0\.02, 1\]"),
-    ("couette", {"dz": 0.0}, "dz=0"),
-    ("couette", {"W": -1.0}, "W=-1"),
-    ("couette", {"Gamma": 0.0}, "Gamma=0"),
-    ("couette", {"S0": float("nan")}, "S0=nan"),
-    ("couette", {"sample": 0.0}, "sample=0"),
-    ("couette", {"t_end": 2.0}, "t_end=2 must be at least 20"),
-    ("couette", {"solver": "magic"}, "solver='magic'"),
-    ("couette", {"form": "x"}, "form='x'"),
-    ("couette", {"init": "foam"}, "init='foam'"),
-    ("couette", {"W": 0.0, "init": "stationary"}, "needs W > 0"),
-    ("couette", {"L": 5.0}, "L=5"),
-    ("couette", {"W": 5.0, "L": 12.0}, "too short"),
-    ("couette", {"transient": 800.0}, "transient=800"),
-    ("couette", {"solver": "euler", "dt": 0.1}, "dt=0.1 exceeds"),
-    ("couette-stress", {"W_min": 5.0, "W_max": 4.0}, "W_min=5 must not exceed"),
-    ("couette-stress", {"W_step": 0.0}, "W_step=0"),
-    ("couette-bifurcation", {"W_max": 500.0}, "W_max=500"),
-    ("shear-3d", {"dz": 2.0}, "dz=2"),
-    ("shear-3d", {"phi0": 0.7, "phi1": 0.6}, "phi1"),
-    ("shear-3d", {"c0": 1.01, "sigma_xy": 80.0}, "P="),
-    ("shear-3d", {"u_fit_min": 1e-4, "u_fit_max": 5e-4}, "at least 10"),
-])
-def test_bad_scene_parameters_are_rejected_before_any_work(monkeypatch, scene_name, overrides, match):
+@pytest.mark.parametrize(
+    "scene_name,overrides,match",
+    [
+        ("couette", {"dz": 100.0}, r"dz=100.*\[0\.02, 1\]"),
+        ("couette", {"dz": 0.0}, "dz=0"),
+        ("couette", {"W": -1.0}, "W=-1"),
+        ("couette", {"Gamma": 0.0}, "Gamma=0"),
+        ("couette", {"S0": float("nan")}, "S0=nan"),
+        ("couette", {"sample": 0.0}, "sample=0"),
+        ("couette", {"t_end": 2.0}, "t_end=2 must be at least 20"),
+        ("couette", {"solver": "magic"}, "solver='magic'"),
+        ("couette", {"form": "x"}, "form='x'"),
+        ("couette", {"init": "foam"}, "init='foam'"),
+        ("couette", {"W": 0.0, "init": "stationary"}, "needs W > 0"),
+        ("couette", {"L": 5.0}, "L=5"),
+        ("couette", {"W": 5.0, "L": 12.0}, "too short"),
+        ("couette", {"transient": 800.0}, "transient=800"),
+        ("couette", {"solver": "euler", "dt": 0.1}, "dt=0.1 exceeds"),
+        ("couette-stress", {"W_min": 5.0, "W_max": 4.0}, "W_min=5 must not exceed"),
+        ("couette-stress", {"W_step": 0.0}, "W_step=0"),
+        ("couette-bifurcation", {"W_max": 500.0}, "W_max=500"),
+        ("shear-3d", {"dz": 2.0}, "dz=2"),
+        ("shear-3d", {"phi0": 0.7, "phi1": 0.6}, "phi1"),
+        ("shear-3d", {"c0": 1.01, "sigma_xy": 80.0}, "P="),
+        ("shear-3d", {"u_fit_min": 1e-4, "u_fit_max": 5e-4}, "at least 10"),
+    ],
+)
+def test_bad_scene_parameters_are_rejected_before_any_work(
+    monkeypatch, scene_name, overrides, match
+):
     from pde_granular.scenes import run_scene
 
     _no_work(monkeypatch)
@@ -399,8 +429,12 @@ def test_couette_large_W_result_and_figures(tmp_path):
     with an error and lose the result); the result holds a check that agrees."""
     from pde_granular.scenes import RunContext, run_scene
 
-    r = run_scene("couette", {"W": 50.0, "t_end": 500.0, "sample": 0.5, "dz": 1.0},
-                  RunContext(outdir=tmp_path, quiet=True), quick=True)
+    r = run_scene(
+        "couette",
+        {"W": 50.0, "t_end": 500.0, "sample": 0.5, "dz": 1.0},
+        RunContext(outdir=tmp_path, quiet=True),
+        quick=True,
+    )
     assert "figure_errors" not in r
     assert (tmp_path / "couette_profiles.png").stat().st_size > 0
     assert r["regime"] == "steady" and r["status"] == "agrees"
@@ -419,8 +453,12 @@ def test_couette_figure_failure_keeps_the_result(tmp_path, monkeypatch):
 
     monkeypatch.setattr(th, "couette_stationary_profile", broken)
     with pytest.warns(RuntimeWarning, match="could not be drawn"):
-        r = run_scene("couette", {"W": 5.0, "t_end": 300.0, "sample": 0.5, "error_run": False},
-                      RunContext(outdir=tmp_path, quiet=True), quick=True)
+        r = run_scene(
+            "couette",
+            {"W": 5.0, "t_end": 300.0, "sample": 0.5, "error_run": False},
+            RunContext(outdir=tmp_path, quiet=True),
+            quick=True,
+        )
     assert any("drawing failed" in e for e in r["figure_errors"])
     assert r["regime"] == "steady" and r["S_final"] > 0.7
     assert (tmp_path / "couette_timeseries.png").exists()
@@ -491,9 +529,13 @@ def _hopf_reference(Gamma, L, dz):
         sol = root(lambda y: _mol_u(y, W, n, dz, Gamma), y0, method="hybr", tol=1e-13)
         assert sol.success
         h = 1e-7
-        J = np.column_stack([(_mol_u(sol.x + h * e, W, n, dz, Gamma)
-                              - _mol_u(sol.x - h * e, W, n, dz, Gamma)) / (2 * h)
-                             for e in np.eye(n + 1)])
+        J = np.column_stack(
+            [
+                (_mol_u(sol.x + h * e, W, n, dz, Gamma) - _mol_u(sol.x - h * e, W, n, dz, Gamma))
+                / (2 * h)
+                for e in np.eye(n + 1)
+            ]
+        )
         return np.linalg.eigvals(J).real.max()
 
     return brentq(growth, 2.0, 4.0, xtol=1e-6)
@@ -516,8 +558,16 @@ def test_hopf_point_against_independent_linear_stability_and_runs():
         st = eq.make_initial_state(g, kind="stationary")
         eq.set_scalars(st, S=eq.get_scalars(st)["S"] * 1.002)
         tr = StickSlipTracker.for_model(eq, interrupts=0.5)
-        eq.solve(st, t_range=600, backend="numba", solver="scipy-continuous", method="BDF",
-                 rtol=1e-9, atol=BDF_ATOL, tracker=[tr])
+        eq.solve(
+            st,
+            t_range=600,
+            backend="numba",
+            solver="scipy-continuous",
+            method="BDF",
+            rtol=1e-9,
+            atol=BDF_ATOL,
+            tracker=[tr],
+        )
         v = np.array(tr.V0)
         n = len(v) // 3
         growth[W > W_H] = np.ptp(v[-n:]) / np.ptp(v[:n])
@@ -542,8 +592,9 @@ def _mol_log_reference(Gamma, T, L=30.0, dz=0.5, W=2.0, rtol=1e-9):
         d = S * S - S0 * S0
         left = np.concatenate([[-1.0], np.exp(np.minimum(w[:-1] - w[1:], 700.0))])
         right = np.concatenate([np.exp(np.minimum(w[1:] - w[:-1], 700.0)), [1.0]])
-        return np.concatenate([(left + right - 2) / dz**2 - (1 - u) * (1 - u - d),
-                               [Gamma * (W - S * u.sum() * dz)]])
+        return np.concatenate(
+            [(left + right - 2) / dz**2 - (1 - u) * (1 - u - d), [Gamma * (W - S * u.sum() * dz)]]
+        )
 
     def jac(t, y):
         w, S = y[:n], y[n]
@@ -554,14 +605,16 @@ def _mol_log_reference(Gamma, T, L=30.0, dz=0.5, W=2.0, rtol=1e-9):
         diag = u * (1 - u - d) + u * (1 - u)
         diag[1:] -= lo
         diag[:-1] -= up
-        vals = np.concatenate([diag, lo, up, 2 * S * (1 - u), -Gamma * S * u * dz,
-                               [-Gamma * u.sum() * dz]])
+        vals = np.concatenate(
+            [diag, lo, up, 2 * S * (1 - u), -Gamma * S * u * dz, [-Gamma * u.sum() * dz]]
+        )
         return csc_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
 
     z = -L + dz * (i + 0.5)
     y0 = np.concatenate([np.log(1e-3) + z, [1.0]])
-    sol = solve_ivp(rhs, (0.0, T), y0, method="BDF", rtol=rtol, atol=rtol, jac=jac,
-                    dense_output=True)
+    sol = solve_ivp(
+        rhs, (0.0, T), y0, method="BDF", rtol=rtol, atol=rtol, jac=jac, dense_output=True
+    )
     assert sol.status == 0
 
     def V(t):
@@ -592,8 +645,9 @@ def test_slip_times_against_independent_solve_ivp():
     from pde_granular.couette import CouetteLogPDE
 
     ref = _mol_log_reference(0.01, 240.0)
-    got, _ = _code_slip_times(CouetteLogPDE, 0.01, 240.0, solver="scipy-continuous",
-                              method="BDF", rtol=1e-9, atol=1e-9)
+    got, _ = _code_slip_times(
+        CouetteLogPDE, 0.01, 240.0, solver="scipy-continuous", method="BDF", rtol=1e-9, atol=1e-9
+    )
     assert got.size == ref.size >= 3
     assert np.abs(got - ref).max() < 5e-3
 
@@ -610,10 +664,12 @@ def test_small_gamma_period_against_independent_solve_ivp():
     ref = _mol_log_reference(1e-3, 2300.0)
     assert ref.size >= 4
     P_ref = np.diff(ref)[-1]
-    w_times, w_info = _code_slip_times(CouetteLogPDE, 1e-3, 2300.0, solver="scipy-continuous",
-                                       method="BDF", rtol=1e-8, atol=1e-8)
-    u_times, u_info = _code_slip_times(CouettePDE, 1e-3, 2300.0, solver="scipy-continuous",
-                                       method="BDF", rtol=1e-8, atol=BDF_ATOL)
+    w_times, w_info = _code_slip_times(
+        CouetteLogPDE, 1e-3, 2300.0, solver="scipy-continuous", method="BDF", rtol=1e-8, atol=1e-8
+    )
+    u_times, u_info = _code_slip_times(
+        CouettePDE, 1e-3, 2300.0, solver="scipy-continuous", method="BDF", rtol=1e-8, atol=BDF_ATOL
+    )
     for times in (w_times, u_times):
         assert times.size == ref.size
         assert np.abs(times - ref).max() < 0.05
@@ -681,8 +737,17 @@ def test_ode_coupling_generic_toy_conserves_mass():
     st = eq.make_state(grid, [np.exp(-((x - 3) ** 2))], {"M": 0.0})
     eq.check_rhs_consistency(eq.make_pde_rhs(st, backend="numba"), st, tol=1e-10)
     total0 = st[0].integral
-    res, info = eq.solve(st, t_range=5.0, backend="numba", solver="scipy-continuous",
-                         method="BDF", rtol=1e-8, atol=1e-12, tracker=None, ret_info=True)
+    res, info = eq.solve(
+        st,
+        t_range=5.0,
+        backend="numba",
+        solver="scipy-continuous",
+        method="BDF",
+        rtol=1e-8,
+        atol=1e-12,
+        tracker=None,
+        ret_info=True,
+    )
     assert info["solver"]["compiled_rhs"] and info["solver"]["reduced"]
     M = eq.get_scalars(res)["M"]
     assert M > 0.5 * total0  # most of the mass was absorbed: e^{-1.5}

@@ -35,3 +35,6 @@ def test_judge_rejects_small_and_wide_estimates():
     assert not judge(check("x", 1.0, 1.1, 5.0))[0]  # 50× the true error
     assert judge(check("x", 1.0, 1.0 + 1e-14, 1e-9), floor=1e-8)[0]  # round-off floor
     assert not judge(check("x", float("nan"), 1.0, 0.1))[0]  # undetermined
+    explained = check("x", 1.0, 2.0, 0.1, explanation="the reference is the α → 0 limit")
+    ok, _, reason = judge(explained)
+    assert ok and reason.startswith("explained")

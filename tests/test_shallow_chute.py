@@ -30,13 +30,14 @@ def _random_state(eq, grid, seed=0):
 
 # --- model: discretisation ---------------------------------------------------------------
 
+
 @pytest.mark.parametrize("dim", [1, 2])
 def test_compiled_rhs_matches_numpy(dim):
     # both implement the same finite-volume scheme; they differ only by round-off
-    eq = ShallowChutePDE(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.2, influx=0.05,
-                         source=1e-6)
-    grid = (ShallowChutePDE.make_grid(30, 40) if dim == 1
-            else ShallowChutePDE.make_grid(30, 40, 12, 16))
+    eq = ShallowChutePDE(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.2, influx=0.05, source=1e-6)
+    grid = (
+        ShallowChutePDE.make_grid(30, 40) if dim == 1 else ShallowChutePDE.make_grid(30, 40, 12, 16)
+    )
     s = _random_state(eq, grid)
     rhs = eq.make_pde_rhs(s, backend="numba")
     eq.check_rhs_consistency(rhs, s, tol=1e-12)
@@ -48,21 +49,28 @@ def test_fused_euler_step_equals_pypde_euler(dim):
     # the fused in-place step is py-pde's Euler scheme state += dt*rhs without temporaries;
     # the only difference allowed is round-off and the flush of |A| < 1e-100
     kw = dict(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.1, influx=0.02)
-    grid = (ShallowChutePDE.make_grid(30, 40) if dim == 1
-            else ShallowChutePDE.make_grid(30, 40, 12, 16))
+    grid = (
+        ShallowChutePDE.make_grid(30, 40) if dim == 1 else ShallowChutePDE.make_grid(30, 40, 12, 16)
+    )
     s = _random_state(ShallowChutePDE(**kw), grid, seed=1)
-    a = ShallowChutePDE(**kw).solve(s, t_range=2.0, dt=0.02, solver="euler", backend="numba",
-                                    tracker=None)
-    b = ShallowChutePDE(**kw, fused=False).solve(s, t_range=2.0, dt=0.02, solver="euler",
-                                                 backend="numba", tracker=None)
+    a = ShallowChutePDE(**kw).solve(
+        s, t_range=2.0, dt=0.02, solver="euler", backend="numba", tracker=None
+    )
+    b = ShallowChutePDE(**kw, fused=False).solve(
+        s, t_range=2.0, dt=0.02, solver="euler", backend="numba", tracker=None
+    )
     np.testing.assert_allclose(a.data, b.data, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("kw", [dict(alpha=0.05, beta=0.25, delta0=1.07),
-                                dict(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.2,
-                                     influx=0.05, source=1e-6),
-                                dict(alpha=0.05, outflow=False, influx=0.1),
-                                dict(alpha=0.05, beta=0.25, delta0=1.07, precision="single")])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(alpha=0.05, beta=0.25, delta0=1.07),
+        dict(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.2, influx=0.05, source=1e-6),
+        dict(alpha=0.05, outflow=False, influx=0.1),
+        dict(alpha=0.05, beta=0.25, delta0=1.07, precision="single"),
+    ],
+)
 def test_1d_kernel_equals_row_kernel(kw):
     # 1D chutes step with whole-chute loops (`_euler_steps_1d`, 4–8× faster than the row
     # kernel, whose inner loops over y have length 1 there); it is the same arithmetic
@@ -83,23 +91,40 @@ def test_1d_kernel_equals_row_kernel(kw):
     np.testing.assert_allclose(a.data[1], H[:, 0], rtol=0, atol=1e-13)
 
 
-@pytest.mark.parametrize("dim,outflow,precision", [(1, True, "double"), (2, True, "double"),
-                                                   (2, False, "double"), (2, True, "single")])
+@pytest.mark.parametrize(
+    "dim,outflow,precision",
+    [(1, True, "double"), (2, True, "double"), (2, False, "double"), (2, True, "single")],
+)
 def test_parallel_fused_step_equals_serial(dim, outflow, precision):
     # row blocks on threads with overlapped tiling (a sync every `rounds_of` steps, halo
     # rows recomputed): every step is the serial arithmetic, so the result must be
     # bit-identical — also across several solver calls (tracker interrupts), for a row
     # count not divisible by the blocks and a step count not divisible by the round size
-    kw = dict(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.1, influx=0.02, source=1e-6,
-              outflow=outflow, precision=precision)
-    grid = (ShallowChutePDE.make_grid(30, 41) if dim == 1
-            else ShallowChutePDE.make_grid(30, 41, 12, 16))
+    kw = dict(
+        alpha=0.15,
+        beta=0.25,
+        delta0=1.2,
+        alpha_bar=0.1,
+        influx=0.02,
+        source=1e-6,
+        outflow=outflow,
+        precision=precision,
+    )
+    grid = (
+        ShallowChutePDE.make_grid(30, 41) if dim == 1 else ShallowChutePDE.make_grid(30, 41, 12, 16)
+    )
     s = _random_state(ShallowChutePDE(**kw), grid, seed=1)
-    a = ShallowChutePDE(**kw, threads=1).solve(s, t_range=2.02, dt=0.02, solver="euler",
-                                               backend="numba", tracker=None)
-    c = ShallowChutePDE(**kw, threads=3).solve(s, t_range=2.02, dt=0.02, solver="euler",
-                                               backend="numba", tracker=pde.trackers.CallbackTracker(
-                                                   lambda st, t: None, interrupts=0.3))
+    a = ShallowChutePDE(**kw, threads=1).solve(
+        s, t_range=2.02, dt=0.02, solver="euler", backend="numba", tracker=None
+    )
+    c = ShallowChutePDE(**kw, threads=3).solve(
+        s,
+        t_range=2.02,
+        dt=0.02,
+        solver="euler",
+        backend="numba",
+        tracker=pde.trackers.CallbackTracker(lambda st, t: None, interrupts=0.3),
+    )
     np.testing.assert_array_equal(a.data, c.data)
 
 
@@ -115,7 +140,9 @@ def test_threads_auto_follows_pypde_policy():
     want = numba.get_num_threads() if backend.use_multithreading() else 1
     assert eq.threads_for(big) == want
     assert eq.threads_for(ShallowChutePDE.make_grid(500, 1000)) == 1
-    assert ShallowChutePDE(alpha=0.1, threads=2).threads_for(ShallowChutePDE.make_grid(50, 100)) == 2
+    assert (
+        ShallowChutePDE(alpha=0.1, threads=2).threads_for(ShallowChutePDE.make_grid(50, 100)) == 2
+    )
     for bad in (0, 1.5, "many"):
         with pytest.raises(ParameterError, match="threads"):
             ShallowChutePDE(alpha=0.1, threads=bad)
@@ -126,10 +153,18 @@ def test_closed_chute_conserves_mass(dim):
     # closed top and bottom: Σh dx is conserved by the flux form to round-off, also during
     # an avalanche (α large so that a lot of mass moves)
     eq = ShallowChutePDE(alpha=0.15, beta=0.25, delta0=1.2, outflow=False, influx=0.0)
-    grid = (ShallowChutePDE.make_grid(60, 120) if dim == 1
-            else ShallowChutePDE.make_grid(60, 120, 20, 20))
-    s = eq.initial_state(grid, 3.0, bump_amplitude=1.0, bump_width=4.0, bump_position=(
-        (20.0,) if dim == 1 else (20.0, 10.0)))
+    grid = (
+        ShallowChutePDE.make_grid(60, 120)
+        if dim == 1
+        else ShallowChutePDE.make_grid(60, 120, 20, 20)
+    )
+    s = eq.initial_state(
+        grid,
+        3.0,
+        bump_amplitude=1.0,
+        bump_width=4.0,
+        bump_position=((20.0,) if dim == 1 else (20.0, 10.0)),
+    )
     m0 = eq.mass(s)
     final, _ = simulate(eq, s, 40.0, dt=0.02)
     assert np.abs(final[1].data - 3.0).max() > 0.3  # material did move
@@ -144,12 +179,14 @@ def test_single_precision_error_is_far_below_the_time_step_error():
     # (measured 6.5e-7 relative after these 2000 steps; double: 2e-16).
     kw = dict(alpha=0.15, beta=0.25, delta0=1.2, outflow=False)
     grid = ShallowChutePDE.make_grid(60, 120, 20, 20)
-    s = ShallowChutePDE(**kw).initial_state(grid, 3.0, bump_amplitude=1.0, bump_width=4.0,
-                                            bump_position=(20.0, 10.0))
+    s = ShallowChutePDE(**kw).initial_state(
+        grid, 3.0, bump_amplitude=1.0, bump_width=4.0, bump_position=(20.0, 10.0)
+    )
     run = {}
     for prec, dt in (("double", 0.02), ("single", 0.02), ("double", 0.01)):
         run[prec, dt] = ShallowChutePDE(**kw, precision=prec).solve(
-            s, t_range=40.0, dt=dt, solver="euler", tracker=None)
+            s, t_range=40.0, dt=dt, solver="euler", tracker=None
+        )
     ref = run["double", 0.02]
     assert np.abs(ref[1].data - 3.0).max() > 1.0  # a real avalanche, not a quiet layer
     for i in (0, 1):
@@ -162,8 +199,9 @@ def test_single_precision_error_is_far_below_the_time_step_error():
     with pytest.raises(ParameterError, match="precision"):
         ShallowChutePDE(alpha=0.1, precision="half")
     with pytest.raises(ParameterError, match="precision='single' applies only"):
-        ShallowChutePDE(**kw, precision="single").solve(s, t_range=1.0, dt=0.02,
-                                                        solver="runge-kutta", tracker=None)
+        ShallowChutePDE(**kw, precision="single").solve(
+            s, t_range=1.0, dt=0.02, solver="runge-kutta", tracker=None
+        )
 
 
 def test_open_chute_mass_balance_is_exact():
@@ -193,6 +231,7 @@ def test_dt_above_diffusion_limit_is_rejected():
 
 
 # --- model: physics -------------------------------------------------------------------------
+
 
 def test_layer_below_hs_stays_static_above_it_flows():
     # δ=1.05: h_s ≈ 3.0 (Eq. hmin), h_c = π/(2√0.05) ≈ 7.0. The same finite perturbation
@@ -292,6 +331,7 @@ def test_mu_sets_alpha_and_alpha_bar():
 
 # --- AvalancheTracker ------------------------------------------------------------------------
 
+
 def _feed(tr, f, t):
     for ti in t:
         tr.handle(f(ti), ti)
@@ -333,6 +373,7 @@ def test_avalanche_tracker_steady_and_mass():
 
 # --- theory --------------------------------------------------------------------------------
 
+
 def test_uphill_front_amplitude_is_root():
     for d, h in [(1.07, 5.5), (1.2, 3.0), (0.9, 6.0)]:
         for root in ("upper", "middle"):
@@ -340,8 +381,9 @@ def test_uphill_front_amplitude_is_root():
                 a = th.uphill_front_amplitude(d, h, root)
             except ParameterError:
                 continue
-            assert growth_rate(h, d) + quadratic_coefficient(d) * a - 0.75 * a * a == \
-                pytest.approx(0.0, abs=1e-12)
+            assert growth_rate(h, d) + quadratic_coefficient(d) * a - 0.75 * a * a == pytest.approx(
+                0.0, abs=1e-12
+            )
     a3 = th.uphill_front_amplitude(1.07, 5.5)
     assert th.uphill_front_amplitude(1.07, 5.5, "middle") < a3
     with pytest.raises(ParameterError, match="no fluidized"):
@@ -358,8 +400,12 @@ def test_single_mode_front_solves_amplitude_equation():
     x = np.linspace(-30, 30, 6001)
     A = th.single_mode_front_profile(x, d, h)
     dx = x[1] - x[0]
-    res = (A[2:] - 2 * A[1:-1] + A[:-2]) / dx**2 + growth_rate(h, d) * A[1:-1] \
-        + quadratic_coefficient(d) * A[1:-1] ** 2 - 0.75 * A[1:-1] ** 3
+    res = (
+        (A[2:] - 2 * A[1:-1] + A[:-2]) / dx**2
+        + growth_rate(h, d) * A[1:-1]
+        + quadratic_coefficient(d) * A[1:-1] ** 2
+        - 0.75 * A[1:-1] ** 3
+    )
     assert np.abs(res).max() < 1e-6  # O(dx²) of the finite-difference check
 
 
@@ -370,8 +416,11 @@ def test_transition_lines_agree_and_asymptote():
         iv = th.transition_thickness(d, "infinite-viscosity")
         sm = th.transition_thickness(d, "single-mode")
         assert abs(sm - iv) / iv < 0.01
-    assert abs(th.transition_thickness(0.65, "single-mode")
-               - th.transition_thickness(0.65)) / th.transition_thickness(0.65) > 0.02
+    assert (
+        abs(th.transition_thickness(0.65, "single-mode") - th.transition_thickness(0.65))
+        / th.transition_thickness(0.65)
+        > 0.02
+    )
     rest = []
     for eps in (1e-1, 1e-2, 1e-3):
         h = th.transition_thickness(0.5 + eps)
@@ -397,6 +446,7 @@ def test_velocity_gap_validity_range():
 
 # --- scenes and scripts ----------------------------------------------------------------------
 
+
 def test_uphill_front_speed_converges_to_the_travelling_wave_at_first_order():
     # avalanche-1d's uphill speed: runs in a window moving with the front until the speed
     # has converged, at dx = 2, 1, 0.5 (dt ∝ dx). The exact reference is the travelling
@@ -410,9 +460,22 @@ def test_uphill_front_speed_converges_to_the_travelling_wave_at_first_order():
     V = uphill_front(0.05, 0.25, 1.07, 5.5).V
     speeds = []
     for dx in (2.0, 1.0, 0.5):
-        r = _fold_run(dict(delta=1.07, h0=5.5, alpha=0.05, beta=0.25, dx=dx, dt=0.02 * dx,
-                           window=300.0, bump=1.0, width=5.0, level=0.1, t_max=3000.0,
-                           accel_tol=1e-6))
+        r = _fold_run(
+            dict(
+                delta=1.07,
+                h0=5.5,
+                alpha=0.05,
+                beta=0.25,
+                dx=dx,
+                dt=0.02 * dx,
+                window=300.0,
+                bump=1.0,
+                width=5.0,
+                level=0.1,
+                t_max=3000.0,
+                accel_tol=1e-6,
+            )
+        )
         assert r["outcome"] == "converged"
         speeds.append(r["speed"])
     err = [abs(s - V) for s in speeds]
@@ -428,8 +491,19 @@ def test_moving_window_is_the_long_chute():
     # window and in a 1000-long one give the same speed (measured: equal to 1e-15)
     from pde_granular.scenes.shallow_chute import _fold_run
 
-    kw = dict(delta=1.06, h0=5.5, alpha=0.05, beta=0.25, dx=1.0, dt=0.02, bump=1.0,
-              width=5.0, level=0.1, t_max=1200.0, accel_tol=1e-9)
+    kw = dict(
+        delta=1.06,
+        h0=5.5,
+        alpha=0.05,
+        beta=0.25,
+        dx=1.0,
+        dt=0.02,
+        bump=1.0,
+        width=5.0,
+        level=0.1,
+        t_max=1200.0,
+        accel_tol=1e-9,
+    )
     a = _fold_run(dict(kw, window=300.0))
     b = _fold_run(dict(kw, window=1000.0))
     assert a["t_stop"] == b["t_stop"] == 1200.0  # not decided: both ran to t_max
@@ -444,17 +518,43 @@ def test_front_below_the_fold_climbs_past_t400_and_collapses():
     from pde_granular.scenes.shallow_chute import _fold_run, _ghost_vertex
     from pde_granular.theory.travelling_front import uphill_front_existence_limit
 
-    r = _fold_run(dict(delta=1.052, h0=5.5, alpha=0.05, beta=0.25, dx=1.0, dt=0.02,
-                       window=300.0, bump=1.0, width=5.0, level=0.1, t_max=3000.0,
-                       accel_tol=1e-6))
+    r = _fold_run(
+        dict(
+            delta=1.052,
+            h0=5.5,
+            alpha=0.05,
+            beta=0.25,
+            dx=1.0,
+            dt=0.02,
+            window=300.0,
+            bump=1.0,
+            width=5.0,
+            level=0.1,
+            t_max=3000.0,
+            accel_tol=1e-6,
+        )
+    )
     assert r["kind"] == "not-uphill" and r["t_stop"] > 400.0
     climbing_at_400 = [s for t, s, a in r["history"] if 350 <= t <= 400]
     assert climbing_at_400 and min(climbing_at_400) > 0.3
     V0 = uphill_front_existence_limit(0.05, 0.25, h0=5.5, seed=1.07)["V0"]
     assert _ghost_vertex(r) == pytest.approx(V0, rel=0.03)
-    up = _fold_run(dict(delta=1.053, h0=5.5, alpha=0.05, beta=0.25, dx=1.0, dt=0.02,
-                        window=300.0, bump=1.0, width=5.0, level=0.1, t_max=3000.0,
-                        accel_tol=1e-6))
+    up = _fold_run(
+        dict(
+            delta=1.053,
+            h0=5.5,
+            alpha=0.05,
+            beta=0.25,
+            dx=1.0,
+            dt=0.02,
+            window=300.0,
+            bump=1.0,
+            width=5.0,
+            level=0.1,
+            t_max=3000.0,
+            accel_tol=1e-6,
+        )
+    )
     assert up["outcome"] == "converged" and up["speed"] > V0
 
 
@@ -486,8 +586,18 @@ def test_avalanche_2d_kinds_no_track_no_angle():
 
     kinds = {}
     for delta in (1.11, 1.13, 1.28):
-        q = dict(alpha=0.015, beta=0.25, delta=delta, h0=3.0, Lx=400.0, Ly=200.0, bump=1.0,
-                 bump_width=5.0, level=0.1, alpha_bar=0.0)
+        q = dict(
+            alpha=0.015,
+            beta=0.25,
+            delta=delta,
+            h0=3.0,
+            Lx=400.0,
+            Ly=200.0,
+            bump=1.0,
+            bump_width=5.0,
+            level=0.1,
+            alpha_bar=0.0,
+        )
         r = _run_2d(q, Nx=200, Ny=100, dt=0.15, t_end=250.0)
         kinds[delta] = (r["kind"], r["opening_angle_deg"])
     assert growth_rate(3.0, 1.28) > 0 > growth_rate(3.0, 1.13)
@@ -506,9 +616,18 @@ def test_unknown_preset_is_rejected():
 
 
 def test_example_script_tiny(tmp_path):
-    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "example_shallow_chute.py"),
-                          "--tiny", "--outdir", str(tmp_path)], capture_output=True, text=True,
-                         timeout=300)
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "example_shallow_chute.py"),
+            "--tiny",
+            "--outdir",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "example_shallow_chute.png").exists()
 
@@ -524,7 +643,7 @@ def test_track_width_is_subcell_exact():
         err = []
         for dy in (1.0, 0.5):
             y = np.arange(-50.0, 50.0, dy) + dy / 2
-            h = 3.0 - np.exp(-y[None, :] ** 2 / (2 * s * s))
+            h = 3.0 - np.exp(-(y[None, :] ** 2) / (2 * s * s))
             err.append(abs(track_width(h, dy, 2.94)[0] - exact))
         assert err[0] < 0.01 * exact and err[1] < err[0] / 3
     assert track_width(np.full((1, 50), 3.0), 2.0, 2.94)[0] == 0.0
@@ -537,8 +656,18 @@ def test_saturated_track_gives_no_angle_or_a_larger_domain():
     # (NaN with the reason); the scene point enlarges the domain and measures ψ there
     from pde_granular.scenes.shallow_chute import _opening_angle_point, _run_2d
 
-    q = dict(alpha=0.015, beta=0.25, delta=1.2, h0=3.0, Lx=400.0, Ly=100.0, bump=1.0,
-             bump_width=5.0, level=0.1, alpha_bar=0.0)
+    q = dict(
+        alpha=0.015,
+        beta=0.25,
+        delta=1.2,
+        h0=3.0,
+        Lx=400.0,
+        Ly=100.0,
+        bump=1.0,
+        bump_width=5.0,
+        level=0.1,
+        alpha_bar=0.0,
+    )
     r = _run_2d(q, Nx=200, Ny=50, dt=0.15, t_end=250.0)
     assert math.isnan(r["opening_angle_deg"]) and "periodic width" in r["opening_angle_reason"]
     pt = _opening_angle_point((q, 200, 50, 0.15, 250.0))
@@ -546,25 +675,28 @@ def test_saturated_track_gives_no_angle_or_a_larger_domain():
     assert 80.0 < pt["psi"] < 100.0 and pt["error"] > 0.5  # a real error bar, not 0
 
 
-@pytest.mark.parametrize("scene_name,over,name", [
-    ("avalanche-2d", dict(Nx=0), "Nx"),
-    ("avalanche-2d", dict(Ny=3), "Ny"),
-    ("avalanche-2d", dict(threads=0), "threads"),
-    ("avalanche-2d", dict(dt=-1.0), "dt"),
-    ("opening-angle", dict(Nx=10), "Nx"),
-    ("opening-angle", dict(precision="half"), "precision"),
-    ("avalanche-1d", dict(dx=0.0), "dx"),
-    ("avalanche-1d", dict(x0=900.0), "x0"),
-    ("avalanche-1d", dict(dt=0.5), "dt"),
-    ("velocity-gap", dict(deltas=[0.4, 1.1]), "deltas"),
-    ("velocity-gap", dict(delta_tol=0.0), "delta_tol"),
-    ("velocity-gap", dict(t_end=100.0), "t_end"),
-    ("chute-flux", dict(N=0), "N"),
-    ("chute-flux", dict(J=-0.1), "J"),
-    ("chute-flux", dict(sweep=True, J_min=0.5, J_max=0.4), "J_max"),
-    ("transition-line", dict(h_tol=0.0), "h_tol"),
-    ("transition-line", dict(decide="guess"), "decide"),
-])
+@pytest.mark.parametrize(
+    "scene_name,over,name",
+    [
+        ("avalanche-2d", dict(Nx=0), "Nx"),
+        ("avalanche-2d", dict(Ny=3), "Ny"),
+        ("avalanche-2d", dict(threads=0), "threads"),
+        ("avalanche-2d", dict(dt=-1.0), "dt"),
+        ("opening-angle", dict(Nx=10), "Nx"),
+        ("opening-angle", dict(precision="half"), "precision"),
+        ("avalanche-1d", dict(dx=0.0), "dx"),
+        ("avalanche-1d", dict(x0=900.0), "x0"),
+        ("avalanche-1d", dict(dt=0.5), "dt"),
+        ("velocity-gap", dict(deltas=[0.4, 1.1]), "deltas"),
+        ("velocity-gap", dict(delta_tol=0.0), "delta_tol"),
+        ("velocity-gap", dict(t_end=100.0), "t_end"),
+        ("chute-flux", dict(N=0), "N"),
+        ("chute-flux", dict(J=-0.1), "J"),
+        ("chute-flux", dict(sweep=True, J_min=0.5, J_max=0.4), "J_max"),
+        ("transition-line", dict(h_tol=0.0), "h_tol"),
+        ("transition-line", dict(decide="guess"), "decide"),
+    ],
+)
 def test_bad_scene_parameters_are_rejected_before_work(scene_name, over, name):
     # each bad value is a ParameterError naming the parameter, raised before any run
     # (avalanche-2d with Nx=0 used to end in a ZeroDivisionError)
@@ -623,8 +755,17 @@ def test_fed_chute_period_law_is_measured_to_enough_intervals():
     from pde_granular.scenes.shallow_chute import _period_law_point
 
     load_all()
-    p = dict(alpha=0.025, beta=3.15, delta=1.0, L=500.0, h0=3.0, source=1e-6,
-             sample_interval=0.5, T0_law_intervals=3, T0_law_t_max=30000.0)
+    p = dict(
+        alpha=0.025,
+        beta=3.15,
+        delta=1.0,
+        L=500.0,
+        h0=3.0,
+        source=1e-6,
+        sample_interval=0.5,
+        T0_law_intervals=3,
+        T0_law_t_max=30000.0,
+    )
     T1, s1, n1, t1 = _period_law_point((p, 0.1, 500, 0.1))
     T2, s2, n2, t2 = _period_law_point((p, 0.05, 500, 0.1))
     assert n1 == n2 == 3 and t1 < 30000 and t2 < 30000  # stopped early, enough intervals

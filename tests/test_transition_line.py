@@ -14,8 +14,8 @@ import pytest
 
 from pde_granular.errors import ParameterError
 from pde_granular.scenes import get_scene, run_scene
-from pde_granular.scenes.registry import RunContext
 from pde_granular.scenes import shallow_chute as sc
+from pde_granular.scenes.registry import RunContext
 from pde_granular.theory.chute import transition_thickness
 
 COARSE = dict(L=700.0, x0=525.0, dx=1.0, dt=0.02, t_end=250.0)  # decide='fixed' runs
@@ -67,8 +67,11 @@ def test_bracketed_point_converges_to_the_existence_limit():
     # 0.035). With runs of fixed length (t_end=400) the fold's ghost put it 1.3 % below.
     from pde_granular.theory.travelling_front import uphill_front_existence_limit
 
-    p = sc._resolve_transition(get_scene("transition-line").resolve(
-        dict(preset="stab", workers=1, dx=1.0, dt=0.02, h_tol=0.0005)))
+    p = sc._resolve_transition(
+        get_scene("transition-line").resolve(
+            dict(preset="stab", workers=1, dx=1.0, dt=0.02, h_tol=0.0005)
+        )
+    )
     coarse = sc._transition_point((p, 1.05))
     fine = sc._transition_point((p, 1.05, dict(dx=0.5, dt=0.01), coarse["h"]))
     h_bvp = uphill_front_existence_limit(0.05, 0.25, delta0=1.05)["value"]
@@ -85,12 +88,25 @@ def test_bracketed_point_converges_to_the_existence_limit():
 
 
 def test_scene_quick_single_delta_writes_figure(tmp_path):
-    res = run_scene("transition-line", dict(preset="fig8", deltas=[1.1], checks="",
-                                            check_deltas=[1.1], workers=1, bvp_deltas=[1.1]),
-                    RunContext(outdir=tmp_path, quiet=True), quick=True)
-    for key in ("delta", "h_finite_alpha", "h_infinite_viscosity", "h_single_mode",
-                "h_finite_alpha_error", "error_estimate", "bracket_status", "checks",
-                "status"):
+    res = run_scene(
+        "transition-line",
+        dict(
+            preset="fig8", deltas=[1.1], checks="", check_deltas=[1.1], workers=1, bvp_deltas=[1.1]
+        ),
+        RunContext(outdir=tmp_path, quiet=True),
+        quick=True,
+    )
+    for key in (
+        "delta",
+        "h_finite_alpha",
+        "h_infinite_viscosity",
+        "h_single_mode",
+        "h_finite_alpha_error",
+        "error_estimate",
+        "bracket_status",
+        "checks",
+        "status",
+    ):
         assert key in res
     assert res["bracket_status"] == ["bracketed"]
     h = res["h_finite_alpha"][0]
@@ -114,20 +130,33 @@ def test_scene_quick_single_delta_writes_figure(tmp_path):
 def test_alpha0_check_is_an_explained_disagreement():
     # the verdicts alone (no runs): a line 16 % above Eq. int6 with a small error
     # disagrees with the α → 0 line, and the explanation quotes the BVP limit at this α
-    p = sc._resolve_transition(get_scene("transition-line").resolve(
-        dict(preset="fig8", workers=1, deltas=[1.0])))
+    p = sc._resolve_transition(
+        get_scene("transition-line").resolve(dict(preset="fig8", workers=1, deltas=[1.0]))
+    )
     res = [dict(status="bracketed", h_infinite_viscosity=3.3982, hi=4.0, hi_undecided=False)]
-    recs = sc._transition_verdicts(p, [1.0], res, [3.95], [0.02],
-                                   {"h_front_existence": [3.9602],
-                                    "h_front_existence_error": [1e-5]}, True)
+    recs = sc._transition_verdicts(
+        p,
+        [1.0],
+        res,
+        [3.95],
+        [0.02],
+        {"h_front_existence": [3.9602], "h_front_existence_error": [1e-5]},
+        True,
+    )
     by = {r["quantity"]: r for r in recs}
     assert by["h_finite_alpha[delta=1]"]["status"] == "agrees"
     a0 = by["h_finite_alpha_vs_alpha0[delta=1]"]
     assert a0["status"] == "disagrees" and "3.96" in a0["explanation"]
     # a bump line far above the existence limit disagrees: a nucleation threshold
-    recs = sc._transition_verdicts(dict(p, alpha0_check=0), [1.0], res, [4.2], [0.02],
-                                   {"h_front_existence": [3.9602],
-                                    "h_front_existence_error": [1e-5]}, True)
+    recs = sc._transition_verdicts(
+        dict(p, alpha0_check=0),
+        [1.0],
+        res,
+        [4.2],
+        [0.02],
+        {"h_front_existence": [3.9602], "h_front_existence_error": [1e-5]},
+        True,
+    )
     assert len(recs) == 1 and "nucleation" in recs[0]["explanation"]
 
 
@@ -148,13 +177,16 @@ def test_small_alpha_limit_is_the_single_mode_line():
     assert abs(h0 - transition_thickness(1.0, "single-mode")) < 1.5 * err
 
 
-@pytest.mark.parametrize("over, name", [
-    (dict(preset="nope"), "preset"),
-    (dict(preset="fig8", checks="resolution+bogus"), "bogus"),
-    (dict(preset="fig8", deltas=[0.4]), "deltas"),
-    (dict(preset="fig8", step=3.0), "step"),
-    (dict(preset="fig8", alpha=-0.1), "alpha"),
-])
+@pytest.mark.parametrize(
+    "over, name",
+    [
+        (dict(preset="nope"), "preset"),
+        (dict(preset="fig8", checks="resolution+bogus"), "bogus"),
+        (dict(preset="fig8", deltas=[0.4]), "deltas"),
+        (dict(preset="fig8", step=3.0), "step"),
+        (dict(preset="fig8", alpha=-0.1), "alpha"),
+    ],
+)
 def test_bad_parameters(over, name):
     with pytest.raises(ParameterError, match=name):
         run_scene("transition-line", dict(workers=1, **over), quick=True)
@@ -164,8 +196,11 @@ def test_bad_parameters(over, name):
 def test_fig8_line_at_paper_resolution():
     """Fig. 8 line at dx=0.5 (≈ 2 min): above the α→0 line by 5–25 % (measured 9–20 %),
     decreasing with δ, below h_c, converged in dx and perturbation within 1 %."""
-    res = run_scene("transition-line", dict(preset="fig8", workers=1,
-                                            checks="resolution+perturbation"), quick=False)
+    res = run_scene(
+        "transition-line",
+        dict(preset="fig8", workers=1, checks="resolution+perturbation"),
+        quick=False,
+    )
     h = res["h_finite_alpha"]
     assert all(s == "bracketed" for s in res["bracket_status"])
     assert all(a > b for a, b in zip(h, h[1:]))

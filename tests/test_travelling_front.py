@@ -13,8 +13,11 @@ from pde_granular import ShallowChutePDE
 from pde_granular.errors import ParameterError
 from pde_granular.scenes import shallow_chute as sc
 from pde_granular.theory.chute import transition_delta_single_mode, transition_thickness
-from pde_granular.theory.travelling_front import (far_field, uphill_front,
-                                              uphill_front_existence_limit)
+from pde_granular.theory.travelling_front import (
+    far_field,
+    uphill_front,
+    uphill_front_existence_limit,
+)
 
 FIG8 = dict(alpha=0.025, beta=3.15)
 
@@ -58,8 +61,9 @@ def test_front_triggered_runs_climb_exactly_above_the_existence_limit(delta):
     # −0.37 %; dx=0.5: −0.22 %, −0.67 %): at ±1.5 % of the BVP value the runs must be
     # on the right side
     h_fold = uphill_front_existence_limit(**FIG8, delta0=delta)["value"]
-    p = sc._resolve_transition(dict(sc._TL_DEFAULTS, preset="fig8", trigger="front",
-                                    dx=0.25, dt=0.01))
+    p = sc._resolve_transition(
+        dict(sc._TL_DEFAULTS, preset="fig8", trigger="front", dx=0.25, dt=0.01)
+    )
     assert sc._is_uphill(p, delta, 1.015 * h_fold)
     assert not sc._is_uphill(p, delta, 0.985 * h_fold)
 
@@ -70,8 +74,9 @@ def test_existence_limit_tends_to_the_single_mode_line_as_alpha_to_0():
     # 2.05 for √4 = 2); the √α (Richardson) extrapolation of the last two is h_hd − 0.0035.
     # (At β=3.15 the approach is not monotone: +0.051, −0.0002, −0.020 — notes.)
     h_hd = transition_thickness(1.0, "single-mode")
-    d = [uphill_front_existence_limit(a, 0.25, delta0=1.0)["value"] - h_hd
-         for a in (2.5e-4, 6.25e-5)]
+    d = [
+        uphill_front_existence_limit(a, 0.25, delta0=1.0)["value"] - h_hd for a in (2.5e-4, 6.25e-5)
+    ]
     assert d[0] > d[1] > 0
     assert d[0] / d[1] == pytest.approx(2.0, rel=0.1)
     assert 2 * d[1] - d[0] == pytest.approx(0.0, abs=0.1 * d[1])

@@ -5,7 +5,6 @@ Tolerances are set from the errors measured in notes/issue-3-appC.md (see the co
 """
 
 import importlib.util
-import math
 import os
 import subprocess
 import sys
@@ -101,8 +100,14 @@ def test_bad_inputs(vg):
 
 def test_script_runs_tiny(tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg")
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--tiny", "--out", str(tmp_path)],
-                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), "--tiny", "--out", str(tmp_path)],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
     assert (tmp_path / "velocity_gap_small_alpha.png").exists()
     assert "δ_thr" in proc.stdout
@@ -115,8 +120,10 @@ def test_threshold_converges_in_dx(vg):
     deviation (notes/issue-3-appC.md)."""
     th = velocity_gap_small_alpha(ALPHA, BETA, H0)
     gap_th = th["delta_threshold"] - th["delta_star"]
-    res = [vg.threshold_search(ALPHA, BETA, H0, dict(dx=dx), rel_tol=0.02, log=lambda *a: None)
-           for dx in (0.5, 0.25)]
+    res = [
+        vg.threshold_search(ALPHA, BETA, H0, dict(dx=dx), rel_tol=0.02, log=lambda *a: None)
+        for dx in (0.5, 0.25)
+    ]
     assert abs(res[0]["delta_thr"] - res[1]["delta_thr"]) < 0.03 * gap_th
     for r in res:
         assert r["delta_thr"] - th["delta_star"] == pytest.approx(gap_th, rel=0.06)
@@ -132,7 +139,11 @@ def test_app_c_is_the_small_alpha_limit(vg):
     for a in (1e-4, 1e-6):
         th = velocity_gap_small_alpha(a, BETA, H0)
         v0, d_thr = vg.tw_fold(a, BETA, H0)
-        errs.append((abs(th["V0"] - v0) / v0,
-                     abs(th["delta_threshold"] - d_thr) / (d_thr - th["delta_star"])))
+        errs.append(
+            (
+                abs(th["V0"] - v0) / v0,
+                abs(th["delta_threshold"] - d_thr) / (d_thr - th["delta_star"]),
+            )
+        )
     assert errs[1][0] < 0.5 * errs[0][0]
     assert errs[1][0] < 0.03

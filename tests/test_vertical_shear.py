@@ -38,8 +38,17 @@ def steady():
     eq = VerticalShearPDE()  # L=100, c0=2, σxy=10, φ0=0.5, φ1=0.6: δ(0)≈0.80
     g = eq.make_grid(0.1)
     st = eq.make_initial_state(g)
-    res = eq.solve(st, t_range=400, backend="numba", solver="scipy", method="BDF", rtol=1e-10,
-                   atol=1e-14, jac_sparsity=eq.jac_sparsity(st), tracker=None)
+    res = eq.solve(
+        st,
+        t_range=400,
+        backend="numba",
+        solver="scipy",
+        method="BDF",
+        rtol=1e-10,
+        atol=1e-14,
+        jac_sparsity=eq.jac_sparsity(st),
+        tracker=None,
+    )
     return eq, g, res
 
 
@@ -113,9 +122,8 @@ def test_stationary_bvp_matches_the_time_stepped_steady_state(steady):
     (solve_bvp, in w = ln(1−ρ)) satisfies the ODE and its boundary conditions, and the
     finite-difference steady state (dz=0.1) is within its O(dz²) grid error of it
     (measured max |Δρ| = 5.8e-5, front 1.0e-4 apart)."""
-    from trackers.front import level_crossing
-
     from pde_granular.theory.couette import vertical_shear_stationary_state
+    from trackers.front import level_crossing
 
     eq, g, res = steady
     y = g.axes_coords[0]
@@ -141,8 +149,14 @@ def test_shear3d_scene_against_the_bvp():
     from pde_granular.scenes import run_scene
 
     r = run_scene("shear-3d", {"t_end": 300.0}, quick=True)
-    for key in ("front_position", "gaussian_coefficient", "wkb_coefficient", "error_estimate",
-                "gaussian_coefficient_exact", "status"):
+    for key in (
+        "front_position",
+        "gaussian_coefficient",
+        "wkb_coefficient",
+        "error_estimate",
+        "gaussian_coefficient_exact",
+        "status",
+    ):
         assert key in r, key
     assert -10 < r["front_position"] < -1
     (rec,) = r["checks"]

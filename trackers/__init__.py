@@ -8,10 +8,24 @@ StickSlipTracker        extrema of V(0,t) and S(t) in Couette flow (Fig. bifurc)
 
 from .avalanche import AvalancheTracker
 from .drum import DrumHysteresisTracker
-from .front import (FrontTracker, RefinedEstimate, fit_speed, level_crossing,
-                    richardson_three_level, speed_by_refinement)
+from .front import (
+    FrontTracker,
+    RefinedEstimate,
+    fit_speed,
+    level_crossing,
+    richardson_three_level,
+    speed_by_refinement,
+)
 from .stick_slip import StickSlipTracker
 
-__all__ = ["FrontTracker", "fit_speed", "level_crossing", "speed_by_refinement",
-           "richardson_three_level", "RefinedEstimate", "AvalancheTracker",
-           "DrumHysteresisTracker", "StickSlipTracker"]
+__all__ = [
+    "FrontTracker",
+    "fit_speed",
+    "level_crossing",
+    "speed_by_refinement",
+    "richardson_three_level",
+    "RefinedEstimate",
+    "AvalancheTracker",
+    "DrumHysteresisTracker",
+    "StickSlipTracker",
+]

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from pde.trackers.base import TrackerBase
@@ -80,9 +80,17 @@ class AvalancheTracker(TrackerBase):
             times are resolved to this interval
     """
 
-    def __init__(self, signal: Callable, *, threshold: float, off_threshold: float | None = None,
-                 mass: Callable | None = None, min_duration: float = 0.0,
-                 keep_history: bool = True, interrupts=1.0):
+    def __init__(
+        self,
+        signal: Callable,
+        *,
+        threshold: float,
+        off_threshold: float | None = None,
+        mass: Callable | None = None,
+        min_duration: float = 0.0,
+        keep_history: bool = True,
+        interrupts=1.0,
+    ):
         super().__init__(interrupts=interrupts)
         if not callable(signal):
             raise TypeError("signal must be a callable signal(state) -> float")
@@ -93,8 +101,9 @@ class AvalancheTracker(TrackerBase):
         self.threshold = float(threshold)
         self.off_threshold = self.threshold if off_threshold is None else float(off_threshold)
         if self.off_threshold > self.threshold:
-            raise ValueError(f"off_threshold={self.off_threshold:g} must be <= "
-                             f"threshold={self.threshold:g}")
+            raise ValueError(
+                f"off_threshold={self.off_threshold:g} must be <= threshold={self.threshold:g}"
+            )
         self.min_duration = float(min_duration)
         self.keep_history = keep_history
         self.events: list[AvalancheEvent] = []
@@ -154,5 +163,10 @@ class AvalancheTracker(TrackerBase):
         """JSON-ready summary: regime, number of events, period, event list."""
         mean, std = self.period(t_min)
         evs = [e for e in self.events if e.start >= t_min]
-        return {"regime": self.regime(t_min), "n_events": len(evs), "period": mean,
-                "period_std": std, "events": [e.as_dict() for e in evs]}
+        return {
+            "regime": self.regime(t_min),
+            "n_events": len(evs),
+            "period": mean,
+            "period_std": std,
+            "events": [e.as_dict() for e in evs],
+        }

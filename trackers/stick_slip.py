@@ -36,8 +36,11 @@ def level_crossings(t, x, level: float, *, direction: int = 1, points: int = 6) 
         lo, hi = max(i - half + 1, 0), min(i + half + 1, t.size)
         root = t[i] - g[i] * (t[i + 1] - t[i]) / (g[i + 1] - g[i])  # linear fallback
         if hi - lo >= 4:
-            cands = [r for r in CubicSpline(t[lo:hi], g[lo:hi]).roots(extrapolate=False)
-                     if t[i] <= r <= t[i + 1]]
+            cands = [
+                r
+                for r in CubicSpline(t[lo:hi], g[lo:hi]).roots(extrapolate=False)
+                if t[i] <= r <= t[i + 1]
+            ]
             if cands:
                 root = min(cands, key=lambda r: abs(r - root))
         out.append(float(root))
@@ -97,8 +100,16 @@ class StickSlipTracker(TrackerBase):
     demands a run long enough for the label.
     """
 
-    def __init__(self, velocity, stress, *, interrupts=0.5, transient: float = 0.5,
-                 rel_tol: float = 1e-3, stress_name: str = "S"):
+    def __init__(
+        self,
+        velocity,
+        stress,
+        *,
+        interrupts=0.5,
+        transient: float = 0.5,
+        rel_tol: float = 1e-3,
+        stress_name: str = "S",
+    ):
         super().__init__(interrupts=interrupts)
         self.velocity = velocity
         self.stress = stress
@@ -110,11 +121,15 @@ class StickSlipTracker(TrackerBase):
         self.S: list[float] = []
 
     @classmethod
-    def for_model(cls, eq, scalar: str = "S", **kwargs) -> "StickSlipTracker":
+    def for_model(cls, eq, scalar: str = "S", **kwargs) -> StickSlipTracker:
         # a partial of a module-level function, not a lambda: a stored run can rebuild
         # the tracker on resume (pde_granular.runner, resume contract item 4)
-        return cls(eq.surface_velocity, functools.partial(scalar_of, eq, scalar),
-                   stress_name=scalar, **kwargs)
+        return cls(
+            eq.surface_velocity,
+            functools.partial(scalar_of, eq, scalar),
+            stress_name=scalar,
+            **kwargs,
+        )
 
     def handle(self, field, t):
         if self.times and t <= self.times[-1]:
@@ -136,15 +151,33 @@ class StickSlipTracker(TrackerBase):
         t = np.asarray(self.times)[w]
         v = np.asarray(self.V0)[w]
         s = np.asarray(self.S)[w]
-        out = {"regime": "undetermined", "period": math.nan, "V0_mean": math.nan,
-               "S_mean": math.nan, "V0_min": math.nan, "V0_max": math.nan,
-               "S_min": math.nan, "S_max": math.nan, "V0_amplitude": math.nan,
-               "S_amplitude": math.nan, "V0_extrema": [], "S_extrema": [], "n_periods": 0}
+        out = {
+            "regime": "undetermined",
+            "period": math.nan,
+            "V0_mean": math.nan,
+            "S_mean": math.nan,
+            "V0_min": math.nan,
+            "V0_max": math.nan,
+            "S_min": math.nan,
+            "S_max": math.nan,
+            "V0_amplitude": math.nan,
+            "S_amplitude": math.nan,
+            "V0_extrema": [],
+            "S_extrema": [],
+            "n_periods": 0,
+        }
         if t.size < 3:
             return out
-        out.update(V0_mean=float(v.mean()), S_mean=float(s.mean()), V0_min=float(v.min()),
-                   V0_max=float(v.max()), S_min=float(s.min()), S_max=float(s.max()),
-                   V0_amplitude=float(0.5 * np.ptp(v)), S_amplitude=float(0.5 * np.ptp(s)))
+        out.update(
+            V0_mean=float(v.mean()),
+            S_mean=float(s.mean()),
+            V0_min=float(v.min()),
+            V0_max=float(v.max()),
+            S_min=float(s.min()),
+            S_max=float(s.max()),
+            V0_amplitude=float(0.5 * np.ptp(v)),
+            S_amplitude=float(0.5 * np.ptp(s)),
+        )
         if np.ptp(v) < self.rel_tol * (1.0 + abs(v.mean())):
             out["regime"] = "steady"
             return out

@@ -12,9 +12,10 @@ Criteria (all from the recorded observables, never from the run's length alone):
 * **periodic** (or the scene's name for it, e.g. ``avalanches``) — the primary
   observable crosses its mean upwards at least ``min_cycles`` + 1 times in the second
   half of the run with periods that differ by less than ``period_tol`` (relative), and
-  its amplitude does not decay: the swing of the last cycle is at least
-  1 − ``amplitude_tol`` of the first one's (a damped oscillation is not a periodic
-  regime);
+  — when ``amplitude_tol`` is given — its amplitude does not decay: the swing of the
+  last cycle is at least 1 − ``amplitude_tol`` of the first one's (a damped oscillation
+  is not a periodic regime). The swing ratio is always recorded (``decay``) so that a
+  scene with its own rule for damped oscillations can apply it;
 * **undetermined** — anything else, with the reason (a drift, too few cycles, a run
   shorter than the stated time scale).
 """
@@ -40,6 +41,8 @@ class RegimeVerdict:
     drift: dict = dataclasses.field(default_factory=dict)
     run_length: float = 0.0
     timescale: float | None = None
+    #: swing of the last cycle over the first one's (second half of the run)
+    decay: float | None = None
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -71,7 +74,7 @@ def classify_regime(
     periodic_label: str = "periodic",
     min_cycles: int = 3,
     period_tol: float = 0.1,
-    amplitude_tol: float = 0.1,
+    amplitude_tol: float | None = None,
 ) -> RegimeVerdict:
     """Classify a run from its recorded observables.
 
@@ -89,7 +92,7 @@ def classify_regime(
         min_cycles: complete cycles needed in the second half of the run
         period_tol: largest relative spread (max − min)/mean of the periods
         amplitude_tol: largest relative decay of the swing from the first to the last
-            cycle of the second half
+            cycle of the second half (None: not tested, only recorded as ``decay``)
     """
     t = np.asarray(t, float)
     if t.ndim != 1 or t.size < 4:
@@ -146,7 +149,8 @@ def classify_regime(
             float(np.ptp(ys[(ts >= a) & (ts <= b)])) for a, b in zip(crossings[:-1], crossings[1:])
         ]
         decay = swings[-1] / swings[0] if swings[0] > 0 else 1.0
-        if spread <= period_tol and decay < 1.0 - amplitude_tol:
+        verdict.decay = decay
+        if spread <= period_tol and amplitude_tol is not None and decay < 1.0 - amplitude_tol:
             verdict.reason = (
                 f"{periods.size} cycles of {name}, but the oscillation decays (swing "
                 f"of the last cycle {decay:.3g} × the first's)"

@@ -30,28 +30,53 @@ from ..runner import initial_state_or, run_info, simulate
 from .registry import CoveragePoint, Limit, scene
 
 _COUETTE_PAPER = dict(S0=0.1, Gamma=0.01)
-_SOLVERS = ("scipy-continuous", "scipy", "runge-kutta", "runge-kutta-adaptive", "euler",
-            "explicit", "adams-bashforth")
+_SOLVERS = (
+    "scipy-continuous",
+    "scipy",
+    "runge-kutta",
+    "runge-kutta-adaptive",
+    "euler",
+    "explicit",
+    "adams-bashforth",
+)
 _EXPLICIT = ("euler", "runge-kutta", "explicit", "adams-bashforth")
 _S_SOURCE = "theory.couette.couette_stationary_stress (exact stationary S(W), Eq. lvl corrected)"
 
 #: parameter ranges shared by the Couette scenes (validated before any work)
 _COUETTE_LIMITS = dict(
     S0=Limit(0.0, 10.0, why="S0 = φ1/√(φ2²−φ1²) ≥ 0"),
-    Gamma=Limit(1e-4, 10.0, why="spring stiffness Γ = γη > 0; the stick phase lasts ~1/Γ and "
-                                "its remnant 1−ρ ~ e^(−c/Γ): below 1e-4 beyond a run's reach"),
+    Gamma=Limit(
+        1e-4,
+        10.0,
+        why="spring stiffness Γ = γη > 0; the stick phase lasts ~1/Γ and "
+        "its remnant 1−ρ ~ e^(−c/Γ): below 1e-4 beyond a run's reach",
+    ),
     eta=Limit(0.0, 1e-3, why="background fluidization source η ≥ 0 (0 = the paper's model)"),
-    L=Limit(10.0, 2000.0, allow=(0,), why="depth of the layer; 0 = from the decay length of "
-                                          "the stationary state at W, at least 6/√Γ"),
-    dz=Limit(0.02, 1.0, why="dz ≤ 1 resolves the fluid/solid front (width ≈ 2√2) and the "
-                            "boundary-layer decay length 1/√(1−δ) ≥ √2; the error runs use "
-                            "dz/2 and 2·dz"),
+    L=Limit(
+        10.0,
+        2000.0,
+        allow=(0,),
+        why="depth of the layer; 0 = from the decay length of "
+        "the stationary state at W, at least 6/√Γ",
+    ),
+    dz=Limit(
+        0.02,
+        1.0,
+        why="dz ≤ 1 resolves the fluid/solid front (width ≈ 2√2) and the "
+        "boundary-layer decay length 1/√(1−δ) ≥ √2; the error runs use "
+        "dz/2 and 2·dz",
+    ),
     t_end=Limit(0.0, 1e6, low_inclusive=False, why="run time (per W in the sweeps)"),
-    sample=Limit(0.0, 5.0, low_inclusive=False,
-                 why="sampling interval of S and V(0): it must resolve the slip events, a "
-                     "few time units long"),
-    transient=Limit(0.0, 1e6, why="≤ 1: fraction of the run, > 1: time, discarded before "
-                                  "the extrema analysis"),
+    sample=Limit(
+        0.0,
+        5.0,
+        low_inclusive=False,
+        why="sampling interval of S and V(0): it must resolve the slip events, a "
+        "few time units long",
+    ),
+    transient=Limit(
+        0.0, 1e6, why="≤ 1: fraction of the run, > 1: time, discarded before the extrema analysis"
+    ),
     rtol=Limit(1e-12, 1e-3, why="relative tolerance of the error-controlled solvers"),
     dt=Limit(0.0, 1.0, why="time step of the fixed-step solvers; 0 = 0.4·dz²"),
     S_init=Limit(0.0, 10.0, why="initial boundary stress"),
@@ -69,17 +94,22 @@ def _validate(p, *, error_runs: bool):
     if "init" in p and p["init"] == "stationary" and p["W"] <= 0:
         raise ParameterError("init='stationary' needs W > 0 (no sliding state at W=0)")
     if p["t_end"] < 20 * p["sample"]:
-        raise ParameterError(f"t_end={p['t_end']:g} must be at least 20 × sample={p['sample']:g} "
-                             "(the regime needs a record of the run)")
+        raise ParameterError(
+            f"t_end={p['t_end']:g} must be at least 20 × sample={p['sample']:g} "
+            "(the regime needs a record of the run)"
+        )
     if p["transient"] > 1 and p["transient"] >= p["t_end"]:
-        raise ParameterError(f"transient={p['transient']:g} (a time, > 1) must be below "
-                             f"t_end={p['t_end']:g}")
+        raise ParameterError(
+            f"transient={p['transient']:g} (a time, > 1) must be below t_end={p['t_end']:g}"
+        )
     if p["solver"] in _EXPLICIT and p["dt"] > 0:
         dz_min = p["dz"] / 2 if error_runs else p["dz"]
         if p["dt"] > dz_min**2 / 2:
-            raise ParameterError(f"dt={p['dt']:g} exceeds the explicit diffusion limit "
-                                 f"dz²/2={dz_min**2 / 2:g} at dz={dz_min:g}"
-                                 + (" (the error run at dz/2)" if error_runs else ""))
+            raise ParameterError(
+                f"dt={p['dt']:g} exceeds the explicit diffusion limit "
+                f"dz²/2={dz_min**2 / 2:g} at dz={dz_min:g}"
+                + (" (the error run at dz/2)" if error_runs else "")
+            )
 
 
 def _couette_class(p):
@@ -114,8 +144,9 @@ def _solver_kwargs(p, eq=None, grid=None):
     if p["solver"] in ("scipy", "scipy-continuous"):
         # u form: pure relative tolerance (BDF_ATOL); log form: absolute on w = relative on u
         log = eq is not None and isinstance(eq, CouetteLogPDE)
-        return dict(solver=p["solver"], method="BDF", rtol=p["rtol"],
-                    atol=p["rtol"] if log else BDF_ATOL)
+        return dict(
+            solver=p["solver"], method="BDF", rtol=p["rtol"], atol=p["rtol"] if log else BDF_ATOL
+        )
     if p["solver"] == "runge-kutta-adaptive":
         return dict(solver="runge-kutta", adaptive=True, tolerance=p["rtol"], dt=1e-3)
     dt = p["dt"] if p["dt"] > 0 else 0.4 * p["dz"] ** 2
@@ -132,14 +163,22 @@ def _run_couette(p, ctx, *, dz=None, store=True):
     if dz is not None:
         q["dz"] = dz
     eq, grid = _couette_eq_grid(q)
-    state = eq.make_initial_state(grid, kind=q["init"], S=q["S_init"] if q["init"] == "solid" else None)
+    state = eq.make_initial_state(
+        grid, kind=q["init"], S=q["S_init"] if q["init"] == "solid" else None
+    )
     if store:
         state = initial_state_or(ctx, state)  # continuation sweeps (pde-granular sweep)
     tr = StickSlipTracker.for_model(eq, interrupts=q["sample"], transient=q["transient"])
-    final, info = simulate(eq, state, t_end=q["t_end"], trackers=[tr],
-                           storage=ctx.out if store else None,
-                           info=run_info(ctx.scene_name, p) if store else None,
-                           quiet=True if not store else ctx.quiet, **_solver_kwargs(q, eq, grid))
+    final, info = simulate(
+        eq,
+        state,
+        t_end=q["t_end"],
+        trackers=[tr],
+        storage=ctx.out if store else None,
+        info=run_info(ctx.scene_name, p) if store else None,
+        quiet=True if not store else ctx.quiet,
+        **_solver_kwargs(q, eq, grid),
+    )
     return eq, grid, final, tr.summary(), tr
 
 
@@ -200,16 +239,20 @@ def _loading_note(t, S, V, W):
     slips = level_crossings(t, V, W) if W > 0 else np.empty(0)
     if slips.size >= 2:
         P = float(slips[-1] - slips[-2])
-        return (f"; measured period ≈ {P:.4g} (last two slips): a label needs ≥ 3 cycles in "
-                f"the second half of the run, t_end ≳ {8 * P:.3g}")
+        return (
+            f"; measured period ≈ {P:.4g} (last two slips): a label needs ≥ 3 cycles in "
+            f"the second half of the run, t_end ≳ {8 * P:.3g}"
+        )
     tM, _, _, _ = local_extrema(t, S, rel_prominence=1e-3)
     t_last = tM[-1] if tM.size else t[0]
     ramp = float(t[-1] - t_last)
     if ramp <= 0.25 * (t[-1] - t[0]):
         return ""
-    return (f"; S has been loading for {ramp:.4g} time units without a slip (the period is "
-            f"longer): a label needs ≥ 3 cycles in the second half of the run, t_end ≳ "
-            f"{8 * ramp:.3g}")
+    return (
+        f"; S has been loading for {ramp:.4g} time units without a slip (the period is "
+        f"longer): a label needs ≥ 3 cycles in the second half of the run, t_end ≳ "
+        f"{8 * ramp:.3g}"
+    )
 
 
 def _loading_time(p, W):
@@ -230,8 +273,15 @@ def _regime(t, S, V, *, timescale, rel_amp_tol=0.02):
     # the classifier's own amplitude test (undetermined when the swing decays by more than
     # amplitude_tol) is replaced by the finer one below, which also names a decaying
     # oscillation and catches a growing one
-    v = classify_regime(t, {"S": S, "V0": V}, timescale=timescale, periodic_label="stick-slip",
-                        activity=V, rest_level=1e-9, amplitude_tol=1.0)
+    v = classify_regime(
+        t,
+        {"S": S, "V0": V},
+        timescale=timescale,
+        periodic_label="stick-slip",
+        activity=V,
+        rest_level=1e-9,
+        amplitude_tol=1.0,
+    )
     ratio = math.nan
     if v.label != "stick-slip":
         return v.label, v.reason, v, ratio
@@ -242,14 +292,32 @@ def _regime(t, S, V, *, timescale, rel_amp_tol=0.02):
     if len(amps) >= 2 and amps[0] > 0:
         ratio = amps[-1] / amps[0]
     if not math.isfinite(ratio) or abs(ratio - 1.0) <= rel_amp_tol:
-        return "stick-slip", v.reason + (f"; amplitude of S constant within {rel_amp_tol:g} "
-                                         f"(ratio {ratio:.4g})"), v, ratio
+        return (
+            "stick-slip",
+            v.reason + (f"; amplitude of S constant within {rel_amp_tol:g} (ratio {ratio:.4g})"),
+            v,
+            ratio,
+        )
     if ratio < 1.0:
-        return "decaying", (f"regular oscillation (period {v.period:.4g}) whose amplitude of S "
-                            f"decays by {ratio:.3g} over {len(amps) - 1} cycles of the second "
-                            "half: converging towards steady sliding, not yet relaxed"), v, ratio
-    return "undetermined", (f"oscillation (period {v.period:.4g}) still growing: amplitude of S "
-                            f"×{ratio:.3g} over {len(amps) - 1} cycles; run longer"), v, ratio
+        return (
+            "decaying",
+            (
+                f"regular oscillation (period {v.period:.4g}) whose amplitude of S "
+                f"decays by {ratio:.3g} over {len(amps) - 1} cycles of the second "
+                "half: converging towards steady sliding, not yet relaxed"
+            ),
+            v,
+            ratio,
+        )
+    return (
+        "undetermined",
+        (
+            f"oscillation (period {v.period:.4g}) still growing: amplitude of S "
+            f"×{ratio:.3g} over {len(amps) - 1} cycles; run longer"
+        ),
+        v,
+        ratio,
+    )
 
 
 #: safety factor of the single-mode extrapolation of the remaining relaxation (exact for
@@ -313,19 +381,31 @@ def _grid_error(x_coarse, x, x_fine, *, of="mid"):
         # oscillatory convergence: the coarse value is not in the asymptotic range (its
         # error has the other sign), the measured order is meaningless; the finest pair
         # with order 1 (the most conservative for a second-order scheme)
-        err = richardson_error(x, x_fine, 1.0, of="coarse" if of == "mid" else "fine",
-                               safety=_GRID_SAFETY)
-        return err, math.nan, ("oscillatory convergence (the 2·dz value is pre-asymptotic): "
-                               "finest pair with order 1")
+        err = richardson_error(
+            x, x_fine, 1.0, of="coarse" if of == "mid" else "fine", safety=_GRID_SAFETY
+        )
+        return (
+            err,
+            math.nan,
+            (
+                "oscillatory convergence (the 2·dz value is pre-asymptotic): "
+                "finest pair with order 1"
+            ),
+        )
     if d1 > d2:
         p = math.log2(d1 / d2) if d2 > 0 else math.inf
         # never above the formal order of the scheme: a larger measured order comes from a
         # pre-asymptotic coarse value (W=3.5, dz=1: 3.5, and the estimate 1.02 × the error)
         p_used = min(max(p, 0.5), _FORMAL_ORDER)
-        err = richardson_error(x, x_fine, p_used, of="coarse" if of == "mid" else "fine",
-                               safety=_GRID_SAFETY)
-        return err, p, f"Richardson ×{_GRID_SAFETY:g}, measured order {p:.3g}" + (
-            "" if p_used == p else f" (used {p_used:g})")
+        err = richardson_error(
+            x, x_fine, p_used, of="coarse" if of == "mid" else "fine", safety=_GRID_SAFETY
+        )
+        return (
+            err,
+            p,
+            f"Richardson ×{_GRID_SAFETY:g}, measured order {p:.3g}"
+            + ("" if p_used == p else f" (used {p_used:g})"),
+        )
     return 2.0 * max(d1, d2), math.nan, "differences do not decrease with dz: 2 × the larger one"
 
 
@@ -334,8 +414,11 @@ def _depth_error(W, S0, L):
     of the tail of Eq. dip): the fluidized depth ∫(1−ρ) loses ≈ 2(1−ρ(−L))/k (the tail
     beyond −L plus its reduction near −L, k = √(1−δ)), and S·∫(1−ρ) = W moves S by
     S·Δ∫/|dW/dS|."""
-    from ..theory.couette import (couette_stationary_deficit, couette_stationary_dW_dS,
-                                  couette_stationary_state)
+    from ..theory.couette import (
+        couette_stationary_deficit,
+        couette_stationary_dW_dS,
+        couette_stationary_state,
+    )
 
     S, eps = couette_stationary_state(W, S0)
     uL = float(couette_stationary_deficit(-L, S, S0, eps=eps))
@@ -348,37 +431,75 @@ def _S_check(quantity, value, W, S0, error, *, reason="", floor=1e-12):
 
     ref = couette_stationary_stress(W, S0) if W > 0 else math.nan
     # the reference: S from ε by brentq in ln ε (xtol 1e-14) — S to round-off
-    return check(quantity, value, ref, error, reference_error=4e-16, units="",
-                 source=_S_SOURCE, reason=reason, floor=floor)
+    return check(
+        quantity,
+        value,
+        ref,
+        error,
+        reference_error=4e-16,
+        units="",
+        source=_S_SOURCE,
+        reason=reason,
+        floor=floor,
+    )
 
 
 # ----------------------------------------------------------------- couette
-_COUETTE_DEFAULTS = dict(W=2.0, S0=0.1, Gamma=0.01, eta=0.0, L=0.0, dz=0.25, t_end=2000.0,
-                         sample=0.25, transient=0.5, solver="scipy-continuous", rtol=1e-7,
-                         dt=0.0, init="solid", S_init=1.0, error_run=True, form="auto")
+_COUETTE_DEFAULTS = dict(
+    W=2.0,
+    S0=0.1,
+    Gamma=0.01,
+    eta=0.0,
+    L=0.0,
+    dz=0.25,
+    t_end=2000.0,
+    sample=0.25,
+    transient=0.5,
+    solver="scipy-continuous",
+    rtol=1e-7,
+    dt=0.0,
+    init="solid",
+    S_init=1.0,
+    error_run=True,
+    form="auto",
+)
 
 
-@scene("couette", "Couette flow with the boundary-stress ODE: sliding or stick-slip at pulling speed W",
-       defaults=_COUETTE_DEFAULTS, quick=dict(dz=0.5, t_end=700.0),
-       figure="Figs. shear, oscill",
-       caption="Fig. shear: profiles ρ(z), V(z) for S0=0.1, Γ=0.01, W=5. Fig. oscill: "
-               "relaxation oscillations of σxz and V(0) for S0=0.1, Γ=0.01, W=2.",
-       paper="stationary near-surface shear flow at large W, equal to Eq. (dip) with "
-             "δ=S²−S0²; relaxation (stick-slip) oscillations at small W (W=2)",
-       notes=(1,),
-       limits=dict(W=Limit(0.0, 100.0, why="pulling speed W ≥ 0; the fluidized layer is ≈ W/S "
-                                            "deep, so L grows with W (≈ 2.9 W)"),
-                   **_COUETTE_LIMITS),
-       coverage=[CoveragePoint(dict(W=5.0, t_end=400.0, sample=0.5), label="W=5"),
-                 CoveragePoint(dict(W=50.0, t_end=500.0, sample=0.5, dz=1.0), label="W=50, dz=1"),
-                 CoveragePoint(dict(W=50.0, Gamma=1e-3, sample=0.5), slow=True,
-                               label="W=50, Gamma=1e-3"),
-                 CoveragePoint(dict(W=10.0, Gamma=1e-3, t_end=1500.0, sample=0.5), slow=True,
-                               label="W=10, Gamma=1e-3"),
-                 CoveragePoint(dict(W=4.0, dz=1.0, t_end=600.0), slow=True,
-                               label="W=4, dz=1 (coarsest)"),
-                 CoveragePoint(dict(W=3.2, init="stationary", t_end=800.0), slow=True,
-                               label="W=3.2 near the loss of stability")])
+@scene(
+    "couette",
+    "Couette flow with the boundary-stress ODE: sliding or stick-slip at pulling speed W",
+    defaults=_COUETTE_DEFAULTS,
+    quick=dict(dz=0.5, t_end=700.0),
+    figure="Figs. shear, oscill",
+    caption="Fig. shear: profiles ρ(z), V(z) for S0=0.1, Γ=0.01, W=5. Fig. oscill: "
+    "relaxation oscillations of σxz and V(0) for S0=0.1, Γ=0.01, W=2.",
+    paper="stationary near-surface shear flow at large W, equal to Eq. (dip) with "
+    "δ=S²−S0²; relaxation (stick-slip) oscillations at small W (W=2)",
+    notes=(1,),
+    limits=dict(
+        W=Limit(
+            0.0,
+            100.0,
+            why="pulling speed W ≥ 0; the fluidized layer is ≈ W/S "
+            "deep, so L grows with W (≈ 2.9 W)",
+        ),
+        **_COUETTE_LIMITS,
+    ),
+    coverage=[
+        CoveragePoint(dict(W=5.0, t_end=400.0, sample=0.5), label="W=5"),
+        CoveragePoint(dict(W=50.0, t_end=500.0, sample=0.5, dz=1.0), label="W=50, dz=1"),
+        CoveragePoint(dict(W=50.0, Gamma=1e-3, sample=0.5), slow=True, label="W=50, Gamma=1e-3"),
+        CoveragePoint(
+            dict(W=10.0, Gamma=1e-3, t_end=1500.0, sample=0.5), slow=True, label="W=10, Gamma=1e-3"
+        ),
+        CoveragePoint(dict(W=4.0, dz=1.0, t_end=600.0), slow=True, label="W=4, dz=1 (coarsest)"),
+        CoveragePoint(
+            dict(W=3.2, init="stationary", t_end=800.0),
+            slow=True,
+            label="W=3.2 near the loss of stability",
+        ),
+    ],
+)
 def couette(p, ctx):
     from ..theory.couette import couette_stationary_profile, couette_stationary_state
 
@@ -393,12 +514,23 @@ def couette(p, ctx):
     label, reason, verdict, amp_ratio = _regime(t, S, V, timescale=tau)
     if label == "undetermined" and verdict.cycles < 3:
         reason += _loading_note(t, S, V, p["W"])
-    res = {"regime": label, "regime_reason": reason, "S_final": float(S[-1]),
-           "S_mean": s["S_mean"], "V0_min": s["V0_min"], "V0_max": s["V0_max"],
-           "S_min": s["S_min"], "S_max": s["S_max"], "L": L, "wall_time_s": wall,
-           "sliding_growth_rate": lam_sl.real, "sliding_frequency": abs(lam_sl.imag),
-           "regime_timescale": verdict.timescale, "amplitude_ratio": amp_ratio}
-    S_th, eps_th = (couette_stationary_state(p["W"], p["S0"]) if p["W"] > 0 else (math.nan, math.nan))
+    res = {
+        "regime": label,
+        "regime_reason": reason,
+        "S_final": float(S[-1]),
+        "S_mean": s["S_mean"],
+        "V0_min": s["V0_min"],
+        "V0_max": s["V0_max"],
+        "S_min": s["S_min"],
+        "S_max": s["S_max"],
+        "L": L,
+        "wall_time_s": wall,
+        "sliding_growth_rate": lam_sl.real,
+        "sliding_frequency": abs(lam_sl.imag),
+        "regime_timescale": verdict.timescale,
+        "amplitude_ratio": amp_ratio,
+    }
+    S_th, eps_th = couette_stationary_state(p["W"], p["S0"]) if p["W"] > 0 else (math.nan, math.nan)
     res["S_stationary_theory"] = S_th
     err = math.nan
     if label == "steady":
@@ -413,12 +545,21 @@ def couette(p, ctx):
                 lab2, _, _, _ = _regime(tr2.times, tr2.S, tr2.V0, timescale=tau)
                 ends[name] = tr2.S[-1] if lab2 == "steady" else math.nan
             grid_err, order, how = _grid_error(ends["2dz"], S[-1], ends["dz/2"])
-            res["error_details"] = {"dz": grid_err, "dz_order": order, "dz_method": how,
-                                    "relaxation": relax, "L": depth,
-                                    "S_final_2dz": ends["2dz"], "S_final_dz_half": ends["dz/2"]}
+            res["error_details"] = {
+                "dz": grid_err,
+                "dz_order": order,
+                "dz_method": how,
+                "relaxation": relax,
+                "L": depth,
+                "S_final_2dz": ends["2dz"],
+                "S_final_dz_half": ends["dz/2"],
+            }
             err = grid_err + relax + depth
-            res["error_note"] = ("error of S_final: grid (runs at 2·dz and dz/2, " + how +
-                                 ") + remaining relaxation |Ṡ|/|λ| + truncation at z=−L")
+            res["error_note"] = (
+                "error of S_final: grid (runs at 2·dz and dz/2, "
+                + how
+                + ") + remaining relaxation |Ṡ|/|λ| + truncation at z=−L"
+            )
         else:
             why = "error_run=false: the grid error was not measured"
             res["error_note"] = why
@@ -431,7 +572,9 @@ def couette(p, ctx):
         res["slip_times"] = s["slip_times"]
         res["V0_extrema"] = s["V0_extrema"][:40]
         periods = np.diff(s["slip_times"])
-        run_err = abs(float(np.mean(periods)) - float(periods[-1])) if periods.size >= 2 else math.nan
+        run_err = (
+            abs(float(np.mean(periods)) - float(periods[-1])) if periods.size >= 2 else math.nan
+        )
         res["period_spread"] = float(np.ptp(periods)) if periods.size else math.nan
         if p["error_run"]:
             # grid: runs at 2·dz and dz/2 (Richardson with the measured order); depth L:
@@ -443,7 +586,9 @@ def couette(p, ctx):
                 s_o.update(_slip_period(tr_o, q))
                 return s_o
 
-            runs = {name: other(p, dz) for name, dz in (("2dz", 2 * p["dz"]), ("dz/2", p["dz"] / 2))}
+            runs = {
+                name: other(p, dz) for name, dz in (("2dz", 2 * p["dz"]), ("dz/2", p["dz"] / 2))
+            }
             s3 = other(dict(p, L=1.5 * L), 2 * p["dz"])
             details = {"dz": {}, "dz_order": {}, "L": {}, "run_length": {"period": run_err}}
             for k in ("period", "V0_max", "S_mean"):
@@ -456,20 +601,28 @@ def couette(p, ctx):
             abs_err = details["dz"]["period"] + details["L"]["period"] + run_err
             res["period_error"] = abs_err
             err = abs_err / s["period"] if s["period"] == s["period"] else math.nan
-            res["error_note"] = ("relative error of the period: grid (runs at 2·dz and dz/2, "
-                                 "Richardson with the measured order) + depth (change with "
-                                 "1.5·L, extrapolated in 1/L²) + |mean − last period|")
+            res["error_note"] = (
+                "relative error of the period: grid (runs at 2·dz and dz/2, "
+                "Richardson with the measured order) + depth (change with "
+                "1.5·L, extrapolated in 1/L²) + |mean − last period|"
+            )
         else:
             res["error_note"] = "error_run=false: the errors were not measured"
         res["error_estimate"] = err
-        res["reference"] = ("none: the exact S(W) is the sliding state, linearly unstable here "
-                            f"(growth rate {lam_sl.real:.3g})")
+        res["reference"] = (
+            "none: the exact S(W) is the sliding state, linearly unstable here "
+            f"(growth rate {lam_sl.real:.3g})"
+        )
     else:
         res["error_estimate"] = math.nan
         res["error_note"] = f"regime {label}: nothing relaxed to measure ({reason})"
         if p["W"] > 0 and lam_sl.real < 0:
-            attach_checks(res, _S_check("S_final", S[-1], p["W"], p["S0"], math.nan,
-                                        reason=f"regime {label}: {reason}"))
+            attach_checks(
+                res,
+                _S_check(
+                    "S_final", S[-1], p["W"], p["S0"], math.nan, reason=f"regime {label}: {reason}"
+                ),
+            )
 
     z = grid.axes_coords[0]
     rho, vel = eq.rho(final), eq.velocity_profile(final)
@@ -479,12 +632,15 @@ def couette(p, ctx):
         ax[0].plot(z, rho, label="simulation")
         ax[1].plot(z, vel, label="simulation")
         if steady and p["W"] > 0:
-            ax[0].plot(z, couette_stationary_profile(z, S_th, p["S0"], eps=eps_th), "--",
-                       label="Eq. (dip)")
+            ax[0].plot(
+                z, couette_stationary_profile(z, S_th, p["S0"], eps=eps_th), "--", label="Eq. (dip)"
+            )
         ax[0].set(xlabel="z", ylabel="ρ", xlim=(max(z[0], -40), 0))
         ax[1].set(xlabel="z", ylabel="V", xlim=(max(z[0], -40), 0))
         ax[0].legend()
-        fig.suptitle(f"Couette flow, W={p['W']:g}, S0={p['S0']:g}, Γ={p['Gamma']:g} (t={p['t_end']:g})")
+        fig.suptitle(
+            f"Couette flow, W={p['W']:g}, S0={p['S0']:g}, Γ={p['Gamma']:g} (t={p['t_end']:g})"
+        )
 
     def draw_series(fig, ax):
         ax[0].plot(t, S)
@@ -500,8 +656,24 @@ def couette(p, ctx):
 
 # ----------------------------------------------------------------- sweeps (shared)
 _SWEEP_CACHE: dict = {}
-_SWEEP_KEYS = ("S0", "Gamma", "eta", "L", "dz", "W_min", "W_max", "W_step", "t_end", "sample",
-               "transient", "solver", "rtol", "dt", "S_init", "form")
+_SWEEP_KEYS = (
+    "S0",
+    "Gamma",
+    "eta",
+    "L",
+    "dz",
+    "W_min",
+    "W_max",
+    "W_step",
+    "t_end",
+    "sample",
+    "transient",
+    "solver",
+    "rtol",
+    "dt",
+    "S_init",
+    "form",
+)
 
 
 def _sweep(p, ctx):
@@ -540,11 +712,14 @@ def _validate_sweep(p):
         raise ParameterError(f"W_min={p['W_min']:g} must not exceed W_max={p['W_max']:g}")
     n = int(math.floor((p["W_max"] - p["W_min"]) / p["W_step"] + 1e-9)) + 1
     if n > 1000:
-        raise ParameterError(f"the sweep W_min..W_max in steps of W_step has {n} values (at most "
-                             "1000): raise W_step")
+        raise ParameterError(
+            f"the sweep W_min..W_max in steps of W_step has {n} values (at most 1000): raise W_step"
+        )
     if p["solver"] in _EXPLICIT and p["dt"] > 0 and p["dt"] > (p["dz"] / 2) ** 2 / 2:
-        raise ParameterError(f"dt={p['dt']:g} exceeds the explicit diffusion limit at dz/2 "
-                             "(the steady states at dz/2 are part of the error estimate)")
+        raise ParameterError(
+            f"dt={p['dt']:g} exceeds the explicit diffusion limit at dz/2 "
+            "(the steady states at dz/2 are part of the error estimate)"
+        )
     _couette_eq_grid(dict(p, W=p["W_max"]))
 
 
@@ -572,9 +747,15 @@ def _steady_row_error(p, W, grid, S_end, u_end, t, V):
         relax, _ = _relaxation_error(eq, grid, u_end, S_end, t, V, W, p["Gamma"])
         how_r = "|Ṡ|/|λ| at the final state"
     depth = _depth_error(W, p["S0"], L)
-    return grid_err + relax + depth, dict(dz=grid_err, dz_order=order, dz_method=how,
-                                          relaxation=relax, relaxation_method=how_r, L=depth,
-                                          S_discrete_steady=S_N["dz"])
+    return grid_err + relax + depth, dict(
+        dz=grid_err,
+        dz_order=order,
+        dz_method=how,
+        relaxation=relax,
+        relaxation_method=how_r,
+        L=depth,
+        S_discrete_steady=S_N["dz"],
+    )
 
 
 def _steady_run_end(p, W, L, dz):
@@ -585,8 +766,14 @@ def _steady_run_end(p, W, L, dz):
     eq = _couette_class(p)(W=W, S0=p["S0"], Gamma=p["Gamma"], eta=p["eta"])
     g = eq.make_grid(L, dz)
     tr = StickSlipTracker.for_model(eq, interrupts=p["sample"], transient=p["transient"])
-    final, _ = simulate(eq, eq.make_initial_state(g, kind="stationary"), t_end=p["t_end"],
-                        trackers=[tr], quiet=True, **_solver_kwargs(dict(p, dz=dz), eq, g))
+    final, _ = simulate(
+        eq,
+        eq.make_initial_state(g, kind="stationary"),
+        t_end=p["t_end"],
+        trackers=[tr],
+        quiet=True,
+        **_solver_kwargs(dict(p, dz=dz), eq, g),
+    )
     tau, _ = _timescale(p, eq, g, eq._u(final), tr.S[-1])
     label = _regime(tr.times, tr.S, tr.V0, timescale=tau)[0]
     return float(tr.S[-1]) if label == "steady" else math.nan
@@ -605,37 +792,75 @@ def _sweep_compute(p, ctx):
         for W in seq:
             eq = _couette_class(p)(W=float(W), S0=p["S0"], Gamma=p["Gamma"], eta=p["eta"])
             if state is None:
-                state = (eq.make_initial_state(grid, S=p["S_init"]) if direction == "up"
-                         else eq.make_initial_state(grid, kind="stationary"))
+                state = (
+                    eq.make_initial_state(grid, S=p["S_init"])
+                    if direction == "up"
+                    else eq.make_initial_state(grid, kind="stationary")
+                )
             tr = StickSlipTracker.for_model(eq, interrupts=p["sample"], transient=p["transient"])
-            state, _ = simulate(eq, state, t_end=p["t_end"], trackers=[tr], quiet=True,
-                                **_solver_kwargs(p, eq, grid))
+            state, _ = simulate(
+                eq,
+                state,
+                t_end=p["t_end"],
+                trackers=[tr],
+                quiet=True,
+                **_solver_kwargs(p, eq, grid),
+            )
             s = tr.summary()
             t, S, V = (np.asarray(a, float) for a in (tr.times, tr.S, tr.V0))
             tau, lam_sl = _timescale(p, eq, grid, eq._u(state), float(S[-1]))
             label, reason, _, _ = _regime(t, S, V, timescale=tau)
             ext = s["V0_extrema"] if label != "steady" else [s["V0_mean"]]
-            row = dict(W=float(W), regime=label, regime_reason=reason, S_mean=s["S_mean"],
-                       S_final=float(S[-1]), S_min=s["S_min"], S_max=s["S_max"],
-                       V0_min=s["V0_min"], V0_max=s["V0_max"],
-                       V0_extrema=[float(x) for x in ext[:60]], period=s["period"],
-                       sliding_growth_rate=lam_sl.real)
+            row = dict(
+                W=float(W),
+                regime=label,
+                regime_reason=reason,
+                S_mean=s["S_mean"],
+                S_final=float(S[-1]),
+                S_min=s["S_min"],
+                S_max=s["S_max"],
+                V0_min=s["V0_min"],
+                V0_max=s["V0_max"],
+                V0_extrema=[float(x) for x in ext[:60]],
+                period=s["period"],
+                sliding_growth_rate=lam_sl.real,
+            )
             if label == "steady":
                 row["S_error"], row["S_error_details"] = _steady_row_error(
-                    p, float(W), grid, float(S[-1]), eq._u(state), t, V)
+                    p, float(W), grid, float(S[-1]), eq._u(state), t, V
+                )
             rows.append(row)
         out[direction] = sorted(rows, key=lambda r: r["W"])
     return Ws, out, grid
 
 
-_SWEEP_DEFAULTS = dict(S0=0.1, Gamma=0.01, eta=0.0, L=0.0, dz=0.25, W_min=1.0, W_max=5.0,
-                       W_step=0.1, t_end=1500.0, sample=0.25, transient=0.5,
-                       solver="scipy-continuous", rtol=1e-7, dt=0.0, S_init=1.0, form="auto")
-_SWEEP_QUICK = dict(dz=0.5, W_min=2.0, W_max=4.25, W_step=0.25, t_end=600.0)  # t_end: run time per W
-_SWEEP_LIMITS = dict(W_min=Limit(0.0, 100.0, low_inclusive=False, why="smallest pulling speed"),
-                     W_max=Limit(0.0, 100.0, low_inclusive=False, why="largest pulling speed"),
-                     W_step=Limit(1e-3, 10.0, why="step of the sweep in W"),
-                     **_COUETTE_LIMITS)
+_SWEEP_DEFAULTS = dict(
+    S0=0.1,
+    Gamma=0.01,
+    eta=0.0,
+    L=0.0,
+    dz=0.25,
+    W_min=1.0,
+    W_max=5.0,
+    W_step=0.1,
+    t_end=1500.0,
+    sample=0.25,
+    transient=0.5,
+    solver="scipy-continuous",
+    rtol=1e-7,
+    dt=0.0,
+    S_init=1.0,
+    form="auto",
+)
+_SWEEP_QUICK = dict(
+    dz=0.5, W_min=2.0, W_max=4.25, W_step=0.25, t_end=600.0
+)  # t_end: run time per W
+_SWEEP_LIMITS = dict(
+    W_min=Limit(0.0, 100.0, low_inclusive=False, why="smallest pulling speed"),
+    W_max=Limit(0.0, 100.0, low_inclusive=False, why="largest pulling speed"),
+    W_step=Limit(1e-3, 10.0, why="step of the sweep in W"),
+    **_COUETTE_LIMITS,
+)
 
 
 def _oscillating(r):
@@ -670,19 +895,38 @@ def hopf_point(S0=0.1, Gamma=0.01, L=60.0, dz=0.25, W_bracket=(1.5, 6.0), xtol=1
     return brentq(growth, a, b, xtol=xtol)
 
 
-@scene("couette-bifurcation", "Fig. bifurc: extrema of V(0) vs W, swept up and down with continuation",
-       defaults=_SWEEP_DEFAULTS, quick=_SWEEP_QUICK, figure="Fig. bifurc",
-       caption="Bifurcation diagram from stationary shear flow to relaxation oscillations: "
-               "extrema of V(t) vs W for S0=0.1, Γ=0.01. Periodic oscillations coexist "
-               "with steady sliding for 2.6<W<3.6.",
-       paper="subcritical transition with hysteresis; oscillations coexist with sliding for 2.6 < W < 3.6",
-       limits=_SWEEP_LIMITS,
-       coverage=[CoveragePoint(dict(W_min=2.5, W_max=3.25, W_step=0.25), slow=True,
-                               floor=0.125, label="W 2.5-3.25 step 0.25"),
-                 CoveragePoint(dict(W_min=2.7, W_max=3.1, W_step=0.1), slow=True,
-                               floor=0.05, label="W 2.7-3.1 step 0.1"),
-                 CoveragePoint(dict(W_min=2.5, W_max=3.5, W_step=0.25, dz=1.0), slow=True,
-                               floor=0.125, label="dz=1, W 2.5-3.5")])
+@scene(
+    "couette-bifurcation",
+    "Fig. bifurc: extrema of V(0) vs W, swept up and down with continuation",
+    defaults=_SWEEP_DEFAULTS,
+    quick=_SWEEP_QUICK,
+    figure="Fig. bifurc",
+    caption="Bifurcation diagram from stationary shear flow to relaxation oscillations: "
+    "extrema of V(t) vs W for S0=0.1, Γ=0.01. Periodic oscillations coexist "
+    "with steady sliding for 2.6<W<3.6.",
+    paper="subcritical transition with hysteresis; oscillations coexist with sliding for 2.6 < W < 3.6",
+    limits=_SWEEP_LIMITS,
+    coverage=[
+        CoveragePoint(
+            dict(W_min=2.5, W_max=3.25, W_step=0.25),
+            slow=True,
+            floor=0.125,
+            label="W 2.5-3.25 step 0.25",
+        ),
+        CoveragePoint(
+            dict(W_min=2.7, W_max=3.1, W_step=0.1),
+            slow=True,
+            floor=0.05,
+            label="W 2.7-3.1 step 0.1",
+        ),
+        CoveragePoint(
+            dict(W_min=2.5, W_max=3.5, W_step=0.25, dz=1.0),
+            slow=True,
+            floor=0.125,
+            label="dz=1, W 2.5-3.5",
+        ),
+    ],
+)
 def couette_bifurcation(p, ctx):
     _validate_sweep(p)
     t_start = time.perf_counter()
@@ -703,40 +947,71 @@ def couette_bifurcation(p, ctx):
     xtol = 1e-4
     try:
         # upper end below W ≈ 18, where δ − ½ of the sliding state leaves double precision
-        W_hopf = hopf_point(p["S0"], p["Gamma"], L=L, dz=p["dz"], xtol=xtol,
-                            W_bracket=(max(0.05, min(1.5, p["W_min"] / 2)),
-                                       min(max(6.0, 2 * p["W_max"]), 15.0)))
+        W_hopf = hopf_point(
+            p["S0"],
+            p["Gamma"],
+            L=L,
+            dz=p["dz"],
+            xtol=xtol,
+            W_bracket=(max(0.05, min(1.5, p["W_min"] / 2)), min(max(6.0, 2 * p["W_max"]), 15.0)),
+        )
         hopf_why = "" if math.isfinite(W_hopf) else "sliding does not lose stability in W ≤ 15"
     except RuntimeError as exc:
         W_hopf, hopf_why = math.nan, str(exc)
     # the down sweep brackets the loss of stability of sliding: W_H in (W_low − W_step, W_low]
     bracketed = math.isfinite(W_low) and W_low - p["W_step"] >= p["W_min"] - 1e-9
     W_edge = W_low - p["W_step"] / 2 if bracketed else math.nan
-    res = {"W": Ws.tolist(),
-           "V0_extrema_up": [r["V0_extrema"] for r in up],
-           "V0_extrema_down": [r["V0_extrema"] for r in down],
-           "regime_up": [r["regime"] for r in up], "regime_down": [r["regime"] for r in down],
-           "W_bistable_low": W_low, "W_bistable_high": W_high,
-           "W_sliding_edge": W_edge, "W_hopf_linear": W_hopf,
-           "W_bistable_paper": [2.6, 3.6],
-           "error_estimate": p["W_step"] / 2,
-           "error_note": "edges resolved to ±W_step/2 (the lower edge as the midpoint of the "
-                         "bracket [W_low − W_step, W_low] of the down sweep); W_hopf_linear "
-                         "(eigenvalues of the discrete steady state at the same dz, L) is the "
-                         "exact lower edge of the discrete model"}
-    why = hopf_why or ("" if bracketed else (
-        "the down sweep did not bracket the loss of stability of sliding (no non-sliding W "
-        "below the last sliding one): extend W_min"))
-    attach_checks(res, check("W_sliding_edge", W_edge, W_hopf, p["W_step"] / 2,
-                             reference_error=xtol, source="hopf_point: linear stability of the "
-                             "discrete sliding state (eigenvalues of its Jacobian)",
-                             reason=why, floor=p["W_step"] / 2))
+    res = {
+        "W": Ws.tolist(),
+        "V0_extrema_up": [r["V0_extrema"] for r in up],
+        "V0_extrema_down": [r["V0_extrema"] for r in down],
+        "regime_up": [r["regime"] for r in up],
+        "regime_down": [r["regime"] for r in down],
+        "W_bistable_low": W_low,
+        "W_bistable_high": W_high,
+        "W_sliding_edge": W_edge,
+        "W_hopf_linear": W_hopf,
+        "W_bistable_paper": [2.6, 3.6],
+        "error_estimate": p["W_step"] / 2,
+        "error_note": "edges resolved to ±W_step/2 (the lower edge as the midpoint of the "
+        "bracket [W_low − W_step, W_low] of the down sweep); W_hopf_linear "
+        "(eigenvalues of the discrete steady state at the same dz, L) is the "
+        "exact lower edge of the discrete model",
+    }
+    why = hopf_why or (
+        ""
+        if bracketed
+        else (
+            "the down sweep did not bracket the loss of stability of sliding (no non-sliding W "
+            "below the last sliding one): extend W_min"
+        )
+    )
+    attach_checks(
+        res,
+        check(
+            "W_sliding_edge",
+            W_edge,
+            W_hopf,
+            p["W_step"] / 2,
+            reference_error=xtol,
+            source="hopf_point: linear stability of the "
+            "discrete sliding state (eigenvalues of its Jacobian)",
+            reason=why,
+            floor=p["W_step"] / 2,
+        ),
+    )
 
     def draw(fig, ax):
         for rows, m, c, lab in ((up, "o", "C0", "W increasing"), (down, "x", "C3", "W decreasing")):
             for i, r in enumerate(rows):
-                ax.plot([r["W"]] * len(r["V0_extrema"]), r["V0_extrema"], m, color=c, ms=4,
-                        label=lab if i == 0 else None)
+                ax.plot(
+                    [r["W"]] * len(r["V0_extrema"]),
+                    r["V0_extrema"],
+                    m,
+                    color=c,
+                    ms=4,
+                    label=lab if i == 0 else None,
+                )
         if W_hopf == W_hopf:
             ax.axvline(W_hopf, ls=":", color="k", label=f"linear instability W={W_hopf:.3f}")
         ax.axvspan(2.6, 3.6, color="0.9", label="paper: bistable 2.6–3.6")
@@ -747,22 +1022,35 @@ def couette_bifurcation(p, ctx):
     return _with_sweep_cost(res, cost, t_start)
 
 
-@scene("couette-stress", "Fig. SW: boundary stress S vs pulling speed W, simulations vs exact curve",
-       defaults=_SWEEP_DEFAULTS, quick=_SWEEP_QUICK, figure="Fig. SW",
-       caption="Dependence of the normalized shear stress S on the pulling speed W for "
-               "S0=0.1, Γ=0.01 (circles); solid line: solution (lvl) for stationary flow.",
-       paper="S decreases with W towards √(½+S0²)=0.714; non-unique because of the "
-             "hysteretic stick-slip/sliding transition; 'weak dependence down to W≈0.5' "
-             "(NOTES.md item 1: only for W ≳ 3)",
-       notes=(1,), limits=_SWEEP_LIMITS,
-       coverage=[CoveragePoint(dict(W_min=5.0, W_max=5.0, W_step=1.0, t_end=300.0, sample=0.5),
-                               label="W=5"),
-                 CoveragePoint(dict(W_min=4.0, W_max=5.0, W_step=1.0), slow=True, label="W 4-5"),
-                 CoveragePoint(dict(W_min=50.0, W_max=50.0, W_step=1.0), slow=True, label="W=50"),
-                 CoveragePoint(dict(W_min=10.0, W_max=10.0, W_step=1.0, Gamma=1e-3,
-                                    t_end=1500.0), slow=True, label="W=10, Gamma=1e-3"),
-                 CoveragePoint(dict(W_min=3.5, W_max=3.5, W_step=1.0, dz=1.0, t_end=1200.0),
-                               slow=True, label="W=3.5, dz=1 (bistable: down branch)")])
+@scene(
+    "couette-stress",
+    "Fig. SW: boundary stress S vs pulling speed W, simulations vs exact curve",
+    defaults=_SWEEP_DEFAULTS,
+    quick=_SWEEP_QUICK,
+    figure="Fig. SW",
+    caption="Dependence of the normalized shear stress S on the pulling speed W for "
+    "S0=0.1, Γ=0.01 (circles); solid line: solution (lvl) for stationary flow.",
+    paper="S decreases with W towards √(½+S0²)=0.714; non-unique because of the "
+    "hysteretic stick-slip/sliding transition; 'weak dependence down to W≈0.5' "
+    "(NOTES.md item 1: only for W ≳ 3)",
+    notes=(1,),
+    limits=_SWEEP_LIMITS,
+    coverage=[
+        CoveragePoint(dict(W_min=5.0, W_max=5.0, W_step=1.0, t_end=300.0, sample=0.5), label="W=5"),
+        CoveragePoint(dict(W_min=4.0, W_max=5.0, W_step=1.0), slow=True, label="W 4-5"),
+        CoveragePoint(dict(W_min=50.0, W_max=50.0, W_step=1.0), slow=True, label="W=50"),
+        CoveragePoint(
+            dict(W_min=10.0, W_max=10.0, W_step=1.0, Gamma=1e-3, t_end=1500.0),
+            slow=True,
+            label="W=10, Gamma=1e-3",
+        ),
+        CoveragePoint(
+            dict(W_min=3.5, W_max=3.5, W_step=1.0, dz=1.0, t_end=1200.0),
+            slow=True,
+            label="W=3.5, dz=1 (bistable: down branch)",
+        ),
+    ],
+)
 def couette_stress(p, ctx):
     from ..theory.couette import couette_asymptote_stress, couette_stationary_stress
 
@@ -771,38 +1059,64 @@ def couette_stress(p, ctx):
     (Ws, out, grid), cost = _sweep(p, ctx)
     S_exact = couette_stationary_stress(Ws, p["S0"])
     S_asym = couette_asymptote_stress(Ws, p["S0"])
-    res = {"W": Ws.tolist(), "S_up": [r["S_mean"] for r in out["up"]],
-           "S_down": [r["S_mean"] for r in out["down"]],
-           "regime_up": [r["regime"] for r in out["up"]],
-           "regime_down": [r["regime"] for r in out["down"]],
-           "S_exact": S_exact.tolist(), "S_asymptote": S_asym.tolist(),
-           "S_limit": math.sqrt(0.5 + p["S0"] ** 2)}
+    res = {
+        "W": Ws.tolist(),
+        "S_up": [r["S_mean"] for r in out["up"]],
+        "S_down": [r["S_mean"] for r in out["down"]],
+        "regime_up": [r["regime"] for r in out["up"]],
+        "regime_down": [r["regime"] for r in out["down"]],
+        "S_exact": S_exact.tolist(),
+        "S_asymptote": S_asym.tolist(),
+        "S_limit": math.sqrt(0.5 + p["S0"] ** 2),
+    }
     recs, errs = [], []
     for d in ("up", "down"):
         for r in out[d]:
             if r["regime"] == "steady":
-                recs.append(_S_check(f"S_final[{d}, W={r['W']:g}]", r["S_final"], r["W"], p["S0"],
-                                     r["S_error"]))
+                recs.append(
+                    _S_check(
+                        f"S_final[{d}, W={r['W']:g}]", r["S_final"], r["W"], p["S0"], r["S_error"]
+                    )
+                )
                 errs.append(r["S_error"])
-    res["S_final_steady"] = {d: {f"{r['W']:g}": r["S_final"] for r in out[d] if r["regime"] == "steady"}
-                             for d in ("up", "down")}
-    res["S_error_details"] = {d: {f"{r['W']:g}": r["S_error_details"] for r in out[d]
-                                  if r["regime"] == "steady"} for d in ("up", "down")}
+    res["S_final_steady"] = {
+        d: {f"{r['W']:g}": r["S_final"] for r in out[d] if r["regime"] == "steady"}
+        for d in ("up", "down")
+    }
+    res["S_error_details"] = {
+        d: {f"{r['W']:g}": r["S_error_details"] for r in out[d] if r["regime"] == "steady"}
+        for d in ("up", "down")
+    }
     res["error_estimate"] = max(errs) if errs else math.nan
-    res["error_note"] = ("largest error estimate of S_final over the steady runs: grid (discrete "
-                         "steady states at 2·dz, dz, dz/2, Richardson with the measured order) + "
-                         "distance of the run from its discrete steady state + truncation at z=−L")
+    res["error_note"] = (
+        "largest error estimate of S_final over the steady runs: grid (discrete "
+        "steady states at 2·dz, dz, dz/2, Richardson with the measured order) + "
+        "distance of the run from its discrete steady state + truncation at z=−L"
+    )
     if recs:
         attach_checks(res, *recs)
     else:
-        attach_checks(res, check("S_final", math.nan, math.nan, math.nan, source=_S_SOURCE,
-                                 reason="no W of the sweep reached steady sliding"))
+        attach_checks(
+            res,
+            check(
+                "S_final",
+                math.nan,
+                math.nan,
+                math.nan,
+                source=_S_SOURCE,
+                reason="no W of the sweep reached steady sliding",
+            ),
+        )
 
     def draw(fig, ax):
         Wf = np.linspace(0.02, max(Ws.max(), 6), 300)
         ax.plot(Wf, couette_stationary_stress(Wf, p["S0"]), "k-", label="exact stationary S(W)")
-        ax.plot(Wf[Wf > 1.5], couette_asymptote_stress(Wf[Wf > 1.5], p["S0"]), "k--",
-                label="corrected asymptote")
+        ax.plot(
+            Wf[Wf > 1.5],
+            couette_asymptote_stress(Wf[Wf > 1.5], p["S0"]),
+            "k--",
+            label="corrected asymptote",
+        )
         ax.plot(Ws, res["S_up"], "o", mfc="none", label="simulation, W up")
         ax.plot(Ws, res["S_down"], "x", label="simulation, W down")
         ax.axhline(res["S_limit"], color="0.6", lw=0.8)
@@ -821,12 +1135,24 @@ _SHEAR3D_LIMITS = dict(
     phi0=Limit(0.0, 10.0, low_inclusive=False, why="tangent of the dynamic repose angle"),
     phi1=Limit(0.0, 10.0, low_inclusive=False, why="tangent of the static repose angle (> phi0)"),
     g=Limit(0.0, 1e3, low_inclusive=False, why="gravity (stress unit)"),
-    dz=Limit(0.005, 0.5, why="dz ≤ 0.5 resolves the fluid/solid front (width ≈ 2√2) and the "
-                             "tail; the error runs use 2·dz and 4·dz"),
-    t_end=Limit(50.0, 1e5, why="relaxation time to the steady state (the front mode relaxes "
-                               "at a rate ≈ 0.01 at the defaults)"),
-    u_fit_min=Limit(1e-10, 1e-2, why="lower end of the fitted tail 1−ρ: at least 4 decades "
-                                     "above the solver's absolute tolerance 1e-14 on ρ"),
+    dz=Limit(
+        0.005,
+        0.5,
+        why="dz ≤ 0.5 resolves the fluid/solid front (width ≈ 2√2) and the "
+        "tail; the error runs use 2·dz and 4·dz",
+    ),
+    t_end=Limit(
+        50.0,
+        1e5,
+        why="relaxation time to the steady state (the front mode relaxes "
+        "at a rate ≈ 0.01 at the defaults)",
+    ),
+    u_fit_min=Limit(
+        1e-10,
+        1e-2,
+        why="lower end of the fitted tail 1−ρ: at least 4 decades "
+        "above the solver's absolute tolerance 1e-14 on ρ",
+    ),
     u_fit_max=Limit(1e-10, 0.1, why="upper end of the fitted tail (linear regime, 1−ρ ≪ 1)"),
 )
 
@@ -841,9 +1167,18 @@ _SHEAR3D_ATOL = 1e-14
 
 
 def _shear3d_relax(eq, grid, state, t_start, t_end):
-    final, _ = simulate(eq, state, t_start=t_start, t_end=t_end, solver="scipy-continuous",
-                        method="BDF", rtol=1e-10, atol=_SHEAR3D_ATOL,
-                        jac_sparsity=eq.jac_sparsity(state), quiet=True)
+    final, _ = simulate(
+        eq,
+        state,
+        t_start=t_start,
+        t_end=t_end,
+        solver="scipy-continuous",
+        method="BDF",
+        rtol=1e-10,
+        atol=_SHEAR3D_ATOL,
+        jac_sparsity=eq.jac_sparsity(state),
+        quiet=True,
+    )
     return final
 
 
@@ -868,8 +1203,9 @@ def _sim_tail_fit(y, rho, p):
     (cubic spline of ln(1−ρ) through the cell centres of the tail); None without a tail."""
     from scipy.interpolate import CubicSpline
 
-    from ..theory.couette import gaussian_tail_fit
     from trackers.front import level_crossing
+
+    from ..theory.couette import gaussian_tail_fit
 
     u = 1.0 - rho
     yf = level_crossing(y, rho, 0.5, which="last")
@@ -897,8 +1233,9 @@ def _sim_tail_fit(y, rho, p):
 def _shear3d_run(p, dz):
     from ..vertical_shear import VerticalShearPDE
 
-    eq = VerticalShearPDE(L=p["L"], c0=p["c0"], sigma_xy=p["sigma_xy"], phi0=p["phi0"],
-                          phi1=p["phi1"], g=p["g"])
+    eq = VerticalShearPDE(
+        L=p["L"], c0=p["c0"], sigma_xy=p["sigma_xy"], phi0=p["phi0"], phi1=p["phi1"], g=p["g"]
+    )
     grid = eq.make_grid(dz)
     state = eq.make_initial_state(grid)
     # relax in three legs: the fits at 1/2, 3/4 and the end give the remaining drift
@@ -913,8 +1250,15 @@ def _shear3d_run(p, dz):
     u = 1.0 - rho
     fit = fits[-1]
     if fit is None:
-        return dict(eq=eq, y=y, rho=rho, v=eq.velocity_profile(final), yf=math.nan,
-                    solid=True, max_u=float(u.max()))
+        return dict(
+            eq=eq,
+            y=y,
+            rho=rho,
+            v=eq.velocity_profile(final),
+            yf=math.nan,
+            solid=True,
+            max_u=float(u.max()),
+        )
     b, c, (s_lo, s_hi), yf, c_tol = fit
     c_hist = [f[1] if f is not None else math.nan for f in fits]
     # the same fit on the half of the window nearer the front (spread of c over the tail)
@@ -935,48 +1279,93 @@ def _shear3d_run(p, dz):
     # with the first-order WKB amplitude (1−δ)^{−1/4}
     amp = -0.25 * np.log(np.maximum(1.0 - eq.delta(yy), 1e-300))
     _, c_wkb_range = _gaussian_fit(sw[win], (Phi + amp)[win])
-    return dict(c_wkb_exp=c_wkb_exp, eq=eq, y=y, rho=rho, v=v, yf=yf, b=b, c=c, c_half=c_half,
-                cv=cv, c_wkb_range=c_wkb_range, state=final, s_range=(s_lo, s_hi),
-                c_history=c_hist, c_relax=_remaining_drift(*c_hist), c_tol=c_tol,
-                rate=float(np.abs(eq.evolution_rate(final).data).max()))
+    return dict(
+        c_wkb_exp=c_wkb_exp,
+        eq=eq,
+        y=y,
+        rho=rho,
+        v=v,
+        yf=yf,
+        b=b,
+        c=c,
+        c_half=c_half,
+        cv=cv,
+        c_wkb_range=c_wkb_range,
+        state=final,
+        s_range=(s_lo, s_hi),
+        c_history=c_hist,
+        c_relax=_remaining_drift(*c_hist),
+        c_tol=c_tol,
+        rate=float(np.abs(eq.evolution_rate(final).data).max()),
+    )
 
 
-@scene("shear-3d", "3D shear between vertical plates: Gaussian tail of ρ and v near the moving wall",
-       defaults=dict(L=100.0, c0=2.0, sigma_xy=10.0, phi0=0.5, phi1=0.6, g=1.0, dz=0.05,
-                     t_end=400.0, u_fit_min=1e-9, u_fit_max=1e-3),
-       quick=dict(dz=0.1),
-       figure="Sec. V B (no figure)",
-       caption="1−ρ ∝ exp[√(1−δ(0)) y − δ'(0) y²/(4√(1−δ(0)))]: Gaussian correction in 3D",
-       paper="Gaussian correction to the exponential velocity profile with coefficient "
-             "δ'/(4√(1−δ)), independent of the shear rate to first order (no numbers)",
-       notes=(9,), limits=_SHEAR3D_LIMITS,
-       coverage=[CoveragePoint(dict(t_end=300.0), slow=True, label="defaults (quick)"),
-                 CoveragePoint(dict(sigma_xy=12.0, t_end=300.0), slow=True, label="sigma_xy=12"),
-                 CoveragePoint(dict(c0=1.8, t_end=300.0), slow=True,
-                               label="c0=1.8 (δ > 1 at the wall)"),
-                 CoveragePoint(dict(dz=0.05, u_fit_min=1e-10, u_fit_max=1e-4, t_end=300.0),
-                               slow=True, label="dz=0.05, deeper window")])
+@scene(
+    "shear-3d",
+    "3D shear between vertical plates: Gaussian tail of ρ and v near the moving wall",
+    defaults=dict(
+        L=100.0,
+        c0=2.0,
+        sigma_xy=10.0,
+        phi0=0.5,
+        phi1=0.6,
+        g=1.0,
+        dz=0.05,
+        t_end=400.0,
+        u_fit_min=1e-9,
+        u_fit_max=1e-3,
+    ),
+    quick=dict(dz=0.1),
+    figure="Sec. V B (no figure)",
+    caption="1−ρ ∝ exp[√(1−δ(0)) y − δ'(0) y²/(4√(1−δ(0)))]: Gaussian correction in 3D",
+    paper="Gaussian correction to the exponential velocity profile with coefficient "
+    "δ'/(4√(1−δ)), independent of the shear rate to first order (no numbers)",
+    notes=(9,),
+    limits=_SHEAR3D_LIMITS,
+    coverage=[
+        CoveragePoint(dict(t_end=300.0), slow=True, label="defaults (quick)"),
+        CoveragePoint(dict(sigma_xy=12.0, t_end=300.0), slow=True, label="sigma_xy=12"),
+        CoveragePoint(dict(c0=1.8, t_end=300.0), slow=True, label="c0=1.8 (δ > 1 at the wall)"),
+        CoveragePoint(
+            dict(dz=0.05, u_fit_min=1e-10, u_fit_max=1e-4, t_end=300.0),
+            slow=True,
+            label="dz=0.05, deeper window",
+        ),
+    ],
+)
 def shear_3d(p, ctx):
-    from ..theory.couette import (gaussian_tail_fit, vertical_shear_stationary_state,
-                                  wkb_gaussian_coefficient)
+    from ..theory.couette import (
+        gaussian_tail_fit,
+        vertical_shear_stationary_state,
+        wkb_gaussian_coefficient,
+    )
     from ..vertical_shear import VerticalShearPDE
 
     if not p["u_fit_max"] >= 10 * p["u_fit_min"]:
-        raise ParameterError(f"u_fit_max={p['u_fit_max']:g} must be at least 10 × "
-                             f"u_fit_min={p['u_fit_min']:g} (the fitted window of the tail)")
+        raise ParameterError(
+            f"u_fit_max={p['u_fit_max']:g} must be at least 10 × "
+            f"u_fit_min={p['u_fit_min']:g} (the fitted window of the tail)"
+        )
     # the model's own checks (φ1 > φ0, P > √(g²L²+σxy²)) before any run
-    VerticalShearPDE(L=p["L"], c0=p["c0"], sigma_xy=p["sigma_xy"], phi0=p["phi0"],
-                     phi1=p["phi1"], g=p["g"])
+    VerticalShearPDE(
+        L=p["L"], c0=p["c0"], sigma_xy=p["sigma_xy"], phi0=p["phi0"], phi1=p["phi1"], g=p["g"]
+    )
     r = _shear3d_run(p, p["dz"])
     eq = r["eq"]
     if r.get("solid"):
         # the fluidized layer did not survive: the region with δ > ½ next to the wall is
         # too thin to hold a stationary fluid layer, and the gap relaxed to solid
-        return {"front_position": math.nan, "gaussian_coefficient": math.nan,
-                "wkb_coefficient": math.nan, "delta_at_wall": float(eq.delta(0.0)),
-                "regime": "solid", "regime_reason": f"max 1−ρ = {r['max_u']:.3g} at t_end: no "
-                "fluid/solid front", "max_fluidity": r["max_u"], "error_estimate": math.nan,
-                "error_note": "no fluid layer: nothing to fit"}
+        return {
+            "front_position": math.nan,
+            "gaussian_coefficient": math.nan,
+            "wkb_coefficient": math.nan,
+            "delta_at_wall": float(eq.delta(0.0)),
+            "regime": "solid",
+            "regime_reason": f"max 1−ρ = {r['max_u']:.3g} at t_end: no fluid/solid front",
+            "max_fluidity": r["max_u"],
+            "error_estimate": math.nan,
+            "error_note": "no fluid layer: nothing to fit",
+        }
     # grid error: runs at 2·dz and 4·dz, Richardson with the measured order for the dz run
     coarse = {m: _shear3d_run(p, m * p["dz"]) for m in (2, 4)}
     c2, c4 = (coarse[m].get("c", math.nan) for m in (2, 4))
@@ -1001,33 +1390,63 @@ def shear_3d(p, ctx):
     # the local WKB coefficient needs δ < 1 where it is evaluated
     c_wkb = wkb_gaussian_coefficient(d_f, dd_f) if d_f < 1 else math.nan
     c_wkb_wall = wkb_gaussian_coefficient(d_w, float(eq.ddelta(0.0))) if d_w < 1 else math.nan
-    res = {"regime": "fluidized wall layer",
-           "regime_reason": (f"steady: max |ρ_t| = {r['rate']:.2g} at t_end; Gaussian coefficient "
-                             f"{r['c_history'][0]:.6g}, {r['c_history'][1]:.6g}, "
-                             f"{r['c_history'][2]:.6g} at t_end/2, 3t_end/4, t_end "
-                             f"(remaining drift {relax:.2g})"),
-           "front_position": r["yf"], "front_position_exact": yf_ref,
-           "delta_at_front": d_f, "delta_at_wall": float(eq.delta(0.0)),
-           "gaussian_coefficient": r["c"], "gaussian_coefficient_exact": c_ref,
-           "gaussian_coefficient_velocity": r["cv"],
-           "linear_coefficient": r["b"], "linear_coefficient_wkb": math.sqrt(1 - d_f),
-           "wkb_coefficient": c_wkb, "wkb_coefficient_fit_range": r["c_wkb_range"],
-           "wkb_coefficient_fit_range_exponent_only": r["c_wkb_exp"],
-           "wkb_coefficient_at_wall": c_wkb_wall, "fit_range_s": r["s_range"],
-           "fit_range_spread": abs(r["c"] - r["c_half"]), "max_rate_final": r["rate"],
-           "wkb_fit_range_minus_exact": r["c_wkb_range"] - c_ref,
-           "error_estimate": err,
-           "error_details": {"dz": grid_err, "dz_order": order, "dz_method": how,
-                             "relaxation": relax, "tolerance": tol_err, "c_2dz": c2, "c_4dz": c4},
-           "error_note": ("error of gaussian_coefficient: grid (runs at 2·dz and 4·dz, " + how +
-                          ") + remaining relaxation (geometric extrapolation of its values at "
-                          "t_end/2, 3t_end/4, t_end) + the change of the fit by an absolute "
-                          "error 1e-14 (the solver's atol) of ρ")}
-    attach_checks(res, check(
-        "gaussian_coefficient", r["c"], c_ref, err, reference_error=ref_err,
-        source="theory.couette.vertical_shear_stationary_state (stationary BVP by collocation, "
-               "fitted over the same window of 1−ρ)",
-        reason=ref.get("error", ""), floor=1e-9))
+    res = {
+        "regime": "fluidized wall layer",
+        "regime_reason": (
+            f"steady: max |ρ_t| = {r['rate']:.2g} at t_end; Gaussian coefficient "
+            f"{r['c_history'][0]:.6g}, {r['c_history'][1]:.6g}, "
+            f"{r['c_history'][2]:.6g} at t_end/2, 3t_end/4, t_end "
+            f"(remaining drift {relax:.2g})"
+        ),
+        "front_position": r["yf"],
+        "front_position_exact": yf_ref,
+        "delta_at_front": d_f,
+        "delta_at_wall": float(eq.delta(0.0)),
+        "gaussian_coefficient": r["c"],
+        "gaussian_coefficient_exact": c_ref,
+        "gaussian_coefficient_velocity": r["cv"],
+        "linear_coefficient": r["b"],
+        "linear_coefficient_wkb": math.sqrt(1 - d_f),
+        "wkb_coefficient": c_wkb,
+        "wkb_coefficient_fit_range": r["c_wkb_range"],
+        "wkb_coefficient_fit_range_exponent_only": r["c_wkb_exp"],
+        "wkb_coefficient_at_wall": c_wkb_wall,
+        "fit_range_s": r["s_range"],
+        "fit_range_spread": abs(r["c"] - r["c_half"]),
+        "max_rate_final": r["rate"],
+        "wkb_fit_range_minus_exact": r["c_wkb_range"] - c_ref,
+        "error_estimate": err,
+        "error_details": {
+            "dz": grid_err,
+            "dz_order": order,
+            "dz_method": how,
+            "relaxation": relax,
+            "tolerance": tol_err,
+            "c_2dz": c2,
+            "c_4dz": c4,
+        },
+        "error_note": (
+            "error of gaussian_coefficient: grid (runs at 2·dz and 4·dz, "
+            + how
+            + ") + remaining relaxation (geometric extrapolation of its values at "
+            "t_end/2, 3t_end/4, t_end) + the change of the fit by an absolute "
+            "error 1e-14 (the solver's atol) of ρ"
+        ),
+    }
+    attach_checks(
+        res,
+        check(
+            "gaussian_coefficient",
+            r["c"],
+            c_ref,
+            err,
+            reference_error=ref_err,
+            source="theory.couette.vertical_shear_stationary_state (stationary BVP by collocation, "
+            "fitted over the same window of 1−ρ)",
+            reason=ref.get("error", ""),
+            floor=1e-9,
+        ),
+    )
 
     y, rho_f, v_f, yf = r["y"], r["rho"], r["v"], r["yf"]
 
@@ -1044,8 +1463,12 @@ def shear_3d(p, ctx):
         b, c = r["b"], r["c"]
         i0 = np.argmin(np.abs(s - r["s_range"][0]))
         ref_line = (1 - rho_f[i0]) * np.exp(-b * (s[m] - s[i0]) - c * (s[m] ** 2 - s[i0] ** 2))
-        ax[2].semilogy(s[m], ref_line, "--", label=f"fit c={c:.5f}; exact (BVP) {c_ref:.5f}; "
-                                                    f"WKB same window {r['c_wkb_range']:.5f}")
+        ax[2].semilogy(
+            s[m],
+            ref_line,
+            "--",
+            label=f"fit c={c:.5f}; exact (BVP) {c_ref:.5f}; WKB same window {r['c_wkb_range']:.5f}",
+        )
         ax[2].set(xlabel="distance from front y_f − y", ylabel="1−ρ")
         ax[2].legend(fontsize=7)
 

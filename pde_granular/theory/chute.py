@@ -59,13 +59,16 @@ def uphill_front_amplitude(delta: float, h0: float, root: str = "upper") -> floa
     if disc < 0.0:
         raise ParameterError(
             f"no fluidized single-mode state for delta={delta:g}, h0={h0:g}: the discriminant "
-            f"(16(2-δ)/9π)² + 4λ/3 = {disc:g} < 0 (h0 is below the existence limit)")
+            f"(16(2-δ)/9π)² + 4λ/3 = {disc:g} < 0 (h0 is below the existence limit)"
+        )
     if root == "upper":
         return b + math.sqrt(disc)
     a2 = b - math.sqrt(disc)
     if a2 < 0.0:
-        raise ParameterError(f"the middle root is negative for delta={delta:g}, h0={h0:g} "
-                             f"(λ={lam:g} > 0: the static layer is linearly unstable)")
+        raise ParameterError(
+            f"the middle root is negative for delta={delta:g}, h0={h0:g} "
+            f"(λ={lam:g} > 0: the static layer is linearly unstable)"
+        )
     return a2
 
 
@@ -97,6 +100,7 @@ def single_mode_front_profile(x, delta: float, h0: float) -> np.ndarray:
 
 # --- Eq. (int6): the infinite-viscosity transition line --------------------------------
 
+
 def _U(rho, delta):
     return 0.5 * rho**4 - 2.0 / 3.0 * (delta + 1.0) * rho**3 + delta * rho**2
 
@@ -116,8 +120,11 @@ def _int_h_and_I(rho0: float, delta: float) -> tuple[float, float]:
 
     def fh(s):
         r = rho0 * math.cosh(s)
-        Q = (delta * (r + rho0) - a * (r * r + r * rho0 + rho0 * rho0)
-             + 0.5 * (r + rho0) * (r * r + rho0 * rho0))
+        Q = (
+            delta * (r + rho0)
+            - a * (r * r + r * rho0 + rho0 * rho0)
+            + 0.5 * (r + rho0) * (r * r + rho0 * rho0)
+        )
         return pref * math.cosh(0.5 * s) / math.sqrt(Q)
 
     def fI(s):
@@ -143,9 +150,12 @@ def _rho0_range(delta: float) -> tuple[float, float]:
 def _transition_int6(delta: float) -> float:
     lo, hi = _rho0_range(delta)
     # the minimum of h(ρ0) (h_s) separates the lower (small ρ0, stable) and upper branches
-    res = optimize.minimize_scalar(lambda q: _int_h_and_I(10.0**q, delta)[0],
-                                   bounds=(-6.0, math.log10(hi * (1 - 1e-9))), method="bounded",
-                                   options={"xatol": 1e-9})
+    res = optimize.minimize_scalar(
+        lambda q: _int_h_and_I(10.0**q, delta)[0],
+        bounds=(-6.0, math.log10(hi * (1 - 1e-9))),
+        method="bounded",
+        options={"xatol": 1e-9},
+    )
     q_min = float(res.x)
     qs = np.linspace(-280.0, q_min, 141)
     vals = np.array([_int_h_and_I(10.0**q, delta)[1] for q in qs])
@@ -171,22 +181,42 @@ def transition_thickness(delta: float, method: str = "infinite-viscosity") -> fl
             for δ > HD_DELTA_MIN ≈ 0.5535 (NOTES.md item 8).
     """
     if method == "single-mode":
-        delta = check_range("delta", delta, HD_DELTA_MIN, 2.0, low_inclusive=False,
-                            why="Eq. (hd) has a real solution only there")
+        delta = check_range(
+            "delta",
+            delta,
+            HD_DELTA_MIN,
+            2.0,
+            low_inclusive=False,
+            why="Eq. (hd) has a real solution only there",
+        )
         return float(math.pi / 2 / math.sqrt(delta - 1 + _C2 * (2 - delta) ** 2))
     if method == "infinite-viscosity":
-        delta = check_range("delta", delta, INT6_DELTA_MIN, 2.0, high_inclusive=False,
-                            why="V = 0 fronts exist for δ > 1/2; below 0.501 (h > 700) the "
-                                "surface value ρ(0) underflows: use h ≈ 1/(√2 ε) + ln(1/ε)/√2 "
-                                "+ 1.93, ε = δ − 1/2")
+        delta = check_range(
+            "delta",
+            delta,
+            INT6_DELTA_MIN,
+            2.0,
+            high_inclusive=False,
+            why="V = 0 fronts exist for δ > 1/2; below 0.501 (h > 700) the "
+            "surface value ρ(0) underflows: use h ≈ 1/(√2 ε) + ln(1/ε)/√2 "
+            "+ 1.93, ε = δ − 1/2",
+        )
         return float(_transition_int6(delta))
     raise ParameterError(f"method must be 'infinite-viscosity' or 'single-mode', got {method!r}")
 
 
 # --- Appendix C: the small-α velocity gap ------------------------------------------------
 
-def velocity_gap_small_alpha(alpha: float, beta: float, h0: float, delta: float | None = None,
-                             *, max_validity: float = 0.3, check_validity: bool = True) -> dict:
+
+def velocity_gap_small_alpha(
+    alpha: float,
+    beta: float,
+    h0: float,
+    delta: float | None = None,
+    *,
+    max_validity: float = 0.3,
+    check_validity: bool = True,
+) -> dict:
     """Uphill front speed for small α, Appendix C, Eqs. (V4), (v5), (delta3).
 
     With δ* = δ*(h0) from Eq. (cond0) (:func:`transition_delta_single_mode`) and, per
@@ -210,17 +240,29 @@ def velocity_gap_small_alpha(alpha: float, beta: float, h0: float, delta: float 
     if check_validity and validity > max_validity:
         raise ParameterError(
             f"App. C needs sqrt(alpha)*h0**2 << 1; got {validity:.3g} > {max_validity:g} "
-            f"(alpha={alpha:g}, h0={h0:g}); the small-alpha expansion does not apply")
+            f"(alpha={alpha:g}, h0={h0:g}); the small-alpha expansion does not apply"
+        )
     ds = transition_delta_single_mode(h0)
     A2 = uphill_front_amplitude(ds, h0, root="middle")
     s6 = math.sqrt(6.0)
     a1 = math.sqrt(2.0 / 3.0) * A2**3
-    a2 = A2**3 * (4 * math.pi**2 / 3 + 16 * beta * s6 * h0**3 * A2**2 / (15 * math.pi)
-                  - beta * s6 * h0**3 * A2 / 3)
+    a2 = A2**3 * (
+        4 * math.pi**2 / 3
+        + 16 * beta * s6 * h0**3 * A2**2 / (15 * math.pi)
+        - beta * s6 * h0**3 * A2 / 3
+    )
     a3 = 2 * A2**2 - 64 * A2**3 / (9 * math.pi)
     d1, d2 = a3 / a1, a2 / a1
-    out = {"delta_star": ds, "A2": A2, "a1": a1, "a2": a2, "a3": a3, "d1": d1, "d2": d2,
-           "validity_parameter": validity}
+    out = {
+        "delta_star": ds,
+        "A2": A2,
+        "a1": a1,
+        "a2": a2,
+        "a3": a3,
+        "d1": d1,
+        "d2": d2,
+        "validity_parameter": validity,
+    }
     if d2 > 0:
         out["V0"] = math.sqrt(alpha * d2)
         out["delta_threshold"] = ds + 2 * math.sqrt(alpha * d2) / d1

@@ -91,16 +91,30 @@ def _check_S(S, S0, eps=None):
     S0 = check_positive("S0", S0, allow_zero=True)
     lo, hi = math.sqrt(0.5 + S0 * S0), math.sqrt(1.0 + S0 * S0)
     if eps is not None:
-        check_range("eps", eps, 0.0, 0.5, low_inclusive=False,
-                    why="stationary sliding needs 0 < ε = δ−½ < ½")
+        check_range(
+            "eps",
+            eps,
+            0.0,
+            0.5,
+            low_inclusive=False,
+            why="stationary sliding needs 0 < ε = δ−½ < ½",
+        )
         S = check_range("S", S, lo * (1 - 1e-12), hi, why="S must be the stress of the state ε")
         if abs(S * S - S0 * S0 - 0.5 - eps) > 1e-12 * (1 + S * S):
-            raise ParameterError(f"S={S!r} and eps={eps!r} are not the same state "
-                                 f"(S²−S0²−½ = {S * S - S0 * S0 - 0.5:.3g})")
+            raise ParameterError(
+                f"S={S!r} and eps={eps!r} are not the same state "
+                f"(S²−S0²−½ = {S * S - S0 * S0 - 0.5:.3g})"
+            )
         return S, S0
-    S = check_range("S", S, lo, hi, low_inclusive=False,
-                    why="stationary sliding needs ½ < δ = S²−S0² ≤ 1; for S at its limit "
-                        "(large W) pass eps = δ−½ from couette_stationary_state(W, S0)")
+    S = check_range(
+        "S",
+        S,
+        lo,
+        hi,
+        low_inclusive=False,
+        why="stationary sliding needs ½ < δ = S²−S0² ≤ 1; for S at its limit "
+        "(large W) pass eps = δ−½ from couette_stationary_state(W, S0)",
+    )
     return S, S0
 
 
@@ -133,8 +147,10 @@ def couette_stationary_eps(W, S0) -> float:
     W = check_positive("W", W)
     lo, hi = -740.0, math.log(0.5)
     if _W_of_eps(math.exp(lo), S0) < W:
-        raise ParameterError(f"W={W:g} is outside the range of the stationary relation (W < "
-                             f"{_W_of_eps(math.exp(lo), S0):.4g} in double precision)")
+        raise ParameterError(
+            f"W={W:g} is outside the range of the stationary relation (W < "
+            f"{_W_of_eps(math.exp(lo), S0):.4g} in double precision)"
+        )
     u = brentq(lambda u: _W_of_eps(math.exp(u), S0) - W, lo, hi, xtol=1e-14, maxiter=300)
     return math.exp(u)
 
@@ -324,8 +340,9 @@ def vertical_shear_stationary_state(delta, L: float, y_guess, u_guess, *, tol: f
     def bc(a, b):
         return np.array([a[1], b[1]])
 
-    sol = solve_bvp(rhs, bc, y, np.vstack([w, np.gradient(w, y)]), tol=tol,
-                    max_nodes=500000, bc_tol=1e-12)
+    sol = solve_bvp(
+        rhs, bc, y, np.vstack([w, np.gradient(w, y)]), tol=tol, max_nodes=500000, bc_tol=1e-12
+    )
     if sol.status != 0:
         raise RuntimeError(f"solve_bvp did not converge: {sol.message}")
 
@@ -363,8 +380,10 @@ def gaussian_tail_fit(lnu, yf: float, y_deep: float, u_min: float, u_max: float,
     """
     lo, hi = math.log(u_min), math.log(u_max)
     if not (lnu(y_deep) < lo < hi < lnu(yf)):
-        raise ParameterError(f"the window {u_min:g} < 1−ρ < {u_max:g} is not inside the tail "
-                             f"(1−ρ from {math.exp(lnu(y_deep)):.3g} to {math.exp(lnu(yf)):.3g})")
+        raise ParameterError(
+            f"the window {u_min:g} < 1−ρ < {u_max:g} is not inside the tail "
+            f"(1−ρ from {math.exp(lnu(y_deep)):.3g} to {math.exp(lnu(yf)):.3g})"
+        )
     y_lo = brentq(lambda y: float(lnu(y)) - lo, y_deep, yf, xtol=1e-13)
     y_hi = brentq(lambda y: float(lnu(y)) - hi, y_lo, yf, xtol=1e-13)
     ys = np.linspace(y_lo, y_hi, n)

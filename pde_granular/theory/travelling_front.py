@@ -41,8 +41,15 @@ from ..closures import growth_rate, quadratic_coefficient
 from ..errors import ParameterError, check_positive, check_range
 from .chute import uphill_front_amplitude
 
-__all__ = ["UphillFront", "NoFrontFound", "alpha0_front_speed", "uphill_front", "uphill_front_branch",
-           "uphill_front_existence_limit", "uphill_front_existence_line"]
+__all__ = [
+    "UphillFront",
+    "NoFrontFound",
+    "alpha0_front_speed",
+    "uphill_front",
+    "uphill_front_branch",
+    "uphill_front_existence_limit",
+    "uphill_front_existence_line",
+]
 
 
 class NoFrontFound(ParameterError):
@@ -166,8 +173,17 @@ def _result(sol, alpha, split):
     A_inf, h_inf, exists = far_field(d0, hu, q)
     if not exists:
         return None
-    return UphillFront(V=V, delta0=d0, h0=hu, A_inf=A_inf, h_inf=h_inf, xi=sol.x,
-                       A=sol.y[0], h=h_behind(np.maximum(sol.y[0], 0.0), hu, q), sol=sol)
+    return UphillFront(
+        V=V,
+        delta0=d0,
+        h0=hu,
+        A_inf=A_inf,
+        h_inf=h_inf,
+        xi=sol.x,
+        A=sol.y[0],
+        h=h_behind(np.maximum(sol.y[0], 0.0), hu, q),
+        sol=sol,
+    )
 
 
 def uphill_front(alpha, beta, delta0, h0, *, X=150.0, n=1500, a_left=1e-5, tol=1e-6):
@@ -212,14 +228,22 @@ def _check(alpha, beta, delta0, h0):
     if (delta0 is None) == (h0 is None):
         raise ParameterError("give exactly one of delta0, h0 (the other is the unknown)")
     if delta0 is not None:
-        check_range("delta0", delta0, 0.5, 2.0, low_inclusive=False, high_inclusive=False,
-                    why="uphill fronts need a fluidized state (δ > ½, Eq. int6) and c(δ) > 0")
+        check_range(
+            "delta0",
+            delta0,
+            0.5,
+            2.0,
+            low_inclusive=False,
+            high_inclusive=False,
+            why="uphill fronts need a fluidized state (δ > ½, Eq. int6) and c(δ) > 0",
+        )
     if h0 is not None:
         check_positive("h0", h0)
 
 
-def uphill_front_branch(alpha, beta, speeds, start, *, delta0=None, h0=None, X=150.0,
-                        n=1500, a_left=1e-5, tol=1e-6):
+def uphill_front_branch(
+    alpha, beta, speeds, start, *, delta0=None, h0=None, X=150.0, n=1500, a_left=1e-5, tol=1e-6
+):
     """Fronts at each speed in `speeds` (in order, each continuing the previous one, the
     first continuing `start`, an :class:`UphillFront`): a list of :class:`UphillFront`,
     None where the BVP fails or its far field has no fluidized state. Give `delta0` (h0
@@ -233,8 +257,7 @@ def uphill_front_branch(alpha, beta, speeds, start, *, delta0=None, h0=None, X=1
     for V in speeds:
         V = check_positive("speeds", V)
         rhs, bc, split = front_problem(alpha, beta, a_left, V=V, delta0=delta0, h0=h0)
-        s = _solve_bvp(rhs, bc, x, sol.sol(np.minimum(x, sol.x[-1])), p=p, tol=tol,
-                       max_nodes=50000)
+        s = _solve_bvp(rhs, bc, x, sol.sol(np.minimum(x, sol.x[-1])), p=p, tol=tol, max_nodes=50000)
         f = _result(s, alpha, split) if s.success else None
         if f is not None:
             sol, p = s, s.p
@@ -242,9 +265,20 @@ def uphill_front_branch(alpha, beta, speeds, start, *, delta0=None, h0=None, X=1
     return out
 
 
-def uphill_front_existence_limit(alpha, beta, *, delta0=None, h0=None, seed=None,
-                                 start=None, step=0.04, X=150.0, n=1500, a_left=1e-5,
-                                 tol=1e-6):
+def uphill_front_existence_limit(
+    alpha,
+    beta,
+    *,
+    delta0=None,
+    h0=None,
+    seed=None,
+    start=None,
+    step=0.04,
+    X=150.0,
+    n=1500,
+    a_left=1e-5,
+    tol=1e-6,
+):
     """The fold of the branch of uphill fronts: the thinnest layer h0 (at fixed `delta0`)
     or the smallest δ0 (at fixed `h0`) in which a front travels, and its speed V0 there.
 
@@ -271,8 +305,9 @@ def uphill_front_existence_limit(alpha, beta, *, delta0=None, h0=None, seed=None
     key = "h0" if delta0 is not None else "delta0"
     if start is not None:
         seeds = [getattr(start, key)]
-        first = uphill_front_branch(alpha, beta, [start.V], start, delta0=delta0, h0=h0,
-                                    X=X, n=n, a_left=a_left, tol=tol)[0]
+        first = uphill_front_branch(
+            alpha, beta, [start.V], start, delta0=delta0, h0=h0, X=X, n=n, a_left=a_left, tol=tol
+        )[0]
     else:
         if seed is not None:
             seeds = [check_positive("seed", seed)]
@@ -285,15 +320,19 @@ def uphill_front_existence_limit(alpha, beta, *, delta0=None, h0=None, seed=None
             seeds = sorted({min(ds + e, 1.95) for e in (0.1, 0.2, 0.4)})
         first = None
         for sd in seeds:
-            first = (uphill_front(alpha, beta, delta0, sd, X=X, n=n, a_left=a_left, tol=tol)
-                     if delta0 is not None else
-                     uphill_front(alpha, beta, sd, h0, X=X, n=n, a_left=a_left, tol=tol))
+            first = (
+                uphill_front(alpha, beta, delta0, sd, X=X, n=n, a_left=a_left, tol=tol)
+                if delta0 is not None
+                else uphill_front(alpha, beta, sd, h0, X=X, n=n, a_left=a_left, tol=tol)
+            )
             if first is not None:
                 break
     if first is None:
-        raise NoFrontFound(f"no uphill front found at the seed(s) {key}="
-                             f"{', '.join(f'{x:.4g}' for x in seeds)} (alpha={alpha:g}, "
-                             f"beta={beta:g}): give a seed {key} inside the uphill region")
+        raise NoFrontFound(
+            f"no uphill front found at the seed(s) {key}="
+            f"{', '.join(f'{x:.4g}' for x in seeds)} (alpha={alpha:g}, "
+            f"beta={beta:g}): give a seed {key} inside the uphill region"
+        )
     f = check_range("step", step, 0.0, 0.5, low_inclusive=False)
     f_min = f / 16
     kw = dict(delta0=delta0, h0=h0, X=X, n=n, a_left=a_left, tol=tol)
@@ -321,7 +360,8 @@ def uphill_front_existence_limit(alpha, beta, *, delta0=None, h0=None, seed=None
         raise ParameterError(
             f"the branch of uphill fronts (alpha={alpha:g}, beta={beta:g}, {key} unknown), "
             f"followed from V={Vs[0]:.4g} down to {Vs[-1]:.4g}, has no interior minimum: "
-            f"the fold is not resolved (try another seed or step)")
+            f"the fold is not resolved (try another seed or step)"
+        )
     # 5-point parabolas must stay on the computed part of the branch (V >= Vs[-1])
     dv = min(Vs[i - 1] - Vs[i], 0.5 * (Vs[i] - Vs[-1]))
 
@@ -337,8 +377,10 @@ def uphill_front_existence_limit(alpha, beta, *, delta0=None, h0=None, seed=None
 
     V0, val, f0 = refine(Vs[i], dv, fronts[i - 1])
     if not math.isfinite(val):
-        raise ParameterError(f"the fold of the branch of uphill fronts near V={Vs[i]:.4g} "
-                             f"could not be refined (alpha={alpha:g}, beta={beta:g})")
+        raise ParameterError(
+            f"the fold of the branch of uphill fronts near V={Vs[i]:.4g} "
+            f"could not be refined (alpha={alpha:g}, beta={beta:g})"
+        )
     history, v_history = [val], [V0]
     for h_v in (dv / 5, dv / 25):
         V0n, valn, f0n = refine(V0, h_v, f0)
@@ -354,10 +396,18 @@ def uphill_front_existence_limit(alpha, beta, *, delta0=None, h0=None, seed=None
     # the fold speed: a parabola's vertex is less sharp in V than its value in the unknown
     v_ref = abs(v_history[-1] - v_history[-2]) if len(v_history) > 1 else math.nan
     v_dom = abs(V02 - V0) if math.isfinite(V02) else math.nan
-    return {"value": val, "V0": V0, "value_error": math.hypot(err_ref, err_dom),
-            "V0_error": math.hypot(v_ref, v_dom),
-            "refinement_change": err_ref, "domain_change": err_dom, "unknown": key,
-            "branch": (np.array(Vs), vals), "fronts": fronts, "fold_front": f0}
+    return {
+        "value": val,
+        "V0": V0,
+        "value_error": math.hypot(err_ref, err_dom),
+        "V0_error": math.hypot(v_ref, v_dom),
+        "refinement_change": err_ref,
+        "domain_change": err_dom,
+        "unknown": key,
+        "branch": (np.array(Vs), vals),
+        "fronts": fronts,
+        "fold_front": f0,
+    }
 
 
 def uphill_front_existence_line(alpha, beta, deltas, **kw):
@@ -373,13 +423,17 @@ def uphill_front_existence_line(alpha, beta, deltas, **kw):
     prev = None
     for d in sorted(set(deltas), reverse=True):
         r, why = None, ""
-        for start in ([prev, None] if prev is not None else [None]):
+        for start in [prev, None] if prev is not None else [None]:
             try:
                 r = uphill_front_existence_limit(alpha, beta, delta0=d, start=start, **kw)
                 break
             except NoFrontFound as err:
-                why = (f"no front found up to 0.98 h_c = {0.98 * math.pi / (2 * math.sqrt(d - 1)):.4g}"
-                       f": the line merges with h_c" if d > 1 else str(err))
+                why = (
+                    f"no front found up to 0.98 h_c = {0.98 * math.pi / (2 * math.sqrt(d - 1)):.4g}"
+                    f": the line merges with h_c"
+                    if d > 1
+                    else str(err)
+                )
             except ParameterError as err:
                 why = str(err)
         if r is not None:
@@ -388,5 +442,10 @@ def uphill_front_existence_line(alpha, beta, deltas, **kw):
         else:
             out[d] = (math.nan, math.nan, math.nan, why)
     cols = [out[d] for d in deltas]
-    return {"delta": deltas, "h": [c[0] for c in cols], "h_error": [c[1] for c in cols],
-            "V0": [c[2] for c in cols], "status": [c[3] for c in cols]}
+    return {
+        "delta": deltas,
+        "h": [c[0] for c in cols],
+        "h_error": [c[1] for c in cols],
+        "V0": [c[2] for c in cols],
+        "status": [c[3] for c in cols],
+    }
