@@ -3,7 +3,7 @@
 Each function is a numba ufunc (``numba.vectorize``): it broadcasts over NumPy arrays
 in plain Python *and* can be called with scalars from inside compiled (njit) right-hand
 sides. Equation names refer to the ``\\label``s of Aranson & Tsimring, PRE 65, 061303
-(2002); corrections follow ``shared/paper/NOTES.md``.
+(2002); corrections follow ``docs/paper-notes.md``.
 
 Contents
 --------

@@ -494,7 +494,7 @@ class ShallowChutePDE(GranularPDE):
             rates and every other solver stay float64. Single precision conserves mass only
             to float32 round-off (3e-7…7e-7 relative after 2000–4000 steps, instead of
             1e-16), and changes A, h, front speeds and ψ by ~1/400 of the discretisation
-            error (``notes/issue-3-single.md``; tested). Amplitudes |A| < 1e-30 are set to 0.
+            error (``notes/chute-single-precision.md``; tested). Amplitudes |A| < 1e-30 are set to 0.
     """
 
     field_names = ("A", "h")

@@ -1,4 +1,4 @@
-"""The 1D runs behind notes/issue-3-fig8.md, "Fourth session", against the travelling-wave BVP.
+"""The 1D runs behind notes/transition-line-fig8.md (its travelling-wave BVP section), against the travelling-wave BVP.
 
 Three studies, each a few 1D A–h runs (ShallowChutePDE + FrontTracker on the rear edge,
 A = 0.1) next to pde_granular.theory.travelling_front:

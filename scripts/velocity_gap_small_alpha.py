@@ -28,7 +28,7 @@ V = V0 + s·√(δ − δ_thr) + t·(δ − δ_thr), fitted linearly (the speed 
 found, at the top of the bracket, is only an upper bound: the square root makes it
 converge slowly).
 
-What the study shows (notes/issue-3-appC.md): at α = 1e-4, h0 = 2, β = 0.25 the
+What the study shows (notes/velocity-gap-small-alpha.md): at α = 1e-4, h0 = 2, β = 0.25 the
 threshold of Eq. (delta3) agrees with the simulations within 1 % of the gap δ_thr − δ*,
 but V0 = √(α d2) is 14 % above the exact fold speed (travelling-front BVP, confirmed by
 the simulated speeds) and V(δ) of Eq. (v5) is 20–60 % too fast above the threshold:

@@ -748,8 +748,8 @@ def test_chute_flux_period_leaves_out_the_start_up():
 def test_fed_chute_period_law_is_measured_to_enough_intervals():
     # chute-flux sweep, T0_law: each small J runs until 3 intervals after the start-up one
     # (a fixed t_end cannot measure T0 at small J). The result is the model's J^-2 law
-    # (notes/issue-3-T0.md), not the paper's 1/J: measured exponent 2.07 at dx=1 both here
-    # and with an independent standalone kernel (notes/issue-3-T0-readings.md); 1/J would
+    # (notes/chute-flux-period.md), not the paper's 1/J: measured exponent 2.07 at dx=1 both here
+    # and with an independent standalone kernel (notes/chute-flux-period-readings.md); 1/J would
     # give a ratio T0(0.05)/T0(0.1) = 2, J^-2 gives 4 — the bound 3 separates them.
     from pde_granular.scenes import load_all
     from pde_granular.scenes.shallow_chute import _period_law_point

@@ -1,7 +1,7 @@
 """The travelling uphill front of the A–h model (SciPy BVP, pde_granular.theory.travelling_front)
 against the time-dependent simulations of the same model and against the α → 0 closed
-forms of the paper (Eq. hd / cond0). Measured numbers: notes/issue-3-fig8.md, section
-"Fourth session".
+forms of the paper (Eq. hd / cond0). Measured numbers: notes/transition-line-fig8.md, section
+"The existence limit of the uphill front".
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """App. C small-α velocity gap (Eqs. V4, v5, delta3) against 1D A–h simulations.
 
 The simulations use scripts/velocity_gap_small_alpha.py (ShallowChutePDE + FrontTracker).
-Tolerances are set from the errors measured in notes/issue-3-appC.md (see the comments).
+Tolerances are set from the errors measured in notes/velocity-gap-small-alpha.md (see the comments).
 """
 
 import importlib.util
@@ -59,7 +59,7 @@ def test_velocity_gap_exists(vg):
 
 def test_threshold_matches_app_c(vg):
     """δ_thr from a coarse simulation (dx=1, L=300, bisection to 10 % of the gap) versus
-    Eq. (delta3). Measured (notes/issue-3-appC.md): this coarse search gives a gap
+    Eq. (delta3). Measured (notes/velocity-gap-small-alpha.md): this coarse search gives a gap
     δ_thr − δ* 3.2 % below App. C (its bracket half-width is 3 % of the gap; the exact
     fold of the continuum model is 1.2 % above App. C); tolerance 10 %."""
     th = velocity_gap_small_alpha(ALPHA, BETA, H0)
@@ -117,7 +117,7 @@ def test_script_runs_tiny(tmp_path):
 def test_threshold_converges_in_dx(vg):
     """dx = 0.5 and 0.25 (dt/dx² fixed): the thresholds agree within their bisection
     brackets plus the measured dx error, and both agree with App. C within the measured
-    deviation (notes/issue-3-appC.md)."""
+    deviation (notes/velocity-gap-small-alpha.md)."""
     th = velocity_gap_small_alpha(ALPHA, BETA, H0)
     gap_th = th["delta_threshold"] - th["delta_star"]
     res = [
@@ -133,7 +133,7 @@ def test_threshold_converges_in_dx(vg):
 def test_app_c_is_the_small_alpha_limit(vg):
     """App. C against the exact fold of the continuum travelling-front problem (BVP):
     the relative errors of the gap δ_thr − δ* and of V0 shrink as α → 0 (leading order
-    in √α). Measured (notes/issue-3-appC.md): V0 error 13.9 % at α = 1e-4, 1.3 % at
+    in √α). Measured (notes/velocity-gap-small-alpha.md): V0 error 13.9 % at α = 1e-4, 1.3 % at
     α = 1e-6 (BVP converged to < 0.3 % in V0)."""
     errs = []
     for a in (1e-4, 1e-6):

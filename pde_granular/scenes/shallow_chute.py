@@ -1497,7 +1497,7 @@ def chute_flux(p, ctx):
 def _period_law_point(point):
     """T0 at one small J from a fresh chute, run until `n_intervals` avalanche intervals
     after the start-up one are seen (or `t_max`). At small J the first avalanche comes
-    after ~T0 and T0 grows fast, so a fixed t_end cannot measure it (notes/issue-3-T0.md).
+    after ~T0 and T0 grows fast, so a fixed t_end cannot measure it (notes/chute-flux-period.md).
     Module level, for Dask. Returns (T0, std, intervals used, t reached)."""
     p, J, N, dt = point
     from pde.trackers.base import FinishedSimulation
@@ -1537,7 +1537,7 @@ def _period_law(p, N, dt):
     """T0(J) at the small fluxes of `T0_law_J`: the exponent k of T0 ∝ J^−k (least squares
     over all of them; the paper says k = 1), the local exponents between neighbours, and
     T0 at half the resolution (the error estimate). At dx = 0.5 and J = 0.05 the cycle
-    alternates between two intervals (notes/issue-3-T0.md §5): hence the fit over all J."""
+    alternates between two intervals (notes/chute-flux-period.md §5): hence the fit over all J."""
     Js = [float(J) for J in p["T0_law_J"]]
     pts = [(dict(p), J, N, dt) for J in Js] + [(dict(p), J, N // 2, 2 * dt) for J in Js]
     res = parallel_map(_period_law_point, pts, workers=p["workers"], scheduler=p["scheduler"])
@@ -2112,7 +2112,7 @@ def opening_angle_scene(p, ctx):
 # velocity gap (Fig. 9) the uphill speed jumps from <= 0 to V0 > 0 there, so each run is
 # classified by the late-time speed of its rear edge, and h0 is bisected.
 #
-# Why the old version returned NaN for β=3.15, α=0.025 at δ <= 1 (see notes/issue-3-fig8.md):
+# Why the old version returned NaN for β=3.15, α=0.025 at δ <= 1 (see notes/transition-line-fig8.md):
 # for δ <= 1 there is no h_c, so the upper bracket was 3·h_int6 (10.2 at δ=1): there the
 # uphill front is fast (≈ 2.6), reaches the top of the chute before t_end, and the speed
 # fit over the last half of the track (mostly after the front had left) was noise

@@ -1,7 +1,7 @@
 """Shallow-chute theory: uphill fronts, the triangular/uphill transition line, the
 velocity gap (Sec. III C–D and Appendices B–C of Aranson & Tsimring 2002).
 
-Corrections of ``shared/paper/NOTES.md`` used here:
+Corrections of ``docs/paper-notes.md`` used here:
 
 * item 5: Eq. (frnt0) and App. C use, under the name A∞, the *middle* root
   A2 = A3/2 of λ + cA − ¾A² = 0; Eq. (A_infty) is the larger root A3 (far field).

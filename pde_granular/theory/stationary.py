@@ -1,5 +1,5 @@
 """Stationary theory of the order-parameter (OP) model, Sec. II–III A of Aranson &
-Tsimring, PRE 65, 061303 (2002); corrections from ``shared/paper/NOTES.md``.
+Tsimring, PRE 65, 061303 (2002); corrections from ``docs/paper-notes.md``.
 
 All lengths are in units of the OP length l, Eq. (op-eq1a). The stationary OP equation
 of a chute layer −h < z < 0 is (Eq. op-eq1 with ∂tρ = 0)
@@ -11,7 +11,7 @@ Its first integral is ρ_z² = P(ρ) − P(ρ0) with P(ρ) = ρ⁴/2 − 2(δ+1)
 
     h(ρ0) = ∫_{ρ0}^{1} dρ / √(P(ρ) − P(ρ0))                       (Eq. hmin)
 
-Numerics (h to ~1e-15, profiles/J to ~1e-11 relative; see notes/issue-2-theory.md):
+Numerics (h to ~1e-15, profiles/J to ~1e-11 relative; see notes/stationary-theory.md):
 
 * P(ρ) − P(ρ0) is never formed as a difference. Near ρ0 we use its Taylor polynomial
   (ρ−ρ0)·[P'(ρ0) + P''(ρ0)x/2 + P'''(ρ0)x²/6 + x³/2], x = ρ−ρ0, with P'(ρ0) =

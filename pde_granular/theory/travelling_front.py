@@ -19,7 +19,7 @@ Fig. 8) — with the cutoff speed V0 (the velocity gap, Fig. 9) at the fold. As 
 tends to the single-mode line Eq. (cond0)/(hd), as √α where App. C's d2 > 0.
 
 It is the sharp, time-stepper-independent check of the 1D simulations
-(notes/issue-3-fig8.md, tests/test_travelling_front.py): runs started from a front
+(notes/transition-line-fig8.md, tests/test_travelling_front.py): runs started from a front
 (`transition-line --set trigger=front`) climb down to this limit to their O(dx) upwind
 error at δ ≥ 0.8 (Fig. 8's α, β); at δ ≲ 0.7 the fronts just above the fold are
 unstable and the stable ones need a layer up to 1.4 % thicker; a localized bump, as in
