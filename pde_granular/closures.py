@@ -98,14 +98,14 @@ def alpha_from_mu(mu):
 
 @_vec1
 def alpha_bar_from_mu(mu):
-    """ᾱ = μ(3π²−16)/(3π³) of the convective term of Eq. (A1) (NOTES.md: needs both
+    """ᾱ = μ(3π²−16)/(3π³) of the convective term of Eq. (A1) (paper-notes: needs both
     the v_x ρ_x and v_z ρ_z parts)."""
     return mu * (3.0 * _PI2 - 16.0) / (3.0 * math.pi**3)
 
 
 # --- F(z0, δ), Eq. (F1) ---------------------------------------------------------------
 # The closed form cancels catastrophically for small z0 (two 3/z0 terms cancel,
-# NOTES.md). Below F_SERIES_THRESHOLD we use its Taylor series F = Σ (a_k + δ b_k) z0^k,
+# paper-notes). Below F_SERIES_THRESHOLD we use its Taylor series F = Σ (a_k + δ b_k) z0^k,
 # coefficients derived symbolically (sympy) from Eq. (F1) itself:
 #   F = (δ−1) z0 + (√2/6)(2−δ) z0² − z0³/15 − (√2/180)(2−δ) z0⁴ + z0⁵/210 + …
 # The series converges for z0 < 2π/√2 ≈ 4.44; truncated after z0^16 its error at the
@@ -198,12 +198,12 @@ def convection_G_tanh(z0):
     """Convection coefficient G(z0) = (π²/3) tanh((12−π²) z0 / (π²√2)), Eq. (G1).
 
     The paper's interpolation (always positive); the deep-layer figures were computed
-    with it (NOTES.md item 4).
+    with it (paper-notes item 4).
     """
     return _PI2 / 3.0 * math.tanh((12.0 - _PI2) / (_PI2 * _SQRT2) * z0)
 
 
-# --- G(z0) from the paper's definitions (NOTES.md items 3 and 4) -------------------------
+# --- G(z0) from the paper's definitions (paper-notes items 3 and 4) -------------------------
 # G(z0) = −(1/μ) ∫_{−∞}^0 [v_x ∂_{z0}ρ + (v_z/∂x z0) ∂_zρ] dz for the ansatz Eq. (front1),
 # with v_x from Eq. (vel1) and v_z from Eq. (vz) read with ζ∂_{z0}(1−ρ) (NOTES item 3).
 # Computed by quadrature in pde_granular.theory.drum.convection_G_quadrature (which also
@@ -535,10 +535,10 @@ G_DEFINITION_TABLE = np.array(
 
 @_vec1
 def convection_G_definition(z0):
-    """Convection coefficient G(z0) computed from the paper's definitions (NOTES.md 4).
+    """Convection coefficient G(z0) computed from the paper's definitions (paper-notes 4).
 
     G = −(1/μ) ∫ [v_x ∂_{z0}ρ + (v_z/∂x z0) ∂_zρ] dz for ρ of Eq. (front1), v_x of
-    Eq. (vel1), v_z of Eq. (vz) (corrected, NOTES.md 3). Limits: G ≈ 0.5021 z0 for
+    Eq. (vel1), v_z of Eq. (vz) (corrected, paper-notes 3). Limits: G ≈ 0.5021 z0 for
     z0 ≪ 1 (as Eq. Gz), G → −π²/3 for z0 ≫ 1 (sign opposite to Eq. Gz); zero at
     z0 ≈ 2.83. Odd in z0. Piecewise-Chebyshev table, accurate to ~1e-12.
     """
@@ -564,7 +564,7 @@ def convection_G_definition(z0):
 def flux_f(z0):
     """Flux function f(z0) = z0 (z0² + 2π²), Eq. (ff): J = (μ/3) f(z0), Eq. (h2).
 
-    Exact for the ansatz Eq. (front1), not only an interpolation (NOTES.md).
+    Exact for the ansatz Eq. (front1), not only an interpolation (paper-notes).
     """
     return z0 * (z0 * z0 + 2.0 * _PI2)
 

@@ -131,7 +131,7 @@ class CouettePDE(ODECoupledPDE):
 
     Discretisation: second-order finite differences on cell centres (Dirichlet by the
     antisymmetric ghost cell), midpoint rule for the integral. The stationary state is
-    Eq. (dip) with δ = S² − S0², W = √2 S arccosh[(2−δ)/√((δ+1)(δ−½))] (NOTES.md 1).
+    Eq. (dip) with δ = S² − S0², W = √2 S arccosh[(2−δ)/√((δ+1)(δ−½))] (paper-notes 1).
 
     Args:
         W: scaled pulling speed (≥ 0)

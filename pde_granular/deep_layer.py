@@ -282,7 +282,7 @@ class DeepLayerPDE(GranularPDE):
 
     with F of Eq. (F1) (:func:`~pde_granular.closures.source_F`, series below z0 = ½,
     accurate to ~1e-13 relative), G of Eq. (G1) by default (``convection="G1"``) or G
-    from the paper's definitions (``"definition"``, NOTES.md item 4: changes sign at
+    from the paper's definitions (``"definition"``, paper-notes item 4: changes sign at
     z0 ≈ 2.83, → −π²/3; ``"none"`` drops the term), and f(z0) = z0(z0² + 2π²),
     Eq. (ff). The surface height follows from ∂t h = −(μ/3) ∂x f(z0), Eq. (h2), i.e.
     ∂x h = −(δ − δ0)/β (Eq. beta). x runs downhill (the convection velocity μG > 0

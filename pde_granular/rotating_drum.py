@@ -17,7 +17,7 @@ from .errors import ParameterError, check_positive, check_range
 
 __all__ = ["RotatingDrumPDE", "REGULARIZATION_FORMS", "counter_normal", "hopf_threshold"]
 
-#: wall regularization forms: 'walls' −(1−ζ)δ (NOTES.md item 2, default), 'printed' −ζδ
+#: wall regularization forms: 'walls' −(1−ζ)δ (paper-notes item 2, default), 'printed' −ζδ
 REGULARIZATION_FORMS = {"walls": 0, "printed": 1, "none": 2}
 
 
@@ -67,9 +67,9 @@ class RotatingDrumPDE(DeepLayerPDE):
 
     with z0 = 0 at the walls s = ±s0 (so J = 0 there: no mass flux through the walls),
     F of Eq. (F1), G of Eq. (G1) (``convection="G1"``, default; ``"definition"``: G from
-    the paper's definitions, NOTES.md item 4; ``"none"``), f(z0) = z0(z0² + 2π²) of
+    the paper's definitions, paper-notes item 4; ``"none"``), f(z0) = z0(z0² + 2π²) of
     Eq. (ff) and ζ(s) = tanh(ζ0 (s0 − |s|)). The regularization r(s) is selectable:
-    ``"walls"`` (default, NOTES.md item 2) r = 1 − ζ(s), acting only near the walls;
+    ``"walls"`` (default, paper-notes item 2) r = 1 − ζ(s), acting only near the walls;
     ``"printed"`` r = ζ(s) as printed in the paper (acts in the bulk and swamps Ω);
     ``"none"``. In the steady bulk J = Ω(s0² − s²)/2 (Eq. jj), see
     :func:`pde_granular.theory.drum.steady_drum_profile`.

@@ -472,7 +472,7 @@ class ShallowChutePDE(GranularPDE):
         beta: β of Eq. (beta) (>= 0)
         delta0: δ0, the unperturbed slope parameter
         alpha_bar: ᾱ of the convective term of Eq. (A1). Default 0 (the paper neglects it;
-            NOTES.md item 11: the paper's velocity-gap figures match the model without it);
+            paper-notes item 11: the paper's velocity-gap figures match the model without it);
             with `mu` and no `alpha_bar` it is ᾱ(μ) = 0.146 μ.
         mu: μ = g sinφ/η; sets α = 0.12 μ and ᾱ = 0.146 μ as in the paper
         influx: J fed through the face at x = 0 (>= 0; 0 = closed top)

@@ -82,6 +82,31 @@ def _write_rows(group, key, start: int, rows) -> None:
         ds[start : start + len(rows)] = rows
 
 
+_NONFINITE = "__nonfinite__"
+
+
+def _tag_nonfinite(obj):
+    """Non-finite floats as ``{"__nonfinite__": "nan" | "inf" | "-inf"}`` (strict JSON
+    that round-trips: a tracker's state may hold ``-inf`` or NaN)."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return {_NONFINITE: repr(obj)}
+    if isinstance(obj, dict):
+        return {k: _tag_nonfinite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_tag_nonfinite(v) for v in obj]
+    return obj
+
+
+def _untag_nonfinite(obj):
+    if isinstance(obj, dict):
+        if len(obj) == 1 and _NONFINITE in obj:
+            return float(obj[_NONFINITE])
+        return {k: _untag_nonfinite(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_untag_nonfinite(v) for v in obj]
+    return obj
+
+
 def _checkpoint_blob(meta: dict, arrays: dict) -> np.ndarray:
     """One checkpoint as one byte array (one dataset: HDF5 pays ~1 kB and a write per
     dataset): 8 bytes = length of the JSON header, the strict-JSON header (with the
@@ -92,7 +117,7 @@ def _checkpoint_blob(meta: dict, arrays: dict) -> np.ndarray:
         layout[name] = [arr.dtype.str, offset, list(arr.shape)]
         parts.append(arr.tobytes())
         offset += arr.nbytes
-    head = json.dumps({**meta, "layout": layout}, allow_nan=False).encode("utf-8")
+    head = json.dumps(_tag_nonfinite({**meta, "layout": layout}), allow_nan=False).encode("utf-8")
     return np.frombuffer(len(head).to_bytes(8, "little") + head + b"".join(parts), dtype=np.uint8)
 
 
@@ -100,7 +125,7 @@ def _read_blob(blob) -> tuple[dict, dict]:
     """Inverse of :func:`_checkpoint_blob`: ``(meta, arrays)``."""
     raw = np.asarray(blob, dtype=np.uint8).tobytes()
     n = int.from_bytes(raw[:8], "little")
-    meta = json.loads(raw[8 : 8 + n].decode("utf-8"))
+    meta = _untag_nonfinite(json.loads(raw[8 : 8 + n].decode("utf-8")))
     body = raw[8 + n :]
     arrays = {}
     for name, (dtype, offset, shape) in (meta.get("layout") or {}).items():

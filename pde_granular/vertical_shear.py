@@ -39,7 +39,7 @@ class VerticalShearPDE(GranularPDE):
     half-gap −L < y < 0 is solved with ρ_y = 0 at the moving wall and at the mid-plane
     (symmetry). The velocity relative to the solid core follows from σ_xy = η v_y + ρσ_xy
     (η = 1): v(y) − v(−L) = σ_xy ∫_{−L}^y (1−ρ) dy'. Near the wall, 1−ρ decays into the
-    solid as exp[−∫ √(1−δ)] (WKB, NOTES.md item 9: for 1−ρ), i.e. with the Gaussian
+    solid as exp[−∫ √(1−δ)] (WKB, paper-notes item 9: for 1−ρ), i.e. with the Gaussian
     coefficient δ'(y_f)/(4√(1−δ(y_f))) at the fluid/solid front y_f where the tail starts.
 
     State (``field_names``): ``rho``.

@@ -3,7 +3,7 @@
     ∂t z0 = ∂s² z0 + F(z0, δ) − μ G(z0) ∂s z0,           z0(±s0) = 0
     ∂t δ  = Ω + ∂s² J − (1 − ζ(s)) δ,  J = (μβ/3) f(z0),  ζ = tanh(ζ0 (s0 − |s|))
 
-(the wall regularization −(1−ζ)δ follows NOTES.md item 2; regularization="printed"
+(the wall regularization −(1−ζ)δ follows paper-notes item 2; regularization="printed"
 gives the paper's printed −ζδ). We run two rotation rates with a DrumHysteresisTracker
 (extrema of z0 at the centre, δ at the centre, period), let the package's one regime
 classifier decide steady / avalanches / undetermined (with its reason), and compare the

@@ -8,7 +8,7 @@ front on the line (cond0), δ = δ*(h0). The solvability condition gives (Eq. V4
 
 so uphill fronts exist only for δ ≥ δ_thr = δ* + 2√(α d2)/d1 (Eq. delta3), with speed
 V ≥ V0 = √(α d2) (the "velocity gap"; Eq. v5 is the stable root). The closed forms
-(a1, a2, a3 evaluated with the middle root A2, NOTES.md item 5; `V1 A0'` in Eq. A3, item
+(a1, a2, a3 evaluated with the middle root A2, paper-notes item 5; `V1 A0'` in Eq. A3, item
 6) are implemented in ``pde_granular.theory.chute.velocity_gap_small_alpha``. There is no
 free parameter: this script compares them with direct simulations.
 
@@ -366,7 +366,7 @@ def main(argv=None):
     args.outdir.mkdir(parents=True, exist_ok=True)
     w_start = time.perf_counter()
 
-    # 1. the parameter set inside the validity range √α·h0² ≪ 1 (NOTES.md item 6)
+    # 1. the parameter set inside the validity range √α·h0² ≪ 1 (paper-notes item 6)
     alpha, beta, h0 = 1e-4, 0.25, 2.0
     th = app_c(alpha, beta, h0)
     print(

@@ -5,7 +5,7 @@
     python scripts/work_precision_couette.py --stiff    # also the stiff cases Γ=1e-3
 
 Error of the stationary boundary stress S at W=5 (S0=0.1, Γ=0.01) against the exact
-S(W) = root of W = √2 S arccosh[(2−δ)/√((δ+1)(δ−½))] (NOTES.md item 1). Stiff cases
+S(W) = root of W = √2 S arccosh[(2−δ)/√((δ+1)(δ−½))] (paper-notes item 1). Stiff cases
 (Γ=1e-3): W=50 (sliding; error of S against the exact value) and W=2 (slow–fast stick-
 slip; error of the last period, from the slips V(0) = W, against a BDF reference at
 rtol=1e-10). Wall times include

@@ -78,7 +78,7 @@ def test_source_F_tiny_z0_keeps_relative_accuracy():
 
 
 def test_closed_form_cancels_but_series_does_not():
-    # the printed closed form loses all digits at small z0 (NOTES.md), the closure not
+    # the printed closed form loses all digits at small z0 (paper-notes), the closure not
     z0, delta = 1e-9, 0.75
     ref = F_mp(z0, delta)
     assert abs(source_F_closed_form(z0, delta) - ref) > 1e-3 * abs(ref)
@@ -169,7 +169,7 @@ def test_G_definition_table_matches_quadrature():
 
 
 def test_G_definition_properties():
-    # NOTES.md item 4: small-z0 slope of Eq. (Gz), sign change near 2.83, → −π²/3
+    # paper-notes item 4: small-z0 slope of Eq. (Gz), sign change near 2.83, → −π²/3
     assert float(convection_G_definition(1e-20)) == pytest.approx(
         G_SMALL_Z0_SLOPE * 1e-20, rel=1e-9
     )

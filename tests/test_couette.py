@@ -63,7 +63,7 @@ def test_limits_and_corrected_asymptote():
         S, Sa = couette_stationary_stress(W, S0), couette_asymptote_stress(W, S0)
         errs.append(abs((Sa**2 - S0**2 - 0.5) / (S**2 - S0**2 - 0.5) - 1))
     assert errs[0] > errs[1] > errs[2] and errs[2] < 1e-3
-    # S(W) is NOT flat down to W≈0.5 (NOTES.md item 1): S(0.5) is far above S(∞)
+    # S(W) is NOT flat down to W≈0.5 (paper-notes item 1): S(0.5) is far above S(∞)
     assert couette_stationary_stress(0.5, S0) - math.sqrt(0.5 + S0**2) > 0.25
 
 

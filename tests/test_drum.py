@@ -42,7 +42,7 @@ def test_regularization_forms():
     eq = RotatingDrumPDE(s0=100.0, zeta0=0.2)
     s = np.array([-100.0, -95.0, 0.0, 99.9])
     r = eq.regularization_rate(s)
-    # 'walls' (NOTES.md item 2): 1 − tanh(ζ0(s0−|s|)) = 1 at the walls, ~0 in the bulk
+    # 'walls' (paper-notes item 2): 1 − tanh(ζ0(s0−|s|)) = 1 at the walls, ~0 in the bulk
     assert r[0] == pytest.approx(1.0) and r[2] < 1e-15
     assert r[1] == pytest.approx(1 - math.tanh(1.0))
     printed = RotatingDrumPDE(s0=100.0, regularization="printed").regularization_rate(s)
@@ -589,7 +589,7 @@ def test_noise_sets_the_quiescent_floor():
 
 
 def test_printed_regularization_stops_the_flow():
-    # NOTES.md item 2: the printed −ζδ acts in the bulk, pins δ near Ω ≪ 1 < 1, so the
+    # paper-notes item 2: the printed −ζδ acts in the bulk, pins δ near Ω ≪ 1 < 1, so the
     # fluidized layer dies out (no avalanches, no steady flow)
     eq = RotatingDrumPDE(omega=0.1, s0=30.0, regularization="printed")
     tr = DrumHysteresisTracker(interrupts=1.0)

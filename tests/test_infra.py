@@ -815,3 +815,18 @@ def test_a_solver_failing_on_nan_is_a_blow_up_with_the_last_good_state(kw):
         simulate(eq, eq.initial_state(make_grid(16)), 2.0, backend="numpy", **kw)
     assert 0.4 < info.value.t_last_good <= 0.5 + 1e-9
     assert np.all(np.isfinite(info.value.last_good_state.data))
+
+
+def test_checkpoint_blob_round_trips_non_finite_tracker_state():
+    """A tracker's checkpointed state may hold -inf or NaN (e.g. 'no crossing yet'): it is
+    stored as strict JSON and read back exactly (formerly: the run failed with 'Out of
+    range float values are not JSON compliant')."""
+    import math
+
+    from pde_granular.storage import _checkpoint_blob, _read_blob
+
+    meta = {"last": -math.inf, "x": [1.0, math.nan, math.inf], "k": {"t": 2.0}}
+    back, arrays = _read_blob(_checkpoint_blob(meta, {"a": np.arange(3.0)}))
+    assert back["last"] == -math.inf and back["x"][0] == 1.0 and math.isnan(back["x"][1])
+    assert back["x"][2] == math.inf and back["k"] == {"t": 2.0}
+    np.testing.assert_array_equal(arrays["a"], np.arange(3.0))

@@ -342,7 +342,7 @@ def test_deep_layer_profile_solves_ode():
 
 @pytest.mark.parametrize("delta", [0.5 + 1e-6, 0.6, 0.7283, 0.9, 1 - 1e-6])
 def test_deep_layer_integrals(delta):
-    # NOTES.md: ∫(1−ρ) dz = √2 arccosh[(2−δ)/√((δ+1)(δ−½))]; J/μ closed form vs quad
+    # paper-notes: ∫(1−ρ) dz = √2 arccosh[(2−δ)/√((δ+1)(δ−½))]; J/μ closed form vs quad
     # (measured ≤ 4e-16 relative)
     w = lambda z: deep_layer_profile(z, delta, complement=True)  # noqa: E731
     ds = 1 / math.sqrt(1 - delta)
@@ -363,7 +363,7 @@ def test_deep_layer_integrals(delta):
 
 def test_deep_layer_critical_flux():
     Jc, dc = deep_layer_critical_flux()
-    assert dc == pytest.approx(0.7283, abs=5e-5)  # NOTES.md: 0.7283…
+    assert dc == pytest.approx(0.7283, abs=5e-5)  # paper-notes: 0.7283…
     d = np.linspace(dc - 0.05, dc + 0.05, 2001)
     J = deep_layer_flux(d)
     assert J.min() >= Jc * (1 - 1e-14)

@@ -53,7 +53,7 @@ def steady():
 
 
 def test_front_sits_where_delta_is_half(steady):
-    """The fluid/solid front stops where the front speed (1−2δ)/√2 vanishes (NOTES.md
+    """The fluid/solid front stops where the front speed (1−2δ)/√2 vanishes (paper-notes
     item 9); measured δ(y_f) = 0.513 (curvature/gradient corrections), tolerance 0.03."""
     from trackers.front import level_crossing
 

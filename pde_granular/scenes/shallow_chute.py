@@ -72,6 +72,12 @@ PRESETS_2D = {
 }
 
 
+def _thickness_copy(state):
+    """The thickness field h of an A–h state (a module-level function: trackers built on
+    it can be rebuilt when a stored run is resumed)."""
+    return state[1].data.copy()
+
+
 def _max_finite(values):
     finite = [v for v in values if np.isfinite(v)]
     return max(finite) if finite else math.nan
@@ -195,7 +201,7 @@ def _front_run_1d(
     snaps = None
     if n_snap:
         snaps = pde.trackers.DataTracker(
-            lambda s: s[1].data.copy(), interrupts=list(np.linspace(0, t_end, n_snap + 1)[1:])
+            _thickness_copy, interrupts=list(np.linspace(0, t_end, n_snap + 1)[1:])
         )
         trackers.append(snaps)
     _, _, dt = _simulate_retry(
@@ -1395,7 +1401,7 @@ def chute_flux(p, ctx):
     eq = _flux_eq(p, J)
     state = initial_state_or(ctx, eq.initial_state(grid, p["h0"]))  # continuation sweeps
     t_end = p["t_end"]
-    hist = pde.trackers.DataTracker(lambda s: s[1].data.copy(), interrupts=t_end / 300)
+    hist = pde.trackers.DataTracker(_thickness_copy, interrupts=t_end / 300)
     m0 = eq.mass(state)
     final, tr, eq, hbar = _flux_run(
         p,

@@ -1032,7 +1032,7 @@ def couette_bifurcation(p, ctx):
     "S0=0.1, Γ=0.01 (circles); solid line: solution (lvl) for stationary flow.",
     paper="S decreases with W towards √(½+S0²)=0.714; non-unique because of the "
     "hysteretic stick-slip/sliding transition; 'weak dependence down to W≈0.5' "
-    "(NOTES.md item 1: only for W ≳ 3)",
+    "(paper-notes item 1: only for W ≳ 3)",
     notes=(1,),
     limits=_SWEEP_LIMITS,
     coverage=[

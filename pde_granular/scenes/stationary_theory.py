@@ -189,7 +189,7 @@ SQ2 = math.sqrt(2.0)
     figure="Fig. stab",
     caption="Stability diagram. Dashed line shows neutral curve (stab1), "
     "solid line shows the existence limit of fluidized state (hmin).",
-    paper="h_c = π/(2√(δ−1)); h_s → h_c for large δ (exactly for δ ≥ 2, NOTES.md); "
+    paper="h_c = π/(2√(δ−1)); h_s → h_c for large δ (exactly for δ ≥ 2, paper-notes); "
     "h_s = −√2 log(δ−1/2) + const for δ → 1/2; bistable band h_s < h < h_c",
     limits=dict(
         delta_max=Limit(1.0, 100.0, low_inclusive=False, why="upper end of the δ axis"),
@@ -297,7 +297,7 @@ def stability_diagram(p, ctx):
     "the dashed line dJ/dδ=0 is unstable.",
     paper="two branches h(J) for fixed J meeting at h_s; lower branch stable; deep layer: "
     "J ~ 1/√(1−δ) for δ→1, J ~ |log(δ−1/2)|³ for δ→1/2, minimum J_c at δ_c ≈ 0.72 "
-    "(0.7283…, NOTES.md)",
+    "(0.7283…, paper-notes)",
     limits=dict(
         deltas=Limit(0.5, 100.0, low_inclusive=False, why="stationary flows exist only for δ > ½"),
         h_max=Limit(0.0, 200.0, low_inclusive=False, why="largest thickness shown"),
@@ -554,7 +554,7 @@ def _deep_velocity(delta, dz, depth_factor=60.0):
 
 
 def _fit_tail(z, v, lo, hi):
-    """Fit log v = log C + log(1+|z|/d) − |z|/d (NOTES.md item 10) and a pure exponential
+    """Fit log v = log C + log(1+|z|/d) − |z|/d (paper-notes item 10) and a pure exponential
     log v = log C − |z|/d over the window lo ≥ v/v(0) ≥ hi; returns (d, d_pure_exp, C/v(0))."""
     r = v / v[-1]
     m = (r <= lo) & (r >= hi)

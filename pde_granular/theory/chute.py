@@ -44,7 +44,7 @@ def uphill_front_amplitude(delta: float, h0: float, root: str = "upper") -> floa
     The nonzero roots of λ(h0, δ) + c A − ¾A² = 0 (c = 8(2−δ)/(3π), Eq. A1) are
     A = 16(2−δ)/(9π) ± √[(16(2−δ)/(9π))² + (4/3)λ]. ``root="upper"`` (default) is Eq.
     (A_infty), the stable fluidized state A3; ``root="middle"`` is A2, the quantity that
-    Eq. (frnt0) and Appendix C call A∞ (NOTES.md item 5).
+    Eq. (frnt0) and Appendix C call A∞ (paper-notes item 5).
 
     Raises ParameterError if no fluidized state exists (negative discriminant, i.e. h0
     below the single-mode existence limit), or for the middle root if λ > 0 (then A2 < 0).
@@ -93,7 +93,7 @@ def transition_delta_single_mode(h0: float) -> float:
 
 def single_mode_front_profile(x, delta: float, h0: float) -> np.ndarray:
     """Stationary (V = 0) front of Eq. (A1) on the line (cond0), Eq. (frnt0) corrected
-    (NOTES.md item 5): A0 = A2 [1 + tanh(√(3/8) A2 x)], A2 = A3/2."""
+    (paper-notes item 5): A0 = A2 [1 + tanh(√(3/8) A2 x)], A2 = A3/2."""
     a2 = uphill_front_amplitude(delta, h0, root="middle")
     return a2 * (1.0 + np.tanh(math.sqrt(3.0 / 8.0) * a2 * np.asarray(x, float)))
 
@@ -176,9 +176,9 @@ def transition_thickness(delta: float, method: str = "infinite-viscosity") -> fl
     method:
         ``"infinite-viscosity"``: Eq. (int6) of Appendix B (solvability of a V = 0 front
             of the full order-parameter equation, h constant), on the lower branch
-            (NOTES.md item 7). Computed for 0.501 <= δ < 2 (h up to ≈ 700).
+            (paper-notes item 7). Computed for 0.501 <= δ < 2 (h up to ≈ 700).
         ``"single-mode"``: Eq. (hd), h = (π/2)/√(δ − 1 + (2/3)(16(2−δ)/(9π))²), real only
-            for δ > HD_DELTA_MIN ≈ 0.5535 (NOTES.md item 8).
+            for δ > HD_DELTA_MIN ≈ 0.5535 (paper-notes item 8).
     """
     if method == "single-mode":
         delta = check_range(
@@ -220,13 +220,13 @@ def velocity_gap_small_alpha(
     """Uphill front speed for small α, Appendix C, Eqs. (V4), (v5), (delta3).
 
     With δ* = δ*(h0) from Eq. (cond0) (:func:`transition_delta_single_mode`) and, per
-    NOTES.md item 5, A2 = A3/2 in the closed forms
+    paper-notes item 5, A2 = A3/2 in the closed forms
     a1 = √(2/3) A2³,  a2 = A2³ (4π²/3 + 16β√6 h0³ A2²/(15π) − β√6 h0³ A2/3),
     a3 = 2A2² − 64 A2³/(9π),  d1 = a3/a1,  d2 = a2/a1:
     V² − δ̃ d1 V + α d2 = 0 (δ̃ = δ − δ*), so the cutoff speed is V0 = √(α d2) at
     δ_threshold = δ* + 2√(α d2)/d1, and above it V = d1δ̃/2 + √((d1δ̃)²/4 − α d2).
 
-    Validity (NOTES.md item 6): the expansion needs √α·h0² ≪ 1; returned as
+    Validity (paper-notes item 6): the expansion needs √α·h0² ≪ 1; returned as
     ``validity_parameter`` and, with `check_validity`, values above `max_validity` raise
     ParameterError (at the paper's α=0.05, h0=5.5 it is 6.8: use simulations there).
 

@@ -3,7 +3,7 @@
 Stationary Couette flow: the order parameter is the deep-layer dip profile Eq. (dip)
 with δ = S² − S0² (Eq. op-eq_couette1), and the boundary stress ODE (sigma3) is at rest
 when W = V(0) = S ∫_{−∞}^0 (1−ρ) dz. With t = arccosh[(2−δ)/√((δ+1)(δ−½))] the integral
-is exactly √2·t (NOTES.md item 1), so
+is exactly √2·t (paper-notes item 1), so
 
     W = √2 S arccosh[(2−δ)/√((δ+1)(δ−½))],    ½ < δ < 1,
 
@@ -11,7 +11,7 @@ monotone from W=0 at δ=1 (S=√(1+S0²)) to W→∞ at δ→½ (S→√(½+S0²
 large-W asymptote Eq. (lvl) has the wrong argument; the corrected form is
 W ≈ −(S/√2) ln[(S² − S0² − ½)/6].
 
-3D shear (Sec. V B): WKB for the linearised OP equation around ρ=1 (for 1−ρ, NOTES.md
+3D shear (Sec. V B): WKB for the linearised OP equation around ρ=1 (for 1−ρ, paper-notes
 item 9): 1−ρ ∝ exp[−∫_y^{y_f} √(1−δ(y')) dy'], whose Gaussian coefficient, expanded at
 the fluid/solid front y_f (where the tail starts, δ(y_f) ≈ ½), is
 δ'(y_f) / (4√(1−δ(y_f))).
@@ -190,7 +190,7 @@ def couette_stationary_stress(W, S0):
 
 
 def couette_asymptote_W(S, S0):
-    """Corrected large-W asymptote (NOTES.md item 1, Eq. lvl corrected):
+    """Corrected large-W asymptote (paper-notes item 1, Eq. lvl corrected):
     W ≈ −(S/√2) ln[(S² − S0² − ½)/6], valid for δ → ½."""
     S, S0 = _check_S(S, S0)
     return -(S / _SQRT2) * math.log((S * S - S0 * S0 - 0.5) / 6.0)
@@ -236,7 +236,7 @@ def couette_stationary_velocity(z, S, S0, *, eps=None):
 
     With 1−ρ = c/(A cosh(kz) + B), c = 3(1−δ), B = 2−δ, B² − A² = 9(1−δ)/2:
     ∫_z^0 (1−ρ) = 2√2 artanh(r tanh(k|z|/2)), r = √((B−A)/(B+A)),
-    and the total 2√2 artanh(r) = √2 arccosh(B/A) (the relation of NOTES.md item 1).
+    and the total 2√2 artanh(r) = √2 arccosh(B/A) (the relation of paper-notes item 1).
     Written in ε = δ − ½ (given, or S² − S0² − ½) and as one artanh,
     ∫_{−∞}^z (1−ρ) = 2√2 artanh[r(1−t) / ((1−r)(1+r) + r²(1−t))], t = tanh(k|z|/2),
     with 1 − r and 1 − t formed without cancellation: large W (r → 1) and the deep,

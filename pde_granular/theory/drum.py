@@ -3,7 +3,7 @@
 * :func:`steady_drum_flux` — J(s) = Ω(s0² − s²)/2, Eq. (jj) (the steady bulk balance of
   Eq. (delta0) without the wall regularization).
 * :func:`steady_drum_profile` — z0(s) from (μβ/3) f(z0) = J(s) with the full
-  f(z0) = z0(z0² + 2π²), Eq. (ff) (NOTES.md item 2: the cube-root law is only its
+  f(z0) = z0(z0² + 2π²), Eq. (ff) (paper-notes item 2: the cube-root law is only its
   large-z0 limit), solved in closed form (trigonometric/hyperbolic Cardano).
 * :func:`cube_root_profile` — the large-z0 law z0 = (3Ω/(2μβ))^{1/3}(s0² − s²)^{1/3}.
 * :func:`steady_delta` — δ such that F(z0, δ) = 0 (F is linear in δ), the slope of a
@@ -13,7 +13,7 @@
   independent reference for the simulated steady drum (Eq. jj neglects the wall term
   and is 2 % deeper at the centre for s0 = 50, Ω = 0.1).
 * :func:`convection_G_quadrature` — G(z0) from the paper's definitions by quadrature
-  (NOTES.md items 3, 4), and :func:`build_G_definition_table`, which regenerates the
+  (paper-notes items 3, 4), and :func:`build_G_definition_table`, which regenerates the
   Chebyshev table of :func:`pde_granular.closures.convection_G_definition`.
 """
 
@@ -287,7 +287,7 @@ def convection_G_quadrature(z0: float, n: int = 100001, depth: float = 60.0) -> 
     For ρ = 1 − [tanh((z+z0)/√8) − tanh((z−z0)/√8)]/2 (Eq. front1):
     v_x(z) = −μ ∫_{−∞}^z (1−ρ) z' dz' (Eq. vel1),
     v_z(z) = μ ∂x z0 ∫_{−∞}^z dz' ∫_{−∞}^{z'} ζ ∂_{z0}(1−ρ(ζ)) dζ (Eq. vz with the
-    NOTES.md item-3 correction), and the convective integral of Eq. (barz1),
+    paper-notes item-3 correction), and the convective integral of Eq. (barz1),
     ∫ (v_x ∂x ρ + v_z ∂z ρ) dz = −μ G(z0) ∂x z0, gives
     G = −(1/μ) ∫_{−∞}^0 [v_x ∂_{z0}ρ + (v_z/∂x z0) ∂_z ρ] dz.
     Composite Simpson on [−(z0 + depth), 0] with `n` points (cumulative Simpson for

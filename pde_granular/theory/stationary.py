@@ -288,7 +288,7 @@ def existence_thickness(delta):
         c(ρ0) = ρ0⁴/2 − 2(δ+1)ρ0³/3 + δρ0².
 
     Allowed δ > ½ (open: h_s → ∞ like −√2 ln(δ−½) as δ → ½⁺, and for δ ≤ ½ no flow
-    reaches ρ = 1 at the bottom). For δ ≥ 2, h_s = h_c = π/(2√(δ−1)) exactly (NOTES.md:
+    reaches ρ = 1 at the bottom). For δ ≥ 2, h_s = h_c = π/(2√(δ−1)) exactly (paper-notes:
     h(ρ0) then decreases monotonically to h_c as ρ0 → 1). Measured accuracy ≤ 4e-16
     relative against mpmath (50 digits) at the minimiser, also at δ = ½ + 1e-6 and
     1 − 1e-6 (tests/test_theory_stationary.py). Asymptotically (found numerically, to
@@ -321,7 +321,7 @@ class StationaryProfile:
         rho_surface: ρ(0)
         flux_over_mu: J/μ = ∫ z² (1−ρ) dz, Eq. (j)
         stable: True on the lower branch (smaller ρ(0), larger J), the free-energy
-            minimum (Sec. III A, NOTES.md)
+            minimum (Sec. III A, paper-notes)
         h: layer thickness
         branch: "lower" or "upper"
         error_estimate: |thickness from the ODE integration − h| / h plus the relative
@@ -680,7 +680,7 @@ def deep_layer_flux(delta):
 
         J/μ = √2 t (π² + t²) / (3(1−δ)),   t = arccosh[(2−δ)/√((δ+1)(δ−½))],
 
-    (and ∫(1−ρ)dz = √2 t, NOTES.md). J ∝ |ln(δ−½)|³ for δ → ½⁺ and ∝ 1/√(1−δ) for
+    (and ∫(1−ρ)dz = √2 t, paper-notes). J ∝ |ln(δ−½)|³ for δ → ½⁺ and ∝ 1/√(1−δ) for
     δ → 1⁻ (Eq. jvsd). Allowed: ½ < δ < 1; accepts arrays.
     """
     d, sc = _check_delta_deep(delta)
@@ -691,7 +691,7 @@ def deep_layer_flux(delta):
 def deep_layer_critical_flux():
     """Minimum flux (J_c/μ, δ_c) of the deep-layer solution Eq. (dip): below J_c no
     stationary deep flow exists (Sec. III A, inset of Fig. h_j); the branch δ > δ_c
-    (dJ/dδ > 0) is the stable one. δ_c = 0.7283… (NOTES.md item 10). dJ/dδ = 0 is solved
+    (dJ/dδ > 0) is the stable one. δ_c = 0.7283… (paper-notes item 10). dJ/dδ = 0 is solved
     with a complex-step derivative (exact to round-off) and Brent's method.
     """
     hstep = 1e-30
@@ -706,7 +706,7 @@ def deep_layer_critical_flux():
 def decay_length(delta):
     """Decay length d_s = 1/√(1−δ) of 1 − ρ (and, up to an algebraic prefactor, of the
     velocity) into the solid, from the linearisation of Eq. (op-eq1) about ρ = 1
-    (Sec. III A; the velocity tail is ∝ (1+|z|/d_s) e^{−|z|/d_s}, NOTES.md item 10).
+    (Sec. III A; the velocity tail is ∝ (1+|z|/d_s) e^{−|z|/d_s}, paper-notes item 10).
     Allowed: ½ < δ < 1 (the deep-layer flow, Eq. dip); accepts arrays.
     """
     d, sc = _check_delta_deep(delta)
