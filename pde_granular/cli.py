@@ -67,7 +67,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = ap.add_subparsers(dest="command", required=True)
 
-    sub.add_parser("list", help="list the scenes with one-line descriptions")
+    lst = sub.add_parser("list", help="list the scenes; with SCENE: its parameters")
+    lst.add_argument(
+        "scene", nargs="?", help="print this scene's parameters (default, type, range)"
+    )
 
     run = sub.add_parser("run", help="run one scene")
     run.add_argument("scene")
@@ -115,6 +118,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 def cmd_list(args) -> int:
     scenes = load_all()
+    if getattr(args, "scene", None):
+        from .scenes.registry import get_scene
+
+        sc = get_scene(args.scene)
+        print(f"{sc.name}: {sc.description}" + (f"  [{sc.figure}]" if sc.figure else ""))
+        if sc.paper:
+            print(f"  the paper: {sc.paper}")
+        width = max((len(k) for k in sc.defaults), default=0)
+        for key, default in sc.defaults.items():
+            kind = "float" if default is None else type(default).__name__
+            limit = sc.limits.get(key)
+            allowed = limit.describe() if limit is not None else "any"
+            if limit is not None and limit.why:
+                allowed += f" ({limit.why})"
+            quick = f", quick {sc.quick[key]!r}" if key in sc.quick else ""
+            print(f"  {key:<{width}}  {kind:<5}  default {default!r}{quick}; allowed {allowed}")
+        print(f"  {len(sc.coverage)} coverage points")
+        return 0
     width = max(len(n) for n in scenes) if scenes else 0
     for name in sorted(scenes):
         sc = scenes[name]

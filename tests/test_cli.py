@@ -513,3 +513,22 @@ def test_run_json_is_strict(tmp_path, capsys):
     res = _strict(capsys.readouterr().out)
     assert res["growth_rate"] is None and res["nonfinite"]["growth_rate"] == "nan"
     assert res["note"] == "|u − ū| at δ = 0"
+
+
+def test_list_scene_prints_every_parameter_with_its_range():
+    """`pde-granular list SCENE`: every parameter with default, type and allowed range."""
+    import contextlib
+    import io
+
+    from pde_granular.cli import main
+    from pde_granular.scenes import load_all
+
+    sc = load_all()["stationary-flow"]
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(["list", "stationary-flow"]) == 0
+    text = buf.getvalue()
+    for key in sc.defaults:
+        assert f"  {key} " in text
+    assert sc.limits["dz"].describe() in text
+    assert main(["list", "no-such-scene"]) == 2
