@@ -314,9 +314,12 @@ def run_scene(
         out["nonfinite"] = summarise_nonfinite(nonfinite)
     for rec in out.get("checks", []):
         if rec.get("status") == "disagrees":
+            why = rec.get("reason", "")
+            if rec.get("explanation"):
+                why += f" — explained: {rec['explanation']}"
             print(
                 f"pde-granular: {name}: {rec['quantity']} disagrees with its reference "
-                f"({rec.get('source') or 'reference'}): {rec.get('reason', '')}",
+                f"({rec.get('source') or 'reference'}): {why}",
                 file=sys.stderr,
             )
     return out
