@@ -206,7 +206,10 @@ def test_fig8_line_at_paper_resolution():
     assert all(a > b for a, b in zip(h, h[1:]))
     for hf, hiv, hc in zip(h, res["h_infinite_viscosity"], res["h_c"]):
         assert 1.05 * hiv < hf < 1.25 * hiv
-        assert hf < hc or math.isinf(hc)
+        if hc is None:  # h_c = ∞ for δ ≤ 1 (strict JSON: null, listed as inf)
+            assert res["nonfinite"]["h_c"].startswith("inf")
+        else:
+            assert hf < hc
     # measured at δ=0.8 / 0.65: dx/2 0.3 % / 0.4 %; perturbation (1, 20) 0.4 % / 4.4 %
     for c in res["sensitivity"]["resolution"]:
         assert c["relative_difference"] < 0.01
