@@ -11,7 +11,7 @@ estimates.
 """
 
 from .regime import RegimeVerdict, classify_regime
-from .richardson import richardson_error
+from .richardson import RefinedEstimate, richardson_error, richardson_three_level
 from .verdict import AGREES, DISAGREES, STATUSES, UNDETERMINED, attach_checks, check, worst_status
 
 __all__ = [
@@ -23,6 +23,8 @@ __all__ = [
     "attach_checks",
     "worst_status",
     "classify_regime",
+    "richardson_three_level",
+    "RefinedEstimate",
     "RegimeVerdict",
     "richardson_error",
 ]

@@ -19,9 +19,10 @@ import pde
 from pde.trackers.base import FinishedSimulation, TrackerBase
 from pde.trackers.interrupts import ConstantInterrupts
 
-from trackers.front import FrontTracker, richardson_three_level, speed_by_refinement
+from trackers.front import FrontTracker, speed_by_refinement
 
 from ..analysis import attach_checks, check, classify_regime
+from ..analysis.richardson import richardson_three_level
 from ..errors import ParameterError
 from ..order_parameter import FRONT_WIDTH, OrderParameterPDE
 from ..runner import initial_state_or, run_info, simulate

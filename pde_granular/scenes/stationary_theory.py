@@ -18,9 +18,8 @@ from scipy import integrate, optimize
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-from trackers.front import richardson_three_level  # noqa: E402
-
 from ..analysis import attach_checks, check  # noqa: E402
+from ..analysis.richardson import richardson_three_level  # noqa: E402
 from ..errors import ParameterError  # noqa: E402
 from ..theory import stationary as st  # noqa: E402
 from .registry import CoveragePoint, Limit, scene  # noqa: E402
