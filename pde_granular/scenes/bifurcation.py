@@ -23,6 +23,24 @@ from .registry import CoveragePoint, Limit, scene
 SAFETY = 2.0
 
 
+def _highest_hopf_below(
+    pb, u0, p_start: float, p_min: float, *, ds: float, max_steps: int, what: str
+):
+    """Continue `pb` from (u0, p_start) down to p_min; return the branch and its Hopf point
+    of largest parameter (a RuntimeError naming the range when there is none)."""
+    from ..continuation import continuation
+
+    br = continuation(
+        pb, u0, p_start, direction=-1, ds=ds, ds_max=0.3, p_min=p_min, max_steps=max_steps
+    )
+    hopfs = br.points("hopf")
+    if not hopfs:
+        raise RuntimeError(
+            f"no Hopf point on {what} in [{p_min:g}, {p_start:g}] (stop: {br.stop_reason})"
+        )
+    return br, max(hopfs, key=lambda s: s.param)
+
+
 def grid_convergence(values, ratio: float = 2.0) -> dict:
     """Measured order and Richardson error of the finest of ≥ 3 values on grids refined
     by `ratio`. If the last two differences do not shrink (no asymptotic order), the
@@ -543,7 +561,6 @@ def couette_branch(p, ctx):
     their fold W_fold refined on orbit_dz/2, orbit_dz/4; bistable_window = [W_H, W_fold]
     with errors (W_fold: Richardson with the measured order ×2, plus the change with
     rtol/10 and with L·L_factor on the coarsest orbit grid)."""
-    from ..continuation import continuation
     from ..continuation.adapters import couette_problem
     from ..continuation.bifurcations import hopf_in_parameter
     from ..continuation.periodic import orbit_branch_dict
@@ -553,23 +570,15 @@ def couette_branch(p, ctx):
     S0, Gamma, L = p["S0"], p["Gamma"], p["L"]
     dzs = [p["dz"] / 2**k for k in range(int(p["levels"]))]
     pb, _grid, start = couette_problem(S0, Gamma, L, dzs[0])
-    br = continuation(
+    br, h0 = _highest_hopf_below(
         pb,
         start(p["W_start"]),
         p["W_start"],
-        direction=-1,
+        p["W_min"],
         ds=0.1,
-        ds_max=0.3,
-        p_min=p["W_min"],
         max_steps=400,
+        what="the sliding branch (W)",
     )
-    hopfs = br.points("hopf")
-    if not hopfs:
-        raise RuntimeError(
-            f"no Hopf point on the sliding branch between W={p['W_min']:g} and "
-            f"{p['W_start']:g} (stop: {br.stop_reason})"
-        )
-    h0 = max(hopfs, key=lambda s: s.param)
     Ws, freqs, tols = [h0.param], [h0.frequency], [h0.tolerance]
     for dz in dzs[1:]:
         pbf, _, startf = couette_problem(S0, Gamma, L, dz)
@@ -799,7 +808,6 @@ def drum_branch(p, ctx):
     asymptotic only for dx ≲ 0.5 (the wall layer of ζ has width 1/ζ0 = 5). Ω_c(s0) of
     ``s0_scan``: on grids dx and dx/2 with the order measured at s0; Ω_c(ζ0) of
     ``zeta0_scan`` (at s0) the same way."""
-    from ..continuation import continuation
     from ..continuation.adapters import drum_problem
     from ..continuation.bifurcations import hopf_in_parameter
     from ..continuation.stability import leading_eigenvalues
@@ -816,23 +824,15 @@ def drum_branch(p, ctx):
     r0 = newton(pb, start(p["omega_start"]), p["omega_start"])
     if not r0.converged:
         raise RuntimeError(f"no steady drum flow found at omega={p['omega_start']:g}")
-    br = continuation(
+    br, h0 = _highest_hopf_below(
         pb,
         r0.u,
         p["omega_start"],
-        direction=-1,
+        p["omega_min"],
         ds=0.05,
-        ds_max=0.3,
-        p_min=p["omega_min"],
         max_steps=300,
+        what="the steady drum branch (omega)",
     )
-    hopfs = br.points("hopf")
-    if not hopfs:
-        raise RuntimeError(
-            f"no Hopf point on the steady branch for omega in "
-            f"[{p['omega_min']:g}, {p['omega_start']:g}] (stop: {br.stop_reason})"
-        )
-    h0 = max(hopfs, key=lambda s: s.param)
     # the shift-invert eigenvalues see only the k nearest 0: check the full spectrum at
     # the Hopf point on the coarsest grid (no other eigenvalue in the right half plane)
     lam_all = leading_eigenvalues(pb.J(h0.u, h0.param), 2 * pb.n, method="dense")
@@ -862,7 +862,7 @@ def drum_branch(p, ctx):
         "max_real_other_eigenvalues_at_hopf": float(lam_others.real.max())
         if lam_others.size
         else None,
-        "hopf_points_detect_grid": [s.param for s in hopfs],
+        "hopf_points_detect_grid": [s.param for s in br.points("hopf")],
         "hopf_omega_detect_grid": h0.param,
         "branch": br.to_dict(),
         "error_estimate": err_om,
