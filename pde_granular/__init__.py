@@ -12,14 +12,14 @@ Models (one per file, named after the physics):
     VerticalShearPDE    Eqs. (op-eq1), (mcc)                       vertical_shear.py
 """
 
-from .couette import CouettePDE  # noqa: E402  Sec. V A
-from .deep_layer import DeepLayerPDE  # noqa: E402  Sec. IV A
 from .errors import GranularError, ParameterError, SimulationBlowUp  # noqa: E402
-from .order_parameter import OrderParameterPDE  # noqa: E402  Sec. II–III A
-from .rotating_drum import RotatingDrumPDE  # noqa: E402  Sec. IV C
-from .shallow_chute import ShallowChutePDE  # noqa: E402  Sec. III B–D
+from .pdes.couette import CouettePDE  # noqa: E402  Sec. V A
+from .pdes.deep_layer import DeepLayerPDE  # noqa: E402  Sec. IV A
+from .pdes.order_parameter import OrderParameterPDE  # noqa: E402  Sec. II–III A
+from .pdes.rotating_drum import RotatingDrumPDE  # noqa: E402  Sec. IV C
+from .pdes.shallow_chute import ShallowChutePDE  # noqa: E402  Sec. III B–D
+from .pdes.vertical_shear import VerticalShearPDE  # noqa: E402  Sec. V B
 from .version import __version__  # noqa: E402,F401
-from .vertical_shear import VerticalShearPDE  # noqa: E402  Sec. V B
 
 __all__ = [
     "GranularError",

@@ -10,7 +10,7 @@
   ``t_end > t_start``; ``dt``, ``store_interval``, ``guard_interval`` finite and > 0
   when given; for an explicit fixed-step solver (``euler``, ``runge-kutta``,
   ``adams-bashforth``, ``explicit``) ``dt`` is checked against the model's stability
-  limit (``eq.check_dt``, see :meth:`~pde_granular.model_base.GranularPDE.check_dt`):
+  limit (``eq.check_dt``, see :meth:`~pde_granular.pdes.base.GranularPDE.check_dt`):
   a :class:`~pde_granular.errors.ParameterError` naming dt and the limit, never a
   hang or a blown-up state;
 * a :class:`BlowUpGuard` checks the state (finite, |value| ≤ 1e12, plus the model's
@@ -52,7 +52,7 @@ With each frame the storage writes a checkpoint:
 
 * the solver's state: for ``scipy-continuous`` the whole state of the SciPy
   integrator (t, y, step size, order, difference table, Jacobian, the matrices of its
-  LU factors, ...; see :class:`~pde_granular.ode_coupling.ContinuousScipySolver`), for
+  LU factors, ...; see :class:`~pde_granular.pdes.ode_coupled.ContinuousScipySolver`), for
   py-pde's adaptive solvers their current dt; fixed-step solvers need nothing;
 * the interrupt times of every tracker (adaptive py-pde solvers shorten the step that
   ends at an interrupt, so the interrupt times are part of the run);
@@ -279,7 +279,7 @@ def _ref_of(obj) -> str | None:
 
 def _encode(v, eq=None, depth: int = 0):
     """JSON form of tracker state (see the resume contract, item 4)."""
-    from .model_base import GranularPDE
+    from .pdes.base import GranularPDE
 
     if depth > 30:
         raise _NotRestorable("nested too deeply")
@@ -349,7 +349,7 @@ def _encode(v, eq=None, depth: int = 0):
 
 def _decode(v, eq=None, series: dict | None = None):
     """Inverse of :func:`_encode`; ``{"__series__": key}`` is taken from `series`."""
-    from .model_base import GranularPDE
+    from .pdes.base import GranularPDE
 
     if isinstance(v, list):
         return [_decode(x, eq, series) for x in v]
@@ -557,7 +557,7 @@ def _solver_checkpoint(solver_info) -> dict:
         return {"kind": "stateless"}
     key = solver_info.get("checkpoint_key")
     if key is not None:
-        from .ode_coupling import checkpoint_source
+        from .pdes.ode_coupled import checkpoint_source
 
         source = checkpoint_source(key)
         if source is not None:
@@ -848,10 +848,10 @@ def _is_explicit_fixed(solver, dt, solver_kwargs) -> bool:
 def check_model_dt(eq, dt: float, state, solver: str = "euler") -> float:
     """Check a fixed explicit step `dt` against the model's stability limit.
 
-    Calls ``eq.check_dt`` (:meth:`~pde_granular.model_base.GranularPDE.check_dt`) with
+    Calls ``eq.check_dt`` (:meth:`~pde_granular.pdes.base.GranularPDE.check_dt`) with
     what its signature asks for: ``(dt, grid)`` plus ``solver=`` when it takes one; a
     signature in grid spacing and field bounds (``(dt, dx, z0_max, delta_min)`` of
-    :class:`~pde_granular.deep_layer.DeepLayerPDE`) gets ``dx`` = the smallest spacing
+    :class:`~pde_granular.pdes.deep_layer.DeepLayerPDE`) gets ``dx`` = the smallest spacing
     and ``<field>_max``/``<field>_min`` from `state`. Models without a hook get none.
     """
     check = getattr(eq, "check_dt", None)
@@ -1302,7 +1302,7 @@ def resume(path, t_end: float | None = None, *, quiet: bool = True, backend: str
     """
     import h5py
 
-    from .model_base import GranularPDE
+    from .pdes.base import GranularPDE
 
     path = Path(path)
     attrs = read_attributes(path)

@@ -21,7 +21,7 @@ import numpy as np
 import pde
 
 from pde_granular.errors import ParameterError, check_positive
-from pde_granular.model_base import GranularPDE
+from pde_granular.pdes.base import GranularPDE
 from pde_granular.runner import initial_state_or, run_info, simulate, step_seed
 from pde_granular.scenes.registry import SCENES, scene
 

@@ -129,7 +129,7 @@ def test_branch_hdf5_roundtrip(tmp_path):
 def test_chute_adapter_is_the_model_rate_on_the_stretched_grid():
     import pde
 
-    from pde_granular.order_parameter import OrderParameterPDE
+    from pde_granular.pdes.order_parameter import OrderParameterPDE
 
     n, h, delta = 16, 7.3, 0.8
     pb = chute_problem(delta, n)
@@ -202,7 +202,7 @@ def test_couette_hopf_against_time_stepping():
     """Time stepping (BDF, exact Jacobian) of the perturbed steady state: the V(0)
     oscillation grows 0.03 below W_H and decays 0.03 above it, at the frequency of the
     Hopf pair (to 2 %)."""
-    from pde_granular.couette import BDF_ATOL, CouettePDE
+    from pde_granular.pdes.couette import BDF_ATOL, CouettePDE
     from trackers.stick_slip import StickSlipTracker
 
     pb, grid, start = couette_problem(0.1, 0.01, L=40.0, dz=0.5)
@@ -372,7 +372,7 @@ def test_couette_stick_slip_period_against_time_stepping():
 
     from pde_granular.continuation.adapters import couette_log_problem
     from pde_granular.continuation.periodic import Shooting, shoot
-    from pde_granular.couette import BDF_ATOL
+    from pde_granular.pdes.couette import BDF_ATOL
 
     W, dz, L = 3.5, 1.0, 40.0
     pb, grid, start = couette_problem(0.1, 0.01, L=L, dz=dz)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from pde_granular.couette import BDF_ATOL, CouettePDE
 from pde_granular.errors import ParameterError
+from pde_granular.pdes.couette import BDF_ATOL, CouettePDE
 from pde_granular.theory.couette import (
     _dip_profile,
     couette_asymptote_stress,
@@ -207,7 +207,7 @@ def test_store_and_resume_gives_same_answer(tmp_path, solver):
     the resume, rtol=1e-10): within ~1e-9 (tolerance 1e-7)."""
     from pde.storage import FileStorage
 
-    from pde_granular.model_base import GranularPDE
+    from pde_granular.pdes.base import GranularPDE
     from pde_granular.runner import read_attributes, simulate
 
     eq = CouettePDE(W=2, S0=S0, Gamma=0.05)
@@ -469,7 +469,9 @@ def test_scripts_tiny(tmp_path):
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1] / "scripts"
-    spec = importlib.util.spec_from_file_location("example_couette", root / "example_couette.py")
+    spec = importlib.util.spec_from_file_location(
+        "couette_example", root / "examples" / "couette.py"
+    )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     summary, err = mod.main(["--tiny", "--outdir", str(tmp_path)])
@@ -642,7 +644,7 @@ def test_slip_times_against_independent_solve_ivp():
     reduced system, cached kernels) fall at the times of an independent solve_ivp of the
     same method-of-lines system written in this test. Measured agreement 3e-4..7e-4
     (sampling 0.5 with cubic refinement; tolerances 1e-9)."""
-    from pde_granular.couette import CouetteLogPDE
+    from pde_granular.pdes.couette import CouetteLogPDE
 
     ref = _mol_log_reference(0.01, 240.0)
     got, _ = _code_slip_times(
@@ -659,7 +661,7 @@ def test_small_gamma_period_against_independent_solve_ivp():
     the independent solve_ivp reference (measured period 686.478 at L=30, dz=0.5; the
     period depends on L here: 877.5 at L=60, dz=0.25, see notes/couette.md), and the log
     form needs far fewer steps. With atol=1e-30 the u form's solid never failed again."""
-    from pde_granular.couette import CouetteLogPDE
+    from pde_granular.pdes.couette import CouetteLogPDE
 
     ref = _mol_log_reference(1e-3, 2300.0)
     assert ref.size >= 4
@@ -695,7 +697,7 @@ def test_ode_coupling_generic_toy_conserves_mass():
     drift ~1e-9 at rtol 1e-8."""
     from pde import CartesianGrid
 
-    from pde_granular.ode_coupling import ODECoupledPDE
+    from pde_granular.pdes.ode_coupled import ODECoupledPDE
 
     class Toy(ODECoupledPDE):
         pde_fields = ("c",)
@@ -758,7 +760,7 @@ def test_ode_coupling_generic_toy_conserves_mass():
 def test_log_form_is_the_same_discrete_model():
     """CouetteLogPDE (w = ln(1−ρ)) is the u-scheme divided by u: same rates (w_t·u = u_t),
     consistent compiled rhs, and an exact reduced Jacobian (against central differences)."""
-    from pde_granular.couette import CouetteLogPDE
+    from pde_granular.pdes.couette import CouetteLogPDE
 
     # η small enough that η e^{−w} (≤ ~1e2 here) does not swamp the FD Jacobian check
     eqw = CouetteLogPDE(W=2.0, S0=S0, Gamma=1e-3, eta=1e-14)

@@ -8,7 +8,7 @@ from pde import CartesianGrid, FieldCollection, ScalarField
 
 from pde_granular import DeepLayerPDE, ParameterError
 from pde_granular.closures import source_F
-from pde_granular.deep_layer import positivity_dt
+from pde_granular.pdes.deep_layer import positivity_dt
 
 
 def _state(eq, n=64, L=64.0, seed=1):
@@ -221,7 +221,7 @@ def test_deep_avalanche_wake_settles_above_one_half():
 def test_example_script_tiny(tmp_path):
     import runpy
 
-    mod = runpy.run_path("scripts/example_deep_layer.py")
+    mod = runpy.run_path("scripts/examples/deep_layer.py")
     v_up, v_down = mod["main"](["--tiny", "--out", str(tmp_path)])
     assert v_up > 0 and v_down > 0
     assert (tmp_path / "deep_layer.png").exists() and (tmp_path / "deep_layer.h5").exists()

@@ -8,7 +8,7 @@ import pytest
 
 from pde_granular import ParameterError, RotatingDrumPDE
 from pde_granular.closures import flux_f
-from pde_granular.rotating_drum import counter_normal
+from pde_granular.pdes.rotating_drum import counter_normal
 from pde_granular.runner import simulate
 from pde_granular.scenes.deep_layer import drum_state, wall_corrected_flux
 from pde_granular.theory.drum import (
@@ -108,7 +108,7 @@ def test_discrete_steady_state_converges_to_bvp_first_order():
     # convection, second-order diffusion), and the Richardson estimate with p = 1 (the
     # scene's STEADY_ORDER) bounds the dx = 1 error without exceeding it tenfold
     from pde_granular.analysis import richardson_error
-    from pde_granular.rotating_drum import steady_from_theory
+    from pde_granular.pdes.rotating_drum import steady_from_theory
 
     eq = RotatingDrumPDE(omega=0.3, s0=30.0)
     bvp = steady_drum_bvp(0.3, 30.0)
@@ -185,7 +185,7 @@ def test_hopf_threshold_brackets_a_sign_change_confirmed_by_runs():
     # the steady state loses stability at Ω_H (leading eigenvalue crosses Re λ = 0);
     # time-stepped runs from the perturbed steady state grow below and decay above it at
     # the eigenvalue's rate
-    from pde_granular.rotating_drum import hopf_threshold, steady_from_theory
+    from pde_granular.pdes.rotating_drum import hopf_threshold, steady_from_theory
 
     h = hopf_threshold(1e-3, 0.5, s0=30.0, rtol=0.01)
     lo, hi = h["bracket"]
@@ -218,7 +218,7 @@ def test_hopf_threshold_brackets_a_sign_change_confirmed_by_runs():
 def test_discrete_steady_state_below_the_threshold_is_unstable_at_the_papers_omega():
     # the paper's Ω = 0.004 at s0 = 100: the steady state exists (Newton, continued from
     # deeper layers) but grows at Re λ1 ≈ +0.06 — the drum avalanches instead
-    from pde_granular.rotating_drum import steady_from_theory
+    from pde_granular.pdes.rotating_drum import steady_from_theory
 
     eq = RotatingDrumPDE(omega=0.004, s0=100.0)
     st, info = steady_from_theory(eq, 1.0)
@@ -430,7 +430,7 @@ def test_theory_bad_parameters():
 def test_example_script_tiny(tmp_path):
     import runpy
 
-    mod = runpy.run_path("scripts/example_drum.py")
+    mod = runpy.run_path("scripts/examples/drum.py")
     regimes = mod["main"](["--tiny", "--out", str(tmp_path)])
     assert regimes == {0.05: "avalanches", 0.3: "steady"}
     assert (tmp_path / "drum.png").exists()
@@ -440,7 +440,7 @@ def test_example_script_tiny(tmp_path):
 def test_work_precision_script_tiny(tmp_path):
     import runpy
 
-    mod = runpy.run_path("scripts/work_precision_drum.py")
+    mod = runpy.run_path("scripts/studies/work_precision_drum.py")
     drum_rows, deep_rows = mod["main"](["--tiny", "--out", str(tmp_path)])
     # against the SciPy BVP: the error of z0(0) falls from dx = 1 to 0.5 at an order
     # between 1 and 2, halving the sub-step safety changes nothing that matters

@@ -473,7 +473,7 @@ def test_sweep_bad_grid():
 
 def test_resume_order_parameter_model(tmp_path):
     """OrderParameterPDE (Eq. op-eq1a) resumes to the uninterrupted answer."""
-    from pde_granular.order_parameter import OrderParameterPDE
+    from pde_granular.pdes.order_parameter import OrderParameterPDE
 
     grid = pde.CartesianGrid([[0.0, 40.0]], 80)
     bc = {"x-": {"derivative": 0.0}, "x+": {"derivative": 0.0}}
@@ -494,7 +494,7 @@ def test_resume_order_parameter_model(tmp_path):
 # -- input checks and the blow-up guard ------------------------------------------------
 def _front_example():
     """The README's Python example: a δ = 0.3 front on x ∈ [0, 120], dx = 0.25."""
-    from pde_granular.order_parameter import OrderParameterPDE
+    from pde_granular.pdes.order_parameter import OrderParameterPDE
 
     grid = pde.CartesianGrid([[0, 120]], 480)
     eq = OrderParameterPDE(delta=0.3, bc={"x-": {"derivative": 0}, "x+": {"derivative": 0}})
@@ -530,11 +530,11 @@ def test_each_model_limit_is_checked_through_the_hook():
     """OrderParameterPDE.check_dt(dt, grid), CouettePDE.check_dt(dt, grid, solver),
     DeepLayerPDE.check_dt(dt, dx, z0_max, delta_min) and ShallowChutePDE.max_stable_dt
     (through GranularPDE.check_dt) all stop an unstable explicit step."""
-    from pde_granular.couette import CouettePDE
-    from pde_granular.deep_layer import DeepLayerPDE
-    from pde_granular.model_base import GranularPDE
+    from pde_granular.pdes.base import GranularPDE
+    from pde_granular.pdes.couette import CouettePDE
+    from pde_granular.pdes.deep_layer import DeepLayerPDE
+    from pde_granular.pdes.shallow_chute import ShallowChutePDE
     from pde_granular.runner import check_model_dt
-    from pde_granular.shallow_chute import ShallowChutePDE
 
     eq = CouettePDE(W=2.0)
     grid = pde.CartesianGrid([[-20.0, 0.0]], 40)  # dz = 0.5: limit dz²/2 = 0.125

@@ -75,7 +75,7 @@ def test_1d_kernel_equals_row_kernel(kw):
     # 1D chutes step with whole-chute loops (`_euler_steps_1d`, 4–8× faster than the row
     # kernel, whose inner loops over y have length 1 there); it is the same arithmetic
     # (measured: bit-identical after 2000 steps), checked here to 1e-13
-    import pde_granular.shallow_chute as m
+    import pde_granular.pdes.shallow_chute as m
 
     eq = ShallowChutePDE(**kw, threads=1)
     grid = ShallowChutePDE.make_grid(100.0, 200)
@@ -619,7 +619,7 @@ def test_example_script_tiny(tmp_path):
     out = subprocess.run(
         [
             sys.executable,
-            str(ROOT / "scripts" / "example_shallow_chute.py"),
+            str(ROOT / "scripts" / "examples" / "shallow_chute.py"),
             "--tiny",
             "--outdir",
             str(tmp_path),

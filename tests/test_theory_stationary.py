@@ -505,7 +505,9 @@ def test_work_precision_script_tiny(tmp_path):
     import sys
     from pathlib import Path
 
-    script = Path(__file__).resolve().parents[1] / "scripts" / "work_precision_theory.py"
+    script = (
+        Path(__file__).resolve().parents[1] / "scripts" / "studies" / "work_precision_theory.py"
+    )
     proc = subprocess.run(
         [sys.executable, str(script), "--tiny", "--out", str(tmp_path)],
         env=dict(os.environ, MPLBACKEND="Agg"),

@@ -1,6 +1,6 @@
 """App. C small-α velocity gap (Eqs. V4, v5, delta3) against 1D A–h simulations.
 
-The simulations use scripts/velocity_gap_small_alpha.py (ShallowChutePDE + FrontTracker).
+The simulations use scripts/studies/velocity_gap_small_alpha.py (ShallowChutePDE + FrontTracker).
 Tolerances are set from the errors measured in notes/velocity-gap-small-alpha.md (see the comments).
 """
 
@@ -16,7 +16,7 @@ from pde_granular.errors import ParameterError
 from pde_granular.theory.chute import velocity_gap_small_alpha
 
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "scripts" / "velocity_gap_small_alpha.py"
+SCRIPT = ROOT / "scripts" / "studies" / "velocity_gap_small_alpha.py"
 
 
 @pytest.fixture(scope="module")

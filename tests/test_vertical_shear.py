@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from pde_granular.errors import ParameterError
+from pde_granular.pdes.vertical_shear import VerticalShearPDE
 from pde_granular.theory.couette import wkb_gaussian_coefficient
-from pde_granular.vertical_shear import VerticalShearPDE
 
 
 def test_delta_matches_principal_stresses():

@@ -10,9 +10,9 @@ analytic Jacobian:
   conditions (ρ = 1 at the bottom, ρ_ξ = 0 at the surface), its Laplacian (py-pde) and
   its reaction term (:func:`~pde_granular.closures.op_reaction`). On the grid of n cells
   this is exactly :meth:`OrderParameterPDE.evolution_rate` on −h < z < 0 with n cells.
-* :func:`couette_problem` — :class:`~pde_granular.couette.CouettePDE` in its reduced
+* :func:`couette_problem` — :class:`~pde_granular.pdes.couette.CouettePDE` in its reduced
   form y = [u_0 … u_{n−1}, S] (u = 1 − ρ) with its exact reduced Jacobian; parameter W.
-* :func:`drum_problem` — :class:`~pde_granular.rotating_drum.RotatingDrumPDE`, state
+* :func:`drum_problem` — :class:`~pde_granular.pdes.rotating_drum.RotatingDrumPDE`, state
   [z0, δ] (2n values), compiled kernels of ``make_evolution_rate``; parameter Ω.
 """
 
@@ -61,7 +61,7 @@ def chute_problem(delta: float, n: int) -> SteadyProblem:
     −h < z < 0 of n cells (tested), without building a grid (and compiling py-pde's
     operators) for every h.
     """
-    from ..order_parameter import OrderParameterPDE, _rhs_1d
+    from ..pdes.order_parameter import OrderParameterPDE, _rhs_1d
 
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 4:
         raise ParameterError(f"n={n!r} must be an integer >= 4")
@@ -107,7 +107,7 @@ def couette_problem(
     The residual at W is ``CouettePDE(W, ...).make_reduced_rhs`` (its cached kernels),
     the Jacobian its ``make_reduced_jacobian`` (exact; independent of W).
     """
-    from ..couette import CouettePDE
+    from ..pdes.couette import CouettePDE
 
     base = CouettePDE(W=1.0, S0=S0, Gamma=Gamma, eta=eta)
     grid = base.make_grid(L, dz)
@@ -154,13 +154,13 @@ def couette_log_problem(
     S0: float = 0.1, Gamma: float = 0.01, L: float = 40.0, dz: float = 0.25, eta: float = 0.0
 ):
     """(problem, grid, to_log): the same discrete Couette model in w = ln u
-    (:class:`~pde_granular.couette.CouetteLogPDE`), state y = [w, S], parameter W, with its
+    (:class:`~pde_granular.pdes.couette.CouetteLogPDE`), state y = [w, S], parameter W, with its
     exact reduced Jacobian. For periodic orbits: in the stick phase u is exponentially
     small, and the shooting flow (and its variational equations) is integrated with
     absolute tolerances on w = ln u, i.e. relative ones on u. Steady states, eigenvalues
     (similar matrices, diag(1/u)) and Floquet multipliers (a change of variables) equal
     those of :func:`couette_problem`. ``to_log(y_u)`` maps a u-form state to this form."""
-    from ..couette import CouetteLogPDE
+    from ..pdes.couette import CouetteLogPDE
 
     base = CouetteLogPDE(W=1.0, S0=S0, Gamma=Gamma, eta=eta)
     grid = base.make_grid(L, dz)
@@ -216,7 +216,7 @@ def drum_problem(
     convection: str = "G1",
 ):
     """(problem, grid, start): the drum's steady state [z0, δ] with parameter Ω."""
-    from ..rotating_drum import RotatingDrumPDE
+    from ..pdes.rotating_drum import RotatingDrumPDE
     from ..theory.drum import steady_delta, steady_drum_profile
 
     kw = dict(

@@ -389,7 +389,7 @@ def couette_refine_orbit_fold(
     Returns the located SpecialPoint (kind "orbit-fold")."""
     from ..continuation.adapters import couette_log_problem
     from ..continuation.periodic import Shooting, orbit_continuation, shoot
-    from ..couette import couette_grid
+    from ..pdes.couette import couette_grid
 
     pl, grid, _ = couette_log_problem(S0, Gamma, L, dz)
     gc = couette_grid(coarse_L, coarse_dz)

@@ -1,7 +1,7 @@
 """Scenes of Sec. IV: deep avalanches (Fig. deep_aval) and the rotating drum
 (Figs. drum2, drum2a, drum4).
 
-All runs use :class:`~pde_granular.deep_layer.SubcycledEulerSolver` (py-pde name
+All runs use :class:`~pde_granular.pdes.deep_layer.SubcycledEulerSolver` (py-pde name
 ``"deep-layer-euler"``): a fixed outer step ``dt`` (seen by trackers, storage and the
 drum noise) split into state-dependent explicit sub-steps that keep z0 ≥ 0 and δ stable.
 The drum is slow (Ω ~ 0.01, avalanche periods ~ 10²–10³): the default run lengths are
@@ -28,9 +28,9 @@ import math
 import numpy as np
 
 from ..analysis import attach_checks, check, richardson_error
-from ..deep_layer import DeepLayerPDE
 from ..errors import ParameterError
-from ..rotating_drum import RotatingDrumPDE, hopf_threshold, steady_from_theory
+from ..pdes.deep_layer import DeepLayerPDE
+from ..pdes.rotating_drum import RotatingDrumPDE, hopf_threshold, steady_from_theory
 from ..runner import initial_state_or, run_info, simulate
 from ..theory.drum import (
     cube_root_profile,

@@ -24,7 +24,7 @@ from trackers.front import FrontTracker, speed_by_refinement
 from ..analysis import attach_checks, check, classify_regime
 from ..analysis.richardson import richardson_three_level
 from ..errors import ParameterError
-from ..order_parameter import FRONT_WIDTH, OrderParameterPDE
+from ..pdes.order_parameter import FRONT_WIDTH, OrderParameterPDE
 from ..runner import initial_state_or, run_info, simulate
 from .registry import CoveragePoint, Limit, scene
 

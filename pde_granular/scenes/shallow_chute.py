@@ -33,8 +33,8 @@ from ..analysis import attach_checks, check, classify_regime, richardson_error  
 from ..closures import growth_rate  # noqa: E402
 from ..errors import ParameterError, SimulationBlowUp, check_positive, check_range  # noqa: E402
 from ..parallel import parallel_map  # noqa: E402
+from ..pdes.shallow_chute import ShallowChutePDE  # noqa: E402
 from ..runner import initial_state_or, run_info, simulate  # noqa: E402
-from ..shallow_chute import ShallowChutePDE  # noqa: E402
 from ..theory.chute import (  # noqa: E402
     HD_DELTA_MIN,
     transition_thickness,
@@ -116,7 +116,7 @@ def _reset_tracker(tr):
 
 # The A–h runs are first order in dx (donor-cell upwind fluxes). Measured against the
 # exact travelling front (SciPy BVP): uphill front speed errors 3.4e-2, 2.1e-2, 1.1e-2,
-# 6.1e-3 at dx = 2, 1, 0.5, 0.25 (scripts/work_precision_chute.py). So a run at dx/2
+# 6.1e-3 at dx = 2, 1, 0.5, 0.25 (scripts/studies/work_precision_chute.py). So a run at dx/2
 # differs from the run at dx by about *half* the latter's error: the error estimate of a
 # value computed at dx from the same computation at dx/2 is 2·|Δ| (Richardson, order 1).
 UPWIND_ORDER = 1
@@ -264,7 +264,7 @@ _FRONT_DEFAULTS = dict(
 def _app_c_check(p):
     """The App. C small-α prediction (Eqs. V4, v5, delta3) at the scene's α, β, h0, or why
     it does not apply (the paper's α=0.05, h0=5.5 is far outside its range, NOTES 6;
-    scripts/velocity_gap_small_alpha.py compares it with simulations where it applies)."""
+    scripts/studies/velocity_gap_small_alpha.py compares it with simulations where it applies)."""
     try:
         c = velocity_gap_small_alpha(p["alpha"], p["beta"], p["h0"])
     except ParameterError as err:
@@ -1806,7 +1806,7 @@ def _threads(p):
 
 
 def _check_precision(p):
-    from ..shallow_chute import PRECISIONS
+    from ..pdes.shallow_chute import PRECISIONS
 
     if p["precision"] not in PRECISIONS:
         raise ParameterError(

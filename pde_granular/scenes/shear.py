@@ -24,8 +24,8 @@ import numpy as np
 
 from ..analysis import attach_checks, check, classify_regime, richardson_error
 from ..analysis.regime import mean_crossings
-from ..couette import BDF_ATOL, CouetteLogPDE, CouettePDE
 from ..errors import ParameterError
+from ..pdes.couette import BDF_ATOL, CouetteLogPDE, CouettePDE
 from ..runner import initial_state_or, run_info, simulate
 from .registry import CoveragePoint, Limit, scene
 
@@ -1231,7 +1231,7 @@ def _sim_tail_fit(y, rho, p):
 
 
 def _shear3d_run(p, dz):
-    from ..vertical_shear import VerticalShearPDE
+    from ..pdes.vertical_shear import VerticalShearPDE
 
     eq = VerticalShearPDE(
         L=p["L"], c0=p["c0"], sigma_xy=p["sigma_xy"], phi0=p["phi0"], phi1=p["phi1"], g=p["g"]
@@ -1334,12 +1334,12 @@ def _shear3d_run(p, dz):
     ],
 )
 def shear_3d(p, ctx):
+    from ..pdes.vertical_shear import VerticalShearPDE
     from ..theory.couette import (
         gaussian_tail_fit,
         vertical_shear_stationary_state,
         wkb_gaussian_coefficient,
     )
-    from ..vertical_shear import VerticalShearPDE
 
     if not p["u_fit_max"] >= 10 * p["u_fit_min"]:
         raise ParameterError(

@@ -19,9 +19,9 @@ import numba
 import numpy as np
 from pde import CartesianGrid, FieldCollection, ScalarField, VectorField
 
-from .closures import op_reaction
-from .errors import ParameterError, check_finite
-from .model_base import GranularPDE
+from ..closures import op_reaction
+from ..errors import ParameterError, check_finite
+from .base import GranularPDE
 
 __all__ = ["OrderParameterPDE", "front_profile", "FRONT_WIDTH"]
 

@@ -85,7 +85,7 @@ class GranularPDE(PDEBase):
         model defines ``max_stable_dt(grid)``, dt ≤ that limit. Models override it with
         their own limit (extra optional arguments such as ``solver`` are allowed).
         """
-        from .errors import ParameterError
+        from ..errors import ParameterError
 
         if (
             isinstance(dt, bool)

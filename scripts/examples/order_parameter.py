@@ -9,8 +9,8 @@ and compare the relaxed flux J/μ = ∫ z²(1−ρ) dz (Eq. j) with the stationa
 
 grid → model → trackers → run (stored to HDF5) → analysis from the file → figure.
 
-    python scripts/example_order_parameter.py            # h = 6, δ = 1.1
-    python scripts/example_order_parameter.py --tiny     # seconds, for the tests
+    python scripts/examples/order_parameter.py            # h = 6, δ = 1.1
+    python scripts/examples/order_parameter.py --tiny     # seconds, for the tests
 """
 
 import argparse

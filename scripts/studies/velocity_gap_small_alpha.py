@@ -37,7 +37,7 @@ Eq. (V4) linearizes the α = 0 front speed c0(δ) = √(3/8)(A3 − 2A2) in δ̃
 leading order: its errors shrink as α → 0 (V0: 14 % at α = 1e-4, 4.6 % at 1e-5, 1.3 % at
 1e-6).
 
-    python scripts/velocity_gap_small_alpha.py [--tiny] [--out DIR] [--no-validity]
+    python scripts/studies/velocity_gap_small_alpha.py [--tiny] [--out DIR] [--no-validity]
 """
 
 from __future__ import annotations

@@ -11,9 +11,9 @@ import numba
 import numpy as np
 from pde import CartesianGrid, FieldCollection, ScalarField
 
-from .closures import flux_f
+from ..closures import flux_f
+from ..errors import ParameterError, check_positive, check_range
 from .deep_layer import CONVECTION_FORMS, DeepLayerPDE, _rhs_kernel, clip_negative
-from .errors import ParameterError, check_positive, check_range
 
 __all__ = ["RotatingDrumPDE", "REGULARIZATION_FORMS", "counter_normal", "hopf_threshold"]
 
@@ -80,7 +80,7 @@ class RotatingDrumPDE(DeepLayerPDE):
     draws the same numbers as the uninterrupted one. Needs a fixed time step equal to
     ``noise_dt``. The reflection at 0 keeps z0 ≥ 0.
 
-    Numerics as :class:`~pde_granular.deep_layer.DeepLayerPDE` (flux form for δ,
+    Numerics as :class:`~pde_granular.pdes.deep_layer.DeepLayerPDE` (flux form for δ,
     upwind convection, z0 ≥ 0 for dt ≤ :meth:`max_dt`); the grid is built by
     :meth:`make_grid`. Fields (``field_names``): ``z0``, ``delta``.
     """
@@ -361,7 +361,7 @@ def steady_from_theory(eq: RotatingDrumPDE, dx: float, *, tol: float = 1e-11, bv
     the Ω where z0(0) = 6 (or 2^k times it), and the branch is continued in Ω to eq.omega
     by Newton in steps ≤ 15 %. Returns (state, info); info["omega_start"] is where the
     branch started."""
-    from .theory.drum import steady_drum_bvp
+    from ..theory.drum import steady_drum_bvp
 
     grid = eq.make_grid(dx)
     s = grid.axes_coords[0]

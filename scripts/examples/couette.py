@@ -1,7 +1,7 @@
 """Couette flow with the boundary-stress ODE (Sec. V A), step by step.
 
-    python scripts/example_couette.py            # W=2: stick-slip; then W=5: sliding
-    python scripts/example_couette.py --tiny     # seconds (used by the tests)
+    python scripts/examples/couette.py            # W=2: stick-slip; then W=5: sliding
+    python scripts/examples/couette.py --tiny     # seconds (used by the tests)
 
 1. Build the model: ρ on −L<z<0 plus the global stress S carried as a uniform field.
 2. Attach a StickSlipTracker (V(0,t) and S(t) on the fly); label the regime with the
@@ -27,8 +27,8 @@ from pde.storage import FileStorage  # noqa: E402
 
 from pde_granular import CouettePDE  # noqa: E402
 from pde_granular.analysis import classify_regime  # noqa: E402
-from pde_granular.couette import BDF_ATOL  # noqa: E402
-from pde_granular.model_base import GranularPDE  # noqa: E402
+from pde_granular.pdes.base import GranularPDE  # noqa: E402
+from pde_granular.pdes.couette import BDF_ATOL  # noqa: E402
 from pde_granular.runner import read_attributes, simulate  # noqa: E402
 from pde_granular.theory.couette import couette_stationary_stress  # noqa: E402
 from trackers import StickSlipTracker  # noqa: E402

@@ -11,7 +11,7 @@ Each level is run with the sub-cycled explicit solver ("deep-layer-euler") at ou
 dt and sub-step safety factor `safety` (smaller safety = smaller sub-steps).
 Prints a table and writes a log-log PNG.
 
-    python scripts/work_precision_drum.py [--tiny] [--out DIR]
+    python scripts/studies/work_precision_drum.py [--tiny] [--out DIR]
 """
 
 import argparse

@@ -5,8 +5,8 @@ For the `front` scene (error against V = (1−2δ)/√2) and the `stationary-flo
 grid spacing dz and solver: fixed-step Euler (dt = 0.9·dz²/2), adaptive Runge–Kutta
 (RKF45, tolerance ∝ dz²) and SciPy BDF. Prints a table and writes a log-log PNG.
 
-    python scripts/work_precision.py            # full table (a few minutes)
-    python scripts/work_precision.py --quick    # two spacings per solver
+    python scripts/studies/work_precision.py            # full table (a few minutes)
+    python scripts/studies/work_precision.py --quick    # two spacings per solver
 """
 
 import argparse

@@ -12,7 +12,7 @@ V0 of the velocity gap). Here, at Fig. 8's α = 0.025, β = 3.15 and δ = 0.8, w
    x0 fluidized), following the rear edge with FrontTracker and storing the trajectory,
 4. compare speeds and profiles; the simulation's upwind fluxes make its speed O(dx) fast.
 
-    python scripts/example_travelling_front.py [--tiny] [--outdir DIR]
+    python scripts/examples/travelling_front.py [--tiny] [--outdir DIR]
 """
 
 from __future__ import annotations

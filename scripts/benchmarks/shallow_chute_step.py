@@ -12,7 +12,7 @@ the full triangular avalanche of Fig. 4 (t = 250, dt = 0.025) through eq.solve, 
 included, in both precisions, and prints how far the single-precision h departs from the
 double-precision one.
 
-    python scripts/benchmark_shallow_chute.py [--steps 200] [--fig4] [--nx 1200 --ny 600]
+    python scripts/benchmarks/shallow_chute_step.py [--steps 200] [--fig4] [--nx 1200 --ny 600]
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def generic_pde():
 
 def c_reference(eq, state, steps, dt, repeat=3):
     """Single-thread ns per cell-step of the package's kernel and of the same stencil in C
-    (scripts/chute_step_reference.c, gcc -O3 -march=native -ffast-math), side by side, in
+    (scripts/benchmarks/chute_step_reference.c, gcc -O3 -march=native -ffast-math), side by side, in
     both precisions, after checking that both give the same state. None if no gcc."""
     gcc = shutil.which("gcc")
     if eq.alpha_bar != 0:  # the C file has no convective term

@@ -9,7 +9,7 @@ A uniform slope δ0 = 0.75 (static layer metastable: 0.5 < δ0 < 1) is perturbed
 bump of fluidized depth at x = 480. The avalanche spreads up- and downhill; we follow
 both fronts with FrontTrackers, store the trajectory crash-safely, and plot z0 and δ.
 
-    python scripts/example_deep_layer.py [--tiny] [--out DIR]
+    python scripts/examples/deep_layer.py [--tiny] [--out DIR]
 """
 
 import argparse

@@ -8,9 +8,9 @@ import numba
 import numpy as np
 from pde import CartesianGrid, ScalarField
 
-from .closures import mohr_coulomb_delta_3d, op_reaction
-from .errors import ParameterError, check_positive, check_range
-from .model_base import GranularPDE
+from ..closures import mohr_coulomb_delta_3d, op_reaction
+from ..errors import ParameterError, check_positive, check_range
+from .base import GranularPDE
 
 __all__ = ["VerticalShearPDE"]
 

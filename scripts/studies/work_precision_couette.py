@@ -1,8 +1,8 @@
 """Work-precision of the Couette scenes: error against wall time over dz, L, solver, tolerance.
 
-    python scripts/work_precision_couette.py            # full table (~5–10 min, 2 cores)
-    python scripts/work_precision_couette.py --tiny     # seconds (tests)
-    python scripts/work_precision_couette.py --stiff    # also the stiff cases Γ=1e-3
+    python scripts/studies/work_precision_couette.py            # full table (~5–10 min, 2 cores)
+    python scripts/studies/work_precision_couette.py --tiny     # seconds (tests)
+    python scripts/studies/work_precision_couette.py --stiff    # also the stiff cases Γ=1e-3
 
 Error of the stationary boundary stress S at W=5 (S0=0.1, Γ=0.01) against the exact
 S(W) = root of W = √2 S arccosh[(2−δ)/√((δ+1)(δ−½))] (paper-notes item 1). Stiff cases
@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from pde_granular import CouettePDE
-from pde_granular.couette import BDF_ATOL, CouetteLogPDE
+from pde_granular.pdes.couette import BDF_ATOL, CouetteLogPDE
 from pde_granular.theory.couette import couette_stationary_stress
 from trackers import StickSlipTracker
 from trackers.stick_slip import level_crossings

@@ -39,7 +39,7 @@ import numba
 import numpy as np
 from pde import FieldCollection, ScalarField
 
-from .model_base import GranularPDE
+from .base import GranularPDE
 
 __all__ = ["ODECoupledPDE", "ContinuousScipySolver", "SCIPY_METHODS", "checkpoint_source"]
 
@@ -284,7 +284,7 @@ class ContinuousScipySolver(ScipySolver):
         self._lu_inputs: dict = {}
 
     def make_stepper(self, state, dt=None):
-        from .errors import ParameterError
+        from ..errors import ParameterError
 
         shape = state.data.shape
         params = dict(self.solver_params)

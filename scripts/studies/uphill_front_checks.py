@@ -22,7 +22,7 @@ runs each front in a moving window until it has converged or collapsed)
         --set decide=fixed --set L=2000 --set x0=1750 --set t_end=1200 --set dx=0.25 \\
         --set h_tol=0.001 --set checks= --set workers=1 --json
 
-    python scripts/uphill_front_checks.py [--tiny] [--only speed|ghost|int6|collapse]
+    python scripts/studies/uphill_front_checks.py [--tiny] [--only speed|ghost|int6|collapse]
 """
 
 from __future__ import annotations

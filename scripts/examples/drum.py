@@ -10,7 +10,7 @@ classifier decide steady / avalanches / undetermined (with its reason), and comp
 steady profile with the SciPy BVP of the steady equations and with Eq. (jj),
 J = Ω(s0² − s²)/2 (which neglects the wall term).
 
-    python scripts/example_drum.py [--tiny] [--out DIR]
+    python scripts/examples/drum.py [--tiny] [--out DIR]
 """
 
 import argparse

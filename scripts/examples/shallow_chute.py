@@ -9,7 +9,7 @@ localized bump of A, follow the uphill and downhill edges of the fluidized regio
 FrontTracker, record the outflux with AvalancheTracker, store the trajectory crash-safely
 with the project's runner and compare the far-field amplitude with Eq. (A_infty).
 
-    python scripts/example_shallow_chute.py [--tiny] [--outdir DIR]
+    python scripts/examples/shallow_chute.py [--tiny] [--outdir DIR]
 """
 
 from __future__ import annotations

@@ -8,8 +8,8 @@ velocity-profile): error against wall time.
 3. The decay length fitted to the deep-layer velocity tail (velocity-profile) against
    d_s = 1/√(1−δ), over the grid spacing dz.
 
-    python scripts/work_precision_theory.py            # full table (~1 min)
-    python scripts/work_precision_theory.py --tiny     # a few seconds
+    python scripts/studies/work_precision_theory.py            # full table (~1 min)
+    python scripts/studies/work_precision_theory.py --tiny     # a few seconds
 """
 
 import argparse

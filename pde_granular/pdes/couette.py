@@ -14,9 +14,9 @@ import numba
 import numpy as np
 from pde import CartesianGrid
 
-from .closures import couette_delta, op_reaction_deficit
-from .errors import ParameterError, check_positive, check_range
-from .ode_coupling import ODECoupledPDE
+from ..closures import couette_delta, op_reaction_deficit
+from ..errors import ParameterError, check_positive, check_range
+from .ode_coupled import ODECoupledPDE
 
 __all__ = ["CouettePDE", "CouetteLogPDE", "couette_grid", "BDF_ATOL"]
 
@@ -115,7 +115,7 @@ class CouettePDE(ODECoupledPDE):
 
     State (``field_names``): ``u`` = 1 − ρ (the fluidity; ``rho(state)`` gives ρ) and
     ``S`` (the scaled boundary stress, a global ODE variable carried as a uniform field,
-    :mod:`pde_granular.ode_coupling`). The state is u, not ρ, because the onset of each
+    :mod:`pde_granular.pdes.ode_coupled`). The state is u, not ρ, because the onset of each
     slip is a delayed loss of stability of the solid ρ=1 (δ crosses 1 slowly): it is
     controlled by an exponentially small remnant 1−ρ ~ e^{−∫(1−δ)dt} left from the
     previous slip, which ρ stored in double precision rounds to exactly 1 below ~1e−16
@@ -169,7 +169,7 @@ class CouettePDE(ODECoupledPDE):
         `floor` (room for the slip fronts of the stick-slip regime: at S0=0.1, Γ=0.01,
         W=2 the ρ=½ front reaches z≈−33 during a slip; L=40 changes the period by 6e-4
         relative to L=60)."""
-        from .theory.couette import couette_required_length
+        from ..theory.couette import couette_required_length
 
         return max(floor, couette_required_length(self.W, self.S0, tol) if self.W > 0 else 0.0)
 
@@ -211,7 +211,7 @@ class CouettePDE(ODECoupledPDE):
             u = check_range("seed", seed, 0.0, 1.0) * np.exp(z)
             S = 0.0 if S is None else S
         elif kind == "stationary":
-            from .theory.couette import couette_stationary_deficit, couette_stationary_state
+            from ..theory.couette import couette_stationary_deficit, couette_stationary_state
 
             if self.W <= 0:
                 raise ParameterError("kind='stationary' needs W > 0")
@@ -478,7 +478,7 @@ class CouetteLogPDE(CouettePDE):
     O(1), so BDF on u (which needs pure relative tolerance, `BDF_ATOL`) must take short
     steps, while w is then a slowly and smoothly varying linear function of t and BDF
     takes long steps. Measured at Γ=1e−3, W=2 (period 877.5): 0.3–0.5 s against 12–36 s
-    for u (scripts/work_precision_couette.py --stiff-only). Tolerances on w are absolute
+    for u (scripts/studies/work_precision_couette.py --stiff-only). Tolerances on w are absolute
     (atol = rtol is fine).
 
     .. math::  w_t = e^{−w} u_{zz} − (1−e^{w})(1−e^{w}−δ) + η(e^{−w}−1)

@@ -11,7 +11,7 @@ from pde import CartesianGrid, FieldCollection, ScalarField
 from pde.backends import get_backend
 from pde.solvers import EulerSolver
 
-from .closures import (
+from ..closures import (
     _C_QUAD,
     _PI2_4,
     alpha_bar_from_mu,
@@ -20,8 +20,8 @@ from .closures import (
     quadratic_coefficient,
     slope_delta,
 )
-from .errors import ParameterError, check_finite, check_positive, check_range
-from .model_base import GranularPDE
+from ..errors import ParameterError, check_finite, check_positive, check_range
+from .base import GranularPDE
 
 __all__ = ["ShallowChutePDE"]
 
@@ -45,14 +45,14 @@ __all__ = ["ShallowChutePDE"]
 #   δ    = δ0 − β (h_{i+1} − h_{i−1}) / (2dx)                     (Eq. beta)
 #   A_t  = λ(h,δ) A + ∇²A + c(δ) A² − ¾A³ − ᾱ h² A ∂x A + s       (Eq. A1; ∂x A upwind)
 #
-# Speed notes (measured, scripts/benchmark_shallow_chute.py): error_model="numpy" is what
+# Speed notes (measured, scripts/benchmarks/shallow_chute_step.py): error_model="numpy" is what
 # lets LLVM vectorise the inner loops — with numba's default ("python") every float
 # division carries a ZeroDivisionError check and the loop stays scalar. The padded copies
 # also avoid py-pde's layout-'A' state array, on which numba does not vectorise. `_rows`
 # uses fastmath {contract, reassoc, nsz, arcp} (≈10 %; no nnan/ninf, so a NaN still stops
 # the run); results differ from the strict arithmetic by round-off (≤ 1.3e-15 in 10 steps).
 # The same kernel runs in float64 or float32 (`precision`): numba types it by its arrays and
-# by the constants vector `kc`. The same stencil in C (scripts/chute_step_reference.c, gcc
+# by the constants vector `kc`. The same stencil in C (scripts/benchmarks/chute_step_reference.c, gcc
 # -O3 -march=native) is only 1.1× (double) / 1.25× (single) faster on one core.
 # ---------------------------------------------------------------------------------------
 
@@ -461,7 +461,7 @@ class ShallowChutePDE(GranularPDE):
     With ``solver="euler"`` and a fixed dt, :meth:`solve` runs all steps between two
     tracker interrupts in one compiled call (:meth:`make_fused_euler_steps`: the same
     Euler scheme on padded ping-pong arrays, row blocks on several threads for large
-    grids; see ``scripts/benchmark_shallow_chute.py`` for its speed against py-pde's
+    grids; see ``scripts/benchmarks/shallow_chute_step.py`` for its speed against py-pde's
     generic ``pde.PDE``). That step sets |A| < 1e-100
     (``A_TINY``) to 0: decaying and diffusing amplitudes otherwise fill the grid with
     subnormal numbers, which made the arithmetic ~3× slower; a shift of 1e-100 in A is far
@@ -490,7 +490,7 @@ class ShallowChutePDE(GranularPDE):
             robust choice on a machine shared with other jobs).
         precision: arithmetic of the fused Euler step: ``"double"`` (default, float64) or
             ``"single"`` (float32 work arrays and constants: about twice the cell-steps per
-            second, ``scripts/benchmark_shallow_chute.py``). The state, the trackers, the
+            second, ``scripts/benchmarks/shallow_chute_step.py``). The state, the trackers, the
             rates and every other solver stay float64. Single precision conserves mass only
             to float32 round-off (3e-7…7e-7 relative after 2000–4000 steps, instead of
             1e-16), and changes A, h, front speeds and ψ by ~1/400 of the discretisation

@@ -12,7 +12,7 @@ period's against a Richardson-extrapolated reference from the two finest Euler r
 (first order in dx: upwind fluxes), which is printed for the front speed too.
 Prints a table and writes a log-log PNG.
 
-    python scripts/work_precision_chute.py [--tiny] [--outdir DIR]
+    python scripts/studies/work_precision_chute.py [--tiny] [--outdir DIR]
 """
 
 from __future__ import annotations

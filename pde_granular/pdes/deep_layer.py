@@ -2,7 +2,7 @@
 
 Sec. IV A of Aranson & Tsimring, PRE 65, 061303 (2002); see :class:`DeepLayerPDE`.
 The compiled kernels here (``z0_rate_row``, ``delta_flux_rate``) are shared with the
-rotating drum (:mod:`pde_granular.rotating_drum`).
+rotating drum (:mod:`pde_granular.pdes.rotating_drum`).
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ import numpy as np
 from pde import CartesianGrid, FieldCollection, ScalarField
 from pde.solvers import EulerSolver
 
-from .closures import convection_G_definition, convection_G_tanh, flux_f, source_F
-from .errors import ParameterError, check_finite, check_positive
-from .model_base import GranularPDE
+from ..closures import convection_G_definition, convection_G_tanh, flux_f, source_F
+from ..errors import ParameterError, check_finite, check_positive
+from .base import GranularPDE
 
 __all__ = [
     "DeepLayerPDE",
