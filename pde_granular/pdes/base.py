@@ -1,16 +1,42 @@
-"""Common base of all pde-granular models (py-pde ``PDEBase`` subclasses).
+"""The one model interface of pde-granular (every model is a py-pde ``PDEBase`` subclass).
 
-What it adds to ``pde.PDEBase``:
+Every model of :mod:`pde_granular.pdes` implements the methods below with these names and
+signatures; ``tests/test_model_interface.py`` checks each of them for every model.
 
-* ``spec()`` / ``from_spec()``: the model's class and constructor parameters as a
-  JSON-serialisable dict. :func:`pde_granular.runner.simulate` stores it with every
-  trajectory, so a stored run can be rebuilt and resumed.
-* ``check_state(state) -> str | None``: the model's physical sanity check (e.g. a
-  negative thickness), called by the run guard; finite-ness is checked for all models.
-* ``field_names``: the order of the fields in the state (class attribute).
+``field_names``
+    Class attribute: the order of the fields in the state (a ``FieldCollection``'s
+    fields, or one name for a ``ScalarField`` state).
+``bc``
+    The boundary conditions that are applied, in py-pde's vocabulary (``{"x-": {"value":
+    1}, "x+": {"derivative": 0}, ...}`` or instances of the package's custom BC classes
+    for the paper's special conditions). Each model documents its defaults; ``eq.bc``
+    always says what its NumPy and compiled right-hand sides do.
+``make_grid(**resolution) -> grid``
+    The model's grid; every argument is keyword-only with a default, so
+    ``eq.make_grid()`` gives a usable grid for every model.
+``initial_state(grid, kind="default", **options) -> state``
+    The initial states the paper uses; ``initial_kinds`` (class attribute) lists the
+    accepted `kind` names, the first being the default.
+``stable_dt(grid) -> float``
+    The explicit stability limit of the model's fixed-step path on `grid` (``math.inf``
+    where there is none).
+``check_dt(dt, grid, solver="euler") -> float``
+    Refuses (``ParameterError``) a fixed step beyond ``stable_dt`` for an explicit
+    fixed-step solver before any work; returns `dt`. Called by the runner.
+``jacobian_sparsity(state) -> scipy.sparse matrix | None``
+    The sparsity pattern of d(rate)/d(state) on the flattened state, for implicit SciPy
+    solvers and for Newton/continuation (``None``: dense).
+``check_state(state) -> str | None``
+    The model's physical sanity check (e.g. a negative thickness), called by the run
+    guard; finite-ness is checked for all models.
+``spec() / from_spec(spec)``
+    The model's class and constructor parameters as a JSON-serialisable dict, stored
+    with every trajectory so that a stored run can be rebuilt and resumed. Subclasses
+    call ``self._store_spec(name=value, ...)`` in ``__init__`` with every constructor
+    argument needed to rebuild them.
 
-Subclasses call ``self._store_spec(name=value, ...)`` in ``__init__`` with every
-constructor argument needed to rebuild them.
+Each model also has ``evolution_rate`` (NumPy, the readable reference) and
+``make_evolution_rate`` (compiled), checked against each other in the tests.
 """
 
 from __future__ import annotations
@@ -48,9 +74,26 @@ def _from_json(value):
 
 
 class GranularPDE(PDEBase):
-    """Base class of the models; see the module docstring."""
+    """Base class of the models; the interface is documented in the module docstring."""
 
     field_names: tuple[str, ...] = ()
+    initial_kinds: tuple[str, ...] = ("default",)
+
+    def make_grid(self, **resolution):
+        """The model's grid (keyword-only arguments with defaults; override)."""
+        raise NotImplementedError(f"{type(self).__name__}.make_grid")
+
+    def initial_state(self, grid, kind: str = "default", **options):
+        """An initial state of `kind` (one of ``initial_kinds``) on `grid` (override)."""
+        raise NotImplementedError(f"{type(self).__name__}.initial_state")
+
+    def stable_dt(self, grid) -> float:
+        """Explicit stability limit of the fixed-step path on `grid` (override)."""
+        return float("inf")
+
+    def jacobian_sparsity(self, state):
+        """Sparsity pattern of the Jacobian on the flattened state, or None (dense)."""
+        return None
 
     def _store_spec(self, **kwargs) -> None:
         self._spec_kwargs = kwargs
@@ -74,16 +117,15 @@ class GranularPDE(PDEBase):
         """Return a message if `state` is unphysical, else None (override)."""
         return None
 
-    def check_dt(self, dt: float, grid) -> float:  # noqa: D401 - hook
+    def check_dt(self, dt: float, grid, solver: str = "euler") -> float:  # noqa: D401 - hook
         """Check a fixed time step `dt` of an explicit solver on `grid`; return it.
 
         :func:`pde_granular.runner.simulate` calls this hook before a run with an
         explicit fixed-step solver (``euler``, ``runge-kutta``, ``adams-bashforth``,
         ``explicit``) and raises the :class:`~pde_granular.errors.ParameterError` it
         raises: a step above the stability limit is refused before any work instead of
-        returning a blown-up state. The default requires a finite dt > 0 and, when the
-        model defines ``max_stable_dt(grid)``, dt ≤ that limit. Models override it with
-        their own limit (extra optional arguments such as ``solver`` are allowed).
+        returning a blown-up state. The default requires a finite dt > 0 and
+        dt ≤ ``stable_dt(grid)``; models change :meth:`stable_dt`, not this method.
         """
         from ..errors import ParameterError
 
@@ -94,12 +136,10 @@ class GranularPDE(PDEBase):
             or dt <= 0
         ):
             raise ParameterError(f"dt={dt!r} must be a finite number > 0")
-        limit = getattr(self, "max_stable_dt", None)
-        if callable(limit):
-            lim = float(limit(grid))
-            if dt > lim * (1 + 1e-12):
-                raise ParameterError(
-                    f"dt={dt:g} exceeds the explicit stability limit "
-                    f"{lim:g} of {type(self).__name__} on this grid"
-                )
+        lim = float(self.stable_dt(grid))
+        if dt > lim * (1 + 1e-12):
+            raise ParameterError(
+                f"dt={dt:g} exceeds the explicit stability limit "
+                f"{lim:g} of {type(self).__name__} on this grid (solver {solver!r})"
+            )
         return float(dt)
