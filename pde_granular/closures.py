@@ -2,7 +2,10 @@
 
 Each function is a numba ufunc (``numba.vectorize``): it broadcasts over NumPy arrays
 in plain Python *and* can be called with scalars from inside compiled (njit) right-hand
-sides. Equation names refer to the ``\\label``s of Aranson & Tsimring, PRE 65, 061303
+sides. The ufuncs are *lazy* (no signature given): nothing is compiled when this module
+is imported; a function is compiled for the argument types of its first call, and that
+machine code is cached on disk (``cache=True``), so a later process loads it instead of
+compiling. (Eager signatures cost ~0.75 s per import even with a warm cache.) Equation names refer to the ``\\label``s of Aranson & Tsimring, PRE 65, 061303
 (2002); corrections follow ``docs/paper-notes.md``.
 
 Contents
@@ -18,7 +21,9 @@ source_F(z0, delta)              F(z0, δ), stable at small z0        Eq. (F1)
 convection_G_tanh(z0)            G(z0), tanh fit (paper default)     Eq. (G1)
 convection_G_definition(z0)      G(z0) from the paper's definitions   Eqs. (barz1),(vel1),(vz)
 flux_f(z0)                       f = z0 (z0² + 2π²)                  Eq. (ff)
+flux_coefficient(mu, beta)       μβ/3, J = (μβ/3) f(z0)               Eqs. (h2), (delta)
 couette_delta(S, S0)             δ = S² − S0²                        Eq. (op-eq_couette1)
+couette_stress_rate(S, I, W, Γ)  Ṡ = Γ(W − S·I), I = ∫(1−ρ)dz         Eqs. (v1), (sigma3)
 mohr_coulomb_delta_3d(...)       δ(y) between vertical plates        Eq. (mcc)
 """
 
@@ -45,7 +50,9 @@ __all__ = [
     "convection_G_definition",
     "G_DEFINITION_TABLE",
     "flux_f",
+    "flux_coefficient",
     "couette_delta",
+    "couette_stress_rate",
     "mohr_coulomb_delta_3d",
 ]
 
@@ -54,17 +61,16 @@ _C_QUAD = 8.0 / (3.0 * math.pi)
 _PI2_4 = _PI2 / 4.0
 _SQRT2 = math.sqrt(2.0)
 
-_vec2 = numba.vectorize(["float64(float64, float64)"], cache=True)
-_vec1 = numba.vectorize(["float64(float64)"], cache=True)
+_vec = numba.vectorize(cache=True)  # lazy: compiled (or loaded from the cache) at first use
 
 
-@_vec2
+@_vec
 def op_reaction(rho, delta):
     """Local term ρ(1−ρ)(ρ−δ) of the order-parameter equation, Eq. (op-eq1a)."""
     return rho * (1.0 - rho) * (rho - delta)
 
 
-@_vec2
+@_vec
 def op_reaction_deficit(u, delta):
     """The OP reaction −ρ(1−ρ)(ρ−δ) for the solid deficit u = 1−ρ, written without
     cancellation: −u(1−u)(1−u−δ). (``op_reaction(1−u, δ)`` would form 1−(1−u) and lose
@@ -72,31 +78,31 @@ def op_reaction_deficit(u, delta):
     return -u * (1.0 - u) * (1.0 - u - delta)
 
 
-@numba.vectorize(["float64(float64, float64, float64)"], cache=True)
+@_vec
 def slope_delta(delta0, beta, h_x):
     """Mohr–Coulomb slope parameter of a chute, δ = δ0 − β ∂x h, Eq. (beta)."""
     return delta0 - beta * h_x
 
 
-@_vec2
+@_vec
 def growth_rate(h, delta):
     """Growth rate of the most dangerous mode, λ(h, δ) = δ − 1 − π²/(4h²), Eq. (lambda0)."""
     return delta - 1.0 - _PI2_4 / (h * h)
 
 
-@_vec1
+@_vec
 def quadratic_coefficient(delta):
     """Coefficient 8(2−δ)/(3π) of A² in the amplitude equation, Eq. (A1)."""
     return _C_QUAD * (2.0 - delta)  # a multiplication: no division in compiled loops
 
 
-@_vec1
+@_vec
 def alpha_from_mu(mu):
     """α = 2μ(π²−8)/π³ of the mass-conservation law, Eq. (conser)."""
     return 2.0 * mu * (_PI2 - 8.0) / math.pi**3
 
 
-@_vec1
+@_vec
 def alpha_bar_from_mu(mu):
     """ᾱ = μ(3π²−16)/(3π³) of the convective term of Eq. (A1) (paper-notes: needs both
     the v_x ρ_x and v_z ρ_z parts)."""
@@ -151,7 +157,7 @@ _FA = np.array(_F_SERIES_A)
 _FB = np.array(_F_SERIES_B)
 
 
-@_vec2
+@_vec
 def source_F_closed_form(z0, delta):
     """Eq. (F1) as printed (with s = exp(√2 z0)); inaccurate for small z0 — use
     `source_F`. Kept for tests and documentation."""
@@ -163,7 +169,7 @@ def source_F_closed_form(z0, delta):
     )
 
 
-@_vec2
+@_vec
 def source_F(z0, delta):
     """Source term F(z0, δ) of the fluidized-depth equation, Eq. (F1).
 
@@ -193,7 +199,7 @@ def source_F(z0, delta):
 G_SMALL_Z0_SLOPE = (12.0 - _PI2) / (3.0 * _SQRT2)  # ≈ 0.5021, Eq. (Gz)
 
 
-@_vec1
+@_vec
 def convection_G_tanh(z0):
     """Convection coefficient G(z0) = (π²/3) tanh((12−π²) z0 / (π²√2)), Eq. (G1).
 
@@ -533,7 +539,7 @@ G_DEFINITION_TABLE = np.array(
 )
 
 
-@_vec1
+@_vec
 def convection_G_definition(z0):
     """Convection coefficient G(z0) computed from the paper's definitions (paper-notes 4).
 
@@ -560,7 +566,7 @@ def convection_G_definition(z0):
     return g if z0 >= 0.0 else -g
 
 
-@_vec1
+@_vec
 def flux_f(z0):
     """Flux function f(z0) = z0 (z0² + 2π²), Eq. (ff): J = (μ/3) f(z0), Eq. (h2).
 
@@ -569,15 +575,27 @@ def flux_f(z0):
     return z0 * (z0 * z0 + 2.0 * _PI2)
 
 
-@_vec2
+@_vec
+def flux_coefficient(mu, beta):
+    """μβ/3: the flux of a fluidized layer is J = (μβ/3) f(z0), Eq. (h2), and the slope
+    parameter of a deep layer obeys δ_t = (μβ/3) ∂x² f(z0), Eq. (delta)."""
+    return mu * beta / 3.0
+
+
+@_vec
 def couette_delta(S, S0):
     """Couette slope parameter δ = S² − S0², Eq. (op-eq_couette1)."""
     return S * S - S0 * S0
 
 
-@numba.vectorize(
-    ["float64(float64, float64, float64, float64, float64, float64, float64)"], cache=True
-)
+@_vec
+def couette_stress_rate(S, deficit, W, Gamma):
+    """Boundary-stress law of Couette flow Ṡ = Γ(W − V(0)), Eq. (sigma3), with the plate
+    velocity V(0) = S ∫(1−ρ)dz = S·`deficit`, Eq. (v1)."""
+    return Gamma * (W - S * deficit)
+
+
+@_vec
 def mohr_coulomb_delta_3d(y, P, sigma_xy, phi0, phi1, L, g):
     """δ(y) between two vertical plates from the 3D Mohr–Coulomb condition, Eq. (mcc).
 

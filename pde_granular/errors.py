@@ -9,8 +9,6 @@ from __future__ import annotations
 import math
 from numbers import Real
 
-import numpy as np
-
 __all__ = [
     "GranularError",
     "ParameterError",
@@ -19,7 +17,7 @@ __all__ = [
     "check_finite",
     "check_range",
     "check_positive",
-    "check_grid_resolution",
+    "check_step",
 ]
 
 
@@ -55,7 +53,9 @@ class CorruptedFileError(GranularError, OSError):
 
 def check_finite(name: str, value) -> float:
     """Return `value` as float, raising `ParameterError` if it is not a finite number."""
-    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
+    # NumPy's floating and integer types are registered as numbers.Real (no NumPy import
+    # here: ``import pde_granular`` stays light); bool and numpy.bool_ are refused
+    if isinstance(value, bool) or not isinstance(value, Real) or type(value).__name__ == "bool_":
         raise ParameterError(f"{name} must be a real number, got {value!r}")
     value = float(value)
     if not math.isfinite(value):
@@ -96,14 +96,10 @@ def check_positive(name: str, value, *, allow_zero: bool = False, why: str = "")
     return check_range(name, value, 0.0, math.inf, low_inclusive=allow_zero, why=why)
 
 
-def check_grid_resolution(name: str, dx: float, length_scale: float, points: float = 4.0) -> None:
-    """Require at least `points` grid cells per physical `length_scale`.
-
-    Raises `ParameterError` naming the grid parameter when `dx > length_scale / points`.
-    """
-    if not dx <= length_scale / points:
-        raise ParameterError(
-            f"{name}: grid spacing dx={dx:g} is too coarse; the smallest length scale of "
-            f"the problem is {length_scale:g}, which needs dx <= {length_scale / points:g} "
-            f"({points:g} cells per length scale)"
-        )
+def check_step(name: str, value) -> float:
+    """A time step or interval: a finite number > 0, returned as float
+    (``ParameterError`` "name=value must be a finite number > 0" otherwise)."""
+    ok = isinstance(value, Real) and type(value).__name__ != "bool_" and not isinstance(value, bool)
+    if not (ok and math.isfinite(value) and value > 0):
+        raise ParameterError(f"{name}={value!r} must be a finite number > 0")
+    return float(value)

@@ -3,6 +3,10 @@
 * :func:`plot_trajectory` (``pde-granular plot FILE.h5``): kymographs (space–time plots
   like the paper's Fig. aval_fl) for 1D runs, snapshots for 2D runs, time series for
   uniform fields (the scalar ODE variables) and for stored tracker data.
+* :func:`style` — the package's one matplotlib style (fonts, sizes, dpi, grid), applied
+  by ``RunContext.save_figure`` to every scene's figure and by the report's own figures;
+  :func:`tight_layout` lays a figure out without warnings.
+* :func:`plot_work_precision`: error against wall time per (scheme, solver), log-log.
 * :class:`LivePlotTracker` (``--live``, ``--movie``): a py-pde tracker that updates the
   run's natural picture (1D: profile and kymograph so far; 2D: snapshot). Interactive
   when a display exists, otherwise PNG frames; an mp4 is assembled with ffmpeg when it
@@ -11,14 +15,74 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from trackers.live_plot import _pyplot
+from pde_granular.trackers.live_plot import _pyplot
 
-__all__ = ["plot_trajectory", "plot_sweep", "field_labels"]
+__all__ = [
+    "plot_trajectory",
+    "plot_sweep",
+    "plot_work_precision",
+    "field_labels",
+    "style",
+    "tight_layout",
+    "STYLE",
+]
+
+#: the package's matplotlib style (rcParams): one font family and size scale for every
+#: figure, a light grid, colour-blind-safe default colours, 150 dpi when saved
+STYLE = {
+    "font.family": "DejaVu Sans",
+    "font.size": 9.0,
+    "axes.titlesize": 9.5,
+    "axes.labelsize": 9.0,
+    "xtick.labelsize": 8.0,
+    "ytick.labelsize": 8.0,
+    "legend.fontsize": 7.5,
+    "legend.framealpha": 0.85,
+    "figure.titlesize": 10.0,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "grid.linewidth": 0.5,
+    "lines.linewidth": 1.3,
+    "lines.markersize": 4.0,
+    "image.cmap": "viridis",
+    "axes.prop_cycle": None,  # filled in by style(): the tab10 colour cycle
+    "figure.dpi": 100.0,
+    "savefig.dpi": 150.0,
+    "savefig.bbox": "standard",
+}
+
+
+@contextlib.contextmanager
+def style():
+    """Context in which figures are drawn in the package's style (:data:`STYLE`).
+
+    ``with pde_granular.plotting.style(): fig, ax = plt.subplots(); ...``. A figure keeps
+    the style it was created with only for what is drawn inside the context."""
+    import matplotlib as mpl
+    from cycler import cycler
+
+    params = dict(STYLE)
+    params["axes.prop_cycle"] = cycler(color=mpl.colormaps["tab10"].colors)
+    with mpl.rc_context(params):
+        yield
+
+
+def tight_layout(fig) -> None:
+    """``fig.tight_layout()`` unless the figure uses another layout engine (constrained
+    layout, colorbars placed by hand): then its own engine lays it out."""
+    engine = fig.get_layout_engine() if hasattr(fig, "get_layout_engine") else None
+    if engine is not None and type(engine).__name__ != "PlaceHolderLayoutEngine":
+        return
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        fig.tight_layout()
 
 
 def field_labels(state) -> list[str]:
@@ -45,6 +109,11 @@ def plot_trajectory(path, out=None, *, max_snapshots: int = 4) -> list[Path]:
     `out`: a PNG path (its stem is used for the companion files) or a folder; default:
     beside the HDF5 file.
     """
+    with style():
+        return _plot_trajectory(path, out, max_snapshots=max_snapshots)
+
+
+def _plot_trajectory(path, out=None, *, max_snapshots: int = 4) -> list[Path]:
     from .storage import open_trajectory, read_attributes, read_trackers, verify_trajectory
 
     path = Path(path)
@@ -152,6 +221,11 @@ def plot_trajectory(path, out=None, *, max_snapshots: int = 4) -> list[Path]:
 def plot_sweep(path, rows: list[dict], out=None, *, title: str = "") -> list[Path]:
     """Scalar results of a sweep (``sweep.h5``) vs its first varied parameter, one panel
     per result, one line per value of the other parameters; failed points left out."""
+    with style():
+        return _plot_sweep(path, rows, out, title=title)
+
+
+def _plot_sweep(path, rows: list[dict], out=None, *, title: str = "") -> list[Path]:
     path = Path(path)
     ok = [r for r in rows if r.get("status") == "ok"]
     if not ok:
@@ -206,6 +280,102 @@ def plot_sweep(path, rows: list[dict], out=None, *, title: str = "") -> list[Pat
     return [_save(fig, base, "_sweep.png", plt)]
 
 
+def plot_work_precision(rows: list[dict], path, *, title: str = "") -> Path | None:
+    """Error against wall time, log-log, one line per (scheme, solver) through its
+    resolutions; the Pareto-best points (no other point both faster and more accurate)
+    ringed. `rows` as a scene's ``work_precision`` result; points without a positive
+    error or time are left out. Returns the PNG written (None if nothing to draw)."""
+    ok = [r for r in rows if _positive(r.get("wall_s")) and _positive(r.get("error"))]
+    if not ok:
+        return None
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    plt = _pyplot()
+    with style():
+        fig, ax = plt.subplots(figsize=(6.0, 4.2))
+        groups: dict = {}
+        for r in ok:
+            groups.setdefault((str(r.get("scheme", "")), str(r.get("solver", ""))), []).append(r)
+        for (scheme, solver), grp in sorted(groups.items()):
+            grp = sorted(grp, key=lambda r: float(r["wall_s"]))
+            label = " / ".join(x for x in (scheme, solver) if x) or "runs"
+            ax.loglog(
+                [float(r["wall_s"]) for r in grp],
+                [float(r["error"]) for r in grp],
+                "o-",
+                label=label,
+            )
+        best = pareto_front(ok)
+        ax.loglog(
+            [float(r["wall_s"]) for r in best],
+            [float(r["error"]) for r in best],
+            "o",
+            mfc="none",
+            mec="k",
+            ms=9,
+            label="Pareto-best",
+        )
+        refs = sorted({str(r.get("reference", "")) for r in ok if r.get("reference")})
+        ax.set_xlabel("wall time per run (s)")
+        units = sorted({str(r["units"]) for r in ok if r.get("units")})
+        ax.set_ylabel(
+            "error against the reference"
+            + (f" ({units[0]})" if len(units) == 1 else "")
+            + (" (see table)" if len(refs) > 1 else "")
+        )
+        if len(refs) == 1:
+            ax.set_title(
+                f"{title}: error vs {refs[0]}" if title else f"error vs {refs[0]}", fontsize=8.5
+            )
+        elif title:
+            ax.set_title(title)
+        ax.legend()
+        tight_layout(fig)
+        fig.savefig(path)
+        plt.close(fig)
+    return path
+
+
+def pareto_front(rows: list[dict]) -> list[dict]:
+    """The work–precision points no other point beats in both wall time and error
+    (sorted by wall time; rows with a non-positive or missing error/time are ignored)."""
+    ok = sorted(
+        (r for r in rows if _positive(r.get("wall_s")) and _positive(r.get("error"))),
+        key=lambda r: (float(r["wall_s"]), float(r["error"])),
+    )
+    front, best_error = [], float("inf")
+    for r in ok:
+        if float(r["error"]) < best_error:
+            front.append(r)
+            best_error = float(r["error"])
+    return front
+
+
+def best_per_target(rows: list[dict], targets=None) -> list[dict]:
+    """For each target error, the fastest run whose error is at most the target:
+    ``[{"target": t, "row": row or None}]``. Default targets: the decades from the
+    largest to the smallest error reached."""
+    front = pareto_front(rows)
+    if targets is None:
+        if not front:
+            return []
+        hi = int(np.ceil(np.log10(max(float(r["error"]) for r in front))))
+        lo = int(np.floor(np.log10(min(float(r["error"]) for r in front))))
+        targets = [10.0**k for k in range(hi, lo, -1)]
+    out = []
+    for t in targets:
+        fit = [r for r in front if float(r["error"]) <= t]
+        out.append({"target": float(t), "row": fit[0] if fit else None})
+    return out
+
+
+def _positive(x) -> bool:
+    try:
+        return float(x) > 0 and np.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False
+
+
 def _base_path(path: Path, out) -> Path:
     """Stem for the PNGs of `path`: beside it, in folder `out`, or `out`'s stem."""
     if out is None:
@@ -218,6 +388,6 @@ def _base_path(path: Path, out) -> Path:
 
 def _save(fig, base: Path, suffix: str, plt) -> Path:
     p = Path(str(base) + suffix)
-    fig.savefig(p, dpi=110)
+    fig.savefig(p)
     plt.close(fig)
     return p

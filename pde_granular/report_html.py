@@ -4,7 +4,7 @@ It is written from the same Markdown as ``index.md`` (the subset the report uses
 headings, paragraphs, bullet lists, pipe tables, images, links, ``code`` and **bold**),
 works offline (CSS and the few lines of JavaScript are inline; figures are relative
 paths), has a table of contents, and its summary tables sort by a click on a column
-header. On load, the page checks itself — every image decoded, every internal link
+header (every table: the quantities and scenes summary first). On load, the page checks itself — every image decoded, every internal link
 pointing at an element of the page — and records the result in the ``data-check``
 attribute of ``<body>`` and in its footer; the browser test reads it there.
 """
@@ -30,7 +30,8 @@ code{background:#f5f5f5;padding:0 .2rem}
 nav.toc{background:#fafafa;border:1px solid #ddd;padding:.4rem 1rem;font-size:.9rem;columns:3}
 nav.toc a{display:block}
 .agrees{color:#185c18;font-weight:600}.disagrees{color:#a00;font-weight:600}
-.undetermined{color:#8a5a00;font-weight:600}
+.undetermined{color:#8a5a00;font-weight:600}.explained{color:#1d4f91;font-weight:600}
+td{max-width:28rem;overflow-wrap:break-word}
 footer{margin-top:3rem;color:#666;font-size:.85rem}
 """
 
@@ -88,7 +89,11 @@ def _inline(text: str) -> str:
         )
         s = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", s)
         s = re.sub(r"(?<![\w*])\*([^*\s][^*]*)\*(?![\w*])", r"<em>\1</em>", s)
-        s = re.sub(r"\b(agrees|disagrees|undetermined)\b", r'<span class="\1">\1</span>', s)
+        s = re.sub(
+            r"(?<![-\w])(agrees|disagrees|undetermined|explained)(?![-\w])",
+            r'<span class="\1">\1</span>',
+            s,
+        )
         out.append(s)
     return "".join(out)
 
@@ -117,7 +122,6 @@ def markdown_to_html(md: str, *, title: str = "pde-granular reproduction") -> st
     body: list[str] = []
     toc: list[tuple[str, str]] = []
     i = 0
-    n_tables = 0
     while i < len(lines):
         line = lines[i]
         if not line.strip():
@@ -139,8 +143,7 @@ def markdown_to_html(md: str, *, title: str = "pde-granular reproduction") -> st
                 i += 1
             header = _split_row(rows[0])
             data = [r for r in rows[1:] if not re.match(r"^\|[\s\-:|]+\|?$", r.strip())]
-            n_tables += 1
-            cls = ' class="sortable"' if n_tables <= 2 else ""
+            cls = ' class="sortable"'
             out = [
                 f"<table{cls}><thead><tr>"
                 + "".join(f"<th>{_inline(c)}</th>" for c in header)

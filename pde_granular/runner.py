@@ -28,8 +28,17 @@
   ``"failed"``; the last frame is the state at ``t_end``;
 * a progress bar (tqdm) appears when a run lasts more than ~2 s (environment variable
   ``PDE_GRANULAR_PROGRESS_DELAY``), unless ``quiet`` (the CLI's ``--quiet``/``--json``);
-* ``live=True`` (or :func:`run_options`, which the CLI sets for ``--live``/``--movie``)
-  adds a :class:`~trackers.live_plot.LivePlotTracker`.
+* ``live=True`` adds a :class:`~pde_granular.trackers.live_plot.LivePlotTracker`; the
+  options that are not the physics (live plot, movie, progress bar, default stored
+  attributes) come as one :class:`~pde_granular.run_options.RunOptions` object,
+  ``options=``, whose default is the one the CLI sets around a whole scene
+  (:func:`~pde_granular.run_options.run_options`).
+
+Where the other parts live: the file format and its readers in :mod:`pde_granular.storage`,
+the checkpoint format in :mod:`pde_granular.checkpoint`, the progress bar in
+:mod:`pde_granular.progress`, run options, stored run attributes (:func:`run_info`) and
+the continuation hand-over (:func:`initial_state_or`) in :mod:`pde_granular.run_options`
+(also importable from here), the solver names in :mod:`pde_granular.numerics.solvers`.
 
 Stored attributes (all strict JSON): ``scene``, ``params``, ``seed``, ``versions``,
 ``created``, ``model`` (``GranularPDE.spec()``), ``solver`` (name, dt, backend, scalar
@@ -52,7 +61,7 @@ With each frame the storage writes a checkpoint:
 
 * the solver's state: for ``scipy-continuous`` the whole state of the SciPy
   integrator (t, y, step size, order, difference table, Jacobian, the matrices of its
-  LU factors, ...; see :class:`~pde_granular.pdes.ode_coupled.ContinuousScipySolver`), for
+  LU factors, ...; see :class:`~pde_granular.numerics.solvers.continuous_scipy.ContinuousScipySolver`), for
   py-pde's adaptive solvers their current dt; fixed-step solvers need nothing;
 * the interrupt times of every tracker (adaptive py-pde solvers shorten the step that
   ends at an interrupt, so the interrupt times are part of the run);
@@ -98,32 +107,48 @@ Scene contract (sweeps, ``pde-granular sweep --continuation``)
 
 from __future__ import annotations
 
-import contextlib
-import dataclasses
-import functools
-import importlib
 import inspect
 import json
 import math
-import os
-import sys
 import time
 import warnings
 from pathlib import Path
 
 import numba
 import numpy as np
-import pde
 from pde.storage.base import StorageTracker
 from pde.trackers.base import TrackerBase
-from pde.trackers.interrupts import ConstantInterrupts, FixedInterrupts, InterruptsBase
+from pde.trackers.interrupts import ConstantInterrupts
 
-from .errors import GranularError, ParameterError, SimulationBlowUp, check_finite
-from .serialization import dumps_json, jsonable
+from .checkpoint import (
+    NotRestorable,
+    ResumedInterrupts,
+    decode,
+    encode,
+    import_ref,
+    interrupt_next,
+    join_arrays,
+    prepare_append,
+    read_checkpoint,
+    ref_of,
+    split_arrays,
+)
+from .errors import GranularError, ParameterError, SimulationBlowUp, check_finite, check_step
+from .numerics.noise import splitmix64
+from .numerics.solvers import SCIPY_SOLVERS, is_explicit_fixed
+from .progress import ProgressBar
+from .run_options import (
+    RunOptions,
+    current_run_options,
+    initial_state_or,
+    package_versions,
+    run_info,
+    run_options,
+)
+from .serialization import dumps_json
 from .storage import (
     SafeFileStorage,
     _h5_read,
-    _read_blob,
     _retry_locked,
     _stored_times,
     open_trajectory,
@@ -136,20 +161,24 @@ from .storage import (
 __all__ = [
     "simulate",
     "resume",
+    "check_resume",
+    "check_model_dt",
     "BlowUpGuard",
-    "SafeFileStorage",
+    "step_seed",
+    "GUARD_MAX_STEPS",
+    # defined in pde_granular.run_options / .storage / .serialization, named here too
+    # because scenes and scripts import them with simulate
+    "RunOptions",
+    "run_options",
     "run_info",
     "package_versions",
+    "initial_state_or",
+    "SafeFileStorage",
     "read_attributes",
     "read_trackers",
     "open_trajectory",
-    "run_options",
-    "initial_state_or",
-    "step_seed",
-    "check_resume",
     "verify_trajectory",
     "dumps_json",
-    "GUARD_MAX_STEPS",
 ]
 
 #: the blow-up guard checks a fixed-step run at least every this many steps, so the last
@@ -159,80 +188,6 @@ GUARD_MAX_STEPS = 100
 #: besides the newest, about this many checkpoints per run stay in the file (evenly
 #: spaced frames), for ``resume --check`` and for restarts from an earlier frame
 CHECKPOINTS_KEPT = 8
-
-#: explicit solvers of py-pde whose fixed step is checked against ``eq.check_dt``
-EXPLICIT_FIXED_STEP = (
-    "euler",
-    "explicit",
-    "runge-kutta",
-    "rk",
-    "rk45",
-    "adams-bashforth",
-    "explicit_mpi",
-)
-
-# options set by the command line (``--live``/``--movie``) for every simulate() call of a
-# scene; a scene does not need to pass them (see run_options)
-RUN_OPTIONS: dict = {
-    "live": False,
-    "movie": None,
-    "frames_dir": None,
-    "progress": None,
-    "info": None,
-}
-
-
-@contextlib.contextmanager
-def run_options(**options):
-    """Temporarily set defaults for :func:`simulate` (``live``, ``movie``, ``frames_dir``,
-    ``progress``, ``info`` = default stored attributes): the CLI wraps a scene in
-    ``with run_options(live=True): ...`` (see :func:`pde_granular.scenes.registry.run_scene_recorded`)."""
-    unknown = set(options) - set(RUN_OPTIONS)
-    if unknown:
-        raise ParameterError(
-            f"unknown run option(s) {sorted(unknown)}; allowed: {sorted(RUN_OPTIONS)}"
-        )
-    old = dict(RUN_OPTIONS)
-    RUN_OPTIONS.update(options)
-    try:
-        yield RUN_OPTIONS
-    finally:
-        RUN_OPTIONS.clear()
-        RUN_OPTIONS.update(old)
-
-
-def package_versions() -> dict:
-    import scipy
-
-    from .version import __version__
-
-    return {
-        "pde_granular": __version__,
-        "py-pde": pde.__version__,
-        "numba": numba.__version__,
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "python": sys.version.split()[0],
-    }
-
-
-def run_info(scene: str = "", params: dict | None = None, **extra) -> dict:
-    """Attributes stored with every trajectory: scene, parameters, seed, versions, extras.
-
-    The seed is taken from ``extra["seed"]``, else from ``params["seed"]`` (None if the
-    run is deterministic).
-    """
-    params = dict(params or {})
-    seed = extra.pop("seed", params.get("seed"))
-    info = {
-        "scene": scene,
-        "params": jsonable(params),
-        "seed": jsonable(seed),
-        "versions": package_versions(),
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-    }
-    info.update(jsonable(extra))
-    return info
 
 
 @numba.njit(cache=True)
@@ -244,255 +199,22 @@ def step_seed(seed, t):
     one. Usable in NumPy and in numba-compiled code.
     """
     n = np.int64(np.round(t * 1e9))
-    z = np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(n)
-    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    z = z ^ (z >> np.uint64(31))
+    gamma = np.uint64(0x9E3779B97F4A7C15)
+    # splitmix64 adds gamma itself: its input is seed·gamma + n − gamma (mod 2⁶⁴)
+    z = splitmix64(np.uint64(seed) * gamma + np.uint64(n) - gamma)
     return np.int64(z & np.uint64(0x7FFFFFFF))
 
 
-# -- checkpoint encoding ---------------------------------------------------------------
-class _NotRestorable(Exception):
-    """A tracker attribute that cannot be written as data (e.g. a lambda)."""
-
-
-def _import_ref(ref: str):
-    module, _, qual = ref.partition(":")
-    obj = importlib.import_module(module)
-    for part in qual.split("."):
-        obj = getattr(obj, part)
-    return obj
-
-
-def _ref_of(obj) -> str | None:
-    """``"module:qualname"`` of an importable module-level function or class, else None."""
-    module = getattr(obj, "__module__", None)
-    qual = getattr(obj, "__qualname__", None)
-    if not module or not qual or "<" in qual:
-        return None
-    try:
-        found = _import_ref(f"{module}:{qual}")
-    except Exception:  # noqa: BLE001
-        return None
-    return f"{module}:{qual}" if found is obj else None
-
-
-def _encode(v, eq=None, depth: int = 0):
-    """JSON form of tracker state (see the resume contract, item 4)."""
-    from .pdes.base import GranularPDE
-
-    if depth > 30:
-        raise _NotRestorable("nested too deeply")
-    if v is None or isinstance(v, (bool, str)):
-        return v
-    if isinstance(v, np.bool_):
-        return bool(v)
-    if isinstance(v, (int, np.integer)):
-        return int(v)
-    if isinstance(v, (float, np.floating)):
-        f = float(v)
-        return f if math.isfinite(f) else {"__float__": repr(f)}
-    if isinstance(v, np.ndarray):
-        if v.dtype.kind not in "biuf":
-            raise _NotRestorable(f"an array of dtype {v.dtype}")
-        return {
-            "__ndarray__": _encode(v.tolist(), eq, depth + 1),
-            "dtype": v.dtype.str,
-            "shape": list(v.shape),
-        }
-    if isinstance(v, list):
-        return [_encode(x, eq, depth + 1) for x in v]
-    if isinstance(v, tuple):
-        return {"__tuple__": [_encode(x, eq, depth + 1) for x in v]}
-    if isinstance(v, dict):
-        return {
-            "__dict__": [
-                [_encode(k, eq, depth + 1), _encode(x, eq, depth + 1)] for k, x in v.items()
-            ]
-        }
-    if eq is not None and v is eq:
-        return {"__model__": True}
-    if isinstance(v, GranularPDE):
-        return {"__model_spec__": v.spec()}
-    if inspect.ismethod(v):
-        if eq is not None and v.__self__ is eq:
-            return {"__model_method__": v.__name__}
-        return {"__method__": v.__name__, "self": _encode(v.__self__, eq, depth + 1)}
-    if isinstance(v, functools.partial):
-        return {
-            "__partial__": _encode(v.func, eq, depth + 1),
-            "args": [_encode(a, eq, depth + 1) for a in v.args],
-            "keywords": _encode(dict(v.keywords), eq, depth + 1),
-        }
-    if isinstance(v, _ResumedInterrupts):
-        return _encode(v.inner, eq, depth)
-    if isinstance(v, (TrackerBase, InterruptsBase)) or (
-        dataclasses.is_dataclass(v) and not isinstance(v, type)
-    ):
-        ref = _ref_of(type(v))
-        if ref is None or not hasattr(v, "__dict__"):
-            raise _NotRestorable(f"{type(v).__qualname__} is not an importable class")
-        return {
-            "__object__": ref,
-            "vars": {k: _encode(x, eq, depth + 1) for k, x in vars(v).items()},
-        }
-    if callable(v):
-        ref = _ref_of(v)
-        if ref is not None:
-            return {"__ref__": ref}
-        raise _NotRestorable(
-            f"{getattr(v, '__qualname__', repr(v))} is a lambda or a local "
-            "function (use a module-level function or functools.partial)"
-        )
-    raise _NotRestorable(f"a value of type {type(v).__name__}")
-
-
-def _decode(v, eq=None, series: dict | None = None):
-    """Inverse of :func:`_encode`; ``{"__series__": key}`` is taken from `series`."""
-    from .pdes.base import GranularPDE
-
-    if isinstance(v, list):
-        return [_decode(x, eq, series) for x in v]
-    if not isinstance(v, dict):
-        return v
-    if "__float__" in v:
-        return float(v["__float__"])
-    if "__ndarray__" in v:
-        return np.asarray(
-            _decode(v["__ndarray__"], eq, series), dtype=np.dtype(v["dtype"])
-        ).reshape(v["shape"])
-    if "__tuple__" in v:
-        return tuple(_decode(x, eq, series) for x in v["__tuple__"])
-    if "__dict__" in v:
-        return {_decode(k, eq, series): _decode(x, eq, series) for k, x in v["__dict__"]}
-    if "__series__" in v:
-        values = np.asarray((series or {})[v["__series__"]])
-        return values if v.get("kind") == "ndarray" else values.tolist()
-    if "__model__" in v:
-        return eq
-    if "__model_spec__" in v:
-        return GranularPDE.from_spec(v["__model_spec__"])
-    if "__model_method__" in v:
-        return getattr(eq, v["__model_method__"])
-    if "__method__" in v:
-        return getattr(_decode(v["self"], eq, series), v["__method__"])
-    if "__partial__" in v:
-        return functools.partial(
-            _decode(v["__partial__"], eq, series),
-            *_decode(v["args"], eq, series),
-            **_decode(v["keywords"], eq, series),
-        )
-    if "__ref__" in v:
-        return _import_ref(v["__ref__"])
-    if "__object__" in v:
-        cls = _import_ref(v["__object__"])
-        obj = cls.__new__(cls)
-        obj.__dict__.update({k: _decode(x, eq, series) for k, x in v["vars"].items()})
-        return obj
-    raise GranularError(f"unknown checkpoint entry {sorted(v)}")
-
-
-def _split_arrays(obj, arrays: dict):
-    """JSON form of a solver state; arrays and sparse matrices go to `arrays` (datasets)."""
-    import scipy.sparse as sp
-
-    if isinstance(obj, dict):
-        return {str(k): _split_arrays(v, arrays) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_split_arrays(v, arrays) for v in obj]
-    if isinstance(obj, np.ndarray):
-        key = f"a{len(arrays)}"
-        arrays[key] = obj
-        return {"__array__": key}
-    if sp.issparse(obj):
-        return {
-            "__sparse__": type(obj).__name__,
-            "shape": list(obj.shape),
-            "data": _split_arrays(obj.data, arrays),
-            "indices": _split_arrays(obj.indices, arrays),
-            "indptr": _split_arrays(obj.indptr, arrays),
-        }
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        f = float(obj)
-        return f if math.isfinite(f) else {"__float__": repr(f)}
-    return obj
-
-
-def _join_arrays(obj, arrays):
-    """Inverse of :func:`_split_arrays` (`arrays`: mapping name → array)."""
-    import scipy.sparse as sp
-
-    if isinstance(obj, list):
-        return [_join_arrays(v, arrays) for v in obj]
-    if not isinstance(obj, dict):
-        return obj
-    if "__array__" in obj:
-        return np.asarray(arrays[obj["__array__"]])
-    if "__float__" in obj:
-        return float(obj["__float__"])
-    if "__sparse__" in obj:
-        cls = getattr(sp, obj["__sparse__"])
-        return cls(
-            (
-                _join_arrays(obj["data"], arrays),
-                _join_arrays(obj["indices"], arrays),
-                _join_arrays(obj["indptr"], arrays),
-            ),
-            shape=tuple(obj["shape"]),
-        )
-    return {k: _join_arrays(v, arrays) for k, v in obj.items()}
-
-
-class _ResumedInterrupts(InterruptsBase):
-    """The interrupts of a tracker restored from a checkpoint: the first interrupt is the
-    stored next time (not the start of the resumed run), then the stored schedule goes
-    on exactly as in the uninterrupted run.
-
-    `skip_at`: the restart time, for a tracker that py-pde had already handled at that
-    time before the checkpoint was taken (those called before the storage). py-pde calls
-    a tracker whose next time is within half a step of the current time, so at the
-    restart it would call such a tracker a second time and move its schedule on; instead
-    its call at `skip_at` is skipped (:func:`_skips`) and its schedule kept."""
-
-    def __init__(self, inner: InterruptsBase, t_next: float | None, skip_at: float | None = None):
-        self.inner = inner
-        self.t_next = t_next
-        self.skip_at = skip_at
-
-    @property
-    def dt(self):
-        return self.inner.dt
-
-    def copy(self):
-        return _ResumedInterrupts(self.inner.copy(), self.t_next, self.skip_at)
-
-    def initialize(self, t: float) -> float:
-        if self.t_next is None:
-            return self.inner.initialize(t)
-        return self.t_next
-
-    def next(self, t: float) -> float:
-        if self.skip_at is not None and t == self.skip_at:
-            self.skip_at = None
-            return self.t_next
-        self.skip_at = None
-        return self.inner.next(t)
-
-
 def _skips(tracker, t) -> bool:
-    """Whether `tracker` skips its call at `t` (see :class:`_ResumedInterrupts`)."""
+    """Whether `tracker` skips its call at `t` (see :class:`~pde_granular.checkpoint.ResumedInterrupts`)."""
     interrupt = getattr(tracker, "interrupt", None)
-    return isinstance(interrupt, _ResumedInterrupts) and interrupt.skip_at == t
+    return isinstance(interrupt, ResumedInterrupts) and interrupt.skip_at == t
 
 
 class _ResumedTracker(TrackerBase):
     """A rebuilt tracker as py-pde sees it in a resumed run: it forwards everything to
     the tracker, except the call at the restart time that it already had (see
-    :class:`_ResumedInterrupts`)."""
+    :class:`~pde_granular.checkpoint.ResumedInterrupts`)."""
 
     def __init__(self, inner):  # noqa: D107 - no TrackerBase.__init__: the interrupt is inner's
         self.inner = inner
@@ -514,19 +236,6 @@ class _ResumedTracker(TrackerBase):
 
     def finalize(self, info=None):
         return self.inner.finalize(info)
-
-
-def _interrupt_next(interrupt) -> float | None:
-    """The time at which the controller calls a tracker with this interrupt next."""
-    if isinstance(interrupt, _ResumedInterrupts):
-        interrupt = interrupt.inner
-    if isinstance(interrupt, FixedInterrupts):
-        i = getattr(interrupt, "_index", None)
-        if i is None:
-            return None
-        return float(interrupt.interrupts[i]) if 0 <= i < len(interrupt.interrupts) else math.inf
-    t = getattr(interrupt, "_t_next", None)
-    return None if t is None else float(t)
 
 
 class _PhantomTracker(TrackerBase):
@@ -557,7 +266,7 @@ def _solver_checkpoint(solver_info) -> dict:
         return {"kind": "stateless"}
     key = solver_info.get("checkpoint_key")
     if key is not None:
-        from .pdes.ode_coupled import checkpoint_source
+        from .numerics.solvers.continuous_scipy import checkpoint_source
 
         source = checkpoint_source(key)
         if source is not None:
@@ -619,68 +328,35 @@ class _RunRecorder:
                     "kind": "ndarray" if isinstance(v, np.ndarray) else "list",
                 }
             else:
-                state[k] = _encode(v, self.eq)
+                state[k] = encode(v, self.eq)
         return {"vars": state, "series_len": int(series_len)}
 
     def checkpoint(self, t: float, lens: dict):
         arrays: dict = {}
-        solver = _split_arrays(_solver_checkpoint(self.solver_info), arrays)
+        solver = split_arrays(_solver_checkpoint(self.solver_info), arrays)
         entries = []
         for role, name, tr in self.roster:
             interrupt = getattr(tr, "interrupt", None)
             entry = {
                 "role": role,
                 "name": name,
-                "t_next": _interrupt_next(interrupt),
-                "class": _ref_of(type(tr)) or type(tr).__qualname__,
+                "t_next": interrupt_next(interrupt),
+                "class": ref_of(type(tr)) or type(tr).__qualname__,
             }
             try:
-                entry["interrupt"] = _encode(interrupt)
-            except _NotRestorable:
+                entry["interrupt"] = encode(interrupt)
+            except NotRestorable:
                 entry["interrupt"] = None
             if isinstance(tr, _PhantomTracker):
                 entry.update({"class": tr.original, "state": None, "reason": tr.reason})
             elif role == "user":
                 try:
                     entry["state"] = self.tracker_state(tr, lens.get(name, 0))
-                except _NotRestorable as err:
+                except NotRestorable as err:
                     entry.update(state=None, reason=str(err))
             entries.append(entry)
         meta = {"version": 1, "t": float(t), "solver": solver, "trackers": entries}
         return meta, arrays
-
-
-class _Progress:
-    """tqdm bar over simulation time that only appears after `delay` wall seconds."""
-
-    def __init__(self, t_start, t_end, delay: float | None = None, desc: str = ""):
-        from tqdm import tqdm
-
-        if delay is None:  # seconds before the bar appears (env var for tests/impatient users)
-            delay = float(os.environ.get("PDE_GRANULAR_PROGRESS_DELAY", "2"))
-
-        self.t0 = t_start
-        self._last = -math.inf
-        self.bar = tqdm(
-            total=t_end - t_start,
-            delay=delay,
-            desc=desc,
-            unit="t",
-            bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} [{elapsed}<{remaining}]",
-            file=sys.stderr,
-            leave=False,
-        )
-
-    def update(self, t, force: bool = False):
-        now = time.monotonic()
-        if not force and now - self._last < 0.1:  # the guard may call this every 100 steps
-            return
-        self._last = now
-        self.bar.n = min(max(t - self.t0, 0.0), self.bar.total)
-        self.bar.refresh() if self.bar.n else None
-
-    def close(self):
-        self.bar.close()
 
 
 class BlowUpGuard(TrackerBase):
@@ -824,55 +500,43 @@ def _aligned(interval: float, dt: float | None) -> float:
     return max(round(interval / dt), 1) * dt
 
 
-def _check_interval(name: str, value):
-    """A finite time interval > 0 (ParameterError naming `name`)."""
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float, np.integer, np.floating))
-        or not math.isfinite(value)
-        or value <= 0
-    ):
-        raise ParameterError(f"{name}={value!r} must be a finite number > 0")
-    return float(value)
-
-
 def _is_explicit_fixed(solver, dt, solver_kwargs) -> bool:
     return (
         isinstance(solver, str)
-        and solver in EXPLICIT_FIXED_STEP
+        and is_explicit_fixed(solver)
         and dt is not None
         and not solver_kwargs.get("adaptive", False)
     )
 
 
 def check_model_dt(eq, dt: float, state, solver: str = "euler") -> float:
-    """Check a fixed explicit step `dt` against the model's stability limit.
-
-    Calls ``eq.check_dt`` (:meth:`~pde_granular.pdes.base.GranularPDE.check_dt`) with
-    what its signature asks for: ``(dt, grid)`` plus ``solver=`` when it takes one; a
-    signature in grid spacing and field bounds (``(dt, dx, z0_max, delta_min)`` of
-    :class:`~pde_granular.pdes.deep_layer.DeepLayerPDE`) gets ``dx`` = the smallest spacing
-    and ``<field>_max``/``<field>_min`` from `state`. Models without a hook get none.
-    """
+    """Check a fixed explicit step `dt` against the model's stability limit: calls
+    ``eq.check_dt(dt, state.grid, solver=solver)``
+    (:meth:`~pde_granular.pdes.base.GranularPDE.check_dt`), which raises
+    :class:`~pde_granular.errors.ParameterError` naming dt and the limit. Models
+    without the hook (plain py-pde PDEs), and solvers that are not explicit fixed-step
+    (:func:`~pde_granular.numerics.solvers.is_explicit_fixed`), are not checked."""
     check = getattr(eq, "check_dt", None)
-    if check is None:
+    if check is None or not (isinstance(solver, str) and is_explicit_fixed(solver)):
         return dt
+    names = list(inspect.signature(check).parameters)
+    if names[:2] != ["dt", "grid"]:  # TODO(remove): the old (dt, dx, z0_max, delta_min)
+        return _check_dt_by_bounds(eq, check, dt, state, solver)
+    return check(dt, state.grid, solver=solver)
+
+
+def _check_dt_by_bounds(eq, check, dt, state, solver):
+    """The deep-layer model's former ``check_dt(dt, dx, z0_max, delta_min)``: `dx` the
+    smallest spacing, ``<field>_max``/``<field>_min`` from `state`. TODO(remove) once
+    every model has ``check_dt(dt, grid, solver=...)``."""
     params = inspect.signature(check).parameters
-    names = list(params)
-    grid = state.grid
-    if names[:2] == ["dt", "grid"]:
-        kwargs = {"solver": solver} if "solver" in params else {}
-        return check(dt, grid, **kwargs)
     labels = list(getattr(eq, "field_names", ()) or [])
     fields = list(state) if hasattr(state, "fields") else [state]
-    values = {}
+    values = {"dx": float(min(state.grid.discretization)), "grid": state.grid, "solver": solver}
     for i, f in enumerate(fields):
         label = f.label or (labels[i] if i < len(labels) else f"field{i}")
         values[f"{label}_max"] = float(np.max(f.data))
         values[f"{label}_min"] = float(np.min(f.data))
-    values["dx"] = float(min(grid.discretization))
-    values["grid"] = grid
-    values["solver"] = solver
     args = {}
     for name, par in list(params.items())[1:]:
         if name in values:
@@ -881,7 +545,7 @@ def check_model_dt(eq, dt: float, state, solver: str = "euler") -> float:
             warnings.warn(
                 f"{type(eq).__name__}.check_dt needs {name!r}, which simulate "
                 "cannot provide: the time step was not checked",
-                stacklevel=2,
+                stacklevel=3,
             )
             return dt
     return check(dt, **args)
@@ -912,6 +576,7 @@ def simulate(
     guard_interval: float | None = None,
     live: bool | None = None,
     movie=None,
+    options: RunOptions | None = None,
     _restore: dict | None = None,
     **solver_kwargs,
 ):
@@ -926,27 +591,26 @@ def simulate(
 
     `storage`: a path (a new file) or a :class:`SafeFileStorage` (``write_mode="append"``
     continues a file; frames then continue on the stored time grid). `live`/`movie`:
-    live plot / mp4 of it (default from :func:`run_options`).
+    live plot / mp4 of it. `options`: :class:`~pde_granular.run_options.RunOptions`
+    (live plot, movie, progress bar, default stored attributes); default: the options in
+    force (:func:`~pde_granular.run_options.run_options`, set by the command line).
     """
+    opts = options if options is not None else current_run_options()
     t_start = check_finite("t_start", t_start)
     t_end = check_finite("t_end", t_end)
     if not t_end > t_start:
         raise ParameterError(f"t_end={t_end:g} must be larger than the start time {t_start:g}")
     if dt is not None:
-        dt = _check_interval("dt", dt)
+        dt = check_step("dt", dt)
     if store_interval is not None:
-        store_interval = _check_interval("store_interval", store_interval)
+        store_interval = check_step("store_interval", store_interval)
     if guard_interval is not None:
-        guard_interval = _check_interval("guard_interval", guard_interval)
+        guard_interval = check_step("guard_interval", guard_interval)
     if _is_explicit_fixed(solver, dt, solver_kwargs):
         check_model_dt(eq, dt, state, solver)
     span = t_end - t_start
     fixed_dt = (
-        dt
-        if (
-            dt and not solver_kwargs.get("adaptive") and solver not in ("scipy", "scipy-continuous")
-        )
-        else None
+        dt if (dt and not solver_kwargs.get("adaptive") and solver not in SCIPY_SOLVERS) else None
     )
     if guard_interval is None:
         guard_interval = (
@@ -957,8 +621,8 @@ def simulate(
     guard_interval = _aligned(max(guard_interval, 1e-12), fixed_dt)
     restore = _restore or {}
     progress = None
-    if not quiet and RUN_OPTIONS.get("progress") is not False:
-        progress = _Progress(t_start, t_end, desc=type(eq).__name__)
+    if not quiet and opts.progress is not False:
+        progress = ProgressBar(t_start, t_end, desc=type(eq).__name__)
     guard = BlowUpGuard(
         getattr(eq, "check_state", None),
         interrupts=restore.get("guard") or guard_interval,
@@ -982,7 +646,7 @@ def simulate(
         guard,
         *(
             _ResumedTracker(tr)
-            if isinstance(getattr(tr, "interrupt", None), _ResumedInterrupts)
+            if isinstance(getattr(tr, "interrupt", None), ResumedInterrupts)
             else tr
             for tr in user
         ),
@@ -990,7 +654,7 @@ def simulate(
     store = None
     if storage is not None:
         info = dict(info or {})
-        for key, value in (RUN_OPTIONS.get("info") or {}).items():
+        for key, value in (opts.info or {}).items():
             if info.get(key) in (None, "", {}):
                 info[key] = value
         if hasattr(eq, "spec"):
@@ -1031,7 +695,7 @@ def simulate(
             store = SafeFileStorage(storage, info=info)
         if array_kw:
             arrays: dict = {}
-            store._solver_arrays = (_split_arrays(array_kw, arrays), arrays)
+            store._solver_arrays = (split_arrays(array_kw, arrays), arrays)
         interrupts = restore.get("storage") or ConstantInterrupts(store_interval)
         series = dict(restore.get("series") or {})
         if store.write_mode == "append" and not restore.get("storage"):
@@ -1058,16 +722,16 @@ def simulate(
         )
         all_trackers.append(st_tracker)
         roster.append(["storage", "storage", st_tracker])
-    live = RUN_OPTIONS.get("live") if live is None else live
-    movie = RUN_OPTIONS.get("movie") if movie is None else movie
+    live = opts.live if live is None else live
+    movie = opts.movie if movie is None else movie
     live_tracker = None
     if live or movie:
-        from trackers.live_plot import LivePlotTracker
+        from .trackers.live_plot import LivePlotTracker
 
         live_tracker = LivePlotTracker(
             interrupts=_aligned(max(span / 100, 1e-9), fixed_dt),
             movie=movie,
-            frames_dir=RUN_OPTIONS.get("frames_dir"),
+            frames_dir=opts.frames_dir,
             title=type(eq).__name__,
         )
         all_trackers.append(live_tracker)
@@ -1154,49 +818,6 @@ def _save_after_failure(store: SafeFileStorage, guard: BlowUpGuard, status: str)
         warnings.warn(f"could not finalise {store.filename}: {err}", stacklevel=2)
 
 
-def initial_state_or(ctx, default):
-    """The initial state a sweep (continuation) hands to a scene, else `default`.
-
-    Scenes that can start from a given state call
-    ``state = initial_state_or(ctx, my_initial_state)``. ``ctx.initial_state`` may be a
-    py-pde field or the path of a stored trajectory (its last frame is used); it is used
-    only when it is compatible (same grid and data shape) with `default`.
-    """
-    given = getattr(ctx, "initial_state", None)
-    if given is None:
-        path = getattr(ctx, "initial_state_path", None)
-        if path is None:
-            return default
-        given = path
-    if isinstance(given, (str, Path)):
-        store = open_trajectory(given)
-        given = store[-1] if len(store) else None
-        store.close()
-        if given is None:
-            return default
-    if given.data.shape != default.data.shape or given.grid != default.grid:
-        warnings.warn(
-            "the given initial state does not fit this run (grid or fields differ); "
-            "using the scene's own initial state",
-            stacklevel=2,
-        )
-        return default
-    out = default.copy()
-    out.data[...] = given.data
-    return out
-
-
-def _read_checkpoint(f, frame: int):
-    """``(meta, arrays)`` of the checkpoint stored with `frame`, or None."""
-    key = f"checkpoints/{frame:06d}"
-    if key not in f:
-        return None
-    meta, arrays = _read_blob(f[key][()])
-    if meta.get("version") != 1 or meta.get("frame") != frame:
-        return None
-    return meta, arrays
-
-
 def _rebuild_trackers(meta, eq, stored_series: dict, path) -> tuple[dict, list, bool]:
     """The ``_restore`` argument of :func:`simulate` from a checkpoint; also the list of
     restored user trackers and whether every tracker came back with its state."""
@@ -1211,8 +832,8 @@ def _rebuild_trackers(meta, eq, stored_series: dict, path) -> tuple[dict, list, 
         interrupt = None
         if entry.get("interrupt") is not None:
             try:
-                interrupt = _ResumedInterrupts(
-                    _decode(entry["interrupt"]), entry.get("t_next"), t_restart if handled else None
+                interrupt = ResumedInterrupts(
+                    decode(entry["interrupt"]), entry.get("t_next"), t_restart if handled else None
                 )
             except Exception:  # noqa: BLE001
                 interrupt = None
@@ -1226,10 +847,10 @@ def _rebuild_trackers(meta, eq, stored_series: dict, path) -> tuple[dict, list, 
             n = int(state.get("series_len", 0))
             series = {k: np.asarray(v)[:n] for k, v in (stored_series.get(name) or {}).items()}
             try:
-                cls = _import_ref(entry["class"])
+                cls = import_ref(entry["class"])
                 tracker = cls.__new__(cls)
                 tracker.__dict__.update(
-                    {k: _decode(x, eq, series) for k, x in state["vars"].items()}
+                    {k: decode(x, eq, series) for k, x in state["vars"].items()}
                 )
                 tracker.interrupt = interrupt if interrupt is not None else ConstantInterrupts(1.0)
                 restore["series"][name] = _SeriesState(n, len(getattr(tracker, "times", []) or []))
@@ -1255,38 +876,6 @@ def _rebuild_trackers(meta, eq, stored_series: dict, path) -> tuple[dict, list, 
         else:  # the live plot of the first run, ...: keep its interrupt times
             restore["tail"].append(tracker)
     return restore, user, complete
-
-
-def _prepare_append(path, n: int, t_last: float, meta) -> None:
-    """Drop what lies beyond frame `n` − 1 at `t_last` (frames, checkpoints and tracker
-    rows of a run killed between two writes, or cut by :func:`check_resume`) before
-    appending: a rebuilt tracker's series are cut to their length at the checkpoint,
-    the others to their rows at times ≤ `t_last`."""
-    import h5py
-
-    lengths = {}
-    for entry in (meta or {}).get("trackers", []):
-        if entry.get("state") is not None:
-            lengths[entry.get("name")] = int(entry["state"].get("series_len", 0))
-    with _retry_locked(lambda: h5py.File(path, "a")) as f:
-        for key in ("data", "times"):
-            if f[key].shape[0] > n:
-                f[key].resize((n, *f[key].shape[1:]))
-        f.attrs["data_length"] = json.dumps(n)
-        if "checkpoints" in f:
-            for key in list(f["checkpoints"]):
-                if not key.isdigit() or int(key) >= n:
-                    del f["checkpoints"][key]
-        for name, grp in f["trackers"].items() if "trackers" in f else ():
-            if name in lengths:
-                m = lengths[name]
-            elif "times" in grp:
-                m = int(np.count_nonzero(np.asarray(grp["times"]) <= t_last + 1e-12))
-            else:
-                continue
-            for ds in grp.values():
-                if ds.shape[0] > m and ds.maxshape[0] is None:
-                    ds.resize((m, *ds.shape[1:]))
 
 
 def resume(path, t_end: float | None = None, *, quiet: bool = True, backend: str | None = None):
@@ -1321,7 +910,7 @@ def resume(path, t_end: float | None = None, *, quiet: bool = True, backend: str
     finally:
         store.close()
     with _h5_read(path) as f:
-        ck = _read_checkpoint(f, n - 1)
+        ck = read_checkpoint(f, n - 1)
         stored_series = (
             {name: {k: np.asarray(v) for k, v in g.items()} for name, g in f["trackers"].items()}
             if "trackers" in f
@@ -1330,7 +919,7 @@ def resume(path, t_end: float | None = None, *, quiet: bool = True, backend: str
         array_kw = {}
         if "solver_arrays" in f:
             grp = f["solver_arrays"]
-            array_kw = _join_arrays(
+            array_kw = join_arrays(
                 json.loads(grp.attrs["kwargs"]), {k: np.asarray(grp[k][()]) for k in grp}
             )
     solver = dict(attrs.get("solver") or {})
@@ -1339,11 +928,7 @@ def resume(path, t_end: float | None = None, *, quiet: bool = True, backend: str
         t_end = float(t_range[1])
     tol = 1e-9 * max(1.0, abs(t_end))
     kw = solver.get("kwargs") or {}
-    if (
-        solver.get("dt")
-        and not kw.get("adaptive")
-        and solver.get("name") not in ("scipy", "scipy-continuous")
-    ):
+    if solver.get("dt") and not kw.get("adaptive") and solver.get("name") not in SCIPY_SOLVERS:
         tol = max(tol, 0.5 * float(solver["dt"]))  # fixed steps end within half a step
     if t_end < t_last - tol:
         raise ParameterError(
@@ -1385,7 +970,7 @@ def resume(path, t_end: float | None = None, *, quiet: bool = True, backend: str
         restore, user, complete = _rebuild_trackers(meta, eq, stored_series, path)
         if not complete:
             notes.append("a tracker could not be rebuilt (its interrupt times are kept)")
-        sol = _join_arrays(meta.get("solver") or {}, arrays)
+        sol = join_arrays(meta.get("solver") or {}, arrays)
         kind = sol.get("kind")
         if kind == "adaptive-dt":
             dt = float(sol["dt"])
@@ -1407,7 +992,7 @@ def resume(path, t_end: float | None = None, *, quiet: bool = True, backend: str
         "solver": solver,
         "params": params,
     }
-    _prepare_append(path, n, t_last, ck[0] if ck else None)
+    prepare_append(path, n, t_last, ck[0] if ck else None)
     storage = SafeFileStorage(path, write_mode="append", info=info)
     final, sinfo = simulate(
         eq,

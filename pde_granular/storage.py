@@ -6,7 +6,7 @@
 * Readers: :func:`read_attributes`, :func:`read_trackers`, :func:`open_trajectory`,
   :func:`verify_trajectory` (reads the whole file back and fails with
   :class:`~pde_granular.errors.CorruptedFileError` on a damaged one).
-* :func:`tracker_series` — the stored time series of a tracker.
+* :func:`tracker_series` — the time series a tracker records (its ``series()``).
 
 Simulation, the blow-up guard and resume are in :mod:`pde_granular.runner`.
 """
@@ -352,52 +352,59 @@ class SafeFileStorage(FileStorage):
         finally:
             self.close()
 
-    def write_trackers(self, trackers) -> None:
-        """Store the whole time series of trackers that have a ``times`` list (named by
-        class, ``_2``, ``_3``, … for repeats), replacing stored series of the same name."""
-        series = {}
-        for tr in trackers:
-            data = tracker_series(tr)
-            if data:
-                name = type(tr).__name__
-                k, base = 1, name
-                while name in series:
-                    k += 1
-                    name = f"{base}_{k}"
-                series[name] = data
-        if not series:
-            return
-        self._open("appending")
-        try:
-            grp = self._file.require_group("trackers")
-            for name, data in series.items():
-                g = grp.require_group(name)
-                for key, values in data.items():
-                    _write_rows(g, key, 0, values)
-        finally:
-            self.close()
-
 
 def tracker_series(tracker) -> dict:
-    """``{"times": ..., name: values}`` for the numeric list attributes of a tracker that
-    have the same length as its ``times`` (FrontTracker: ``positions``) and hold scalars
-    or short vectors per time (not whole fields), else ``{}``."""
-    times = getattr(tracker, "times", None)
-    if not isinstance(times, (list, np.ndarray)) or len(times) == 0:
+    """The time series a tracker records, as stored in ``trackers/<Name>``.
+
+    A tracker says what it records through its ``series()`` method (the tracker protocol
+    of :mod:`pde_granular.trackers`): ``{"times": ..., name: values, ...}`` with 1D
+    arrays, or 2D arrays of at most 16 columns, as long as ``times``; ``{}`` when it
+    records no time series. py-pde's :class:`~pde.trackers.DataTracker` gives its
+    ``times`` and ``data`` when the data are numbers or short vectors per time. Any other
+    tracker records nothing here. Entries that break the protocol (not numeric, not as
+    long as ``times``, whole fields per time) raise ``GranularError``: the stored file
+    holds what the tracker says, or the run says why not.
+    """
+    series = getattr(tracker, "series", None)
+    if callable(series):
+        data = series()
+        strict = True
+    elif _is_data_tracker(tracker):
+        data = {"times": tracker.times, "data": tracker.data}
+        strict = False  # py-pde's data may be anything: stored only when it fits
+    else:
         return {}
-    out = {"times": np.asarray(times, float)}
-    for key, value in vars(tracker).items():
-        if key == "times" or key.startswith("_") or not isinstance(value, (list, np.ndarray)):
-            continue
-        if len(value) != len(times):
+    if not data or len(data.get("times", ())) == 0:
+        return {}
+    times = np.asarray(data["times"], float)
+    out = {"times": times}
+    for key, values in data.items():
+        if key == "times":
             continue
         try:
-            arr = np.asarray(value, float)
+            arr = np.asarray(values, float)
         except (TypeError, ValueError):
-            continue
-        if arr.ndim == 1 or (arr.ndim == 2 and arr.shape[1] <= 16):  # no stored fields
+            arr = None
+        ok = (
+            arr is not None
+            and arr.ndim in (1, 2)
+            and len(arr) == len(times)
+            and (arr.ndim == 1 or (arr.ndim == 2 and arr.shape[1] <= 16))
+        )
+        if ok:
             out[key] = arr
+        elif strict:
+            raise GranularError(
+                f"{type(tracker).__name__}.series()[{key!r}] is not a numeric 1D array, or "
+                f"2D with at most 16 columns, of length len(times) = {len(times)}"
+            )
     return out
+
+
+def _is_data_tracker(tracker) -> bool:
+    from pde.trackers import DataTracker
+
+    return isinstance(tracker, DataTracker)
 
 
 def _stored_times(store) -> list:

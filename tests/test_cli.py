@@ -20,7 +20,7 @@ from infra_models import ToyReactionPDE, make_grid, sigkill_when  # noqa: E402
 
 from pde_granular.cli import main  # noqa: E402
 from pde_granular.runner import open_trajectory, run_info, simulate  # noqa: E402
-from trackers import FrontTracker  # noqa: E402
+from pde_granular.trackers import FrontTracker  # noqa: E402
 
 
 def _stored_run(path, t_end=1.0, trackers=()):
@@ -211,7 +211,7 @@ def test_live_frames_headless_and_movie_message(tmp_path, capsys):
         == 0
     )
     err = capsys.readouterr().err
-    from trackers.live_plot import ffmpeg_executable
+    from pde_granular.trackers.live_plot import ffmpeg_executable
 
     if ffmpeg_executable():
         assert movie.stat().st_size > 0
@@ -366,7 +366,7 @@ def test_front_scene_killed_then_resumed_from_the_command_line(tmp_path):
 def test_movie_calls_ffmpeg_with_the_frames(tmp_path, monkeypatch):
     """frames_to_movie hands the PNG frames to an ffmpeg on PATH (a stand-in script here,
     since ffmpeg is not installed: it records its arguments and writes the output file)."""
-    from trackers.live_plot import frames_to_movie
+    from pde_granular.trackers.live_plot import frames_to_movie
 
     fake = tmp_path / "bin" / "ffmpeg"
     fake.parent.mkdir()
@@ -531,4 +531,32 @@ def test_list_scene_prints_every_parameter_with_its_range():
     for key in sc.defaults:
         assert f"  {key} " in text
     assert sc.limits["dz"].describe() in text
+    lines = text.splitlines()
+    dt_line = next(i for i, line in enumerate(lines) if line.startswith("  dt "))
+    assert "fixed time step" in lines[dt_line + 1]  # one line of meaning below it
     assert main(["list", "no-such-scene"]) == 2
+
+
+def test_parameter_meanings_come_from_the_scene_first():
+    import types
+
+    from pde_granular.cli import parameter_meanings
+
+    def func(p, ctx):
+        """A scene.
+
+        Parameters:
+            h: depth of the layer in grains
+            dt (float): the scene's own step
+        """
+
+    sc = types.SimpleNamespace(
+        func=func, defaults={"h": 1.0, "dt": 0.1, "L": 2.0, "odd": 0}, parameter_help={}
+    )
+    m = parameter_meanings(sc)
+    assert m["h"] == "depth of the layer in grains"
+    assert m["dt"] == "the scene's own step"  # the scene's text before the shared one
+    assert m["L"].startswith("length")  # shared run parameter
+    assert m["odd"] is None  # nothing written: nothing invented
+    sc.parameter_help = {"odd": "an odd one"}
+    assert parameter_meanings(sc)["odd"] == "an odd one"

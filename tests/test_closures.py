@@ -200,3 +200,32 @@ def test_G_table_regenerates():
 
     row = build_G_definition_table(n_segments=1)[0]
     assert np.max(np.abs(row - G_DEFINITION_TABLE[0])) < 1e-12
+
+
+def test_flux_coefficient_and_couette_laws():
+    """μβ/3, δ = S² − S0² and Ṡ = Γ(W − S·∫u), scalars and arrays, and inside njit."""
+    from pde_granular.closures import couette_delta, couette_stress_rate, flux_coefficient
+
+    assert flux_coefficient(0.6, 0.25) == pytest.approx(0.05, rel=1e-15)
+    assert couette_delta(0.8, 0.1) == pytest.approx(0.63, rel=1e-15)
+    S = np.array([0.5, 1.0])
+    np.testing.assert_allclose(couette_stress_rate(S, 2.0, 5.0, 0.01), [0.04, 0.03], rtol=1e-14)
+
+    @numba.njit
+    def inside(S, deficit):
+        return couette_stress_rate(S, deficit, 5.0, 0.01) + flux_coefficient(3.0, 1.0)
+
+    assert inside(1.0, 3.0) == pytest.approx(0.02 + 1.0, rel=1e-14)
+
+
+def test_closures_import_compiles_nothing():
+    """The ufuncs are lazy: importing the module compiles (or loads) no machine code."""
+    import subprocess
+    import sys
+
+    code = (
+        "import pde_granular.closures as c\n"
+        "print(sum(len(f.types) for f in (c.op_reaction, c.source_F, c.convection_G_definition)))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "0"

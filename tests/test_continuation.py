@@ -21,6 +21,7 @@ from pde_granular.continuation.adapters import (
     brusselator_problem,
     chute_problem,
     couette_problem,
+    model_initial_state,
 )
 from pde_granular.continuation.bifurcations import hopf_in_parameter
 from pde_granular.continuation.jacobian import color_columns, fd_jacobian
@@ -203,7 +204,7 @@ def test_couette_hopf_against_time_stepping():
     oscillation grows 0.03 below W_H and decays 0.03 above it, at the frequency of the
     Hopf pair (to 2 %)."""
     from pde_granular.pdes.couette import BDF_ATOL, CouettePDE
-    from trackers.stick_slip import StickSlipTracker
+    from pde_granular.trackers.stick_slip import StickSlipTracker
 
     pb, grid, start = couette_problem(0.1, 0.01, L=40.0, dz=0.5)
     hp = hopf_in_parameter(pb, start(2.9), 2.8, 3.0)
@@ -211,7 +212,7 @@ def test_couette_hopf_against_time_stepping():
     for W in (hp.param - 0.03, hp.param + 0.03):
         eq = CouettePDE(W=W, S0=0.1, Gamma=0.01)
         res = newton(pb, start(W), W)
-        st = eq.make_initial_state(grid, kind="stationary")
+        st = model_initial_state(eq, grid, kind="stationary")
         st.data[:] = eq.expand(res.u, st.data.shape)
         eq.set_scalars(st, S=res.u[-1] * 1.002)
         tr = StickSlipTracker.for_model(eq, interrupts=0.5)
@@ -446,3 +447,80 @@ def test_plot_command_draws_a_branch_file(tmp_path):
     path = br.save(tmp_path / "toy_branch.h5")
     assert main(["plot", str(path), "--out", str(tmp_path / "b.png")]) == 0
     assert (tmp_path / "b.png").stat().st_size > 5000
+
+
+def test_drum_hopf_at_low_wall_friction_is_the_first_loss_of_stability():
+    """zeta0 = 0.1 (where Newton from the theory profile finds another, unstable steady
+    state): drum_hopf's Omega_c on dx = 2 (detected on dx = 4) is where the steady flow, followed by natural
+    continuation from a stable Omega in small steps, first gets an unstable eigenvalue
+    in its dense spectrum (an independent computation: no arclength, no ARPACK)."""
+    from pde_granular.continuation.adapters import drum_problem
+    from pde_granular.continuation.boundaries import drum_hopf
+
+    hp = drum_hopf(100.0, zeta0=0.1, dx=2.0, dx_detect=4.0, omega_start=0.05, omega_min=0.015)
+    pb, _, start = drum_problem(s0=100.0, zeta0=0.1, dx=2.0)
+    u = None
+    for om in np.linspace(0.03, hp.param * (1 + 1e-4), 6):
+        r = newton(pb, start(om) if u is None else u, om, tol=1e-10)
+        assert r.converged
+        u = r.u
+    lam_hi = np.linalg.eigvals(pb.J(u, hp.param * (1 + 1e-4)).toarray())
+    r = newton(pb, u, hp.param * (1 - 1e-4), tol=1e-10)
+    lam_lo = np.linalg.eigvals(pb.J(r.u, hp.param * (1 - 1e-4)).toarray())
+    assert lam_hi.real.max() < 0 < lam_lo.real.max()
+    top = lam_lo[np.argmax(lam_lo.real)]
+    assert abs(abs(top.imag) - hp.frequency) < 1e-4
+    assert 0.022 < hp.param < 0.025  # the theory-profile start gave 0.0248 (dx=0.5), 0.0274 (0.25)
+
+
+def test_orbit_fold_at_fixed_periods_of_a_twisted_normal_form():
+    """r' = r(μ + r² − r⁴), θ' = ω + c r²: the period 2π/(ω + c r²) varies along the orbit
+    branch, μ(T) = (q − ½)² − ¼ with q = (2π/T − ω)/c, so the fold found from three
+    orbits at fixed periods (Newton–Krylov, no monodromy) is μ = −1/4 at T = 2π/(ω + c/2)."""
+    from pde_granular.continuation.periodic import Shooting, orbit_fold_by_period
+
+    omega, c = 2.0, 1.0
+
+    def F(y, mu):
+        x, v = y
+        r2 = x * x + v * v
+        g, w = mu + r2 - r2 * r2, omega + c * r2
+        return np.array([g * x - w * v, g * v + w * x])
+
+    pb = SteadyProblem(F, 2, param_name="mu", param_scale=0.1)
+    sh = Shooting(pb, method="DOP853", rtol=1e-11, atol=1e-12, n_samples=4)
+    T_fold = 2 * math.pi / (omega + c / 2)
+    r = math.sqrt(0.52)  # a guess beside the fold orbit
+    fold = orbit_fold_by_period(
+        pb, np.array([r, 0.0]), T_fold + 0.01, -0.2499, dT=0.02, shooting=sh, tol=1e-10
+    )
+    assert abs(fold.param + 0.25) < 1e-8 <= fold.tolerance < 1e-5  # measured 6e-11
+    assert abs(2 * math.pi / fold.frequency - T_fold) < 1e-5
+
+
+def test_couette_boundaries_hopf_paths_agree():
+    """couette_boundaries' W_H (continuation of the sliding branch from W = 5) and the
+    Newton/Brent path from a guess locate the same discrete Hopf point."""
+    from pde_granular.continuation.boundaries import couette_boundaries, couette_hopf
+
+    b = couette_boundaries(0.1, 0.01, dz=1.0, orbits=False)
+    h = couette_hopf(0.1, 0.01, dz=1.0, W_guess=2.9)
+    assert abs(b["hopf_W"] - h.param) < 1e-8 + b["hopf_W_tolerance"] + h.tolerance
+    assert abs(b["hopf_frequency"] - h.frequency) < 1e-7
+    with pytest.raises(ParameterError):
+        couette_boundaries(dz=3.0)
+
+
+@pytest.mark.slow
+def test_front_folds_in_delta0_and_in_h0_are_one_existence_curve():
+    """The two folds of the uphill-front branch (in δ0 at fixed h0, in h0 at fixed δ0)
+    are two BVP continuations with different unknowns; at the δ0 fold found for h0 = 5.5
+    the h0 fold is h0 = 5.5 again (measured 6e-9) with the same speed V0 (1e-7). ~5 min."""
+    from pde_granular.continuation.fronts import front_branch
+
+    fd = front_branch(0.05, 0.25, h0=5.5).first("fold")
+    fh = front_branch(0.05, 0.25, delta0=fd.param).first("fold")
+    assert abs(fh.param - 5.5) < 1e-6 + fh.tolerance
+    assert abs(fh.observables["V"] - fd.observables["V"]) < (
+        fh.observables["V0_error"] + fd.observables["V0_error"]
+    )

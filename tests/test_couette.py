@@ -21,7 +21,7 @@ from pde_granular.theory.couette import (
     couette_stationary_velocity,
     couette_stationary_W,
 )
-from trackers.stick_slip import StickSlipTracker, level_crossings, local_extrema
+from pde_granular.trackers.stick_slip import StickSlipTracker, level_crossings, local_extrema
 
 S0 = 0.1
 
@@ -102,13 +102,13 @@ def test_stationary_state_in_eps_form_at_large_W(W):
 
 # ---------------------------------------------------------------------- model
 def _grid(L=40.0, dz=0.25):
-    return CouettePDE.make_grid(L, dz)
+    return CouettePDE().make_grid(L=L, dz=dz)
 
 
 def test_rhs_consistency_and_reduced_forms():
     eq = CouettePDE(W=5, S0=S0, Gamma=0.01, eta=1e-6)
     g = _grid()
-    st = eq.make_initial_state(g, kind="stationary", S=0.75)
+    st = eq.initial_state(g, kind="stationary", S=0.75)
     rhs = eq.make_pde_rhs(st, backend="numba")
     eq.check_rhs_consistency(rhs, st, tol=1e-10)
     full = rhs(st.data, 0.0)
@@ -134,7 +134,7 @@ def test_steady_state_is_eq_dip():
     """
     eq = CouettePDE(W=5, S0=S0, Gamma=0.01)
     g = _grid()
-    st = eq.make_initial_state(g, kind="stationary", S=0.75)
+    st = eq.initial_state(g, kind="stationary", S=0.75)
     res = eq.solve(
         st,
         t_range=1500,
@@ -156,7 +156,7 @@ def test_steady_state_is_eq_dip():
 def _solve_all(solvers):
     eq = CouettePDE(W=2, S0=S0, Gamma=0.01)
     g = _grid(30.0, 0.5)
-    st = eq.make_initial_state(g, S=0.9)
+    st = eq.initial_state(g, S=0.9)
     table = {
         "runge-kutta": dict(dt=0.02),
         "runge-kutta-adaptive": dict(adaptive=True, dt=0.01, tolerance=1e-8),
@@ -212,7 +212,7 @@ def test_store_and_resume_gives_same_answer(tmp_path, solver):
 
     eq = CouettePDE(W=2, S0=S0, Gamma=0.05)
     g = _grid(30.0, 0.5)
-    st = eq.make_initial_state(g, S=1.0, seed=1e-2)
+    st = eq.initial_state(g, S=1.0, seed=1e-2)
     kw = (
         dict(dt=0.05, solver="runge-kutta")
         if solver == "runge-kutta"
@@ -490,7 +490,7 @@ def test_sliding_state_converges_at_second_order():
     S_ex = couette_stationary_stress(5.0, S0)
     errs, lams = [], []
     for dz in (1.0, 0.5, 0.25):
-        g = eq.make_grid(60.0, dz)
+        g = eq.make_grid(L=60.0, dz=dz)
         u, S, ok = eq.sliding_state(g)
         assert ok
         errs.append(S - S_ex)
@@ -556,8 +556,8 @@ def test_hopf_point_against_independent_linear_stability_and_runs():
     growth = {}
     for W in (W_H - 0.1, W_H + 0.1):
         eq = CouettePDE(W=W, S0=S0, Gamma=0.01)
-        g = eq.make_grid(40.0, 0.5)
-        st = eq.make_initial_state(g, kind="stationary")
+        g = eq.make_grid(L=40.0, dz=0.5)
+        st = eq.initial_state(g, kind="stationary")
         eq.set_scalars(st, S=eq.get_scalars(st)["S"] * 1.002)
         tr = StickSlipTracker.for_model(eq, interrupts=0.5)
         eq.solve(
@@ -633,9 +633,9 @@ def _code_slip_times(cls, Gamma, T, L=30.0, dz=0.5, **solver):
     from pde_granular.runner import simulate
 
     eq = cls(W=2.0, S0=S0, Gamma=Gamma)
-    g = eq.make_grid(L, dz)
+    g = eq.make_grid(L=L, dz=dz)
     tr = StickSlipTracker.for_model(eq, interrupts=0.5, transient=0.0)
-    _, info = simulate(eq, eq.make_initial_state(g, S=1.0), t_end=T, trackers=[tr], **solver)
+    _, info = simulate(eq, eq.initial_state(g, S=1.0), t_end=T, trackers=[tr], **solver)
     return level_crossings(tr.times, tr.V0, 2.0), info
 
 
@@ -766,7 +766,7 @@ def test_log_form_is_the_same_discrete_model():
     eqw = CouetteLogPDE(W=2.0, S0=S0, Gamma=1e-3, eta=1e-14)
     equ = CouettePDE(W=2.0, S0=S0, Gamma=1e-3, eta=1e-14)
     g = _grid(30.0, 0.5)
-    sw, su = eqw.make_initial_state(g, S=1.1), equ.make_initial_state(g, S=1.1)
+    sw, su = eqw.initial_state(g, S=1.1), equ.initial_state(g, S=1.1)
     np.testing.assert_allclose(np.exp(sw[0].data), su[0].data, rtol=1e-14)
     rw = eqw.evolution_rate(sw).data[0]
     ru = equ.evolution_rate(su).data[0]
@@ -778,3 +778,83 @@ def test_log_form_is_the_same_discrete_model():
     h = 1e-6
     Jfd = np.column_stack([(f(0, y + h * e) - f(0, y - h * e)) / (2 * h) for e in np.eye(y.size)])
     assert (np.abs(J - Jfd) / (1 + np.abs(J))).max() < 1e-6
+
+
+@pytest.mark.parametrize(
+    "bc",
+    [
+        None,
+        {"x-": {"value": 0.05}, "x+": {"derivative": 0.0}},
+        {"x-": {"derivative": 0.0}, "x+": {"value": 0.0}},
+    ],
+)
+def test_bc_is_what_both_right_hand_sides_apply(bc):
+    """eq.bc (py-pde vocabulary, default ρ = 1 at the bottom, ρ_z = 0 at the plate) is used
+    by the NumPy rate (py-pde laplace) and the cached kernels alike; the exact sparse
+    Jacobian follows it (against central differences)."""
+    from pde_granular.pdes.couette import DEFAULT_BC
+
+    eq = CouettePDE(W=5.0, bc=bc)
+    assert eq.bc == (DEFAULT_BC if bc is None else bc)
+    g = eq.make_grid(L=20.0, dz=0.5)
+    st = eq.initial_state(g, kind="stationary")
+    ref = eq.evolution_rate(st).data
+    y = eq.compress(st.data)
+    f = eq.make_reduced_rhs(st)
+    np.testing.assert_allclose(f(0.0, y)[:-1], ref[0], rtol=0, atol=1e-12)
+    assert f(0.0, y)[-1] == pytest.approx(ref[1, 0], abs=1e-14)
+    eq.check_rhs_consistency(eq.make_pde_rhs(st, backend="numba"), st, tol=1e-10)
+    J = eq.make_reduced_jacobian(st)(0.0, y).toarray()
+    h = 1e-6
+    for k in (0, 1, g.shape[0] - 1, g.shape[0]):
+        e = np.zeros_like(y)
+        e[k] = h
+        fd = (f(0.0, y + e) - f(0.0, y - e)) / (2 * h)
+        np.testing.assert_allclose(J[:, k], fd, rtol=1e-6, atol=1e-7)
+
+
+def test_log_form_refuses_other_bcs_and_periodic():
+    from pde_granular.pdes.couette import CouetteLogPDE
+
+    g = CouettePDE().make_grid(L=20.0, dz=0.5)
+    eq = CouetteLogPDE(W=5.0, bc={"x-": {"value": 0.1}, "x+": {"derivative": 0.0}})
+    with pytest.raises(ParameterError, match="log form"):
+        eq.make_reduced_rhs(eq.initial_state(g, kind="stationary"))
+
+
+def test_stick_slip_tracker_series():
+    from pde_granular.runner import simulate
+
+    eq = CouettePDE(W=2.0)
+    g = eq.make_grid(L=20.0, dz=0.5)
+    tr = StickSlipTracker.for_model(eq, interrupts=0.5)
+    simulate(
+        eq,
+        eq.initial_state(g, S=1.0),
+        t_end=5.0,
+        trackers=[tr],
+        solver="scipy-continuous",
+        method="BDF",
+        rtol=1e-6,
+        atol=BDF_ATOL,
+    )
+    s = tr.series()
+    assert set(s) == {"times", "V0", "S"}
+    assert s["times"].shape == s["V0"].shape == s["S"].shape and s["times"].size >= 10
+    np.testing.assert_array_equal(s["S"], tr.S)
+
+
+def test_work_precision_couette_rows():
+    """Each row an actual run, its error against the exact S(W): the second-order grid
+    error of the scheme (≈ 1.7e-5·dz² at W=5), the same for BDF and Newton."""
+    from pde_granular.scenes import run_scene
+
+    res = run_scene(
+        "work-precision-couette",
+        dict(dzs=[0.5], t_end=60.0, solvers=["scipy-continuous-BDF", "newton"]),
+    )
+    rows = res["work_precision"]
+    assert [r["solver"] for r in rows] == ["scipy-continuous-BDF", "newton"]
+    for r in rows:
+        assert set(r) >= {"scheme", "solver", "resolution", "wall_s", "error", "reference"}
+        assert 0.5 * 1.7e-5 * 0.25 < r["error"] < 2.0 * 1.7e-5 * 0.25

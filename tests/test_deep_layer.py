@@ -13,7 +13,7 @@ from pde_granular.pdes.deep_layer import positivity_dt
 
 def _state(eq, n=64, L=64.0, seed=1):
     rng = np.random.default_rng(seed)
-    grid = eq.make_grid(L, L / n)
+    grid = eq.make_grid(L=L, dx=L / n)
     x = grid.axes_coords[0]
     z0 = 4 * np.exp(-(((x - L / 2) / 6) ** 2)) + rng.uniform(0, 1e-3, x.size)
     z0[::7] = 0.0  # exact zeros (F/z0 limit)
@@ -46,7 +46,7 @@ def test_quiescent_decay_keeps_relative_accuracy_at_1e20():
     # is exact for this: measured relative error ~1e-15 (plain Euler at dt = 0.1 would be
     # off by 25 %).
     eq = DeepLayerPDE(bc="periodic")
-    grid = eq.make_grid(32.0, 1.0)
+    grid = eq.make_grid(L=32.0, dx=1.0)
     st = FieldCollection([ScalarField(grid, 1e-20), ScalarField(grid, 0.5)])
     final = eq.solve(
         st, t_range=20.0, dt=0.1, solver="deep-layer-euler", backend="numba", tracker=None
@@ -61,7 +61,7 @@ def test_quiescent_mode_decay_converges_first_order():
     # (δ − 1 − k_d²) with the discrete k_d² = (2 − 2 cos k dx)/dx². Error ∝ dt (the
     # mean mode is exact, see above).
     eq = DeepLayerPDE(bc="periodic")
-    grid = eq.make_grid(32.0, 1.0)
+    grid = eq.make_grid(L=32.0, dx=1.0)
     x = grid.axes_coords[0]
     k = 2 * math.pi / 32.0
     z0 = 1e-20 * (1 + 0.5 * np.cos(k * x))
@@ -85,7 +85,7 @@ def test_positivity_without_clipping_in_a_hard_case():
     # steep z0 step next to z0 = 0 and δ = −1 (strong decay, F/z0 ≈ −2): the sub-steps
     # keep every update weight non-negative, so nothing is ever clipped
     eq = DeepLayerPDE()
-    grid = eq.make_grid(40.0, 0.25)
+    grid = eq.make_grid(L=40.0, dx=0.25)
     x = grid.axes_coords[0]
     z0 = np.where(np.abs(x - 20) < 3, 8.0, 0.0)
     st = FieldCollection([ScalarField(grid, z0), ScalarField(grid, -1.0)])
@@ -104,15 +104,16 @@ def test_positivity_without_clipping_in_a_hard_case():
 
 
 def test_plain_euler_too_large_dt_rejected_and_bound_formula():
-    eq = DeepLayerPDE()
-    bound = eq.max_dt(0.5, 8.0)
+    eq = DeepLayerPDE(z0_bound=8.0)
+    grid = eq.make_grid(L=40.0, dx=0.5)
+    bound = eq.stable_dt(grid)
     assert bound == pytest.approx(positivity_dt(0.5, 0.2, 3.15, 8.0, dirichlet=False))
     # the δ bound dx²/(2 c f'(z0_max)) is the binding one here
     c = 0.2 * 3.15 / 3
     assert bound == pytest.approx(0.25 / (2 * c * (3 * 64 + 2 * math.pi**2)))
-    eq.check_dt(0.9 * bound, 0.5, 8.0)
+    eq.check_dt(0.9 * bound, grid)
     with pytest.raises(ParameterError, match="dt"):
-        eq.check_dt(1.1 * bound, 0.5, 8.0)
+        eq.check_dt(1.1 * bound, grid)
 
 
 def test_source_matches_closure_in_uniform_state():
@@ -133,7 +134,10 @@ def test_source_matches_closure_in_uniform_state():
         (dict(beta=0.0), "beta"),
         (dict(beta=float("nan")), "beta"),
         (dict(convection="tanh"), "convection"),
-        (dict(bc="dirichlet"), "bc"),
+        (dict(bc="robin"), "bc"),
+        (dict(bc={"curvature": 1.0}), "bc"),
+        (dict(splitting="euler"), "splitting"),
+        (dict(z0_bound=0.0), "z0_bound"),
     ],
 )
 def test_bad_parameters(kwargs, name):

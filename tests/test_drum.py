@@ -8,7 +8,7 @@ import pytest
 
 from pde_granular import ParameterError, RotatingDrumPDE
 from pde_granular.closures import flux_f
-from pde_granular.pdes.rotating_drum import counter_normal
+from pde_granular.numerics.noise import counter_normal
 from pde_granular.runner import simulate
 from pde_granular.scenes.deep_layer import drum_state, wall_corrected_flux
 from pde_granular.theory.drum import (
@@ -18,7 +18,7 @@ from pde_granular.theory.drum import (
     steady_drum_flux,
     steady_drum_profile,
 )
-from trackers import DrumHysteresisTracker
+from pde_granular.trackers import DrumHysteresisTracker
 
 
 def _random_state(eq, dx=1.0, seed=3):
@@ -157,7 +157,7 @@ def test_wall_corrected_flux_identity_on_the_bvp():
     om, s0 = 0.1, 50.0
     bvp = steady_drum_bvp(om, s0)
     eq = RotatingDrumPDE(omega=om, s0=s0)
-    s = eq.make_grid(0.25).axes_coords[0]
+    s = eq.make_grid(dx=0.25).axes_coords[0]
     J = 0.2 * 3.15 / 3 * flux_f(bvp.z0_at(s))
     Jw = wall_corrected_flux(s, bvp.delta_at(s), eq.regularization_rate(s), om, s0)
     scale = 0.5 * om * s0**2
@@ -268,7 +268,7 @@ def test_small_z0_uses_the_series_of_F():
     assert abs(source_F_closed_form(1e-25, 0.9) / 1e-25 + 0.1) > 0.05
     # a uniform quiescent drum interior: z0 ≡ 1e-30 between the walls decays at δ − 1 − k²
     eq = RotatingDrumPDE(omega=1e-9, s0=30.0, regularization="none")
-    st = eq.initial_state(eq.make_grid(1.0), delta=0.5, z0=1e-30)
+    st = eq.initial_state(eq.make_grid(dx=1.0), delta=0.5, z0=1e-30)
     f = eq.solve(st, t_range=10.0, dt=0.1, solver="deep-layer-euler", backend="numba", tracker=None)
     assert np.all(f[0].data > 0) and np.all(np.isfinite(f[0].data))
     k2 = (np.pi / 60.0) ** 2  # the cos(πs/2s0) mode (discrete: 2(1−cos(π/60))/1)
@@ -436,19 +436,28 @@ def test_example_script_tiny(tmp_path):
     assert (tmp_path / "drum.png").exists()
 
 
-@pytest.mark.slow
-def test_work_precision_script_tiny(tmp_path):
-    import runpy
+def test_work_precision_scene_rows_and_orders(tmp_path):
+    from pde_granular.scenes import RunContext, run_scene
 
-    mod = runpy.run_path("scripts/studies/work_precision_drum.py")
-    drum_rows, deep_rows = mod["main"](["--tiny", "--out", str(tmp_path)])
-    # against the SciPy BVP: the error of z0(0) falls from dx = 1 to 0.5 at an order
-    # between 1 and 2, halving the sub-step safety changes nothing that matters
-    (dx1, _, _, e1, m1, _, _), (dx2, _, _, e2, m2, _, order), (_, sf, _, e3, _, _, _) = drum_rows
-    assert (dx1, dx2, sf) == (1.0, 0.5, 0.45)
-    assert 1.0 < order < 2.0 and m2 < m1
-    assert abs(e3 - e2) < 0.05 * e2
-    assert len(deep_rows) == 1 and (tmp_path / "work_precision_drum.png").exists()
+    res = run_scene(
+        "work-precision-drum",
+        {"dxs": [1.0], "safeties": [0.9, 0.45], "t_end": 800.0, "scipy": False},
+        RunContext(outdir=tmp_path, quiet=True),
+    )
+    rows = res["work_precision"]
+    assert len(rows) == 4
+    for r in rows:
+        assert {"scheme", "solver", "resolution", "wall_s", "error", "reference"} <= set(r)
+        assert r["wall_s"] > 0 and "steady_drum_bvp" in r["reference"]
+    lie = [r["error_time"] for r in rows if r["scheme"] == "lie"]
+    strang = [r["error_time"] for r in rows if r["scheme"] == "strang"]
+    # the time-stepping part: first order in the sub-step for Lie, second for Strang
+    assert 1.7 < lie[0] / lie[1] < 2.3
+    assert 3.2 < strang[0] / strang[1] < 4.8
+    # against the independent BVP the grid error (first-order upwind, ~4e-3 at dx = 1)
+    # dominates both
+    assert all(3e-3 < r["error"] < 6e-3 for r in rows)
+    assert (tmp_path / "work_precision_drum.png").exists()
 
 
 @pytest.mark.slow
@@ -605,3 +614,162 @@ def test_printed_regularization_stops_the_flow():
     s = final.grid.axes_coords[0]
     bulk = np.abs(s) < 10
     assert np.allclose(final[1].data[bulk], 0.1, rtol=1e-3)
+
+
+# -- second-order (Strang) splitting ----------------------------------------------------
+def _stepper_fixed_point_error(split, dts, t_range=200.0):
+    """max |run − discrete steady state| after relaxing from the discrete steady state
+    (s0 = 20, Ω = 0.3, dx = 1), one sub-step per outer step (safety = 1, dt below the
+    bound): the stepper's own fixed point differs from it by the time-splitting error."""
+    from pde_granular.pdes.rotating_drum import steady_from_theory
+
+    eq = RotatingDrumPDE(omega=0.3, s0=20.0)
+    st, info = steady_from_theory(eq, 1.0)
+    assert info["converged"]
+    errs = []
+    for dt in dts:
+        f = eq.solve(
+            st,
+            t_range=t_range,
+            dt=dt,
+            solver="deep-layer-euler",
+            tracker=None,
+            safety=1.0,
+            splitting=split,
+        )
+        errs.append(float(np.max(np.abs(f.data - st.data))))
+    return errs
+
+
+def test_splitting_order_for_the_steady_profile():
+    # the sub-step bound at this steady state is 0.0229: dt = 0.011, 0.0057 stay below it
+    dts = (0.0114, 0.0057)
+    lie = _stepper_fixed_point_error("lie", dts)
+    strang = _stepper_fixed_point_error("strang", dts)
+    p_lie = math.log2(lie[0] / lie[1])
+    p_strang = math.log2(strang[0] / strang[1])
+    assert 0.9 < p_lie < 1.1, lie
+    assert 1.8 < p_strang < 2.2, strang
+    assert strang[1] < 0.1 * lie[1]
+
+
+def _avalanche_period(split, dt, t_end=90.0):
+    """Time between the first two crossings of z0(0) = 1 from the rest state (s0 = 20,
+    Ω = 0.05, below the Hopf threshold 0.147: avalanches), crossings by log-linear
+    interpolation of samples every 0.04 (the same sample times at every dt)."""
+    from pde.trackers import CallbackTracker
+
+    eq = RotatingDrumPDE(omega=0.05, s0=20.0, splitting=split)
+    st = eq.initial_state(eq.make_grid(dx=1.0), "rest")
+    rec = []
+    tr = CallbackTracker(lambda s, t: rec.append((t, eq.center_value(s))), interrupts=0.04)
+    eq.solve(st, t_range=t_end, dt=dt, solver="deep-layer-euler", tracker=tr, safety=1.0)
+    t, z = np.array(rec).T
+    lz = np.log(z)
+    up = np.nonzero((lz[:-1] < 0.0) & (lz[1:] >= 0.0))[0]
+    assert up.size >= 2
+    tc = t[up] - lz[up] * (t[up + 1] - t[up]) / (lz[up + 1] - lz[up])
+    return tc[1] - tc[0]
+
+
+def test_splitting_order_for_an_avalanche_period():
+    # dt ≤ 0.02 stays below the sub-step bound (0.0225 at the avalanche peak z0 ≈ 5.4)
+    dts = (0.02, 0.01, 0.005)
+    lie = [_avalanche_period("lie", dt) for dt in dts]
+    order = math.log2(abs(lie[0] - lie[1]) / abs(lie[1] - lie[2]))
+    assert 0.85 < order < 1.15, (lie, order)
+    assert 55.0 < lie[-1] < 66.0  # ≈ (1 − δ_min)/Ω plus the avalanche itself
+    limit = 2 * lie[2] - lie[1]  # Richardson at the measured first order
+    strang = [_avalanche_period("strang", dt) for dt in dts[::2]]
+    # Strang's period error at dt = 0.02 is below the 1e-6 floor of the crossing
+    # interpolation (its order cannot be resolved above it; the steady-profile test
+    # measures 2.0): it changes by < 1e-5 where Lie's changes by ~0.1, and it agrees
+    # with the extrapolated Lie period within that extrapolation's own O(dt²) error
+    assert abs(strang[0] - strang[1]) < 1e-5, strang
+    assert abs(lie[0] - lie[1]) > 0.02
+    assert abs(strang[1] - limit) < 2 * abs(lie[1] - lie[2]) ** 2 / abs(lie[0] - lie[1]) + 1e-4
+
+
+def test_strang_keeps_quiescent_phases_positive_and_exact():
+    # z0 ≡ 1e-30 between the walls decays at δ − 1 − k² (linear: Strang is exact up to
+    # its O(h²) splitting of diffusion and decay)
+    eq = RotatingDrumPDE(omega=1e-9, s0=30.0, regularization="none", splitting="strang")
+    st = eq.initial_state(eq.make_grid(dx=1.0), delta=0.5, z0=1e-30)
+    f, info = eq.solve(
+        st, t_range=10.0, dt=0.1, solver="deep-layer-euler", tracker=None, ret_info=True
+    )
+    assert np.all(f[0].data > 0) and np.all(np.isfinite(f[0].data))
+    assert info["solver"]["splitting"] == "strang"
+    assert info["solver"]["post_step_data"][0] == 0.0
+    kd2 = 2 * (1 - np.cos(np.pi / 60.0))
+    amp = eq.center_value(f) / 1e-30
+    assert amp == pytest.approx(np.exp((0.5 - 1 - kd2) * 10.0), rel=5e-3)
+    # and down to 1e-20 and below in a real avalanche cycle
+    eq = RotatingDrumPDE(omega=0.02, s0=30.0, splitting="strang")
+    st = drum_state(eq, 1.0, "rest")
+    f = eq.solve(st, t_range=400.0, dt=0.1, solver="deep-layer-euler", tracker=None)
+    assert np.all(f[0].data >= 0)
+
+
+def test_eq_bc_says_what_is_applied():
+    from pde_granular.numerics.stencils import DERIVATIVE, VALUE
+
+    eq = RotatingDrumPDE()
+    assert eq.bc == {"value": 0.0}
+    grid = eq.make_grid(dx=1.0)
+    assert eq.bc_codes(grid) == (VALUE, 0.0, VALUE, 0.0)
+    # the compiled rates use exactly this condition: ghost −z0 at the walls
+    st = eq.initial_state(grid, delta=0.9, z0=0.5)
+    rate = eq.make_pde_rhs(st, backend="numba")(st.data, 0.0)
+    z = st[0].data
+    lap0 = (z[1] - 2 * z[0] + (-z[0])) / 1.0
+    assert rate[0, 0] == pytest.approx(
+        lap0
+        + float(__import__("pde_granular").closures.source_F(z[0], 0.9))
+        - 0.2 * float(__import__("pde_granular").closures.convection_G_tanh(z[0])) * z[0] * 2,
+        rel=1e-12,
+    )
+    from pde_granular import DeepLayerPDE
+
+    deep = DeepLayerPDE()
+    assert deep.bc == {"derivative": 0.0}
+    assert deep.bc_codes(deep.make_grid()) == (DERIVATIVE, 0.0, DERIVATIVE, 0.0)
+    # a stored run's legacy string still rebuilds
+    assert DeepLayerPDE(bc="neumann").bc == {"derivative": 0.0}
+    with pytest.raises(ParameterError, match="periodic"):
+        RotatingDrumPDE(bc="periodic")
+
+
+def test_model_interface_spellings():
+    eq = RotatingDrumPDE(omega=0.05, s0=30.0)
+    grid = eq.make_grid()
+    assert grid.shape == (60,)
+    assert eq.initial_kinds[0] == "rest"
+    th = eq.initial_state(grid, "theory")
+    assert th[0].data.max() > 1.0
+    assert math.isfinite(eq.stable_dt(grid)) and eq.stable_dt(grid) > 0
+    assert eq.check_dt(0.5, grid, solver="deep-layer-euler") == 0.5
+    with pytest.raises(ParameterError, match="dt"):
+        eq.check_dt(1.0, grid, solver="euler")
+    pat = eq.jacobian_sparsity(th)
+    J = eq.jacobian(th)
+    assert pat.shape == J.shape
+    assert set(zip(*J.nonzero())) <= set(zip(*pat.nonzero()))
+    with pytest.raises(ParameterError, match="kind"):
+        eq.initial_state(grid, "bump")
+    with pytest.raises(ParameterError, match="L"):
+        eq.make_grid(L=10.0)
+    assert "Parameters" in (RotatingDrumPDE.__doc__ or "")
+    assert "omega" in RotatingDrumPDE.__doc__ and "rng" not in RotatingDrumPDE.__doc__
+
+
+def test_tracker_series_is_explicit():
+    eq = RotatingDrumPDE(omega=0.05, s0=20.0)
+    st = eq.initial_state(eq.make_grid(dx=1.0), "theory")
+    tr = DrumHysteresisTracker(interrupts=1.0, aux={"delta_center": lambda s: float(s[1].data[20])})
+    assert tr.series() == {}
+    eq.solve(st, t_range=10.0, dt=0.1, solver="deep-layer-euler", tracker=tr)
+    ser = tr.series()
+    assert set(ser) == {"times", "values", "delta_center"}
+    assert all(v.shape == ser["times"].shape for v in ser.values())
+    np.testing.assert_allclose(ser["times"], np.arange(0.0, 10.5, 1.0))

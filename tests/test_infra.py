@@ -37,7 +37,7 @@ from pde_granular.runner import (  # noqa: E402
     simulate,
     step_seed,
 )
-from trackers import FrontTracker  # noqa: E402
+from pde_granular.trackers import FrontTracker  # noqa: E402
 
 HERE = Path(__file__).parent
 
@@ -269,21 +269,45 @@ def test_step_seed_and_safe_storage_dedupes_restart_frame(tmp_path):
     assert list(stored.times[:]) == [0.0, 1.0]
 
 
-def test_tracker_series_keeps_scalars_not_fields():
-    from pde_granular.runner import tracker_series
+def test_tracker_series_is_what_the_tracker_says():
+    import pde
 
-    class Fake:
-        pass
+    from pde_granular.errors import GranularError
+    from pde_granular.storage import tracker_series
 
-    tr = Fake()
-    tr.times = [0.0, 1.0, 2.0]
-    tr.positions = [1.0, 2.0, 4.0]
-    tr.extrema = [[0, 1], [1, 2], [2, 3]]  # short vectors per time: kept
-    tr.data = [np.zeros((2, 300))] * 3  # whole fields per time: not duplicated in the file
-    tr.labels = ["a", "b", "c"]  # not numeric
-    out = tracker_series(tr)
+    class Says:
+        def __init__(self, extra=None):
+            self.times = [0.0, 1.0, 2.0]
+            self.positions = [1.0, 2.0, 4.0]
+            self.hidden = [5.0, 6.0, 7.0]  # not in series(): not stored
+            self.extra = extra or {}
+
+        def series(self):
+            return {"times": self.times, "positions": self.positions, **self.extra}
+
+    out = tracker_series(Says({"extrema": [[0, 1], [1, 2], [2, 3]]}))
     assert set(out) == {"times", "positions", "extrema"}
     np.testing.assert_array_equal(out["positions"], [1.0, 2.0, 4.0])
+    assert out["extrema"].shape == (3, 2)
+    for bad in (
+        {"field": [np.zeros((2, 300))] * 3},  # whole fields per time
+        {"labels": ["a", "b", "c"]},  # not numeric
+        {"short": [1.0, 2.0]},  # not as long as times
+    ):
+        with pytest.raises(GranularError, match=next(iter(bad))):
+            tracker_series(Says(bad))
+
+    class Silent:  # no series(): records nothing (no guessing from attributes)
+        times = [0.0, 1.0]
+        positions = [1.0, 2.0]
+
+    assert tracker_series(Silent()) == {}
+
+    data = pde.trackers.DataTracker(lambda s, t: 1.0, interrupts=1.0)
+    data.times, data.data = [0.0, 1.0], [3.0, 4.0]
+    np.testing.assert_array_equal(tracker_series(data)["data"], [3.0, 4.0])
+    data.data = [np.zeros((2, 300))] * 2  # py-pde's own fields: not stored
+    assert set(tracker_series(data)) == {"times"}
 
 
 def test_initial_state_or(tmp_path):
@@ -512,9 +536,9 @@ def _front_example():
         (dict(t_end=1, t_start=2, dt=0.01), "t_end=1 must be larger"),
         (dict(t_end=1, dt=0.01, store_interval=-1, storage="x.h5"), "store_interval"),
         (dict(t_end=1, dt=0.01, guard_interval=math.inf), "guard_interval"),
-        # above the explicit limit dx²/2 = 0.25²/2 = 0.03125 (formerly: successful, ρ ~ 1e57)
-        (dict(t_end=60, dt=10.0), r"dt=10 .*0\.03125"),
-        (dict(t_end=60, dt=0.0313), r"dt=0\.0313 .*0\.03125"),
+        # above the explicit limit (≤ dx²/2 = 0.25²/2 = 0.03125; formerly: successful, ρ ~ 1e57)
+        (dict(t_end=60, dt=10.0), r"dt=10 .*stability limit 0\.0"),
+        (dict(t_end=60, dt=0.0313), r"dt=0\.0313 .*stability limit 0\.0"),
     ],
 )
 def test_simulate_rejects_bad_times_and_unstable_steps_before_any_work(tmp_path, kw, match):
@@ -527,37 +551,57 @@ def test_simulate_rejects_bad_times_and_unstable_steps_before_any_work(tmp_path,
 
 
 def test_each_model_limit_is_checked_through_the_hook():
-    """OrderParameterPDE.check_dt(dt, grid), CouettePDE.check_dt(dt, grid, solver),
-    DeepLayerPDE.check_dt(dt, dx, z0_max, delta_min) and ShallowChutePDE.max_stable_dt
-    (through GranularPDE.check_dt) all stop an unstable explicit step."""
-    from pde_granular.pdes.base import GranularPDE
+    """simulate checks a fixed explicit step with ``eq.check_dt(dt, grid, solver=...)``:
+    below the model's stable_dt it passes, above it stops before any work; implicit and
+    adaptive solvers have no such limit."""
     from pde_granular.pdes.couette import CouettePDE
     from pde_granular.pdes.deep_layer import DeepLayerPDE
     from pde_granular.pdes.shallow_chute import ShallowChutePDE
     from pde_granular.runner import check_model_dt
 
     eq = CouettePDE(W=2.0)
-    grid = pde.CartesianGrid([[-20.0, 0.0]], 40)  # dz = 0.5: limit dz²/2 = 0.125
-    state = eq.make_initial_state(grid)
-    assert check_model_dt(eq, 0.12, state, "euler") == 0.12
-    with pytest.raises(ParameterError, match="dt=0.13"):
-        simulate(eq, state, 1.0, dt=0.13, backend="numpy")
-    # implicit and adaptive solvers have no such limit
+    grid = pde.CartesianGrid([[-20.0, 0.0]], 40)  # dz = 0.5: limit ≤ dz²/2 = 0.125
+    state = eq.initial_state(grid)
+    lim = eq.stable_dt(grid)
+    assert 0 < lim <= 0.125
+    assert check_model_dt(eq, 0.99 * lim, state, "euler") == 0.99 * lim
+    with pytest.raises(ParameterError, match=f"dt={1.01 * lim:g}"):
+        simulate(eq, state, 1.0, dt=1.01 * lim, backend="numpy")
     check_model_dt(eq, 10.0, state, "implicit")
-    deep = DeepLayerPDE()
-    dgrid = deep.make_grid(40.0, 0.5)
-    dstate = deep.initial_state(dgrid, delta0=0.9)
-    bound = deep.max_dt(0.5, float(dstate[0].data.max()), float(dstate[1].data.min()))
-    assert check_model_dt(deep, 0.99 * bound, dstate) == pytest.approx(0.99 * bound)
+    check_model_dt(eq, 10.0, state, "scipy")
+    for model in (DeepLayerPDE(), ShallowChutePDE(alpha=0.05)):
+        st = model.initial_state(model.make_grid())
+        lim = model.stable_dt(st.grid)
+        assert check_model_dt(model, 0.99 * lim, st) == pytest.approx(0.99 * lim)
+        with pytest.raises(ParameterError, match="dt="):
+            check_model_dt(model, 1.01 * lim, st)
+
+
+def test_check_dt_in_grid_spacing_and_field_bounds_still_works():
+    """The former deep-layer signature check_dt(dt, dx, z0_max, delta_min) gets dx and
+    the bounds of the state (kept until no model uses it)."""
+    from pde_granular.runner import check_model_dt
+
+    seen = {}
+
+    class OldStyle(ToyReactionPDE):
+        def check_dt(self, dt, dx, u_max, u_min):
+            seen.update(dx=dx, u_max=u_max, u_min=u_min)
+            if dt > dx * dx / 2:
+                raise ParameterError(f"dt={dt:g} too large")
+            return dt
+
+    eq = OldStyle()
+    state = eq.initial_state(make_grid())
+    dx = float(state.grid.discretization[0])
+    assert check_model_dt(eq, 0.4 * dx * dx, state) == 0.4 * dx * dx
+    assert seen == {
+        "dx": dx,
+        "u_max": float(state[0].data.max()),
+        "u_min": float(state[0].data.min()),
+    }
     with pytest.raises(ParameterError, match="too large"):
-        check_model_dt(deep, 1.01 * bound, dstate)
-    chute = ShallowChutePDE(alpha=0.05)
-    cgrid = pde.CartesianGrid([[0.0, 10.0]], 20)  # limit dx²/2 = 0.125
-    assert GranularPDE.check_dt(chute, 0.125, cgrid) == 0.125
-    with pytest.raises(ParameterError, match="0.126"):
-        GranularPDE.check_dt(chute, 0.126, cgrid)
-    with pytest.raises(ParameterError, match="finite number > 0"):
-        GranularPDE.check_dt(chute, -1.0, cgrid)
+        check_model_dt(eq, dx * dx, state)
 
 
 def test_guard_is_on_in_the_api_and_checks_the_final_state():
@@ -830,3 +874,109 @@ def test_checkpoint_blob_round_trips_non_finite_tracker_state():
     assert back["last"] == -math.inf and back["x"][0] == 1.0 and math.isnan(back["x"][1])
     assert back["x"][2] == math.inf and back["k"] == {"t": 2.0}
     np.testing.assert_array_equal(arrays["a"], np.arange(3.0))
+
+
+# -- comparing two reproduction summaries ----------------------------------------------
+def _compare_summaries(*args):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).parents[1] / "scripts" / "studies" / "compare_summaries.py"
+    return subprocess.run(
+        [sys.executable, str(script), *map(str, args)], capture_output=True, text=True
+    )
+
+
+def test_compare_summaries_finds_every_difference_beyond_round_off(tmp_path):
+    import json
+
+    a = {
+        "quick": True,
+        "total_wall_time_s": 10.0,
+        "results": {
+            "front": {
+                "speed": 0.5,
+                "speed_by_dx": [0.49, 0.495, 0.4975],
+                "kind": "uphill",
+                "error_estimate_of": "speed at dx=0.25 (order 1.98)",
+                "wall_time_s": 3.0,
+                "trajectory": "front/trajectory.h5",
+                "versions": {"numpy": "2.0"},
+                "created": "2026-01-01T00:00:00",
+                "missing": None,
+            },
+            "couette": {"S": 1.0, "only_here": 3},
+        },
+    }
+    b = json.loads(json.dumps(a))
+    b["total_wall_time_s"] = 99.0  # not results: ignored
+    b["results"]["front"].update(
+        wall_time_s=7.0, trajectory="x/y.h5", versions={"numpy": "2.1"}, created="later"
+    )
+    b["results"]["front"]["speed"] = 0.5 * (1 + 1e-12)  # round-off: ignored
+    b["results"]["front"]["error_estimate_of"] = "speed at dx=0.25 (order 1.9800000000001)"
+    pa, pb = tmp_path / "a.json", tmp_path / "b.json"
+    pa.write_text(json.dumps(a))
+    pb.write_text(json.dumps(b))
+    same = _compare_summaries(pa, pb)
+    assert same.returncode == 0, same.stdout + same.stderr
+    assert "no difference" in same.stdout
+
+    b["results"]["front"]["speed_by_dx"][2] = 0.4976  # a number
+    b["results"]["front"]["kind"] = "downhill"  # a string
+    b["results"]["front"]["missing"] = 1.0  # null against a number
+    b["results"]["front"]["error_estimate_of"] = "speed at dx=0.25 (order 1.5)"
+    del b["results"]["couette"]["only_here"]  # a key in one file only
+    b["results"]["couette"]["new"] = [1, 2]
+    pb.write_text(json.dumps(b))
+    diff = _compare_summaries(pb, pa)
+    assert diff.returncode == 1
+    lines = diff.stdout.strip().splitlines()
+    assert lines[-1].startswith("6 difference(s)")
+    text = "\n".join(lines)
+    for path in (
+        "results.front.speed_by_dx[2]: 0.4976 vs 0.4975",
+        "results.front.kind",
+        "results.front.missing",
+        "results.front.error_estimate_of",
+        "results.couette.only_here: only in B",
+        "results.couette.new: only in A",
+    ):
+        assert path in text, text
+    loose = _compare_summaries(pb, pa, "--rtol", "0.5")  # numbers within 50 %: strings remain
+    assert loose.returncode == 1 and "speed_by_dx" not in loose.stdout
+    bad = _compare_summaries(pa, tmp_path / "nope.json")
+    assert bad.returncode == 2
+
+
+def test_packages_listed_for_the_install_are_the_tree():
+    """pyproject lists the packages (setuptools cannot find a renamed folder): every
+    package of the tree must be in the list, and the trackers are mapped from trackers/."""
+    from pathlib import Path
+
+    tomllib = pytest.importorskip("tomllib")  # Python ≥ 3.11
+    root = Path(__file__).resolve().parents[1]
+    config = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert config["package-dir"] == {"pde_granular.trackers": "trackers"}
+    tree = {
+        ".".join(p.parent.relative_to(root).parts)
+        for p in (root / "pde_granular").rglob("__init__.py")
+        if "trackers" not in p.relative_to(root).parts
+    }
+    tree.add("pde_granular.trackers")
+    assert (root / "trackers" / "__init__.py").is_file()
+    assert set(config["packages"]) == tree
+
+
+def test_checkpoint_references_of_moved_modules_resolve(monkeypatch):
+    """Stored files name trackers by the module they were imported from; where that name
+    is gone (an install has no top-level ``trackers``), the new name is used."""
+    from pde_granular import checkpoint
+    from pde_granular.trackers.front import FrontTracker
+
+    monkeypatch.setattr(checkpoint, "_MOVED", {"gone_package.": "pde_granular.trackers."})
+    assert checkpoint.import_ref("gone_package.front:FrontTracker") is FrontTracker
+    assert checkpoint.ref_of(FrontTracker) == "pde_granular.trackers.front:FrontTracker"
+    with pytest.raises(ModuleNotFoundError):
+        checkpoint.import_ref("other_gone.front:FrontTracker")

@@ -10,7 +10,7 @@ import pytest
 from pde_granular import OrderParameterPDE, ParameterError, SimulationBlowUp
 from pde_granular.runner import simulate
 from pde_granular.scenes import RunContext, run_scene
-from trackers import FrontTracker, richardson_three_level
+from pde_granular.trackers import FrontTracker, richardson_three_level
 
 
 def test_rhs_consistency_1d_and_2d():
@@ -118,7 +118,7 @@ def test_2d_uniform_layer_equals_1d_layer():
 class _UncheckedStep(OrderParameterPDE):
     """The model without its time-step check (to drive a real blow-up)."""
 
-    def check_dt(self, dt, grid):
+    def check_dt(self, dt, grid, solver="euler"):
         return dt
 
 
@@ -300,3 +300,53 @@ def test_stationary_state_and_decay_rate_of_the_discrete_equations():
 def test_stationary_flow_rejects_bad_parameters_before_work(params, word):
     with pytest.raises(ParameterError, match=word):
         run_scene("stationary-flow", params)
+
+
+@pytest.mark.parametrize(
+    "bc",
+    [
+        "auto",
+        {"x-": {"derivative": 0.0}, "x+": {"derivative": 0.0}},
+        {"x-": {"value": 0.8}, "x+": {"derivative": -0.1}},
+    ],
+)
+def test_fused_euler_loop_is_pypde_euler(bc):
+    """eq.solve(solver="euler", dt) runs the cached fused loop; it is py-pde's own Euler
+    scheme on the compiled rate (PDEBase.solve, numba backend) to round-off."""
+    eq = OrderParameterPDE(delta=0.3, bc=bc)
+    grid = pde.CartesianGrid([[-20.0, 0.0]], 64)
+    st = eq.initial_state(grid, "front", position=-10.0)
+    dt = eq.stable_dt(grid)
+    fused, info = eq.solve(st, t_range=2.0, dt=dt, tracker=None, solver="euler", ret_info=True)
+    assert info["solver"]["class"] == "FusedEulerSolver"
+    ref = pde.PDEBase.solve(
+        eq, st, t_range=2.0, dt=dt, tracker=None, solver="euler", backend="numba"
+    )
+    np.testing.assert_allclose(fused.data, ref.data, rtol=0, atol=1e-13)
+
+
+def test_interface_spellings():
+    """The one model interface: make_grid keyword-only with defaults, initial_kinds,
+    jacobian_sparsity(state), check_dt from stable_dt."""
+    eq = OrderParameterPDE(delta=0.4)
+    g1, g2 = eq.make_grid(), eq.make_grid(h=5.0, dz=0.5, width=4.0)
+    assert g1.num_axes == 1 and g2.shape == (8, 10) and g2.periodic == [True, False]
+    assert eq.initial_state(g1, "default") == eq.initial_state(g1, eq.initial_kinds[0])
+    pat = eq.jacobian_sparsity(eq.initial_state(g2))
+    # each cell: itself, two x neighbours (periodic), two z neighbours but one at the z ends
+    assert pat.shape == (80, 80) and pat.nnz == 80 * 5 - 2 * 8
+    eq.check_dt(eq.stable_dt(g1), g1)
+    with pytest.raises(ParameterError, match="dt"):
+        eq.check_dt(1.01 * eq.stable_dt(g1), g1)
+
+
+def test_work_precision_order_parameter_rows():
+    """The front speed error of the fused Euler runs falls like dz² (first-order upwind is
+    not used: no advection), against the closed form."""
+    res = run_scene(
+        "work-precision-order-parameter", dict(dzs=[0.5, 0.25], solvers=["euler"], t_end=15.0)
+    )
+    rows = res["work_precision"]
+    assert [r["resolution"] for r in rows] == [0.5, 0.25]
+    e1, e2 = rows[0]["error"], rows[1]["error"]
+    assert 3.0 < e1 / e2 < 5.0

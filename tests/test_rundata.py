@@ -31,10 +31,12 @@ def _op(tmp):
 
 def _chute(tmp):
     eq = ShallowChutePDE(alpha=0.05, beta=0.25, delta0=1.07)
-    grid = ShallowChutePDE.make_grid(40.0, 40)
+    grid = eq.make_grid(L=40.0, N=40)
     return (
         eq,
-        eq.initial_state(grid, 5.5, bump_amplitude=1.0, bump_width=5.0, bump_position=20.0),
+        eq.initial_state(
+            grid, "bump", h0=5.5, bump_amplitude=1.0, bump_width=5.0, bump_position=20.0
+        ),
         dict(dt=0.02),
         "x",
     )
@@ -42,9 +44,15 @@ def _chute(tmp):
 
 def _deep(tmp):
     eq = DeepLayerPDE(mu=0.2, beta=3.15, convection="G1")
-    grid = eq.make_grid(60.0, 1.0)
+    grid = eq.make_grid(L=60.0, dx=1.0)
     state = eq.initial_state(
-        grid, delta0=0.75, z0_background=1e-6, bump_amplitude=5.0, bump_x=30.0, bump_width=10.0
+        grid,
+        "bump",
+        delta0=0.75,
+        z0_background=1e-6,
+        bump_amplitude=5.0,
+        bump_x=30.0,
+        bump_width=10.0,
     )
     return eq, state, dict(dt=0.05, solver="deep-layer-euler"), "x"
 
@@ -53,7 +61,7 @@ def _drum(tmp):
     eq = RotatingDrumPDE(omega=0.05, mu=0.2, beta=3.15, s0=20.0, zeta0=0.2)
     return (
         eq,
-        eq.initial_state(eq.make_grid(1.0), delta=0.9, z0=1e-3),
+        eq.initial_state(eq.make_grid(dx=1.0), "rest", delta=0.9, z0=1e-3),
         dict(dt=0.1, solver="deep-layer-euler"),
         "s",
     )
@@ -61,10 +69,10 @@ def _drum(tmp):
 
 def _couette(tmp):
     eq = CouettePDE(W=2.0, S0=0.1, Gamma=0.01)
-    grid = eq.make_grid(eq.required_length(), 0.5)
+    grid = eq.make_grid(L=eq.required_length(), dz=0.5)
     return (
         eq,
-        eq.make_initial_state(grid, S=1.0),
+        eq.initial_state(grid, S=1.0),
         dict(dt=None, solver="scipy-continuous", method="BDF", rtol=1e-6, atol=1e-6),
         "z",
     )
@@ -72,8 +80,8 @@ def _couette(tmp):
 
 def _shear(tmp):
     eq = VerticalShearPDE(L=30.0, sigma_xy=3.0)
-    grid = eq.make_grid(0.5)
-    return eq, eq.make_initial_state(grid), dict(dt=0.05), "y"
+    grid = eq.make_grid(dz=0.5)
+    return eq, eq.initial_state(grid), dict(dt=0.05), "y"
 
 
 MODELS = {

@@ -15,14 +15,14 @@ from pde_granular import ParameterError, ShallowChutePDE, SimulationBlowUp
 from pde_granular.closures import growth_rate, quadratic_coefficient
 from pde_granular.runner import simulate
 from pde_granular.theory import chute as th
-from trackers import AvalancheTracker, FrontTracker
+from pde_granular.trackers import AvalancheTracker, FrontTracker
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _random_state(eq, grid, seed=0):
     rng = np.random.default_rng(seed)
-    s = eq.initial_state(grid, 3.0, bump_amplitude=0.8, bump_width=3.0)
+    s = eq.initial_state(grid, h0=3.0, bump_amplitude=0.8, bump_width=3.0)
     s.data[0] += 0.05 * rng.random(grid.shape)
     s.data[1] += 0.5 * rng.random(grid.shape)
     return s
@@ -36,7 +36,9 @@ def test_compiled_rhs_matches_numpy(dim):
     # both implement the same finite-volume scheme; they differ only by round-off
     eq = ShallowChutePDE(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.2, influx=0.05, source=1e-6)
     grid = (
-        ShallowChutePDE.make_grid(30, 40) if dim == 1 else ShallowChutePDE.make_grid(30, 40, 12, 16)
+        ShallowChutePDE.make_grid(L=30, N=40)
+        if dim == 1
+        else ShallowChutePDE.make_grid(L=30, N=40, Ly=12, Ny=16)
     )
     s = _random_state(eq, grid)
     rhs = eq.make_pde_rhs(s, backend="numba")
@@ -50,7 +52,9 @@ def test_fused_euler_step_equals_pypde_euler(dim):
     # the only difference allowed is round-off and the flush of |A| < 1e-100
     kw = dict(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.1, influx=0.02)
     grid = (
-        ShallowChutePDE.make_grid(30, 40) if dim == 1 else ShallowChutePDE.make_grid(30, 40, 12, 16)
+        ShallowChutePDE.make_grid(L=30, N=40)
+        if dim == 1
+        else ShallowChutePDE.make_grid(L=30, N=40, Ly=12, Ny=16)
     )
     s = _random_state(ShallowChutePDE(**kw), grid, seed=1)
     a = ShallowChutePDE(**kw).solve(
@@ -72,20 +76,20 @@ def test_fused_euler_step_equals_pypde_euler(dim):
     ],
 )
 def test_1d_kernel_equals_row_kernel(kw):
-    # 1D chutes step with whole-chute loops (`_euler_steps_1d`, 4–8× faster than the row
+    # 1D chutes step with whole-chute loops (`euler_steps_1d`, 4–8× faster than the row
     # kernel, whose inner loops over y have length 1 there); it is the same arithmetic
     # (measured: bit-identical after 2000 steps), checked here to 1e-13
-    import pde_granular.pdes.shallow_chute as m
+    import pde_granular.numerics.chute_kernels as m
 
     eq = ShallowChutePDE(**kw, threads=1)
-    grid = ShallowChutePDE.make_grid(100.0, 200)
+    grid = ShallowChutePDE.make_grid(L=100.0, N=200)
     s = _random_state(eq, grid, seed=3)
     a = s.copy()
     eq.make_fused_euler_steps(a, 0.01)(a.data, 500)
     prec = kw.get("precision", "double")
     kc, outflow = eq._constants(grid, m.PRECISIONS[prec], 1.0, 0.01, m.A_TINY_OF[prec])
     A, H = s.data[0].reshape(-1, 1).copy(), s.data[1].reshape(-1, 1).copy()
-    m._euler_steps(A, H, np.empty((4, 202, 3), m.PRECISIONS[prec]), 500, kc, outflow)
+    m.euler_steps(A, H, np.empty((4, 202, 3), m.PRECISIONS[prec]), 500, kc, outflow, 1, 1)
     assert np.isfinite(a.data).all() and np.abs(a.data[1] - 3.0).max() > 1e-3
     np.testing.assert_allclose(a.data[0], A[:, 0], rtol=0, atol=1e-13)
     np.testing.assert_allclose(a.data[1], H[:, 0], rtol=0, atol=1e-13)
@@ -111,7 +115,9 @@ def test_parallel_fused_step_equals_serial(dim, outflow, precision):
         precision=precision,
     )
     grid = (
-        ShallowChutePDE.make_grid(30, 41) if dim == 1 else ShallowChutePDE.make_grid(30, 41, 12, 16)
+        ShallowChutePDE.make_grid(L=30, N=41)
+        if dim == 1
+        else ShallowChutePDE.make_grid(L=30, N=41, Ly=12, Ny=16)
     )
     s = _random_state(ShallowChutePDE(**kw), grid, seed=1)
     a = ShallowChutePDE(**kw, threads=1).solve(
@@ -136,12 +142,13 @@ def test_threads_auto_follows_pypde_policy():
 
     eq = ShallowChutePDE(alpha=0.1)
     backend = get_backend("numba")
-    big = ShallowChutePDE.make_grid(400, 1200, 200, 600)
+    big = ShallowChutePDE.make_grid(L=400, N=1200, Ly=200, Ny=600)
     want = numba.get_num_threads() if backend.use_multithreading() else 1
     assert eq.threads_for(big) == want
-    assert eq.threads_for(ShallowChutePDE.make_grid(500, 1000)) == 1
+    assert eq.threads_for(ShallowChutePDE.make_grid(L=500, N=1000)) == 1
     assert (
-        ShallowChutePDE(alpha=0.1, threads=2).threads_for(ShallowChutePDE.make_grid(50, 100)) == 2
+        ShallowChutePDE(alpha=0.1, threads=2).threads_for(ShallowChutePDE.make_grid(L=50, N=100))
+        == 2
     )
     for bad in (0, 1.5, "many"):
         with pytest.raises(ParameterError, match="threads"):
@@ -154,13 +161,13 @@ def test_closed_chute_conserves_mass(dim):
     # an avalanche (α large so that a lot of mass moves)
     eq = ShallowChutePDE(alpha=0.15, beta=0.25, delta0=1.2, outflow=False, influx=0.0)
     grid = (
-        ShallowChutePDE.make_grid(60, 120)
+        ShallowChutePDE.make_grid(L=60, N=120)
         if dim == 1
-        else ShallowChutePDE.make_grid(60, 120, 20, 20)
+        else ShallowChutePDE.make_grid(L=60, N=120, Ly=20, Ny=20)
     )
     s = eq.initial_state(
         grid,
-        3.0,
+        h0=3.0,
         bump_amplitude=1.0,
         bump_width=4.0,
         bump_position=((20.0,) if dim == 1 else (20.0, 10.0)),
@@ -178,9 +185,9 @@ def test_single_precision_error_is_far_below_the_time_step_error():
     # a factor 100 leaves 10× margin. Mass is conserved to float32 round-off only
     # (measured 6.5e-7 relative after these 2000 steps; double: 2e-16).
     kw = dict(alpha=0.15, beta=0.25, delta0=1.2, outflow=False)
-    grid = ShallowChutePDE.make_grid(60, 120, 20, 20)
+    grid = ShallowChutePDE.make_grid(L=60, N=120, Ly=20, Ny=20)
     s = ShallowChutePDE(**kw).initial_state(
-        grid, 3.0, bump_amplitude=1.0, bump_width=4.0, bump_position=(20.0, 10.0)
+        grid, h0=3.0, bump_amplitude=1.0, bump_width=4.0, bump_position=(20.0, 10.0)
     )
     run = {}
     for prec, dt in (("double", 0.02), ("single", 0.02), ("double", 0.01)):
@@ -211,8 +218,8 @@ def test_open_chute_mass_balance_is_exact():
 
     J, dt = 0.4, 0.05
     eq = ShallowChutePDE(alpha=0.025, beta=3.15, delta0=1.0, influx=J, source=1e-6)
-    grid = ShallowChutePDE.make_grid(100, 200)
-    s = eq.initial_state(grid, 3.0, A0=0.5)
+    grid = ShallowChutePDE.make_grid(L=100, N=200)
+    s = eq.initial_state(grid, h0=3.0, A0=0.5)
     fl = []
     tr = CallbackTracker(lambda st, t: fl.append(eq.outflux(st)), interrupts=ConstantInterrupts(dt))
     final = eq.solve(s, t_range=300 * dt, dt=dt, solver="euler", backend="numba", tracker=[tr])
@@ -224,8 +231,8 @@ def test_open_chute_mass_balance_is_exact():
 
 def test_dt_above_diffusion_limit_is_rejected():
     eq = ShallowChutePDE(alpha=0.05)
-    grid = ShallowChutePDE.make_grid(10, 20)  # dx = 0.5: limit dx²/2 = 0.125
-    s = eq.initial_state(grid, 3.0)
+    grid = ShallowChutePDE.make_grid(L=10, N=20)  # dx = 0.5: limit dx²/2 = 0.125
+    s = eq.initial_state(grid, h0=3.0)
     with pytest.raises(ParameterError, match="dt=0.2"):
         eq.solve(s, t_range=1, dt=0.2, solver="euler")
 
@@ -238,12 +245,12 @@ def test_layer_below_hs_stays_static_above_it_flows():
     # decays on a layer h0 = 2.5 < h_s (it only moves some material near the bump) but
     # triggers an avalanche on h0 = 5.5 in the bistable range h_s < h0 < h_c (cf. Fig. 7)
     eq = ShallowChutePDE(alpha=0.05, beta=0.25, delta0=1.05)
-    grid = ShallowChutePDE.make_grid(200, 200)
+    grid = ShallowChutePDE.make_grid(L=200, N=200)
     x = grid.axes_coords[0]
     far = np.abs(x - 100.0) > 40
     finals = {}
     for h0 in (2.5, 5.5):
-        s = eq.initial_state(grid, h0, bump_amplitude=1.0, bump_width=5.0, bump_position=100.0)
+        s = eq.initial_state(grid, h0=h0, bump_amplitude=1.0, bump_width=5.0, bump_position=100.0)
         finals[h0], _ = simulate(eq, s, 60.0, dt=0.05)
     assert finals[2.5][0].data.max() < 1e-6
     assert np.abs(finals[2.5][1].data[far] - 2.5).max() < 1e-6
@@ -255,8 +262,8 @@ def test_layer_above_hc_flows_to_fluidized_state():
     # tiny uniform A grows to the fluidized root A3 of λ + cA − ¾A² (Eq. A_infty).
     # Uniform A and h: the flux is uniform, so only the ends matter (Neumann/closed, β=0).
     eq = ShallowChutePDE(alpha=1e-4, beta=0.0, delta0=1.2, outflow=False)
-    grid = ShallowChutePDE.make_grid(20, 20)
-    s = eq.initial_state(grid, 4.5, A0=1e-4)
+    grid = ShallowChutePDE.make_grid(L=20, N=20)
+    s = eq.initial_state(grid, h0=4.5, A0=1e-4)
     final, _ = simulate(eq, s, 200.0, dt=0.1)
     a3 = th.uphill_front_amplitude(1.2, 4.5)
     # interior cells; the closed end piles up a little material (α small): error ~1e-4
@@ -267,9 +274,9 @@ def test_uphill_front_is_travelling_wave():
     # Fig. 7b parameters: the uphill front A(x + Vt) keeps its shape; after shifting by the
     # fitted speed the profiles at two times agree to a few % of A∞ (grid dx = 1)
     eq = ShallowChutePDE(alpha=0.05, beta=0.25, delta0=1.07)
-    grid = ShallowChutePDE.make_grid(500, 500)
+    grid = ShallowChutePDE.make_grid(L=500, N=500)
     x = grid.axes_coords[0]
-    s = eq.initial_state(grid, 5.5, bump_amplitude=1.0, bump_width=5.0, bump_position=350.0)
+    s = eq.initial_state(grid, h0=5.5, bump_amplitude=1.0, bump_width=5.0, bump_position=350.0)
     up = FrontTracker(0.3, field=0, which="first", interrupts=1.0)
     s1, _ = simulate(eq, s, 100.0, dt=0.02, trackers=[up])
     s2, _ = simulate(eq, s1, 150.0, t_start=100.0, dt=0.02, trackers=[up])
@@ -286,8 +293,8 @@ def test_unstable_run_stops_with_last_good_state():
     # α huge: as A grows (λ > 0) the flux α h³ A makes the explicit upwind step of h
     # unstable; the guard stops the run (CFL > 1, h <= 0 or NaN) and keeps the last good state
     eq = ShallowChutePDE(alpha=5.0, beta=0.0, delta0=1.8)
-    grid = ShallowChutePDE.make_grid(40, 20)  # dx = 2
-    s = eq.initial_state(grid, 3.0, A0=1e-3)
+    grid = ShallowChutePDE.make_grid(L=40, N=20)  # dx = 2
+    s = eq.initial_state(grid, h0=3.0, A0=1e-3)
     with pytest.raises(SimulationBlowUp) as info:
         simulate(eq, s, 60.0, dt=0.2, guard_interval=0.2)
     msg = str(info.value)
@@ -309,10 +316,10 @@ def test_bad_parameters_raise_clear_errors():
     with pytest.raises(ParameterError, match="influx"):
         ShallowChutePDE(alpha=0.1, influx=-1)
     eq = ShallowChutePDE(alpha=0.1)
-    grid = ShallowChutePDE.make_grid(10, 10)
+    grid = ShallowChutePDE.make_grid(L=10, N=10)
     with pytest.raises(ParameterError, match="h0"):
-        eq.initial_state(grid, 0.0)
-    s = eq.initial_state(grid, 1.0)
+        eq.initial_state(grid, h0=0.0)
+    s = eq.initial_state(grid, h0=1.0)
     s.data[1, 3] = -0.1
     assert "h=-0.1" in eq.check_state(s)
     with pytest.raises(ParameterError, match="invalid initial state"):
@@ -454,7 +461,8 @@ def test_uphill_front_speed_converges_to_the_travelling_wave_at_first_order():
     # the errors must shrink at about first order (upwind fluxes; measured 0.0338,
     # 0.0207, 0.0114: ratios 1.6, 1.8) and the Richardson estimate from the three must
     # bound the error of the finest
-    from pde_granular.scenes.shallow_chute import _fold_run, richardson3
+    from pde_granular.analysis.fronts import refined
+    from pde_granular.scenes.shallow_chute import _fold_run
     from pde_granular.theory.travelling_front import uphill_front
 
     V = uphill_front(0.05, 0.25, 1.07, 5.5).V
@@ -481,7 +489,7 @@ def test_uphill_front_speed_converges_to_the_travelling_wave_at_first_order():
     err = [abs(s - V) for s in speeds]
     assert err[0] > err[1] > err[2]
     assert 1.4 < err[0] / err[1] < 2.6 and 1.4 < err[1] / err[2] < 2.6
-    rich = richardson3(speeds)
+    rich = refined(speeds)  # the measured order, floored and capped at the scheme's order 1
     assert err[2] <= rich["error"] <= 10 * err[2]
 
 
@@ -515,7 +523,8 @@ def test_front_below_the_fold_climbs_past_t400_and_collapses():
     # still climbs at t = 400 (a run of fixed length calls it uphill: the old scene's
     # bias) but it is passing the fold's ghost and collapses later; its slowest speed is
     # the fold speed of the BVP (0.3558) to the grid's error (measured 0.3607)
-    from pde_granular.scenes.shallow_chute import _fold_run, _ghost_vertex
+    from pde_granular.analysis.fronts import ghost_vertex
+    from pde_granular.scenes.shallow_chute import _fold_run
     from pde_granular.theory.travelling_front import uphill_front_existence_limit
 
     r = _fold_run(
@@ -538,7 +547,7 @@ def test_front_below_the_fold_climbs_past_t400_and_collapses():
     climbing_at_400 = [s for t, s, a in r["history"] if 350 <= t <= 400]
     assert climbing_at_400 and min(climbing_at_400) > 0.3
     V0 = uphill_front_existence_limit(0.05, 0.25, h0=5.5, seed=1.07)["V0"]
-    assert _ghost_vertex(r) == pytest.approx(V0, rel=0.03)
+    assert ghost_vertex(r) == pytest.approx(V0, rel=0.03)
     up = _fold_run(
         dict(
             delta=1.053,
@@ -558,31 +567,13 @@ def test_front_below_the_fold_climbs_past_t400_and_collapses():
     assert up["outcome"] == "converged" and up["speed"] > V0
 
 
-def test_richardson3_bounds_a_first_order_error():
-    # synthetic first-order values x(h) = 1 + 0.3 h ± 0.05 h² at h = 4, 2, 1. With the
-    # h² term adding, the measured order is 1.4 > 1 (pre-asymptotic): the estimate uses
-    # the scheme's order 1 instead (with 1.4 it would be 0.34 < the true 0.35); with it
-    # subtracting, the measured 0.6 is used. Either way the estimate bounds the true error
-    # of x(1) within 10×, and bracket uncertainties lower the order used
-    from pde_granular.scenes.shallow_chute import richardson3
-
-    for b, p_meas in ((0.05, 1.415), (-0.02, 0.585)):
-        x = [1 + 0.3 * h + b * h * h for h in (4.0, 2.0, 1.0)]
-        r = richardson3(x)
-        true = abs(x[-1] - 1.0)
-        assert true <= r["error"] <= 10 * true
-        assert r["order"] == pytest.approx(p_meas, abs=1e-3)
-        assert r["order_used"] == pytest.approx(min(p_meas, 1.0), abs=1e-3)
-    assert richardson3(x, [0.01, 0.01, 0.01])["order_used"] < r["order_used"]
-
-
 def test_avalanche_2d_kinds_no_track_no_angle():
     # the 2D runs of avalanche-2d / opening-angle (α=0.015, β=0.25, h0=3, coarse grid):
     # a decaying perturbation is "none", a layer above the neutral curve (λ(h0,δ) > 0) is
     # "unstable-layer" (it fluidizes everywhere) — neither has a track, so ψ is NaN
     # (they used to be reported as "triangular" with ψ = NaN or ψ ≈ −107°); in between
     # the track is triangular with a finite ψ (34° here, 38° at 1200×600)
-    from pde_granular.scenes.shallow_chute import _run_2d
+    from pde_granular.scenes.chute_avalanches_2d import _run_2d
 
     kinds = {}
     for delta in (1.11, 1.13, 1.28):
@@ -636,7 +627,7 @@ def test_track_width_is_subcell_exact():
     # a Gaussian valley h = 3 − exp(−y²/2s²) cut at 2.94 is 2 s √(2 ln(1/0.06)) wide:
     # counted in whole cells the width jumps in steps of 2·dy; interpolated it converges
     # at second order (the old cell count locked a 90° track at ψ = 90.0° on every grid)
-    from pde_granular.scenes.shallow_chute import track_width
+    from pde_granular.analysis.opening_angle import track_width
 
     for s in (5.0, 7.3, 11.1):
         exact = 2 * s * math.sqrt(2 * math.log(1 / 0.06))
@@ -654,7 +645,7 @@ def test_saturated_track_gives_no_angle_or_a_larger_domain():
     # δ=1.2, α=0.015 (inset of Fig. stab): the track opens at ≈ 90° and is ≈ 150 wide at
     # t = 250. On a 100-wide chute it meets its periodic images: no angle from that run
     # (NaN with the reason); the scene point enlarges the domain and measures ψ there
-    from pde_granular.scenes.shallow_chute import _opening_angle_point, _run_2d
+    from pde_granular.scenes.chute_avalanches_2d import _opening_angle_point, _run_2d
 
     q = dict(
         alpha=0.015,
@@ -729,14 +720,14 @@ def test_chute_flux_period_leaves_out_the_start_up():
     # agree with it within the spread the classifier reports, and the start-up value
     # must lie far outside the error bar
     from pde_granular.scenes import run_scene
-    from pde_granular.scenes.shallow_chute import _flux_eq, _flux_run
+    from pde_granular.scenes.chute_flux import _flux_eq, _flux_run
 
     res = run_scene("chute-flux", {"workers": 1}, quick=True)
     assert res["regime"] == "avalanches"
     at_N = next(x for x in res["by_resolution"] if x["N"] == 500)
     p = dict(alpha=0.025, beta=3.15, delta=1.0, source=1e-6, sample_interval=0.5)
-    grid = ShallowChutePDE.make_grid(500.0, 500)
-    _, tr, _, _ = _flux_run(p, 0.4, _flux_eq(p, 0.4).initial_state(grid, 3.0), 0.0, 4500.0, 0.1)
+    grid = ShallowChutePDE.make_grid(L=500.0, N=500)
+    _, tr, _, _ = _flux_run(p, 0.4, _flux_eq(p, 0.4).initial_state(grid, h0=3.0), 0.0, 4500.0, 0.1)
     limit_cycle = float(np.mean(np.diff(tr.onsets())[-5:]))
     assert abs(at_N["period"] - limit_cycle) <= at_N["period_spread"] + 0.5
     assert abs(169.9 - res["avalanche_period"]) > 3 * res["avalanche_period_error"]
@@ -752,7 +743,7 @@ def test_fed_chute_period_law_is_measured_to_enough_intervals():
     # and with an independent standalone kernel (notes/chute-flux-period-readings.md); 1/J would
     # give a ratio T0(0.05)/T0(0.1) = 2, J^-2 gives 4 — the bound 3 separates them.
     from pde_granular.scenes import load_all
-    from pde_granular.scenes.shallow_chute import _period_law_point
+    from pde_granular.scenes.chute_flux import _period_law_point
 
     load_all()
     p = dict(

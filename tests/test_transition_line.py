@@ -13,8 +13,8 @@ import math
 import pytest
 
 from pde_granular.errors import ParameterError
+from pde_granular.scenes import chute_transition as sc
 from pde_granular.scenes import get_scene, run_scene
-from pde_granular.scenes import shallow_chute as sc
 from pde_granular.scenes.registry import RunContext
 from pde_granular.theory.chute import transition_thickness
 

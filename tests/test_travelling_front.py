@@ -1,7 +1,7 @@
 """The travelling uphill front of the A–h model (SciPy BVP, pde_granular.theory.travelling_front)
 against the time-dependent simulations of the same model and against the α → 0 closed
-forms of the paper (Eq. hd / cond0). Measured numbers: notes/transition-line-fig8.md, section
-"The existence limit of the uphill front".
+forms of the paper (Eq. hd / cond0). The measured numbers are in
+notes/transition-line-fig8.md ("The existence limit of the uphill front").
 """
 
 from __future__ import annotations
@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from pde_granular import ShallowChutePDE
+from pde_granular.analysis.fronts import rear_edge_position
 from pde_granular.errors import ParameterError
-from pde_granular.scenes import shallow_chute as sc
+from pde_granular.scenes import chute_transition as sc
 from pde_granular.theory.chute import transition_delta_single_mode, transition_thickness
 from pde_granular.theory.travelling_front import (
     far_field,
@@ -23,21 +24,19 @@ FIG8 = dict(alpha=0.025, beta=3.15)
 
 
 def _rear_edge_speed(delta, h0, dx, t1=250.0, t2=300.0):
-    """Speed of the rear edge (A = 0.1, uphill) of a 1D avalanche started by a front
-    trigger, between t1 and t2 (L = 1000, the edge starts at x = 750)."""
+    """Speed of the rear edge (A = 0.1, uphill; analysis.fronts.rear_edge_position) of a
+    1D avalanche started by a front trigger, between t1 and t2 (L = 1000, the edge starts
+    at x = 750)."""
     eq = ShallowChutePDE(**FIG8, delta0=delta)
-    grid = ShallowChutePDE.make_grid(1000.0, int(round(1000.0 / dx)))
+    grid = ShallowChutePDE.make_grid(L=1000.0, N=int(round(1000.0 / dx)))
     x = grid.axes_coords[0]
-    s = eq.initial_state(grid, h0, front_amplitude=1.0, front_position=750.0)
-
-    def edge(A):
-        i = int(np.argmax(A > 0.1))
-        return x[i - 1] + (0.1 - A[i - 1]) / (A[i] - A[i - 1]) * (x[i] - x[i - 1])
-
+    s = eq.initial_state(grid, h0=h0, front_amplitude=1.0, front_position=750.0)
     dt = min(0.01, 0.4 * dx * dx)
     r1 = eq.solve(s, t_range=t1, dt=dt, solver="euler", backend="numba", tracker=None)
     r2 = eq.solve(r1, t_range=t2 - t1, dt=dt, solver="euler", backend="numba", tracker=None)
-    return (edge(r1[0].data) - edge(r2[0].data)) / (t2 - t1)
+    x1 = rear_edge_position(r1[0].data, x, 0.1)
+    x2 = rear_edge_position(r2[0].data, x, 0.1)
+    return (x1 - x2) / (t2 - t1)
 
 
 def test_front_speed_is_the_limit_of_the_simulations():

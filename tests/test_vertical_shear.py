@@ -20,24 +20,24 @@ def test_delta_matches_principal_stresses():
         lam = np.linalg.eigvalsh(T)
         phi = (lam[-1] - lam[0]) / (2 * math.sqrt(lam[-1] * lam[0]))
         delta = (phi**2 - eq.phi0**2) / (eq.phi1**2 - eq.phi0**2)
-        assert float(eq.delta(y)) == pytest.approx(delta, rel=1e-12)
+        assert float(eq.delta_at(y)) == pytest.approx(delta, rel=1e-12)
         h = 1e-5
-        fd = (eq.delta(y + h) - eq.delta(y - h)) / (2 * h)
+        fd = (eq.delta_at(y + h) - eq.delta_at(y - h)) / (2 * h)
         assert float(eq.ddelta(y)) == pytest.approx(float(fd), rel=1e-6)
 
 
 def test_rhs_consistency():
     eq = VerticalShearPDE(L=30.0, sigma_xy=3.0)
-    g = eq.make_grid(0.25)
-    st = eq.make_initial_state(g)
+    g = eq.make_grid(dz=0.25)
+    st = eq.initial_state(g)
     eq.check_rhs_consistency(eq.make_pde_rhs(st, backend="numba"), st, tol=1e-10)
 
 
 @pytest.fixture(scope="module")
 def steady():
     eq = VerticalShearPDE()  # L=100, c0=2, σxy=10, φ0=0.5, φ1=0.6: δ(0)≈0.80
-    g = eq.make_grid(0.1)
-    st = eq.make_initial_state(g)
+    g = eq.make_grid(dz=0.1)
+    st = eq.initial_state(g)
     res = eq.solve(
         st,
         t_range=400,
@@ -46,7 +46,7 @@ def steady():
         method="BDF",
         rtol=1e-10,
         atol=1e-14,
-        jac_sparsity=eq.jac_sparsity(st),
+        jac_sparsity=eq.jacobian_sparsity(st),
         tracker=None,
     )
     return eq, g, res
@@ -55,14 +55,14 @@ def steady():
 def test_front_sits_where_delta_is_half(steady):
     """The fluid/solid front stops where the front speed (1−2δ)/√2 vanishes (paper-notes
     item 9); measured δ(y_f) = 0.513 (curvature/gradient corrections), tolerance 0.03."""
-    from trackers.front import level_crossing
+    from pde_granular.trackers.front import level_crossing
 
     eq, g, res = steady
     y = g.axes_coords[0]
     assert np.abs(eq.evolution_rate(res).data).max() < 1e-8  # stationary
     yf = level_crossing(y, res.data, 0.5, which="last")
     assert -10 < yf < -1
-    assert float(eq.delta(yf)) == pytest.approx(0.5, abs=0.03)
+    assert float(eq.delta_at(yf)) == pytest.approx(0.5, abs=0.03)
 
 
 def test_tail_follows_wkb(steady):
@@ -77,7 +77,7 @@ def test_tail_follows_wkb(steady):
         slope = np.gradient(np.log(np.where(u > 0, u, np.nan)), y)
     sel = (u < 1e-5) & (u > 1e-10)
     assert sel.sum() > 20
-    k = np.sqrt(1.0 - eq.delta(y[sel]))
+    k = np.sqrt(1.0 - eq.delta_at(y[sel]))
     kk = k + eq.ddelta(y[sel]) / (4 * k**2)
     assert np.abs(slope[sel] / kk - 1).max() < 3e-3
     assert np.abs(slope[sel] / k - 1).max() > 3e-3  # the amplitude term is resolved
@@ -123,17 +123,17 @@ def test_stationary_bvp_matches_the_time_stepped_steady_state(steady):
     finite-difference steady state (dz=0.1) is within its O(dz²) grid error of it
     (measured max |Δρ| = 5.8e-5, front 1.0e-4 apart)."""
     from pde_granular.theory.couette import vertical_shear_stationary_state
-    from trackers.front import level_crossing
+    from pde_granular.trackers.front import level_crossing
 
     eq, g, res = steady
     y = g.axes_coords[0]
-    w = vertical_shear_stationary_state(eq.delta, eq.L, y, 1.0 - res.data, tol=1e-10)
+    w = vertical_shear_stationary_state(eq.delta_at, eq.L, y, 1.0 - res.data, tol=1e-10)
     x = np.linspace(-eq.L + 0.5, -0.5, 400)
     h = 1e-3
     wpp = (w(x + h) - 2 * w(x) + w(x - h)) / h**2
     wp = (w(x + h) - w(x - h)) / (2 * h)
     u = np.exp(w(x))
-    resid = wpp + wp**2 - (1 - u) * (1 - u - eq.delta(x))
+    resid = wpp + wp**2 - (1 - u) * (1 - u - eq.delta_at(x))
     assert np.abs(resid).max() < 1e-5
     assert abs(w(-eq.L, 1)) < 1e-10 and abs(w(0.0, 1)) < 1e-10
     rho_bvp = -np.expm1(w(y))
@@ -163,3 +163,24 @@ def test_shear3d_scene_against_the_bvp():
     assert rec["status"] == "agrees"
     assert rec["true_error"] <= rec["error"] <= 10 * rec["true_error"]
     assert 1.7 < r["error_details"]["dz_order"] < 2.3
+
+
+def test_is_the_order_parameter_model_with_a_delta_field():
+    """VerticalShearPDE = OrderParameterPDE on the half gap with δ(y) and ρ_y = 0 at both
+    ends: its rates equal those of the base model given the δ field explicitly."""
+    import pde
+
+    from pde_granular.pdes.order_parameter import OrderParameterPDE
+
+    eq = VerticalShearPDE(L=30.0, sigma_xy=3.0)
+    g = eq.make_grid(dz=0.5)
+    st = eq.initial_state(g)
+    base = OrderParameterPDE(
+        delta=eq.delta_at(g.axes_coords[0]),
+        bc={"x-": {"derivative": 0.0}, "x+": {"derivative": 0.0}},
+    )
+    assert isinstance(eq, OrderParameterPDE)
+    np.testing.assert_array_equal(eq.evolution_rate(st).data, base.evolution_rate(st).data)
+    rhs = eq.make_pde_rhs(st, backend="numba")
+    np.testing.assert_allclose(rhs(st.data, 0.0), base.evolution_rate(st).data, atol=1e-12)
+    assert isinstance(st, pde.ScalarField) and eq.bc == base.bc

@@ -20,7 +20,10 @@ Afterwards (or during the run):
 * :meth:`period`: mean and standard deviation of the time between successive onsets;
 * :meth:`regime`: ``"avalanches"`` if at least ``min_events`` complete events started
   after ``t_min``, else ``"steady"`` (static or continuously flowing);
-* ``times`` / ``values``: the sampled signal (for plots), unless ``keep_history=False``.
+* ``times`` / ``values``: the sampled signal (for plots), unless ``keep_history=False``;
+  :meth:`series` returns them as arrays, ``{"times": ..., "values": ...}`` (``{}``
+  without history);
+* :meth:`reset`: forget everything (a run restarted from its initial state).
 
 Example (outflux of a chute)::
 
@@ -139,6 +142,26 @@ class AvalancheTracker(TrackerBase):
                     self.events.append(ev)
                 self.open_event = None
         self._last = (t, value)
+
+    def reset(self) -> None:
+        """Forget the samples and events (a run restarted from its initial state)."""
+        self.events.clear()
+        self.open_event = None
+        self.times.clear()
+        self.values.clear()
+        self._last = None
+        self._mass_start = math.nan
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The sampled signal: ``{"times": t, "values": signal}`` (1D arrays of equal
+        length), or ``{}`` when the tracker keeps no history (``keep_history=False``).
+        The events are in ``events`` / :meth:`summary`."""
+        if not self.keep_history:
+            return {}
+        return {
+            "times": np.asarray(self.times, float),
+            "values": np.asarray(self.values, float),
+        }
 
     # -- analysis ---------------------------------------------------------------------
     def onsets(self, t_min: float = -math.inf) -> np.ndarray:

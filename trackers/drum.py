@@ -93,9 +93,6 @@ class DrumHysteresisTracker(TrackerBase):
                 raise TypeError(f"aux[{name!r}] must be a callable f(state) -> float")
         self.aux_values: dict[str, list[float]] = {name: [] for name in self.aux}
 
-    def initialize(self, field, info=None):
-        return super().initialize(field, info)
-
     def handle(self, field, t: float) -> None:
         t = float(t)
         if self.times and t <= self.times[-1]:
@@ -117,6 +114,21 @@ class DrumHysteresisTracker(TrackerBase):
         if self.extrema and abs(ye - self.extrema[-1][1]) <= self.min_prominence:
             return
         self.extrema.append((te, ye, kind))
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The recorded time series: ``{"times": t, "values": z0 at the centre (or the
+        given signal), <aux name>: values, ...}``, 1D arrays of equal length (``{}``
+        before the first sample). The extrema (irregularly spaced) are in
+        :attr:`extrema`, not here."""
+        if not self.times:
+            return {}
+        out = {
+            "times": np.asarray(self.times, float),
+            "values": np.asarray(self.values, float),
+        }
+        for name, vals in self.aux_values.items():
+            out[name] = np.asarray(vals, float)
+        return out
 
     # -- analysis ---------------------------------------------------------------------
     def extrema_values(self, t_min: float = -math.inf, kind: str | None = None) -> np.ndarray:

@@ -21,6 +21,7 @@ from pde_granular.analysis.richardson import RefinedEstimate, richardson_three_l
 
 __all__ = [
     "FrontTracker",
+    "RearEdgeTracker",
     "level_crossing",
     "fit_speed",
     "richardson_three_level",
@@ -88,8 +89,9 @@ class FrontTracker(TrackerBase):
         reduce: how other axes are collapsed for nD fields: "mean", "max" or "min"
         interrupts: py-pde interrupts (simulation-time interval by default)
 
-    After (or during) the run: ``times``, ``positions`` and :meth:`speed`.
-    Composable with any other py-pde tracker.
+    After (or during) the run: ``times``, ``positions`` and :meth:`speed`;
+    :meth:`series` returns them as arrays (``{"times": ..., "positions": ...}``, NaN where
+    the level was not crossed). Composable with any other py-pde tracker.
     """
 
     def __init__(
@@ -139,6 +141,19 @@ class FrontTracker(TrackerBase):
         self.times.append(float(t))
         self.positions.append(level_crossing(x, y, self.level, self.which))
 
+    def series(self) -> dict[str, np.ndarray]:
+        """The recorded data: ``{"times": t, "positions": x}`` (1D arrays of equal
+        length; x is NaN at samples where the field did not cross the level)."""
+        return {
+            "times": np.asarray(self.times, float),
+            "positions": np.asarray(self.positions, float),
+        }
+
+    def reset(self) -> None:
+        """Forget the recorded samples (a run restarted from its initial state)."""
+        self.times.clear()
+        self.positions.clear()
+
     def speed(self, fit_fraction: float = 0.5, t_min: float | None = None) -> tuple[float, float]:
         """(speed, fit uncertainty) of the front over the last `fit_fraction` of the track
         (times ≥ `t_min`).
@@ -155,6 +170,68 @@ class FrontTracker(TrackerBase):
             keep = t >= t_min
             t, x = t[keep], x[keep]
         return fit_speed(t, x, fit_fraction)
+
+
+class RearEdgeTracker(FrontTracker):
+    """FrontTracker of the rear (uphill, first) edge of an avalanche, A = `level` along
+    axis 0, that ends the run (py-pde's FinishedSimulation) once its fate is clear:
+
+    * ``"top"``: the edge reached x <= `margin` (the front arrived at the top: uphill);
+    * ``"decayed"``: max A fell below `decay_fraction`·level (no fluidized region left:
+      it decayed or flowed out at the bottom; with decay_fraction = 1 this is the same
+      as "no crossing");
+    * ``"retreat"``: the edge moved downhill by more than `retreat` from its most uphill
+      position (the fluidized region falls back: no uphill front; off by default).
+
+    ``outcome`` is None while the run goes on (or if it reached its end undecided).
+    :meth:`series` as for :class:`FrontTracker`.
+
+    Args:
+        level: the level of A that defines the edge
+        margin: distance from x = 0 that counts as the top of the chute
+        retreat: retreat distance that ends the run (default: never)
+        decay_fraction: the run ends when max A < decay_fraction·level
+        field: the field index of A (default 0)
+        interrupts: py-pde interrupts
+    """
+
+    def __init__(
+        self,
+        level: float,
+        margin: float,
+        *,
+        retreat: float = math.inf,
+        decay_fraction: float = 0.25,
+        field=0,
+        interrupts=1.0,
+    ):
+        super().__init__(level, field=field, which="first", interrupts=interrupts)
+        self.margin = float(margin)
+        self.retreat = float(retreat)
+        self.decay_fraction = float(decay_fraction)
+        self.x_min = math.inf
+        self.outcome: str | None = None
+
+    def reset(self) -> None:
+        super().reset()
+        self.x_min = math.inf
+        self.outcome = None
+
+    def handle(self, state, t):
+        super().handle(state, t)
+        x = self.positions[-1]
+        if np.isfinite(x):
+            self.x_min = min(self.x_min, x)
+        if np.isfinite(x) and x <= self.margin:
+            self.outcome = "top"
+        elif float(self._select(state).data.max()) < self.decay_fraction * self.level:
+            self.outcome = "decayed"
+        elif np.isfinite(x) and x > self.x_min + self.retreat:
+            self.outcome = "retreat"
+        if self.outcome is not None:
+            from pde.trackers.base import FinishedSimulation
+
+            raise FinishedSimulation(self.outcome)
 
 
 # ----------------------------------------------------------------------------------

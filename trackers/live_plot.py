@@ -99,6 +99,9 @@ class LivePlotTracker(TrackerBase):
             (default: ``live_frames/``, or ``<movie stem>_frames/``)
         movie: mp4 path, assembled from the frames at the end (needs ffmpeg)
         interactive: force (True/False) a window instead of auto-detection
+
+    It draws, it does not record: :meth:`series` is empty (the profiles of the kymograph
+    are kept for the figure only; the stored trajectory has the states).
     """
 
     def __init__(
@@ -118,6 +121,7 @@ class LivePlotTracker(TrackerBase):
         self.title = title
         self.n_frames = 0
         self._fig = None
+        self._cbar = None
         self._rows: list[np.ndarray] = []
         self._times: list[float] = []
 
@@ -166,32 +170,49 @@ class LivePlotTracker(TrackerBase):
             if others:
                 axes[0].legend(fontsize=8)
             axes[0].set_ylabel("" if others else label)
+            axes[0].set_xlabel(f.grid.axes[0])
             axes[0].set_title(f"{self.title} t={t:.4g} (kymograph: {label})")
             if len(self._rows) > 1:
-                axes[1].imshow(
+                image = axes[1].imshow(
                     np.array(self._rows),
                     origin="lower",
                     aspect="auto",
                     extent=[*f.grid.axes_bounds[0], self._times[0], self._times[-1]],
                 )
+                self._colorbar(fig, axes[1], image, label)
             axes[1].set_xlabel(f.grid.axes[0])
             axes[1].set_ylabel("t")
         else:
             data = f.data if f.data.ndim == 2 else f.data[..., f.data.shape[-1] // 2]
             b = f.grid.axes_bounds
-            axes[0].imshow(data.T, origin="lower", aspect="auto", extent=[*b[0], *b[1]])
+            image = axes[0].imshow(data.T, origin="lower", aspect="auto", extent=[*b[0], *b[1]])
+            axes[0].set_xlabel(f.grid.axes[0])
+            axes[0].set_ylabel(f.grid.axes[1])
             axes[0].set_title(f"{self.title} {label}, t={t:.4g}")
+            self._colorbar(fig, axes[0], image, label)
         if self.write_frames:
+            fig.tight_layout()
             fig.savefig(self.frames_dir / f"frame_{self.n_frames:05d}.png", dpi=80)
         if self.interactive:
             plt.pause(0.001)
         self.n_frames += 1
 
+    def _colorbar(self, fig, ax, image, label) -> None:
+        """One colorbar per figure, following the newest image."""
+        if self._cbar is None:
+            self._cbar = fig.colorbar(image, ax=ax, label=label)
+        else:
+            self._cbar.update_normal(image)
+
+    def series(self) -> dict[str, np.ndarray]:
+        """No time series (the tracker protocol: ``{}``)."""
+        return {}
+
     def close(self) -> Path | None:
         """Close the figure; assemble the movie if one was asked for."""
         if self._fig is not None:
             self._plt.close(self._fig)
-            self._fig = None
+            self._fig = self._cbar = None
         if self.movie is not None and self.n_frames:
             return frames_to_movie(self.frames_dir, self.movie)
         return None

@@ -98,6 +98,9 @@ class StickSlipTracker(TrackerBase):
     ×2 across the analysis window). The scenes label the regime with the shared
     classifier (:func:`pde_granular.analysis.classify_regime`) instead, which also
     demands a run long enough for the label.
+
+    Data: :meth:`series` returns ``{"times": t, "V0": V(0, t), "S": S(t)}`` (the
+    attributes ``times``, ``V0``, ``S``: the samples at every interrupt).
     """
 
     def __init__(
@@ -130,6 +133,14 @@ class StickSlipTracker(TrackerBase):
             stress_name=scalar,
             **kwargs,
         )
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The recorded time series: ``{"times", "V0", "S"}`` (1D arrays of equal length)."""
+        return {
+            "times": np.asarray(self.times, float),
+            "V0": np.asarray(self.V0, float),
+            "S": np.asarray(self.S, float),
+        }
 
     def handle(self, field, t):
         if self.times and t <= self.times[-1]:

@@ -8,6 +8,15 @@ estimates.
                undetermined, with the reason
     richardson ``richardson_error(coarse, fine, order)``
     coverage   runs the scenes' coverage points and tabulates estimate / true error
+
+The chute's measurement modules are imported by name (not here: avalanche_kind needs the
+compiled closures), e.g. ``from pde_granular.analysis.fronts import FrontFate``:
+
+    extrema    ``parabola_vertex``: the one extremum finder
+    fronts     rear edge, front speeds, the fate of a front (FrontFate), the fold threshold
+    opening_angle  width and opening angle of an avalanche track, its cut by the domain
+    avalanche_kind the kind of a 2D avalanche (triangular / uphill / none / unstable-layer)
+    retry      ``retry_halving_dt``: a run retried with dt/2 after a CFL break
 """
 
 from .regime import RegimeVerdict, classify_regime

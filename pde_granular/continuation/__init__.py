@@ -12,10 +12,13 @@ folds, their stability, and the location of folds and Hopf points.
     periodic     periodic orbits by shooting: Newton, continuation from a Hopf point,
                  Floquet multipliers, orbit folds (Shooting, orbit_continuation, shoot)
     fronts       the uphill travelling front's branch and fold as a Branch
+    boundaries   one-grid regime boundaries for figures: couette_boundaries (W_H, orbit
+                 fold, bistable window), couette_hopf, drum_hopf (Ω_c), grid_convergence
     plot         plot_branch(path_or_branch, out_png)
 """
 
 from .arclength import ContinuationSettings, continuation
+from .boundaries import couette_boundaries, couette_hopf, drum_hopf
 from .branch import Branch, SpecialPoint
 from .newton import newton
 from .periodic import OrbitSettings, PeriodicOrbit, Shooting, orbit_continuation, shoot
@@ -32,6 +35,9 @@ __all__ = [
     "SpecialPoint",
     "SteadyProblem",
     "continuation",
+    "couette_boundaries",
+    "couette_hopf",
+    "drum_hopf",
     "leading_eigenvalues",
     "newton",
     "orbit_continuation",

@@ -27,6 +27,9 @@ from ..errors import ParameterError, check_positive
 from .problem import SteadyProblem
 
 __all__ = [
+    "model_grid",
+    "model_initial_state",
+    "model_sparsity",
     "brusselator_problem",
     "chute_flux",
     "chute_problem",
@@ -35,6 +38,29 @@ __all__ = [
     "couette_problem",
     "drum_problem",
 ]
+
+
+# ------------------------------------------------------------------ the model interface
+# The models' interface (pdes/base.py): keyword-only ``make_grid(**resolution)``,
+# ``initial_state(grid, kind=...)``, ``jacobian_sparsity(state)``. These three helpers
+# call it, and accept the earlier spellings (positional ``make_grid``,
+# ``make_initial_state``, ``jac_sparsity(state)``, ``jacobian_sparsity(grid)``) as well.
+def model_grid(model, **resolution):
+    """``model.make_grid(**resolution)`` (the one model interface, ``pdes/base.py``)."""
+    return model.make_grid(**resolution)
+
+
+def model_initial_state(model, grid, kind: str | None = None, **options):
+    """``model.initial_state(grid, kind=kind, **options)`` (the model's default kind if
+    `kind` is None)."""
+    args = dict(options) if kind is None else dict(options, kind=kind)
+    return model.initial_state(grid, **args)
+
+
+def model_sparsity(model, state):
+    """Sparsity pattern of the model's Jacobian on the flat state
+    (``model.jacobian_sparsity(state)``); None if the model gives none."""
+    return model.jacobian_sparsity(state)
 
 
 # ------------------------------------------------------------------ order parameter chute
@@ -86,7 +112,7 @@ def chute_problem(delta: float, n: int) -> SteadyProblem:
     return SteadyProblem(
         residual=F,
         n=n,
-        sparsity=eq.jacobian_sparsity(grid),
+        sparsity=model_sparsity(eq, pde.ScalarField(grid, 1.0)),
         param_name="h",
         param_scale=1.0,
         norm=lambda u: float(np.sqrt(np.mean((1.0 - u) ** 2))),
@@ -110,8 +136,8 @@ def couette_problem(
     from ..pdes.couette import CouettePDE
 
     base = CouettePDE(W=1.0, S0=S0, Gamma=Gamma, eta=eta)
-    grid = base.make_grid(L, dz)
-    state = base.make_initial_state(grid)
+    grid = model_grid(base, L=L, dz=dz)
+    state = model_initial_state(base, grid)
     n = grid.shape[0]
     dzz = float(grid.discretization[0])
 
@@ -145,7 +171,7 @@ def couette_problem(
 
     def start(W):
         eq = CouettePDE(W=W, S0=S0, Gamma=Gamma, eta=eta)
-        return eq.compress(eq.make_initial_state(grid, kind="stationary").data)
+        return eq.compress(model_initial_state(eq, grid, kind="stationary").data)
 
     return pb, grid, start
 
@@ -163,7 +189,7 @@ def couette_log_problem(
     from ..pdes.couette import CouetteLogPDE
 
     base = CouetteLogPDE(W=1.0, S0=S0, Gamma=Gamma, eta=eta)
-    grid = base.make_grid(L, dz)
+    grid = model_grid(base, L=L, dz=dz)
     n = grid.shape[0]
     state = base.make_state(grid, [np.full(n, -1.0)], {"S": 0.7})
     dzz = float(grid.discretization[0])
@@ -223,8 +249,8 @@ def drum_problem(
         mu=mu, beta=beta, s0=s0, zeta0=zeta0, regularization=regularization, convection=convection
     )
     base = RotatingDrumPDE(omega=0.01, **kw)
-    grid = base.make_grid(dx)
-    state = base.initial_state(grid)
+    grid = model_grid(base, dx=dx)
+    state = model_initial_state(base, grid)
     n = grid.shape[0]
     shape = (2, n)
 

@@ -152,7 +152,9 @@ def hopf_in_parameter(
     bisection on the number of unstable complex eigenvalues, then Brent's method on
     ψ_H(p) = Re λ_c. Cheaper than a continuation for refining a Hopf point found on a
     coarser grid. The bisection keeps the count of the `keep` end ("hi" or "lo"), so with
-    several Hopf points in the bracket it converges to one bordering that end's region.
+    several Hopf points in the bracket it converges to one bordering that end's region;
+    Brent's test function there is the real part of the pair that crosses (with 2m
+    unstable complex eigenvalues on the stable side: the (m+1)-th rightmost pair).
     Raises ValueError if the bracket holds no change of that number."""
     from .newton import newton
     from .stability import leading_eigenvalues
@@ -192,8 +194,22 @@ def hopf_in_parameter(
         else:
             b = m
 
+    # the pair that crosses between counts 2m and 2m + 2 is the (m+1)-th rightmost complex
+    # pair: its real part is the test function (continuous through the crossing even when
+    # another pair lies as close to the axis)
+    m = min(complex_unstable(at(a)[1], im_tol), complex_unstable(at(b)[1], im_tol)) // 2
+
+    def pair(p):
+        lam = np.asarray(at(p)[1])
+        lam = lam[np.isfinite(lam)]
+        c = lam[lam.imag > im_tol]
+        if c.size <= m:
+            return math.nan, math.nan
+        c = c[np.argsort(-c.real)]
+        return float(c[m].real), float(c[m].imag)
+
     def psi(p):
-        return hopf_test(at(p)[1], im_tol)[0]
+        return pair(p)[0]
 
     fa, fb = psi(a), psi(b)
     if np.isfinite(fa) and np.isfinite(fb) and fa * fb < 0:
@@ -207,7 +223,7 @@ def hopf_in_parameter(
         param=float(root),
         index=-1,
         norm=problem.measure_norm(u),
-        frequency=abs(hopf_test(lam, im_tol)[1]),
+        frequency=abs(pair(root)[1]),
         observables=problem.measure(u, root),
         tolerance=float(tol),
         eigenvalues=np.asarray(lam),

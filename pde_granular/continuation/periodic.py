@@ -56,7 +56,9 @@ __all__ = [
     "hopf_start",
     "orbit_branch_dict",
     "orbit_continuation",
+    "orbit_fold_by_period",
     "shoot",
+    "shoot_at_period",
 ]
 
 
@@ -709,4 +711,105 @@ def shoot(
     raise RuntimeError(
         f"shooting did not converge at {pb.param_name}={p:.8g} (|G| = "
         f"{float(np.max(np.abs(G))):.3g})"
+    )
+
+
+def shoot_at_period(
+    problem,
+    u0,
+    T: float,
+    p: float,
+    *,
+    shooting: Shooting | None = None,
+    tol: float = 1e-7,
+    maxiter: int = 60,
+    rdiff: float = 1e-6,
+):
+    """The periodic orbit of period `T` (fixed) with the parameter as unknown: Newton–Krylov
+    (SciPy's ``newton_krylov``, LGMRES, Jacobian–vector products by finite differences of
+    plain flows) on X = (u0, p) with G = [φ(T; u0, p) − u0; f_refᵀ(u0 − u_ref)], the phase
+    through the guess. No variational equations: each Krylov vector costs one flow, which
+    for large n (hundreds of unknowns) is far cheaper than the monodromy matrix. Near an
+    orbit fold in p the period is a regular parameter of the branch (T' ≠ 0) while p is
+    not. Returns (u0, p, max |G|); raises RuntimeError if Newton–Krylov fails."""
+    from scipy.optimize import NoConvergence, newton_krylov
+
+    sh = shooting or Shooting(problem)
+    n = problem.n
+    u_ref = np.array(u0, float)
+    f_ref = problem.F(u_ref, p)
+    f_ref = f_ref / max(np.linalg.norm(f_ref), 1e-300)
+
+    def G(X):
+        fl = sh.flow(X[:n], T, X[n], variational=False)
+        return np.concatenate([fl.yT - X[:n], [f_ref @ (X[:n] - u_ref)]])
+
+    X0 = np.concatenate([u_ref, [float(p)]])
+    try:
+        X = newton_krylov(
+            G, X0, f_tol=tol, maxiter=maxiter, method="lgmres", rdiff=rdiff, verbose=False
+        )
+    except (NoConvergence, FloatingPointError, ValueError) as exc:
+        raise RuntimeError(
+            f"shooting at fixed period T={T:.6g} did not converge from "
+            f"{problem.param_name}={p:.8g} in {maxiter} Newton-Krylov iterations "
+            f"({type(exc).__name__})"
+        ) from None
+    return X[:n], float(X[n]), float(np.max(np.abs(G(X))))
+
+
+def orbit_fold_by_period(
+    problem,
+    u0,
+    T0: float,
+    p0: float,
+    *,
+    dT: float,
+    shooting: Shooting | None = None,
+    tol: float = 1e-7,
+) -> SpecialPoint:
+    """An orbit fold in p located without the monodromy matrix: the orbits at the fixed
+    periods T0 − dT, T0, T0 + dT (:func:`shoot_at_period`, each from the previous one)
+    give p(T), extremal at the fold; the parabola through the three points gives its
+    vertex T*, the orbit at T* is computed, and the fold is the extremum of the cubic
+    through the four orbits. Tolerance: |cubic − parabola extremum| (the fit error)
+    plus the final Newton residual. For large systems where the continuation's
+    variational flows dominate the cost."""
+    sh = shooting or Shooting(problem)
+    u, p = np.array(u0, float), float(p0)
+    Ts, ps = [], []
+    for T in (T0 - dT, T0, T0 + dT):
+        u, p, _res = shoot_at_period(problem, u, T, p, shooting=sh, tol=tol)
+        Ts.append(T), ps.append(p)
+    a, b, c = np.polyfit(np.array(Ts) - T0, ps, 2)
+    if not a < 0 and not a > 0:
+        raise RuntimeError("p(T) is flat: no fold between the three periods")
+    T_star = T0 - b / (2 * a)
+    p_par = float(np.polyval([a, b, c], T_star - T0))
+    u, p_at, res = shoot_at_period(problem, u, T_star, p, shooting=sh, tol=tol)
+    # the cubic through the four orbits: its extremum near T* is the fold; its change
+    # from the parabola's vertex is the fit error
+    Ts4, ps4 = np.array([*Ts, T_star]) - T0, np.array([*ps, p_at])
+    cub = np.polyfit(Ts4, ps4, 3)
+    crit = np.roots(np.polyder(cub))
+    crit = crit[np.isreal(crit)].real
+    if crit.size:
+        tc = float(crit[np.argmin(np.abs(crit - (T_star - T0)))])
+        p_star, T_fold = float(np.polyval(cub, tc)), T0 + tc
+    else:
+        p_star, T_fold = p_par, T_star
+    tol_fit = abs(p_star - p_par)
+    return SpecialPoint(
+        kind="orbit-fold",
+        param=p_star,
+        index=-1,
+        frequency=2 * math.pi / float(T_fold),
+        observables={
+            "param_parabola": p_par,
+            "param_at_vertex_period": p_at,
+            "periods": [*Ts, T_star],
+            "params": [*ps, p_at],
+        },
+        tolerance=float(tol_fit + res),
+        u=np.concatenate([u, [T_star]]),
     )

@@ -7,6 +7,7 @@
     shallow_chute.py    ShallowChutePDE     Eqs. (A1), (conser), (beta)   Sec. III B–D
     deep_layer.py       DeepLayerPDE        Eqs. (z0), (delta)            Sec. IV A
     rotating_drum.py    RotatingDrumPDE     Eqs. (z00), (delta0)          Sec. IV C
+    free_surface_chute.py FreeSurfaceChutePDE  Eqs. (op-eq1), (vel), (j), (mass)  Sec. III
     couette.py          CouettePDE          Eqs. (op-eq_couette1), (v1), (sigma3)  Sec. V A
 
 The classes are imported lazily (``from pde_granular.pdes import CouettePDE``) so that
@@ -23,6 +24,7 @@ _CLASSES = {
     "RotatingDrumPDE": "rotating_drum",
     "CouettePDE": "couette",
     "CouetteLogPDE": "couette",
+    "FreeSurfaceChutePDE": "free_surface_chute",
 }
 
 __all__ = list(_CLASSES)

@@ -136,6 +136,10 @@ class GranularPDE(PDEBase):
             or dt <= 0
         ):
             raise ParameterError(f"dt={dt!r} must be a finite number > 0")
+        from ..numerics.solvers import is_explicit_fixed
+
+        if not is_explicit_fixed(solver):  # adaptive and implicit solvers choose their steps
+            return float(dt)
         lim = float(self.stable_dt(grid))
         if dt > lim * (1 + 1e-12):
             raise ParameterError(

@@ -14,11 +14,15 @@ import numba
 import numpy as np
 from pde import CartesianGrid
 
-from ..closures import couette_delta, op_reaction_deficit
+from ..closures import couette_delta, couette_stress_rate, op_reaction_deficit
 from ..errors import ParameterError, check_positive, check_range
+from ..numerics.stencils import DERIVATIVE, VALUE, bc_codes, laplace_1d, pad_1d
 from .ode_coupled import ODECoupledPDE
 
-__all__ = ["CouettePDE", "CouetteLogPDE", "couette_grid", "BDF_ATOL"]
+__all__ = ["CouettePDE", "CouetteLogPDE", "couette_grid", "BDF_ATOL", "DEFAULT_BC"]
+
+#: boundary conditions of u = 1 − ρ: ρ = 1 at the bottom z = −L, ρ_z = 0 at the plate z = 0
+DEFAULT_BC = {"x-": {"value": 0.0}, "x+": {"derivative": 0.0}}
 
 #: Absolute tolerance for error-controlled solvers: effectively pure relative control.
 #: Each slip is triggered by the exponentially small remnant u = 1−ρ left by the
@@ -30,48 +34,16 @@ BDF_ATOL = 1e-300
 
 
 @numba.njit(cache=True)
-def _u_rate(u, S, S0, eta, dz, out):
-    """u_zz − u(1−u)(1−u−δ) + η(1−u), δ=S²−S0²; u=0 at z=−L, u_z=0 at z=0."""
+def _u_rate(u, S, S0, eta, dz, lo_kind, lo_val, hi_kind, hi_val, out):
+    """u_zz − u(1−u)(1−u−δ) + η(1−u), δ = S² − S0², with the ghost cells of the boundary
+    conditions (the vocabulary of :mod:`pde_granular.numerics.stencils`; default u = 0 at
+    z = −L, u_z = 0 at z = 0)."""
     n = u.size
     delta = couette_delta(S, S0)
-    inv = 1.0 / (dz * dz)
+    full = pad_1d(u, lo_kind, lo_val, hi_kind, hi_val, dz, np.empty(n + 2))
+    laplace_1d(full, dz, out)
     for i in range(n):
-        left = u[i - 1] if i > 0 else -u[0]
-        right = u[i + 1] if i < n - 1 else u[n - 1]
-        out[i] = (
-            (left - 2.0 * u[i] + right) * inv
-            + op_reaction_deficit(u[i], delta)
-            + eta * (1.0 - u[i])
-        )
-
-
-@numba.njit(cache=True)
-def _jacobian(y, n, S0, Gamma, eta, dz, jac):
-    """Exact Jacobian of the compiled right-hand side for the flattened state
-    y = [u_0..u_{n−1}, S_0..S_{n−1}] (S read from cell 0, as in ODECoupledPDE)."""
-    S = y[n]
-    delta = S * S - S0 * S0
-    inv = 1.0 / (dz * dz)
-    jac[:, :] = 0.0
-    I = 0.0
-    for i in range(n):
-        u = y[i]
-        I += u
-        jac[i, i] = -2.0 * inv - ((1.0 - 2.0 * u) * (1.0 - u - delta) - u * (1.0 - u)) - eta
-        if i > 0:
-            jac[i, i - 1] = inv
-        else:
-            jac[i, i] -= inv
-        if i < n - 1:
-            jac[i, i + 1] = inv
-        else:
-            jac[i, i] += inv
-        jac[i, n] = 2.0 * S * u * (1.0 - u)
-    I *= dz
-    for k in range(n):
-        for j in range(n):
-            jac[n + k, j] = -Gamma * S * dz
-        jac[n + k, n] = -Gamma * I
+        out[i] = out[i] + op_reaction_deficit(u[i], delta) + eta * (1.0 - u[i])
 
 
 @numba.njit(cache=True)
@@ -133,24 +105,55 @@ class CouettePDE(ODECoupledPDE):
     antisymmetric ghost cell), midpoint rule for the integral. The stationary state is
     Eq. (dip) with δ = S² − S0², W = √2 S arccosh[(2−δ)/√((δ+1)(δ−½))] (paper-notes 1).
 
-    Args:
+    ``CouettePDE(W=5.0, S0=0.1, Gamma=0.01, eta=0.0, *, bc=None)``
+
+    Parameters:
         W: scaled pulling speed (≥ 0)
         S0: φ1/√(φ2²−φ1²) (≥ 0)
         Gamma: spring stiffness Γ = γη (> 0)
         eta: background fluidization source η (≥ 0, default 0)
+        bc: boundary conditions of u = 1 − ρ in py-pde's vocabulary (constant values or
+            derivatives); None (default) is :data:`DEFAULT_BC` = ``{"x-": {"value": 0},
+            "x+": {"derivative": 0}}``: ρ = 1 at the bottom z = −L, ρ_z = 0 at the plate
+            z = 0. ``eq.bc`` is what the NumPy (py-pde ``laplace(bc)``) and the compiled
+            right-hand sides apply (the same ghost cells, through
+            :func:`~pde_granular.numerics.stencils.bc_codes`). The plate's stress obeys the
+            boundary ODE Ṡ = Γ(W − V(0)) (:func:`~pde_granular.closures.couette_stress_rate`),
+            carried as the ODE scalar S.
     """
 
     field_names = ("u", "S")
     pde_fields = ("u",)
     ode_scalars = ("S",)
+    initial_kinds = ("solid", "stationary")
 
-    def __init__(self, W: float = 5.0, S0: float = 0.1, Gamma: float = 0.01, eta: float = 0.0):
+    def __init__(
+        self,
+        W: float = 5.0,
+        S0: float = 0.1,
+        Gamma: float = 0.01,
+        eta: float = 0.0,
+        *,
+        bc: dict | None = None,
+    ):
+        """Couette flow at pulling speed `W` (see the class docstring)."""
         super().__init__()
         self.W = check_positive("W", W, allow_zero=True)
         self.S0 = check_positive("S0", S0, allow_zero=True)
         self.Gamma = check_positive("Gamma", Gamma)
         self.eta = check_range("eta", eta, 0.0, 1e-3)
-        self._store_spec(W=self.W, S0=self.S0, Gamma=self.Gamma, eta=self.eta)
+        self.bc = dict(DEFAULT_BC) if bc is None else bc
+        self._store_spec(W=self.W, S0=self.S0, Gamma=self.Gamma, eta=self.eta, bc=bc)
+
+    def _bc_codes(self, grid) -> tuple:
+        """``eq.bc`` on `grid` in the stencil vocabulary (constant values/derivatives)."""
+        try:
+            codes = bc_codes(grid, self.bc, axis=0)
+        except ValueError as err:
+            raise ParameterError(f"bc={self.bc!r}: {err}") from None
+        if codes[0] not in (VALUE, DERIVATIVE) or codes[2] not in (VALUE, DERIVATIVE):
+            raise ParameterError(f"bc={self.bc!r}: the Couette layer is not periodic")
+        return codes
 
     @property
     def expression(self) -> str:
@@ -160,8 +163,8 @@ class CouettePDE(ODECoupledPDE):
         )
 
     # ------------------------------------------------------------------ grid & state
-    @staticmethod
-    def make_grid(L: float, dz: float) -> CartesianGrid:
+    def make_grid(self, *, L: float = 60.0, dz: float = 0.25) -> CartesianGrid:
+        """Cell-centred grid on −L < z < 0 with spacing ≈ `dz` (:func:`couette_grid`)."""
         return couette_grid(L, dz)
 
     def required_length(self, tol: float = 1e-8, floor: float = 60.0) -> float:
@@ -185,20 +188,13 @@ class CouettePDE(ODECoupledPDE):
                 f"use e.g. L={math.ceil(self.required_length()):d}"
             )
 
-    def check_dt(self, dt: float, grid, solver: str = "euler") -> float:
-        """Explicit stability: dt <= dz²/2 for the fixed-step explicit solvers."""
-        dt = check_positive("dt", dt)
+    def stable_dt(self, grid) -> float:
+        """Explicit (Euler) stability limit of the diffusion term, dz²/2."""
         dz = grid.discretization[0]
-        if solver in ("euler", "runge-kutta", "rk", "explicit", "adams-bashforth"):
-            lim = dz * dz / 2.0
-            if dt > lim:
-                raise ParameterError(
-                    f"dt={dt:g} exceeds the explicit diffusion limit dz^2/2={lim:g} (dz={dz:g})"
-                )
-        return dt
+        return dz * dz / 2.0
 
-    def make_initial_state(
-        self, grid, *, kind: str = "solid", S: float | None = None, seed: float = 1e-3
+    def initial_state(
+        self, grid, kind: str = "solid", *, S: float | None = None, seed: float = 1e-3
     ):
         """Initial state on `grid`.
 
@@ -207,6 +203,8 @@ class CouettePDE(ODECoupledPDE):
         kind="stationary": the exact stationary profile Eq. (dip) and S(W).
         """
         z = grid.axes_coords[0]
+        if kind == "default":
+            kind = self.initial_kinds[0]
         if kind == "solid":
             u = check_range("seed", seed, 0.0, 1.0) * np.exp(z)
             S = 0.0 if S is None else S
@@ -227,7 +225,7 @@ class CouettePDE(ODECoupledPDE):
 
     # ------------------------------------------------------------------ linear stability
     def _u_model(self) -> CouettePDE:
-        return CouettePDE(W=self.W, S0=self.S0, Gamma=self.Gamma, eta=self.eta)
+        return CouettePDE(W=self.W, S0=self.S0, Gamma=self.Gamma, eta=self.eta, bc=self.bc)
 
     def sliding_state(self, grid, *, tol: float = 1e-12, maxiter: int = 40):
         """The discrete stationary sliding state on `grid`: Newton's method on the reduced
@@ -244,7 +242,7 @@ class CouettePDE(ODECoupledPDE):
         if self.W <= 0:
             return np.zeros(n), math.nan, False
         m = self._u_model()
-        st = m.make_initial_state(grid, kind="stationary")
+        st = m.initial_state(grid, kind="stationary")
         f, J = m.make_reduced_rhs(st), m.make_reduced_jacobian(st)
         y = m.compress(st.data)
         ok = False
@@ -322,12 +320,12 @@ class CouettePDE(ODECoupledPDE):
     def field_rates(self, fields, scalars, t):
         u = fields[0]
         delta = couette_delta(scalars["S"], self.S0)
-        lap = u.laplace(bc={"x-": {"value": 0.0}, "x+": {"derivative": 0.0}})
-        return [lap - u.data * (1 - u.data) * (1 - u.data - delta) + self.eta * (1 - u.data)]
+        lap = u.laplace(bc=self.bc)
+        return [lap.data + op_reaction_deficit(u.data, delta) + self.eta * (1 - u.data)]
 
     def scalar_rates(self, fields, scalars, t):
-        V0 = scalars["S"] * float(fields[0].grid.integrate(fields[0].data))
-        return [self.Gamma * (self.W - V0)]
+        deficit = float(fields[0].grid.integrate(self._kernels()[2](fields[0].data)))
+        return [couette_stress_rate(scalars["S"], deficit, self.W, self.Gamma)]
 
     # ------------------------------------------------------------------ rates (compiled)
     # the field kernel and the deficit ∫u of the state variable (class-level, cached
@@ -336,14 +334,17 @@ class CouettePDE(ODECoupledPDE):
     def _kernels():
         return _u_rate, _deficit, _identity
 
+    def _kernel_args(self, grid) -> tuple:
+        """Arguments of the field kernel after (field, S): (S0, eta, dz, *bc codes)."""
+        return (self.S0, self.eta, float(grid.discretization[0]), *self._bc_codes(grid))
+
     def make_field_rates(self, state, backend):
-        S0, eta = self.S0, self.eta
-        dz = float(state.grid.discretization[0])
+        args = self._kernel_args(state.grid)
         kernel = self._kernels()[0]
 
         @numba.njit
         def field_rates(field_data, scalars, t, out):
-            kernel(field_data[0], scalars[0], S0, eta, dz, out[0])
+            kernel(field_data[0], scalars[0], *args, out[0])
 
         return field_rates
 
@@ -355,38 +356,25 @@ class CouettePDE(ODECoupledPDE):
         @numba.njit
         def scalar_rates(field_data, scalars, t):
             r = np.empty(1)
-            r[0] = Gamma * (W - scalars[0] * integrate(to_u(field_data[0])))
+            r[0] = couette_stress_rate(scalars[0], integrate(to_u(field_data[0])), W, Gamma)
             return r
 
         return scalar_rates
 
     # ------------------------------------------------------------------ stiff solvers
-    def make_jacobian(self, state):
-        """Exact Jacobian ``jac(t, y)`` of the flattened state for SciPy's implicit
-        methods (``solver="scipy"|"scipy-continuous", method="BDF", jac=...``)."""
-        n = state.grid.shape[0]
-        dz = float(state.grid.discretization[0])
-        S0, Gamma, eta = self.S0, self.Gamma, self.eta
-        buf = np.zeros((2 * n, 2 * n))
-
-        def jac(t, y):
-            _jacobian(np.ascontiguousarray(y), n, S0, Gamma, eta, dz, buf)
-            return buf.copy()
-
-        return jac
-
     def make_reduced_rhs(self, state):
         """Right-hand side of y = [field_0..field_{n−1}, S] from the cached kernels (no
         compile; used by ``solver="scipy-continuous"``)."""
         n = state.grid.shape[0]
-        dz = float(state.grid.discretization[0])
-        S0, Gamma, W, eta = self.S0, self.Gamma, self.W, self.eta
+        args = self._kernel_args(state.grid)
+        dz = args[2]
+        Gamma, W = self.Gamma, self.W
         kernel, deficit, _ = self._kernels()
 
         def f(t, y):
             out = np.empty(n + 1)
-            kernel(y[:n], y[n], S0, eta, dz, out[:n])
-            out[n] = Gamma * (W - y[n] * deficit(y[:n], dz))
+            kernel(y[:n], y[n], *args, out[:n])
+            out[n] = couette_stress_rate(y[n], deficit(y[:n], dz), W, Gamma)
             return out
 
         return f
@@ -402,19 +390,22 @@ class CouettePDE(ODECoupledPDE):
         rows = np.concatenate([idx, idx[1:], idx[:-1], idx, np.full(n, n), [n]])
         cols = np.concatenate([idx, idx[:-1], idx[1:], np.full(n, n), idx, [n]])
 
+        codes = self._bc_codes(state.grid)
+
         def jac(t, y):
-            vals = np.concatenate(self._jacobian_values(y[:n], y[n], dz))
+            vals = np.concatenate(self._jacobian_values(y[:n], y[n], dz, codes))
             return csc_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
 
         return jac
 
-    def _jacobian_values(self, u, S, dz):
+    def _jacobian_values(self, u, S, dz, codes):
         """(diagonal, lower, upper, ∂/∂S column, S row, ∂Ṡ/∂S) of the reduced Jacobian."""
         delta = S * S - self.S0**2
         inv = 1.0 / (dz * dz)
         d = np.full(u.size, -2.0 * inv)
-        d[0] -= inv
-        d[-1] += inv
+        # ∂(ghost)/∂(boundary cell): −1 for a value, +1 for a derivative condition
+        d[0] += -inv if codes[0] == VALUE else inv
+        d[-1] += -inv if codes[2] == VALUE else inv
         d -= (1.0 - 2.0 * u) * (1.0 - u - delta) - u * (1.0 - u) + self.eta
         off = np.full(u.size - 1, inv)
         return (
@@ -426,7 +417,7 @@ class CouettePDE(ODECoupledPDE):
             [-self.Gamma * u.sum() * dz],
         )
 
-    def jac_sparsity(self, state):
+    def jacobian_sparsity(self, state):
         """Structural nonzeros of the Jacobian (for SciPy's finite-difference Jacobian):
         tridiagonal u block, u–S(cell 0) column, dense S–u block (the integral)."""
         from scipy.sparse import lil_matrix
@@ -471,6 +462,9 @@ def _exp_deficit(w, dz):
 
 class CouetteLogPDE(CouettePDE):
     r"""The Couette model of :class:`CouettePDE` in the variable w = ln(1−ρ).
+
+    ``CouetteLogPDE(W=5.0, S0=0.1, Gamma=0.01, eta=0.0, *, bc=None)``: the parameters of
+    :class:`CouettePDE`; `bc` must be its default (the ghost ratios below).
 
     Same equations and the same finite differences (the u-scheme divided by u), so it
     converges to the same discrete solution; only what an error-controlled solver sees
@@ -529,15 +523,18 @@ class CouetteLogPDE(CouettePDE):
         )
         return [out]
 
-    def scalar_rates(self, fields, scalars, t):
-        V0 = scalars["S"] * float(fields[0].grid.integrate(np.exp(fields[0].data)))
-        return [self.Gamma * (self.W - V0)]
-
     @staticmethod
     def _kernels():
         return _w_rate, _exp_deficit, _exp
 
-    def _jacobian_values(self, w, S, dz):
+    def _kernel_args(self, grid) -> tuple:
+        if self._bc_codes(grid) != (VALUE, 0.0, DERIVATIVE, 0.0):
+            raise ParameterError(
+                f"bc={self.bc!r}: the log form's ghost ratios are those of DEFAULT_BC only"
+            )
+        return (self.S0, self.eta, float(grid.discretization[0]))
+
+    def _jacobian_values(self, w, S, dz, codes):
         delta = S * S - self.S0**2
         inv = 1.0 / (dz * dz)
         u = np.exp(np.minimum(w, 700.0))
@@ -557,6 +554,3 @@ class CouetteLogPDE(CouettePDE):
             -self.Gamma * S * u * dz,
             [-self.Gamma * u.sum() * dz],
         )
-
-    def make_jacobian(self, state):  # pragma: no cover - only the reduced form is provided
-        raise NotImplementedError("CouetteLogPDE provides make_reduced_jacobian only")

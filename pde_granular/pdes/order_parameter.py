@@ -20,7 +20,8 @@ import numpy as np
 from pde import CartesianGrid, FieldCollection, ScalarField, VectorField
 
 from ..closures import op_reaction
-from ..errors import ParameterError, check_finite
+from ..errors import ParameterError, check_finite, check_positive
+from ..numerics.stencils import bc_codes, laplace_1d, pad_1d, upwind_difference
 from .base import GranularPDE
 
 __all__ = ["OrderParameterPDE", "front_profile", "FRONT_WIDTH"]
@@ -36,39 +37,44 @@ def front_profile(x: np.ndarray, position: float, solid_side: str = "low") -> np
 
 
 # ----------------------------------------------------------------------------------
-# compiled kernels (module level, cached: compiled once per machine, not per solve)
+# compiled kernels (module level, cached: compiled once per machine, not per solve; the
+# model's parameters are arguments, so every instance and every solve reuses them)
 # ----------------------------------------------------------------------------------
 @numba.njit(cache=True)
 def _rhs_1d(full, delta, v, has_v, dx, out):
     """∇²ρ + ρ(1−ρ)(ρ−δ) − v ∂xρ (first-order upwind) on a 1D array with ghost cells."""
     n = out.shape[0]
-    inv2 = 1.0 / (dx * dx)
+    laplace_1d(full, dx, out)
     for i in range(n):
         c = full[i + 1]
-        lap = (full[i] - 2.0 * c + full[i + 2]) * inv2
-        r = lap + op_reaction(c, delta[i])
+        r = out[i] + op_reaction(c, delta[i])
         if has_v:
-            vi = v[0, i]
-            if vi > 0.0:
-                r -= vi * (c - full[i]) / dx
-            else:
-                r -= vi * (full[i + 2] - c) / dx
+            r -= v[0, i] * upwind_difference(full[i], c, full[i + 2], v[0, i], dx)
         out[i] = r
     return out
 
 
 @numba.njit(cache=True)
 def _rhs_1d_const_bc(state, delta, v, has_v, dx, lo_kind, lo_val, hi_kind, hi_val, out):
-    """:func:`_rhs_1d` with constant boundary conditions set here: kind 0 = value
-    (ghost = 2·value − first cell, as py-pde), 1 = outward derivative (ghost = first
-    cell + dx·value). A cached kernel: a solve compiles only py-pde's stepper around it."""
-    n = state.shape[0]
-    full = np.empty(n + 2)
-    for i in range(n):
-        full[i + 1] = state[i]
-    full[0] = 2.0 * lo_val - state[0] if lo_kind == 0 else state[0] + dx * lo_val
-    full[n + 1] = 2.0 * hi_val - state[n - 1] if hi_kind == 0 else state[n - 1] + dx * hi_val
+    """:func:`_rhs_1d` with the ghost cells of constant boundary conditions set here (the
+    vocabulary of :mod:`pde_granular.numerics.stencils`: value, derivative, periodic)."""
+    full = pad_1d(state, lo_kind, lo_val, hi_kind, hi_val, dx, np.empty(state.shape[0] + 2))
     return _rhs_1d(full, delta, v, has_v, dx, out)
+
+
+@numba.njit(cache=True)
+def _euler_steps_1d(data, steps, dt, delta, v, has_v, dx, lo_kind, lo_val, hi_kind, hi_val):
+    """`steps` explicit Euler steps ρ += dt·rate(ρ) of :func:`_rhs_1d_const_bc` in place:
+    py-pde's Euler step, all steps between two tracker interrupts in one call."""
+    n = data.shape[0]
+    full = np.empty(n + 2)
+    rate = np.empty(n)
+    for _ in range(steps):
+        pad_1d(data, lo_kind, lo_val, hi_kind, hi_val, dx, full)
+        _rhs_1d(full, delta, v, has_v, dx, rate)
+        for i in range(n):
+            data[i] += dt * rate[i]
+    return data
 
 
 @numba.njit(cache=True)
@@ -87,14 +93,8 @@ def _rhs_2d(full, delta, v, has_v, dx, dy, out):
             if has_v:
                 vx = v[0, i, j]
                 vz = v[1, i, j]
-                if vx > 0.0:
-                    r -= vx * (c - full[i, j + 1]) / dx
-                else:
-                    r -= vx * (full[i + 2, j + 1] - c) / dx
-                if vz > 0.0:
-                    r -= vz * (c - full[i + 1, j]) / dy
-                else:
-                    r -= vz * (full[i + 1, j + 2] - c) / dy
+                r -= vx * upwind_difference(full[i, j + 1], c, full[i + 2, j + 1], vx, dx)
+                r -= vz * upwind_difference(full[i + 1, j], c, full[i + 1, j + 2], vz, dy)
             out[i, j] = r
     return out
 
@@ -105,15 +105,28 @@ class OrderParameterPDE(GranularPDE):
     .. math::
         \partial_t \rho = \nabla^2 \rho + \rho(1-\rho)(\rho-\delta) - \mathbf{v}\cdot\nabla\rho
 
-    **State**: one :class:`~pde.fields.ScalarField` ρ on a 1D (z) or 2D (x, z)
-    :class:`~pde.grids.CartesianGrid`; in 2D the *second* axis is z (vertical).
+    ``OrderParameterPDE(delta=0.5, *, velocity=None, bc="auto", max_dx=1.0)``
 
-    **Boundary conditions** (default): ρ_z = 0 at the free surface (upper end of the z
-    axis, z = 0) and ρ = 1 at the bottom (lower end, z = −h); in 2D the x axis is
-    periodic if the grid is, else ρ_x = 0. Any py-pde BC specification is accepted
-    through `bc`.
+    **State** (``field_names``): one :class:`~pde.fields.ScalarField` ρ on a 1D (z) or 2D
+    (x, z) :class:`~pde.grids.CartesianGrid` (:meth:`make_grid`); in 2D the *second* axis
+    is z (vertical).
 
-    Args:
+    **Boundary conditions**: `bc` in py-pde's vocabulary; ``"auto"`` (default) is, on
+    the grid of the state (:meth:`bc_for`),
+
+    ====  ==========================================  ==============================
+    1D    ``{"x-": {"value": 1}, "x+": {"derivative": 0}}``   ρ = 1 at the bottom z = −h,
+                                                        ρ_z = 0 at the free surface z = 0
+    2D    ``{"x": "periodic" | {"derivative": 0},``     the same in z; x periodic if the
+          ``"y-": {"value": 1}, "y+": {"derivative": 0}}``  grid is, else ρ_x = 0
+    ====  ==========================================  ==============================
+
+    (Sec. III). ``eq.bc`` is what was given; ``eq.bc_for(grid)`` what is applied on a grid
+    (both right-hand sides use it: the NumPy one through py-pde's ``laplace(bc)``, the
+    compiled one through :func:`~pde_granular.numerics.stencils.bc_codes` — 1D constant
+    values/derivatives/periodic — or py-pde's ghost-cell setter).
+
+    Parameters:
         delta: δ, a number or a ScalarField/array on the grid (Eq. delta00)
         velocity: optional advection velocity v: a VectorField or a sequence of one
             array per grid axis; the term −v·∇ρ is discretised with first-order
@@ -121,11 +134,18 @@ class OrderParameterPDE(GranularPDE):
         bc: py-pde boundary conditions, or "auto" for the defaults above
         max_dx: finest length scale check: the grid spacing must not exceed this
             (the front has width √8 ≈ 2.8; the default 1.0 keeps ≥ 3 cells in it)
+
+    With ``solver="euler"`` and a fixed dt on a 1D grid with constant boundary values or
+    derivatives, :meth:`solve` runs py-pde's Euler scheme as one cached compiled loop per
+    tracker interval (:meth:`make_fused_euler_steps`; the same arithmetic, nothing is
+    compiled per solve).
     """
 
     field_names = ("rho",)
+    initial_kinds = ("fluid", "solid", "mode", "front", "noise")
 
     def __init__(self, delta=0.5, *, velocity=None, bc="auto", max_dx: float = 1.0):
+        """Order-parameter model with slope parameter `delta` (see the class docstring)."""
         super().__init__()
         if isinstance(delta, (ScalarField, np.ndarray)):
             arr = np.asarray(delta.data if isinstance(delta, ScalarField) else delta, float)
@@ -135,9 +155,14 @@ class OrderParameterPDE(GranularPDE):
         else:
             self.delta = check_finite("delta", delta)
         self.velocity = velocity
-        self.bc_spec = bc
+        self.bc = bc
         self.max_dx = float(max_dx)
         self._store_spec(delta=delta, velocity=velocity, bc=bc, max_dx=max_dx)
+
+    @property
+    def bc_spec(self):
+        """The boundary conditions as given (``"auto"`` or a py-pde specification)."""
+        return self.bc
 
     # -- description -------------------------------------------------------------
     @property
@@ -156,7 +181,29 @@ class OrderParameterPDE(GranularPDE):
         return {"x": x_bc, "y-": {"value": 1.0}, "y+": {"derivative": 0.0}}
 
     def bc_for(self, grid):
-        return self.default_bc(grid) if self.bc_spec == "auto" else self.bc_spec
+        """The boundary conditions applied on `grid` (py-pde vocabulary)."""
+        return self.default_bc(grid) if isinstance(self.bc, str) and self.bc == "auto" else self.bc
+
+    def make_grid(
+        self,
+        *,
+        h: float = 10.0,
+        dz: float = 0.25,
+        width: float | None = None,
+        dx: float | None = None,
+        periodic: bool = True,
+    ) -> CartesianGrid:
+        """Grid of a layer −h < z < 0 with spacing ≈ `dz` (1D); with `width`, a 2D (x, z)
+        grid 0 < x < width of spacing ≈ `dx` (default `dz`), periodic in x if asked."""
+        h = check_positive("h", h)
+        dz = check_positive("dz", dz)
+        nz = max(int(round(h / dz)), 2)
+        if width is None:
+            return CartesianGrid([[-h, 0.0]], nz)
+        width = check_positive("width", width)
+        dx = dz if dx is None else check_positive("dx", dx)
+        nx = max(int(round(width / dx)), 2)
+        return CartesianGrid([[0.0, width], [-h, 0.0]], [nx, nz], periodic=[periodic, False])
 
     def validate_grid(self, grid) -> None:
         if not isinstance(grid, CartesianGrid):
@@ -184,16 +231,6 @@ class OrderParameterPDE(GranularPDE):
             dt = min(dt, safety * dx / float(np.max(np.abs(v))))
         return dt
 
-    def check_dt(self, dt: float, grid) -> float:
-        """Raise ParameterError if `dt` exceeds the explicit stability limit."""
-        lim = self.stable_dt(grid, safety=1.0)
-        if not 0 < dt <= lim:
-            raise ParameterError(
-                f"dt={dt:g} outside the explicit stability range (0, {lim:g}] "
-                f"(dt <= dx²/(2·dim) for the diffusion term)"
-            )
-        return dt
-
     def initial_state(
         self,
         grid,
@@ -213,6 +250,8 @@ class OrderParameterPDE(GranularPDE):
         axis, solid below), "noise" (solid plus noise of `amplitude`).
         """
         self.validate_grid(grid)
+        if kind == "default":
+            kind = self.initial_kinds[0]
         z = grid.cell_coords[..., -1]
         zmin, zmax = grid.axes_bounds[-1]
         h = zmax - zmin
@@ -234,11 +273,13 @@ class OrderParameterPDE(GranularPDE):
             )
         return ScalarField(grid, data, label="rho")
 
-    @staticmethod
-    def jacobian_sparsity(grid):
-        """Sparsity pattern of the Jacobian of the stencil (for SciPy's implicit solvers:
-        ``solver="scipy", method="BDF", jac_sparsity=eq.jacobian_sparsity(grid)``)."""
+    def jacobian_sparsity(self, state):
+        """Sparsity pattern of the Jacobian of the stencil on the grid of `state` (for
+        SciPy's implicit solvers: ``solver="scipy", method="BDF",
+        jac_sparsity=eq.jacobian_sparsity(state)``)."""
         import scipy.sparse as sp
+
+        grid = state.grid
 
         def axis_pattern(n, periodic):
             m = sp.diags([1.0, 1.0, 1.0], [-1, 0, 1], shape=(n, n), format="lil")
@@ -278,32 +319,22 @@ class OrderParameterPDE(GranularPDE):
         return np.ascontiguousarray(v, dtype=float)
 
     def _const_bcs_1d(self, grid):
-        """(lo_kind, lo_value, hi_kind, hi_value) when `grid` is 1D, not periodic, and both
-        BCs are constant values (kind 0) or outward derivatives (kind 1); else None."""
-        if grid.num_axes != 1 or grid.periodic[0]:
+        """(lo_kind, lo_value, hi_kind, hi_value) in the vocabulary of
+        :mod:`pde_granular.numerics.stencils` when `grid` is 1D and both sides are constant
+        values or derivatives (or periodic); else None."""
+        if grid.num_axes != 1:
             return None
-        from pde.grids.boundaries.local import DirichletBC, NeumannBC
-
-        bcs = grid.get_boundary_conditions(self.bc_for(grid))
-        out = []
-        for b in (bcs[0].low, bcs[0].high):
-            if type(b) is DirichletBC:
-                kind = 0
-            elif type(b) is NeumannBC:
-                kind = 1
-            else:
-                return None
-            if b.value_is_linked or np.ndim(b.value) != 0 or not math.isfinite(float(b.value)):
-                return None
-            out += [kind, float(b.value)]
-        return tuple(out)
+        try:
+            return bc_codes(grid, self.bc_for(grid), axis=0)
+        except ValueError:
+            return None
 
     # -- the semi-discrete stationary problem (1D) -----------------------------------
     def _jacobian_1d(self, rho: np.ndarray, grid):
         """Diagonal and off-diagonal of the (symmetric tridiagonal) Jacobian of the 1D
         right-hand side at `rho`: the stencil with its ghost cells plus ∂f/∂ρ."""
         const = self._const_bcs_1d(grid)
-        if const is None or self.velocity is not None:
+        if const is None or self.velocity is not None or grid.periodic[0]:
             raise ParameterError(
                 "the stationary-state tools need a 1D grid, constant value/derivative "
                 "boundary conditions and no advection velocity"
@@ -406,7 +437,7 @@ class OrderParameterPDE(GranularPDE):
         bc = self.bc_for(grid)
         delta = self._delta_array(grid)
         rho = state.data
-        rate = state.laplace(bc=bc, args={"t": t}).data + rho * (1 - rho) * (rho - delta)
+        rate = state.laplace(bc=bc, args={"t": t}).data + op_reaction(rho, delta)
         v = self._velocity_array(grid)
         if v is not None:
             state = state.copy()
@@ -426,8 +457,8 @@ class OrderParameterPDE(GranularPDE):
     def make_evolution_rate(self, state: ScalarField, backend):
         """Compiled right-hand side: ghost cells from py-pde's BC machinery, then a
         hand-written stencil (Laplacian + reaction + upwind advection). In 1D with
-        constant value/derivative BCs (the defaults) the ghost cells are set inside one
-        cached kernel, which saves most of the compile time of a solve."""
+        constant value/derivative or periodic BCs (the defaults) the ghost cells are set
+        inside one cached kernel, which saves most of the compile time of a solve."""
         grid = state.grid
         self.validate_grid(grid)
         bcs = grid.get_boundary_conditions(self.bc_for(grid))
@@ -476,3 +507,70 @@ class OrderParameterPDE(GranularPDE):
                 return _rhs_2d(full, delta, v, has_v, dx, dy, np.empty_like(state_data))
 
         return rhs
+
+    # -- the fused fixed-step path ----------------------------------------------------
+    def _fused_args(self, grid):
+        """Arguments of :func:`_euler_steps_1d` after the step count and dt, or None when
+        the grid/BCs have no fused loop (2D, or a BC that is not a constant)."""
+        const = self._const_bcs_1d(grid)
+        if const is None:
+            return None
+        v = self._velocity_array(grid)
+        has_v = v is not None
+        v = v if has_v else np.zeros((1, 1))
+        return (self._delta_array(grid), v, has_v, float(grid.discretization[0]), *const)
+
+    def make_fused_euler_steps(self, state, dt: float):
+        """``advance(data, steps)``: `steps` explicit Euler steps ``data += dt·rate(data)``
+        in place, in one cached compiled call (1D, constant BCs; the protocol of
+        :class:`~pde_granular.numerics.solvers.fused_euler.FusedEulerSolver`)."""
+        self.validate_grid(state.grid)
+        args = self._fused_args(state.grid)
+        if args is None:
+            raise ParameterError(
+                "the fused Euler loop needs a 1D grid with constant value/derivative or "
+                "periodic boundary conditions"
+            )
+        dt = float(dt)
+
+        def advance(data, steps):
+            _euler_steps_1d(data, int(steps), dt, *args)
+
+        return advance
+
+    def solve(
+        self,
+        state,
+        t_range,
+        dt=None,
+        tracker="auto",
+        *,
+        backend="auto",
+        solver="euler",
+        ret_info=False,
+        **kwargs,
+    ):
+        """py-pde ``solve``; for ``solver="euler"`` with a fixed dt on a 1D grid with
+        constant BCs (numba or auto backend) the steps run in the cached fused loop
+        (:meth:`make_fused_euler_steps`, the same scheme), so nothing is compiled."""
+        if (
+            solver == "euler"
+            and dt is not None
+            and not kwargs.get("adaptive", False)
+            and backend in ("auto", "numba")
+            and isinstance(state, ScalarField)
+            and self._fused_args(state.grid) is not None
+        ):
+            from ..numerics.solvers.fused_euler import FusedEulerSolver
+
+            solver = FusedEulerSolver
+        return super().solve(
+            state,
+            t_range,
+            dt,
+            tracker,
+            backend=backend,
+            solver=solver,
+            ret_info=ret_info,
+            **kwargs,
+        )

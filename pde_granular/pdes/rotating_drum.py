@@ -7,51 +7,19 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from pde import CartesianGrid, FieldCollection, ScalarField
 
 from ..closures import flux_f
 from ..errors import ParameterError, check_positive, check_range
-from .deep_layer import CONVECTION_FORMS, DeepLayerPDE, _rhs_kernel, clip_negative
+from ..numerics import deep_layer_kernels as _k
+from ..numerics.noise import add_reflected_noise
+from .deep_layer import CONVECTION_FORMS, DEFAULT_SPLITTING, DeepLayerPDE
 
-__all__ = ["RotatingDrumPDE", "REGULARIZATION_FORMS", "counter_normal", "hopf_threshold"]
+__all__ = ["RotatingDrumPDE", "REGULARIZATION_FORMS", "hopf_threshold"]
 
 #: wall regularization forms: 'walls' −(1−ζ)δ (paper-notes item 2, default), 'printed' −ζδ
 REGULARIZATION_FORMS = {"walls": 0, "printed": 1, "none": 2}
-
-
-# --- reproducible noise: a counter-based generator -------------------------------------
-# ξ(seed, n, i) is a standard normal number that depends only on the seed, the step index
-# n = round(t/dt) and the cell index i (splitmix64 hash + Box–Muller). A run resumed at any
-# step therefore draws exactly the numbers the uninterrupted run would have drawn.
-@numba.njit(cache=True)
-def _splitmix64(x):
-    x = (x + np.uint64(0x9E3779B97F4A7C15)) & np.uint64(0xFFFFFFFFFFFFFFFF)
-    z = x
-    z = ((z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)) & np.uint64(0xFFFFFFFFFFFFFFFF)
-    z = ((z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)) & np.uint64(0xFFFFFFFFFFFFFFFF)
-    return z ^ (z >> np.uint64(31))
-
-
-@numba.njit(cache=True)
-def counter_normal(seed, n, i):
-    """Standard normal number determined by (seed, n, i) alone (splitmix64 + Box–Muller)."""
-    key = _splitmix64(np.uint64(seed) * np.uint64(0x100000001B3) + np.uint64(n))
-    h1 = _splitmix64(key ^ (np.uint64(2 * i + 1) * np.uint64(0xD6E8FEB86659FD93)))
-    h2 = _splitmix64(h1 ^ np.uint64(0xA5A5A5A5A5A5A5A5))
-    u1 = (float(h1 >> np.uint64(11)) + 0.5) / 9007199254740992.0  # (0, 1)
-    u2 = float(h2 >> np.uint64(11)) / 9007199254740992.0  # [0, 1)
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
-
-
-@numba.njit(cache=True)
-def _drum_noise(z0, t, dt, amp, seed):
-    """z0_i ← |z0_i + amp √dt ξ(seed, n, i)| with n = round(t/dt) (reflecting at 0)."""
-    n = np.int64(round(t / dt))
-    s = amp * math.sqrt(dt)
-    for i in range(z0.size):
-        z0[i] = abs(z0[i] + s * counter_normal(seed, n, i))
 
 
 class RotatingDrumPDE(DeepLayerPDE):
@@ -66,26 +34,44 @@ class RotatingDrumPDE(DeepLayerPDE):
             \qquad J = \frac{\mu\beta}{3} f(z_0)
 
     with z0 = 0 at the walls s = ±s0 (so J = 0 there: no mass flux through the walls),
-    F of Eq. (F1), G of Eq. (G1) (``convection="G1"``, default; ``"definition"``: G from
-    the paper's definitions, paper-notes item 4; ``"none"``), f(z0) = z0(z0² + 2π²) of
-    Eq. (ff) and ζ(s) = tanh(ζ0 (s0 − |s|)). The regularization r(s) is selectable:
-    ``"walls"`` (default, paper-notes item 2) r = 1 − ζ(s), acting only near the walls;
-    ``"printed"`` r = ζ(s) as printed in the paper (acts in the bulk and swamps Ω);
-    ``"none"``. In the steady bulk J = Ω(s0² − s²)/2 (Eq. jj), see
+    F of Eq. (F1), G of Eq. (G1), f(z0) = z0(z0² + 2π²) of Eq. (ff) and
+    ζ(s) = tanh(ζ0 (s0 − |s|)). In the steady bulk J = Ω(s0² − s²)/2 (Eq. jj), see
     :func:`pde_granular.theory.drum.steady_drum_profile`.
 
-    Optional noise (``noise`` > 0): after every step z0_i ← |z0_i + noise·√dt·ξ| with
-    ξ(seed, n, i) a standard normal number that depends only on ``seed``, the step index
-    n = round(t/``noise_dt``) and the cell (counter-based generator) — a resumed run
-    draws the same numbers as the uninterrupted one. Needs a fixed time step equal to
-    ``noise_dt``. The reflection at 0 keeps z0 ≥ 0.
+    Parameters:
+        omega: rotation rate Ω, in (0, 1) (paper: 0.004–0.005)
+        mu: friction coefficient μ > 0 (paper: 0.2)
+        beta: β > 0 (paper: 3.15)
+        s0: half-length of the free surface (paper: 100)
+        zeta0: steepness ζ0 of the wall layers (default 0.2)
+        regularization: r(s) of −r(s)δ: ``"walls"`` (default, paper-notes item 2)
+            r = 1 − ζ(s), acting only near the walls; ``"printed"`` r = ζ(s) as printed
+            in the paper (acts in the bulk and swamps Ω); ``"none"``
+        convection: ``"G1"`` (default), ``"definition"`` (paper-notes item 4), ``"none"``
+        noise: amplitude of additive noise on z0 (default 0: none). After every step
+            z0_i ← |z0_i + noise·√dt·ξ| with ξ(seed, n, i) a standard normal number that
+            depends only on ``seed``, the step index n = round(t/``noise_dt``) and the
+            cell (:func:`pde_granular.numerics.noise.counter_normal`): a resumed run
+            draws the same numbers as the uninterrupted one; the reflection at 0 keeps
+            z0 ≥ 0
+        seed: non-negative integer seed of the noise
+        noise_dt: the fixed time step the noise is drawn for (required when noise > 0)
+        bc: boundary condition of z0 at the walls in py-pde's vocabulary; default
+            ``{"value": 0}`` on both walls (z0 = 0, so J = 0: no mass flux). δ has no
+            condition of its own (its face flux uses z0's ghost cell)
+        splitting: ``"lie"`` / ``"strang"``, the sub-step scheme of the
+            ``"deep-layer-euler"`` solver (default :data:`DEFAULT_SPLITTING`)
+        z0_bound: the largest z0 for which :meth:`stable_dt` (plain explicit Euler) is
+            computed (default 10)
 
     Numerics as :class:`~pde_granular.pdes.deep_layer.DeepLayerPDE` (flux form for δ,
-    upwind convection, z0 ≥ 0 for dt ≤ :meth:`max_dt`); the grid is built by
-    :meth:`make_grid`. Fields (``field_names``): ``z0``, ``delta``.
+    upwind convection, z0 ≥ 0 by the sub-cycled solver). Fields (``field_names``):
+    ``z0``, ``delta``. Initial states (``initial_kinds``): ``"rest"`` (default: δ = 0.9,
+    z0 = 1e-3 cos(πs/2s0)), ``"theory"`` (the steady profile of Eq. jj).
     """
 
     field_names = ("z0", "delta")
+    initial_kinds = ("rest", "theory")
 
     def __init__(
         self,
@@ -100,8 +86,21 @@ class RotatingDrumPDE(DeepLayerPDE):
         noise: float = 0.0,
         seed: int = 0,
         noise_dt: float | None = None,
+        bc="default",
+        splitting: str = DEFAULT_SPLITTING,
+        z0_bound: float = 10.0,
     ):
-        super().__init__(mu=mu, beta=beta, convection=convection, bc="neumann")
+        """Drum model; the parameters are documented on the class."""
+        super().__init__(
+            mu=mu,
+            beta=beta,
+            convection=convection,
+            bc=bc,
+            splitting=splitting,
+            z0_bound=z0_bound,
+        )
+        if self._periodic:
+            raise ParameterError("bc='periodic' makes no sense for the drum (it has walls)")
         self.omega = check_range(
             "omega",
             omega,
@@ -138,11 +137,14 @@ class RotatingDrumPDE(DeepLayerPDE):
             noise=self.noise,
             seed=self.seed,
             noise_dt=noise_dt,
+            bc=self.bc,
+            splitting=self.splitting,
+            z0_bound=self.z0_bound,
         )
 
-    @property
-    def _bc_code(self) -> int:
-        return 2  # Dirichlet z0 = 0 on the walls
+    @staticmethod
+    def _default_bc():
+        return {"value": 0.0}
 
     @property
     def expression(self) -> str:
@@ -151,13 +153,16 @@ class RotatingDrumPDE(DeepLayerPDE):
         return (
             f"d_t z0 = lap(z0) + F(z0, delta) - {self.mu:g}*{g}*d_s z0; "
             f"d_t delta = {self.omega:g} + lap({self.mu * self.beta / 3:g}*z0*(z0^2+2 pi^2))"
-            f" - {r}*delta; zeta = tanh({self.zeta0:g}*({self.s0:g} - |s|)); z0(±{self.s0:g}) = 0"
+            f" - {r}*delta; zeta = tanh({self.zeta0:g}*({self.s0:g} - |s|)); bc(z0) {self.bc}"
         )
 
     # -- grid, states -----------------------------------------------------------------
-    def make_grid(self, dx: float) -> CartesianGrid:  # type: ignore[override]
-        """Cell-centred grid on [−s0, s0] with spacing close to `dx`."""
+    def make_grid(self, *, L: float | None = None, dx: float = 1.0) -> CartesianGrid:
+        """Cell-centred grid on [−s0, s0] with spacing close to `dx` (at least 8 cells).
+        `L`, if given, must be the drum's length 2 s0."""
         dx = check_positive("dx", dx)
+        if L is not None and not math.isclose(L, 2 * self.s0):
+            raise ParameterError(f"L={L:g} must be the drum's length 2 s0 = {2 * self.s0:g}")
         n = max(int(round(2 * self.s0 / dx)), 8)
         return CartesianGrid([[-self.s0, self.s0]], n)
 
@@ -170,22 +175,38 @@ class RotatingDrumPDE(DeepLayerPDE):
             return zeta
         return np.zeros_like(s)
 
-    def initial_state(
-        self,
-        grid: CartesianGrid,
-        *,
-        delta: float = 0.9,  # type: ignore[override]
-        z0: float = 1e-3,
-    ) -> FieldCollection:
-        """Uniform slope `delta` and a small fluidized depth `z0` shaped to vanish at
-        the walls (z0 cos(πs/2s0))."""
-        check_positive("z0", z0, allow_zero=True)
+    def initial_state(self, grid: CartesianGrid, kind: str = "rest", **options) -> FieldCollection:
+        """Initial state of `kind` on `grid`.
+
+        ``"rest"`` (default): uniform slope ``delta`` (0.9) and a small fluidized depth
+        ``z0`` (1e-3) shaped to vanish at the walls, z0 cos(πs/2s0).
+        ``"theory"``: the steady profile of Eq. (jj) with the full f
+        (:func:`pde_granular.theory.drum.steady_drum_profile`) and δ from F(z0, δ) = 0
+        (clipped to [0, 1.5]); no options.
+        """
+        if kind not in self.initial_kinds:
+            raise ParameterError(f"kind={kind!r} must be one of {', '.join(self.initial_kinds)}")
+        allowed = {"delta", "z0"} if kind == "rest" else set()
+        unknown = set(options) - allowed
+        if unknown:
+            raise ParameterError(
+                f"unknown options {sorted(unknown)} for kind {kind!r} (allowed: {sorted(allowed)})"
+            )
         s = grid.axes_coords[0]
-        prof = z0 * np.cos(0.5 * np.pi * s / self.s0)
+        if kind == "theory":
+            from ..theory.drum import steady_delta, steady_drum_profile
+
+            prof = steady_drum_profile(s, self.omega, self.s0, self.mu, self.beta)
+            delta = np.clip(steady_delta(np.maximum(prof, 1e-12)), 0.0, 1.5)
+        else:
+            z0 = options.get("z0", 1e-3)
+            check_positive("z0", z0, allow_zero=True)
+            prof = z0 * np.cos(0.5 * np.pi * s / self.s0)
+            delta = np.full_like(s, float(options.get("delta", 0.9)))
         return FieldCollection(
             [
                 ScalarField(grid, prof, label="z0"),
-                ScalarField(grid, np.full_like(s, float(delta)), label="delta"),
+                ScalarField(grid, delta, label="delta"),
             ]
         )
 
@@ -209,20 +230,24 @@ class RotatingDrumPDE(DeepLayerPDE):
         """rates(y) of the semi-discrete equations (the compiled kernel of
         :meth:`make_evolution_rate`) for a flat vector y = (z0, δ)."""
         n = grid.shape[0]
-        inv_dx = 1.0 / grid.discretization[0]
+        dx = float(grid.discretization[0])
         c = self.mu * self.beta / 3.0
         conv = CONVECTION_FORMS[self.convection]
+        lo, lo_val, hi, hi_val = self.bc_codes(grid)
         reg = np.ascontiguousarray(self.regularization_rate(grid.axes_coords[0]), dtype=float)
         out = np.empty((2, n))
 
         def rates(y):
-            _rhs_kernel(
+            _k.rhs_kernel(
                 np.ascontiguousarray(y.reshape(2, n)),
-                inv_dx,
+                dx,
                 self.mu,
                 c,
                 conv,
-                2,
+                lo,
+                lo_val,
+                hi,
+                hi_val,
                 self.omega,
                 reg,
                 out,
@@ -312,15 +337,18 @@ class RotatingDrumPDE(DeepLayerPDE):
     def _outer_args(self, state):
         return self.omega, self.regularization_rate(state.grid.axes_coords[0])
 
+    def _noise_args(self):
+        return self.noise, (self.noise_dt if self.noise_dt is not None else 1.0), self.seed
+
     def make_post_step_hook(self, state, backend="numba"):
-        """Noise (if any), then the z0 ≥ 0 safety net (clipped amount in data[0])."""
-        amp = self.noise
-        seed = self.seed
-        ndt = self.noise_dt if self.noise_dt is not None else 1.0
+        """Noise (if any), then the z0 ≥ 0 safety net (clipped amount in data[0]); for
+        solvers other than ``deep-layer-euler``, which does both in its compiled loop."""
+        amp, ndt, seed = self._noise_args()
+        clip_negative = _k.clip_negative
 
         def hook(state_data, t, post_step_data):
             if amp > 0.0:
-                _drum_noise(state_data[0], t, ndt, amp, seed)
+                add_reflected_noise(state_data[0], t, ndt, amp, seed)
             post_step_data[0] += clip_negative(state_data[0])
             return state_data, post_step_data
 
@@ -363,7 +391,7 @@ def steady_from_theory(eq: RotatingDrumPDE, dx: float, *, tol: float = 1e-11, bv
     branch started."""
     from ..theory.drum import steady_drum_bvp
 
-    grid = eq.make_grid(dx)
+    grid = eq.make_grid(dx=dx)
     s = grid.axes_coords[0]
     start = eq
     if bvp is None:

@@ -1,6 +1,10 @@
 """Shallow granular chute: the single-mode amplitude A and the layer thickness h.
 
 Sec. III B–D of Aranson & Tsimring, PRE 65, 061303 (2002); see :class:`ShallowChutePDE`.
+The boundary conditions of h at the chute's ends are mass fluxes through the end faces,
+written as the py-pde BC classes :class:`ChuteFaceFluxBC` (a prescribed flux: the influx J
+at x = 0, or a closed face) and :class:`ChuteOutflowBC` (free outflow at x = L); the
+compiled kernels are in :mod:`pde_granular.numerics.chute_kernels`.
 """
 
 from __future__ import annotations
@@ -9,11 +13,9 @@ import numba
 import numpy as np
 from pde import CartesianGrid, FieldCollection, ScalarField
 from pde.backends import get_backend
-from pde.solvers import EulerSolver
+from pde.grids.boundaries.local import ConstBC1stOrderBase
 
 from ..closures import (
-    _C_QUAD,
-    _PI2_4,
     alpha_bar_from_mu,
     alpha_from_mu,
     growth_rate,
@@ -21,420 +23,89 @@ from ..closures import (
     slope_delta,
 )
 from ..errors import ParameterError, check_finite, check_positive, check_range
+from ..numerics import chute_kernels as ck
+from ..numerics.solvers import is_explicit_fixed
+from ..numerics.solvers.fused_euler import FusedEulerSolver
+from ..numerics.stencils import DERIVATIVE, bc_codes
 from .base import GranularPDE
 
-__all__ = ["ShallowChutePDE"]
+__all__ = [
+    "ShallowChutePDE",
+    "ChuteFaceFluxBC",
+    "ChuteOutflowBC",
+    "DEFAULT_SCHEME",
+    "SCHEMES",
+    "A_TINY",
+    "PRECISIONS",
+]
+
+#: the schemes of the model: (order of the face reconstruction, stages of the fused time
+#: step): donor cell + forward Euler, or MUSCL (van Leer) + SSP-RK2 (Heun)
+SCHEMES = {"first-order": (1, 1), "second-order": (2, 2)}
+#: the scheme a model gets when `scheme` is not given
+DEFAULT_SCHEME = "first-order"
+
+A_TINY = ck.A_TINY
+PRECISIONS = ck.PRECISIONS
 
 
-# ---------------------------------------------------------------------------------------
-# Compiled kernels (module level, cached). Data layout: data[0] = A, data[1] = h, both of
-# shape (nx, ny); 1D runs use ny = 1 and inv_dy2 = 0. x (axis 0) runs downhill and is not
-# periodic; y (axis 1) is periodic.
-#
-# The kernels work on *padded* C-contiguous copies of A and h, shape (nx+2, ny+2), whose
-# ghost cells hold the boundary conditions: rows 0 and nx+1 repeat the first/last row
-# (Neumann for A, zero-gradient h for δ), columns 0 and ny+1 are the periodic images.
-# Cell (i, j) of the chute is padded cell (i+1, j+1). Explicit Euler steps ping-pong between
-# two padded pairs (old → new), so every row only reads old data and rows are independent
-# (the threaded version, `_euler_steps_parallel`, builds its overlapped tiling on that).
-#
-# Row i (fixed x) from the old rows i-1, i, i+1 (radius-1 stencil):
-#   faces: F_{i+1/2} = α h³ A of the upwind cell (sign of A_i + A_{i+1}); F_{-1/2} = J_in,
-#          F_{N-1/2} = α h³ A of the last cell if A > 0 (free outflow) or 0 (closed)
-#   h_t  = −(F_{i+1/2} − F_{i−1/2}) / dx                         (finite volume, Eq. conser)
-#   δ    = δ0 − β (h_{i+1} − h_{i−1}) / (2dx)                     (Eq. beta)
-#   A_t  = λ(h,δ) A + ∇²A + c(δ) A² − ¾A³ − ᾱ h² A ∂x A + s       (Eq. A1; ∂x A upwind)
-#
-# Speed notes (measured, scripts/benchmarks/shallow_chute_step.py): error_model="numpy" is what
-# lets LLVM vectorise the inner loops — with numba's default ("python") every float
-# division carries a ZeroDivisionError check and the loop stays scalar. The padded copies
-# also avoid py-pde's layout-'A' state array, on which numba does not vectorise. `_rows`
-# uses fastmath {contract, reassoc, nsz, arcp} (≈10 %; no nnan/ninf, so a NaN still stops
-# the run); results differ from the strict arithmetic by round-off (≤ 1.3e-15 in 10 steps).
-# The same kernel runs in float64 or float32 (`precision`): numba types it by its arrays and
-# by the constants vector `kc`. The same stencil in C (scripts/benchmarks/chute_step_reference.c, gcc
-# -O3 -march=native) is only 1.1× (double) / 1.25× (single) faster on one core.
-# ---------------------------------------------------------------------------------------
-
-A_TINY = 1e-100  # |A| below this is set to 0 after each fused Euler step (see class doc)
-
-_FAST = dict(cache=True, error_model="numpy")
+def _zero_gradient_ghost(bc):
+    index = bc.grid.shape[bc.axis] - 1 if bc.upper else 0
+    const = np.zeros_like(np.asarray(bc.value, dtype=float))
+    return (const, np.ones_like(const), index)
 
 
-@numba.njit(**_FAST)
-def _fill_x_ghosts(PA, PH):
-    """Neumann ghost rows in x of a padded pair (the first/last row repeated)."""
-    n = PA.shape[0] - 1
-    PA[0, :] = PA[1, :]
-    PH[0, :] = PH[1, :]
-    PA[n, :] = PA[n - 1, :]
-    PH[n, :] = PH[n - 1, :]
+class ChuteFaceFluxBC(ConstBC1stOrderBase):
+    """h at a chute end: the mass flux through the end face is prescribed.
+
+    ``{"face_flux": J}``: at x = 0 (``"x-"``) the flux J ≥ 0 enters the chute (the paper's
+    "flux introduced via the boundary condition"; 0 = a closed top); at x = L (``"x+"``)
+    only 0 (a closed end) is supported by the model. The face flux enters the
+    finite-volume update of h directly (so Σh·dx changes by exactly J·dt per step);
+    for the centred ∂x h of δ (Eq. beta) the ghost cell repeats the boundary cell
+    (zero gradient, the stencils' ``DERIVATIVE`` rule with value 0)."""
+
+    names = ["face_flux"]
+
+    @property
+    def flux(self) -> float:
+        """The prescribed flux through the face (positive downhill, along +x)."""
+        return float(self.value)
+
+    def get_virtual_point_data(self):
+        return _zero_gradient_ghost(self)
+
+    def get_mathematical_representation(self, field_name: str = "C") -> str:
+        axis_name = self.grid.axes[self.axis]
+        return (
+            f"flux α{field_name}³A = {self.value} through the face @ {axis_name}={self.axis_coord}"
+        )
 
 
-@numba.njit(**_FAST)
-def _padded(A, H):
-    """Padded C-contiguous copies of A, h with their ghost cells filled."""
-    nx, ny = A.shape
-    PA = np.empty((nx + 2, ny + 2))
-    PH = np.empty((nx + 2, ny + 2))
-    _pad_into(A, H, PA, PH)
-    return PA, PH
+class ChuteOutflowBC(ConstBC1stOrderBase):
+    """h at the chute's lower end x = L: free outflow (``"free_outflow"``).
+
+    The flux through the end face is the donor-cell flux α h³ A of the last cell where
+    A > 0 (material flowing out) and 0 where A ≤ 0 (nothing flows back in); the ghost
+    cell of h repeats the last cell (zero gradient) for ∂x h in δ. No value is taken."""
+
+    names = ["free_outflow"]
+
+    def get_virtual_point_data(self):
+        return _zero_gradient_ghost(self)
+
+    def get_mathematical_representation(self, field_name: str = "C") -> str:
+        axis_name = self.grid.axes[self.axis]
+        return f"free outflow of {field_name} @ {axis_name}={self.axis_coord}"
 
 
-@numba.njit(**_FAST)
-def _pad_into(A, H, PA, PH):
-    """Copy (nx, ny) arrays A, h into the padded pair and fill all its ghost cells."""
-    nx, ny = A.shape
-    PA[1 : nx + 1, 1 : ny + 1] = A
-    PH[1 : nx + 1, 1 : ny + 1] = H
-    for i in range(1, nx + 1):
-        PA[i, 0], PA[i, ny + 1] = PA[i, ny], PA[i, 1]
-        PH[i, 0], PH[i, ny + 1] = PH[i, ny], PH[i, 1]
-    _fill_x_ghosts(PA, PH)
-
-
-# Constants of `_rows`, passed as one vector `kc` of the working precision: numba types a
-# Python float constant as float64 and promotes float32 arithmetic with it to float64, so
-# a single-precision step needs every constant as a float32 value (that is why the kernel
-# writes λ, c(δ) and δ out instead of calling the closures; the NumPy reference
-# `evolution_rate` uses the closures, and the tests compare the two).
-(
-    _K_C0,
-    _K_C1,
-    _K_TINY,
-    _K_INV_DX,
-    _K_INV_DX2,
-    _K_INV_DY2,
-    _K_ALPHA,
-    _K_ALPHA_BAR,
-    _K_BETA,
-    _K_DELTA0,
-    _K_J_IN,
-    _K_SOURCE,
-    _K_HALF,
-    _K_ONE,
-    _K_TWO,
-    _K_THREE_QUARTERS,
-    _K_PI2_4,
-    _K_C_QUAD,
-    _K_ZERO,
-    _K_N,
-) = range(20)
-
-PRECISIONS = {"double": np.float64, "single": np.float32}
-A_TINY_OF = {"double": A_TINY, "single": 1e-30}  # float32: normal numbers end at 1.2e-38
-
-
-def kernel_constants(
-    dtype, c0, c1, tiny, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, source
-):
-    """The constants vector `kc` of `_rows` in `dtype` ((c0, c1) as in `_rows`)."""
-    kc = np.empty(_K_N, dtype=dtype)
-    kc[[_K_C0, _K_C1, _K_TINY, _K_INV_DX, _K_INV_DX2, _K_INV_DY2]] = (
-        c0,
-        c1,
-        tiny,
-        1.0 / dx,
-        1.0 / dx**2,
-        inv_dy2,
-    )
-    kc[[_K_ALPHA, _K_ALPHA_BAR, _K_BETA, _K_DELTA0, _K_J_IN, _K_SOURCE]] = (
-        alpha,
-        alpha_bar,
-        beta,
-        delta0,
-        J_in,
-        source,
-    )
-    kc[[_K_HALF, _K_ONE, _K_TWO, _K_THREE_QUARTERS, _K_PI2_4, _K_C_QUAD, _K_ZERO]] = (
-        0.5,
-        1.0,
-        2.0,
-        0.75,
-        _PI2_4,
-        _C_QUAD,
-        0.0,
-    )
-    return kc
-
-
-@numba.njit(cache=True, error_model="numpy", fastmath={"contract", "reassoc", "nsz", "arcp"})
-def _rows(PA, PH, outA, outH, i0, i1, kc, outflow):
-    """Rows i0 … i1−1 of the padded pair (outA, outH) = c0·old + c1·rate, from the padded
-    old pair (PA, PH); also sets the periodic y ghosts of those rows.
-
-    All arithmetic is in the dtype of the arrays and of the constants vector `kc` (see
-    `kernel_constants`). (c0, c1) = (1, dt) is an Euler step, (0, 1) the rate. New
-    |A| < tiny are set to 0 (Euler steps use A_TINY: decaying amplitudes otherwise fill the
-    grid with slow subnormal numbers; rates use 0, i.e. no flush). NaN is kept."""
-    nx, ny = PA.shape[0] - 2, PA.shape[1] - 2
-    c0, c1, tiny = kc[_K_C0], kc[_K_C1], kc[_K_TINY]
-    inv_dx, inv_dx2, inv_dy2 = kc[_K_INV_DX], kc[_K_INV_DX2], kc[_K_INV_DY2]
-    alpha, alpha_bar, beta, delta0 = kc[_K_ALPHA], kc[_K_ALPHA_BAR], kc[_K_BETA], kc[_K_DELTA0]
-    J_in, source = kc[_K_J_IN], kc[_K_SOURCE]
-    half, one, two, three_quarters = kc[_K_HALF], kc[_K_ONE], kc[_K_TWO], kc[_K_THREE_QUARTERS]
-    pi2_4, c_quad, zero = kc[_K_PI2_4], kc[_K_C_QUAD], kc[_K_ZERO]
-    Fl = np.empty(ny, PA.dtype)
-    Fr = np.empty(ny, PA.dtype)
-    q0 = np.empty(ny, PA.dtype)  # α h³ A of row i
-    qp = np.empty(ny, PA.dtype)  # α h³ A of row i+1
-    a0, h0 = PA[i0 + 1], PH[i0 + 1]
-    for j in range(ny):
-        q0[j] = alpha * h0[j + 1] * h0[j + 1] * h0[j + 1] * a0[j + 1]
-    if i0 == 0:
-        for j in range(ny):
-            Fl[j] = J_in
-    else:  # face i0−1/2 from the old rows i0−1, i0 (same rule as below)
-        am, hm = PA[i0], PH[i0]
-        for j in range(ny):
-            qm = alpha * hm[j + 1] * hm[j + 1] * hm[j + 1] * am[j + 1]
-            Fl[j] = qm if am[j + 1] + a0[j + 1] >= zero else q0[j]
-    for i in range(i0, i1):
-        am, a0, ap = PA[i], PA[i + 1], PA[i + 2]
-        hm, h0, hp = PH[i], PH[i + 1], PH[i + 2]
-        if i < nx - 1:
-            for j in range(ny):
-                qp[j] = alpha * hp[j + 1] * hp[j + 1] * hp[j + 1] * ap[j + 1]
-            for j in range(ny):
-                Fr[j] = q0[j] if a0[j + 1] + ap[j + 1] >= zero else qp[j]
-        elif outflow:
-            for j in range(ny):
-                Fr[j] = q0[j] if a0[j + 1] > zero else zero
-        else:
-            for j in range(ny):
-                Fr[j] = zero
-        oA, oH = outA[i + 1], outH[i + 1]
-        for j in range(ny):
-            k = j + 1
-            a = a0[k]
-            h = h0[k]
-            d = delta0 - beta * (half * (hp[k] - hm[k]) * inv_dx)  # slope_delta, Eq. (beta)
-            lap = (ap[k] - two * a + am[k]) * inv_dx2 + (a0[k + 1] - two * a + a0[k - 1]) * inv_dy2
-            lam = d - one - pi2_4 / (h * h)  # growth_rate, Eq. (lambda0)
-            cq = c_quad * (two - d)  # quadratic_coefficient, Eq. (A1)
-            r = lam * a + lap + cq * a * a - three_quarters * a * a * a + source
-            v = c0 * a + c1 * r
-            oA[k] = zero if abs(v) < tiny else v
-            oH[k] = c0 * h - c1 * (Fr[j] - Fl[j]) * inv_dx
-        if alpha_bar != zero:  # convective term −ᾱh²A∂xA (upwind), its own pass: a branch
-            for j in range(ny):  # inside the loop above costs 10–20 % even when ᾱ = 0
-                k = j + 1
-                a = a0[k]
-                u = alpha_bar * h0[k] * h0[k] * a
-                v = oA[k] - c1 * u * ((a - am[k]) if u >= zero else (ap[k] - a)) * inv_dx
-                oA[k] = zero if abs(v) < tiny else v
-        oA[0], oA[ny + 1] = oA[ny], oA[1]  # periodic y ghosts
-        oH[0], oH[ny + 1] = oH[ny], oH[1]
-        Fl, Fr = Fr, Fl
-        q0, qp = qp, q0
-
-
-@numba.njit(**_FAST)
-def _rates(A, H, outA, outH, kc, outflow):
-    """Right-hand side (A_t, h_t) of (nx, ny) arrays into outA, outH (kc: c0=0, c1=1)."""
-    nx, ny = A.shape
-    PA, PH = _padded(A, H)
-    QA, QH = np.empty_like(PA), np.empty_like(PH)
-    _rows(PA, PH, QA, QH, 0, nx, kc, outflow)
-    outA[:, :] = QA[1 : nx + 1, 1 : ny + 1]
-    outH[:, :] = QH[1 : nx + 1, 1 : ny + 1]
-
-
-@numba.njit(**_FAST)
-def _euler_steps(A, H, work, steps, kc, outflow):
-    """`steps` explicit Euler steps A, h += dt·rate, in place on (nx, ny) arrays
-    (kc: c0=1, c1=dt; the arithmetic in the dtype of `work` and `kc`).
-
-    `work` (4, nx+2, ny+2) holds the two padded pairs (0, 1) and (2, 3) of the ping-pong."""
-    nx, ny = A.shape
-    _pad_into(A, H, work[0], work[1])
-    src, dst = 0, 2
-    for _ in range(steps):
-        _rows(work[src], work[src + 1], work[dst], work[dst + 1], 0, nx, kc, outflow)
-        _fill_x_ghosts(work[dst], work[dst + 1])
-        src, dst = dst, src
-    A[:, :] = work[src, 1 : nx + 1, 1 : ny + 1]
-    H[:, :] = work[src + 1, 1 : nx + 1, 1 : ny + 1]
-
-
-@numba.njit(cache=True, error_model="numpy", fastmath={"contract", "reassoc", "nsz", "arcp"})
-def _euler_steps_1d(A, H, work, steps, kc, outflow):
-    """`_euler_steps` for a 1D chute (ny = 1): the same stencil and arithmetic as `_rows`,
-    written as whole-chute loops over x, which LLVM vectorises (the row kernel's inner
-    loops over y have length 1 here and stay scalar; this path is several times faster).
-
-    A, H: (nx,) arrays, updated in place; `work` (5, nx + 2): two padded pairs of the
-    ping-pong and the face fluxes. The y Laplacian of `_rows` is exactly 0 for ny = 1
-    (its periodic ghosts are the cell itself) and is left out."""
-    nx = A.shape[0]
-    c0, c1, tiny = kc[_K_C0], kc[_K_C1], kc[_K_TINY]
-    inv_dx, inv_dx2 = kc[_K_INV_DX], kc[_K_INV_DX2]
-    alpha, alpha_bar, beta, delta0 = kc[_K_ALPHA], kc[_K_ALPHA_BAR], kc[_K_BETA], kc[_K_DELTA0]
-    J_in, source = kc[_K_J_IN], kc[_K_SOURCE]
-    half, one, two, three_quarters = kc[_K_HALF], kc[_K_ONE], kc[_K_TWO], kc[_K_THREE_QUARTERS]
-    pi2_4, c_quad, zero = kc[_K_PI2_4], kc[_K_C_QUAD], kc[_K_ZERO]
-    F = work[4]  # F[i]: flux through the face between padded cells i and i+1
-    for i in range(nx):
-        work[0, i + 1] = A[i]
-        work[1, i + 1] = H[i]
-    src, dst = 0, 2
-    for _ in range(steps):
-        PA, PH, QA, QH = work[src], work[src + 1], work[dst], work[dst + 1]
-        PA[0], PH[0], PA[nx + 1], PH[nx + 1] = PA[1], PH[1], PA[nx], PH[nx]
-        for i in range(1, nx + 1):  # α h³ A of each cell, kept in QH until it is overwritten
-            QH[i] = alpha * PH[i] * PH[i] * PH[i] * PA[i]
-        F[0] = J_in
-        for i in range(1, nx):
-            F[i] = QH[i] if PA[i] + PA[i + 1] >= zero else QH[i + 1]
-        F[nx] = QH[nx] if (outflow and PA[nx] > zero) else zero
-        for i in range(1, nx + 1):
-            a = PA[i]
-            h = PH[i]
-            d = delta0 - beta * (half * (PH[i + 1] - PH[i - 1]) * inv_dx)
-            lap = (PA[i + 1] - two * a + PA[i - 1]) * inv_dx2
-            lam = d - one - pi2_4 / (h * h)
-            cq = c_quad * (two - d)
-            r = lam * a + lap + cq * a * a - three_quarters * a * a * a + source
-            v = c0 * a + c1 * r
-            QA[i] = zero if abs(v) < tiny else v
-            QH[i] = c0 * h - c1 * (F[i] - F[i - 1]) * inv_dx
-        if alpha_bar != zero:
-            for i in range(1, nx + 1):
-                a = PA[i]
-                u = alpha_bar * PH[i] * PH[i] * a
-                v = QA[i] - c1 * u * ((a - PA[i - 1]) if u >= zero else (PA[i + 1] - a)) * inv_dx
-                QA[i] = zero if abs(v) < tiny else v
-        src, dst = dst, src
-    for i in range(nx):
-        A[i] = work[src, i + 1]
-        H[i] = work[src + 1, i + 1]
-
-
-@numba.njit(**_FAST)
-def _block_take(P, work, i0, i1, halo):
-    """Copy rows [i0, i1) plus `halo` rows per side (and ghost rows) of the shared padded
-    pair work[0:2] into the block's private pair P[0:2]."""
-    nx = work.shape[1] - 2
-    r0, r1 = max(0, i0 - halo), min(nx + 2, i1 + halo + 2)
-    P[0, r0:r1] = work[0, r0:r1]
-    P[1, r0:r1] = work[1, r0:r1]
-
-
-@numba.njit(**_FAST)
-def _block_fetch(P, work, i0, i1, m, cur):
-    """The m rows on either side of block [i0, i1) from the shared pair into P[cur:cur+2]."""
-    nx = work.shape[1] - 2
-    lo, hi = max(1, i0 + 1 - m), min(nx + 1, i1 + 1 + m)  # padded rows
-    P[cur, lo : i0 + 1] = work[0, lo : i0 + 1]
-    P[cur + 1, lo : i0 + 1] = work[1, lo : i0 + 1]
-    P[cur, i1 + 1 : hi] = work[0, i1 + 1 : hi]
-    P[cur + 1, i1 + 1 : hi] = work[1, i1 + 1 : hi]
-
-
-@numba.njit(**_FAST)
-def _block_round(P, work, A, H, i0, i1, m, cur, kc, outflow, last, publish):
-    """m Euler steps of block [i0, i1) on its private pairs (starting in P[cur:cur+2]) on a
-    row range that shrinks by one row per side and step; then either the block's rows
-    into (A, H) (`last`) or its `publish` first and last rows into the shared pair."""
-    nx, ny = A.shape
-    src, dst = cur, 2 - cur
-    for st in range(1, m + 1):
-        lo, hi = max(0, i0 - (m - st)), min(nx, i1 + (m - st))
-        _rows(P[src], P[src + 1], P[dst], P[dst + 1], lo, hi, kc, outflow)
-        if lo == 0:  # Neumann ghost rows where the range touches the chute's ends
-            P[dst, 0] = P[dst, 1]
-            P[dst + 1, 0] = P[dst + 1, 1]
-        if hi == nx:
-            P[dst, nx + 1] = P[dst, nx]
-            P[dst + 1, nx + 1] = P[dst + 1, nx]
-        src, dst = dst, src
-    if last:
-        A[i0:i1, :] = P[src, i0 + 1 : i1 + 1, 1 : ny + 1]
-        H[i0:i1, :] = P[src + 1, i0 + 1 : i1 + 1, 1 : ny + 1]
-    else:
-        k0, k1 = min(i1, i0 + publish), max(i0, i1 - publish)
-        work[0, i0 + 1 : k0 + 1] = P[src, i0 + 1 : k0 + 1]
-        work[1, i0 + 1 : k0 + 1] = P[src + 1, i0 + 1 : k0 + 1]
-        work[0, k1 + 1 : i1 + 1] = P[src, k1 + 1 : i1 + 1]
-        work[1, k1 + 1 : i1 + 1] = P[src + 1, k1 + 1 : i1 + 1]
-
-
-@numba.njit(cache=True, error_model="numpy", parallel=True)
-def _euler_steps_parallel(A, H, work, priv, steps, kc, outflow, nblocks, rounds_of):
-    """`_euler_steps` on `nblocks` threads, each owning a block of rows [i0, i1).
-
-    Overlapped tiling with halo exchange: every block keeps its rows, plus `rounds_of`
-    halo rows on each side, in its own padded ping-pong pair (``priv[b]``) for the whole
-    call. A round of m <= rounds_of steps advances that pair m steps on a row range that
-    shrinks by one row per side and step (row i needs the old rows i±1, so after m steps
-    exactly the block's own rows are exact) — no thread waits for another inside a round.
-    Between rounds each block publishes its `rounds_of` first and last rows in the shared
-    pair ``work[0:2]`` (`work` needs only that pair) and, after the barrier at the end of the prange, fetches the m rows
-    on either side of it from there. Each step's arithmetic is that of `_rows` on the full
-    grid, so the result equals the serial one bit for bit (tested); the cost is
-    ≈ m/(i1−i0) redundant rows per step and ≤ 4·rounds_of copied rows per block and round.
-    (One barrier per step made every step wait for the slowest core — on a shared machine
-    4× slower than serial; copying whole blocks every round cost ~5 %.) The prange bodies
-    are single calls of serial functions, which keeps numba's parfor analysis away from
-    the ping-pong logic."""
-    nx, ny = A.shape
-    bounds = np.linspace(0, nx, nblocks + 1).astype(np.int64)
-    _pad_into(A, H, work[0], work[1])
-    halo = min(rounds_of, nx)
-    for b in numba.prange(nblocks):
-        _block_take(priv[b], work, bounds[b], bounds[b + 1], halo)
-    cur = 0  # the blocks' current pair in priv[b]: (cur, cur+1)
-    done = 0
-    while done < steps:
-        m = min(rounds_of, steps - done)
-        if done > 0:
-            for b in numba.prange(nblocks):
-                _block_fetch(priv[b], work, bounds[b], bounds[b + 1], m, cur)
-        last = done + m >= steps
-        for b in numba.prange(nblocks):
-            _block_round(
-                priv[b], work, A, H, bounds[b], bounds[b + 1], m, cur, kc, outflow, last, rounds_of
-            )
-        if m % 2 == 1:
-            cur = 2 - cur
-        done += m
-
-
-def _as_2d(data):
-    """Views (A, h) of a state array as (nx, ny) arrays (ny = 1 for a 1D grid)."""
-    if data.ndim == 2:
-        return data[0].reshape(-1, 1), data[1].reshape(-1, 1)
-    return data[0], data[1]
-
-
-class _FusedEulerSolver(EulerSolver):
-    """Fixed-step explicit Euler whose steps are the model's fused compiled kernel.
-
-    Used automatically by :meth:`ShallowChutePDE.solve` for ``solver="euler"`` with a
-    fixed ``dt`` (what ``eq.solve(state, t_range, dt=dt, solver="euler")`` gives). It is
-    the same scheme as py-pde's Euler step ``state += dt * rhs(state)`` (results agree to
-    round-off, see the tests), but all the steps between two tracker interrupts run in one
-    compiled call without temporaries. py-pde's controller, trackers and storage are used
-    unchanged; ``info["steps"]`` counts the steps as usual.
-    """
-
-    name = ""  # not registered under a solver name (keeps py-pde's "euler" untouched)
-
-    def make_stepper(self, state, dt=None):
-        if dt is None or self.pde.is_sde or self.adaptive:  # pragma: no cover - guarded
-            return super().make_stepper(state, dt)
-        dt = float(dt)
-        self.info.update(dt=dt, steps=0, dt_adaptive=False, stochastic=False, post_step_data=None)
-        self._select_backend(state)
-        advance = self.pde.make_fused_euler_steps(state, dt)
-
-        def stepper(state, t_start: float, t_end: float) -> float:
-            steps = max(1, round((t_end - t_start) / dt))
-            advance(state.data, steps)
-            self.info["steps"] += steps
-            return t_start + (steps - 1) * dt + dt  # the same float as py-pde's loop
-
-        return stepper
+def _vanleer(a, b):
+    """van Leer limited slope (NumPy): 2ab/(a+b) where ab > 0, else 0."""
+    p = a * b
+    out = np.zeros_like(p)
+    m = p > 0
+    out[m] = 2 * p[m] / (a[m] + b[m])
+    return out
 
 
 class ShallowChutePDE(GranularPDE):
@@ -451,15 +122,22 @@ class ShallowChutePDE(GranularPDE):
     and h the layer thickness; x runs downhill (not periodic), y across (periodic, 2D only).
     State: a ``FieldCollection`` ``[A, h]`` (``field_names``).
 
-    Numerics: cell-centred finite volumes. h is updated in flux form with upwind
-    (donor-cell) face fluxes α h³ A, so Σh·dx changes only by the boundary fluxes (round-off
-    in a closed chute); an optional fixed influx ``influx`` = J enters through the face at
-    x = 0 (the paper's "flux introduced via the boundary condition"), ``outflow=True`` lets
-    the material leave freely at x = L (else that face is closed). ∂x h in δ is central
-    (zero-gradient ghosts), ∇²A has Neumann ends in x and is periodic in y, the convective
-    term is upwinded. Explicit steps need dt ≤ dx²/(2·dim) (checked by :meth:`solve`).
+    Numerics: cell-centred finite volumes. h is updated in flux form with upwind face
+    fluxes α h³ A, so Σh·dx changes only by the boundary fluxes (round-off in a closed
+    chute). ``scheme="first-order"`` takes the donor cell's flux (the paper-era scheme,
+    first order in dx); ``scheme="second-order"`` extrapolates the upwind cell's α h³ A to
+    the face with a van Leer limited slope (MUSCL) and takes ∂x A of the convective term
+    from limited face values too (second order in dx where the solution is smooth;
+    :mod:`pde_granular.numerics.chute_kernels`). The default is :data:`DEFAULT_SCHEME`.
+    Boundary conditions (:attr:`bc`, py-pde vocabulary): A has ∂x A = 0 at both ends; h
+    has the mass flux ``influx`` = J through the face at x = 0 (:class:`ChuteFaceFluxBC`)
+    and free outflow at x = L (:class:`ChuteOutflowBC`, ``outflow=True``) or a closed
+    face (``{"face_flux": 0}``); ∂x h in δ is central with zero-gradient ghosts; y is
+    periodic (2D). Explicit steps need dt ≤ dx²/(2·dim) (:meth:`stable_dt`, checked by
+    :meth:`check_dt` in :meth:`solve` and in the runner).
     With ``solver="euler"`` and a fixed dt, :meth:`solve` runs all steps between two
-    tracker interrupts in one compiled call (:meth:`make_fused_euler_steps`: the same
+    tracker interrupts in one compiled call (solver ``"chute-fused-euler"``,
+    :meth:`make_fused_euler_steps`: the same
     Euler scheme on padded ping-pong arrays, row blocks on several threads for large
     grids; see ``scripts/benchmarks/shallow_chute_step.py`` for its speed against py-pde's
     generic ``pde.PDE``). That step sets |A| < 1e-100
@@ -467,7 +145,8 @@ class ShallowChutePDE(GranularPDE):
     subnormal numbers, which made the arithmetic ~3× slower; a shift of 1e-100 in A is far
     below round-off of any observable.
 
-    Args:
+    Parameters
+    ----------
         alpha: α of Eq. (conser) (> 0); give either `alpha` or `mu`
         beta: β of Eq. (beta) (>= 0)
         delta0: δ0, the unperturbed slope parameter
@@ -495,9 +174,17 @@ class ShallowChutePDE(GranularPDE):
             to float32 round-off (3e-7…7e-7 relative after 2000–4000 steps, instead of
             1e-16), and changes A, h, front speeds and ψ by ~1/400 of the discretisation
             error (``notes/chute-single-precision.md``; tested). Amplitudes |A| < 1e-30 are set to 0.
+        scheme: ``"first-order"`` (donor-cell fluxes, forward Euler fused step) or
+            ``"second-order"`` (MUSCL fluxes with the van Leer limiter, two-stage SSP-RK2
+            fused step; py-pde's own solvers integrate its second-order rate with their own
+            time scheme); default :data:`DEFAULT_SCHEME`. Both conserve h to round-off.
     """
 
     field_names = ("A", "h")
+    #: ``uniform``: h = h0, A = A0 (plus the optional bump/front options of any kind);
+    #: ``bump``: a Gaussian bump of A (default height 1); ``front``: a tanh front of A
+    #: (default height 1)
+    initial_kinds = ("uniform", "bump", "front")
 
     def __init__(
         self,
@@ -513,7 +200,9 @@ class ShallowChutePDE(GranularPDE):
         fused: bool = True,
         threads: int | str = "auto",
         precision: str = "double",
+        scheme: str | None = None,
     ):
+        """Build the model; the parameters are described in the class docstring."""
         super().__init__()
         if mu is not None:
             if alpha is not None:
@@ -550,6 +239,11 @@ class ShallowChutePDE(GranularPDE):
                 f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}"
             )
         self.precision = precision
+        scheme = DEFAULT_SCHEME if scheme is None else scheme
+        if scheme not in SCHEMES:
+            raise ParameterError(f"scheme must be one of {sorted(SCHEMES)}, got {scheme!r}")
+        self.scheme = scheme
+        self.order, self.stages = SCHEMES[scheme]
         self.mu = mu
         self._store_spec(
             alpha=alpha,
@@ -563,7 +257,50 @@ class ShallowChutePDE(GranularPDE):
             fused=fused,
             threads=threads,
             precision=precision,
+            scheme=scheme,
         )
+
+    # -- boundary conditions ----------------------------------------------------------
+    @property
+    def bc(self) -> dict:
+        """The boundary conditions applied, per field, in py-pde's vocabulary (the
+        ``"y"`` entry applies on 2D grids, whose y axis is periodic)."""
+        h_hi = "free_outflow" if self.outflow else {"face_flux": 0.0}
+        return {
+            "A": {"x-": {"derivative": 0.0}, "x+": {"derivative": 0.0}, "y": "periodic"},
+            "h": {"x-": {"face_flux": self.influx}, "x+": h_hi, "y": "periodic"},
+        }
+
+    def _bc_on(self, grid, field: str) -> dict:
+        bc = dict(self.bc[field])
+        if grid.dim == 1:
+            del bc["y"]
+        return bc
+
+    def boundary_conditions(self, grid) -> dict:
+        """``{"A": ..., "h": ...}``: py-pde boundary-condition objects of :attr:`bc` on `grid`."""
+        return {f: grid.get_boundary_conditions(self._bc_on(grid, f)) for f in ("A", "h")}
+
+    def _face_rules(self, grid) -> tuple[float, bool]:
+        """(J_in, outflow) of the compiled kernels, read from the BC objects of h, after
+        checking that the ghost rules are the ones the padded kernels implement (∂x = 0
+        ghosts of A and h in x)."""
+        if bc_codes(grid, self._bc_on(grid, "A"), axis=0) != (DERIVATIVE, 0.0, DERIVATIVE, 0.0):
+            raise ParameterError("the chute kernels need ∂x A = 0 at both ends")
+        hb = self.boundary_conditions(grid)["h"][0]
+        for b in (hb.low, hb.high):
+            const, factor, _ = b.get_virtual_point_data()
+            if np.any(np.asarray(const) != 0) or np.any(np.asarray(factor) != 1):
+                raise ParameterError(f"{b!r}: the chute kernels need a zero-gradient ghost of h")
+        if not isinstance(hb.low, ChuteFaceFluxBC):
+            raise ParameterError(f"h at x=0 must be a ChuteFaceFluxBC, got {hb.low!r}")
+        if isinstance(hb.high, ChuteOutflowBC):
+            outflow = True
+        elif isinstance(hb.high, ChuteFaceFluxBC) and hb.high.flux == 0.0:
+            outflow = False
+        else:
+            raise ParameterError(f"h at x=L must be free outflow or a closed face, got {hb.high!r}")
+        return hb.low.flux, outflow
 
     # -- description --------------------------------------------------------------------
     @property
@@ -581,12 +318,15 @@ class ShallowChutePDE(GranularPDE):
     # -- grids and states -----------------------------------------------------------------
     @staticmethod
     def make_grid(
-        L: float, N: int, Ly: float | None = None, Ny: int | None = None
+        *, L: float = 200.0, N: int = 400, Ly: float | None = None, Ny: int | None = None
     ) -> CartesianGrid:
-        """1D grid [0, L] with N cells, or 2D [0, L]×[0, Ly] with N×Ny cells (y periodic)."""
+        """1D grid [0, L] with N cells, or 2D [0, L]×[0, Ly] with N×Ny cells (y periodic).
+        Defaults: L = 200, N = 400 (dx = 0.5), 1D."""
         L = check_positive("L", L)
         N = int(check_range("N", N, 3, 1e8))
         if Ly is None:
+            if Ny is not None:
+                raise ParameterError("Ny needs Ly (the cross-slope length)")
             return CartesianGrid([[0.0, L]], [N], periodic=[False])
         Ly = check_positive("Ly", Ly)
         Ny = int(check_range("Ny", Ny, 1, 1e8))
@@ -605,23 +345,36 @@ class ShallowChutePDE(GranularPDE):
     def initial_state(
         self,
         grid,
-        h0: float,
-        A0: float = 0.0,
+        kind: str = "uniform",
         *,
-        bump_amplitude: float = 0.0,
+        h0: float = 5.5,
+        A0: float = 0.0,
+        bump_amplitude: float | None = None,
         bump_position=None,
         bump_width: float = 5.0,
-        front_amplitude: float = 0.0,
+        front_amplitude: float | None = None,
         front_position=None,
         front_width: float = 5.0,
     ) -> FieldCollection:
-        """Uniform layer h = h0 with amplitude A0, plus an optional Gaussian bump of A
+        """An initial state of `kind` (one of :attr:`initial_kinds`): a uniform layer
+        h = `h0` (default 5.5) with amplitude `A0`, plus an optional Gaussian bump of A
         (the paper's localized perturbation) of height `bump_amplitude` and width
         `bump_width` at `bump_position` (x or (x, y); default x = L/4, y = Ly/2), and/or
         an optional front: A += `front_amplitude`·½[1 + tanh((x − x_f)/`front_width`)],
         i.e. the layer below x_f = `front_position` (default L/4) fluidized — the
         trigger whose rear edge climbs wherever an uphill front exists
-        (:func:`pde_granular.theory.uphill_front_existence_limit`)."""
+        (:func:`pde_granular.theory.uphill_front_existence_limit`). ``kind="bump"`` /
+        ``"front"`` only change the default of `bump_amplitude` / `front_amplitude` from
+        0 to 1."""
+        if kind not in self.initial_kinds:
+            raise ParameterError(
+                f"kind={kind!r}: the initial state kinds are {', '.join(self.initial_kinds)} "
+                "(the thickness is the keyword h0=)"
+            )
+        if bump_amplitude is None:
+            bump_amplitude = 1.0 if kind == "bump" else 0.0
+        if front_amplitude is None:
+            front_amplitude = 1.0 if kind == "front" else 0.0
         self._check_grid(grid)
         h0 = check_positive("h0", h0)
         A0 = check_positive("A0", A0, allow_zero=True)
@@ -650,7 +403,9 @@ class ShallowChutePDE(GranularPDE):
             [ScalarField(grid, A, label="A"), ScalarField(grid, np.full(grid.shape, h0), label="h")]
         )
 
-    def check_state(self, state) -> str | None:
+    def check_state(self, state, dt: float | None = None) -> str | None:
+        """A message if `state` is not finite or h ≤ 0 somewhere, or (given the Euler step
+        `dt`) if the advective CFL number exceeds 1; else None."""
         h = state[1].data
         if not np.all(np.isfinite(state.data)):
             return "A or h is not finite (NaN/inf)"
@@ -658,14 +413,20 @@ class ShallowChutePDE(GranularPDE):
         if hmin <= 0.0:
             i = np.unravel_index(int(np.argmin(h)), h.shape)
             return f"the layer thickness h={hmin:g} <= 0 at cell {tuple(int(k) for k in i)}"
-        dt = getattr(self, "_dt", None)
         if dt:
-            cfl = self.cfl_number(state, dt)
-            if cfl > 1.0:
-                return (
-                    f"the advective CFL number max(3αh²|A| + ᾱh²|A|)·dt/dx = {cfl:.4g} > 1 "
-                    f"(dt={dt:g}): the explicit upwind step is unstable; reduce dt"
-                )
+            return self.check_step(state, dt)
+        return None
+
+    def check_step(self, state, dt: float) -> str | None:
+        """The advective CFL condition of the explicit Euler step `dt` on `state` (a
+        message if violated, else None); the fused Euler solver checks it after every
+        compiled call, :meth:`check_state` with its `dt` argument."""
+        cfl = self.cfl_number(state, dt)
+        if cfl > 1.0:
+            return (
+                f"the advective CFL number max(3αh²|A| + ᾱh²|A|)·dt/dx = {cfl:.4g} > 1 "
+                f"(dt={dt:g}): the explicit upwind step is unstable; reduce dt"
+            )
         return None
 
     def cfl_number(self, state, dt: float) -> float:
@@ -693,6 +454,7 @@ class ShallowChutePDE(GranularPDE):
     # -- right-hand side ------------------------------------------------------------------
     def _kernel_args(self, grid):
         self._check_grid(grid)
+        J_in, outflow = self._face_rules(grid)
         dx = grid.discretization[0]
         inv_dy2 = 1.0 / grid.discretization[1] ** 2 if grid.dim == 2 else 0.0
         return (
@@ -702,8 +464,8 @@ class ShallowChutePDE(GranularPDE):
             self.alpha_bar,
             self.beta,
             self.delta0,
-            self.influx,
-            self.outflow,
+            J_in,
+            outflow,
             self.source,
         )
 
@@ -711,35 +473,48 @@ class ShallowChutePDE(GranularPDE):
         """(`kc`, outflow): the constants vector of the kernel `_rows` for this model on
         `grid` in `dtype` ((c0, c1) = (0, 1) for the rate, (1, dt) for an Euler step)."""
         dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source = self._kernel_args(grid)
-        return kernel_constants(
+        return ck.kernel_constants(
             dtype, c0, c1, tiny, dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, source
         ), outflow
 
     def evolution_rate(self, state, t: float = 0):
-        """NumPy reference implementation of the same finite-volume scheme."""
+        """NumPy reference implementation of the same finite-volume scheme (ghost cells
+        from the py-pde BC objects of :attr:`bc`, face fluxes from the h BC classes)."""
         grid = state.grid
         dx, inv_dy2, alpha, alpha_bar, beta, delta0, J_in, outflow, source = self._kernel_args(grid)
-        A = state[0].data
-        h = state[1].data
-        if grid.dim == 1:
-            A, h = A[:, None], h[:, None]
-        # ghost rows (Neumann / zero-gradient)
-        Ag = np.concatenate([A[:1], A, A[-1:]])
-        hg = np.concatenate([h[:1], h, h[-1:]])
+        bcs = self.boundary_conditions(grid)
+        full = []
+        for k, name in enumerate(("A", "h")):
+            f = state[k].copy()
+            f.set_ghost_cells(bcs[name])
+            full.append(f._data_full if grid.dim == 2 else np.repeat(f._data_full[:, None], 3, 1))
+        Ag, hg = full[0][:, 1:-1], full[1][:, 1:-1]  # x ghosts, interior y
+        A, h = Ag[1:-1], hg[1:-1]
         lap = (Ag[2:] - 2 * A + Ag[:-2]) / dx**2
-        lap = lap + (np.roll(A, -1, axis=1) - 2 * A + np.roll(A, 1, axis=1)) * inv_dy2
+        if grid.dim == 2:
+            lap = lap + (full[0][1:-1, 2:] - 2 * A + full[0][1:-1, :-2]) * inv_dy2
         delta = slope_delta(delta0, beta, (hg[2:] - hg[:-2]) / (2 * dx))
         rate_A = growth_rate(h, delta) * A + lap + quadratic_coefficient(delta) * A**2 - 0.75 * A**3
         if alpha_bar:
             u = alpha_bar * h**2 * A
-            back = (A - Ag[:-2]) / dx
-            fwd = (Ag[2:] - A) / dx
-            rate_A = rate_A - u * np.where(u >= 0, back, fwd)
+            back = Ag[1:-1] - Ag[:-2]
+            fwd = Ag[2:] - Ag[1:-1]
+            if self.order == 2:  # differences of the upwind MUSCL face values of A
+                sA = np.zeros_like(Ag)
+                sA[1:-1] = _vanleer(back, fwd)
+                back = back + 0.5 * (sA[1:-1] - sA[:-2])
+                fwd = fwd - 0.5 * (sA[2:] - sA[1:-1])
+            rate_A = rate_A - u * np.where(u >= 0, back, fwd) / dx
         rate_A = rate_A + source
-        J = alpha * h**3 * A
-        inner = np.where(A[:-1] + A[1:] >= 0, J[:-1], J[1:])
+        q = alpha * hg**3 * Ag  # α h³ A with ghosts
+        if self.order == 2:
+            s = _vanleer(q[1:-1] - q[:-2], q[2:] - q[1:-1])
+            qr, ql = q[1:-1] + 0.5 * s, q[1:-1] - 0.5 * s  # face values right/left of a cell
+            inner = np.where(A[:-1] + A[1:] >= 0, qr[:-1], ql[1:])
+        else:
+            inner = np.where(A[:-1] + A[1:] >= 0, q[1:-2], q[2:-1])
         first = np.full((1, A.shape[1]), J_in)
-        last = np.where(A[-1:] > 0, J[-1:], 0.0) if outflow else np.zeros((1, A.shape[1]))
+        last = np.where(A[-1:] > 0, q[-2:-1], 0.0) if outflow else np.zeros((1, A.shape[1]))
         F = np.concatenate([first, inner, last])
         rate_h = -(F[1:] - F[:-1]) / dx
         if grid.dim == 1:
@@ -752,25 +527,28 @@ class ShallowChutePDE(GranularPDE):
         """Compiled right-hand side (plain function calling the cached numba kernel; always
         in double precision, whatever `precision` says)."""
         kc, outflow = self._constants(state.grid, np.float64, 0.0, 1.0, 0.0)
+        order = self.order
+        rates = ck.rates
 
         if state.grid.dim == 1:  # (nx,) fields as (nx, 1) arrays (py-pde jits rhs)
 
             def rhs(state_data, t):
                 out = np.empty_like(state_data)
-                _rates(
+                rates(
                     state_data[0][:, None],
                     state_data[1][:, None],
                     out[0][:, None],
                     out[1][:, None],
                     kc,
                     outflow,
+                    order,
                 )
                 return out
         else:
 
             def rhs(state_data, t):
                 out = np.empty_like(state_data)
-                _rates(state_data[0], state_data[1], out[0], out[1], kc, outflow)
+                rates(state_data[0], state_data[1], out[0], out[1], kc, outflow, order)
                 return out
 
         return rhs
@@ -789,44 +567,84 @@ class ShallowChutePDE(GranularPDE):
 
     def make_fused_euler_steps(self, state, dt: float):
         """``advance(state_data, steps)``: `steps` in-place explicit Euler steps
-        ``data += dt·rate(data)`` in one compiled call (row blocks on `threads` numba
-        threads if threads > 1), computed in `precision` (the state stays float64). This is
-        what ``solve(..., solver="euler", dt=dt)`` runs."""
+        ``data += dt·rate(data)`` of the model's scheme in one compiled call (row blocks on
+        `threads` numba threads if threads > 1), computed in `precision` (the state stays
+        float64). This is what ``solve(..., solver="euler", dt=dt)`` runs (through the
+        solver ``"chute-fused-euler"``)."""
         dtype = PRECISIONS[self.precision]
-        kc, outflow = self._constants(state.grid, dtype, 1.0, float(dt), A_TINY_OF[self.precision])
+        kc, outflow = self._constants(
+            state.grid, dtype, 1.0, float(dt), ck.A_TINY_OF[self.precision]
+        )
         nblocks = min(self.threads_for(state.grid), state.grid.shape[0])
+        order, stages = self.order, self.stages
 
         nx, ny = (state.grid.shape + (1,))[:2]
-        # reused by every call of this stepper: the serial ping-pong needs two padded pairs,
-        # the threaded step one shared pair (plus a private ping-pong per block)
-        work = np.empty((4 if nblocks == 1 else 2, nx + 2, ny + 2), dtype)
-        if nblocks > 1:
-            priv = np.empty((nblocks, 4, nx + 2, ny + 2), dtype)
-            rounds_of = max(1, min(32, nx // (4 * nblocks)))  # ≤ 25 % redundant rows
+        if state.grid.dim == 1 and nblocks == 1:  # whole-chute loops
+            if order == 2:
+                work2 = np.empty((9, nx + 2), dtype)
 
-        if state.grid.dim == 1 and nblocks == 1:  # whole-chute loops (`_euler_steps_1d`)
+                def advance(state_data, steps):
+                    ck.euler_steps2_1d(
+                        state_data[0], state_data[1], work2, int(steps), kc, outflow, stages
+                    )
+                    return state_data
+
+                return advance
             work1 = np.empty((5, nx + 2), dtype)
 
             def advance(state_data, steps):
-                _euler_steps_1d(state_data[0], state_data[1], work1, int(steps), kc, outflow)
+                ck.euler_steps_1d(state_data[0], state_data[1], work1, int(steps), kc, outflow)
                 return state_data
 
             return advance
 
+        # reused by every call of this stepper: the serial ping-pong needs two padded pairs,
+        # the threaded step one shared pair (plus a private ping-pong per block)
+        pair_arrays = 4 if stages == 1 else 6  # (+ the intermediate stage of SSP-RK2)
+        work = np.empty((pair_arrays if nblocks == 1 else 2, nx + 2, ny + 2), dtype)
+        if nblocks > 1:
+            priv = np.empty((nblocks, pair_arrays, nx + 2, ny + 2), dtype)
+            # ≤ 25 % redundant rows (a step's radius is order·stages rows)
+            rounds_of = max(1, min(32, nx // (4 * nblocks * order * stages)))
+
         def advance(state_data, steps):
-            A, H = _as_2d(state_data)
+            A, H = ck.as_2d(state_data)
             if nblocks > 1:
-                _euler_steps_parallel(A, H, work, priv, int(steps), kc, outflow, nblocks, rounds_of)
+                ck.euler_steps_parallel(
+                    A, H, work, priv, int(steps), kc, outflow, nblocks, rounds_of, order, stages
+                )
             else:
-                _euler_steps(A, H, work, int(steps), kc, outflow)
+                ck.euler_steps(A, H, work, int(steps), kc, outflow, order, stages)
             return state_data
 
         return advance
 
-    # -- solving ----------------------------------------------------------------------------
-    def max_stable_dt(self, grid) -> float:
+    # -- the model interface ------------------------------------------------------------
+    def stable_dt(self, grid) -> float:
         """Explicit diffusion limit dx²/(2·dim) of the A equation (smallest spacing)."""
         return float(min(grid.discretization) ** 2 / (2 * grid.dim))
+
+    def jacobian_sparsity(self, state):
+        """Sparsity pattern of d(rate)/d(state) on the flattened ``[A, h]`` state: every
+        field couples to both fields within `order` cells in x (the flux stencil) and one
+        cell in y (the periodic Laplacian); a superset of the exact pattern."""
+        import scipy.sparse as sp
+
+        grid = state.grid
+        nx = grid.shape[0]
+        r = self.order
+        bx = sp.diags([np.ones(nx - abs(k)) for k in range(-r, r + 1)], range(-r, r + 1))
+        if grid.dim == 2:
+            ny = grid.shape[1]
+            by = sp.diags([1.0, 1.0, 1.0], [-1, 0, 1], shape=(ny, ny), format="lil")
+            if ny > 2:
+                by[0, ny - 1] = by[ny - 1, 0] = 1
+            elif ny == 2:
+                by = sp.lil_matrix(np.ones((2, 2)))
+            cell = sp.kron(bx, by)
+        else:
+            cell = bx
+        return sp.kron(np.ones((2, 2)), cell, format="csr")
 
     def solve(
         self,
@@ -840,32 +658,19 @@ class ShallowChutePDE(GranularPDE):
         ret_info=False,
         **kwargs,
     ):
-        """py-pde ``solve``; validates dt and, for ``solver="euler"`` with a fixed dt on
-        the numba backend, uses the fused in-place Euler step (same scheme)."""
+        """py-pde ``solve``; checks dt (:meth:`check_dt`) and, for ``solver="euler"``
+        (fused=True) or ``"chute-fused-euler"`` with a fixed dt on the numba backend, runs
+        the fused in-place Euler step (same scheme)."""
         self._check_grid(state.grid)
-        if dt is not None and solver in (
-            "euler",
-            "runge-kutta",
-            "rk",
-            "explicit",
-            "adams-bashforth",
-            "explicit_mpi",
-        ):
-            dt = check_positive("dt", dt)
-            lim = self.max_stable_dt(state.grid)
-            if dt > lim * (1 + 1e-12):
-                raise ParameterError(
-                    f"dt={dt:g} exceeds the explicit stability limit "
-                    f"dx²/(2·dim)={lim:g} of the A equation"
-                )
-        self._dt = dt if solver in ("euler", "runge-kutta", "rk", "adams-bashforth") else None
-        use_fused = (
-            self.fused
-            and solver == "euler"
-            and dt is not None
-            and not kwargs.get("adaptive", False)
-            and backend in ("auto", "numba")
+        if dt is not None and (is_explicit_fixed(solver) or solver in ("rk", "explicit_mpi")):
+            dt = self.check_dt(dt, state.grid, solver)
+        use_fused = ((self.fused and solver == "euler") or solver == FusedEulerSolver.name) and (
+            dt is not None and not kwargs.get("adaptive", False) and backend in ("auto", "numba")
         )
+        if solver == FusedEulerSolver.name and not use_fused:
+            raise ParameterError(
+                f"solver {solver!r} needs a fixed dt, adaptive=False and backend 'auto'/'numba'"
+            )
         if self.precision != "double" and not use_fused:
             raise ParameterError(
                 f"precision={self.precision!r} applies only to the fused explicit Euler step "
@@ -874,7 +679,7 @@ class ShallowChutePDE(GranularPDE):
                 f"Use precision='double' for other solvers"
             )
         if use_fused:
-            solver = _FusedEulerSolver
+            solver = FusedEulerSolver.name
             backend = "numba"
             kwargs.setdefault("adaptive", False)
         return super().solve(

@@ -4,29 +4,17 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from pde import CartesianGrid, ScalarField
 
-from ..closures import mohr_coulomb_delta_3d, op_reaction
+from ..closures import mohr_coulomb_delta_3d
 from ..errors import ParameterError, check_positive, check_range
-from .base import GranularPDE
+from .order_parameter import OrderParameterPDE
 
 __all__ = ["VerticalShearPDE"]
 
 
-@numba.njit(cache=True)
-def _rate(rho, delta, dz, out):
-    """ρ_yy + ρ(1−ρ)(ρ−δ(y)) with ρ_y = 0 at both ends (cell-centred)."""
-    n = rho.size
-    inv = 1.0 / (dz * dz)
-    for i in range(n):
-        left = rho[i - 1] if i > 0 else rho[0]
-        right = rho[i + 1] if i < n - 1 else rho[n - 1]
-        out[i] = (left - 2.0 * rho[i] + right) * inv + op_reaction(rho[i], delta[i])
-
-
-class VerticalShearPDE(GranularPDE):
+class VerticalShearPDE(OrderParameterPDE):
     r"""Order parameter across the gap between two vertical plates (Sec. V B).
 
     .. math::
@@ -42,9 +30,16 @@ class VerticalShearPDE(GranularPDE):
     solid as exp[−∫ √(1−δ)] (WKB, paper-notes item 9: for 1−ρ), i.e. with the Gaussian
     coefficient δ'(y_f)/(4√(1−δ(y_f))) at the fluid/solid front y_f where the tail starts.
 
+    ``VerticalShearPDE(L=100, c0=2, sigma_xy=10, phi0=0.5, phi1=0.6, g=1, P=None)``
+
+    The :class:`~pde_granular.pdes.order_parameter.OrderParameterPDE` on the 1D half gap
+    with the field δ(y) of Eq. (mcc) on the grid of the state and ``bc`` = ρ_y = 0 at both
+    ends (``{"x-": {"derivative": 0}, "x+": {"derivative": 0}}``; the grid's axis is y):
+    its right-hand sides, kernels and fused Euler loop, nothing of its own.
+
     State (``field_names``): ``rho``.
 
-    Args:
+    Parameters:
         L: half gap width (plates at y=0 and y=−2L)
         c0: P = c0·g·L (Janssen saturation; c0 > 1) — or give `P` directly
         sigma_xy: the shear stress σ_xy (set by the wall speed)
@@ -65,7 +60,10 @@ class VerticalShearPDE(GranularPDE):
         g: float = 1.0,
         P: float | None = None,
     ):
-        super().__init__()
+        """Shear between vertical plates (see the class docstring)."""
+        super().__init__(
+            delta=0.0, bc={"x-": {"derivative": 0.0}, "x+": {"derivative": 0.0}}, max_dx=math.inf
+        )
         self.L = check_positive("L", L)
         self.g = check_positive("g", g)
         self.sigma_xy = check_positive("sigma_xy", sigma_xy, allow_zero=True)
@@ -100,12 +98,13 @@ class VerticalShearPDE(GranularPDE):
         return "d_t rho = laplace(rho) + rho*(1-rho)*(rho - delta(y))"
 
     # ------------------------------------------------------------------ geometry
-    def make_grid(self, dz: float) -> CartesianGrid:
+    def make_grid(self, *, dz: float = 0.5) -> CartesianGrid:
+        """The half gap −L < y < 0 with spacing ≈ `dz` (at least 8 cells)."""
         dz = check_positive("dz", dz)
         n = max(int(round(self.L / dz)), 8)
         return CartesianGrid([[-self.L, 0.0]], n)
 
-    def delta(self, y):
+    def delta_at(self, y):
         """δ(y) of Eq. (mcc) (closures.mohr_coulomb_delta_3d)."""
         y = np.asarray(y, float)
         return mohr_coulomb_delta_3d(y, self.P, self.sigma_xy, self.phi0, self.phi1, self.L, self.g)
@@ -123,8 +122,13 @@ class VerticalShearPDE(GranularPDE):
             / (self.phi1**2 - self.phi0**2)
         )
 
-    def make_initial_state(self, grid, width: float = 3.0) -> ScalarField:
-        """ρ = 1 − 0.9·exp(y/width): fluidized next to the moving wall, solid inside."""
+    initial_kinds = ("wall",)
+
+    def initial_state(self, grid, kind: str = "wall", *, width: float = 3.0) -> ScalarField:
+        """kind="wall": ρ = 1 − 0.9·exp(y/width), fluidized next to the moving wall, solid
+        inside."""
+        if kind not in ("wall", "default"):
+            raise ParameterError(f"kind={kind!r} unknown; allowed: {', '.join(self.initial_kinds)}")
         y = grid.axes_coords[0]
         return ScalarField(
             grid, 1.0 - 0.9 * np.exp(y / check_positive("width", width)), label="rho"
@@ -136,28 +140,9 @@ class VerticalShearPDE(GranularPDE):
             return f"rho left [0, 1] (min {r.min():.3g}, max {r.max():.3g})"
         return None
 
-    # ------------------------------------------------------------------ rates
-    def evolution_rate(self, state, t=0):
-        d = self.delta(state.grid.axes_coords[0])
-        lap = state.laplace(bc={"x-": {"derivative": 0.0}, "x+": {"derivative": 0.0}})
-        return lap + op_reaction(state.data, d)
-
-    def make_evolution_rate(self, state, backend):
-        d = np.ascontiguousarray(self.delta(state.grid.axes_coords[0]))
-        dz = float(state.grid.discretization[0])
-
-        def rhs(state_data, t=0):
-            out = np.empty_like(state_data)
-            _rate(state_data, d, dz, out)
-            return out
-
-        return rhs
-
-    def jac_sparsity(self, state):
-        from scipy.sparse import diags
-
-        n = state.grid.shape[0]
-        return diags([1.0, 1.0, 1.0], [-1, 0, 1], shape=(n, n), format="csc")
+    # ------------------------------------------------------------------ δ(y) field
+    def _delta_array(self, grid) -> np.ndarray:
+        return np.ascontiguousarray(self.delta_at(grid.axes_coords[0]), dtype=float)
 
     # ------------------------------------------------------------------ analysis
     def velocity_profile(self, state) -> np.ndarray:

@@ -1,12 +1,15 @@
 """Bifurcation analysis of the discretised models (continuation, stability, folds, Hopf).
 
 chute-branch    the stationary OP chute branch at fixed δ through its fold h_s (Eq. hmin)
-couette-branch  the Couette sliding branch against W and its Hopf point W_H
-drum-branch     the drum's steady flow against Ω and its Hopf point Ω_c
+couette-branch  the Couette sliding branch against W, its Hopf point W_H, the stick-slip
+                orbits continued from it, their fold W_fold: the bistable window
+drum-branch     the drum's steady flow against Ω and its Hopf point Ω_c; Ω_c(s0), Ω_c(ζ0)
 
 Every boundary is computed on the discretised model (pde_granular.continuation) on
 several grids; its error estimate is Richardson's with the order measured from three
-grids (ratio 2), widened by ``SAFETY``.
+grids (ratio 2), widened by ``SAFETY`` (:func:`pde_granular.continuation.boundaries.
+grid_convergence`). One-grid versions for figures: ``pde_granular.continuation.
+couette_boundaries`` and ``drum_hopf``.
 """
 
 from __future__ import annotations
@@ -16,11 +19,14 @@ import math
 import numpy as np
 
 from ..analysis import attach_checks, check, richardson_error
+from ..continuation.boundaries import (
+    SAFETY,
+    couette_orbit_branch,
+    couette_refine_orbit_fold,
+    grid_convergence,
+)
 from ..errors import ParameterError
 from .registry import CoveragePoint, Limit, scene
-
-#: widening of the Richardson estimate (pre-asymptotic higher-order terms)
-SAFETY = 2.0
 
 
 def _highest_hopf_below(
@@ -39,32 +45,6 @@ def _highest_hopf_below(
             f"no Hopf point on {what} in [{p_min:g}, {p_start:g}] (stop: {br.stop_reason})"
         )
     return br, max(hopfs, key=lambda s: s.param)
-
-
-def grid_convergence(values, ratio: float = 2.0) -> dict:
-    """Measured order and Richardson error of the finest of ≥ 3 values on grids refined
-    by `ratio`. If the last two differences do not shrink (no asymptotic order), the
-    estimate is the sum of the last two differences (no extrapolation)."""
-    v = [float(x) for x in values]
-    if len(v) < 3:
-        raise ParameterError("grid convergence needs at least 3 grids (levels >= 3)")
-    d1, d2 = v[-2] - v[-3], v[-1] - v[-2]
-    out = {"values": v, "differences": [d1, d2]}
-    if d2 == 0.0:
-        out.update(order=math.inf, error=0.0, note="finest two grids agree to rounding")
-        return out
-    q = d1 / d2
-    if q > 1.05:
-        p = math.log(q) / math.log(ratio)
-        err = richardson_error(v[-2], v[-1], p, ratio=ratio, safety=SAFETY)
-        out.update(order=p, error=err, note="")
-    else:
-        out.update(
-            order=None,
-            error=abs(d1) + abs(d2),
-            note=f"differences {d1:.3g}, {d2:.3g} do not shrink: no asymptotic order",
-        )
-    return out
 
 
 def _save_branch(ctx, branch, name):
@@ -353,73 +333,6 @@ def chute_branch(p, ctx):
 
 
 # ===================================================================== couette-branch
-def couette_orbit_branch(S0, Gamma, L, dz, W_guess, *, rtol=1e-8, max_steps=40, ds_max=0.3):
-    """The stick-slip periodic orbits continued from the Hopf point of the sliding state
-    on grid dz (shooting in the log form w = ln u, :func:`couette_log_problem`), up to
-    two steps past the orbit branch's first fold. Returns (orbit branch, Hopf point)."""
-    from ..continuation.adapters import couette_log_problem, couette_problem
-    from ..continuation.bifurcations import hopf_in_parameter
-    from ..continuation.periodic import Shooting, orbit_continuation
-
-    pl, _grid, to_log = couette_log_problem(S0, Gamma, L, dz)
-    _, _, start = couette_problem(S0, Gamma, L, dz)
-    hl = hopf_in_parameter(pl, to_log(start(W_guess)), W_guess - 0.1, W_guess + 0.1)
-    sh = Shooting(pl, rtol=rtol, atol=rtol, n_samples=100)
-    ob = orbit_continuation(
-        pl,
-        hl,
-        shooting=sh,
-        amplitude=0.05,
-        ds=0.05,
-        ds_max=ds_max,
-        max_steps=max_steps,
-        stop_after_folds=1,
-        steps_after_fold=2,
-        newton_tol=100 * rtol,
-    )
-    return ob, hl
-
-
-def couette_refine_orbit_fold(
-    S0, Gamma, L, dz, fold, coarse_L, coarse_dz, *, rtol=1e-8, dW=0.02, ds=0.05
-):
-    """The orbit fold on grid (L, dz) from the fold `fold` (SpecialPoint, u = [w, S, T])
-    found on the grid (coarse_L, coarse_dz): its orbit interpolated in z (w = ln u is
-    smooth), shot at fixed W = W_fold − dW, then continued up in W through the fold.
-    Returns the located SpecialPoint (kind "orbit-fold")."""
-    from ..continuation.adapters import couette_log_problem
-    from ..continuation.periodic import Shooting, orbit_continuation, shoot
-    from ..pdes.couette import couette_grid
-
-    pl, grid, _ = couette_log_problem(S0, Gamma, L, dz)
-    gc = couette_grid(coarse_L, coarse_dz)
-    zc, zf = gc.axes_coords[0], grid.axes_coords[0]
-    nc = zc.size
-    w = np.interp(zf, zc, fold.u[:nc])  # beyond the coarse depth: the constant end value
-    y0 = np.concatenate([w, [fold.u[nc]]])
-    sh = Shooting(pl, rtol=rtol, atol=rtol, n_samples=100)
-    orb = shoot(pl, y0, fold.u[-1], fold.param - dW, shooting=sh, tol=100 * rtol)
-    ob = orbit_continuation(
-        pl,
-        start_orbit=orb,
-        direction=+1,
-        shooting=sh,
-        ds=ds,
-        ds_max=0.2,
-        max_steps=30,
-        stop_after_folds=1,
-        steps_after_fold=0,
-        newton_tol=100 * rtol,
-    )
-    f = ob.first("orbit-fold")
-    if f is None:
-        raise RuntimeError(
-            f"no orbit fold found on the grid dz={dz:g}, L={L:g} near "
-            f"W={fold.param:.6g} (stop: {ob.stop_reason})"
-        )
-    return f
-
-
 _COUETTE_COVERAGE = [
     CoveragePoint(dict(orbit_levels=0), quick=True, floor=1e-4, label="S0=0.1, Gamma=0.01"),
     CoveragePoint(dict(Gamma=1e-3, orbit_levels=0), quick=True, floor=1e-4, label="Gamma=1e-3"),
@@ -429,7 +342,7 @@ _COUETTE_COVERAGE = [
         quick=False,
         slow=True,
         floor=1e-4,
-        label="S0=0.1, Gamma=0.01 with the orbit fold on 3 grids",
+        label="S0=0.1, Gamma=0.01 with the orbit fold on 4 grids",
     ),
 ]
 
@@ -437,7 +350,21 @@ _COUETTE_COVERAGE = [
 #: t = 1500 per W): stick-slip up to W = 3.6 on the way up, decaying at 3.7; on the way
 #: down steady to 3.0 and stick-slip from 2.9 (the lower edge 2.88-3.0 with other sweeps)
 _SWEEP_HIGH, _SWEEP_HIGH_ERR = 3.65, 0.05
-_SWEEP_LOW_RANGE = (2.88, 3.0)
+#: the couette-bifurcation scene's result keys (time-stepping sweeps up and down in W)
+_SWEEP_VALUES = {
+    "full (dz=0.25, W_step=0.1, t_end=1500)": {
+        "W_bistable_low": 3.0,
+        "W_bistable_high": 3.6,
+        "W_sliding_edge": 2.95,
+        "error_estimate": 0.05,
+    },
+    "quick (dz=0.5, W_step=0.25, t_end=600)": {
+        "W_bistable_low": 3.0,
+        "W_bistable_high": 3.5,
+        "W_sliding_edge": 2.875,
+        "error_estimate": 0.125,
+    },
+}
 
 
 def _strip_orbits(branch):
@@ -448,9 +375,12 @@ def _strip_orbits(branch):
     return dataclasses.replace(branch, info=info)
 
 
-def _couette_orbits(p, W_H_coarse, S0, Gamma, L):
+def _couette_orbits(p, W_H_coarse, S0, Gamma, L, order_hopf=None):
     """Orbit branch on the coarsest orbit grid, its fold refined on the finer ones, the
-    integration-tolerance and depth checks; returns a dict of results."""
+    integration-tolerance and depth checks; returns a dict of results. With two orbit
+    grids the order of W_fold cannot be measured: the Richardson estimate then uses
+    `order_hopf`, the order measured for W_H on three grids of the same discretisation
+    (the same second-order stencil)."""
     levels = int(p["orbit_levels"])
     odzs = [p["orbit_dz"] / 2**k for k in range(levels)]
     rtol = p["orbit_rtol"]
@@ -473,17 +403,36 @@ def _couette_orbits(p, W_H_coarse, S0, Gamma, L):
         return out
     folds = [f0]
     prev, pdz = f0, odzs[0]
+    methods = ["continuation"]
     for dz in odzs[1:]:
-        f = couette_refine_orbit_fold(S0, Gamma, L, dz, prev, L, pdz, rtol=rtol)
+        method = "period" if dz < p["orbit_period_method_dz"] else "continuation"
+        methods.append(method)
+        f = couette_refine_orbit_fold(S0, Gamma, L, dz, prev, L, pdz, rtol=rtol, method=method)
         folds.append(f)
         prev, pdz = f, dz
     Wf = [f.param for f in folds]
     Tf = [2 * math.pi / f.frequency for f in folds]
-    out.update(orbit_fold_W_grids=Wf, orbit_fold_period_grids=Tf, orbit_fold=folds[-1])
+    out.update(
+        orbit_fold_W_grids=Wf,
+        orbit_fold_period_grids=Tf,
+        orbit_fold=folds[-1],
+        orbit_fold_methods=methods,
+        orbit_fold_tolerances=[f.tolerance for f in folds],
+    )
     if len(Wf) >= 3:
         cW, cT = grid_convergence(Wf), grid_convergence(Tf)
         out.update(conv_W=cW, conv_T=cT, grid_err_W=cW["error"], grid_err_T=cT["error"])
-    elif len(Wf) == 2:  # no measured order: the whole last difference (> the error for p > 1)
+    elif len(Wf) == 2 and order_hopf:
+        eW = richardson_error(Wf[0], Wf[1], order_hopf, safety=SAFETY)
+        eT = richardson_error(Tf[0], Tf[1], order_hopf, safety=SAFETY)
+        out.update(
+            grid_err_W=eW,
+            grid_err_T=eT,
+            orbit_fold_order_source="order of W_H measured on three grids (same stencil)",
+            orbit_note=f"two orbit grids: Richardson with the order {order_hopf:.3f} "
+            "measured for W_H (x2); the fold's own order needs orbit_levels >= 3",
+        )
+    elif len(Wf) == 2:  # no order at all: the whole last difference (> the error for p > 1)
         out.update(
             grid_err_W=abs(Wf[1] - Wf[0]),
             grid_err_T=abs(Tf[1] - Tf[0]),
@@ -512,7 +461,7 @@ def _couette_orbits(p, W_H_coarse, S0, Gamma, L):
 
 @scene(
     "couette-branch",
-    "Couette sliding branch against W: Hopf point W_H and its frequency",
+    "Couette sliding branch against W: Hopf point W_H, stick-slip orbit fold, bistable window",
     defaults=dict(
         S0=0.1,
         Gamma=0.01,
@@ -523,11 +472,12 @@ def _couette_orbits(p, W_H_coarse, S0, Gamma, L):
         W_min=2.0,
         L_factor=1.5,
         orbit_dz=1.0,
-        orbit_levels=3,
+        orbit_levels=4,
         orbit_rtol=1e-8,
         orbit_checks=True,
+        orbit_period_method_dz=0.2,
     ),
-    quick=dict(orbit_levels=1, orbit_checks=False),
+    quick=dict(orbit_levels=2, orbit_checks=False),
     figure="Fig. bifurc",
     caption="Sliding branch S(W) with its stability; the Hopf point "
     "W_H is the lower edge of the bistable range.",
@@ -549,6 +499,12 @@ def _couette_orbits(p, W_H_coarse, S0, Gamma, L):
             0, 4, integer=True, why="orbit grids orbit_dz, orbit_dz/2, ... (0: no orbits)"
         ),
         orbit_rtol=Limit(1e-12, 1e-5, why="integration tolerance of the shooting"),
+        orbit_period_method_dz=Limit(
+            0.0,
+            2.0,
+            why="orbit grids finer than this locate the fold at fixed periods by "
+            "Newton-Krylov (no monodromy matrix)",
+        ),
     ),
     coverage=_COUETTE_COVERAGE,
 )
@@ -558,9 +514,12 @@ def couette_branch(p, ctx):
 
     Periodic orbits (orbit_levels > 0): the stick-slip orbits are continued from the
     Hopf point on the grid orbit_dz by shooting (:mod:`pde_granular.continuation.periodic`),
-    their fold W_fold refined on orbit_dz/2, orbit_dz/4; bistable_window = [W_H, W_fold]
-    with errors (W_fold: Richardson with the measured order ×2, plus the change with
-    rtol/10 and with L·L_factor on the coarsest orbit grid)."""
+    their fold W_fold refined on orbit_dz/2, orbit_dz/4, ... (grids finer than
+    orbit_period_method_dz at fixed periods by Newton–Krylov); bistable_window =
+    [W_H, W_fold] with errors (W_fold: Richardson with the order measured on the three
+    finest orbit grids ×2 — with two orbit grids (quick) the order measured for W_H —
+    plus the change with rtol/10 and with L·L_factor on the coarsest orbit grid when
+    orbit_checks, plus the location tolerances)."""
     from ..continuation.adapters import couette_problem
     from ..continuation.bifurcations import hopf_in_parameter
     from ..continuation.periodic import orbit_branch_dict
@@ -627,7 +586,7 @@ def couette_branch(p, ctx):
     ]
     orb = None
     if int(p["orbit_levels"]) > 0:
-        orb = _couette_orbits(p, Ws[0], S0, Gamma, L)
+        orb = _couette_orbits(p, Ws[0], S0, Gamma, L, order_hopf=cW["order"])
         fold = orb.get("orbit_fold")
         result.update(
             criticality=orb["criticality"],
@@ -639,7 +598,7 @@ def couette_branch(p, ctx):
             Wf, Tf = orb["orbit_fold_W_grids"], orb["orbit_fold_period_grids"]
             extra = [orb.get(k, 0.0) for k in ("rtol_err_W", "depth_err_W")]
             err_fold = (
-                orb["grid_err_W"] + sum(extra) + fold.tolerance
+                orb["grid_err_W"] + sum(extra) + max(orb["orbit_fold_tolerances"])
                 if orb["grid_err_W"] is not None
                 else None
             )
@@ -655,6 +614,8 @@ def couette_branch(p, ctx):
                 orbit_fold_period_error_estimate=err_T,
                 orbit_fold_W_grids=Wf,
                 orbit_fold_period_grids=Tf,
+                orbit_fold_methods=orb["orbit_fold_methods"],
+                orbit_fold_tolerances=orb["orbit_fold_tolerances"],
                 orbit_fold_convergence={"W": orb.get("conv_W"), "period": orb.get("conv_T")},
                 measured_order_orbit_fold_W=(orb.get("conv_W") or {}).get("order"),
                 orbit_fold_error_parts={
@@ -665,11 +626,11 @@ def couette_branch(p, ctx):
                 bistable_window_note="[W_H, W_fold]: the sliding state is stable for W > W_H; "
                 "the subcritical Hopf point sheds unstable orbits that "
                 "turn at the fold W_fold into the stable stick-slip cycle",
-                W_bistable_sweep={
-                    "low": list(_SWEEP_LOW_RANGE),
-                    "high": _SWEEP_HIGH,
-                    "high_error": _SWEEP_HIGH_ERR,
-                },
+                W_bistable_sweep=_SWEEP_VALUES,
+                orbit_fold_note=orb.get("orbit_note", ""),
+                orbit_fold_order_source=orb.get(
+                    "orbit_fold_order_source", "measured on the three finest orbit grids"
+                ),
             )
             reason = "" if err_fold is not None else orb.get("orbit_note", "no grid error")
             recs.append(
@@ -698,7 +659,8 @@ def couette_branch(p, ctx):
         st = br.stable
         S = br.observables["S"]
         ax.plot(np.where(st, br.param, np.nan), np.where(st, S, np.nan), "C0-", label="stable")
-        ax.plot(np.where(~st, br.param, np.nan), np.where(~st, S, np.nan), "C3--", label="unstable")
+        un = ~st | np.concatenate([~st[1:], [False]])  # drawn from the last stable point
+        ax.plot(np.where(un, br.param, np.nan), np.where(un, S, np.nan), "C3--", label="unstable")
         ax.axvline(Ws[-1], color="k", ls=":", label=f"Hopf W_H={Ws[-1]:.5f}")
         ax.axvspan(2.6, 3.6, color="0.9", label="paper: bistable 2.6–3.6")
         if orb is not None:
@@ -725,7 +687,14 @@ def couette_branch(p, ctx):
                     ls=":",
                     label=f"orbit fold W={orb['orbit_fold_W_grids'][-1]:.5f}",
                 )
-        ax.set(xlabel="W", ylabel="S (sliding state)", title=f"Couette S0={S0:g}, Γ={Gamma:g}")
+            win = result.get("bistable_window")
+            if win is not None:
+                ax.axvspan(*win, color="C2", alpha=0.12, label="bistable window (computed)")
+        ax.set(
+            xlabel="pulling speed W (model units)",
+            ylabel="shear stress S (model units)",
+            title=f"Couette S0={S0:g}, Γ={Gamma:g}: sliding state and stick-slip orbits",
+        )
         ax.legend(fontsize=7)
 
     ctx.save_figure("couette_branch.png", draw)
@@ -733,34 +702,6 @@ def couette_branch(p, ctx):
 
 
 # ===================================================================== drum-branch
-def _detect_drum_hopf(s0, dx, kw, omega_start=0.5, omega_min=1e-4):
-    """Largest-Ω Hopf point of the steady drum flow on grid dx (continuation down in Ω
-    from omega_start, where the flow is steady and stable)."""
-    from ..continuation import continuation, newton
-    from ..continuation.adapters import drum_problem
-
-    pb, _, start = drum_problem(s0=s0, dx=dx, **kw)
-    r0 = newton(pb, start(omega_start), omega_start)
-    if not r0.converged:
-        raise RuntimeError(f"no steady drum flow found at omega={omega_start:g}, s0={s0:g}")
-
-    br = continuation(
-        pb,
-        r0.u,
-        omega_start,
-        direction=-1,
-        ds=0.1,
-        ds_max=0.5,
-        p_min=omega_min,
-        max_steps=300,
-        stop_after_special=1,
-    )
-    hopfs = br.points("hopf")
-    if not hopfs:
-        raise RuntimeError(f"no Hopf point for s0={s0:g} in [{omega_min:g}, {omega_start:g}]")
-    return max(h.param for h in hopfs)
-
-
 @scene(
     "drum-branch",
     "drum steady flow against Ω: Hopf point Ω_c (loss of steady flow) and its frequency; Ω_c(s0)",
@@ -802,14 +743,17 @@ def _detect_drum_hopf(s0, dx, kw, omega_start=0.5, omega_min=1e-4):
 )
 def drum_branch(p, ctx):
     """The branch is continued on the grid dx_detect (Hopf points detected there), Ω_c is
-    then refined on dx, dx/2, dx/4 (Newton at fixed Ω, Brent on Re λ).
+    then refined on dx, dx/2, dx/4 (Newton at fixed Ω started from the previous grid's
+    Hopf state interpolated in s, Brent on Re λ; :func:`~pde_granular.continuation.
+    boundaries.drum_hopf`).
     error_estimate: Richardson error of Ω_c in dx (order measured from those three grids,
     ×2) plus the location tolerance. The upwind convection makes the scheme first order,
     asymptotic only for dx ≲ 0.5 (the wall layer of ζ has width 1/ζ0 = 5). Ω_c(s0) of
-    ``s0_scan``: on grids dx and dx/2 with the order measured at s0; Ω_c(ζ0) of
-    ``zeta0_scan`` (at s0) the same way."""
+    ``s0_scan`` and Ω_c(ζ0) of ``zeta0_scan`` (at s0): the same three grids, each with
+    its own measured order."""
+    from ..continuation import newton
     from ..continuation.adapters import drum_problem
-    from ..continuation.bifurcations import hopf_in_parameter
+    from ..continuation.boundaries import drum_hopf
     from ..continuation.stability import leading_eigenvalues
 
     if not p["omega_min"] < p["omega_start"]:
@@ -818,8 +762,7 @@ def drum_branch(p, ctx):
         )
     kw = dict(mu=p["mu"], beta=p["beta"], zeta0=p["zeta0"])
     dxs = [p["dx"] / 2**k for k in range(int(p["levels"]))]
-    pb, _grid, start = drum_problem(s0=p["s0"], dx=p["dx_detect"], **kw)
-    from ..continuation import newton
+    pb, grid, start = drum_problem(s0=p["s0"], dx=p["dx_detect"], **kw)
 
     r0 = newton(pb, start(p["omega_start"]), p["omega_start"])
     if not r0.converged:
@@ -838,15 +781,20 @@ def drum_branch(p, ctx):
     lam_all = leading_eigenvalues(pb.J(h0.u, h0.param), 2 * pb.n, method="dense")
     lam_others = lam_all[np.abs(lam_all.imag - h0.frequency) > 1e-6 * (1 + h0.frequency)]
     lam_others = lam_others[np.abs(lam_others.imag + h0.frequency) > 1e-6 * (1 + h0.frequency)]
-    om, fr, tol = [], [], []
 
-    def refine(s0, dx, om_guess):
-        pbf, _, startf = drum_problem(s0=s0, dx=dx, **kw)
-        return hopf_in_parameter(pbf, startf(om_guess), 0.8 * om_guess, 1.25 * om_guess, keep="hi")
+    def chain(s0, kwz, first):
+        """Ω_c on the grids dxs, each from the previous grid's Hopf state."""
+        out, guess = [], first
+        for dx in dxs:
+            hp = drum_hopf(s0, dx=dx, guess=guess, **kwz)
+            out.append(hp)
+            guess = (hp.param, hp.u, drum_problem(s0=s0, dx=dx, **kwz)[1].axes_coords[0])
+        return out
 
-    for dx in dxs:
-        hp = refine(p["s0"], dx, om[-1] if om else h0.param)
-        om.append(hp.param), fr.append(hp.frequency), tol.append(hp.tolerance)
+    hps = chain(p["s0"], kw, (h0.param, h0.u, grid.axes_coords[0]))
+    om = [h.param for h in hps]
+    fr = [h.frequency for h in hps]
+    tol = [h.tolerance for h in hps]
     c_om, c_fr = grid_convergence(om), grid_convergence(fr)
     err_om = c_om["error"] + max(tol)
     result = {
@@ -867,59 +815,33 @@ def drum_branch(p, ctx):
         "branch": br.to_dict(),
         "error_estimate": err_om,
     }
+
+    def scan_point(s0, kwz):
+        first = drum_hopf(s0, dx=p["dx_detect"], **kwz)
+        g = drum_problem(s0=s0, dx=p["dx_detect"], **kwz)[1]
+        hs = chain(s0, kwz, (first.param, first.u, g.axes_coords[0]))
+        c = grid_convergence([h.param for h in hs])
+        return {
+            "hopf_omega": hs[-1].param,
+            "hopf_omega_grids": c["values"],
+            "hopf_frequency": hs[-1].frequency,
+            "measured_order": c["order"],
+            "error_estimate": c["error"] + max(h.tolerance for h in hs),
+            "hopf_omega_detect_grid": first.param,
+            "note": c["note"],
+        }
+
     scan = []
-    order = c_om["order"] if c_om["order"] else 1.0
     for s0 in p["s0_scan"]:
         try:
-            guess = _detect_drum_hopf(s0, p["dx_detect"], kw)
-            a = refine(s0, p["dx"], guess)
-            b = refine(s0, p["dx"] / 2, a.param)
-            err = richardson_error(a.param, b.param, order, safety=SAFETY)
-            scan.append(
-                {
-                    "s0": s0,
-                    "hopf_omega": b.param,
-                    "hopf_omega_coarse": a.param,
-                    "hopf_frequency": b.frequency,
-                    "error_estimate": err,
-                }
-            )
+            scan.append({"s0": float(s0), **scan_point(float(s0), kw)})
         except (ValueError, RuntimeError) as e:
-            scan.append({"s0": s0, "hopf_omega": None, "error": str(e)})
+            scan.append({"s0": float(s0), "hopf_omega": None, "error": str(e)})
     result["hopf_omega_vs_s0"] = scan
     zscan = []
     for z0 in p["zeta0_scan"]:
-        kz = dict(kw, zeta0=float(z0))
         try:
-            guess = _detect_drum_hopf(p["s0"], p["dx_detect"], kz)
-
-            def refine_z(dx, om_guess, kz=kz):
-                pbf, _, startf = drum_problem(s0=p["s0"], dx=dx, **kz)
-                return hopf_in_parameter(
-                    pbf, startf(om_guess), 0.8 * om_guess, 1.25 * om_guess, keep="hi"
-                )
-
-            a = refine_z(p["dx"], guess)
-            b = refine_z(p["dx"] / 2, a.param)
-            err = richardson_error(a.param, b.param, order, safety=SAFETY)
-            # the same two grids at the scene's ζ0 differ by |om[0] − om[1]|: a change ten
-            # times larger means the bisection found different crossings on the two grids
-            # (several complex pairs cross close together, e.g. ζ0 = 0.1)
-            ok = abs(a.param - b.param) <= 10 * abs(om[0] - om[1])
-            zscan.append(
-                {
-                    "zeta0": float(z0),
-                    "hopf_omega": b.param,
-                    "hopf_omega_coarse": a.param,
-                    "hopf_frequency": b.frequency,
-                    "error_estimate": err,
-                    "grid_consistent": bool(ok),
-                    "note": ""
-                    if ok
-                    else "the two grids found different Hopf crossings: "
-                    "the largest-Omega one is undetermined",
-                }
-            )
+            zscan.append({"zeta0": float(z0), **scan_point(p["s0"], dict(kw, zeta0=float(z0)))})
         except (ValueError, RuntimeError) as e:
             zscan.append({"zeta0": float(z0), "hopf_omega": None, "error": str(e)})
     result["hopf_omega_vs_zeta0"] = zscan
@@ -934,9 +856,29 @@ def drum_branch(p, ctx):
             "C0-",
             label="stable steady flow",
         )
-        ax.plot(np.where(~st, br.param, np.nan), np.where(~st, z, np.nan), "C3--", label="unstable")
-        ax.axvline(om[-1], color="k", ls=":", label=f"Hopf Ω_c={om[-1]:.5f}")
-        ax.set(xlabel="Ω", ylabel="z0(s=0)", xscale="log", title=f"drum s0={p['s0']:g}")
+        # the unstable part drawn from the last stable point on (no gap at the Hopf point)
+        un = ~st | np.concatenate([~st[1:], [False]])
+        ax.plot(np.where(un, br.param, np.nan), np.where(un, z, np.nan), "C3--", label="unstable")
+        ax.plot(
+            [h0.param],
+            [h0.observables["z0_center"]],
+            "ko",
+            ms=4,
+            label=f"Hopf on dx={p['dx_detect']:g}",
+        )
+        ax.axvline(
+            om[-1],
+            color="k",
+            ls=":",
+            label=f"Hopf Ω_c={om[-1]:.5f} ± {err_om:.1g} (dx={dxs[-1]:g})",
+        )
+        ax.axvspan(0.004, 0.005, color="0.85", label="Fig. drum4 rates Ω = 0.004–0.005")
+        ax.set(
+            xlabel="rotation rate Ω (model units)",
+            ylabel="layer height z0(s=0) (model units)",
+            xscale="log",
+            title=f"drum steady flow, s0={p['s0']:g}, ζ0={p['zeta0']:g}",
+        )
         ax.legend(fontsize=7)
 
     ctx.save_figure("drum_branch.png", draw)

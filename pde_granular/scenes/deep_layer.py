@@ -1,9 +1,12 @@
 """Scenes of Sec. IV: deep avalanches (Fig. deep_aval) and the rotating drum
 (Figs. drum2, drum2a, drum4).
 
-All runs use :class:`~pde_granular.pdes.deep_layer.SubcycledEulerSolver` (py-pde name
+All runs use :class:`~pde_granular.numerics.solvers.subcycled_euler.SubcycledEulerSolver` (py-pde name
 ``"deep-layer-euler"``): a fixed outer step ``dt`` (seen by trackers, storage and the
-drum noise) split into state-dependent explicit sub-steps that keep z0 ≥ 0 and δ stable.
+drum noise) split into state-dependent explicit sub-steps that keep z0 ≥ 0 and δ stable;
+every scene takes ``--set splitting=lie|strang`` (first / second order in the sub-step,
+default ``pdes.deep_layer.DEFAULT_SPLITTING``). ``work-precision-drum`` measures error
+against wall time for both.
 The drum is slow (Ω ~ 0.01, avalanche periods ~ 10²–10³): the default run lengths are
 several periods; the quick settings shorten runs and coarsen grids (documented in each
 scene).
@@ -29,12 +32,11 @@ import numpy as np
 
 from ..analysis import attach_checks, check, richardson_error
 from ..errors import ParameterError
-from ..pdes.deep_layer import DeepLayerPDE
+from ..pdes.deep_layer import DEFAULT_SPLITTING, SPLITTINGS, DeepLayerPDE
 from ..pdes.rotating_drum import RotatingDrumPDE, hopf_threshold, steady_from_theory
 from ..runner import initial_state_or, run_info, simulate
 from ..theory.drum import (
     cube_root_profile,
-    steady_delta,
     steady_drum_bvp,
     steady_drum_flux,
     steady_drum_profile,
@@ -90,10 +92,12 @@ class _WakeTracker:
 def _run_deep(p, dx, ctx=None, store=False):
     from pde.trackers import CallbackTracker
 
-    from trackers import FrontTracker
+    from ..trackers import FrontTracker
 
-    eq = DeepLayerPDE(mu=p["mu"], beta=p["beta"], convection=p["convection"])
-    grid = eq.make_grid(p["L"], dx)
+    eq = DeepLayerPDE(
+        mu=p["mu"], beta=p["beta"], convection=p["convection"], splitting=p["splitting"]
+    )
+    grid = eq.make_grid(L=p["L"], dx=dx)
     state = eq.initial_state(
         grid,
         delta0=p["delta0"],
@@ -241,6 +245,7 @@ _DEEP_LIMITS = dict(
         n_profiles=7,
         check_dx_factor=2.0,
         trend_spacing=0.1,
+        splitting=DEFAULT_SPLITTING,
     ),
     quick=dict(dx=1.0, t_end=90.0, check_dx_factor=2.0),
     figure="Fig. deep_aval",
@@ -274,6 +279,7 @@ def deep_avalanche(p, ctx):
         raise ParameterError("check_dx_factor=1 gives no independent check run; use e.g. 2")
     if p["convection"] not in ("G1", "definition", "none"):
         raise ParameterError(f"convection={p['convection']!r} must be 'G1', 'definition' or 'none'")
+    _check_splitting(p)
     if p["dx"] > p["L"] / 20 or p["dx"] * p["check_dx_factor"] > p["L"] / 20:
         raise ParameterError(
             f"dx={p['dx']:g} (and check_dx_factor·dx) must be ≤ L/20 = {p['L'] / 20:g}"
@@ -377,34 +383,33 @@ def deep_avalanche(p, ctx):
 
 
 def _draw_deep(axes, r, p):
+    """Top: the fluidized depth z0(x) at the stored times (the avalanche itself: two
+    fronts running up- and downhill); middle: the surface height change h(x, t) − h(0, t)
+    it leaves behind; bottom: the wake slope δ_w(t) against the paper's ½."""
     ax1, ax2, ax3 = axes
     eq = r["eq"]
     x = r["x"]
-    # angle of the chute: δ = ½ + β (tan φ − tan φ̃0) with tan φ̃0 = tan 25° (Sec. III E)
-    tan_phi = math.tan(math.radians(25.0)) + (p["delta0"] - 0.5) / p["beta"]
-    phi = math.atan(tan_phi)
     for t, st in r["frames"]:
+        ax1.plot(x, st[0].data, lw=1, label=f"t = {t:.0f}")
         h = eq.surface_height(st, p["delta0"])
-        h = h - h[0]
-        xs = x * math.cos(phi) + h * math.sin(phi)
-        zs = -x * math.sin(phi) + h * math.cos(phi)
-        ax1.plot(xs, zs, lw=1, label=f"t={t:.0f}")
-        ax2.plot(x, h, lw=1)
-    ax1.set_xlabel("$x_*$")
-    ax1.set_ylabel("$z_*$")
+        ax2.plot(x, h - h[0], lw=1)
+    ax1.set_xlabel("x (along the chute, downhill →; dimensionless)")
+    ax1.set_ylabel("fluidized depth $z_0(x, t)$")
     ax1.set_title(
-        f"free surface, rotated by φ={math.degrees(phi):.1f}° "
-        f"(δ0={p['delta0']}, μ={p['mu']}, β={p['beta']})",
+        f"avalanche from a bump at x = {p['bump_x']:g} (δ0 = {p['delta0']}, μ = {p['mu']}, "
+        f"β = {p['beta']})",
         fontsize=9,
     )
-    ax1.legend(fontsize=7)
-    ax2.set_xlabel("x (along the chute, downhill →)")
-    ax2.set_ylabel("h(x,t) − h(0,t)  [∂x h = −(δ−δ0)/β]")
+    top = max(float(np.max(st[0].data)) for _, st in r["frames"]) if r["frames"] else 1.0
+    ax1.set_ylim(-0.05 * top, 1.35 * top)  # room for the legend above the profiles
+    ax1.legend(fontsize=7, ncol=4, loc="upper center")
+    ax2.set_xlabel("x (along the chute, downhill →; dimensionless)")
+    ax2.set_ylabel("$h(x,t) - h(0,t)$  [$\\partial_x h = -(\\delta-\\delta_0)/\\beta$]")
     w = r["wake"]
-    ax3.plot(w["t"], w["delta"], label="wake δ_w(t)")
+    ax3.plot(w["t"], w["delta"], label="wake slope $\\delta_w(t)$")
     ax3.axhline(0.5, color="k", ls=":", label="½ (paper)")
-    ax3.set_xlabel("t")
-    ax3.set_ylabel("δ in the wake")
+    ax3.set_xlabel("t (dimensionless)")
+    ax3.set_ylabel("δ in the wake (dimensionless)")
     ax3.legend(fontsize=7)
 
 
@@ -428,17 +433,12 @@ STEADY_ORDER = 1.0
 def drum_state(eq: RotatingDrumPDE, dx: float, init: str = "theory"):
     """Initial drum state: ``"theory"`` = the steady profile of Eq. (jj) with δ from
     F(z0, δ) = 0; ``"rest"`` = δ = 0.9, z0 = 1e-3 cos(πs/2s0)."""
-    grid = eq.make_grid(dx)
-    if init == "rest":
-        return eq.initial_state(grid, delta=0.9, z0=1e-3)
-    if init != "theory":
+    if init not in eq.initial_kinds:
         raise ParameterError(f"init={init!r} must be 'theory' or 'rest'")
-    state = eq.initial_state(grid)
-    s = grid.axes_coords[0]
-    z0 = steady_drum_profile(s, eq.omega, eq.s0, eq.mu, eq.beta)
-    state[0].data[:] = z0
-    state[1].data[:] = np.clip(steady_delta(np.maximum(z0, 1e-12)), 0.0, 1.5)
-    return state
+    grid = eq.make_grid(dx=dx)
+    if init == "rest":
+        return eq.initial_state(grid, "rest", delta=0.9, z0=1e-3)
+    return eq.initial_state(grid, "theory")
 
 
 def _drum_eq(p, omega):
@@ -453,18 +453,19 @@ def _drum_eq(p, omega):
         noise=p["noise"],
         seed=p["seed"],
         noise_dt=p["dt"] if p["noise"] > 0 else None,
+        splitting=p["splitting"],
     )
 
 
 def _delta_center(state) -> float:
-    from trackers.drum import centre_value
+    from ..trackers.drum import centre_value
 
     return centre_value(state, 1)
 
 
 def drum_tracker(p):
     """DrumHysteresisTracker of z0(0, t) that also records δ(0, t) (``delta_center``)."""
-    from trackers import DrumHysteresisTracker
+    from ..trackers import DrumHysteresisTracker
 
     return DrumHysteresisTracker(
         threshold=p["avalanche_threshold"],
@@ -616,7 +617,7 @@ def _steady_growth_rate(eq, dx):
 def _check_grid_state(eq, steady, dx):
     """Discrete steady state on the grid of spacing `dx` (Newton from `steady`,
     interpolated)."""
-    grid = eq.make_grid(dx)
+    grid = eq.make_grid(dx=dx)
     s2 = grid.axes_coords[0]
     s = steady.grid.axes_coords[0]
     guess = eq.initial_state(grid)
@@ -771,6 +772,7 @@ DRUM_DEFAULTS = dict(
     avalanche_threshold=1.0,
     sample_interval=0.5,
     discard_fraction=0.5,
+    splitting=DEFAULT_SPLITTING,
 )
 
 DRUM_LIMITS = dict(
@@ -809,6 +811,14 @@ _REFINE = Limit(
 )
 
 
+def _check_splitting(p):
+    if p["splitting"] not in SPLITTINGS:
+        raise ParameterError(
+            f"splitting={p['splitting']!r} must be one of {', '.join(SPLITTINGS)} "
+            "(the sub-step scheme: lie first order, strang second order)"
+        )
+
+
 def _validate_common(p, factor_key=None):
     """Checks beyond the per-parameter limits (before any work)."""
     if factor_key is not None and p[factor_key] == 1.0:
@@ -824,6 +834,7 @@ def _validate_common(p, factor_key=None):
         )
     if p["convection"] not in ("G1", "definition", "none"):
         raise ParameterError(f"convection={p['convection']!r} must be 'G1', 'definition' or 'none'")
+    _check_splitting(p)
     if p.get("init", "theory") not in ("theory", "rest"):
         raise ParameterError(f"init={p['init']!r} must be 'theory' or 'rest'")
 
@@ -1011,8 +1022,8 @@ def drum(p, ctx):
             lw=0.8,
             label="cube-root law",
         )
-        ax.set_xlabel("s")
-        ax.set_ylabel("$z_0$")
+        ax.set_xlabel("s (along the free surface, dimensionless)")
+        ax.set_ylabel("fluidized depth $z_0(s)$ (dimensionless)")
         ax.set_title(f"drum Ω={p['omega']:g}, s0={p['s0']:g}", fontsize=9)
         ax.legend(fontsize=8)
 
@@ -1109,8 +1120,16 @@ def drum_hysteresis(p, ctx):
             ax.plot(np.full(e.size, r["omega"] + 0.08 * d_om), e, "s", mfc="none", color="C3", ms=4)
         ax.plot([], [], "o", color="k", ms=3, label="Ω increasing")
         ax.plot([], [], "s", mfc="none", color="C3", label="Ω decreasing")
-        ax.set_xlabel("Ω")
-        ax.set_ylabel("$z_0(s=0)$ at $dz_0/dt = 0$")
+        if math.isfinite(hopf.get("omega_hopf", math.nan)):
+            ax.axvline(
+                hopf["omega_hopf"],
+                color="C2",
+                ls="--",
+                lw=1,
+                label=f"Hopf point $\\Omega_c$ = {hopf['omega_hopf']:.3g} (linear stability)",
+            )
+        ax.set_xlabel("rotation rate Ω (dimensionless)")
+        ax.set_ylabel("$z_0(s=0)$ at $dz_0/dt = 0$ (dimensionless)")
         fmt = lambda w: "none" if w is None else f"{w:g}"  # noqa: E731
         ax.set_title(
             f"drum s0={p['s0']:g}: to steady at Ω={fmt(om_steady)}, "
@@ -1143,6 +1162,16 @@ def drum_hysteresis(p, ctx):
         ),
         "error_estimate": d_om,
     }
+    # the Hopf line Ω_c: where the steady branch loses stability (linear stability of the
+    # discrete steady states, pde_granular.pdes.rotating_drum.hopf_threshold)
+    hopf = {}
+    if p["regularization"] == "walls":
+        try:
+            hopf = drum_hopf(p)
+        except ParameterError as e:
+            hopf = {"omega_hopf": math.nan, "reason": str(e)}
+        res["omega_hopf"] = hopf.get("omega_hopf", math.nan)
+        res["omega_hopf_bracket"] = list(hopf.get("bracket", ()))
     ctx.save_figure("drum2.png", draw, figsize=(6, 4.5))
     return res
 
@@ -1208,13 +1237,13 @@ def drum_timeseries(p, ctx):
         axes = np.atleast_1d(axes)
         for ax, r in zip(axes, series):
             ax.semilogy(r["t"], np.maximum(r["z0_center"], 1e-300), lw=0.8)
-            ax.set_ylabel("$z_0(0,t)$")
+            ax.set_ylabel("$z_0(0,t)$ (dimensionless)")
             ax.set_title(
                 f"Ω={r['omega']:g} ({r['regime']}): period {r['period']:.4g} "
                 f"± {r['period_std']:.2g}",
                 fontsize=8,
             )
-        axes[-1].set_xlabel("t")
+        axes[-1].set_xlabel("t (dimensionless)")
 
     ctx.save_figure("drum2a.png", draw, nrows=len(series), figsize=(7, 2.2 * len(series)))
     return {
@@ -1451,10 +1480,165 @@ def drum_profile(p, ctx):
                     label=f"Ω={r['omega']:g} ({r['regime']}, time mean, not compared)",
                 )
             ax.plot(r["s"], r["z0_theory"], "--", color=f"C{i}", lw=0.8)
-        ax.set_xlabel("s")
-        ax.set_ylabel("$z_0$")
+        ax.set_xlabel("s (along the free surface, dimensionless)")
+        ax.set_ylabel("fluidized depth $z_0(s)$ (dimensionless)")
         ax.set_title("drum profiles (dashed: Eq. (jj) with full f; dotted: steady BVP)", fontsize=9)
         ax.legend(fontsize=7)
 
     ctx.save_figure("drum4.png", draw, figsize=(6.5, 4.5))
     return res
+
+
+# ---------------------------------------------------------------------------------------
+# work–precision of the drum's steady profile
+# ---------------------------------------------------------------------------------------
+
+
+@scene(
+    "work-precision-drum",
+    "Error against wall time of the drum's steady depth z0(0): Lie/Strang sub-steps × "
+    "step size × grid, and SciPy's BDF",
+    defaults=dict(
+        mu=0.2,
+        beta=3.15,
+        s0=20.0,
+        zeta0=0.2,
+        omega=0.3,
+        dxs=[1.0, 0.5],
+        safeties=[0.9, 0.45, 0.225],
+        t_end=800.0,
+        dt=0.1,
+        scipy=True,
+    ),
+    quick=dict(dxs=[1.0], safeties=[0.9, 0.45], scipy=False),
+    paper="No paper figure: error against run time of the steady drum flow (Eq. jj regime).",
+    limits=dict(
+        mu=DRUM_LIMITS["mu"],
+        beta=DRUM_LIMITS["beta"],
+        s0=DRUM_LIMITS["s0"],
+        zeta0=DRUM_LIMITS["zeta0"],
+        omega=_OMEGA,
+        dxs=DRUM_LIMITS["dx"],
+        safeties=Limit(0.0, 1.0, low_inclusive=False, why="sub-step safety factor in (0, 1]"),
+        t_end=DRUM_LIMITS["t_end"],
+        dt=DRUM_LIMITS["dt"],
+    ),
+)
+def work_precision_drum(p, ctx):
+    """Each point an actual run from the Eq. (jj) profile to t_end (steady for the
+    defaults: s0 = 20, Ω = 0.3 lies above the Hopf threshold 0.147), timed around the
+    solve (compilation excluded: a warm-up run first). error: |z0(0) − z0(0) of the
+    SciPy BVP of the steady equations| (theory.drum.steady_drum_bvp, an independent
+    reference), which holds the grid error (first-order upwind) and the time-splitting
+    error; ``error_time``: the distance from the discrete steady state on the same grid
+    (Newton), the time-stepping part alone (first order in the sub-step for Lie, second
+    for Strang). The sub-step is safety × the state's positivity/stability bound, so the
+    resolution is (dx, safety). error_estimate: the smallest error reached."""
+    if not p["dxs"] or not p["safeties"]:
+        raise ParameterError("dxs and safeties must each list at least one value")
+    if p["t_end"] < 100 * p["dt"]:
+        raise ParameterError("t_end must be at least 100 outer steps dt")
+    import time
+
+    kw = dict(mu=p["mu"], beta=p["beta"], s0=p["s0"], zeta0=p["zeta0"])
+    bvp = steady_drum_bvp(p["omega"], p["s0"], p["mu"], p["beta"], p["zeta0"])
+    ref = f"theory.drum.steady_drum_bvp z0(0) = {bvp.center:.8g} (SciPy solve_bvp)"
+    rows = []
+    for dx in p["dxs"]:
+        eq = RotatingDrumPDE(omega=p["omega"], **kw)
+        steady, info = steady_from_theory(eq, dx)
+        z_discrete = eq.center_value(steady) if info["converged"] else math.nan
+        st = eq.initial_state(eq.make_grid(dx=dx), "theory")
+        eq.solve(st, t_range=p["dt"], dt=p["dt"], solver=SOLVER, tracker=None)  # warm-up
+        for split in SPLITTINGS:
+            for safety in p["safeties"]:
+                t0 = time.perf_counter()
+                f = eq.solve(
+                    st,
+                    t_range=p["t_end"],
+                    dt=p["dt"],
+                    solver=SOLVER,
+                    tracker=None,
+                    safety=safety,
+                    splitting=split,
+                )
+                wall = time.perf_counter() - t0
+                zc = eq.center_value(f)
+                rows.append(
+                    {
+                        "scheme": split,
+                        "solver": SOLVER,
+                        "resolution": f"dx={dx:g}, safety={safety:g}",
+                        "wall_s": wall,
+                        "error": abs(zc - bvp.center),
+                        "error_time": abs(zc - z_discrete),
+                        "reference": ref,
+                    }
+                )
+        if p["scipy"]:
+            t0 = time.perf_counter()
+            try:
+                f = eq.solve(
+                    st,
+                    t_range=p["t_end"],
+                    dt=p["dt"],
+                    solver="scipy",
+                    method="BDF",
+                    rtol=1e-8,
+                    atol=1e-10,
+                    tracker=None,
+                )
+                zc = eq.center_value(f)
+            except Exception as err:  # noqa: BLE001 - reported in the row
+                zc = math.nan
+                ctx_note = f"{type(err).__name__}: {err}"
+            else:
+                ctx_note = ""
+            rows.append(
+                {
+                    "scheme": "method of lines",
+                    "solver": "scipy BDF (rtol 1e-8, atol 1e-10)",
+                    "resolution": f"dx={dx:g}",
+                    "wall_s": time.perf_counter() - t0,
+                    "error": abs(zc - bvp.center),
+                    "error_time": abs(zc - z_discrete),
+                    "reference": ref,
+                    **({"note": ctx_note} if ctx_note else {}),
+                }
+            )
+
+    def draw(fig, ax):
+        for i, (scheme, marker) in enumerate(
+            (("lie", "o"), ("strang", "s"), ("method of lines", "^"))
+        ):
+            sel = [r for r in rows if r["scheme"] == scheme and math.isfinite(r["error"])]
+            if sel:
+                ax.loglog(
+                    [r["wall_s"] for r in sel],
+                    [r["error"] for r in sel],
+                    marker,
+                    color=f"C{i}",
+                    label=f"{scheme}: vs steady BVP",
+                )
+                ax.loglog(
+                    [r["wall_s"] for r in sel],
+                    [max(r["error_time"], 1e-16) for r in sel],
+                    marker,
+                    mfc="none",
+                    color=f"C{i}",
+                    label=f"{scheme}: vs discrete steady state",
+                )
+        ax.set_xlabel("wall time of the solve (s)")
+        ax.set_ylabel("error of $z_0(0)$ (dimensionless)")
+        ax.set_title(
+            f"drum s0 = {p['s0']:g}, Ω = {p['omega']:g}, t_end = {p['t_end']:g}", fontsize=9
+        )
+        ax.legend(fontsize=7)
+
+    ctx.save_figure("work_precision_drum.png", draw, figsize=(6.5, 4.5))
+    errs = [r["error"] for r in rows if math.isfinite(r["error"])]
+    return {
+        "work_precision": rows,
+        "z0_center_bvp": bvp.center,
+        "error_estimate": min(errs) if errs else math.nan,
+    }

@@ -13,19 +13,19 @@ stationary-flow  a chute layer relaxed in time to its stationary flow; J/μ and 
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pde
 from pde.trackers.base import FinishedSimulation, TrackerBase
 from pde.trackers.interrupts import ConstantInterrupts
 
-from trackers.front import FrontTracker, speed_by_refinement
-
 from ..analysis import attach_checks, check, classify_regime
 from ..analysis.richardson import richardson_three_level
 from ..errors import ParameterError
 from ..pdes.order_parameter import FRONT_WIDTH, OrderParameterPDE
 from ..runner import initial_state_or, run_info, simulate
+from ..trackers.front import FrontTracker, speed_by_refinement
 from .registry import CoveragePoint, Limit, scene
 
 SOLVERS = ("euler", "runge-kutta", "scipy")
@@ -55,7 +55,7 @@ def _solver_args(name: str, eq, grid, dt: float, tol: float) -> dict:
         "method": "BDF",
         "rtol": tol,
         "atol": tol * 1e-2,
-        "jac_sparsity": eq.jacobian_sparsity(grid),
+        "jac_sparsity": eq.jacobian_sparsity(pde.ScalarField(grid)),
     }
 
 
@@ -282,11 +282,11 @@ def front_scene(p, ctx):
     def draw(fig, axes):
         a1, a2 = axes
         a1.plot(final.grid.axes_coords[0], final.data, label=f"t={t_end:g}")
-        a1.set(xlabel="x", ylabel="ρ", title=f"front, δ={delta:g}")
+        a1.set(xlabel="x (grain sizes l)", ylabel="ρ", title=f"front, δ={delta:g}")
         t = np.asarray(tracker.times)
         a2.plot(t, tracker.positions, ".", ms=3, label="simulation")
         a2.plot(t, tracker.positions[0] + theory * t, "k--", label="V=(1−2δ)/√2")
-        a2.set(xlabel="t", ylabel="front position (ρ=½)")
+        a2.set(xlabel="t (τ)", ylabel="front position ρ=½  (l)")
         a2.legend()
 
     ctx.save_figure("front.png", draw, ncols=2, figsize=(9, 3.4))
@@ -871,13 +871,97 @@ def stationary_flow_scene(p, ctx):
                 "--" if s.stable else ":",
                 label=("stable" if s.stable else "unstable") + " stationary solution",
             )
-        a1.set(xlabel="ρ", ylabel="z", title=f"δ={delta:g}, h={h:g}")
+        a1.set(xlabel="ρ", ylabel="z (grain sizes l)", title=f"δ={delta:g}, h={h:g}")
         a1.legend(fontsize=7)
         t = [r[0] for r in records]
         a2.plot(t, [r[1] for r in records], label="J/μ(t)")
         a2.axhline(J_th, color="k", ls="--", label="theory (lower branch)")
-        a2.set(xlabel="t", ylabel="J/μ")
+        a2.set(xlabel="t (τ)", ylabel="J/μ  (l³)")
         a2.legend(fontsize=7)
 
     ctx.save_figure("stationary_flow.png", draw, ncols=2, figsize=(9, 3.4))
     return result
+
+
+# ----------------------------------------------------------------------------------
+@scene(
+    "work-precision-order-parameter",
+    "front speed error against V=(1-2δ)/√2 vs wall time, per solver and dz",
+    defaults=dict(
+        delta=0.3,
+        L=60.0,
+        t_end=20.0,
+        dzs=[0.5, 0.25, 0.125],
+        solvers=list(SOLVERS),
+        tol=1e-3,
+    ),
+    quick=dict(dzs=[0.5, 0.25]),
+    limits=dict(
+        delta=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
+        L=Limit(0.0, 1e4, low_inclusive=False),
+        t_end=Limit(0.0, 1e4, low_inclusive=False),
+        dzs=Limit(0.01, 1.0),
+        tol=Limit(0.0, 0.1, low_inclusive=False, why="tolerance of the adaptive solvers at dz=1"),
+    ),
+    figure="(work–precision)",
+    caption="Error of the 1D front speed against the closed form V=(1−2δ)/√2 vs the wall "
+    "time of the run, per solver (fixed-step Euler at 0.9·dz²/2, adaptive RKF45 and SciPy "
+    "BDF with tolerance tol·dz²) and grid spacing dz.",
+)
+def work_precision_order_parameter(p, ctx):
+    """Each point one front run (:func:`run_front`) at dz with one solver: its fitted
+    speed against the closed form, and the wall time of the run. Euler runs the cached
+    fused loop (a short first run loads it); py-pde compiles its Runge–Kutta stepper and
+    the SciPy right-hand side at every solve, which is part of their wall time."""
+    for s in p["solvers"]:
+        _check_solver(s)
+    delta, L, t_end = p["delta"], p["L"], p["t_end"]
+    _front_travel_check(dict(p, dz=min(p["dzs"]), refine=False))
+    V = (1 - 2 * delta) / math.sqrt(2)
+    ref = "closed form V=(1−2δ)/√2 (Sec. II)"
+    dzs = sorted((float(d) for d in p["dzs"]), reverse=True)
+    rows = []
+    for solver in p["solvers"]:
+        if solver == "euler":  # the fused loop's cached kernel: loaded before the clock runs
+            run_front(delta, L, dzs[0], min(t_end, 2.0), solver=solver)
+        for dz in dzs:
+            t0 = time.perf_counter()
+            v, fit, _, _ = run_front(delta, L, dz, t_end, solver=solver, tol=p["tol"] * dz**2)
+            wall = time.perf_counter() - t0
+            rows.append(
+                {
+                    "scheme": "first-order upwind / second-order Laplacian",
+                    "solver": solver,
+                    "resolution": dz,
+                    "wall_s": wall,
+                    "error": abs(v - V),
+                    "reference": ref,
+                    "fit_uncertainty": fit,
+                }
+            )
+
+    def draw(fig, ax):
+        for solver in p["solvers"]:
+            sel = [r for r in rows if r["solver"] == solver]
+            ax.loglog([r["wall_s"] for r in sel], [r["error"] for r in sel], "o-", label=solver)
+            for r in sel if solver == p["solvers"][0] else ():  # dz labels once
+                ax.annotate(
+                    f"dz={r['resolution']:g}",
+                    (r["wall_s"], r["error"]),
+                    xytext=(4, 2),
+                    textcoords="offset points",
+                    fontsize=7,
+                )
+        ax.set_xlabel("wall time of the run (s)")
+        ax.set_ylabel("|V − (1−2δ)/√2|  (l/τ)")
+        ax.set_title(f"OP front speed, δ={delta:g}, t_end={t_end:g}")
+        ax.legend(fontsize=8)
+
+    ctx.save_figure("work_precision_order_parameter.png", draw, figsize=(5.5, 4))
+    return {
+        "work_precision": rows,
+        "front_speed_theory": V,
+        "error_estimate": 0.0,
+        "error_estimate_of": "the reference speed (closed form); the errors are measured "
+        "against it",
+    }

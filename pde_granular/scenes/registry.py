@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ParameterError
+from ..paper_values import notes_for
 from ..serialization import summarise_nonfinite, to_jsonable
 
 __all__ = [
@@ -122,17 +123,14 @@ class RunContext:
         outdir: folder for figures (created on demand); None = write no figures
         out: path of an HDF5 file to store the trajectory in (None = do not store)
         quiet: suppress progress output
-        live: update a live figure during the run (see :mod:`pde_granular.runner`)
-        movie: path of an mp4 file to write from the live frames
-        extra_info: more attributes to store with the trajectory
+
+    The live plot and movie of ``pde-granular run --live/--movie`` are run options
+    (:class:`pde_granular.run_options.RunOptions`, given by :func:`run_scene_recorded`).
     """
 
     outdir: Path | None = None
     out: Path | None = None
     quiet: bool = False
-    live: bool = False
-    movie: Path | None = None
-    extra_info: dict = dataclasses.field(default_factory=dict)
     scene_name: str = ""
     params: dict = dataclasses.field(default_factory=dict)
     #: continuation sweeps: the state to start from (a py-pde field) or a stored
@@ -156,6 +154,9 @@ class RunContext:
     ) -> Path | None:
         """Draw a figure with ``draw(fig, axes)`` and save it as `name` (PNG, Agg).
 
+        The figure is drawn in the package's one matplotlib style
+        (:func:`pde_granular.plotting.style`: fonts, sizes, grid) and laid out tightly.
+
         Does nothing (returns None) when figures are disabled (``outdir`` is None). A
         figure that fails to draw is a warning (kept in ``figure_errors`` and in the
         result's ``figure_errors``), never a lost result: scenes compute and return their
@@ -169,17 +170,22 @@ class RunContext:
         matplotlib.use("Agg", force=False)
         import matplotlib.pyplot as plt
 
-        fig, axes = plt.subplots(nrows, ncols, figsize=figsize, squeeze=False)
+        from ..plotting import style, tight_layout
+
+        fig = None
         try:
-            draw(fig, axes.ravel() if axes.size > 1 else axes[0, 0])
-            fig.tight_layout()
-            fig.savefig(path, dpi=dpi)
+            with style():
+                fig, axes = plt.subplots(nrows, ncols, figsize=figsize, squeeze=False)
+                draw(fig, axes.ravel() if axes.size > 1 else axes[0, 0])
+                tight_layout(fig)
+                fig.savefig(path, dpi=dpi)
         except Exception as err:  # noqa: BLE001 - a figure must never lose a result
             self.figure_errors.append(f"{name}: {type(err).__name__}: {err}")
             warnings.warn(f"figure {name} could not be drawn: {err}", RuntimeWarning, stacklevel=2)
             return None
         finally:
-            plt.close(fig)
+            if fig is not None:
+                plt.close(fig)
         return path
 
 
@@ -229,12 +235,14 @@ def scene(
     caption: str = "",
     paper: str = "",
     time_dependent: bool = True,
-    notes: tuple = (),
+    notes: tuple | None = None,
     limits: dict | None = None,
     coverage=(),
 ):
     """Decorator registering a scene function under `name`.
 
+    `notes` lists the items of ``docs/paper-notes.md`` (corrections to the paper) the
+    scene relies on; by default those of :data:`pde_granular.paper_values.SCENE_NOTES`.
     `limits` maps parameter names to :class:`Limit` (or ``(low, high)`` tuples,
     inclusive); `coverage` is a sequence of :class:`CoveragePoint` (or plain parameter
     dicts).
@@ -267,7 +275,7 @@ def scene(
             caption,
             paper,
             time_dependent,
-            tuple(notes),
+            tuple(notes_for(name) if notes is None else notes),
             lim,
             cov,
         )
@@ -290,8 +298,8 @@ def run_scene(
 ) -> dict:
     """Run scene `name` with parameter `overrides` and return its result dict.
 
-    The result always holds ``scene``, ``params``, ``wall_time_s`` and
-    ``error_estimate``.
+    The result always holds ``scene``, ``params``, ``wall_time_s`` (the time this call
+    took) and ``error_estimate``.
     """
     sc = get_scene(name)
     p = sc.resolve(overrides, quick=quick)
@@ -303,7 +311,10 @@ def run_scene(
     wall = time.perf_counter() - t0
     if "error_estimate" not in result:
         raise RuntimeError(f"scene {name!r} returned no error_estimate")
-    result.setdefault("wall_time_s", wall)
+    # the scene's own wall time, measured here: everything the call did (checks and
+    # figures included); work it reused from an earlier scene in the same process is
+    # not in it (such a scene says so with ``<part>_shared`` and ``<part>_wall_time_s``)
+    result["wall_time_s"] = wall
     if ctx.figure_errors:
         result["figure_errors"] = list(ctx.figure_errors)
     out = {"scene": name, "params": p}
@@ -331,7 +342,7 @@ def run_scene_recorded(
     """``run_scene`` with :func:`run_options`: every trajectory the scene stores gets
     the scene name, its resolved parameters, seed and versions as attributes, even if the
     scene passes no ``info``; `options` are further run options (``live``, ``movie``, …)."""
-    from ..runner import run_info, run_options
+    from ..run_options import run_info, run_options
 
     params = get_scene(name).resolve(overrides, quick=quick)
     with run_options(info=run_info(name, params), **options):

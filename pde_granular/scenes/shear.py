@@ -25,6 +25,7 @@ import numpy as np
 from ..analysis import attach_checks, check, classify_regime, richardson_error
 from ..analysis.regime import mean_crossings
 from ..errors import ParameterError
+from ..numerics.solvers import SCIPY_SOLVERS, is_explicit_fixed
 from ..pdes.couette import BDF_ATOL, CouetteLogPDE, CouettePDE
 from ..runner import initial_state_or, run_info, simulate
 from .registry import CoveragePoint, Limit, scene
@@ -39,7 +40,6 @@ _SOLVERS = (
     "explicit",
     "adams-bashforth",
 )
-_EXPLICIT = ("euler", "runge-kutta", "explicit", "adams-bashforth")
 _S_SOURCE = "theory.couette.couette_stationary_stress (exact stationary S(W), Eq. lvl corrected)"
 
 #: parameter ranges shared by the Couette scenes (validated before any work)
@@ -102,7 +102,7 @@ def _validate(p, *, error_runs: bool):
         raise ParameterError(
             f"transient={p['transient']:g} (a time, > 1) must be below t_end={p['t_end']:g}"
         )
-    if p["solver"] in _EXPLICIT and p["dt"] > 0:
+    if is_explicit_fixed(p["solver"]) and p["dt"] > 0:
         dz_min = p["dz"] / 2 if error_runs else p["dz"]
         if p["dt"] > dz_min**2 / 2:
             raise ParameterError(
@@ -117,7 +117,7 @@ def _couette_class(p):
     (CouettePDE); "auto": log for the scipy solvers, u for the explicit ones."""
     form = p.get("form", "auto")
     if form == "auto":
-        form = "log" if p["solver"] in ("scipy", "scipy-continuous") else "u"
+        form = "log" if p["solver"] in SCIPY_SOLVERS else "u"
     if form not in ("u", "log"):
         raise ParameterError(f"form={form!r} must be 'auto', 'u' or 'log'")
     return CouetteLogPDE if form == "log" else CouettePDE
@@ -135,13 +135,13 @@ def _couette_eq_grid(p, W=None):
     cls = _couette_class(p)
     eq = cls(W=p["W"] if W is None else W, S0=p["S0"], Gamma=p["Gamma"], eta=p["eta"])
     L = p["L"] if p["L"] > 0 else _auto_depth(eq)
-    grid = eq.make_grid(L, p["dz"])
+    grid = eq.make_grid(L=L, dz=p["dz"])
     eq.check_length(grid)
     return eq, grid
 
 
 def _solver_kwargs(p, eq=None, grid=None):
-    if p["solver"] in ("scipy", "scipy-continuous"):
+    if p["solver"] in SCIPY_SOLVERS:
         # u form: pure relative tolerance (BDF_ATOL); log form: absolute on w = relative on u
         log = eq is not None and isinstance(eq, CouetteLogPDE)
         return dict(
@@ -157,15 +157,13 @@ def _solver_kwargs(p, eq=None, grid=None):
 
 def _run_couette(p, ctx, *, dz=None, store=True):
     """One Couette run; returns (eq, grid, final state, tracker summary, tracker)."""
-    from trackers.stick_slip import StickSlipTracker
+    from ..trackers.stick_slip import StickSlipTracker
 
     q = dict(p)
     if dz is not None:
         q["dz"] = dz
     eq, grid = _couette_eq_grid(q)
-    state = eq.make_initial_state(
-        grid, kind=q["init"], S=q["S_init"] if q["init"] == "solid" else None
-    )
+    state = eq.initial_state(grid, kind=q["init"], S=q["S_init"] if q["init"] == "solid" else None)
     if store:
         state = initial_state_or(ctx, state)  # continuation sweeps (pde-granular sweep)
     tr = StickSlipTracker.for_model(eq, interrupts=q["sample"], transient=q["transient"])
@@ -219,7 +217,7 @@ def _slip_period(tr, p) -> dict:
     """Period of the stick-slip cycle from the slips: the maxima of S, where V(0) crosses W
     upwards (Ṡ = Γ(W − V0) = 0), refined by cubic interpolation; only slips after the
     transient. Returns ``period``, ``n_periods``, ``slip_times``."""
-    from trackers.stick_slip import level_crossings
+    from ..trackers.stick_slip import level_crossings
 
     t = np.asarray(tr.times, float)
     cut = p["transient"] if p["transient"] > 1 else t[0] + p["transient"] * (t[-1] - t[0])
@@ -234,7 +232,7 @@ def _loading_note(t, S, V, W):
     period between slips (V(0) crossing W upwards) when there are two slips, else how long
     S has been loading without a slip (a lower bound of the period). A label needs ≥ 3
     cycles in the second half of the run: t_end ≳ 8 periods."""
-    from trackers.stick_slip import level_crossings, local_extrema
+    from ..trackers.stick_slip import level_crossings, local_extrema
 
     slips = level_crossings(t, V, W) if W > 0 else np.empty(0)
     if slips.size >= 2:
@@ -629,14 +627,19 @@ def couette(p, ctx):
     steady = label == "steady"
 
     def draw_profiles(fig, ax):
-        ax[0].plot(z, rho, label="simulation")
+        # 1 − ρ on a log axis: readable both in a sliding state and in the stick phase,
+        # where ρ differs from 1 by ~1e-8 only
+        ax[0].semilogy(z, 1.0 - rho, label="simulation")
         ax[1].plot(z, vel, label="simulation")
         if steady and p["W"] > 0:
-            ax[0].plot(
-                z, couette_stationary_profile(z, S_th, p["S0"], eps=eps_th), "--", label="Eq. (dip)"
+            ax[0].semilogy(
+                z,
+                1.0 - couette_stationary_profile(z, S_th, p["S0"], eps=eps_th),
+                "--",
+                label="Eq. (dip)",
             )
-        ax[0].set(xlabel="z", ylabel="ρ", xlim=(max(z[0], -40), 0))
-        ax[1].set(xlabel="z", ylabel="V", xlim=(max(z[0], -40), 0))
+        ax[0].set(xlabel="z (grain sizes l)", ylabel="1 − ρ", xlim=(max(z[0], -40), 0))
+        ax[1].set(xlabel="z (l)", ylabel="V(z)  (l/τ)", xlim=(max(z[0], -40), 0))
         ax[0].legend()
         fig.suptitle(
             f"Couette flow, W={p['W']:g}, S0={p['S0']:g}, Γ={p['Gamma']:g} (t={p['t_end']:g})"
@@ -644,9 +647,9 @@ def couette(p, ctx):
 
     def draw_series(fig, ax):
         ax[0].plot(t, S)
-        ax[0].set_ylabel("S")
+        ax[0].set_ylabel("boundary stress S (scaled)")
         ax[1].plot(t, V)
-        ax[1].set(xlabel="t", ylabel="V(0)")
+        ax[1].set(xlabel="t (τ)", ylabel="V(0, t)  (l/τ)")
         fig.suptitle(f"W={p['W']:g}: {label}")
 
     ctx.save_figure("couette_profiles.png", draw_profiles, ncols=2, figsize=(8, 3.5), dpi=120)
@@ -715,7 +718,7 @@ def _validate_sweep(p):
         raise ParameterError(
             f"the sweep W_min..W_max in steps of W_step has {n} values (at most 1000): raise W_step"
         )
-    if p["solver"] in _EXPLICIT and p["dt"] > 0 and p["dt"] > (p["dz"] / 2) ** 2 / 2:
+    if is_explicit_fixed(p["solver"]) and p["dt"] > 0 and p["dt"] > (p["dz"] / 2) ** 2 / 2:
         raise ParameterError(
             f"dt={p['dt']:g} exceeds the explicit diffusion limit at dz/2 "
             "(the steady states at dz/2 are part of the error estimate)"
@@ -732,7 +735,7 @@ def _steady_row_error(p, W, grid, S_end, u_end, t, V):
     L = -grid.axes_bounds[0][0]
     S_N = {}
     for name, dz in (("2dz", 2 * p["dz"]), ("dz", p["dz"]), ("dz/2", p["dz"] / 2)):
-        g = grid if name == "dz" else eq.make_grid(L, dz)
+        g = grid if name == "dz" else eq.make_grid(L=L, dz=dz)
         _, S_dz, ok = eq.sliding_state(g)
         S_N[name] = S_dz if ok else math.nan
     if all(math.isfinite(v) for v in S_N.values()):
@@ -761,14 +764,14 @@ def _steady_row_error(p, W, grid, S_end, u_end, t, V):
 def _steady_run_end(p, W, L, dz):
     """S at the end of a run at W on a grid of spacing `dz` from Eq. (dip) (nan unless
     steady)."""
-    from trackers.stick_slip import StickSlipTracker
+    from ..trackers.stick_slip import StickSlipTracker
 
     eq = _couette_class(p)(W=W, S0=p["S0"], Gamma=p["Gamma"], eta=p["eta"])
-    g = eq.make_grid(L, dz)
+    g = eq.make_grid(L=L, dz=dz)
     tr = StickSlipTracker.for_model(eq, interrupts=p["sample"], transient=p["transient"])
     final, _ = simulate(
         eq,
-        eq.make_initial_state(g, kind="stationary"),
+        eq.initial_state(g, kind="stationary"),
         t_end=p["t_end"],
         trackers=[tr],
         quiet=True,
@@ -780,7 +783,7 @@ def _steady_run_end(p, W, L, dz):
 
 
 def _sweep_compute(p, ctx):
-    from trackers.stick_slip import StickSlipTracker
+    from ..trackers.stick_slip import StickSlipTracker
 
     Ws = _sweep_values(p)
     q = dict(p, W=float(Ws.max()), L=p["L"])
@@ -793,9 +796,9 @@ def _sweep_compute(p, ctx):
             eq = _couette_class(p)(W=float(W), S0=p["S0"], Gamma=p["Gamma"], eta=p["eta"])
             if state is None:
                 state = (
-                    eq.make_initial_state(grid, S=p["S_init"])
+                    eq.initial_state(grid, S=p["S_init"])
                     if direction == "up"
-                    else eq.make_initial_state(grid, kind="stationary")
+                    else eq.initial_state(grid, kind="stationary")
                 )
             tr = StickSlipTracker.for_model(eq, interrupts=p["sample"], transient=p["transient"])
             state, _ = simulate(
@@ -882,7 +885,7 @@ def hopf_point(S0=0.1, Gamma=0.01, L=60.0, dz=0.25, W_bracket=(1.5, 6.0), xtol=1
 
     def growth(W):
         eq = CouettePDE(W=W, S0=S0, Gamma=Gamma)
-        grid = eq.make_grid(L, dz)
+        grid = eq.make_grid(L=L, dz=dz)
         u, S, ok = eq.sliding_state(grid)
         if not ok:
             raise RuntimeError(f"no discrete sliding state found at W={W:g}")
@@ -893,6 +896,20 @@ def hopf_point(S0=0.1, Gamma=0.01, L=60.0, dz=0.25, W_bracket=(1.5, 6.0), xtol=1
     if not (ga > 0 > gb):
         return math.nan
     return brentq(growth, a, b, xtol=xtol)
+
+
+def _symlog_velocity_axis(ax, values) -> None:
+    """A symmetric-log y axis for velocities from 0 to O(10): linear below 1, decades
+    above, with the ticks 0, 0.5, 1, 2, 5, 10, 20, 50 written as plain numbers."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
+
+    top = max((v for v in values if math.isfinite(v)), default=1.0)
+    ax.set_yscale("symlog", linthresh=1.0, linscale=0.6)
+    ticks = [t for t in (0, 0.5, 1, 2, 5, 10, 20, 50, 100, 200) if t <= 1.5 * max(top, 1.0)]
+    ax.yaxis.set_major_locator(FixedLocator(ticks))
+    ax.yaxis.set_minor_locator(NullLocator())
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.set_ylim(-0.1, 1.3 * max(top, 1.0))
 
 
 @scene(
@@ -1013,9 +1030,20 @@ def couette_bifurcation(p, ctx):
                     label=lab if i == 0 else None,
                 )
         if W_hopf == W_hopf:
-            ax.axvline(W_hopf, ls=":", color="k", label=f"linear instability W={W_hopf:.3f}")
+            ax.axvline(W_hopf, ls=":", color="k", label=f"Hopf point (linear) W_H={W_hopf:.3f}")
         ax.axvspan(2.6, 3.6, color="0.9", label="paper: bistable 2.6–3.6")
-        ax.set(xlabel="W", ylabel="extrema of V(0,t)", yscale="symlog")
+        if math.isfinite(W_low) and math.isfinite(W_high) and W_high >= W_low:
+            ax.axvspan(
+                W_low - p["W_step"] / 2,
+                W_high + p["W_step"] / 2,
+                facecolor="none",
+                edgecolor=(0.17, 0.63, 0.17, 0.45),
+                hatch="//",
+                lw=0.0,
+                label=f"this sweep: bistable {W_low:g}–{W_high:g} (±{p['W_step'] / 2:g})",
+            )
+        _symlog_velocity_axis(ax, [v for r in up + down for v in r["V0_extrema"]])
+        ax.set(xlabel="pulling speed W (l/τ)", ylabel="extrema of V(0, t)  (l/τ)")
         ax.legend(fontsize=7, loc="center left")
 
     ctx.save_figure("couette_bifurcation.png", draw, figsize=(6, 4), dpi=120)
@@ -1120,7 +1148,7 @@ def couette_stress(p, ctx):
         ax.plot(Ws, res["S_up"], "o", mfc="none", label="simulation, W up")
         ax.plot(Ws, res["S_down"], "x", label="simulation, W down")
         ax.axhline(res["S_limit"], color="0.6", lw=0.8)
-        ax.set(xlabel="W", ylabel="S (time average)")
+        ax.set(xlabel="pulling speed W (l/τ)", ylabel="boundary stress S (time average, scaled)")
         ax.legend(fontsize=8)
 
     ctx.save_figure("couette_stress.png", draw, figsize=(6, 4), dpi=120)
@@ -1176,7 +1204,7 @@ def _shear3d_relax(eq, grid, state, t_start, t_end):
         method="BDF",
         rtol=1e-10,
         atol=_SHEAR3D_ATOL,
-        jac_sparsity=eq.jac_sparsity(state),
+        jac_sparsity=eq.jacobian_sparsity(state),
         quiet=True,
     )
     return final
@@ -1203,9 +1231,8 @@ def _sim_tail_fit(y, rho, p):
     (cubic spline of ln(1−ρ) through the cell centres of the tail); None without a tail."""
     from scipy.interpolate import CubicSpline
 
-    from trackers.front import level_crossing
-
     from ..theory.couette import gaussian_tail_fit
+    from ..trackers.front import level_crossing
 
     u = 1.0 - rho
     yf = level_crossing(y, rho, 0.5, which="last")
@@ -1236,8 +1263,8 @@ def _shear3d_run(p, dz):
     eq = VerticalShearPDE(
         L=p["L"], c0=p["c0"], sigma_xy=p["sigma_xy"], phi0=p["phi0"], phi1=p["phi1"], g=p["g"]
     )
-    grid = eq.make_grid(dz)
-    state = eq.make_initial_state(grid)
+    grid = eq.make_grid(dz=dz)
+    state = eq.initial_state(grid)
     # relax in three legs: the fits at 1/2, 3/4 and the end give the remaining drift
     y = grid.axes_coords[0]
     fits, t0 = [], 0.0
@@ -1270,14 +1297,14 @@ def _shear3d_run(p, dz):
     bv, cv = _gaussian_fit(s, np.log(v[mask]))
     # WKB exponent −∫_y^{y_f} √(1−δ) over the same window, fitted the same way
     yy = np.linspace(yf - s_hi, yf, 4001)
-    root = np.sqrt(np.maximum(1.0 - eq.delta(yy), 0.0))
+    root = np.sqrt(np.maximum(1.0 - eq.delta_at(yy), 0.0))
     Phi = -np.concatenate([[0.0], np.cumsum(0.5 * (root[1:] + root[:-1]) * np.diff(yy))])
     Phi = Phi[-1] - Phi  # −∫_y^{y_f}
     sw = yf - yy
     win = sw >= s_lo
     _, c_wkb_exp = _gaussian_fit(sw[win], Phi[win])
     # with the first-order WKB amplitude (1−δ)^{−1/4}
-    amp = -0.25 * np.log(np.maximum(1.0 - eq.delta(yy), 1e-300))
+    amp = -0.25 * np.log(np.maximum(1.0 - eq.delta_at(yy), 1e-300))
     _, c_wkb_range = _gaussian_fit(sw[win], (Phi + amp)[win])
     return dict(
         c_wkb_exp=c_wkb_exp,
@@ -1359,7 +1386,7 @@ def shear_3d(p, ctx):
             "front_position": math.nan,
             "gaussian_coefficient": math.nan,
             "wkb_coefficient": math.nan,
-            "delta_at_wall": float(eq.delta(0.0)),
+            "delta_at_wall": float(eq.delta_at(0.0)),
             "regime": "solid",
             "regime_reason": f"max 1−ρ = {r['max_u']:.3g} at t_end: no fluid/solid front",
             "max_fluidity": r["max_u"],
@@ -1377,7 +1404,9 @@ def shear_3d(p, ctx):
     ref = {}
     for tol in (1e-8, 1e-10):
         try:
-            w = vertical_shear_stationary_state(eq.delta, p["L"], r["y"], 1.0 - r["rho"], tol=tol)
+            w = vertical_shear_stationary_state(
+                eq.delta_at, p["L"], r["y"], 1.0 - r["rho"], tol=tol
+            )
             _, c_ref, _ = gaussian_tail_fit(w, w.yf, -p["L"], p["u_fit_min"], p["u_fit_max"])
             ref[tol] = (c_ref, w.yf)
         except (RuntimeError, ParameterError) as exc:
@@ -1385,8 +1414,8 @@ def shear_3d(p, ctx):
             ref["error"] = str(exc)
     c_ref, yf_ref = ref[1e-10]
     ref_err = abs(ref[1e-8][0] - c_ref) + 1e-12
-    d_f, dd_f = float(eq.delta(r["yf"])), float(eq.ddelta(r["yf"]))
-    d_w = float(eq.delta(0.0))
+    d_f, dd_f = float(eq.delta_at(r["yf"])), float(eq.ddelta(r["yf"]))
+    d_w = float(eq.delta_at(0.0))
     # the local WKB coefficient needs δ < 1 where it is evaluated
     c_wkb = wkb_gaussian_coefficient(d_f, dd_f) if d_f < 1 else math.nan
     c_wkb_wall = wkb_gaussian_coefficient(d_w, float(eq.ddelta(0.0))) if d_w < 1 else math.nan
@@ -1401,7 +1430,7 @@ def shear_3d(p, ctx):
         "front_position": r["yf"],
         "front_position_exact": yf_ref,
         "delta_at_front": d_f,
-        "delta_at_wall": float(eq.delta(0.0)),
+        "delta_at_wall": float(eq.delta_at(0.0)),
         "gaussian_coefficient": r["c"],
         "gaussian_coefficient_exact": c_ref,
         "gaussian_coefficient_velocity": r["cv"],
@@ -1454,9 +1483,9 @@ def shear_3d(p, ctx):
         keep = y > -40
         ax[0].plot(y[keep], rho_f[keep])
         ax[0].axvline(yf, ls=":", color="k")
-        ax[0].set(xlabel="y", ylabel="ρ")
+        ax[0].set(xlabel="y (grain sizes l)", ylabel="ρ")
         ax[1].plot(y[keep], v_f[keep])
-        ax[1].set(xlabel="y", ylabel="v(y) − v(−L)")
+        ax[1].set(xlabel="y (l)", ylabel="v(y) − v(−L)  (l/τ)")
         s = yf - y
         m = (s > 0) & (1 - rho_f > 1e-14) & keep
         ax[2].semilogy(s[m], 1 - rho_f[m], label="1−ρ (simulation)")
@@ -1467,10 +1496,149 @@ def shear_3d(p, ctx):
             s[m],
             ref_line,
             "--",
-            label=f"fit c={c:.5f}; exact (BVP) {c_ref:.5f}; WKB same window {r['c_wkb_range']:.5f}",
+            label=f"Gaussian fit c={c:.5f}\nexact (BVP) {c_ref:.5f}\n"
+            f"WKB, same window {r['c_wkb_range']:.5f}",
         )
-        ax[2].set(xlabel="distance from front y_f − y", ylabel="1−ρ")
-        ax[2].legend(fontsize=7)
+        ax[2].set(xlabel="distance from the front y_f − y (l)", ylabel="1−ρ")
+        ax[2].legend(fontsize=7, loc="lower left")
 
     ctx.save_figure("shear3d_profiles.png", draw, ncols=3, figsize=(11, 3.5), dpi=120)
     return res
+
+
+# ----------------------------------------------------------------- work–precision
+_WP_COUETTE_SOLVERS = (
+    "scipy-continuous-BDF",
+    "scipy-continuous-Radau",
+    "scipy-BDF",
+    "runge-kutta",
+    "euler",
+    "newton",
+)
+
+
+def _wp_couette_point(p, solver, dz):
+    """(S at the end, wall time, note) of one steady Couette run at W from the exact
+    stationary state (Eq. dip with the exact S(W)), relaxed to the discrete steady state."""
+    explicit = solver in ("runge-kutta", "euler")
+    cls = CouettePDE if explicit or solver == "newton" else CouetteLogPDE
+    eq = cls(W=p["W"], S0=p["S0"], Gamma=p["Gamma"])
+    grid = eq.make_grid(L=p["L"], dz=dz)
+    state = eq.initial_state(grid, kind="stationary")
+    t0 = time.perf_counter()
+    if solver == "newton":
+        _, S, ok = eq.sliding_state(grid)
+        return (
+            (S if ok else math.nan),
+            time.perf_counter() - t0,
+            "Newton on the discrete steady state",
+        )
+    if explicit:
+        kw = dict(solver=solver, dt=0.4 * dz * dz)
+    else:
+        name, _, method = solver.rpartition("-")
+        kw = dict(solver=name, method=method, rtol=p["rtol"], atol=p["rtol"], dt=None)
+    final, _ = simulate(eq, state, p["t_end"], quiet=True, **kw)
+    return eq.get_scalars(final)["S"], time.perf_counter() - t0, f"t_end={p['t_end']:g}"
+
+
+@scene(
+    "work-precision-couette",
+    "steady boundary stress S error against the exact S(W) vs wall time, per solver and dz",
+    defaults=dict(
+        W=5.0,
+        S0=0.1,
+        Gamma=0.01,
+        L=60.0,
+        t_end=300.0,
+        rtol=1e-8,
+        dzs=[0.5, 0.25, 0.125],
+        explicit_dzs=[0.5],
+        solvers=list(_WP_COUETTE_SOLVERS),
+    ),
+    quick=dict(
+        dzs=[0.5, 0.25, 0.1],
+        t_end=200.0,
+        solvers=["scipy-continuous-BDF", "scipy-continuous-Radau", "runge-kutta", "newton"],
+    ),
+    limits=dict(
+        W=Limit(3.5, 100.0, why="a stable sliding state (W above the Hopf point)"),
+        S0=_COUETTE_LIMITS["S0"],
+        Gamma=_COUETTE_LIMITS["Gamma"],
+        L=_COUETTE_LIMITS["L"],
+        t_end=Limit(0.0, 1e5, low_inclusive=False),
+        rtol=_COUETTE_LIMITS["rtol"],
+        dzs=Limit(0.02, 1.0),
+        explicit_dzs=Limit(0.1, 1.0, why="explicit runs take t_end/(0.4·dz²) steps"),
+    ),
+    figure="(work–precision)",
+    caption="Error of the steady boundary stress S of Couette flow (W=5, S0=0.1, Γ=0.01) "
+    "against the exact stationary S(W), vs the wall time of the run, per solver and dz; "
+    "every run starts from the exact continuum steady state (Eq. dip).",
+)
+def work_precision_couette(p, ctx):
+    """Each point one run: SciPy BDF/Radau through ``scipy-continuous`` (log form, its
+    exact sparse Jacobian), py-pde's ``scipy`` BDF (restarted at every interrupt), py-pde's
+    fixed-step RK4 and Euler (u form, dt = 0.4·dz²) and Newton on the discrete steady
+    state (no time integration); the error of its final S against the exact S(W) (the
+    grid error of the second-order scheme, ≈ 1.7e-5·dz², once relaxed). A first run per
+    scipy-continuous/Newton solver at the coarsest dz loads the cached kernels; py-pde
+    compiles its explicit steppers and the ``scipy`` right-hand side at every solve, which
+    stays in their wall time). Quick: without py-pde's ``scipy`` and ``euler`` (their
+    compilation dominates; the default runs them)."""
+    from ..theory.couette import couette_stationary_stress
+
+    for s in p["solvers"]:
+        if s not in _WP_COUETTE_SOLVERS:
+            raise ParameterError(f"solver {s!r} unknown; allowed: {', '.join(_WP_COUETTE_SOLVERS)}")
+    for dz in p["explicit_dzs"]:
+        if dz not in p["dzs"]:
+            raise ParameterError(f"explicit_dzs: {dz:g} is not among dzs={p['dzs']}")
+    S_ex = couette_stationary_stress(p["W"], p["S0"])
+    ref = "exact stationary S(W) (theory.couette.couette_stationary_stress)"
+    dzs = sorted((float(d) for d in p["dzs"]), reverse=True)
+    rows = []
+    for solver in p["solvers"]:
+        levels = [d for d in dzs if d in p["explicit_dzs"]] if is_explicit_fixed(solver) else dzs
+        if solver.startswith("scipy-continuous") or solver == "newton":
+            # cached kernels: load them before the clock runs (py-pde's own solvers
+            # compile at every solve, so a warm-up would not change their times)
+            _wp_couette_point(dict(p, t_end=min(p["t_end"], 5.0)), solver, levels[0])
+        for dz in levels:
+            S, wall, note = _wp_couette_point(p, solver, dz)
+            rows.append(
+                {
+                    "scheme": "second-order finite differences",
+                    "solver": solver,
+                    "resolution": dz,
+                    "wall_s": wall,
+                    "error": abs(S - S_ex),
+                    "reference": ref,
+                    "note": note,
+                }
+            )
+
+    def draw(fig, ax):
+        for solver in p["solvers"]:
+            sel = [r for r in rows if r["solver"] == solver]
+            ax.loglog([r["wall_s"] for r in sel], [r["error"] for r in sel], "o-", label=solver)
+            for r in sel if solver == p["solvers"][0] else ():  # dz labels once
+                ax.annotate(
+                    f"dz={r['resolution']:g}",
+                    (r["wall_s"], r["error"]),
+                    xytext=(4, 2),
+                    textcoords="offset points",
+                    fontsize=7,
+                )
+        ax.set_xlabel("wall time of the run (s)")
+        ax.set_ylabel("|S − S(W)|  (scaled boundary stress)")
+        ax.set_title(f"Couette steady stress, W={p['W']:g}, S0={p['S0']:g}, Γ={p['Gamma']:g}")
+        ax.legend(fontsize=7)
+
+    ctx.save_figure("work_precision_couette.png", draw, figsize=(5.8, 4.2))
+    return {
+        "work_precision": rows,
+        "S_stationary_theory": S_ex,
+        "error_estimate": 4e-16,
+        "error_estimate_of": "the reference S(W) (exact); the errors are measured against it",
+    }

@@ -270,10 +270,21 @@ def stability_diagram(p, ctx):
             color="gray",
             label=rf"$-\sqrt{{2}}\ln(\delta-1/2)+{C:.4f}$",
         )
-        ax.set(xlabel=r"$\delta$", ylabel="h", ylim=(0, 12), xlim=(0.5, dmax))
+        ax.set(
+            xlabel=r"$\delta$",
+            ylabel="layer thickness h (grain sizes l)",
+            ylim=(0, 12),
+            xlim=(0.5, dmax),
+        )
         ax.text(0.6, 1.0, "static only", fontsize=8)
         ax.text(1.6, 8.0, "flow", fontsize=8)
-        ax.text(1.12, 3.0, "bistable", fontsize=8, rotation=-60)
+        ax.annotate(
+            "bistable",
+            xy=(1.22, 3.05),
+            xytext=(1.35, 5.0),
+            fontsize=8,
+            arrowprops=dict(arrowstyle="->", lw=0.6),
+        )
         ax.legend(fontsize=8)
 
     ctx.save_figure("stability_diagram.png", draw, figsize=(5.5, 4), dpi=120)
@@ -478,7 +489,13 @@ def flux_thickness(p, ctx):
         ax.plot(fold_J, fold_h, "k--", lw=2, label=r"$\partial J/\partial h=0$ (fold)")
         if env_h:
             ax.plot(env_J, env_h, "k-", lw=2.5, label=r"envelope $\partial J/\partial\delta=0$")
-        ax.set(xscale="log", xlabel=r"$J/\mu$", ylabel="h", ylim=(0, h_max), xlim=(0.1, None))
+        ax.set(
+            xscale="log",
+            xlabel=r"$J/\mu$  ($l^3$)",
+            ylabel="layer thickness h (l)",
+            ylim=(0, h_max),
+            xlim=(0.1, None),
+        )
         ax.legend(fontsize=8, loc="lower right")
         ins = ax.inset_axes([0.08, 0.55, 0.38, 0.4])
         lower = inset_delta < dc
@@ -697,7 +714,7 @@ def velocity_profile_scene(p, ctx):
                 label=f"fit C(1+|z|/d)exp(−|z|/d), d={fit:.4f}",
             )
         a1.set(xlabel="depth −z (units of l)", ylabel="v(z)/v(0)", xlim=(0, 12))
-        a2.set(xlabel="depth −z", ylabel="v(z)/v(0)", ylim=(1e-8, 2))
+        a2.set(xlabel="depth −z (units of l)", ylabel="v(z)/v(0)", ylim=(1e-8, 2))
         a1.legend(fontsize=8)
         a2.legend(fontsize=7)
 

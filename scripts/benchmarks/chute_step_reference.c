@@ -1,6 +1,6 @@
 /* Reference C implementation of ONE thing: the explicit Euler step of the 2D A–h system
- * exactly as pde_granular/shallow_chute.py `_rows` computes it (same padded layout, same
- * upwind faces, same formula order), compiled by scripts/benchmark_shallow_chute.py with
+ * exactly as pde_granular/numerics/chute_kernels.py `_rows` computes it (same padded layout, same
+ * upwind faces, same formula order), compiled by scripts/benchmarks/shallow_chute_step.py with
  * `gcc -O3 -march=native -ffast-math` and called through ctypes, single-threaded.
  *
  * It is not used by the package. It answers one question in the benchmark: how fast can
@@ -10,7 +10,7 @@
  * package's kernel (to round-off) before it prints its time.
  *
  * REAL is double or float (-DREAL=float): the same code in both precisions.
- * Constants kc[]: the layout of `kernel_constants` in shallow_chute.py (c0, c1, tiny,
+ * Constants kc[]: the layout of `kernel_constants` in numerics/chute_kernels.py (c0, c1, tiny,
  * 1/dx, 1/dx², 1/dy², α, ᾱ (must be 0 here), β, δ0, J_in, s, ½, 1, 2, ¾, π²/4, 8/(3π), 0).
  */
 #include <math.h>

@@ -4,6 +4,9 @@ In one run (so that machine load affects all variants alike) it steps
   (a) ShallowChutePDE via the user path eq.solve(state, t_range, dt, solver="euler",
       backend="numba") — which uses the class's fused in-place Euler step — in double
       precision (the default) and, as (s), with precision="single" (the same step in float32),
+  (a2) the same with scheme="second-order" (MUSCL fluxes + two-stage SSP-RK2 step),
+  (r) the fused reference: the same first-order stencil written plainly as one numba
+      function (all steps in one call, a prange over rows per step, padded ping-pong),
   (b) the same ShallowChutePDE with fused=False (py-pde's Euler: state += dt*rhs),
   (c) the same equations as py-pde's generic pde.PDE string expressions,
 and prints cell-steps per second, their ratios, and compile time separately
@@ -30,7 +33,7 @@ import numpy as np
 import pde
 
 from pde_granular import ShallowChutePDE
-from pde_granular import shallow_chute as sc
+from pde_granular.numerics import chute_kernels as ck
 
 PAR = dict(alpha=0.15, beta=0.25, delta0=1.2)  # Fig. 4
 H0 = 3.0
@@ -82,7 +85,7 @@ def c_reference(eq, state, steps, dt, repeat=3):
                 check=True,
             )
             lib = ctypes.CDLL(str(lib_path))
-            kc, outflow = eq._constants(state.grid, dtype, 1.0, dt, sc.A_TINY_OF[prec])
+            kc, outflow = eq._constants(state.grid, dtype, 1.0, dt, ck.A_TINY_OF[prec])
             ptr = np.ctypeslib.ndpointer(dtype=dtype, flags="C_CONTIGUOUS")
             lib.euler_steps.argtypes = [
                 ctypes.c_int,
@@ -97,7 +100,7 @@ def c_reference(eq, state, steps, dt, repeat=3):
             ]
             best_c, best_nb = np.inf, np.inf
             for _ in range(repeat):
-                P = [np.ascontiguousarray(x, dtype=dtype) for x in sc._padded(A, H)]
+                P = [np.ascontiguousarray(x, dtype=dtype) for x in ck._padded(A, H)]
                 Q = [x.copy() for x in P]
                 t0 = time.perf_counter()
                 which = lib.euler_steps(nx, ny, P[0], P[1], Q[0], Q[1], kc, int(outflow), steps)
@@ -105,10 +108,10 @@ def c_reference(eq, state, steps, dt, repeat=3):
                 ref = (P, Q)[which]
                 An, Hn = A.copy(), H.copy()
                 work = np.empty((4, nx + 2, ny + 2), dtype)
-                sc._euler_steps(An, Hn, work, 1, kc, outflow)  # compile outside the clock
+                ck.euler_steps(An, Hn, work, 1, kc, outflow, 1, 1)  # compile outside the clock
                 An, Hn = A.copy(), H.copy()
                 t0 = time.perf_counter()
-                sc._euler_steps(An, Hn, work, steps, kc, outflow)
+                ck.euler_steps(An, Hn, work, steps, kc, outflow, 1, 1)
                 best_nb = min(best_nb, time.perf_counter() - t0)
             diff = max(abs(ref[0][1:-1, 1:-1] - An).max(), abs(ref[1][1:-1, 1:-1] - Hn).max())
             scale = np.finfo(dtype).eps * 1e3
@@ -122,6 +125,69 @@ def c_reference(eq, state, steps, dt, repeat=3):
             )
             out[prec] = (best_c / steps, best_nb / steps)
     return out
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=True)
+def reference_steps(PA, PH, QA, QH, steps, dt, dx, dy, alpha, beta, delta0):
+    """The fused reference: `steps` first-order Euler steps of the 2D A–h system (ᾱ = 0,
+    no influx, free outflow) on padded arrays, written plainly: per step a prange over
+    rows, each row recomputing both of its face fluxes. Returns the final pair."""
+    nx, ny = PA.shape[0] - 2, PA.shape[1] - 2
+    c2 = 8.0 / (3.0 * np.pi)
+    p4 = np.pi**2 / 4
+    for _ in range(steps):
+        for j in range(ny + 2):
+            PA[0, j], PH[0, j] = PA[1, j], PH[1, j]
+            PA[nx + 1, j], PH[nx + 1, j] = PA[nx, j], PH[nx, j]
+        for i in numba.prange(1, nx + 1):
+            for j in range(1, ny + 1):
+                a, h = PA[i, j], PH[i, j]
+                q = alpha * h**3 * a
+                ql = alpha * PH[i - 1, j] ** 3 * PA[i - 1, j]
+                qr = alpha * PH[i + 1, j] ** 3 * PA[i + 1, j]
+                fl = 0.0 if i == 1 else (ql if PA[i - 1, j] + a >= 0 else q)
+                if i == nx:
+                    fr = q if a > 0 else 0.0
+                else:
+                    fr = q if a + PA[i + 1, j] >= 0 else qr
+                d = delta0 - beta * (PH[i + 1, j] - PH[i - 1, j]) / (2 * dx)
+                lap = (PA[i + 1, j] - 2 * a + PA[i - 1, j]) / dx**2
+                lap += (PA[i, j + 1] - 2 * a + PA[i, j - 1]) / dy**2
+                r = (d - 1 - p4 / (h * h)) * a + lap + c2 * (2 - d) * a * a - 0.75 * a**3
+                QA[i, j] = a + dt * r
+                QH[i, j] = h - dt * (fr - fl) / dx
+            QA[i, 0], QA[i, ny + 1] = QA[i, ny], QA[i, 1]
+            QH[i, 0], QH[i, ny + 1] = QH[i, ny], QH[i, 1]
+        PA, QA = QA, PA
+        PH, QH = QH, PH
+    return PA, PH
+
+
+def measure_reference(state, steps, dt, repeat=2):
+    """Wall s per step of `reference_steps` (compiled outside the clock), best of `repeat`;
+    also its largest difference from the package's first-order step (same scheme)."""
+    A, H = state[0].data, state[1].data
+    dx, dy = state.grid.discretization
+    kw = dict(alpha=PAR["alpha"], beta=PAR["beta"], delta0=PAR["delta0"])
+    args = (dt, dx, dy, kw["alpha"], kw["beta"], kw["delta0"])
+    P = [np.ascontiguousarray(x) for x in ck._padded(A, H)]
+    reference_steps(*[x.copy() for x in P], *[x.copy() for x in P], 1, *args)
+    best = np.inf
+    for _ in range(repeat):
+        PA, PH = (x.copy() for x in P)
+        t0 = time.perf_counter()
+        RA, RH = reference_steps(PA, PH, PA.copy(), PH.copy(), steps, *args)
+        best = min(best, (time.perf_counter() - t0) / steps)
+    eq = ShallowChutePDE(**PAR, threads=1)
+    pkg = state.copy()
+    eq.make_fused_euler_steps(pkg, dt)(pkg.data, steps)
+    diff = max(abs(RA[1:-1, 1:-1] - pkg.data[0]).max(), abs(RH[1:-1, 1:-1] - pkg.data[1]).max())
+    print(
+        f"{'(r) fused numba reference':<34} {best * 1e3:9.2f} ms/step wall   "
+        f"{state.grid.num_cells / best / 1e6:8.2f} Mcell-steps/s   (same state as (a) to {diff:.1e})",
+        flush=True,
+    )
+    return state.grid.num_cells / best
 
 
 def measure(name, eq, state, steps, dt):
@@ -174,9 +240,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     threads = args.threads if args.threads == "auto" else int(args.threads)
 
-    grid = ShallowChutePDE.make_grid(400.0, args.nx, 200.0, args.ny)
+    grid = ShallowChutePDE.make_grid(L=400.0, N=args.nx, Ly=200.0, Ny=args.ny)
     eq = ShallowChutePDE(**PAR, threads=threads)
-    state = eq.initial_state(grid, H0, bump_amplitude=1.0, bump_width=5.0)
+    state = eq.initial_state(grid, h0=H0, bump_amplitude=1.0, bump_width=5.0)
     # develop an avalanche first so that all terms are active (A ≠ 0 on part of the grid)
     state = eq.solve(
         state, t_range=20 * args.dt, dt=args.dt, solver="euler", backend="numba", tracker=None
@@ -196,8 +262,19 @@ def main(argv=None):
     n_thr = eq.threads_for(grid)
     serial_eq = ShallowChutePDE(**PAR, threads=1)
     single_eq = ShallowChutePDE(**PAR, threads=threads, precision="single")
-    fused, generic, serial, single = [], [], [], []
+    second_eq = ShallowChutePDE(**PAR, threads=threads, scheme="second-order")
+    fused, generic, serial, single, second, refs = [], [], [], [], [], []
     for _ in range(max(1, args.repeat)):
+        refs.append(measure_reference(state, args.steps, args.dt, repeat=1))
+        second.append(
+            measure(
+                f"(a2) same, scheme='second-order', threads→{n_thr}",
+                second_eq,
+                state,
+                args.steps,
+                args.dt,
+            )[0]
+        )
         fused.append(
             measure(
                 f"(a) ShallowChutePDE fused, threads={args.threads}→{n_thr}",
@@ -234,6 +311,14 @@ def main(argv=None):
         args.dt,
     )
     f, g, s1, sp = max(fused), max(generic), max(serial), max(single)  # best of the repeats
+    f2, r = max(second), max(refs)
+    print(
+        f"fraction of the fused reference (r): first order (a) {f / r:.2f}  [each repeat: "
+        f"{', '.join(f'{a / b:.2f}' for a, b in zip(fused, refs))}]   second order (a2) "
+        f"{f2 / r:.2f}   (a2)/(a) = {f2 / f:.2f} (two stages per step: ≥ 0.5 is the cost of "
+        f"the stages alone)   ms/step: (a) {grid.num_cells / f * 1e3:.2f}, (a2) "
+        f"{grid.num_cells / f2 * 1e3:.2f}, (r) {grid.num_cells / r * 1e3:.2f}"
+    )
     print(
         f"ratio (a)/(c) = {f / g:.1f}×  [each repeat: "
         f"{', '.join(f'{a / c:.1f}' for a, c in zip(fused, generic))}]   "
@@ -247,6 +332,12 @@ def main(argv=None):
         if ref:
             for prec in ("double", "single"):
                 c_step = ref[prec][0]
+                if prec == "double":
+                    print(
+                        f"fraction of the gcc stencil on {n_thr} perfectly scaling thread(s): "
+                        f"(a) {(c_step / n_thr) / (grid.num_cells / f):.2f}"
+                        f", (a2) {(c_step / n_thr) / (grid.num_cells / f2):.2f} (per step)"
+                    )
                 print(
                     f"ceiling ({prec}): the C step on 2 perfectly scaling threads would take "
                     f"{c_step / 2 * 1e3:.2f} ms, i.e. at most {2 * grid.num_cells / (g * c_step):.1f}×"
@@ -255,7 +346,7 @@ def main(argv=None):
     if args.fig4:
         finals = {}
         for name, model in (("double", eq), ("single", single_eq)):
-            s0 = model.initial_state(grid, H0, bump_amplitude=1.0, bump_width=5.0)
+            s0 = model.initial_state(grid, h0=H0, bump_amplitude=1.0, bump_width=5.0)
             t0, c0 = time.perf_counter(), time.process_time()
             final = model.solve(
                 s0, t_range=250.0, dt=args.dt, solver="euler", backend="numba", tracker=None

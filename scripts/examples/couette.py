@@ -31,8 +31,8 @@ from pde_granular.pdes.base import GranularPDE  # noqa: E402
 from pde_granular.pdes.couette import BDF_ATOL  # noqa: E402
 from pde_granular.runner import read_attributes, simulate  # noqa: E402
 from pde_granular.theory.couette import couette_stationary_stress  # noqa: E402
-from trackers import StickSlipTracker  # noqa: E402
-from trackers.stick_slip import level_crossings  # noqa: E402
+from pde_granular.trackers import StickSlipTracker  # noqa: E402
+from pde_granular.trackers.stick_slip import level_crossings  # noqa: E402
 
 
 def main(argv=None):
@@ -50,8 +50,8 @@ def main(argv=None):
 
     # --- stick-slip at W=2 ------------------------------------------------------------
     eq = CouettePDE(W=2.0, S0=0.1, Gamma=0.01)
-    grid = eq.make_grid(eq.required_length(), dz)  # L from the decay length
-    state = eq.make_initial_state(grid, S=1.0)  # solid, stress near threshold
+    grid = eq.make_grid(L=eq.required_length(), dz=dz)  # L from the decay length
+    state = eq.initial_state(grid, S=1.0)  # solid, stress near threshold
     tracker = StickSlipTracker.for_model(eq, interrupts=0.25)
     path = args.outdir / "couette.h5"
     state, _ = simulate(
@@ -83,8 +83,8 @@ def main(argv=None):
 
     # --- steady sliding at W=5 --------------------------------------------------------
     eq = CouettePDE(W=5.0, S0=0.1, Gamma=0.01)
-    grid = eq.make_grid(eq.required_length(), dz)
-    state, _ = simulate(eq, eq.make_initial_state(grid, S=1.0), t_end=t_end, **solver)
+    grid = eq.make_grid(L=eq.required_length(), dz=dz)
+    state, _ = simulate(eq, eq.initial_state(grid, S=1.0), t_end=t_end, **solver)
     S, S_th = eq.get_scalars(state)["S"], couette_stationary_stress(5.0, 0.1)
     print(f"W=5: S = {S:.7f}, exact stationary {S_th:.7f}, error {abs(S - S_th):.2e}")
     z = grid.axes_coords[0]

@@ -12,6 +12,7 @@ both fronts with FrontTrackers, store the trajectory crash-safely, and plot z0 a
     python scripts/examples/deep_layer.py [--tiny] [--out DIR]
 """
 
+# %% imports (a percent-format script: runs as is, opens as a notebook with jupytext)
 import argparse
 from pathlib import Path
 
@@ -22,9 +23,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from pde_granular import DeepLayerPDE  # noqa: E402
 from pde_granular.runner import SafeFileStorage, simulate  # noqa: E402
-from trackers import FrontTracker  # noqa: E402
+from pde_granular.trackers import FrontTracker  # noqa: E402
 
 
+# %% the run
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tiny", action="store_true", help="small, seconds-long run (for tests)")
@@ -36,7 +38,7 @@ def main(argv=None):
     # 1. the model: μ, β of the paper; G from the tanh fit Eq. (G1) (the paper's choice;
     #    convection="definition" uses G computed from the paper's definitions instead)
     eq = DeepLayerPDE(mu=0.2, beta=3.15, convection="G1")
-    grid = eq.make_grid(L, dx)
+    grid = eq.make_grid(L=L, dx=dx)
     state = eq.initial_state(
         grid, delta0=0.75, z0_background=1e-6, bump_amplitude=5.0, bump_x=x_bump, bump_width=20.0
     )
@@ -71,10 +73,10 @@ def main(argv=None):
     for t, st in zip(store.times, store):
         a1.plot(x, st[0].data, lw=0.8)
         a2.plot(x, st[1].data, lw=0.8, label=f"t={t:.0f}")
-    a1.set_ylabel("$z_0$")
-    a2.set_ylabel("δ")
+    a1.set_ylabel("fluidized depth $z_0$ (dimensionless)")
+    a2.set_ylabel("slope parameter δ (dimensionless)")
     a2.set_ylim(0, 2)
-    a2.set_xlabel("x (downhill →)")
+    a2.set_xlabel("x (downhill →; dimensionless)")
     a2.legend(fontsize=6, ncol=4)
     fig.tight_layout()
     fig.savefig(args.out / "deep_layer.png", dpi=100)
@@ -82,5 +84,6 @@ def main(argv=None):
     return -v_up, v_down
 
 
+# %% run as a script
 if __name__ == "__main__":
     main()

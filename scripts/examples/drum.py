@@ -13,6 +13,7 @@ J = Ω(s0² − s²)/2 (which neglects the wall term).
     python scripts/examples/drum.py [--tiny] [--out DIR]
 """
 
+# %% imports (a percent-format script: runs as is, opens as a notebook with jupytext)
 import argparse
 from pathlib import Path
 
@@ -23,10 +24,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from pde_granular import RotatingDrumPDE  # noqa: E402
 from pde_granular.runner import SafeFileStorage, simulate  # noqa: E402
-from pde_granular.scenes.deep_layer import DRUM_DEFAULTS, classify_drum, drum_state, drum_tracker  # noqa: E402
+from pde_granular.scenes.deep_layer import DRUM_DEFAULTS, classify_drum, drum_tracker  # noqa: E402
 from pde_granular.theory.drum import steady_drum_bvp, steady_drum_profile  # noqa: E402
 
 
+# %% the run
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tiny", action="store_true", help="small, seconds-long run (for tests)")
@@ -44,7 +46,7 @@ def main(argv=None):
     results = {}
     for omega, init in runs:
         eq = RotatingDrumPDE(omega=omega, mu=0.2, beta=3.15, s0=s0, zeta0=0.2)
-        state = drum_state(eq, dx=1.0, init=init)  # "theory": start on Eq. (jj)
+        state = eq.initial_state(eq.make_grid(dx=1.0), init)  # "theory": start on Eq. (jj)
         # z0(0, t) and δ(0, t), sampled every 0.5
         tr = drum_tracker(dict(DRUM_DEFAULTS, avalanche_threshold=1.0, sample_interval=0.5))
         store = SafeFileStorage(args.out / f"drum_{omega:g}.h5")
@@ -76,11 +78,11 @@ def main(argv=None):
             )
             a2.plot(s, bvp.z0_at(s), "k:", label="steady BVP (with the wall term)")
             a2.plot(s, steady_drum_profile(s, omega, s0), "k--", lw=0.7, label="Eq. (jj), full f")
-    a1.set_xlabel("t")
-    a1.set_ylabel("$z_0(0, t)$")
+    a1.set_xlabel("t (dimensionless)")
+    a1.set_ylabel("$z_0(0, t)$ (dimensionless)")
     a1.legend(fontsize=7)
-    a2.set_xlabel("s")
-    a2.set_ylabel("$z_0$")
+    a2.set_xlabel("s (along the free surface, dimensionless)")
+    a2.set_ylabel("fluidized depth $z_0(s)$ (dimensionless)")
     a2.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(args.out / "drum.png", dpi=100)
@@ -88,5 +90,6 @@ def main(argv=None):
     return results
 
 
+# %% run as a script
 if __name__ == "__main__":
     main()

@@ -23,7 +23,7 @@ import pde
 
 from pde_granular import OrderParameterPDE
 from pde_granular.runner import SafeFileStorage, run_info, simulate
-from trackers import FrontTracker
+from pde_granular.trackers import FrontTracker
 
 ap = argparse.ArgumentParser(
     description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter

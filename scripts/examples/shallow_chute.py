@@ -26,25 +26,33 @@ import numpy as np  # noqa: E402
 from pde_granular import ShallowChutePDE  # noqa: E402
 from pde_granular.runner import SafeFileStorage, simulate  # noqa: E402
 from pde_granular.theory import uphill_front_amplitude  # noqa: E402
-from trackers import AvalancheTracker, FrontTracker  # noqa: E402
+from pde_granular.trackers import AvalancheTracker, FrontTracker  # noqa: E402
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tiny", action="store_true", help="small and short (seconds)")
     ap.add_argument("--out", "--outdir", dest="outdir", type=Path, default=Path("out"))
+    ap.add_argument(
+        "--scheme",
+        choices=["first-order", "second-order"],
+        default=None,
+        help="finite-volume scheme (default: the model's DEFAULT_SCHEME)",
+    )
     args = ap.parse_args(argv)
     args.outdir.mkdir(parents=True, exist_ok=True)
 
     # 1. the model and a grid: 1D chute of length L, x runs downhill
     L, dx, t_end = (300.0, 1.0, 60.0) if args.tiny else (600.0, 0.5, 150.0)
-    eq = ShallowChutePDE(alpha=0.05, beta=0.25, delta0=1.07)
-    grid = ShallowChutePDE.make_grid(L, int(L / dx))
+    # scheme="second-order" (MUSCL fluxes + SSP-RK2 steps) reaches a given front-speed
+    # error on a much coarser grid than the first-order donor-cell scheme
+    eq = ShallowChutePDE(alpha=0.05, beta=0.25, delta0=1.07, scheme=args.scheme)
+    grid = ShallowChutePDE.make_grid(L=L, N=int(L / dx))
     print(eq.expression)
 
     # 2. a static layer with a localized perturbation of A near x = L/2
     h0 = 5.5
-    state = eq.initial_state(grid, h0, bump_amplitude=1.0, bump_width=5.0, bump_position=L / 2)
+    state = eq.initial_state(grid, h0=h0, bump_amplitude=1.0, bump_width=5.0, bump_position=L / 2)
 
     # 3. trackers: edges of the fluidized region (A = 0.1) and avalanches in the outflux
     up = FrontTracker(0.1, field=0, which="first", interrupts=1.0)

@@ -18,19 +18,24 @@ V0 of the velocity gap). Here, at Fig. 8's α = 0.025, β = 3.15 and δ = 0.8, w
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from pathlib import Path
 
-os.environ.setdefault("MPLBACKEND", "Agg")
+import matplotlib
+
+matplotlib.use("Agg")  # a script that writes PNG files: no display needed
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from pde_granular import ShallowChutePDE  # noqa: E402
 from pde_granular.runner import SafeFileStorage, simulate  # noqa: E402
-from pde_granular.theory import uphill_front, uphill_front_amplitude, uphill_front_existence_limit  # noqa: E402
-from trackers import FrontTracker  # noqa: E402
+from pde_granular.theory import (  # noqa: E402
+    uphill_front,
+    uphill_front_amplitude,
+    uphill_front_existence_limit,
+)
+from pde_granular.trackers import FrontTracker  # noqa: E402
 
 
 def main(argv=None):
@@ -60,9 +65,9 @@ def main(argv=None):
     L, dx, t_end = (400.0, 1.0, 100.0) if args.tiny else (1000.0, 0.25, 300.0)
     x0 = L - 150.0
     eq = ShallowChutePDE(alpha=alpha, beta=beta, delta0=delta)
-    grid = ShallowChutePDE.make_grid(L, int(L / dx))
+    grid = ShallowChutePDE.make_grid(L=L, N=int(L / dx))
     state = eq.initial_state(
-        grid, h0, front_amplitude=uphill_front_amplitude(delta, h0), front_position=x0
+        grid, h0=h0, front_amplitude=uphill_front_amplitude(delta, h0), front_position=x0
     )
     rear = FrontTracker(0.1, field=0, which="first", interrupts=1.0)
     t0 = time.perf_counter()
@@ -93,7 +98,8 @@ def main(argv=None):
     ax.plot(front.xi - front.xi[i0], front.A, "k--", lw=1, label="A, BVP")
     ax.plot(front.xi - front.xi[i0], front.h / h0, "k:", lw=1, label="h/h0, BVP")
     ax.set_xlim(-30, 60)
-    ax.set_xlabel("x − x_front")
+    ax.set_xlabel("x − x_front  (l, x downhill)")
+    ax.set_ylabel("A,  h/h0  (dimensionless)")
     ax.set_title(f"uphill front, δ={delta}, h0={h0:.3f}, α={alpha}, β={beta}")
     ax.legend(fontsize=8)
     fig.tight_layout()

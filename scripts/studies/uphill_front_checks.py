@@ -1,6 +1,6 @@
-"""The 1D runs behind notes/transition-line-fig8.md (its travelling-wave BVP section), against the travelling-wave BVP.
+"""Uphill fronts of the A–h model: 1D runs against the travelling-wave BVP.
 
-Three studies, each a few 1D A–h runs (ShallowChutePDE + FrontTracker on the rear edge,
+Four studies, each a few 1D A–h runs (ShallowChutePDE + FrontTracker on the rear edge,
 A = 0.1) next to pde_granular.theory.travelling_front:
 
   speed   δ=0.8, h0=6 (Fig. 8's α=0.025, β=3.15), started from a front: the rear-edge
@@ -41,7 +41,7 @@ from pde_granular.theory import (
     uphill_front_amplitude,
     uphill_front_existence_limit,
 )
-from trackers import FrontTracker
+from pde_granular.trackers import FrontTracker
 
 FIG8 = dict(alpha=0.025, beta=3.15)
 STAB = dict(alpha=0.05, beta=0.25)
@@ -50,13 +50,13 @@ STAB = dict(alpha=0.05, beta=0.25)
 def rear_edge(par, delta, h0, *, L, x0, dx, t_end, trigger="front", every=50.0):
     """Rear-edge speeds (>0 = uphill) over consecutive windows of length `every`."""
     eq = ShallowChutePDE(**par, delta0=delta)
-    grid = ShallowChutePDE.make_grid(L, int(round(L / dx)))
+    grid = ShallowChutePDE.make_grid(L=L, N=int(round(L / dx)))
     if trigger == "front":
         s = eq.initial_state(
-            grid, h0, front_amplitude=uphill_front_amplitude(delta, h0), front_position=x0
+            grid, h0=h0, front_amplitude=uphill_front_amplitude(delta, h0), front_position=x0
         )
     else:
-        s = eq.initial_state(grid, h0, bump_amplitude=1.0, bump_width=5.0, bump_position=x0)
+        s = eq.initial_state(grid, h0=h0, bump_amplitude=1.0, bump_width=5.0, bump_position=x0)
     tr = FrontTracker(0.1, field=0, which="first", interrupts=every)
     simulate(eq, s, t_end, dt=min(0.01, 0.4 * dx * dx), trackers=[tr], quiet=True)
     x = np.asarray(tr.positions, float)

@@ -44,21 +44,19 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import time
 from pathlib import Path
 
-os.environ.setdefault("MPLBACKEND", "Agg")
+import numpy as np
 
-import numpy as np  # noqa: E402
-from pde.trackers.base import FinishedSimulation  # noqa: E402
-
-from pde_granular import ShallowChutePDE  # noqa: E402
-from pde_granular.runner import simulate  # noqa: E402
-from pde_granular.theory.chute import velocity_gap_small_alpha  # noqa: E402
-from pde_granular.theory.travelling_front import alpha0_front_speed, far_field, front_problem  # noqa: E402
-from trackers import FrontTracker  # noqa: E402
-from trackers.front import fit_speed  # noqa: E402
+from pde_granular.analysis.fronts import bisect_threshold
+from pde_granular.scenes.shallow_chute import stopped_front_run as front_run
+from pde_granular.theory.chute import velocity_gap_small_alpha
+from pde_granular.theory.travelling_front import (
+    alpha0_front_speed,
+    uphill_front,
+    uphill_front_existence_limit,
+)
 
 # --- theory ---------------------------------------------------------------------------
 
@@ -79,189 +77,36 @@ def v4_with_c0(alpha, beta, h0, delta):
 
 # --- the travelling front of the same model, exactly (SciPy BVP) ------------------------
 #
-# The BVP itself (co-moving frame, Eq. front2, far field) is in
-# pde_granular.theory.travelling_front; here it is solved for the unknown δ0 at given V and
-# h0. Parametrized by V the branch δ0(V) is regular through the fold, whose minimum is
-# (V0, δ_thr) of the continuum model: the exact values App. C approximates.
+# pde_granular.theory.travelling_front: the fold of the branch of fronts at fixed h0 is
+# (V0, δ_thr) of the continuum model, the exact values App. C approximates.
 
 
-def _tw_problem(alpha, beta, h0, V, a_left):
-    """rhs, bc (unknown p = δ0) and A∞(δ0) of the travelling-front BVP at speed V: the
-    package's ``pde_granular.theory.travelling_front.front_problem`` with h0 given."""
-    rhs, bc, _ = front_problem(alpha, beta, a_left, V=V, h0=h0)
-    return rhs, bc, lambda d0: far_field(d0, h0, alpha / V)[0]
-
-
-def _guess_delta(alpha, beta, h0, V):
-    """δ0 guess for a front of speed V: Eq. (V4) with the exact c0(δ), c0 = V + α d2/V."""
-    from scipy.optimize import brentq
-
+def tw_fold(alpha, beta, h0):
+    """(V0, δ_thr): the fold of the branch of travelling uphill fronts at fixed h0
+    (theory.travelling_front.uphill_front_existence_limit, seeded at twice the App. C
+    gap above δ*); NaN if the fold is not found."""
     th = app_c(alpha, beta, h0)
-    target = V + alpha * th["d2"] / V
-    f = lambda d: alpha0_front_speed(d, h0) - target  # noqa: E731
-    hi = th["delta_star"] + 0.01
-    while f(hi) < 0 and hi < 1.99:
-        hi = min(hi + 0.05, 1.99)
-    try:
-        return brentq(f, th["delta_star"], hi)
-    except ValueError:
-        return th["delta_star"] + (V * V + alpha * th["d2"]) / (th["d1"] * V)
+    seed = th["delta_star"] + 2.0 * (th["delta_threshold"] - th["delta_star"])
+    for sd in (seed, None):
+        try:
+            r = uphill_front_existence_limit(alpha, beta, h0=h0, seed=sd)
+            return float(r["V0"]), float(r["value"])
+        except Exception:  # noqa: BLE001 - the BVP may fail: then the next seed
+            continue
+    return math.nan, math.nan
 
 
-def tw_branch(alpha, beta, h0, speeds, *, X=300.0, n=3000, a_left=1e-5, tol=1e-8):
-    """δ0 at which a travelling front of speed V exists, for each V in `speeds` (taken in
-    the given order, each solution continuing the previous one). NaN where solve_bvp
-    fails."""
-    from scipy.integrate import solve_bvp
-
-    x = np.linspace(0.0, X, n)
-    sol, out = None, []
-
-    def first(V):
-        """Solve at the first V from the App. C guess (tanh front, δ0 from Eq. V4); if
-        that fails (large α), continue in α from α/100 upwards."""
-        first.sol = None
-        for a_k in [alpha * 10.0 ** (-e / 2) for e in range(4, -1, -1)]:
-            if first.sol is None:
-                d0 = _guess_delta(a_k, beta, h0, V)
-                A3 = _tw_problem(a_k, beta, h0, V, a_left)[2](d0)
-                k = math.sqrt(3.0 / 8.0) * A3 / 2
-                y = np.vstack(
-                    [A3 / 2 * (1 + np.tanh(k * (x - 60))), A3 / 2 * k / np.cosh(k * (x - 60)) ** 2]
-                )
-                p = [d0]
-            else:
-                y, p = first.sol.sol(x), first.sol.p
-            rhs, bc, _ = _tw_problem(a_k, beta, h0, V, a_left)
-            s = solve_bvp(rhs, bc, x, y, p=p, tol=tol, max_nodes=100000)
-            first.sol = s if s.success else None
-        return s
-
-    first.sol = None
-    for V in speeds:
-        rhs, bc, a_inf = _tw_problem(alpha, beta, h0, float(V), a_left)
-        if sol is None:
-            s = first(float(V))
-        else:
-            s = solve_bvp(rhs, bc, x, sol.sol(x), p=sol.p, tol=tol, max_nodes=100000)
-        if s.success:
-            sol = s
-        out.append(float(s.p[0]) if s.success else math.nan)
-    return np.array(out)
+def tw_speed(alpha, beta, h0, deltas):
+    """Speed of the travelling uphill front (theory.travelling_front.uphill_front) at each
+    δ (NaN where there is none)."""
+    out = []
+    for d in deltas:
+        f = uphill_front(alpha, beta, d, h0)
+        out.append(f.V if f is not None else math.nan)
+    return out
 
 
-def tw_fold(alpha, beta, h0, **kw):
-    """(V0, δ_thr): the minimum of δ0(V) of the continuum model, from a parabola through
-    the 5 points around the minimum of δ0 on a grid refined twice around it."""
-    th = app_c(alpha, beta, h0)
-    lo, hi = 0.3 * th["V0"], 2.0 * th["V0"]
-    for m in (15, 11, 11):
-        Vs = np.linspace(hi, lo, m)
-        ds = tw_branch(alpha, beta, h0, Vs, **kw)
-        if not np.isfinite(ds).any():
-            return math.nan, math.nan
-        i = int(np.nanargmin(ds))
-        if i in (0, m - 1) or not np.isfinite(ds[max(i - 2, 0) : i + 3]).all():
-            return math.nan, math.nan  # no interior minimum found: fold not resolved
-        i = min(max(i, 2), m - 3)
-        c2, c1, c0 = np.polyfit(Vs[i - 2 : i + 3], ds[i - 2 : i + 3], 2)
-        v0 = -c1 / (2 * c2)
-        step = Vs[0] - Vs[1]
-        lo, hi = v0 - 2.5 * step, v0 + 2.5 * step
-    return float(v0), float(c0 - c1 * c1 / (4 * c2))
-
-
-def tw_speed(alpha, beta, h0, deltas, v_max, n=40, **kw):
-    """Stable-branch speed V(δ) of the continuum model (V > V0) at each δ (NaN below
-    δ_thr), by interpolating δ0(V) on V0 ≤ V ≤ v_max."""
-    v0, d_thr = tw_fold(alpha, beta, h0, **kw)
-    Vs = v0 + (v_max - v0) * np.linspace(0.0, 1.0, n) ** 2  # dense near the fold
-    ds = tw_branch(alpha, beta, h0, Vs, **kw)
-    ok = np.isfinite(ds)
-    return [float(np.interp(d, ds[ok], Vs[ok])) if d >= d_thr else math.nan for d in deltas]
-
-
-# --- simulation -----------------------------------------------------------------------
-
-
-class _StopFront(FrontTracker):
-    """FrontTracker of the uphill edge that ends the run when the front reaches the top
-    of the chute (x < margin) or has retreated by more than `retreat` from its most uphill
-    position (the fluidized region falls back: no uphill front)."""
-
-    def __init__(self, level, *, margin, retreat, interrupts):
-        super().__init__(level, field=0, which="first", interrupts=interrupts)
-        self.margin, self.retreat = margin, retreat
-        self.xmin = math.inf
-        self.stop_reason = "t_end"
-
-    def handle(self, field, t):
-        super().handle(field, t)
-        x = self.positions[-1]
-        if not np.isfinite(x):
-            self.stop_reason = "decayed"
-            raise FinishedSimulation("the fluidized region decayed")
-        self.xmin = min(self.xmin, x)
-        if x < self.margin:
-            self.stop_reason = "top"
-            raise FinishedSimulation("the front reached the top of the chute")
-        if x > self.xmin + self.retreat:
-            self.stop_reason = "retreat"
-            raise FinishedSimulation("the front retreats downhill")
-
-
-def front_run(
-    alpha,
-    beta,
-    h0,
-    delta,
-    *,
-    dx=0.5,
-    dt=None,
-    L=800.0,
-    t_max=20000.0,
-    level=0.1,
-    bump=1.0,
-    width=5.0,
-    n_samples=400,
-):
-    """One 1D A–h run from a static layer with a bump of A at x0 = L − 60.
-
-    Returns dict(kind, speed, speed_error, stop, t_stop, n_fit, wall). kind = "uphill"
-    if the front still moves uphill at the end (speed > 0 over the last half and over
-    the last quarter of its track), else "no-uphill"."""
-    dt = 0.45 * dx * dx if dt is None else dt  # 0.9 × the diffusion limit dx²/2
-    N = int(round(L / dx))
-    x0 = L - 60.0
-    eq = ShallowChutePDE(alpha=alpha, beta=beta, delta0=delta)
-    grid = ShallowChutePDE.make_grid(L, N)
-    state = eq.initial_state(grid, h0, bump_amplitude=bump, bump_position=x0, bump_width=width)
-    interval = max(round(t_max / n_samples / dt), 1) * dt
-    tr = _StopFront(level, margin=30.0, retreat=20.0, interrupts=interval)
-    w0 = time.perf_counter()
-    simulate(eq, state, t_max, dt=dt, trackers=[tr])
-    wall = time.perf_counter() - w0
-    t = np.asarray(tr.times)
-    x = np.asarray(tr.positions)
-    # the track once the front left the bump (x < x0 − 4 width) and the first 10 % of t
-    ok = np.isfinite(x) & (x < x0 - 4 * width) & (t > 0.1 * t[-1])
-    v = err = math.nan
-    v_last = math.nan
-    if ok.sum() >= 8:
-        v, err = fit_speed(t[ok], -x[ok], 0.5)
-        v_last = fit_speed(t[ok], -x[ok], 0.25)[0]
-    uphill = tr.stop_reason in ("top", "t_end") and v > 0 and v_last > 0
-    return dict(
-        kind="uphill" if uphill else "no-uphill",
-        speed=v,
-        speed_error=err,
-        stop=tr.stop_reason,
-        t_stop=float(t[-1]),
-        n_fit=int(ok.sum()),
-        wall=wall,
-        dx=dx,
-        dt=dt,
-    )
+# --- simulation (pde_granular.scenes.shallow_chute.stopped_front_run) -------------------
 
 
 def run_params(alpha, beta, h0, res):
@@ -274,36 +119,28 @@ def run_params(alpha, beta, h0, res):
 
 
 def threshold_search(alpha, beta, h0, res, *, rel_tol=0.01, log=print):
-    """Bracket δ_thr by bisection between δ* (no uphill front for α > 0) and a δ where
-    the front propagates. Returns dict(lo, hi, delta_thr, delta_thr_err, run_hi, runs)."""
+    """Bracket δ_thr by bisection (analysis.fronts.bisect_threshold) between δ* (no uphill
+    front for α > 0) and a δ where the front propagates. Returns dict(lo, hi, delta_thr,
+    delta_thr_err, run_hi, runs)."""
     th = app_c(alpha, beta, h0)
     ds, dth = th["delta_star"], th["delta_threshold"]
     gap = dth - ds
     kw = run_params(alpha, beta, h0, res)
     runs = {}
 
-    def run(d):
-        runs[d] = front_run(alpha, beta, h0, d, **kw)
-        return runs[d]
+    def uphill(d):
+        if d not in runs:
+            runs[d] = front_run(alpha, beta, h0, d, **kw)
+        return runs[d]["kind"] == "uphill"
 
-    lo, hi = ds, dth + gap
-    while run(hi)["kind"] != "uphill":
-        lo, hi = hi, hi + gap
-    if run(lo)["kind"] == "uphill":
-        raise RuntimeError(f"an uphill front propagates at δ* = {lo}: the bracket is wrong")
-    while hi - lo > rel_tol * gap:
-        mid = 0.5 * (lo + hi)
-        if run(mid)["kind"] == "uphill":
-            hi = mid
-        else:
-            lo = mid
-    log(f"    threshold bracket [{lo:.6f}, {hi:.6f}] after {len(runs)} runs")
+    b = bisect_threshold(uphill, ds, dth + gap, tol=rel_tol * gap, step=gap)
+    log(f"    threshold bracket [{b['lo']:.6f}, {b['hi']:.6f}] after {len(runs)} runs")
     return dict(
-        lo=lo,
-        hi=hi,
-        delta_thr=0.5 * (lo + hi),
-        delta_thr_err=0.5 * (hi - lo),
-        run_hi=runs[hi],
+        lo=b["lo"],
+        hi=b["hi"],
+        delta_thr=b["threshold"],
+        delta_thr_err=b["half_width"],
+        run_hi=runs[b["hi"]],
         runs=runs,
     )
 
@@ -416,11 +253,7 @@ def main(argv=None):
     c0 = [alpha0_front_speed(d, h0) if d > th["delta_star"] else math.nan for d in deltas]
     w0 = time.perf_counter()
     use_tw = not args.tiny
-    v_tw = (
-        tw_speed(alpha, beta, h0, deltas, 1.1 * np.nanmax(base))
-        if use_tw
-        else [math.nan] * len(deltas)
-    )
+    v_tw = tw_speed(alpha, beta, h0, deltas) if use_tw else [math.nan] * len(deltas)
     print(f"  travelling-front BVP branch: {time.perf_counter() - w0:.1f} s wall")
     print("\n  δ         (δ−δ*)/gap  V_sim      ±err      V_BVP      V_AppC(v5)  c0-V4     c0(α=0)")
     for k, d in enumerate(deltas):

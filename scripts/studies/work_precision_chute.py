@@ -1,115 +1,142 @@
-"""Work–precision of the shallow-chute scenes: error versus wall time over dx, dt, solver.
+"""Work–precision of the shallow-chute A–h model: front-speed error against wall time for
+both schemes (``ShallowChutePDE(scheme="first-order" | "second-order")``).
 
-Two observables:
-  * the uphill front speed of `avalanche-1d` (δ=1.07, h0=5.5, α=0.05, β=0.25; Fig. 7b),
-  * the avalanche period T0 of `chute-flux` (J=0.4, α=0.025, β=3.15, δ=1; Fig. aval_fl).
-Each is computed on a ladder of grids (dx) with dt ∝ dx² (CFL-capped; Euler = the fused
-step) and, for
-the front speed, also with py-pde's RK4 ("runge-kutta") at the same dt. The front speed's
-error is against the exact speed of the travelling front of the same equations (SciPy
-BVP, ``pde_granular.theory.uphill_front``, independent of the time stepper); the
-period's against a Richardson-extrapolated reference from the two finest Euler runs
-(first order in dx: upwind fluxes), which is printed for the front speed too.
-Prints a table and writes a log-log PNG.
+The observable is the speed of the uphill rear edge (A = 0.1) of a front-triggered 1D
+avalanche (δ = 0.8, h0 = 6, α = 0.025, β = 3.15: Fig. 8 parameters; L = 1000, the edge starts
+at x = 750, speed between t = 250 and 300), run with the fused step (``solver="euler"``:
+forward Euler for the first-order scheme, SSP-RK2 for the second-order one) at
+dt = min(0.01, 0.4 dx²). Its error is against the exact speed of the travelling front of
+the same equations (SciPy BVP, ``pde_granular.theory.uphill_front``, independent of the
+time stepper). Prints one row per run, the measured orders, and the wall time each scheme
+needs for a relative error of 1e-3 (interpolated between measured runs, or extrapolated
+with the measured order and cost exponent when the runs do not reach it — marked so).
 
-    python scripts/studies/work_precision_chute.py [--tiny] [--outdir DIR]
+Reusable: :func:`front_speed_point` (one run → one work–precision point) and
+:func:`time_to_error` (the wall time for a target error from a list of points).
+
+    python scripts/studies/work_precision_chute.py [--tiny] [--fine]
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import time
-from pathlib import Path
 
-os.environ.setdefault("MPLBACKEND", "Agg")
+import numpy as np
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from pde_granular import ShallowChutePDE
+from pde_granular.theory import uphill_front
 
-from pde_granular import ShallowChutePDE  # noqa: E402
-from pde_granular.runner import simulate  # noqa: E402
-from pde_granular.theory import uphill_front  # noqa: E402
-from trackers import AvalancheTracker, FrontTracker  # noqa: E402
+FIG8 = dict(alpha=0.025, beta=3.15, delta0=0.8)
+H0 = 6.0
+REFERENCE = "exact travelling-front speed (SciPy BVP, theory.uphill_front)"
 
 
-def front_speed(dx, dt, solver, L=600.0, t_end=150.0):
-    eq = ShallowChutePDE(alpha=0.05, beta=0.25, delta0=1.07)
-    grid = ShallowChutePDE.make_grid(L, int(round(L / dx)))
-    s = eq.initial_state(grid, 5.5, bump_amplitude=1.0, bump_width=5.0, bump_position=0.6 * L)
-    up = FrontTracker(0.1, field=0, which="first", interrupts=1.0)
+def front_speed_point(
+    scheme: str,
+    dx: float,
+    *,
+    dt: float | None = None,
+    L: float = 1000.0,
+    x_front: float = 750.0,
+    t1: float = 250.0,
+    t2: float = 300.0,
+    threads: int = 1,
+) -> dict:
+    """One run of the front-triggered avalanche with `scheme` on a grid of spacing `dx`.
+
+    Returns a work–precision point ``{"scheme", "solver", "resolution", "dt", "wall_s",
+    "value", "error", "reference"}``: the uphill edge speed between `t1` and `t2`, its
+    relative error against the BVP speed, and the wall time of the two solves (compiled
+    kernels cached on disk; the first call of a process also loads them)."""
+    eq = ShallowChutePDE(**FIG8, scheme=scheme, threads=threads)
+    grid = ShallowChutePDE.make_grid(L=L, N=int(round(L / dx)))
+    x = grid.axes_coords[0]
+    state = eq.initial_state(grid, "front", h0=H0, front_position=x_front)
+    dt = min(0.01, 0.4 * dx * dx) if dt is None else dt
+
+    def edge(A):
+        i = int(np.argmax(A > 0.1))
+        return x[i - 1] + (0.1 - A[i - 1]) / (A[i] - A[i - 1]) * (x[i] - x[i - 1])
+
     t0 = time.perf_counter()
-    simulate(eq, s, t_end, dt=dt, solver=solver, trackers=[up])
+    r1 = eq.solve(state, t_range=t1, dt=dt, solver="euler", tracker=None)
+    r2 = eq.solve(r1, t_range=t2 - t1, dt=dt, solver="euler", tracker=None)
     wall = time.perf_counter() - t0
-    return -up.speed(t_min=t_end / 3)[0], wall
+    v = (edge(r1[0].data) - edge(r2[0].data)) / (t2 - t1)
+    V = uphill_front(FIG8["alpha"], FIG8["beta"], FIG8["delta0"], H0).V
+    return {
+        "scheme": scheme,
+        "solver": "euler" if scheme == "first-order" else "ssp-rk2",
+        "resolution": dx,
+        "dt": dt,
+        "wall_s": wall,
+        "value": v,
+        "error": abs(v - V) / V,
+        "reference": REFERENCE,
+    }
 
 
-def flux_period(dx, dt, L=500.0, t_end=2000.0):
-    eq = ShallowChutePDE(alpha=0.025, beta=3.15, delta0=1.0, influx=0.4, source=1e-6)
-    grid = ShallowChutePDE.make_grid(L, int(round(L / dx)))
-    s = eq.initial_state(grid, 3.0)
-    tr = AvalancheTracker(eq.outflux, threshold=0.04, off_threshold=0.02, interrupts=0.25)
-    t0 = time.perf_counter()
-    simulate(eq, s, t_end, dt=dt, trackers=[tr])
-    wall = time.perf_counter() - t0
-    return tr.period(t_min=t_end / 3)[0], wall
+def default_dt(dx: float) -> float:
+    """The time step of the runs: dt = min(0.01, 0.4 dx²)."""
+    return min(0.01, 0.4 * dx * dx)
+
+
+def time_to_error(points: list[dict], target: float, dt_of=default_dt) -> tuple[float, str]:
+    """(wall s, how) for relative error `target` from points of one scheme: log-log
+    interpolation between the two runs that bracket it, else extrapolation: the dx that
+    the two finest runs' measured order p gives (error ∝ dx^p), at the finest run's wall
+    time per cell-step times the cell-steps (L/dx)·(t/dt_of(dx)) of that grid."""
+    pts = sorted(points, key=lambda p: -p["resolution"])
+    for a, b in zip(pts, pts[1:]):
+        if a["error"] >= target >= b["error"]:
+            w = np.interp(
+                np.log(target),
+                [np.log(b["error"]), np.log(a["error"])],
+                [np.log(b["wall_s"]), np.log(a["wall_s"])],
+            )
+            return float(np.exp(w)), "interpolated"
+    a, b = pts[-2], pts[-1]
+    p = np.log(a["error"] / b["error"]) / np.log(a["resolution"] / b["resolution"])
+    dx = b["resolution"] * (target / b["error"]) ** (1 / p)
+    wall = b["wall_s"] * (b["resolution"] / dx) * (b["dt"] / dt_of(dx))
+    return float(wall), f"extrapolated: order {p:.2f} gives dx ≈ {dx:.3g}, dt = {dt_of(dx):.3g}"
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--tiny", action="store_true")
-    ap.add_argument("--out", "--outdir", dest="outdir", type=Path, default=Path("out"))
+    ap.add_argument("--tiny", action="store_true", help="coarse grids only (seconds)")
+    ap.add_argument("--fine", action="store_true", help="add dx = 0.0625 (first order)")
     args = ap.parse_args(argv)
-    args.outdir.mkdir(parents=True, exist_ok=True)
-    dxs = [2.0, 1.0] if args.tiny else [2.0, 1.0, 0.5, 0.25]
-    fkw = dict(L=300.0, t_end=60.0) if args.tiny else {}
-    pkw = dict(t_end=1000.0) if args.tiny else {}
-
-    rows = []  # (observable, method, dx, dt, value, wall)
-    for dx in dxs:
-        # dt ∝ dx² (0.16 × the diffusion limit), capped by the advective CFL condition
-        dt = min(0.08 * dx * dx, 0.02 * dx)
-        v, w = front_speed(dx, dt, "euler", **fkw)
-        rows.append(("front speed", "euler", dx, dt, v, w))
-        v, w = front_speed(dx, 2 * dt, "runge-kutta", **fkw)
-        rows.append(("front speed", "rk4", dx, 2 * dt, v, w))
-        dtp = min(0.16 * dx * dx, 0.2 * dx)
-        T, w = flux_period(dx, dtp, **pkw)
-        rows.append(("flux period", "euler", dx, dtp, T, w))
-
-    fig, axs = plt.subplots(1, 2, figsize=(10, 4))
-    print(
-        f"{'observable':<12} {'method':<6} {'dx':>6} {'dt':>8} {'value':>12} {'error':>10} "
-        f"{'wall s':>8}"
-    )
-    for ax, obs in zip(axs, ("front speed", "flux period")):
-        eul = [r for r in rows if r[0] == obs and r[1] == "euler"]
-        # first-order Richardson extrapolation from the two finest Euler runs
-        (dx1, v1), (dx2, v2) = [(r[2], r[4]) for r in eul[-2:]]
-        ref = v2 + (v2 - v1) * dx2 / (dx1 - dx2)
-        if obs == "front speed":  # the exact travelling front (BVP) is the reference
-            exact = uphill_front(0.05, 0.25, 1.07, 5.5).V
-            print(f"front speed: BVP {exact:.6f}, Richardson from dx={dx1:g},{dx2:g}: {ref:.6f}")
-            ref = exact
-        for method in ("euler", "rk4"):
-            sel = [r for r in rows if r[0] == obs and r[1] == method]
-            if not sel:
-                continue
-            err = [abs(r[4] - ref) for r in sel]
-            for r, e in zip(sel, err):
-                print(
-                    f"{obs:<12} {method:<6} {r[2]:6.3f} {r[3]:8.4f} {r[4]:12.6f} {e:10.2e} "
-                    f"{r[5]:8.2f}"
-                )
-            ax.loglog([r[5] for r in sel], np.maximum(err, 1e-16), "o-", label=method)
-        ax.set_xlabel("wall time (s)")
-        ax.set_ylabel(f"|{obs} − reference|")
-        ax.set_title(f"{obs}: reference {ref:.5g}")
-        ax.legend()
-    fig.tight_layout()
-    path = args.outdir / "work_precision_chute.png"
-    fig.savefig(path, dpi=110)
-    print("wrote", path)
+    ladders = {
+        "second-order": [1.0, 0.5] if args.tiny else [1.0, 0.5, 0.25, 0.125],
+        "first-order": [1.0, 0.5]
+        if args.tiny
+        else [1.0, 0.5, 0.25, 0.125] + ([0.0625] if args.fine else []),
+    }
+    front_speed_point("first-order", 2.0, t1=10.0, t2=20.0)  # load the cached kernels
+    front_speed_point("second-order", 2.0, t1=10.0, t2=20.0)
+    print(f"reference: {REFERENCE}")
+    print(f"{'scheme':<13} {'dx':>7} {'dt':>8} {'speed':>10} {'rel. error':>11} {'wall s':>8}")
+    results = {}
+    for scheme, dxs in ladders.items():
+        pts = []
+        for dx in dxs:
+            p = front_speed_point(scheme, dx)
+            pts.append(p)
+            print(
+                f"{scheme:<13} {dx:7.4f} {p['dt']:8.5f} {p['value']:10.6f} {p['error']:11.3e} "
+                f"{p['wall_s']:8.2f}",
+                flush=True,
+            )
+        orders = [np.log2(a["error"] / b["error"]) for a, b in zip(pts, pts[1:])]
+        print(f"{scheme}: measured orders {', '.join(f'{o:.2f}' for o in orders)}")
+        results[scheme] = pts
+    target = 1e-3
+    t = {s: time_to_error(pts, target) for s, pts in results.items()}
+    for s, (w, how) in t.items():
+        print(f"wall time to a relative error {target:g}, {s}: {w:.3g} s ({how})")
+    print(f"ratio first/second order: {t['first-order'][0] / t['second-order'][0]:.3g}×")
 
 
 if __name__ == "__main__":

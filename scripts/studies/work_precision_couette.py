@@ -24,16 +24,16 @@ from pathlib import Path
 from pde_granular import CouettePDE
 from pde_granular.pdes.couette import BDF_ATOL, CouetteLogPDE
 from pde_granular.theory.couette import couette_stationary_stress
-from trackers import StickSlipTracker
-from trackers.stick_slip import level_crossings
+from pde_granular.trackers import StickSlipTracker
+from pde_granular.trackers.stick_slip import level_crossings
 
 S0 = 0.1
 
 
 def run(W, Gamma, dz, L, t_end, solver, sample=1.0, S_init=1.0, log=False, **kw):
     eq = (CouetteLogPDE if log else CouettePDE)(W=W, S0=S0, Gamma=Gamma)
-    grid = eq.make_grid(L, dz)
-    state = eq.make_initial_state(grid, S=S_init)
+    grid = eq.make_grid(L=L, dz=dz)
+    state = eq.initial_state(grid, S=S_init)
     tr = StickSlipTracker.for_model(eq, interrupts=sample)
     if solver in ("euler", "runge-kutta") and not kw.get("adaptive"):
         kw.setdefault("dt", 0.4 * dz * dz)

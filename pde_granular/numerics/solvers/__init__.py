@@ -26,6 +26,10 @@ SOLVERS: dict[str, tuple[str, str]] = {
         "explicit-fixed",
         "sub-cycled, positivity-preserving Euler of the deep-layer / drum models",
     ),
+    "chute-fused-euler": (
+        "explicit-fixed",
+        "fused compiled Euler steps of the shallow-chute model (what its solver='euler' runs)",
+    ),
 }
 
 SCIPY_SOLVERS = frozenset(n for n in SOLVERS if n.startswith("scipy"))
@@ -45,4 +49,4 @@ def register_all() -> None:
 
 
 # module per solver (filled as solvers move here from the model files)
-_MODULES: tuple[str, ...] = ()
+_MODULES: tuple[str, ...] = ("continuous_scipy", "fused_euler", "subcycled_euler")
