@@ -61,7 +61,7 @@ MPI_EXTRA = 'pip install "pde-granular[mpi]"  (mpi4py, numba-mpi, mpich)'
 #: models whose compiled right-hand side sets every ghost cell through py-pde's
 #: ghost-cell setter, so that ``explicit_mpi`` exchanges the internal boundaries; each is
 #: compared with the serial run in tests/test_mpi.py. Value: the grid dimensions checked.
-MPI_MODELS = {"OrderParameterPDE": (2,)}
+MPI_MODELS = {"OrderParameterPDE": (2,), "FreeSurfaceChutePDE": (2, 3)}
 
 #: what models not in MPI_MODELS need (the error message of solve_distributed)
 MPI_REQUIREMENT = (

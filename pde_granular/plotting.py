@@ -391,3 +391,27 @@ def _save(fig, base: Path, suffix: str, plt) -> Path:
     fig.savefig(p)
     plt.close(fig)
     return p
+
+
+def draw_work_precision(ax, rows: list[dict], *, ylabel: str, title: str = "") -> None:
+    """Error against wall time on `ax` (log-log), one line per solver in the order of
+    `rows`, the resolution of each point of the first solver written beside it (the
+    scenes' own work–precision figures; the report draws its page with
+    :func:`plot_work_precision`)."""
+    solvers = list(dict.fromkeys(r["solver"] for r in rows))
+    for solver in solvers:
+        sel = [r for r in rows if r["solver"] == solver]
+        ax.loglog([r["wall_s"] for r in sel], [r["error"] for r in sel], "o-", label=solver)
+        for r in sel if solver == solvers[0] else ():  # resolutions labelled once
+            ax.annotate(
+                f"dz={r['resolution']:g}",
+                (r["wall_s"], r["error"]),
+                xytext=(4, 2),
+                textcoords="offset points",
+                fontsize=7,
+            )
+    ax.set_xlabel("wall time of the run (s)")
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title)
+    ax.legend(fontsize=7)

@@ -116,3 +116,31 @@ def test_order_parameter_2d_on_two_ranks_matches_serial(periodic):
     assert info["steps"] == round(t_range / dt)
     assert np.max(np.abs(serial.data - state.data)) > 0.05  # the run did something
     np.testing.assert_allclose(par.data, serial.data, rtol=0, atol=1e-12)
+
+
+@pytest.mark.slow
+@needs_mpi
+@pytest.mark.parametrize("ndim", [2, 3], ids=["x-xi", "x-y-xi"])
+def test_free_surface_chute_on_two_ranks_matches_serial(ndim):
+    """The full OP chute with a free surface split over x (columns along ξ whole):
+    mpiexec -n 2 gives the serial answer (NumPy right-hand side) to round-off, with the
+    h flux crossing the cut."""
+    from pde_granular.pdes.free_surface_chute import FreeSurfaceChutePDE
+
+    eq = FreeSurfaceChutePDE(delta0=1.07, beta=0.25, mu=0.4)
+    grid = (
+        eq.make_grid(L=32.0, nx=32, nz=6)
+        if ndim == 2
+        else eq.make_grid(L=32.0, nx=16, nz=4, W=8.0, ny=4, periodic_y=True)
+    )
+    # an avalanche seed on the cut at x = 16 between the two ranks
+    state = eq.initial_state(
+        grid, kind="static", h0=5.5, bump=0.5, bump_width=4.0, bump_position=16.0
+    )
+    dt = 0.5 * eq.stable_dt(grid)
+    t_range = 40 * dt
+    serial = eq.solve(state, t_range=t_range, dt=dt, solver="euler", backend="numpy", tracker=None)
+    par, info = run_with_mpiexec(eq, state, t_range, dt, n=2)
+    assert info["ranks"] == 2 and info["decomposition"][-1] == 1
+    assert np.max(np.abs(serial.data - state.data)) > 1e-6  # the run did something
+    np.testing.assert_allclose(par.data, serial.data, rtol=0, atol=1e-12)

@@ -941,21 +941,14 @@ def work_precision_order_parameter(p, ctx):
             )
 
     def draw(fig, ax):
-        for solver in p["solvers"]:
-            sel = [r for r in rows if r["solver"] == solver]
-            ax.loglog([r["wall_s"] for r in sel], [r["error"] for r in sel], "o-", label=solver)
-            for r in sel if solver == p["solvers"][0] else ():  # dz labels once
-                ax.annotate(
-                    f"dz={r['resolution']:g}",
-                    (r["wall_s"], r["error"]),
-                    xytext=(4, 2),
-                    textcoords="offset points",
-                    fontsize=7,
-                )
-        ax.set_xlabel("wall time of the run (s)")
-        ax.set_ylabel("|V − (1−2δ)/√2|  (l/τ)")
-        ax.set_title(f"OP front speed, δ={delta:g}, t_end={t_end:g}")
-        ax.legend(fontsize=8)
+        from ..plotting import draw_work_precision
+
+        draw_work_precision(
+            ax,
+            rows,
+            ylabel="|V − (1−2δ)/√2|  (l/τ)",
+            title=f"OP front speed, δ={delta:g}, t_end={t_end:g}",
+        )
 
     ctx.save_figure("work_precision_order_parameter.png", draw, figsize=(5.5, 4))
     return {

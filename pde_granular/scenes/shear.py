@@ -1619,21 +1619,14 @@ def work_precision_couette(p, ctx):
             )
 
     def draw(fig, ax):
-        for solver in p["solvers"]:
-            sel = [r for r in rows if r["solver"] == solver]
-            ax.loglog([r["wall_s"] for r in sel], [r["error"] for r in sel], "o-", label=solver)
-            for r in sel if solver == p["solvers"][0] else ():  # dz labels once
-                ax.annotate(
-                    f"dz={r['resolution']:g}",
-                    (r["wall_s"], r["error"]),
-                    xytext=(4, 2),
-                    textcoords="offset points",
-                    fontsize=7,
-                )
-        ax.set_xlabel("wall time of the run (s)")
-        ax.set_ylabel("|S − S(W)|  (scaled boundary stress)")
-        ax.set_title(f"Couette steady stress, W={p['W']:g}, S0={p['S0']:g}, Γ={p['Gamma']:g}")
-        ax.legend(fontsize=7)
+        from ..plotting import draw_work_precision
+
+        draw_work_precision(
+            ax,
+            rows,
+            ylabel="|S − S(W)|  (scaled boundary stress)",
+            title=f"Couette steady stress, W={p['W']:g}, S0={p['S0']:g}, Γ={p['Gamma']:g}",
+        )
 
     ctx.save_figure("work_precision_couette.png", draw, figsize=(5.8, 4.2))
     return {
