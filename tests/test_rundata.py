@@ -84,7 +84,17 @@ def _shear(tmp):
     return eq, eq.initial_state(grid), dict(dt=0.05), "y"
 
 
+def _free_surface(tmp):
+    from pde_granular.pdes.free_surface_chute import FreeSurfaceChutePDE
+
+    eq = FreeSurfaceChutePDE(delta0=1.07, beta=0.25, mu=0.4)
+    grid = eq.make_grid(L=20.0, nx=10, nz=4)
+    state = eq.initial_state(grid, kind="static", h0=5.5, bump=0.5, bump_width=3.0)
+    return eq, state, dict(dt=0.5 * eq.stable_dt(grid)), "x"
+
+
 MODELS = {
+    "free-surface-chute": _free_surface,
     "order-parameter": _op,
     "shallow-chute": _chute,
     "deep-layer": _deep,

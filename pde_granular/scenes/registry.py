@@ -165,17 +165,18 @@ class RunContext:
         path = self.figure_path(name)
         if path is None:
             return None
-        import matplotlib
-
-        matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
+        # a pyplot-free Agg figure: no GUI backend, no global figure registry, and no
+        # import of pyplot (≈1 s) for scenes whose only figure this is
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
 
         from ..plotting import style, tight_layout
 
-        fig = None
         try:
             with style():
-                fig, axes = plt.subplots(nrows, ncols, figsize=figsize, squeeze=False)
+                fig = Figure(figsize=figsize)
+                FigureCanvasAgg(fig)
+                axes = fig.subplots(nrows, ncols, squeeze=False)
                 draw(fig, axes.ravel() if axes.size > 1 else axes[0, 0])
                 tight_layout(fig)
                 fig.savefig(path, dpi=dpi)
@@ -183,9 +184,6 @@ class RunContext:
             self.figure_errors.append(f"{name}: {type(err).__name__}: {err}")
             warnings.warn(f"figure {name} could not be drawn: {err}", RuntimeWarning, stacklevel=2)
             return None
-        finally:
-            if fig is not None:
-                plt.close(fig)
         return path
 
 

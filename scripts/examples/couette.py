@@ -14,6 +14,8 @@
 5. Compare with the exact stationary S(W) and write PNGs.
 """
 
+# %% imports
+
 from __future__ import annotations
 
 import argparse
@@ -35,6 +37,7 @@ from pde_granular.trackers import StickSlipTracker  # noqa: E402
 from pde_granular.trackers.stick_slip import level_crossings  # noqa: E402
 
 
+# %% the example, as one function (run with --tiny for a few seconds)
 def main(argv=None):
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -99,5 +102,6 @@ def main(argv=None):
     return s, abs(S - S_th)
 
 
+# %% run it
 if __name__ == "__main__":
     main()

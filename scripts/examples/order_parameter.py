@@ -13,6 +13,7 @@ grid → model → trackers → run (stored to HDF5) → analysis from the file 
     python scripts/examples/order_parameter.py --tiny     # seconds, for the tests
 """
 
+# %% imports
 import argparse
 import math
 from pathlib import Path
@@ -33,18 +34,18 @@ ap.add_argument("--out", type=Path, default=Path("out/example_order_parameter"))
 args = ap.parse_args()
 args.out.mkdir(parents=True, exist_ok=True)
 
-# --- parameters ------------------------------------------------------------------
+# %% parameters
 delta, h = 1.1, 6.0
 dz, t_end = (0.2, 20.0) if args.tiny else (0.05, 150.0)
 print(f"h = {h}, δ = {delta}: h_c = {math.pi / (2 * math.sqrt(delta - 1)):.3f} (flows if h > h_c)")
 
-# --- grid and model: z ∈ [−h, 0]; ρ = 1 at the bottom, ρ_z = 0 at the surface -------
+# %% grid and model: z ∈ [−h, 0]; ρ = 1 at the bottom, ρ_z = 0 at the surface
 grid = pde.CartesianGrid([[-h, 0.0]], int(round(h / dz)))
 eq = OrderParameterPDE(delta=delta)
 state = eq.initial_state(grid, "mode", amplitude=0.05)
 print("model:", eq.expression)
 
-# --- trackers: the depth of the fluidized zone (last crossing of ρ = ½ from below) ---
+# %% trackers: the depth of the fluidized zone (last crossing of ρ = ½ from below)
 front = FrontTracker(0.5, which="last", interrupts=t_end / 200)
 plot = (
     pde.PlotTracker(interrupts=t_end / 4, output_file=str(args.out / "live.png"), show=False)
@@ -52,7 +53,7 @@ plot = (
     else pde.PlotTracker(interrupts=t_end / 20)
 )
 
-# --- run, storing the trajectory crash-safely ---------------------------------------
+# %% run, storing the trajectory crash-safely
 path = args.out / "trajectory.h5"
 storage = SafeFileStorage(path, info=run_info("example-order-parameter", {"delta": delta, "h": h}))
 final, info = simulate(
@@ -65,7 +66,7 @@ final, info = simulate(
     store_interval=t_end / 100,
 )
 
-# --- analysis, from the stored file alone -------------------------------------------
+# %% analysis, from the stored file alone
 stored = pde.FileStorage(path, write_mode="readonly")
 z = stored.grid.axes_coords[0]
 J = np.array([np.sum(z**2 * (1 - f.data)) * dz for f in stored])

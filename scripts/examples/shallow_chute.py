@@ -12,6 +12,8 @@ with the project's runner and compare the far-field amplitude with Eq. (A_infty)
     python scripts/examples/shallow_chute.py [--tiny] [--outdir DIR]
 """
 
+# %% imports
+
 from __future__ import annotations
 
 import argparse
@@ -29,6 +31,7 @@ from pde_granular.theory import uphill_front_amplitude  # noqa: E402
 from pde_granular.trackers import AvalancheTracker, FrontTracker  # noqa: E402
 
 
+# %% the example, as one function (run with --tiny for a few seconds)
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tiny", action="store_true", help="small and short (seconds)")
@@ -96,5 +99,6 @@ def main(argv=None):
     print("wrote", args.outdir / "example_shallow_chute.png")
 
 
+# %% run it
 if __name__ == "__main__":
     main()

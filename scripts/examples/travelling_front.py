@@ -15,6 +15,8 @@ V0 of the velocity gap). Here, at Fig. 8's α = 0.025, β = 3.15 and δ = 0.8, w
     python scripts/examples/travelling_front.py [--tiny] [--outdir DIR]
 """
 
+# %% imports
+
 from __future__ import annotations
 
 import argparse
@@ -38,6 +40,7 @@ from pde_granular.theory import (  # noqa: E402
 from pde_granular.trackers import FrontTracker  # noqa: E402
 
 
+# %% the example, as one function (run with --tiny for a few seconds)
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tiny", action="store_true", help="coarse and short (seconds)")
@@ -107,5 +110,6 @@ def main(argv=None):
     plt.close(fig)
 
 
+# %% run it
 if __name__ == "__main__":
     main()
