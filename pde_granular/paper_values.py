@@ -183,6 +183,14 @@ _COUETTE_EDGE = (
     "is not a property of the equations as written (notes/bifurcation.md, "
     "notes/shear-flows.md)"
 )
+_COUETTE_UPPER_EDGE = (
+    "the upper edge of this model's bistable window is the fold of the stick-slip orbits, "
+    "W_fold = 3.6719 ± 0.0004 (continued from W_H on dz = 1 … 0.125, order 2.0), 2 % above "
+    "the paper's 3.6; the paper's value is the last stick-slip point of a time-stepped sweep "
+    "written to one decimal, and this package's own sweep (couette-bifurcation, W steps "
+    "0.125–0.25) also ends its stick-slip at 3.5–3.6, below the fold by about one W step "
+    "(notes/bifurcation.md)"
+)
 _DRUM_OMEGA = (
     "the steady drum flow of Eqs. (z00), (delta0) is linearly unstable below the Hopf "
     "point Ω_c (0.0295 at s0 = 100, 0.062 at s0 = 50), so the paper's steady profiles at "
@@ -257,7 +265,7 @@ def _window_edge(scene, key, edge, paper, error_key, what="") -> PaperValue:
         tolerance=0.05,
         where=_WINDOW,
         error_key=error_key,
-        explanation=_COUETTE_EDGE if edge == "lower" else "",
+        explanation=_COUETTE_EDGE if edge == "lower" else _COUETTE_UPPER_EDGE,
     )
 
 
