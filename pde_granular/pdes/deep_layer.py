@@ -14,7 +14,13 @@ import math
 import numpy as np
 from pde import CartesianGrid, FieldCollection, ScalarField
 
-from ..closures import convection_G_definition, convection_G_tanh, flux_f, source_F
+from ..closures import (
+    convection_G_definition,
+    convection_G_tanh,
+    flux_coefficient,
+    flux_f,
+    source_F,
+)
 from ..errors import ParameterError, check_finite, check_positive
 from ..numerics import deep_layer_kernels as _k
 from ..numerics.solvers import subcycled_euler as _subcycled_euler  # noqa: F401 - registers
@@ -64,7 +70,7 @@ def positivity_dt(
     k_diff = 3.0 if dirichlet else 2.0
     k_adv = 2.0 if dirichlet else 1.0
     dt_pos = 1.0 / (k_diff / dx**2 + k_adv * vmax / dx + max(0.0, 1.0 - delta_min))
-    c = mu * beta / 3.0
+    c = float(flux_coefficient(mu, beta))
     dt_delta = dx**2 / (2.0 * c * (3.0 * z0_max**2 + 2.0 * _PI2))
     return min(dt_pos, dt_delta)
 
@@ -372,7 +378,9 @@ class DeepLayerPDE(GranularPDE):
         adv = np.where(v >= 0, v * back, v * fwd)
         rz = (zz[2:] - 2 * zz[1:-1] + zz[:-2]) * inv_dx**2 + source_F(z0, delta) - adv
         ff = flux_f(zz)
-        q = -(self.mu * self.beta / 3.0) * (ff[1:] - ff[:-1]) * inv_dx  # face fluxes
+        q = (
+            -float(flux_coefficient(self.mu, self.beta)) * (ff[1:] - ff[:-1]) * inv_dx
+        )  # face fluxes
         rd = -(q[1:] - q[:-1]) * inv_dx + extra_delta_rate
         return rz, rd
 
@@ -391,7 +399,7 @@ class DeepLayerPDE(GranularPDE):
     def make_evolution_rate(self, state, backend="numba"):
         dx = float(state.grid.discretization[0])
         mu = self.mu
-        c = self.mu * self.beta / 3.0
+        c = float(flux_coefficient(self.mu, self.beta))
         conv = CONVECTION_FORMS[self.convection]
         lo, lo_val, hi, hi_val = self.bc_codes(state.grid)
         omega, reg = self._outer_args(state)

@@ -10,7 +10,7 @@ import math
 import numpy as np
 from pde import CartesianGrid, FieldCollection, ScalarField
 
-from ..closures import flux_f
+from ..closures import flux_coefficient, flux_f
 from ..errors import ParameterError, check_positive, check_range
 from ..numerics import deep_layer_kernels as _k
 from ..numerics.noise import add_reflected_noise
@@ -214,7 +214,7 @@ class RotatingDrumPDE(DeepLayerPDE):
         """Mass flux J on the two wall faces (0 by construction: f is odd and the
         ghost value is −z0)."""
         z0 = np.asarray(state[0].data)
-        c = self.mu * self.beta / 3.0
+        c = float(flux_coefficient(self.mu, self.beta))
         return (
             0.5 * c * (flux_f(z0[0]) + flux_f(-z0[0])),
             0.5 * c * (flux_f(z0[-1]) + flux_f(-z0[-1])),
@@ -231,7 +231,7 @@ class RotatingDrumPDE(DeepLayerPDE):
         :meth:`make_evolution_rate`) for a flat vector y = (z0, δ)."""
         n = grid.shape[0]
         dx = float(grid.discretization[0])
-        c = self.mu * self.beta / 3.0
+        c = float(flux_coefficient(self.mu, self.beta))
         conv = CONVECTION_FORMS[self.convection]
         lo, lo_val, hi, hi_val = self.bc_codes(grid)
         reg = np.ascontiguousarray(self.regularization_rate(grid.axes_coords[0]), dtype=float)
@@ -397,7 +397,7 @@ def steady_from_theory(eq: RotatingDrumPDE, dx: float, *, tol: float = 1e-11, bv
     if bvp is None:
         # candidates: Ω itself, then the Ω at which Eq. (jj) gives z0(0) = 6 (the BVP
         # converges from its Eq. (jj) guess for deep enough layers), then doublings
-        c = eq.mu * eq.beta / 3.0
+        c = float(flux_coefficient(eq.mu, eq.beta))
         om_deep = 2.0 * c * 6.0 * (36.0 + 2.0 * math.pi**2) / eq.s0**2
         candidates = ([eq.omega] if eq.omega >= om_deep else []) + [
             om_deep * 2.0**k for k in range(6) if om_deep * 2.0**k > eq.omega

@@ -24,7 +24,12 @@ import math
 
 import numpy as np
 
-from ..closures import convection_G_definition, convection_G_tanh, source_F
+from ..closures import (
+    convection_G_definition,
+    convection_G_tanh,
+    flux_coefficient,
+    source_F,
+)
 from ..errors import ParameterError, check_positive, check_range
 
 __all__ = [
@@ -151,7 +156,7 @@ def _drum_steady_delta(s, z, zp, *, omega, s0, mu, beta, zeta0, regularization, 
     """δ from the steady δ equation 0 = Ω + J'' − r δ with J'' = c (f'' z0'² + f' z0''),
     z0'' eliminated with the z0 equation: δ (c f' b + r) = Ω + c f'' z0'² + c f' (μ G z0' − a),
     where F = a(z0) + δ b(z0) (F is linear in δ)."""
-    c = mu * beta / 3.0
+    c = float(flux_coefficient(mu, beta))
     a = source_F(z, 0.0)
     b = source_F(z, 1.0) - a
     fp = 3.0 * z * z + 2.0 * _PI2
@@ -233,14 +238,14 @@ def steady_drum_bvp(
         s = np.linspace(-s0, s0, int(n))
         z = steady_drum_profile(s, om, s0, mu, beta)
         # z0' of the Eq. (jj) profile: J' = −Ω s = c f'(z0) z0'
-        zp = -om * s / (mu * beta / 3.0 * (3.0 * z * z + 2.0 * _PI2))
+        zp = -om * s / (float(flux_coefficient(mu, beta)) * (3.0 * z * z + 2.0 * _PI2))
         return s, np.vstack([z, zp])
 
     s, y = jj_guess(omega)
     sol = solve_bvp(rhs, bc, s, y, tol=tol, max_nodes=40000)
     if sol.status != 0:
         # continuation in Ω (steps ≤ 10 %) from the Ω at which Eq. (jj) gives z0(0) = 6
-        c = mu * beta / 3.0
+        c = float(flux_coefficient(mu, beta))
         om_deep = 2.0 * c * 6.0 * (36.0 + 2.0 * _PI2) / s0**2
         if om_deep > omega:
             s, y = jj_guess(om_deep)
