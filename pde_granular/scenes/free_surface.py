@@ -675,11 +675,12 @@ def free_surface_avalanche_3d(p, ctx):
     else:
         out["error_estimate"] = math.nan
         out["error_status"] = "undetermined"
-        out["error_reason"] = "; ".join(
+        reasons = (
             r[k + "_error_reason"]
             for r, k in ((tri, "opening_angle_deg"), (up, "uphill_front_speed"))
             if isinstance(r[k + "_error"], str)
         )
+        out["error_reason"] = "; ".join(dict.fromkeys(reasons))  # each reason once
     out["error_estimate_of"] = (
         "triangular.opening_angle_deg (degrees): 2·|change at (dx/2, 2nz)| + both fit "
         "errors; per quantity in <kind>.<quantity>_error (uphill.uphill_front_speed_error)"
