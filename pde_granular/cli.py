@@ -116,6 +116,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="store each scene's trajectory (default: only with --quick)",
     )
     rep.add_argument(
+        "--jobs",
+        default="1",
+        help="run the scenes (and coverage points) in this many worker processes, or "
+        "'auto' (the machine's cores, at most 4); numbers do not depend on it (default: 1)",
+    )
+    rep.add_argument(
         "--coverage",
         action=argparse.BooleanOptionalAction,
         default=True,
@@ -127,50 +133,12 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-#: meanings of the numerical and run parameters that many scenes share (see
-#: :func:`parameter_meanings`)
-_RUN_PARAMETERS = {
-    "t_end": "end time of the run (the paper's time units)",
-    "dt": "fixed time step (explicit solvers: checked against the model's stability limit)",
-    "dx": "grid spacing along x",
-    "dz": "grid spacing along z",
-    "L": "length (or depth) of the domain",
-    "solver": "time stepper (pde_granular.numerics.solvers.SOLVERS)",
-    "scheme": "spatial scheme of the model (first-order / second-order)",
-    "splitting": "operator splitting of the deep-layer / drum solver (lie / strang)",
-    "tol": "tolerance of the adaptive solver or of the measurement",
-    "rtol": "relative tolerance of the adaptive solver",
-    "seed": "seed of the random numbers (a run is a function of it)",
-    "workers": "parallel worker processes (1: in this process)",
-    "scheduler": "address of a dask-distributed scheduler (empty: local)",
-    "refine": "also run at half the resolution to estimate the error",
-    "sample_interval": "time between samples of the trackers",
-}
-
-
-def _docstring_arguments(obj) -> dict:
-    """``name: meaning`` lines of the Parameters/Args sections of `obj`'s docstrings."""
-    import inspect
-    import re
-
-    out: dict = {}
-    for doc in (inspect.getdoc(obj), inspect.getdoc(getattr(obj, "__init__", None))):
-        for line in (doc or "").splitlines():
-            m = re.match(r"^\s{2,8}(\w+)(?: \([^)]*\))?: (\S.*)$", line)
-            if m:
-                out.setdefault(m.group(1), m.group(2).strip())
-    return out
-
-
 def parameter_meanings(sc) -> dict:
-    """One line of meaning for each parameter of scene `sc` (None where none is written):
-    the scene's own ``parameter_help`` (if the registry gives one), else a ``name:
-    meaning`` line of the scene function's docstring, else the shared run parameters
-    above. (The models' docstrings are not used: a scene's ``L`` or ``h`` need not be
-    the model's.)"""
-    sources = [dict(getattr(sc, "parameter_help", None) or {}), _docstring_arguments(sc.func)]
-    sources.append(_RUN_PARAMETERS)
-    return {key: next((src[key] for src in sources if src.get(key)), None) for key in sc.defaults}
+    """One line of meaning per parameter of scene `sc`
+    (:func:`pde_granular.scenes.registry.parameter_meanings`)."""
+    from .scenes.registry import parameter_meanings as meanings
+
+    return meanings(sc)
 
 
 def cmd_list(args) -> int:
@@ -268,6 +236,7 @@ def cmd_reproduce(args) -> int:
         quiet=args.quiet,
         store=args.store,
         coverage=args.coverage,
+        jobs=args.jobs,
     )
 
 

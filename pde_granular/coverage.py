@@ -131,25 +131,44 @@ def run_point(name: str, point: CoveragePoint) -> list[dict]:
     return rows
 
 
-def coverage_table(*, slow: bool | None = False, only=None, progress=None) -> list[dict]:
-    """Run every coverage point (a failing run is a failed row, not an exception)."""
-    rows = []
-    for name, point in coverage_points(slow=slow, only=only):
-        if progress:
-            progress(point_id(name, point))
-        try:
-            rows += run_point(name, point)
-        except Exception as err:  # noqa: BLE001 - one failing point must not hide the others
-            rows.append(
-                {
-                    "scene": name,
-                    "point": point_id(name, point),
-                    "quantity": "—",
-                    "passed": False,
-                    "reason": f"{type(err).__name__}: {err}",
-                }
-            )
-    return rows
+def _run_point_safe(name, point) -> list[dict]:
+    try:
+        return run_point(name, point)
+    except Exception as err:  # noqa: BLE001 - one failing point must not hide the others
+        return [
+            {
+                "scene": name,
+                "point": point_id(name, point),
+                "quantity": "—",
+                "passed": False,
+                "reason": f"{type(err).__name__}: {err}",
+            }
+        ]
+
+
+def coverage_table(
+    *, slow: bool | None = False, only=None, progress=None, jobs: int = 1
+) -> list[dict]:
+    """Run every coverage point (a failing run is a failed row, not an exception); with
+    `jobs` > 1 in that many spawned worker processes (rows in the same order)."""
+    points = list(coverage_points(slow=slow, only=only))
+    if jobs <= 1 or len(points) <= 1:
+        rows = []
+        for name, point in points:
+            if progress:
+                progress(point_id(name, point))
+            rows += _run_point_safe(name, point)
+        return rows
+    from .parallel import process_pool
+
+    with process_pool(jobs) as pool:
+        futures = [pool.submit(_run_point_safe, name, point) for name, point in points]
+        rows = []
+        for (name, point), fut in zip(points, futures):
+            if progress:
+                progress(point_id(name, point))
+            rows += fut.result()
+        return rows
 
 
 def _g(x, fmt=".3g"):

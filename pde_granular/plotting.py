@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import sys
+import textwrap
 import warnings
 from pathlib import Path
 
@@ -324,9 +325,9 @@ def plot_work_precision(rows: list[dict], path, *, title: str = "") -> Path | No
             + (" (see table)" if len(refs) > 1 else "")
         )
         if len(refs) == 1:
-            ax.set_title(
-                f"{title}: error vs {refs[0]}" if title else f"error vs {refs[0]}", fontsize=8.5
-            )
+            text = f"{title}: error vs {refs[0]}" if title else f"error vs {refs[0]}"
+            # long references wrap instead of running off both sides of the axes
+            ax.set_title(textwrap.fill(text, 72), fontsize=8.5)
         elif title:
             ax.set_title(title)
         ax.legend()

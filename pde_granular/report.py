@@ -176,36 +176,42 @@ def _rows(res: dict):
     return rows
 
 
-def reproduce(
-    outdir: Path,
-    quick: bool = False,
-    only=None,
-    quiet: bool = False,
-    store: bool | None = None,
-    coverage: bool = True,
-) -> int:
-    """Run the scenes (all, or `only`) and write the report; 1 if any scene failed.
+#: scenes that reuse work another scene did earlier in the same process (a process-level
+#: cache, e.g. the Couette W sweep of couette-bifurcation that couette-stress reads): with
+#: ``jobs > 1`` each group runs in one worker, in this order, so the work is done once.
+RUN_TOGETHER: tuple[tuple[str, ...], ...] = (("couette-bifurcation", "couette-stress"),)
 
-    With `coverage`, the fast coverage points of the reproduced scenes run too and their
-    table (estimate against true error) goes into the report.
-    """
-    outdir = Path(outdir)
+
+def _scene_groups(names: list[str], previous: dict) -> list[list[str]]:
+    """`names` as run groups (:data:`RUN_TOGETHER` kept together, in report order), the
+    groups that took longest in `previous` (scene -> wall time of an earlier report in
+    the same folder) first so that two workers finish close together."""
+    groups, seen = [], set()
+    for name in names:
+        if name in seen:
+            continue
+        group = next((g for g in RUN_TOGETHER if name in g), (name,))
+        members = [n for n in group if n in names and n not in seen]
+        seen.update(members)
+        groups.append(members)
+    return sorted(groups, key=lambda g: -sum(previous.get(n, 0.0) for n in g))
+
+
+def _previous_wall_times(outdir: Path) -> dict:
+    try:
+        walls = json.loads((outdir / "summary.json").read_text())["wall_times"]
+        return {n: float(w.get("wall_time_s") or 0.0) for n, w in walls.items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}
+
+
+def _run_group(names, outdir, quick, store) -> list[tuple]:
+    """Run the scenes `names` one after the other in this process; for each
+    ``(name, result or None, error text or None, traceback text or None, seconds)``."""
+    out = []
     scenes = load_all()
-    names = sorted(scenes) if not only else list(only)
-    unknown = [n for n in names if n not in scenes]
-    if unknown:
-        raise ParameterError(
-            f"unknown scene(s) {', '.join(map(repr, unknown))}; available: "
-            f"{', '.join(sorted(scenes))}"
-        )
-    outdir.mkdir(parents=True, exist_ok=True)
-    store = quick if store is None else store
-    results, failures = {}, {}
-    t_all = time.perf_counter()
     for name in names:
         sc = scenes[name]
-        if not quiet:
-            print(f"[reproduce] {name} …", flush=True)
         figdir = outdir / name
         figdir.mkdir(parents=True, exist_ok=True)
         for old in figdir.glob("*.png"):
@@ -220,10 +226,7 @@ def reproduce(
         try:
             res = run_scene_recorded(name, {}, ctx, quick=quick)
         except Exception as err:  # a failing scene must not lose the others
-            failures[name] = f"{type(err).__name__}: {err}"
-            (outdir / f"{name}.error.txt").write_text(traceback.format_exc())
-            if not quiet:
-                print(f"[reproduce] {name} FAILED: {err}", flush=True)
+            out.append((name, None, f"{type(err).__name__}: {err}", traceback.format_exc(), 0.0))
             continue
         figs = sorted(figdir.glob("*.png"))
         if traj.is_file():
@@ -236,10 +239,104 @@ def reproduce(
                 except Exception as err:  # noqa: BLE001 - a figure must not fail the report
                     res["plot_error"] = str(err)
         res["figures"] = [str(Path(p).relative_to(outdir)) for p in figs]
+        out.append((name, res, None, None, time.perf_counter() - t0))
+    return out
+
+
+def resolve_jobs(jobs) -> int:
+    """``jobs`` as a worker count: an int ≥ 1, or ``"auto"`` (the cores of this machine,
+    at most 4); a clear error otherwise."""
+    import os
+
+    if jobs in (None, "auto"):
+        return max(1, min(4, os.cpu_count() or 1))
+    try:
+        n = int(jobs)
+    except (TypeError, ValueError):
+        n = 0
+    if n < 1 or str(jobs).strip() != str(n):
+        raise ParameterError(f"jobs must be an integer ≥ 1 or 'auto', got {jobs!r}")
+    return n
+
+
+def _run_groups(groups, outdir, quick, store, jobs, report):
+    """Yield the entries of :func:`_run_group` for every group, in `jobs` worker
+    processes (:func:`pde_granular.parallel.process_pool`: each with cores // jobs
+    threads, so that the workers together use the machine's cores once) or in this
+    process for ``jobs == 1``."""
+    if jobs <= 1 or len(groups) <= 1:
+        for g in groups:
+            for name in g:
+                report(name)
+            yield from _run_group(g, outdir, quick, store)
+        return
+    from concurrent.futures import as_completed
+
+    from .parallel import process_pool
+
+    with process_pool(jobs) as pool:
+        futures = {}
+        for g in groups:
+            futures[pool.submit(_run_group, g, outdir, quick, store)] = g
+            for name in g:
+                report(name)
+        for fut in as_completed(futures):
+            try:
+                yield from fut.result()
+            except Exception as err:  # noqa: BLE001 - a lost worker loses only its group
+                for name in futures[fut]:
+                    yield (name, None, f"{type(err).__name__}: {err}", "", 0.0)
+
+
+def reproduce(
+    outdir: Path,
+    quick: bool = False,
+    only=None,
+    quiet: bool = False,
+    store: bool | None = None,
+    coverage: bool = True,
+    jobs=1,
+) -> int:
+    """Run the scenes (all, or `only`) and write the report; 1 if any scene failed.
+
+    With `coverage`, the fast coverage points of the reproduced scenes run too and their
+    table (estimate against true error) goes into the report. `jobs` > 1 (or ``"auto"``)
+    runs the scenes in that many worker processes (:func:`_run_groups`); each scene's
+    numbers do not depend on it, only the wall times do.
+    """
+    outdir = Path(outdir)
+    jobs = resolve_jobs(jobs)
+    scenes = load_all()
+    names = sorted(scenes) if not only else list(only)
+    unknown = [n for n in names if n not in scenes]
+    if unknown:
+        raise ParameterError(
+            f"unknown scene(s) {', '.join(map(repr, unknown))}; available: "
+            f"{', '.join(sorted(scenes))}"
+        )
+    outdir.mkdir(parents=True, exist_ok=True)
+    store = quick if store is None else store
+    results, failures = {}, {}
+    t_all = time.perf_counter()
+    groups = _scene_groups(names, _previous_wall_times(outdir))
+
+    def started(name):
+        if not quiet and jobs == 1:
+            print(f"[reproduce] {name} …", flush=True)
+
+    if not quiet and jobs > 1:
+        print(f"[reproduce] {len(names)} scenes in {jobs} worker processes …", flush=True)
+    for name, res, err, tb, wall in _run_groups(groups, outdir, quick, store, jobs, started):
+        if res is None:
+            failures[name] = err
+            (outdir / f"{name}.error.txt").write_text(tb or err)
+            if not quiet:
+                print(f"[reproduce] {name} FAILED: {err}", flush=True)
+            continue
         results[name] = res
         if not quiet:
             print(
-                f"[reproduce] {name} done in {time.perf_counter() - t0:.1f} s "
+                f"[reproduce] {name} done in {wall:.1f} s "
                 f"(error estimate {_short(res.get('error_estimate'))})",
                 flush=True,
             )
@@ -250,7 +347,7 @@ def reproduce(
         if not quiet:
             print("[reproduce] coverage of the error estimates …", flush=True)
         t_cov = time.perf_counter()
-        cov_rows = coverage_table(slow=False, only=set(names))
+        cov_rows = coverage_table(slow=False, only=set(names), jobs=jobs)
         write_table(cov_rows, outdir)
         cov_wall = time.perf_counter() - t_cov
         if not quiet:
@@ -664,7 +761,6 @@ def work_precision_section(name: str, res: dict, outdir) -> list[str]:
     """Markdown of a scene's work–precision data (``res["work_precision"]``): the plot of
     error against wall time per (scheme, solver), the Pareto-best setting per target
     error, and the CSV ``OUTDIR/<scene>/work_precision.csv`` beside it."""
-    from .plotting import best_per_target, pareto_front, plot_work_precision
 
     outdir = Path(outdir)
     rows = [r for r in res.get("work_precision") or [] if isinstance(r, dict)]
@@ -688,9 +784,28 @@ def work_precision_section(name: str, res: dict, outdir) -> list[str]:
         + f". Data: [{name}/work_precision.csv]({name}/work_precision.csv).",
         "",
     ]
+    # runs measured against different references measure different quantities: each
+    # gets its own plot and Pareto table (ranking them together would compare errors of
+    # different things)
+    refs = list(dict.fromkeys(str(r.get("reference", "")) for r in rows)) or [""]
+    for k, ref in enumerate(refs):
+        group = [r for r in rows if str(r.get("reference", "")) == ref]
+        if len(refs) > 1:
+            lines += [f"#### Against {ref or '(no reference stated)'}", ""]
+        lines += _work_precision_group(name, group, figdir, outdir, k)
+    return lines
+
+
+def _work_precision_group(name, rows, figdir, outdir, k) -> list[str]:
+    """Plot, Pareto table and count of one group of work–precision runs (one reference);
+    the k-th group's plot is ``work_precision.png`` (k = 0) or ``work_precision-<k+1>.png``."""
+    from .plotting import best_per_target, pareto_front, plot_work_precision
+
+    lines: list[str] = []
     png = None
+    fname = "work_precision.png" if k == 0 else f"work_precision-{k + 1}.png"
     try:
-        png = plot_work_precision(rows, figdir / "work_precision.png", title=name)
+        png = plot_work_precision(rows, figdir / fname, title=name)
     except Exception as err:  # noqa: BLE001 - a figure must not fail the report
         lines += [f"(work–precision plot failed: {err})", ""]
     if png is not None:

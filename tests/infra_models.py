@@ -130,6 +130,12 @@ if "infra_toy" not in SCENES:
         figure="(test)",
         caption="no caption",
         paper="nothing (test)",
+        parameter_help=dict(
+            D="diffusion coefficient D of u",
+            k="relaxation rate k of s toward the mean of u",
+            n="grid cells",
+            fail="raise a ParameterError on purpose (tests of failing points)",
+        ),
     )
     def infra_toy(p, ctx):
         if p["fail"]:

@@ -351,3 +351,19 @@ def test_work_precision_second_order_beats_first_order(tmp_path):
         assert by[("second-order", dx)] < 0.5 * by[("first-order", dx)]
     assert by[("first-order", 1.0)] < by[("first-order", 2.0)]
     assert (tmp_path / "work_precision_chute.png").exists()
+
+
+def test_fold_speed_converges_no_faster_than_its_threshold():
+    """V0 is read at the threshold the bisections found: speeds that look second order at
+    a first-order threshold get the threshold's order (the second-order chute's
+    velocity-gap runs: V0 orders 2.3, δ_thr 0.93, true V0 error 2.4× the order-2
+    estimate)."""
+    lv = dict(half_width=1e-7, V0_spread=1e-7, note="")
+    levels = [
+        dict(lv, delta_threshold=1.05 - 0.004 * h, V0=0.36 - 0.002 * h * h) for h in (4.0, 2.0, 1.0)
+    ]
+    r2 = fold_richardson(levels, 1e-9, order=2.0)
+    assert r2["order_used"] == pytest.approx(1.0, rel=1e-3)  # the threshold: first order
+    # the order-1 Richardson estimate of the finest V0, not the order-2 one (3× smaller)
+    d2 = abs(levels[2]["V0"] - levels[1]["V0"])
+    assert r2["V0_error"] >= d2 / (2.0**1 - 1)

@@ -166,9 +166,9 @@ def _first_order_rate(eq, A, h, dx):
 
 
 def test_first_order_path_is_the_donor_cell_euler_scheme():
-    assert sc.DEFAULT_SCHEME == "first-order"
-    eq = ShallowChutePDE(alpha=0.05, alpha_bar=0.3, influx=0.2, source=1e-6)
-    assert eq.scheme == sc.DEFAULT_SCHEME
+    assert sc.DEFAULT_SCHEME == "second-order"
+    assert ShallowChutePDE(alpha=0.05).scheme == sc.DEFAULT_SCHEME
+    eq = ShallowChutePDE(alpha=0.05, alpha_bar=0.3, influx=0.2, source=1e-6, scheme="first-order")
     grid = _grid(1)
     s = _random_state(eq, grid, seed=5)
     A, h = s.data[0].copy(), s.data[1].copy()

@@ -560,3 +560,71 @@ def test_parameter_meanings_come_from_the_scene_first():
     assert m["odd"] is None  # nothing written: nothing invented
     sc.parameter_help = {"odd": "an odd one"}
     assert parameter_meanings(sc)["odd"] == "an odd one"
+
+
+def test_every_parameter_of_every_scene_has_a_meaning():
+    """`pde-granular list SCENE` prints one line of meaning under every parameter of every
+    registered scene (decorator help, the per-scene table, the docstring or the shared
+    glossary); the per-scene table names only registered scenes."""
+    from pde_granular.scenes import load_all
+    from pde_granular.scenes.parameter_help import SCENE_PARAMETER_HELP
+    from pde_granular.scenes.registry import parameter_meanings
+
+    scenes = load_all()
+    missing = [
+        f"{name}.{key}"
+        for name, sc in sorted(scenes.items())
+        for key, meaning in parameter_meanings(sc).items()
+        if not (meaning and meaning.strip())
+    ]
+    assert not missing, f"parameters without a meaning: {missing}"
+    assert set(SCENE_PARAMETER_HELP) <= set(scenes), set(SCENE_PARAMETER_HELP) - set(scenes)
+
+
+def test_list_prints_a_meaning_under_every_parameter(capsys):
+    from pde_granular.scenes import load_all
+
+    sc = load_all()["couette"]
+    assert main(["list", "couette"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    for key in sc.defaults:
+        i = next(i for i, line in enumerate(lines) if line.startswith(f"  {key} "))
+        below = lines[i + 1]
+        assert below.startswith("  " + " " * len(key)) and below.strip(), (key, below)
+
+
+def test_decorator_parameter_help_comes_first():
+    from pde_granular.scenes.registry import SCENES, parameter_meanings, scene
+
+    @scene(
+        "parameter-help-probe",
+        "probe",
+        defaults=dict(dt=0.1, t_end=1.0),
+        parameter_help={"dt": "the probe's own step"},
+    )
+    def probe(p, ctx):
+        return {"error_estimate": 0.0}
+
+    try:
+        m = parameter_meanings(SCENES["parameter-help-probe"])
+        assert m["dt"] == "the probe's own step" and m["t_end"].startswith("end time")
+        with pytest.raises(RuntimeError, match="unknown parameter 'nope'"):
+            scene(
+                "parameter-help-bad", "x", defaults=dict(t_end=1.0), parameter_help={"nope": "?"}
+            )(probe)
+    finally:
+        SCENES.pop("parameter-help-probe", None)
+
+
+def test_scene_index_names_the_module_that_registers_each_scene():
+    """``get_scene`` imports only the module of SCENE_INDEX; every registered scene is
+    listed there with the module whose function it runs."""
+    from pde_granular.scenes import SCENE_INDEX, load_all
+
+    registered = {
+        name: sc.func.__module__.rsplit(".", 1)[-1]
+        for name, sc in load_all().items()
+        if sc.func.__module__.startswith("pde_granular.scenes.")  # not the tests' own scenes
+    }
+    assert SCENE_INDEX == {n: m for n, m in registered.items() if n in SCENE_INDEX}
+    assert set(registered) <= set(SCENE_INDEX), set(registered) - set(SCENE_INDEX)

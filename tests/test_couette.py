@@ -284,6 +284,16 @@ def test_local_extrema_and_tracker_on_synthetic_sawtooth():
     assert steady.summary()["regime"] == "steady"
 
 
+def test_local_extrema_uses_the_parabola_vertex_on_uneven_samples():
+    """Each extremum is the vertex of the parabola through the sample and its neighbours
+    (analysis.extrema.parabola_vertex), also for unequal spacing: exact for a parabola."""
+    t = np.array([0.0, 0.7, 1.9, 2.6, 4.0])
+    x = -((t - 1.55) ** 2) + 3.0
+    tM, xM, tm, xm = local_extrema(t, x)
+    assert tm.size == 0 and tM.size == 1
+    assert tM[0] == pytest.approx(1.55, abs=1e-12) and xM[0] == pytest.approx(3.0, abs=1e-12)
+
+
 # ---------------------------------------------------------------------- regime, errors
 def test_regime_classifier_on_synthetic_signals():
     """The Couette regime: shared classifier plus the amplitude of a regular oscillation.
@@ -784,18 +794,21 @@ def test_log_form_is_the_same_discrete_model():
     "bc",
     [
         None,
-        {"x-": {"value": 0.05}, "x+": {"derivative": 0.0}},
-        {"x-": {"derivative": 0.0}, "x+": {"value": 0.0}},
+        {"x-": {"value": 0.05}, "x+": {"type": "moving_plate"}},
+        {"x-": {"derivative": 0.0}, "x+": {"type": "moving_plate", "value": 0.02}},
     ],
 )
 def test_bc_is_what_both_right_hand_sides_apply(bc):
-    """eq.bc (py-pde vocabulary, default ρ = 1 at the bottom, ρ_z = 0 at the plate) is used
-    by the NumPy rate (py-pde laplace) and the cached kernels alike; the exact sparse
-    Jacobian follows it (against central differences)."""
-    from pde_granular.pdes.couette import DEFAULT_BC
+    """eq.bc (py-pde vocabulary, default ρ = 1 at the bottom, the moving plate ρ_z = 0 at
+    z = 0) is used by the NumPy rate (py-pde laplace) and the cached kernels alike; the
+    exact sparse Jacobian follows it (against central differences)."""
+    from pde_granular.pdes.couette import default_bc
 
     eq = CouettePDE(W=5.0, bc=bc)
-    assert eq.bc == (DEFAULT_BC if bc is None else bc)
+    if bc is None:
+        assert eq.bc == default_bc(5.0, 0.01)
+    else:
+        assert eq.bc["x-"] == bc["x-"] and eq.bc["x+"]["type"] == "moving_plate"
     g = eq.make_grid(L=20.0, dz=0.5)
     st = eq.initial_state(g, kind="stationary")
     ref = eq.evolution_rate(st).data
@@ -813,11 +826,69 @@ def test_bc_is_what_both_right_hand_sides_apply(bc):
         np.testing.assert_allclose(J[:, k], fd, rtol=1e-6, atol=1e-7)
 
 
+def test_moving_plate_is_a_neumann_condition_for_py_pde():
+    """py-pde applies the moving plate as its Neumann condition: the same ghost cell and
+    the same Laplacian as {"derivative": v}, for NumPy and compiled operators."""
+    from pde import ScalarField
+    from pde.grids.boundaries.local import NeumannBC
+
+    from pde_granular.pdes.couette import MovingPlateBC
+
+    bc = {"x-": {"value": 0.0}, "x+": {"type": "moving_plate", "value": 0.3}}
+    eq = CouettePDE(W=4.0, Gamma=0.02, bc=bc)
+    g = eq.make_grid(L=12.0, dz=0.5)
+    plate = eq.plate(g)
+    assert isinstance(plate, MovingPlateBC) and isinstance(plate, NeumannBC)
+    assert plate.law == (4.0, 0.02)
+    u = ScalarField.from_expression(g, "exp(x/3) * (1 + 0.2*sin(2*x))")
+    plain = {"x-": {"value": 0.0}, "x+": {"derivative": 0.3}}
+    np.testing.assert_allclose(
+        u.laplace(bc=eq.bc).data, u.laplace(bc=plain).data, rtol=0, atol=1e-13
+    )
+    ghosts = []
+    for b in (eq.bc, plain):
+        u.set_ghost_cells(bc=b)
+        ghosts.append(u._data_full[[0, -1]].copy())
+    np.testing.assert_array_equal(*ghosts)
+    assert plate.copy() == plate and str(plate).startswith('{"type": "moving_plate"')
+    assert "d_t S" in plate.get_mathematical_representation("u")
+
+
+def test_every_right_hand_side_takes_the_stress_rate_from_the_plate():
+    """The NumPy rate, the compiled rate, the reduced right-hand side and its Jacobian all
+    evaluate Ṡ by the plate object of eq.bc: give the plate another law (bypassing the
+    constructor's consistency check) and each of them follows it, Ṡ = Γ'(W' − S∫u)."""
+    eq = CouettePDE(W=5.0, Gamma=0.01)
+    g = eq.make_grid(L=20.0, dz=0.5)
+    st = eq.initial_state(g, kind="stationary")
+    S = eq.get_scalars(st)["S"]
+    deficit = eq.deficit(st)
+    eq.bc = {**eq.bc, "x+": {**eq.bc["x+"], "W": 3.0, "Gamma": 0.05}}
+    expect = 0.05 * (3.0 - S * deficit)
+    assert eq.evolution_rate(st).data[1, 0] == pytest.approx(expect, rel=1e-12)
+    rhs = eq.make_pde_rhs(st, backend="numba")
+    assert rhs(st.data, 0.0)[1, 0] == pytest.approx(expect, rel=1e-12)
+    y = eq.compress(st.data)
+    assert eq.make_reduced_rhs(st)(0.0, y)[-1] == pytest.approx(expect, rel=1e-12)
+    J = eq.make_reduced_jacobian(st)(0.0, y).toarray()
+    assert J[-1, -1] == pytest.approx(-0.05 * deficit, rel=1e-12)
+
+
+def test_the_plate_must_be_the_moving_plate_of_the_model():
+    with pytest.raises(ParameterError, match="moving plate"):
+        CouettePDE(bc={"x-": {"value": 0.0}, "x+": {"derivative": 0.0}})
+    with pytest.raises(ParameterError, match="differs from the model"):
+        CouettePDE(W=5.0, bc={"x-": {"value": 0.0}, "x+": {"type": "moving_plate", "W": 4.0}})
+    eq = CouettePDE(W=2.5, Gamma=0.02, bc={"x-": {"derivative": 0.0}, "x+": "moving_plate"})
+    back = CouettePDE.from_spec(eq.spec())
+    assert back.bc == eq.bc and back.bc["x+"]["W"] == 2.5
+
+
 def test_log_form_refuses_other_bcs_and_periodic():
     from pde_granular.pdes.couette import CouetteLogPDE
 
     g = CouettePDE().make_grid(L=20.0, dz=0.5)
-    eq = CouetteLogPDE(W=5.0, bc={"x-": {"value": 0.1}, "x+": {"derivative": 0.0}})
+    eq = CouetteLogPDE(W=5.0, bc={"x-": {"value": 0.1}, "x+": {"type": "moving_plate"}})
     with pytest.raises(ParameterError, match="log form"):
         eq.make_reduced_rhs(eq.initial_state(g, kind="stationary"))
 

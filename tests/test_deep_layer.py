@@ -229,3 +229,52 @@ def test_example_script_tiny(tmp_path):
     v_up, v_down = mod["main"](["--tiny", "--out", str(tmp_path)])
     assert v_up > 0 and v_down > 0
     assert (tmp_path / "deep_layer.png").exists() and (tmp_path / "deep_layer.h5").exists()
+
+
+def test_front_ripple_measures_only_the_two_cell_mode():
+    from pde_granular.scenes.deep_layer import front_ripple
+
+    x = np.arange(0.0, 200.0, 0.5) + 0.25
+    # a resolved plateau between two fronts, with a broad physical bump on it: no ripple
+    z = 10.0 / (1 + np.exp(-(x - 50) / 2)) / (1 + np.exp((x - 150) / 2))
+    z += 0.5 * np.exp(-(((x - 70) / 8) ** 2))
+    up, down = front_ripple(x, z)
+    assert up < 1e-3 and down < 1e-3
+    # the same with a decaying checkerboard behind the uphill front (the grid-scale ripple
+    # of an unresolved front): the measure is of the order of its total variation relative
+    # to max z0 (less the part that rides on the rising edge without reversing it)
+    behind = (x > 52) & (x < 80)
+    wiggle = np.where(behind, 0.5 * (-1.0) ** np.arange(x.size) * np.exp(-(x - 52) / 5), 0.0)
+    up2, down2 = front_ripple(x, z + wiggle)
+    tv = np.abs(np.diff(wiggle[behind])).sum() / (z + wiggle).max()
+    assert 0.5 * tv < up2 <= tv and down2 < 1e-3
+    assert all(math.isnan(v) for v in front_ripple(x, np.zeros_like(x)))
+
+
+@pytest.mark.slow
+def test_front_ripple_vanishes_when_the_front_is_resolved():
+    """The fronts of the deep avalanche are steeper than a cell at dx ≥ 0.5 and shed a
+    two-cell ripple of z0 (and δ); it is a property of the grid, not of the model: it
+    falls by ≥ 5× per halving of dx and is below 1 % of z0 once the front is resolved
+    (t = 60, z0 ≈ 10: 0.74/0.96 at dx = 1, 0.09/0.16 at dx = 0.5)."""
+    from pde_granular.scenes.deep_layer import front_ripple
+
+    def ripple(dx, splitting="lie"):
+        eq = DeepLayerPDE(mu=0.2, beta=3.15, splitting=splitting)
+        grid = eq.make_grid(L=1000.0, dx=dx)
+        st = eq.initial_state(
+            grid,
+            delta0=0.75,
+            z0_background=1e-6,
+            bump_amplitude=5.0,
+            bump_x=480.0,
+            bump_width=20.0,
+        )
+        f = eq.solve(st, t_range=60.0, dt=0.05, solver="deep-layer-euler", tracker=None)
+        return np.array(front_ripple(grid.axes_coords[0], f[0].data))
+
+    r1, r2 = ripple(1.0), ripple(0.5)
+    assert np.all(r1 > 0.3)  # the ripple is there at the quick grid
+    assert np.all(r2 < r1 / 4)
+    r4 = ripple(0.25)
+    assert np.all(r4 < 0.01), r4

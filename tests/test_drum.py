@@ -10,7 +10,11 @@ from pde_granular import ParameterError, RotatingDrumPDE
 from pde_granular.closures import flux_f
 from pde_granular.numerics.noise import counter_normal
 from pde_granular.runner import simulate
-from pde_granular.scenes.deep_layer import drum_state, wall_corrected_flux
+from pde_granular.scenes.deep_layer import (
+    drum_state,
+    stepper_fixed_point_error,
+    wall_corrected_flux,
+)
 from pde_granular.theory.drum import (
     cube_root_profile,
     steady_delta,
@@ -445,14 +449,17 @@ def test_work_precision_scene_rows_and_orders(tmp_path):
         RunContext(outdir=tmp_path, quiet=True),
     )
     rows = res["work_precision"]
-    assert len(rows) == 4
+    assert len(rows) == 6  # lie, strang, forward-backward × two safeties
     for r in rows:
         assert {"scheme", "solver", "resolution", "wall_s", "error", "reference"} <= set(r)
         assert r["wall_s"] > 0 and "steady_drum_bvp" in r["reference"]
     lie = [r["error_time"] for r in rows if r["scheme"] == "lie"]
     strang = [r["error_time"] for r in rows if r["scheme"] == "strang"]
-    # the time-stepping part: first order in the sub-step for Lie, second for Strang
+    fb = [r["error_time"] for r in rows if r["scheme"] == "forward-backward"]
+    # the time-stepping part: first order in the sub-step for Lie and forward-backward,
+    # second for Strang
     assert 1.7 < lie[0] / lie[1] < 2.3
+    assert 1.7 < fb[0] / fb[1] < 2.3
     assert 3.2 < strang[0] / strang[1] < 4.8
     # against the independent BVP the grid error (first-order upwind, ~4e-3 at dx = 1)
     # dominates both
@@ -626,19 +633,7 @@ def _stepper_fixed_point_error(split, dts, t_range=200.0):
     eq = RotatingDrumPDE(omega=0.3, s0=20.0)
     st, info = steady_from_theory(eq, 1.0)
     assert info["converged"]
-    errs = []
-    for dt in dts:
-        f = eq.solve(
-            st,
-            t_range=t_range,
-            dt=dt,
-            solver="deep-layer-euler",
-            tracker=None,
-            safety=1.0,
-            splitting=split,
-        )
-        errs.append(float(np.max(np.abs(f.data - st.data))))
-    return errs
+    return [stepper_fixed_point_error(eq, st, split, dt, t_range) for dt in dts]
 
 
 def test_splitting_order_for_the_steady_profile():
@@ -688,6 +683,67 @@ def test_splitting_order_for_an_avalanche_period():
     assert abs(strang[0] - strang[1]) < 1e-5, strang
     assert abs(lie[0] - lie[1]) > 0.02
     assert abs(strang[1] - limit) < 2 * abs(lie[1] - lie[2]) ** 2 / abs(lie[0] - lie[1]) + 1e-4
+
+
+def test_forward_backward_is_first_order_with_sub_steps_proportional_to_dx():
+    """The δ flux from the updated z0: stable up to h ≤ dx/√(2 c f' √2) (here ~10× the
+    Lie bound dx²/(2 c f')); its fixed point differs from the discrete steady state by
+    O(h) with the same constant per unit sub-step as Lie's."""
+    from pde_granular.numerics.deep_layer_kernels import stable_substep
+    from pde_granular.pdes.rotating_drum import steady_from_theory
+
+    eq = RotatingDrumPDE(omega=0.3, s0=20.0)
+    st, info = steady_from_theory(eq, 1.0)
+    assert info["converged"]
+    args = (st.data, 1.0, eq.mu, eq.beta, 0, True, 1.0)
+    h_lie = stable_substep(*args, 0)
+    h_fb = stable_substep(*args, 2)
+    assert h_fb > 3 * h_lie
+    dts = (0.8 * h_fb, 0.4 * h_fb)
+    fb = _stepper_fixed_point_error("forward-backward", dts)
+    assert 0.9 < math.log2(fb[0] / fb[1]) < 1.1, fb
+    lie = _stepper_fixed_point_error("lie", (0.8 * h_lie,))
+    assert fb[1] / dts[1] == pytest.approx(lie[0] / (0.8 * h_lie), rel=0.3)
+
+
+def test_drum_scene_auto_splitting_uses_forward_backward_only_for_steady_flow():
+    from pde_granular.scenes import get_scene
+    from pde_granular.scenes.deep_layer import _auto_splitting
+
+    p = dict(get_scene("drum").defaults, s0=20.0)
+    assert p["splitting"] == "auto"
+    assert _auto_splitting(dict(p, omega=0.3)) == "forward-backward"  # above Ω_H = 0.147
+    assert _auto_splitting(dict(p, omega=0.05)) == "lie"  # unstable steady state
+    assert _auto_splitting(dict(p, omega=0.3, init="rest")) == "lie"
+    assert _auto_splitting(dict(p, omega=0.3, noise=1e-18)) == "lie"
+
+
+def test_drum_scene_repeats_a_forward_backward_run_that_does_not_end_steady(monkeypatch):
+    from pde_granular.scenes import RunContext, run_scene
+    from pde_granular.scenes import deep_layer as scenes_deep_layer
+
+    # pretend steady flow was expected below the Hopf threshold (s0 = 20, Ω_H = 0.147)
+    monkeypatch.setattr(scenes_deep_layer, "_auto_splitting", lambda p: "forward-backward")
+    r = run_scene(
+        "drum", {"s0": 20.0, "omega": 0.05, "t_end": 300.0}, RunContext(quiet=True), quick=True
+    )
+    assert r["regime"] != "steady" and r["splitting_used"] == "lie"
+
+
+def test_forward_backward_keeps_quiescent_phases_positive():
+    eq = RotatingDrumPDE(omega=0.02, s0=30.0, splitting="forward-backward")
+    st = drum_state(eq, 1.0, "rest")
+    f, info = eq.solve(
+        st, t_range=400.0, dt=0.1, solver="deep-layer-euler", tracker=None, ret_info=True
+    )
+    assert np.all(f[0].data >= 0) and np.all(np.isfinite(f.data))
+    assert info["solver"]["post_step_data"][0] == 0.0
+    # and the uniform decay of a quiescent layer is exact as in the Lie step
+    eq = RotatingDrumPDE(omega=1e-9, s0=30.0, regularization="none", splitting="forward-backward")
+    st = eq.initial_state(eq.make_grid(dx=1.0), delta=0.5, z0=1e-30)
+    f = eq.solve(st, t_range=10.0, dt=0.1, solver="deep-layer-euler", tracker=None)
+    kd2 = 2 * (1 - np.cos(np.pi / 60.0))
+    assert eq.center_value(f) / 1e-30 == pytest.approx(np.exp((0.5 - 1 - kd2) * 10.0), rel=5e-3)
 
 
 def test_strang_keeps_quiescent_phases_positive_and_exact():

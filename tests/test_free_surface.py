@@ -11,7 +11,7 @@ import sympy as sp
 
 from pde_granular.analysis import richardson_three_level
 from pde_granular.errors import ParameterError
-from pde_granular.pdes.free_surface_chute import FreeSurfaceChutePDE
+from pde_granular.pdes.free_surface_chute import SCHEMES, FreeSurfaceChutePDE
 from pde_granular.pdes.order_parameter import OrderParameterPDE
 from pde_granular.theory.stationary import stationary_profiles
 
@@ -25,12 +25,13 @@ def _perturbed(eq, grid, seed=1):
     return st
 
 
+@pytest.mark.parametrize("scheme", SCHEMES)
 @pytest.mark.parametrize("periodic", [False, True])
-def test_numpy_and_compiled_rates_agree(periodic):
+def test_numpy_and_compiled_rates_agree(periodic, scheme):
     """The NumPy reference (py-pde ghost cells, array slices) and the cached compiled
     kernel agree to round-off on a non-flat, perturbed layer with influx and free
-    outflow."""
-    eq = FreeSurfaceChutePDE(delta0=1.2, beta=0.25, mu=0.4, J_in=0.01, outlet="free")
+    outflow, for both h-flux schemes."""
+    eq = FreeSurfaceChutePDE(delta0=1.2, beta=0.25, mu=0.4, J_in=0.01, outlet="free", scheme=scheme)
     grid = eq.make_grid(L=50.0, nx=25, nz=8, periodic=periodic)
     st = _perturbed(eq, grid)
     a = eq.evolution_rate(st)
@@ -41,9 +42,10 @@ def test_numpy_and_compiled_rates_agree(periodic):
 
 
 @pytest.mark.slow  # py-pde compiles its wrapper around the kernel (~10–25 s)
-def test_make_evolution_rate_through_py_pde_backend():
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_make_evolution_rate_through_py_pde_backend(scheme):
     """make_evolution_rate through py-pde's numba backend equals the NumPy rate."""
-    eq = FreeSurfaceChutePDE(delta0=1.2, beta=0.25, mu=0.4, J_in=0.01, outlet="free")
+    eq = FreeSurfaceChutePDE(delta0=1.2, beta=0.25, mu=0.4, J_in=0.01, outlet="free", scheme=scheme)
     grid = eq.make_grid(L=50.0, nx=25, nz=8)
     st = _perturbed(eq, grid)
     b = eq.make_pde_rhs(st, backend="numba")(st.data, 0.0)
@@ -128,13 +130,15 @@ def test_static_layer_growth_rates(delta, h, n):
     assert abs(got - lam) <= 1e-3 * abs(lam), (got, lam)
 
 
-def test_mass_closed_chute_and_inlet_balance():
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_mass_closed_chute_and_inlet_balance(scheme):
     """Σ h dx is conserved to round-off in a closed chute during an avalanche, and with
-    an influx J_in at x = 0 it grows by exactly J_in·t."""
+    an influx J_in at x = 0 it grows by exactly J_in·t (both h-flux schemes)."""
     for J_in in (0.0, 0.3):
         eq = FreeSurfaceChutePDE(
-            delta0=1.2, beta=0.25, mu=0.4, J_in=J_in, outlet="closed", h_min=1.0, h_max=50.0
-        )
+            delta0=1.2, beta=0.25, mu=0.4, J_in=J_in, outlet="closed", h_min=1.0, h_max=50.0,
+            scheme=scheme,
+        )  # fmt: skip
         grid = eq.make_grid(L=60.0, nx=60, nz=8)
         st = eq.initial_state(grid, "static", h0=5.0, bump=0.8, bump_width=4.0)
         m0 = eq.mass(st)
@@ -172,6 +176,8 @@ def test_bad_input_is_refused():
         FreeSurfaceChutePDE(mu=-1.0)
     with pytest.raises(ParameterError, match="outlet"):
         FreeSurfaceChutePDE(outlet="open")
+    with pytest.raises(ParameterError, match="scheme"):
+        FreeSurfaceChutePDE(scheme="upwind")
     eq = FreeSurfaceChutePDE()
     with pytest.raises(ParameterError, match="kind"):
         eq.initial_state(eq.make_grid(), "wave")
@@ -333,7 +339,7 @@ def test_split_domain_with_seam_ghosts_equals_the_whole(periodic, outlet):
         rR, rH = np.empty((hi - lo, 8)), np.empty(hi - lo)
         padded_layer_rate(
             np.ascontiguousarray(R[idx]), np.ascontiguousarray(H[idx]), grid.discretization[0],
-            lk, lv, hk, hv, 1.2, 0.25, 0.4, 0.05, inlet, out_code, 0, rR, rH,
+            lk, lv, hk, hv, 1.2, 0.25, 0.4, 0.05, inlet, out_code, 0, 1, rR, rH,
         )  # fmt: skip
         parts.append((rR, rH))
     rR = np.concatenate([p[0] for p in parts])
@@ -354,14 +360,15 @@ def _state3(eq, grid, seed=3):
     return st
 
 
+@pytest.mark.parametrize("scheme", SCHEMES)
 @pytest.mark.parametrize(
     "periodic,periodic_y,outlet",
     [(False, True, "free"), (True, True, "closed"), (False, False, "closed")],
 )
-def test_3d_numpy_and_compiled_rates_agree(periodic, periodic_y, outlet):
+def test_3d_numpy_and_compiled_rates_agree(periodic, periodic_y, outlet, scheme):
     """(x, y, ξ): the NumPy reference (py-pde ghost cells) and the compiled kernel agree
-    to round-off on a layer wavy in x and y, perturbed, with influx."""
-    eq = FreeSurfaceChutePDE(delta0=1.1, beta=0.25, mu=0.4, J_in=0.02, outlet=outlet)
+    to round-off on a layer wavy in x and y, perturbed, with influx (both schemes)."""
+    eq = FreeSurfaceChutePDE(delta0=1.1, beta=0.25, mu=0.4, J_in=0.02, outlet=outlet, scheme=scheme)
     grid = eq.make_grid(L=40.0, nx=14, nz=6, W=20.0, ny=6, periodic=periodic, periodic_y=periodic_y)
     st = _state3(eq, grid)
     a = eq.evolution_rate(st)
@@ -420,11 +427,14 @@ def test_3d_mapped_laplacian_converges_to_the_untransformed_operator():
     assert 1.8 < order < 2.3, (e1, e2)
 
 
-def test_3d_mass_closed_chute():
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_3d_mass_closed_chute(scheme):
     """Σ h dx dy is conserved to round-off in a closed 3D chute during an avalanche (Eq.
     mass with the x flux only), and with J_in it grows by exactly J_in·W·t."""
     for J_in in (0.0, 0.2):
-        eq = FreeSurfaceChutePDE(delta0=1.2, beta=0.25, mu=0.4, J_in=J_in, h_max=50.0)
+        eq = FreeSurfaceChutePDE(
+            delta0=1.2, beta=0.25, mu=0.4, J_in=J_in, h_max=50.0, scheme=scheme
+        )
         grid = eq.make_grid(L=30.0, nx=30, nz=6, W=10.0, ny=5)
         st = eq.initial_state(grid, "static", h0=5.0, bump=0.8, bump_width=3.0)
         m0 = eq.mass(st)
@@ -455,11 +465,92 @@ def test_avalanche_3d_scene_kinds_on_a_small_chute():
     from pde_granular.scenes import RunContext, run_scene
 
     small = {"Lx": 80.0, "Ly": 40.0, "dx": 2.0, "nz": 4, "t_end": 25.0, "refine": 0}
+    small.update(up_Lx=80.0, up_Ly=40.0, up_t_end=25.0)
     res = run_scene("free-surface-avalanche-3d", small, RunContext())
     assert res["triangular"]["kind"] == res["triangular"]["kind_A_h"] == "triangular"
     assert res["uphill"]["kind"] == res["uphill"]["kind_A_h"] == "uphill"
     assert res["uphill"]["uphill_front_speed"] > 0.1
     assert res["triangular"]["uphill_front_speed"] < 0
+    assert res["uphill"]["opening_angle_reason"].startswith("not defined (uphill)")
     assert res["error_status"] == "undetermined" and "one resolution" in res["error_reason"]
+    for kind in ("triangular", "uphill"):  # the speeds are measured inside the window
+        assert 0 < res[kind]["measurement_window_end"] <= 25.0
     with pytest.raises(ParameterError, match="bump_width"):
         run_scene("free-surface-avalanche-3d", {"Ly": 20.0, "bump_width": 6.0}, RunContext())
+
+
+@pytest.mark.parametrize("ndim", [2, 3])
+def test_second_order_fused_step_is_heun_of_the_numpy_rate(ndim):
+    """scheme="second-order": the fused compiled step (run_fused) equals SSP-RK2 (Heun)
+    written here with the NumPy evolution_rate (MUSCL faces), step for step."""
+    eq = FreeSurfaceChutePDE(
+        delta0=1.2, beta=0.25, mu=0.4, J_in=0.02, outlet="free", scheme="second-order"
+    )
+    if ndim == 2:
+        grid = eq.make_grid(L=50.0, nx=25, nz=8)
+        st = _perturbed(eq, grid)
+    else:
+        grid = eq.make_grid(L=40.0, nx=14, nz=6, W=20.0, ny=6)
+        st = _state3(eq, grid)
+    dt = 0.5 * eq.stable_dt(grid, st)
+    n = 6
+    fin, _, used = eq.run_fused(st, n * dt, dt=dt)
+    assert used == pytest.approx(dt, rel=1e-12)
+    work = st.copy()
+
+    def rate(data):
+        work.data[:] = data
+        return eq.evolution_rate(work).data
+
+    u = st.data.copy()
+    for _ in range(n):
+        u1 = u + dt * rate(u)
+        u = 0.5 * (u + u1 + dt * rate(u1))
+    assert np.max(np.abs(u - st.data)) > 1e-4  # the layer moved
+    assert np.max(np.abs(fin.data - u)) < 1e-12
+
+
+def test_muscl_h_flux_is_second_order_on_a_smooth_layer():
+    """−∂x J on a smooth periodic layer h = 5 + 0.5 sin(2πx/L) with ρ(ξ) the same in
+    every column, so that J = μ I h³ exactly (I the column integral): the h rate against
+    −3μ I h² h_x converges with order ≈ 1 (donor cell) and ≈ 2 (MUSCL, L1 norm)."""
+    L = 40.0
+    orders = {}
+    for scheme in SCHEMES:
+        errs = []
+        for nx in (40, 80, 160):
+            eq = FreeSurfaceChutePDE(delta0=1.2, beta=0.25, mu=0.4, scheme=scheme)
+            grid = eq.make_grid(L=L, nx=nx, nz=8, periodic=True)
+            st = eq.initial_state(grid, "solid", h0=5.0, amplitude=0.3)
+            x = grid.axes_coords[0]
+            h = 5 + 0.5 * np.sin(2 * np.pi * x / L)
+            st[1].data[:] = h[:, None]
+            R, H = eq.columns(st)
+            I = float(np.mean((1 - R[0]) * (1 - grid.axes_coords[1]) ** 2))
+            hx = 0.5 * 2 * np.pi / L * np.cos(2 * np.pi * x / L)
+            exact = -3 * eq.mu * I * h**2 * hx
+            _, rH = eq.rate_arrays(R, H, grid)
+            errs.append(float(np.mean(np.abs(rH - exact))))
+        orders[scheme] = math.log2(errs[1] / errs[2])
+    assert 0.8 < orders["central-donor-cell"] < 1.2, orders
+    assert 1.8 < orders["second-order"] < 2.3, orders
+
+
+def test_work_precision_scene_has_both_h_flux_schemes():
+    """work-precision-free-surface: actual runs of both h-flux schemes on the travelling
+    h wave; against the finest run the MUSCL + SSP-RK2 points converge faster (observed
+    order > 1.4 vs < 1.2 for the donor cell) and are more accurate at equal nx."""
+    from pde_granular.scenes import RunContext, run_scene
+
+    res = run_scene(
+        "work-precision-free-surface", {"nzs": [8], "wave_nxs": [15, 30, 60]}, RunContext()
+    )
+    wave = {}
+    for r in res["work_precision"]:
+        assert r["wall_s"] > 0 and r["error"] > 0 and r["reference"]
+        if "wave" in r["quantity"]:
+            wave.setdefault(r["scheme"], []).append(r["error"])
+    assert set(wave) == set(SCHEMES)
+    dc, so = wave["central-donor-cell"], wave["second-order"]
+    assert all(b < a for a, b in zip(dc, so))
+    assert math.log2(so[1] / so[2]) > 1.4 and math.log2(dc[1] / dc[2]) < 1.2

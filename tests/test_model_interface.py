@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -32,9 +33,7 @@ MODELS = {
 
 # cases where a model does not meet the interface yet: (model, check) -> reason.
 # strict: the test fails as soon as the model meets it, so the entry is removed then.
-NOT_YET = {
-    ("OrderParameterPDE", "bc"): "eq.bc is 'auto' (resolved per grid), not py-pde's vocabulary",
-}
+NOT_YET: dict[tuple[str, str], str] = {}
 
 
 def _model(name):
@@ -198,3 +197,54 @@ def test_help_shows_the_models_own_parameters(name):
     assert not missing, f"constructor arguments not documented: {missing}"
     if "rng" not in params:
         assert "rng" not in doc, "py-pde's inherited text about `rng`"
+
+
+def _solver_cases():
+    from pde_granular.numerics.solvers import SOLVERS
+
+    return list(SOLVERS)
+
+
+# the model each solver name is run on (OrderParameterPDE unless it needs another)
+_SOLVER_MODEL = {"deep-layer-euler": "DeepLayerPDE"}
+_COMPILED = ("euler", "chute-fused-euler", "deep-layer-euler")
+
+
+@pytest.mark.parametrize("solver", _solver_cases())
+def test_every_solver_name_runs_through_eq_solve(solver):
+    """``eq.solve(state, t_range, dt=..., solver=NAME)`` for every name of SOLVERS, on a
+    model that supports it, ends near an independent reference: SciPy's solve_ivp (tight
+    tolerances) on the model's NumPy right-hand side."""
+    from scipy.integrate import solve_ivp
+
+    eq, small = _model(_SOLVER_MODEL.get(solver, "OrderParameterPDE"))
+    state = _smooth_state(eq, eq.make_grid(**small))
+    t_end, dt = 0.5, 0.2 * min(eq.stable_dt(state.grid), 0.05)
+    ref = solve_ivp(
+        lambda t, y: _rate_vector(eq, state, y),
+        (0.0, t_end),
+        _state_values(state),
+        method="LSODA",
+        rtol=1e-10,
+        atol=1e-12,
+    ).y[:, -1]
+    # py-pde's own steppers on the NumPy backend (nothing to compile); the package's
+    # solvers and the re-routed "euler" run their cached compiled kernels
+    backend = "auto" if solver in _COMPILED else "numpy"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "explicit" is deprecated in py-pde
+        out, info = eq.solve(
+            state.copy(),
+            t_end,
+            dt=dt,
+            solver=solver,
+            tracker=None,
+            backend=backend,
+            ret_info=True,
+        )
+    if solver == "euler":  # the OP model's fused path (fused_solver) takes it
+        assert info["solver"]["class"] == "FusedEulerSolver"
+    got = _state_values(out)
+    scale = max(1.0, float(np.max(np.abs(ref))))
+    # first-order steppers at this dt are within ~dt·|ρ_tt|·t_end of the reference
+    np.testing.assert_allclose(got, ref, rtol=0, atol=2e-3 * scale)

@@ -1,5 +1,6 @@
 """OrderParameterPDE (Eq. op-eq1a), its scenes and the run guard."""
 
+import json
 import math
 
 import h5py
@@ -350,3 +351,30 @@ def test_work_precision_order_parameter_rows():
     assert [r["resolution"] for r in rows] == [0.5, 0.25]
     e1, e2 = rows[0]["error"], rows[1]["error"]
     assert 3.0 < e1 / e2 < 5.0
+
+
+@pytest.mark.parametrize("width, periodic", [(None, False), (4.0, True), (4.0, False)])
+def test_default_bc_is_what_is_applied(width, periodic):
+    """eq.bc (the default LAYER_BC) is read by py-pde as the documented layer conditions
+    on 1D and 2D grids: ρ = 1 at the bottom, ρ_z = 0 at the surface, x periodic or ρ_x = 0,
+    and the Laplacian py-pde computes with it is the one of the explicit dict."""
+    eq = OrderParameterPDE(delta=0.4)
+    grid = eq.make_grid(h=4.0, dz=0.5, width=width, periodic=periodic)
+    if width is None:
+        explicit = {"x-": {"value": 1.0}, "x+": {"derivative": 0.0}}
+    else:
+        lateral = "periodic" if periodic else {"derivative": 0.0}
+        explicit = {"x": lateral, "y-": {"value": 1.0}, "y+": {"derivative": 0.0}}
+    assert eq.bc_for(grid) == explicit
+    assert grid.get_boundary_conditions(eq.bc) == grid.get_boundary_conditions(explicit)
+    rng = np.random.default_rng(1)
+    state = pde.ScalarField(grid, rng.random(grid.shape))
+    np.testing.assert_array_equal(state.laplace(bc=eq.bc).data, state.laplace(bc=explicit).data)
+    assert OrderParameterPDE(delta=0.4, bc="auto").bc == eq.bc
+    assert eq.spec()["kwargs"]["bc"] == "auto"
+    from pde_granular.pdes.base import GranularPDE
+    from pde_granular.pdes.order_parameter import LayerBoundaries
+
+    closed = OrderParameterPDE(delta=0.4, bc=LayerBoundaries(bottom={"derivative": 0.0}))
+    back = GranularPDE.from_spec(json.loads(json.dumps(closed.spec())))
+    assert back.bc == closed.bc and back.bc_for(grid)[grid.axes[-1] + "-"] == {"derivative": 0.0}

@@ -229,3 +229,74 @@ def test_lookup_paths():
     r = {"a": {"b": [1, {"c": 5}]}, "delta": [0.8, 1.0]}
     assert lookup(r, "a.b[1].c") == 5 and lookup(r, "delta[1]") == 1.0
     assert lookup(r, "a.x", "missing") == "missing" and lookup(r, "delta[5]") is None
+
+
+def test_scene_groups_keep_shared_work_together_longest_first():
+    from pde_granular.report import RUN_TOGETHER, _scene_groups
+
+    names = ["couette", "couette-bifurcation", "couette-stress", "front"]
+    groups = _scene_groups(names, {"front": 5.0, "couette-bifurcation": 20.0})
+    assert list(RUN_TOGETHER[0]) in groups  # reused work runs in one worker, in order
+    assert groups[0] == list(RUN_TOGETHER[0])  # the longest group first
+    assert sorted(n for g in groups for n in g) == sorted(names)
+
+
+@pytest.mark.parametrize("bad", [0, -1, "two", 1.5, ""])
+def test_jobs_must_be_a_positive_integer(bad):
+    from pde_granular.errors import ParameterError
+    from pde_granular.report import resolve_jobs
+
+    with pytest.raises(ParameterError, match="jobs"):
+        resolve_jobs(bad)
+    assert resolve_jobs("auto") >= 1 and resolve_jobs(3) == 3
+
+
+def test_reproduce_in_two_workers_gives_the_same_numbers(tmp_path):
+    """Scenes run in spawned workers (NUMBA_NUM_THREADS split between them) report the
+    same numbers as in one process; only wall times differ."""
+    from pde_granular.report import reproduce
+
+    only = ["front", "velocity-profile"]
+    out = {}
+    for jobs in (1, 2):
+        d = tmp_path / f"jobs{jobs}"
+        assert reproduce(d, quick=True, only=only, quiet=True, coverage=False, jobs=jobs) == 0
+        out[jobs] = json.loads((d / "summary.json").read_text())
+
+    def numbers(obj, path=""):
+        if isinstance(obj, dict):
+            for k, v in obj.items():
+                if "wall" not in k and k not in ("trajectory", "figures"):
+                    yield from numbers(v, f"{path}/{k}")
+        elif isinstance(obj, list):
+            for i, v in enumerate(obj):
+                yield from numbers(v, f"{path}/{i}")
+        elif isinstance(obj, (int, float)) and not isinstance(obj, bool):
+            yield path, obj
+
+    one = dict(numbers(out[1]["results"]))
+    two = dict(numbers(out[2]["results"]))
+    assert one.keys() == two.keys() and len(one) > 10
+    assert all(one[k] == two[k] for k in one), [k for k in one if one[k] != two[k]][:5]
+
+
+def test_work_precision_groups_by_reference(tmp_path):
+    """Runs measured against different references get separate plots and Pareto tables:
+    an accurate run of one quantity must not make the other quantity's runs look
+    dominated."""
+    from pde_granular.report import work_precision_section
+
+    rows = [
+        {"scheme": "a", "solver": "s", "resolution": n, "wall_s": w, "error": e, "reference": ref}
+        for ref, pts in {
+            "flux of a uniform layer": [(8, 0.1, 1e-1), (16, 0.2, 1e-2)],
+            "h of a wave": [(15, 1.0, 5e-1), (30, 2.0, 2e-1)],
+        }.items()
+        for n, w, e in pts
+    ]
+    lines = "\n".join(work_precision_section("wp", {"work_precision": rows}, tmp_path))
+    assert lines.count("#### Against") == 2
+    assert (tmp_path / "wp" / "work_precision.png").is_file()
+    assert (tmp_path / "wp" / "work_precision-2.png").is_file()
+    # each group's two runs are both Pareto-best within their own group
+    assert lines.count("2 of 2 runs are Pareto-best") == 2

@@ -28,6 +28,13 @@ def _random_state(eq, grid, seed=0):
     return s
 
 
+def _small_grid(dim):
+    """A 30-long chute of 40 cells (2D: 12 wide, 16 cells)."""
+    if dim == 1:
+        return ShallowChutePDE.make_grid(L=30, N=40)
+    return ShallowChutePDE.make_grid(L=30, N=40, Ly=12, Ny=16)
+
+
 # --- model: discretisation ---------------------------------------------------------------
 
 
@@ -35,11 +42,7 @@ def _random_state(eq, grid, seed=0):
 def test_compiled_rhs_matches_numpy(dim):
     # both implement the same finite-volume scheme; they differ only by round-off
     eq = ShallowChutePDE(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.2, influx=0.05, source=1e-6)
-    grid = (
-        ShallowChutePDE.make_grid(L=30, N=40)
-        if dim == 1
-        else ShallowChutePDE.make_grid(L=30, N=40, Ly=12, Ny=16)
-    )
+    grid = _small_grid(dim)
     s = _random_state(eq, grid)
     rhs = eq.make_pde_rhs(s, backend="numba")
     eq.check_rhs_consistency(rhs, s, tol=1e-12)
@@ -48,14 +51,11 @@ def test_compiled_rhs_matches_numpy(dim):
 
 @pytest.mark.parametrize("dim", [1, 2])
 def test_fused_euler_step_equals_pypde_euler(dim):
-    # the fused in-place step is py-pde's Euler scheme state += dt*rhs without temporaries;
-    # the only difference allowed is round-off and the flush of |A| < 1e-100
-    kw = dict(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.1, influx=0.02)
-    grid = (
-        ShallowChutePDE.make_grid(L=30, N=40)
-        if dim == 1
-        else ShallowChutePDE.make_grid(L=30, N=40, Ly=12, Ny=16)
-    )
+    # the fused in-place step of the first-order scheme is py-pde's Euler scheme
+    # state += dt*rhs without temporaries; the only difference allowed is round-off and the
+    # flush of |A| < 1e-100
+    kw = dict(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.1, influx=0.02, scheme="first-order")
+    grid = _small_grid(dim)
     s = _random_state(ShallowChutePDE(**kw), grid, seed=1)
     a = ShallowChutePDE(**kw).solve(
         s, t_range=2.0, dt=0.02, solver="euler", backend="numba", tracker=None
@@ -66,6 +66,24 @@ def test_fused_euler_step_equals_pypde_euler(dim):
     np.testing.assert_allclose(a.data, b.data, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("dim", [1, 2])
+def test_fused_second_order_step_is_heun_on_the_rates(dim):
+    # the fused step of the second-order scheme is the SSP-RK2 (Heun) step
+    # u* = u + dt f(u), u' = (u + u* + dt f(u*))/2 on the compiled second-order rate f
+    kw = dict(alpha=0.15, beta=0.25, delta0=1.2, alpha_bar=0.1, influx=0.02, scheme="second-order")
+    grid = _small_grid(dim)
+    eq = ShallowChutePDE(**kw)
+    s = _random_state(eq, grid, seed=1)
+    a = eq.solve(s, t_range=2.0, dt=0.02, solver="euler", backend="numba", tracker=None)
+    rhs = eq.make_evolution_rate(s)
+    u = s.data.copy()
+    for _ in range(100):
+        v = u + 0.02 * rhs(u, 0.0)
+        u = 0.5 * (u + v + 0.02 * rhs(v, 0.0))
+    np.testing.assert_allclose(a.data, u, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("scheme", ["first-order", "second-order"])
 @pytest.mark.parametrize(
     "kw",
     [
@@ -75,13 +93,18 @@ def test_fused_euler_step_equals_pypde_euler(dim):
         dict(alpha=0.05, beta=0.25, delta0=1.07, precision="single"),
     ],
 )
-def test_1d_kernel_equals_row_kernel(kw):
-    # 1D chutes step with whole-chute loops (`euler_steps_1d`, 4–8× faster than the row
-    # kernel, whose inner loops over y have length 1 there); it is the same arithmetic
-    # (measured: bit-identical after 2000 steps), checked here to 1e-13
+def test_1d_kernel_equals_row_kernel(kw, scheme):
+    # 1D chutes step with whole-chute loops (`euler_steps_1d`, `euler_steps2_1d`, 4–8×
+    # faster than the row kernel, whose inner loops over y have length 1 there); it is the
+    # same arithmetic (measured: bit-identical after 2000 steps), checked here to 1e-13
     import pde_granular.numerics.chute_kernels as m
 
-    eq = ShallowChutePDE(**kw, threads=1)
+    if kw.get("precision") == "single" and scheme != "first-order":
+        # single precision is offered for the first-order scheme only: a clear refusal
+        with pytest.raises(ParameterError, match="precision='single'"):
+            ShallowChutePDE(**kw, threads=1, scheme=scheme)
+        return
+    eq = ShallowChutePDE(**kw, threads=1, scheme=scheme)
     grid = ShallowChutePDE.make_grid(L=100.0, N=200)
     s = _random_state(eq, grid, seed=3)
     a = s.copy()
@@ -89,21 +112,32 @@ def test_1d_kernel_equals_row_kernel(kw):
     prec = kw.get("precision", "double")
     kc, outflow = eq._constants(grid, m.PRECISIONS[prec], 1.0, 0.01, m.A_TINY_OF[prec])
     A, H = s.data[0].reshape(-1, 1).copy(), s.data[1].reshape(-1, 1).copy()
-    m.euler_steps(A, H, np.empty((4, 202, 3), m.PRECISIONS[prec]), 500, kc, outflow, 1, 1)
+    work = np.empty((6, 202, 3), m.PRECISIONS[prec])
+    m.euler_steps(A, H, work, 500, kc, outflow, eq.order, eq.stages)
     assert np.isfinite(a.data).all() and np.abs(a.data[1] - 3.0).max() > 1e-3
     np.testing.assert_allclose(a.data[0], A[:, 0], rtol=0, atol=1e-13)
     np.testing.assert_allclose(a.data[1], H[:, 0], rtol=0, atol=1e-13)
 
 
 @pytest.mark.parametrize(
-    "dim,outflow,precision",
-    [(1, True, "double"), (2, True, "double"), (2, False, "double"), (2, True, "single")],
+    "dim,outflow,precision,scheme",
+    [
+        (1, True, "double", "first-order"),
+        (1, True, "double", "second-order"),
+        (2, True, "double", "first-order"),
+        (2, True, "double", "second-order"),
+        (2, False, "double", "second-order"),
+        (2, True, "single", "first-order"),
+    ],
 )
-def test_parallel_fused_step_equals_serial(dim, outflow, precision):
+def test_parallel_fused_step_equals_serial(dim, outflow, precision, scheme):
     # row blocks on threads with overlapped tiling (a sync every `rounds_of` steps, halo
     # rows recomputed): every step is the serial arithmetic, so the result must be
     # bit-identical — also across several solver calls (tracker interrupts), for a row
-    # count not divisible by the blocks and a step count not divisible by the round size
+    # count not divisible by the blocks and a step count not divisible by the round size.
+    # (1D second order: the serial path is the whole-chute loop kernel `euler_steps2_1d`,
+    # the same formulas in another loop order; fastmath may round them differently:
+    # measured ≤ 8.9e-16, checked to 1e-14.)
     kw = dict(
         alpha=0.15,
         beta=0.25,
@@ -113,6 +147,7 @@ def test_parallel_fused_step_equals_serial(dim, outflow, precision):
         source=1e-6,
         outflow=outflow,
         precision=precision,
+        scheme=scheme,
     )
     grid = (
         ShallowChutePDE.make_grid(L=30, N=41)
@@ -131,7 +166,10 @@ def test_parallel_fused_step_equals_serial(dim, outflow, precision):
         backend="numba",
         tracker=pde.trackers.CallbackTracker(lambda st, t: None, interrupts=0.3),
     )
-    np.testing.assert_array_equal(a.data, c.data)
+    if dim == 1 and scheme == "second-order":
+        np.testing.assert_allclose(a.data, c.data, rtol=0, atol=1e-14)
+    else:
+        np.testing.assert_array_equal(a.data, c.data)
 
 
 def test_threads_auto_follows_pypde_policy():
@@ -183,8 +221,10 @@ def test_single_precision_error_is_far_below_the_time_step_error():
     # negligible against the scheme's own error: here |single − double| is ~1e3× below the
     # change from halving dt (measured 7.5e-7 vs 9.1e-4 in A, 1.2e-4 vs 0.16 in h), so
     # a factor 100 leaves 10× margin. Mass is conserved to float32 round-off only
-    # (measured 6.5e-7 relative after these 2000 steps; double: 2e-16).
-    kw = dict(alpha=0.15, beta=0.25, delta0=1.2, outflow=False)
+    # (measured 6.5e-7 relative after these 2000 steps; double: 2e-16). First order only:
+    # with the second-order scheme the same comparison gives 2.5e-6 against 8.2e-6 in A, so
+    # single precision is refused there.
+    kw = dict(alpha=0.15, beta=0.25, delta0=1.2, outflow=False, scheme="first-order")
     grid = ShallowChutePDE.make_grid(L=60, N=120, Ly=20, Ny=20)
     s = ShallowChutePDE(**kw).initial_state(
         grid, h0=3.0, bump_amplitude=1.0, bump_width=4.0, bump_position=(20.0, 10.0)
@@ -205,27 +245,52 @@ def test_single_precision_error_is_far_below_the_time_step_error():
     assert abs(ShallowChutePDE.mass(ref) / m0 - 1) < 1e-12
     with pytest.raises(ParameterError, match="precision"):
         ShallowChutePDE(alpha=0.1, precision="half")
+    with pytest.raises(ParameterError, match="precision='single' applies only to scheme"):
+        ShallowChutePDE(alpha=0.1, precision="single", scheme="second-order")
     with pytest.raises(ParameterError, match="precision='single' applies only"):
         ShallowChutePDE(**kw, precision="single").solve(
             s, t_range=1.0, dt=0.02, solver="runge-kutta", tracker=None
         )
 
 
+def _fed_chute(J, scheme):
+    """(model, state): a 100-long chute fed with J, free outflow, a flowing start."""
+    eq = ShallowChutePDE(alpha=0.025, beta=3.15, delta0=1.0, influx=J, source=1e-6, scheme=scheme)
+    return eq, eq.initial_state(ShallowChutePDE.make_grid(L=100, N=200), h0=3.0, A0=0.5)
+
+
 def test_open_chute_mass_balance_is_exact():
     # with influx J and free outflow: M(t+dt) = M(t) + dt (J − F_out) at every Euler step
+    # of the first-order scheme
     from pde.trackers import CallbackTracker
     from pde.trackers.interrupts import ConstantInterrupts
 
     J, dt = 0.4, 0.05
-    eq = ShallowChutePDE(alpha=0.025, beta=3.15, delta0=1.0, influx=J, source=1e-6)
-    grid = ShallowChutePDE.make_grid(L=100, N=200)
-    s = eq.initial_state(grid, h0=3.0, A0=0.5)
+    eq, s = _fed_chute(J, "first-order")
     fl = []
     tr = CallbackTracker(lambda st, t: fl.append(eq.outflux(st)), interrupts=ConstantInterrupts(dt))
     final = eq.solve(s, t_range=300 * dt, dt=dt, solver="euler", backend="numba", tracker=[tr])
     fl = np.asarray(fl[:300])
     assert fl.max() > 0.01
     balance = eq.mass(final) - eq.mass(s) - dt * np.sum(J - fl)
+    assert abs(balance) / eq.mass(s) < 1e-12
+
+
+def test_open_chute_mass_balance_is_exact_at_second_order():
+    # SSP-RK2: M(t+dt) = M(t) + dt (J − (F_out(u) + F_out(u*))/2), u* = u + dt f(u) the
+    # intermediate stage (rebuilt here from the compiled second-order rate)
+    J, dt = 0.4, 0.05
+    eq, s = _fed_chute(J, "second-order")
+    rhs = eq.make_evolution_rate(s)
+    step = eq.make_fused_euler_steps(s, dt)
+    u, out = s.copy(), 0.0
+    for _ in range(300):
+        star = u.copy()
+        star.data[:] = u.data + dt * rhs(u.data, 0.0)
+        out += 0.5 * dt * (eq.outflux(u) + eq.outflux(star))
+        step(u.data, 1)
+    assert out > 0.01 * 300 * dt
+    balance = eq.mass(u) - eq.mass(s) - (300 * dt * J - out)
     assert abs(balance) / eq.mass(s) < 1e-12
 
 
@@ -458,7 +523,7 @@ def test_uphill_front_speed_converges_to_the_travelling_wave_at_first_order():
     # avalanche-1d's uphill speed: runs in a window moving with the front until the speed
     # has converged, at dx = 2, 1, 0.5 (dt ∝ dx). The exact reference is the travelling
     # front of the same continuum model (SciPy BVP, independent of the time stepper):
-    # the errors must shrink at about first order (upwind fluxes; measured 0.0338,
+    # the errors of the first-order scheme must shrink at about first order (upwind fluxes; measured 0.0338,
     # 0.0207, 0.0114: ratios 1.6, 1.8) and the Richardson estimate from the three must
     # bound the error of the finest
     from pde_granular.analysis.fronts import refined
@@ -482,6 +547,7 @@ def test_uphill_front_speed_converges_to_the_travelling_wave_at_first_order():
                 level=0.1,
                 t_max=3000.0,
                 accel_tol=1e-6,
+                scheme="first-order",
             )
         )
         assert r["outcome"] == "converged"
@@ -519,7 +585,7 @@ def test_moving_window_is_the_long_chute():
 
 
 def test_front_below_the_fold_climbs_past_t400_and_collapses():
-    # Fig. 9 parameters at dx = 1 (discrete fold δ ≈ 1.05238): 0.0004 below it the front
+    # Fig. 9 parameters at dx = 1, first-order scheme (discrete fold δ ≈ 1.05238): 0.0004 below it the front
     # still climbs at t = 400 (a run of fixed length calls it uphill: the old scene's
     # bias) but it is passing the fold's ghost and collapses later; its slowest speed is
     # the fold speed of the BVP (0.3558) to the grid's error (measured 0.3607)
@@ -541,6 +607,7 @@ def test_front_below_the_fold_climbs_past_t400_and_collapses():
             level=0.1,
             t_max=3000.0,
             accel_tol=1e-6,
+            scheme="first-order",
         )
     )
     assert r["kind"] == "not-uphill" and r["t_stop"] > 400.0
@@ -562,6 +629,7 @@ def test_front_below_the_fold_climbs_past_t400_and_collapses():
             level=0.1,
             t_max=3000.0,
             accel_tol=1e-6,
+            scheme="first-order",
         )
     )
     assert up["outcome"] == "converged" and up["speed"] > V0
@@ -731,9 +799,12 @@ def test_chute_flux_period_leaves_out_the_start_up():
     limit_cycle = float(np.mean(np.diff(tr.onsets())[-5:]))
     assert abs(at_N["period"] - limit_cycle) <= at_N["period_spread"] + 0.5
     assert abs(169.9 - res["avalanche_period"]) > 3 * res["avalanche_period_error"]
-    # the period converges in dx: N/2, N, 2N move towards smaller T0 (first order)
+    # the period converges in dx: with the second-order scheme N/2, N, 2N differ by less
+    # than the error estimate of the finest (measured 148.9, 149.4, 149.6 ± 2.0); the estimate
+    # covers the last change with the measured order's margin
     T = [x["period"] for x in res["by_resolution"]]
-    assert T[0] > T[1] > T[2] and 0.5 < res["period_order"] < 2.0
+    assert abs(T[2] - T[1]) <= res["avalanche_period_error"]
+    assert abs(T[0] - T[2]) < 0.02 * T[2]
 
 
 def test_fed_chute_period_law_is_measured_to_enough_intervals():

@@ -62,14 +62,15 @@ def test_weak_perturbation_does_not_start_an_avalanche():
 @pytest.mark.slow
 def test_bracketed_point_converges_to_the_existence_limit():
     # Fig. stab parameters (β=0.25, α=0.05), δ=1.05, bump trigger, runs decided by the
-    # front's deceleration: the line converges at first order to the existence limit of
-    # the uphill front (BVP 5.608; measured 5.541, 5.573 at dx = 1, 0.5: errors 0.067,
-    # 0.035). With runs of fixed length (t_end=400) the fold's ghost put it 1.3 % below.
+    # front's deceleration: with the first-order scheme the line converges at first order
+    # to the existence limit of the uphill front (BVP 5.608; measured 5.541, 5.573 at
+    # dx = 1, 0.5: errors 0.067, 0.035). With runs of fixed length (t_end=400) the fold's
+    # ghost put it 1.3 % below.
     from pde_granular.theory.travelling_front import uphill_front_existence_limit
 
     p = sc._resolve_transition(
         get_scene("transition-line").resolve(
-            dict(preset="stab", workers=1, dx=1.0, dt=0.02, h_tol=0.0005)
+            dict(preset="stab", workers=1, dx=1.0, dt=0.02, h_tol=0.0005, scheme="first-order")
         )
     )
     coarse = sc._transition_point((p, 1.05))
@@ -195,10 +196,12 @@ def test_bad_parameters(over, name):
 @pytest.mark.slow
 def test_fig8_line_at_paper_resolution():
     """Fig. 8 line at dx=0.5 (≈ 2 min): above the α→0 line by 5–25 % (measured 9–20 %),
-    decreasing with δ, below h_c, converged in dx and perturbation within 1 %."""
+    decreasing with δ, below h_c, converged in dx and perturbation within 1 %. First-order
+    scheme, whose numbers these are (second order: the perturbation (1, 20) moves the line
+    at δ < 0.8 by 11.7 %, beyond the 6 % measured here; it enters the scene's error)."""
     res = run_scene(
         "transition-line",
-        dict(preset="fig8", workers=1, checks="resolution+perturbation"),
+        dict(preset="fig8", workers=1, checks="resolution+perturbation", scheme="first-order"),
         quick=False,
     )
     h = res["h_finite_alpha"]

@@ -35,7 +35,7 @@ def run_params(alpha, beta, h0, dx=1.0, L=300.0, t_factor=1.0):
     return dict(L=L, t_max=t_factor * L / max(th["V0"], 1e-3), dx=dx)
 
 
-def threshold(alpha, beta, h0, *, rel_tol, **res):
+def threshold(alpha, beta, h0, *, rel_tol, scheme=None, **res):
     """δ_thr bisected between δ* and δ_thr(App. C) + gap with the simulations."""
     th = velocity_gap_small_alpha(alpha, beta, h0)
     gap = th["delta_threshold"] - th["delta_star"]
@@ -43,7 +43,7 @@ def threshold(alpha, beta, h0, *, rel_tol, **res):
     runs = {}
 
     def uphill(d):
-        runs[d] = stopped_front_run(alpha, beta, h0, d, **kw)
+        runs[d] = stopped_front_run(alpha, beta, h0, d, scheme=scheme, **kw)
         return runs[d]["kind"] == "uphill"
 
     b = bisect_threshold(
@@ -86,9 +86,11 @@ def test_threshold_matches_app_c():
     """δ_thr from a coarse simulation (dx=1, L=300, bisection to 10 % of the gap) versus
     Eq. (delta3). Measured (notes/velocity-gap-small-alpha.md): this coarse search gives a gap
     δ_thr − δ* 3.2 % below App. C (its bracket half-width is 3 % of the gap; the exact
-    fold of the continuum model is 1.2 % above App. C); tolerance 10 %."""
+    fold of the continuum model is 1.2 % above App. C); tolerance 10 %. First-order
+    scheme, whose numbers these are (with the second-order default the gap passes too, but
+    the bisection's last uphill run lands farther from the fold: 0.0466)."""
     th = velocity_gap_small_alpha(ALPHA, BETA, H0)
-    thr = threshold(ALPHA, BETA, H0, rel_tol=0.1, **COARSE)
+    thr = threshold(ALPHA, BETA, H0, rel_tol=0.1, scheme="first-order", **COARSE)
     gap_sim = thr["threshold"] - th["delta_star"]
     gap_th = th["delta_threshold"] - th["delta_star"]
     assert gap_sim == pytest.approx(gap_th, rel=0.10)

@@ -4,7 +4,8 @@ Fig. drum2 of Aranson & Tsimring (2002) plots z0 at the centre of the drum at th
 instants where dz0/dt = 0, for a sweep of Ω. This tracker records exactly these points
 on the fly: it samples ``signal(state)`` (default: z0 at s = 0) at every interrupt and,
 whenever the sampled derivative changes sign, locates the extremum by the parabola
-through the last three samples (time and value). Avalanches (the signal rises above
+through the last three samples (time and value;
+:func:`pde_granular.analysis.extrema.parabola_vertex`). Avalanches (the signal rises above
 ``threshold`` and falls back below ``off_threshold``) are counted by a composed
 :class:`trackers.avalanche.AvalancheTracker` on the same signal. Extra series (e.g. δ at
 the centre) are recorded with ``aux={name: callable}``. The regime comes from the
@@ -25,6 +26,7 @@ import numpy as np
 from pde.trackers.base import TrackerBase
 
 from pde_granular.analysis import classify_regime
+from pde_granular.analysis.extrema import parabola_vertex
 
 from .avalanche import AvalancheTracker
 
@@ -110,7 +112,9 @@ class DrumHysteresisTracker(TrackerBase):
         if d1 == 0.0 or d1 * d2 >= 0.0:
             return
         kind = "max" if d1 > 0 else "min"
-        te, ye = _parabola_vertex(t0, t1, t2, y0, y1, y2)
+        te, ye, _ = parabola_vertex((t0, t1, t2), (y0, y1, y2))
+        if not math.isfinite(te):  # degenerate samples: the middle point is the extremum
+            te, ye = t1, y1
         if self.extrema and abs(ye - self.extrema[-1][1]) <= self.min_prominence:
             return
         self.extrema.append((te, ye, kind))
@@ -201,21 +205,3 @@ class DrumHysteresisTracker(TrackerBase):
             "irregularity": self.irregularity(t_min),
             "extrema": self.extrema_values(t_min).tolist(),
         }
-
-
-def _parabola_vertex(t0, t1, t2, y0, y1, y2) -> tuple[float, float]:
-    """Vertex of the parabola through three points (times shifted by t1 to avoid
-    cancellation at large t; falls back to the middle point)."""
-    a0, a2 = t0 - t1, t2 - t1
-    den = a0 * a2 * (a0 - a2)
-    if den == 0.0:
-        return t1, y1
-    # y = y1 + b τ + a τ²  through (a0, y0), (a2, y2)
-    a = ((y0 - y1) * a2 - (y2 - y1) * a0) / den
-    b = ((y2 - y1) * a0 * a0 - (y0 - y1) * a2 * a2) / den
-    if a == 0.0:
-        return t1, y1
-    tv = -b / (2 * a)
-    if not (min(a0, a2) <= tv <= max(a0, a2)):
-        return t1, y1
-    return t1 + tv, y1 + b * tv + a * tv * tv

@@ -8,6 +8,8 @@ import math
 import numpy as np
 from pde.trackers.base import TrackerBase
 
+from pde_granular.analysis.extrema import parabola_vertex
+
 __all__ = ["StickSlipTracker", "local_extrema", "level_crossings"]
 
 
@@ -48,7 +50,10 @@ def level_crossings(t, x, level: float, *, direction: int = 1, points: int = 6) 
 
 
 def local_extrema(t, x, *, rel_prominence: float = 1e-3):
-    """Local maxima and minima of a sampled signal (parabolic refinement of the time).
+    """Local maxima and minima of a sampled signal, each refined to the vertex of the
+    parabola through the sample and its two neighbours
+    (:func:`~pde_granular.analysis.extrema.parabola_vertex`; the sample itself where
+    the three are collinear).
 
     Returns ``(t_max, x_max, t_min, x_min)`` as arrays. Extrema that differ from their
     neighbouring opposite extremum by less than `rel_prominence`·(1+|x|) are dropped
@@ -63,11 +68,8 @@ def local_extrema(t, x, *, rel_prominence: float = 1e-3):
         is_min = b < a and b <= c
         if not (is_max or is_min):
             continue
-        den = a - 2 * b + c
-        if den != 0 and t[i + 1] - t[i] == t[i] - t[i - 1]:
-            s = 0.5 * (a - c) / den
-            tt, xx = t[i] + s * (t[i] - t[i - 1]), b - 0.25 * (a - c) * s
-        else:
+        tt, xx, _curv = parabola_vertex(t[i - 1 : i + 2], x[i - 1 : i + 2])
+        if not math.isfinite(tt):
             tt, xx = t[i], b
         (tmax if is_max else tmin).append(tt)
         (xmax if is_max else xmin).append(xx)

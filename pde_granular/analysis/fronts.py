@@ -63,8 +63,13 @@ _SCHEME_ORDERS = {"first-order": 1.0, "second-order": 2.0}
 
 
 def scheme_order(scheme: str | None) -> float:
-    """Formal order in dx of a ShallowChutePDE scheme (1 for 'first-order' or None)."""
-    return _SCHEME_ORDERS.get(scheme or "first-order", 1.0)
+    """Formal order in dx of a ShallowChutePDE scheme (None: the model's default scheme;
+    1 for an unknown name, the conservative cap)."""
+    if scheme is None:
+        from ..pdes.shallow_chute import DEFAULT_SCHEME
+
+        scheme = DEFAULT_SCHEME
+    return _SCHEME_ORDERS.get(scheme, 1.0)
 
 
 def rear_edge_position(A, x, level: float) -> float:
@@ -458,14 +463,21 @@ def fold_richardson(levels, accel_tol: float, *, order: float = 1.0) -> dict:
     """Simulated threshold and fold speed from the bisections (:func:`fold_threshold`) at
     2·dx, dx, dx/2: :func:`refined` of the three levels (errors: bracket half-widths,
     ghost spreads); for δ also the classification reach accel_tol / a (a ≥ 0.2: the
-    smallest vertex rate per unit δ measured, notes/shallow-chute.md). Fewer than three
-    decided levels give only the reason."""
+    smallest vertex rate per unit δ measured, notes/shallow-chute.md); V0 with at most
+    the order used for the threshold it is read at. Fewer than three decided levels give
+    only the reason."""
     ok = [lv for lv in levels if math.isfinite(lv["delta_threshold"])]
     if len(ok) < 3:
         why = next((lv["note"] for lv in levels if lv["note"]), "")
         return {"reason": f"the threshold was found at {len(ok)} of 3 resolutions: {why}"}
     d = refined([lv["delta_threshold"] for lv in ok], [lv["half_width"] for lv in ok], order=order)
-    v = refined([lv["V0"] for lv in ok], [lv["V0_spread"] for lv in ok], order=order)
+    # V0 is read at the threshold these bisections found: its error cannot converge
+    # faster than that threshold's (the speeds alone can look higher order while the
+    # threshold they sit at converges at first order — measured with the second-order
+    # scheme: V0 orders 2.3 against 0.93 for δ_thr, and V0's true error 4.1e-4 against
+    # 1.7e-4 estimated at order 2)
+    v_order = min(order, d["order_used"]) if math.isfinite(d["order_used"]) else order
+    v = refined([lv["V0"] for lv in ok], [lv["V0_spread"] for lv in ok], order=v_order)
     return {
         "delta_threshold": d["value"],
         "delta_threshold_error": d["error"] + accel_tol / 0.2,

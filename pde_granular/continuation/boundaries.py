@@ -93,10 +93,24 @@ def couette_hopf(
     return max(hopfs, key=lambda s: s.param)
 
 
-def couette_orbit_branch(S0, Gamma, L, dz, W_guess, *, rtol=1e-8, max_steps=40, ds_max=0.3):
+def couette_orbit_branch(
+    S0,
+    Gamma,
+    L,
+    dz,
+    W_guess,
+    *,
+    rtol=1e-8,
+    max_steps=40,
+    ds_max=0.3,
+    locate_xtol=1e-5,
+    steps_after_fold=2,
+):
     """The stick-slip periodic orbits continued from the Hopf point of the sliding state
     on grid dz (shooting in the log form w = ln u, :func:`couette_log_problem`), up to
-    two steps past the orbit branch's first fold. Returns (orbit branch, Hopf point)."""
+    `steps_after_fold` steps past the orbit branch's first fold (located by Brent in the
+    arclength to `locate_xtol`: W is extremal there, so its error is ~ xtol²).
+    Returns (orbit branch, Hopf point)."""
     from .adapters import couette_log_problem, couette_problem
     from .bifurcations import hopf_in_parameter
     from .periodic import Shooting, orbit_continuation
@@ -114,8 +128,9 @@ def couette_orbit_branch(S0, Gamma, L, dz, W_guess, *, rtol=1e-8, max_steps=40, 
         ds_max=ds_max,
         max_steps=max_steps,
         stop_after_folds=1,
-        steps_after_fold=2,
+        steps_after_fold=steps_after_fold,
         newton_tol=100 * rtol,
+        locate_xtol=locate_xtol,
     )
     return ob, hl
 
@@ -135,13 +150,16 @@ def couette_refine_orbit_fold(
     method="continuation",
     dT=0.15,
     relax_periods=3,
+    locate_xtol=1e-5,
 ):
     """The orbit fold on grid (L, dz) from the fold `fold` (SpecialPoint, u = [w, S, T])
     found on the grid (coarse_L, coarse_dz): its orbit interpolated in z (w = ln u is
     smooth), then
 
     * method="continuation": shot at fixed W = W_fold − dW, continued up in W through
-      the fold (monodromy matrices by the Magnus integrator: ~30 s per flow at n = 321);
+      the fold (monodromy matrices by the Magnus integrator: ~30 s per flow at n = 321),
+      the fold located by Brent in the arclength to `locate_xtol` (W is extremal there:
+      its error is ~ curvature × xtol², ~1e-12 at 1e-5);
     * method="period": the orbits at the fixed periods T_fold ± dT, T_fold by
       Newton–Krylov on (u0, W) (plain flows only; the start relaxed by
       `relax_periods` periods of integration at W_fold − dW), W(T)'s extremum
@@ -186,6 +204,7 @@ def couette_refine_orbit_fold(
         stop_after_folds=1,
         steps_after_fold=0,
         newton_tol=100 * rtol,
+        locate_xtol=locate_xtol,
     )
     f = ob.first("orbit-fold")
     if f is None:

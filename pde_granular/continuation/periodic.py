@@ -609,8 +609,10 @@ def _orbit_branch(pb, orbits, tps, special, stop, s, pH, sh):
 
 
 def _locate_orbit_fold(st, X0, t0, ds, ref, index, make_orbit, GX0=None) -> SpecialPoint:
-    """Brent's method on t_p(σ) for σ ∈ [0, ds] from the branch point X0 (see module doc)."""
-    cache = {}
+    """Brent's method on t_p(σ) for σ ∈ [0, ds] from the branch point X0 (see module doc).
+    t0 is X0's tangent computed with the phase row of `ref` (through X0), so t_p(0) =
+    t0[-1] needs no flow; the orbit at σ = 0 is only computed if the root is there."""
+    cache = {0.0: (X0, t0, None)}
 
     def point(sig):
         if sig not in cache:
@@ -630,6 +632,8 @@ def _locate_orbit_fold(st, X0, t0, ds, ref, index, make_orbit, GX0=None) -> Spec
     xtol = st.s.locate_xtol
     root = brentq(tp, 0.0, float(ds), xtol=xtol, rtol=4 * np.finfo(float).eps)
     X, tX, fl = point(root)
+    if fl is None:  # the root at σ = 0: the orbit's own variational flow
+        _G, _GX, fl = st.system(X0, ref)
     orb = make_orbit(X, fl)
     amp, obs = _orbit_observables(st.pb, orb)
     # p(σ) is extremal at the root: its error is ~ curvature × xtol², below the

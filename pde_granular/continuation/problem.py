@@ -69,7 +69,8 @@ class SteadyProblem:
     def J(self, u, p) -> sp.csc_matrix:
         """∂F/∂u at (u, p) as a CSC matrix."""
         if self.jacobian is not None:
-            return sp.csc_matrix(self.jacobian(np.asarray(u, float), float(p)))
+            J = self.jacobian(np.asarray(u, float), float(p))
+            return J if isinstance(J, sp.csc_matrix) else sp.csc_matrix(J)
         if self._colors is None:
             self._colors = color_columns(self.sparsity)
         return fd_jacobian(lambda v: self.F(v, p), u, self.sparsity, self._colors)

@@ -26,7 +26,10 @@ outer step dt is split into sub-steps h ≤ :func:`stable_substep` (recomputed f
 current state), each either
 
 * ``"lie"`` (first order): exponential Euler for the reaction of z0 and explicit Euler
-  for its transport and for δ, in one update (:func:`lie_substep`), or
+  for its transport and for δ, in one update (:func:`lie_substep`),
+* ``"forward-backward"`` (first order): the same z0 update, then δ with its flux
+  c ∂x² f(z0) from the *updated* z0 (:func:`forward_backward_substep`): the coupled
+  z0–δ oscillation then limits h ∝ dx instead of the δ-flux bound ∝ dx², or
 * ``"strang"`` (second order): R(h/2) T(h) R(h/2) with R the reaction z0' = F(z0, δ)
   at frozen δ by the exponential midpoint rule (z0 ← z0 exp(h φ(z0 e^{hφ(z0)/2})),
   φ = F/z0: positive for any h, second order, exact for the linear decay of quiescent
@@ -64,6 +67,7 @@ __all__ = [
     "clip_negative",
     "lie_substep",
     "strang_substep",
+    "forward_backward_substep",
     "stable_substep",
     "run_outer_steps",
 ]
@@ -73,7 +77,9 @@ _PI2 = math.pi**2
 #: convection coefficient forms: name -> integer code used in the kernels
 CONVECTION_CODES = {"G1": 0, "definition": 1, "none": 2}
 #: sub-step schemes: name -> integer code
-SPLITTINGS = {"lie": 0, "strang": 1}
+SPLITTINGS = {"lie": 0, "strang": 1, "forward-backward": 2}
+#: upper bound of ∂F/∂δ = √2 − 2 z0/(e^{√2 z0} − 1) over z0 ≥ 0 (Eq. F1; → √2 for z0 ≫ 1)
+_DF_DDELTA_MAX = math.sqrt(2.0)
 #: layout of the float parameter vector of :func:`run_outer_steps`
 FPARAM_NAMES = ("dx", "mu", "beta", "omega", "safety", "lo_value", "hi_value", "noise", "noise_dt")
 #: layout of the integer parameter vector of :func:`run_outer_steps`
@@ -212,7 +218,7 @@ def strang_substep(data, h, dx, mu, c, conv, lo_kind, lo_val, hi_kind, hi_val, o
 
 
 @numba.njit(cache=True)
-def stable_substep(data, inv_dx, mu, beta, conv, dirichlet, safety):
+def stable_substep(data, inv_dx, mu, beta, conv, dirichlet, safety, splitting=0):
     """Largest explicit-Euler step for the *current* state that keeps z0 ≥ 0 and the
     δ equation stable (the state-dependent version of the bound in
     :meth:`~pde_granular.pdes.deep_layer.DeepLayerPDE.stable_dt`).
@@ -220,14 +226,17 @@ def stable_substep(data, inv_dx, mu, beta, conv, dirichlet, safety):
     Positivity: every weight of the explicit update of z0 is non-negative when
     h (k_d/dx² + k_a max|v|/dx + max(0, −min F/z0)) ≤ 1 (k_d = 3, k_a = 2 at a
     Dirichlet wall, else 2, 1; F/z0 → δ − 1 at z0 = 0). Stability of δ:
-    h ≤ dx²/(2 c f'(max z0)), c = μβ/3. Returns `safety` times the minimum.
+    h ≤ dx²/(2 c f'(max z0)), c = μβ/3; for the ``"forward-backward"`` sub-step
+    (:func:`forward_backward_substep`, δ flux from the updated z0) the coupled z0–δ
+    oscillation instead bounds h ≤ dx/√(2 c f'(max z0) max ∂F/∂δ) (∂F/∂δ ≤ √2): a
+    bound ∝ dx rather than dx². Returns `safety` times the minimum.
     """
     cache = np.empty((2, data.shape[1]))
-    return _bound_and_cache(data, inv_dx, mu, beta, conv, dirichlet, safety, cache)
+    return _bound_and_cache(data, inv_dx, mu, beta, conv, dirichlet, safety, cache, splitting)
 
 
 @numba.njit(cache=True)
-def _bound_and_cache(data, inv_dx, mu, beta, conv, dirichlet, safety, cache):
+def _bound_and_cache(data, inv_dx, mu, beta, conv, dirichlet, safety, cache, splitting=0):
     """The bound of :func:`stable_substep`; also keeps φ_i = F/z0 (cache[0]) and
     v_i = μG(z0_i) (cache[1]) of the current state for :func:`lie_substep` (each
     evaluated once per sub-step)."""
@@ -257,8 +266,45 @@ def _bound_and_cache(data, inv_dx, mu, beta, conv, dirichlet, safety, cache):
     ka = 2.0 if dirichlet else 1.0
     h_pos = 1.0 / (kd * inv_dx * inv_dx + ka * vmax * inv_dx + react)
     c = mu * beta / 3.0
-    h_delta = 1.0 / (2.0 * c * (3.0 * zmax * zmax + 2.0 * _PI2) * inv_dx * inv_dx)
+    fprime = 3.0 * zmax * zmax + 2.0 * _PI2
+    if splitting == 2:
+        # forward-backward, mode z0' = (1 + h a) z0 + h b δ, δ' = δ − h q z0'
+        # (q ≤ (4/dx²) c f', b = ∂F/∂δ): |eigenvalues| ≤ 1 iff −2 ≤ h a ≤ 0 and
+        # h² q b ≤ 4 + 2 h a; half the positivity bound keeps h a ≥ −1, so h² q b ≤ 2
+        h_pos *= 0.5
+        h_delta = 1.0 / (inv_dx * math.sqrt(2.0 * c * fprime * _DF_DDELTA_MAX))
+    else:
+        h_delta = 1.0 / (2.0 * c * fprime * inv_dx * inv_dx)
     return safety * min(h_pos, h_delta)
+
+
+@numba.njit(cache=True, inline="always")
+def _z0_step(z0, h, gl, gr, inv_dx, cache):
+    """z0_i ← z0_i exp(h φ_i) + h T_i in place (φ, v from the bound's cache; T the
+    diffusion and upwind convection of the values before the step)."""
+    n = z0.size
+    inv_dx2 = inv_dx * inv_dx
+    zm = gl
+    for i in range(n):
+        zc = z0[i]
+        zp = z0[i + 1] if i < n - 1 else gr
+        v = cache[1, i]
+        if v >= 0.0:
+            adv = v * (zc - zm) * inv_dx
+        else:
+            adv = v * (zp - zc) * inv_dx
+        tz = (zp - 2.0 * zc + zm) * inv_dx2 - adv
+        z0[i] = zc * math.exp(h * cache[0, i]) + h * tz
+        zm = zc
+
+
+@numba.njit(cache=True, inline="always")
+def _delta_step(z0, delta, h, gl, gr, inv_dx, c, omega, reg, rate):
+    """δ_i ← δ_i + h (c ∂x² f(z0) + Ω − r_i δ_i) in place, for the given z0 and ghosts
+    (`rate`: work row)."""
+    delta_flux_rate(z0, gl, gr, inv_dx, c, rate)
+    for i in range(z0.size):
+        delta[i] += h * (rate[i] + omega - reg[i] * delta[i])
 
 
 @numba.njit(cache=True)
@@ -267,34 +313,36 @@ def lie_substep(data, h, gl, gr, inv_dx, c, omega, reg, cache):
     explicit Euler for its transport and for δ, with φ and v from the bound's cache.
 
     z0_i ← z0_i exp(h φ_i) + h T_i with φ_i = F(z0_i, δ_i)/z0_i (→ δ_i − 1 at z0 = 0) and
-    T_i the diffusion and upwind convection; δ_i ← δ_i + h (c ∂x² f(z0) + Ω − r_i δ_i).
-    The reaction factor is exact for the linear decay of quiescent phases (z0 ~ 1e-20
-    keeps its relative accuracy: no O(φ² h) error per step in log z0), and z0 stays ≥ 0
-    when h obeys :func:`stable_substep`.
+    T_i the diffusion and upwind convection; δ_i ← δ_i + h (c ∂x² f(z0) + Ω − r_i δ_i),
+    both from the state before the step (δ first: it needs the old z0, and the z0 update
+    uses δ only through the cached φ). The reaction factor is exact for the linear decay
+    of quiescent phases (z0 ~ 1e-20 keeps its relative accuracy: no O(φ² h) error per
+    step in log z0), and z0 stays ≥ 0 when h obeys :func:`stable_substep`. `cache`: the
+    bound's two rows (φ, v) and a work row.
+    """
+    _delta_step(data[0], data[1], h, gl, gr, inv_dx, c, omega, reg, cache[2])
+    _z0_step(data[0], h, gl, gr, inv_dx, cache)
+
+
+@numba.njit(cache=True)
+def forward_backward_substep(
+    data, h, inv_dx, c, omega, reg, cache, lo_kind, lo_val, hi_kind, hi_val, dx
+):
+    """One first-order sub-step with the δ flux taken from the *updated* z0.
+
+    z0_i ← z0_i exp(h φ_i) + h T_i exactly as in :func:`lie_substep` (z0 ≥ 0 under the
+    same positivity bound), then δ_i ← δ_i + h (c ∂x² f(z0^new) + Ω − r_i δ_i). Using the
+    new z0 in the δ flux (the symplectic, forward-backward ordering) turns the explicit
+    limit of the coupled z0–δ oscillation, h ≲ 1/(c f' ∂F/∂δ) (the δ-flux bound
+    dx²/(2 c f')), into h ≤ dx/√(2 c f' ∂F/∂δ) (see :func:`stable_substep`), at the same
+    cost per sub-step; the fixed point is that of the semi-discrete equations up to
+    the O(h) of the exponential factor, as for the Lie sub-step.
     """
     z0 = data[0]
-    delta = data[1]
-    n = z0.size
-    inv_dx2 = inv_dx * inv_dx
-    fl = flux_f(gl)
-    fc = flux_f(z0[0])
-    zm = gl
-    for i in range(n):
-        zc = z0[i]
-        zp = z0[i + 1] if i < n - 1 else gr
-        fr = flux_f(zp)
-        rd = c * (fr - 2.0 * fc + fl) * inv_dx2
-        v = cache[1, i]
-        if v >= 0.0:
-            adv = v * (zc - zm) * inv_dx
-        else:
-            adv = v * (zp - zc) * inv_dx
-        tz = (zp - 2.0 * zc + zm) * inv_dx2 - adv
-        z0[i] = zc * math.exp(h * cache[0, i]) + h * tz
-        delta[i] += h * (rd + omega - reg[i] * delta[i])
-        fl = fc
-        fc = fr
-        zm = zc
+    gl, gr = ghosts(z0, lo_kind, lo_val, hi_kind, hi_val, dx)
+    _z0_step(z0, h, gl, gr, inv_dx, cache)
+    gl, gr = ghosts(z0, lo_kind, lo_val, hi_kind, hi_val, dx)
+    _delta_step(z0, data[1], h, gl, gr, inv_dx, c, omega, reg, cache[2])
 
 
 @numba.njit(cache=True)
@@ -320,7 +368,7 @@ def run_outer_steps(data, t_start, steps, dt, fpar, ipar, reg, post, tmp):
     conv = ipar[0]
     lo_kind = ipar[1]
     hi_kind = ipar[2]
-    strang = ipar[3] == 1
+    splitting = ipar[3]
     seed = ipar[4]
     inv_dx = 1.0 / dx
     c = mu * beta / 3.0
@@ -332,10 +380,14 @@ def run_outer_steps(data, t_start, steps, dt, fpar, ipar, reg, post, tmp):
         t = t_start + s * dt
         remaining = dt
         while remaining > 0.0:
-            h = _bound_and_cache(data, inv_dx, mu, beta, conv, dirichlet, safety, tmp)
+            h = _bound_and_cache(data, inv_dx, mu, beta, conv, dirichlet, safety, tmp, splitting)
             if h >= remaining * (1.0 - 1e-12):
                 h = remaining
-            if strang:
+            if splitting == 2:
+                forward_backward_substep(
+                    data, h, inv_dx, c, omega, reg, tmp, lo_kind, lo_val, hi_kind, hi_val, dx
+                )
+            elif splitting == 1:
                 strang_substep(
                     data, h, dx, mu, c, conv, lo_kind, lo_val, hi_kind, hi_val, omega, reg, tmp
                 )

@@ -14,10 +14,20 @@ Kernels:
                       flux of Eq. (j) is J_i = μ h_i³ I_i
 ``column_velocity``   v_x(ξ_j) = μ h² ∫_0^{ξ_j} (1−ρ)(1−ξ') dξ' of Eq. (vel) (no slip at ξ=0)
 ``face_fluxes``       donor-cell faces F_{i+½} = J_i (J ≥ 0 flows downhill), inlet J_in,
-                      outlet closed (0) or free (J_{N−1}), or periodic
+                      outlet closed (0) or free (J_{N−1}), or periodic; ``order=2``: MUSCL
+                      faces F_{i+½} = J_i + ½σ_i, σ_i = vanleer(J_i − J_{i−1}, J_{i+1} − J_i)
 ``layer_rate``        the right-hand side of ρ (the mapped Laplacian + reaction + the ∂t|ξ
                       correction) and of h (−∂x J, flux form) in one pass
-``euler_steps``       n fused explicit Euler steps of ``layer_rate`` (in place)
+``euler_steps``       n fused explicit steps of ``layer_rate`` (in place): forward Euler
+                      (``order=1``) or the SSP-RK2 (Heun) step (``order=2``)
+
+Orders (the model's ``scheme``): ``order=1`` is the donor cell + forward Euler
+("central-donor-cell", first order in dx for the h flux); ``order=2`` ("second-order")
+extrapolates the upwind column's flux J to the face with a van Leer limited slope (MUSCL,
+the limiter of :mod:`pde_granular.numerics.chute_kernels`) and steps with SSP-RK2, as the
+A–h chute's second-order scheme. Both are in flux form: Σ h dx changes only by the
+boundary faces. The end cells have zero slope at a true inlet/outlet (their ghost
+columns repeat them); a periodic wrap uses the slope of the wrapped column.
 
 Columns are independent given their x neighbours, so ``layer_rate`` runs its outer loop
 over columns with ``numba.prange`` (``parallel=True``).
@@ -28,6 +38,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from .chute_kernels import _vanleer
 from .stencils import DERIVATIVE, PERIODIC, VALUE, ghost
 
 __all__ = [
@@ -41,6 +52,7 @@ __all__ = [
     "padded_layer_rate",
     "padded_layer_rate_3d",
     "euler_steps_3d",
+    "column_limits",
     "OUTLET_CLOSED",
     "OUTLET_FREE",
     "OUTLETS_SEAM",
@@ -87,21 +99,42 @@ def column_velocity(R, H, mu, out):
     return out
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _muscl(jm, j0, jp):
+    """Face value right of a column with flux j0 (neighbours jm, jp): the upwind value
+    (J ≥ 0 flows downhill) extrapolated with the van Leer limited slope."""
+    return j0 + 0.5 * _vanleer(j0 - jm, jp - j0, 0.0, 2.0)
+
+
 @numba.njit(**_OPT)
-def face_fluxes(J, x_kind, J_in, outlet, F):
-    """Donor-cell face fluxes F_{i+½}, i = −1 … nx−1 (F has nx + 1 entries): the flux of
-    Eq. (j) is ≥ 0 (downhill), so the upwind value is the cell above (to the left).
-    Periodic: F_{−½} = J_{nx−1}; else F_{−½} = J_in and F_{nx−½} = 0 (closed outlet) or
-    J_{nx−1} (free outflow)."""
+def face_fluxes(J, x_kind, J_in, outlet, F, order):
+    """Face fluxes F_{i+½}, i = −1 … nx−1 (F has nx + 1 entries): the flux of Eq. (j) is
+    ≥ 0 (downhill), so the upwind value is the cell above (to the left): the donor value
+    J_i (``order=1``) or its MUSCL extrapolation J_i + ½σ_i (``order=2``; the neighbour
+    beyond an end is the end cell itself, or the wrapped one if periodic). Periodic:
+    F_{−½} = F_{nx−½}; else F_{−½} = J_in and F_{nx−½} = 0 (closed outlet) or the last
+    column's face value (free outflow; = J_{nx−1}, its slope is 0)."""
     nx = J.shape[0]
-    for i in range(nx - 1):
-        F[i + 1] = J[i]
-    if x_kind == PERIODIC:
-        F[0] = J[nx - 1]
-        F[nx] = J[nx - 1]
+    periodic = x_kind == PERIODIC
+    for i in range(nx):
+        if order == 2:
+            if i > 0:
+                jm = J[i - 1]
+            else:
+                jm = J[nx - 1] if periodic else J[0]
+            if i < nx - 1:
+                jp = J[i + 1]
+            else:
+                jp = J[0] if periodic else J[nx - 1]
+            F[i + 1] = _muscl(jm, J[i], jp)
+        else:
+            F[i + 1] = J[i]
+    if periodic:
+        F[0] = F[nx]
     else:
         F[0] = J_in
-        F[nx] = J[nx - 1] if outlet == OUTLET_FREE else 0.0
+        if outlet != OUTLET_FREE:
+            F[nx] = 0.0
     return F
 
 
@@ -220,13 +253,13 @@ def convection_fields(R, H, mu, V, Q):
 
 
 @numba.njit(**_OPT)
-def _h_rate(R, H, dx, x_kind, mu, J_in, outlet, I, J, F, outH):
+def _h_rate(R, H, dx, x_kind, mu, J_in, outlet, order, I, J, F, outH):
     """h_t = −(F_{i+½} − F_{i−½})/dx from the column integrals (scratch I, J, F)."""
     nx = H.shape[0]
     column_integrals(R, I)
     for i in range(nx):
         J[i] = mu * H[i] * H[i] * H[i] * I[i]
-    face_fluxes(J, x_kind, J_in, outlet, F)
+    face_fluxes(J, x_kind, J_in, outlet, F, order)
     for i in range(nx):
         outH[i] = -(F[i + 1] - F[i]) / dx
 
@@ -247,6 +280,7 @@ def layer_rate(
     J_in,
     outlet,
     convection,
+    order,
     mapping,
     outR,
     outH,
@@ -260,13 +294,18 @@ def layer_rate(
                  + ρ(1−ρ)(ρ−δ) + ξ (h_t/h) ρ_ξ,       δ = δ0 − β h_x
         ∂t h    = −(F_{i+½} − F_{i−½})/dx,           J = μ h³ ∫(1−ρ)(1−ξ)² dξ
 
+    (faces by :func:`face_fluxes` of `order`).
+
     `convection` = 1 adds −(v_x ρ_x + v_ζ ρ_ζ) of Eq. (op-eq1a), which in ξ is
     −V R_x + (Q_x/h) R_ξ (v_ζ from incompressibility; upwind differences).
     `mapping` = 0 drops the metric terms (a, b and the h_t correction), i.e. treats
     the layer as if flat: used by the tests only. Columns in parallel (prange).
     Returns (outR, outH)."""
     nx = H.shape[0]
-    _h_rate(R, H, dx, x_kind, mu, J_in, outlet, np.empty(nx), np.empty(nx), np.empty(nx + 1), outH)
+    _h_rate(
+        R, H, dx, x_kind, mu, J_in, outlet, order, np.empty(nx), np.empty(nx), np.empty(nx + 1),
+        outH,
+    )  # fmt: skip
     V = np.empty_like(R)
     Q = np.empty_like(R)
     if convection:
@@ -281,15 +320,19 @@ def layer_rate(
 
 
 @numba.njit(**_OPT)
-def padded_h_rate(Rp, Hp, dx, mu, J_in, inlet, outlet, outH):
+def padded_h_rate(Rp, Hp, dx, mu, J_in, inlet, outlet, order, outH):
     """h_t = −∂x J (flux form) on x-padded columns: `Rp` (nx+2, ..., nz) and `Hp`
     (nx+2, ...) hold one ghost column on each x side (from py-pde's ghost-cell setter:
     a periodic wrap, a zero-derivative copy or an MPI neighbour's column). Face k
     (between padded columns k and k+1) carries the donor value J of column k; the
     first face carries `J_in` where `inlet` = 1 (a true inlet boundary, not a wrap or an
     MPI seam), the last face 0 where `outlet` = OUTLET_CLOSED at a true outlet boundary
-    (``OUTLETS_SEAM``: a wrap or a seam, the donor value). Works for 2D (nx+2, nz) and,
-    row by row along y, 3D (nx+2, ny+2, nz) padding (outH then (nx, ny))."""
+    (``OUTLETS_SEAM``: a wrap or a seam, the donor value). ``order=2``: MUSCL face values
+    (:func:`face_fluxes`) on the interior faces; the first face, if not an inlet, takes
+    the value of the last interior face — right for a periodic wrap on one process (the
+    ghost column is the last column), *not* for an MPI seam (it would need two ghost
+    columns; the model refuses order 2 there). Works for 2D (nx+2, nz) and, row by row
+    along y, 3D (nx+2, ny+2, nz) padding (outH then (nx, ny))."""
     if Rp.ndim == 2:
         R3 = Rp.reshape((Rp.shape[0], 1, Rp.shape[1]))
         H2 = Hp.reshape((Hp.shape[0], 1))
@@ -305,15 +348,23 @@ def padded_h_rate(Rp, Hp, dx, mu, J_in, inlet, outlet, outH):
     ny = o2.shape[1]
     dxi = 1.0 / nz
     F = np.empty(nxp - 1)
+    Jp = np.empty(nxp)
     for jy in range(ny):
         jj = jy + off
-        for k in range(nxp - 1):
+        for k in range(nxp if order == 2 else nxp - 1):
             s = 0.0
             for j in range(nz):
                 d = 1.0 - (j + 0.5) * dxi
                 s += (1.0 - R3[k, jj, j]) * d * d
             h = H2[k, jj]
-            F[k] = mu * h * h * h * (s * dxi)
+            Jp[k] = mu * h * h * h * (s * dxi)
+        if order == 2:
+            for k in range(1, nxp - 1):
+                F[k] = _muscl(Jp[k - 1], Jp[k], Jp[k + 1])
+            F[0] = F[nxp - 2]  # a wrap: the ghost column is the last column
+        else:
+            for k in range(nxp - 1):
+                F[k] = Jp[k]
         if inlet:
             F[0] = J_in
         if outlet == OUTLET_CLOSED:
@@ -326,7 +377,7 @@ def padded_h_rate(Rp, Hp, dx, mu, J_in, inlet, outlet, outH):
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def padded_layer_rate(
     Rp, Hp, dx, lo_kind, lo_val, hi_kind, hi_val, delta0, beta, mu, J_in, inlet, outlet,
-    convection, outR, outH,
+    convection, order, outR, outH,
 ):  # fmt: skip
     """:func:`layer_rate` on x-padded columns (`Rp` (nx+2, nz), `Hp` (nx+2,), ghost
     columns set by the caller, e.g. py-pde's ghost-cell setter, so that an MPI
@@ -334,7 +385,7 @@ def padded_layer_rate(
     :func:`padded_h_rate`. The same arithmetic as :func:`layer_rate` (round-off equal
     on one process). Returns (outR (nx, nz), outH (nx,))."""
     nx = outH.shape[0]
-    padded_h_rate(Rp, Hp, dx, mu, J_in, inlet, outlet, outH)
+    padded_h_rate(Rp, Hp, dx, mu, J_in, inlet, outlet, order, outH)
     hp = np.empty(nx + 2)  # h_t on the padded index (ghost entries unused)
     hp[0] = 0.0
     hp[nx + 1] = 0.0
@@ -359,7 +410,7 @@ def padded_layer_rate(
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def padded_layer_rate_3d(
     Rp, Hp, dx, dy, lo_kind, lo_val, hi_kind, hi_val, delta0, beta, mu, J_in, inlet,
-    outlet, outR, outH,
+    outlet, order, outR, outH,
 ):  # fmt: skip
     """Right-hand sides on the (x, y, ξ) grid from x- and y-padded columns `Rp`
     (nx+2, ny+2, nz) and `Hp` (nx+2, ny+2) (ghosts set by the caller):
@@ -368,11 +419,11 @@ def padded_layer_rate_3d(
                  + ξ(2(a² + c²) − b) ρ_ξ + ρ(1−ρ)(ρ−δ) + ξ (h_t/h) ρ_ξ,
         a = h_x/h, c = h_y/h, b = (h_xx + h_yy)/h,  δ = δ0 − β h_x,
         ∂t h = −∂x J (Eq. mass as printed: no lateral flux), faces as
-               :func:`padded_h_rate`.
+               :func:`padded_h_rate` (of `order`).
 
     Columns (x_i, y_j) in parallel over x. Returns (outR (nx, ny, nz), outH (nx, ny))."""
     nx, ny, nz = outR.shape
-    padded_h_rate(Rp, Hp, dx, mu, J_in, inlet, outlet, outH)
+    padded_h_rate(Rp, Hp, dx, mu, J_in, inlet, outlet, order, outH)
     dxi = 1.0 / nz
     inv_dx2 = 1.0 / (dx * dx)
     inv_dy2 = 1.0 / (dy * dy)
@@ -443,10 +494,11 @@ def padded_layer_rate_3d(
 @numba.njit(cache=True, error_model="numpy")
 def euler_steps_3d(
     R, H, n, dt, dx, dy, x_periodic, y_periodic, lo_kind, lo_val, hi_kind, hi_val, delta0,
-    beta, mu, J_in, outlet,
+    beta, mu, J_in, outlet, order,
 ):  # fmt: skip
-    """`n` fused explicit Euler steps of :func:`padded_layer_rate_3d` on (R (nx, ny, nz),
-    H (nx, ny)), in place: the padded copies are refilled every step (x and y ghosts: a
+    """`n` fused explicit steps of :func:`padded_layer_rate_3d` on (R (nx, ny, nz),
+    H (nx, ny)), in place: forward Euler (``order=1``) or SSP-RK2 (Heun, ``order=2``,
+    with the MUSCL h flux); the padded copies are refilled every stage (x and y ghosts: a
     periodic wrap or a zero-gradient copy; inlet J_in and `outlet` at the x ends unless x
     is periodic). Scratch allocated once."""
     nx, ny, nz = R.shape
@@ -454,9 +506,16 @@ def euler_steps_3d(
     Hp = np.empty((nx + 2, ny + 2))
     rR = np.empty_like(R)
     rH = np.empty_like(H)
+    stages = 2 if order == 2 else 1
+    R0 = np.empty_like(R) if stages == 2 else rR
+    H0 = np.empty_like(H) if stages == 2 else rH
     inlet = 0 if x_periodic else 1
     out_code = OUTLETS_SEAM if x_periodic else outlet
-    for _ in range(n):
+    for it in range(n * stages):
+        stage = it % stages
+        if stage == 0 and stages == 2:
+            R0[...] = R
+            H0[...] = H
         for i in range(nx + 2):
             si = i - 1
             if i == 0:
@@ -474,13 +533,20 @@ def euler_steps_3d(
                     Rp[i, j, k] = R[si, sj, k]
         padded_layer_rate_3d(
             Rp, Hp, dx, dy, lo_kind, lo_val, hi_kind, hi_val, delta0, beta, mu, J_in, inlet,
-            out_code, rR, rH,
+            out_code, order, rR, rH,
         )  # fmt: skip
-        for i in range(nx):
-            for j in range(ny):
-                H[i, j] += dt * rH[i, j]
-                for k in range(nz):
-                    R[i, j, k] += dt * rR[i, j, k]
+        if stage == 0:
+            for i in range(nx):
+                for j in range(ny):
+                    H[i, j] += dt * rH[i, j]
+                    for k in range(nz):
+                        R[i, j, k] += dt * rR[i, j, k]
+        else:  # Heun: the mean of the start and of the Euler step from the predictor
+            for i in range(nx):
+                for j in range(ny):
+                    H[i, j] = 0.5 * (H0[i, j] + H[i, j] + dt * rH[i, j])
+                    for k in range(nz):
+                        R[i, j, k] = 0.5 * (R0[i, j, k] + R[i, j, k] + dt * rR[i, j, k])
     return R, H
 
 
@@ -502,9 +568,11 @@ def euler_steps(
     J_in,
     outlet,
     convection,
+    order,
 ):
-    """`n` fused explicit Euler steps of :func:`layer_rate` on (R, H), in place (one
-    thread; the scratch arrays are allocated once)."""
+    """`n` fused explicit steps of :func:`layer_rate` on (R, H), in place: forward Euler
+    (``order=1``) or SSP-RK2 (Heun, ``order=2``, with the MUSCL h flux). One thread; the
+    scratch arrays are allocated once."""
     nx, nz = R.shape
     rR = np.empty_like(R)
     rH = np.empty_like(H)
@@ -513,8 +581,15 @@ def euler_steps(
     F = np.empty(nx + 1)
     V = np.empty_like(R)
     Q = np.empty_like(R)
-    for _ in range(n):
-        _h_rate(R, H, dx, x_kind, mu, J_in, outlet, I, J, F, rH)
+    stages = 2 if order == 2 else 1
+    R0 = np.empty_like(R) if stages == 2 else rR
+    H0 = np.empty_like(H) if stages == 2 else rH
+    for it in range(n * stages):
+        stage = it % stages
+        if stage == 0 and stages == 2:
+            R0[...] = R
+            H0[...] = H
+        _h_rate(R, H, dx, x_kind, mu, J_in, outlet, order, I, J, F, rH)
         if convection:
             convection_fields(R, H, mu, V, Q)
         for i in range(nx):
@@ -523,11 +598,48 @@ def euler_steps(
                 im, i, ip, i, R, H, rH, dx, x_kind, lo_kind, lo_val, hi_kind, hi_val, delta0, beta, 1, rR,
                 V, Q, convection,
             )  # fmt: skip
-        for i in range(nx):
-            H[i] += dt * rH[i]
-            for j in range(nz):
-                R[i, j] += dt * rR[i, j]
+        if stage == 0:
+            for i in range(nx):
+                H[i] += dt * rH[i]
+                for j in range(nz):
+                    R[i, j] += dt * rR[i, j]
+        else:  # Heun: the mean of the start and of the Euler step from the predictor
+            for i in range(nx):
+                H[i] = 0.5 * (H0[i] + H[i] + dt * rH[i])
+                for j in range(nz):
+                    R[i, j] = 0.5 * (R0[i, j] + R[i, j] + dt * rR[i, j])
     return R, H
+
+
+@numba.njit(**_OPT)
+def column_limits(H, dx):
+    """(min h, max h, max |h_x|, max (1 + h_x²)/h², max 2|h_x|/h) over the columns `H`
+    (nx,), h_x as ``np.gradient(H, dx)`` (central inside, one-sided at the ends; the same
+    arithmetic, so the step limit built from it is bit-for-bit the NumPy one): the
+    coefficients of the explicit step limit, without NumPy's per-call overhead (it is
+    re-evaluated every few steps)."""
+    n = H.shape[0]
+    hmin = H[0]
+    hmax = H[0]
+    gmax = 0.0
+    cmax = 0.0
+    bmax = 0.0
+    for i in range(n):
+        h = H[i]
+        if n == 1:
+            g = 0.0
+        elif i == 0:
+            g = abs((H[1] - H[0]) / dx)
+        elif i == n - 1:
+            g = abs((H[n - 1] - H[n - 2]) / dx)
+        else:
+            g = abs((H[i + 1] - H[i - 1]) / (2.0 * dx))
+        hmin = min(hmin, h)
+        hmax = max(hmax, h)
+        gmax = max(gmax, g)
+        cmax = max(cmax, (1.0 + g * g) / (h * h))
+        bmax = max(bmax, 2.0 * g / h)
+    return hmin, hmax, gmax, cmax, bmax
 
 
 # kinds re-exported for the model's documentation of its x axis

@@ -26,6 +26,15 @@ signatures; ``tests/test_model_interface.py`` checks each of them for every mode
 ``jacobian_sparsity(state) -> scipy.sparse matrix | None``
     The sparsity pattern of d(rate)/d(state) on the flattened state, for implicit SciPy
     solvers and for Newton/continuation (``None``: dense).
+``fused_solver(state, solver, dt, backend, **kwargs) -> str | None``
+    The model's hook into :meth:`GranularPDE.solve`: the name of a registered solver
+    (:data:`pde_granular.numerics.solvers.SOLVERS`) that runs the asked `solver` with
+    the same scheme in fewer compiled calls (e.g. ``"chute-fused-euler"`` for
+    ``solver="euler"`` with a fixed dt), or ``None`` to run `solver` as asked; it may
+    refuse (``ParameterError``) a combination the model cannot run. ``solve`` then runs
+    the named solver on the numba backend with ``adaptive=False``. Models with
+    ``solve_checks_dt = True`` also have a fixed dt of an explicit fixed-step solver
+    checked by ``check_dt`` in ``solve`` (the runner checks it for every model).
 ``check_state(state) -> str | None``
     The model's physical sanity check (e.g. a negative thickness), called by the run
     guard; finite-ness is checked for all models.
@@ -78,6 +87,13 @@ class GranularPDE(PDEBase):
 
     field_names: tuple[str, ...] = ()
     initial_kinds: tuple[str, ...] = ("default",)
+    #: :meth:`solve` refuses (:meth:`check_dt`) a fixed dt of an explicit fixed-step
+    #: solver beyond the stability limit before any work
+    solve_checks_dt: bool = True
+    #: arguments added to the model after stored runs already existed, with the value a
+    #: spec without them meant (e.g. the scheme before a new default): :meth:`from_spec`
+    #: fills them in, so an old file resumes with the numerics it was written with
+    spec_defaults_before: dict = {}
 
     def make_grid(self, **resolution):
         """The model's grid (keyword-only arguments with defaults; override)."""
@@ -111,7 +127,9 @@ class GranularPDE(PDEBase):
         """Rebuild a model from :meth:`spec` output."""
         module, _, name = spec["class"].rpartition(".")
         cls = getattr(importlib.import_module(module), name)
-        return cls(**_from_json(spec.get("kwargs", {})))
+        kwargs = _from_json(spec.get("kwargs", {}))
+        # a spec written before an argument existed meant the behaviour of that time
+        return cls(**{**cls.spec_defaults_before, **kwargs})
 
     def check_state(self, state) -> str | None:  # noqa: D401 - hook
         """Return a message if `state` is unphysical, else None (override)."""
@@ -147,3 +165,62 @@ class GranularPDE(PDEBase):
                 f"{lim:g} of {type(self).__name__} on this grid (solver {solver!r})"
             )
         return float(dt)
+
+    def fused_solver(self, state, solver, dt, backend, **kwargs) -> str | None:
+        """The registered solver that runs `solver` faster with the same scheme, or None
+        (run `solver` as asked); may raise ``ParameterError`` (hook of :meth:`solve`)."""
+        return None
+
+    def solve(
+        self,
+        state,
+        t_range,
+        dt=None,
+        tracker="auto",
+        *,
+        backend="auto",
+        solver="euler",
+        ret_info=False,
+        **kwargs,
+    ):
+        """py-pde's ``solve`` (every name of
+        :data:`pde_granular.numerics.solvers.SOLVERS` is registered), with the model's
+        fused path: when :meth:`fused_solver` names a solver, that solver runs (numba
+        backend, ``adaptive=False``; the same scheme as `solver`). With
+        ``solve_checks_dt`` a fixed dt of an explicit fixed-step solver is checked by
+        :meth:`check_dt` first."""
+        from ..numerics.solvers import is_explicit_fixed, register_all
+
+        if isinstance(solver, str) and solver not in _registered_solver_names():
+            register_all()  # the package's solvers (imported on first use by name)
+        fused = self.fused_solver(state, solver, dt, backend, **kwargs)
+        if (
+            self.solve_checks_dt
+            and dt is not None
+            and (is_explicit_fixed(solver) or solver in _PYPDE_EXPLICIT_ALIASES)
+        ):
+            dt = self.check_dt(dt, state.grid, solver)
+        if fused is not None:
+            solver = fused
+            backend = "numba"
+            kwargs.setdefault("adaptive", False)
+        return super().solve(
+            state,
+            t_range,
+            dt=dt,
+            tracker=tracker,
+            backend=backend,
+            solver=solver,
+            ret_info=ret_info,
+            **kwargs,
+        )
+
+
+#: py-pde's further names of explicit fixed-step solvers (not in ``SOLVERS``)
+_PYPDE_EXPLICIT_ALIASES = ("rk", "explicit_mpi")
+
+
+def _registered_solver_names():
+    from pde.solvers.base import registered_solvers
+
+    return registered_solvers()

@@ -4,6 +4,8 @@ Sec. V A of Aranson & Tsimring (2002), Eqs. (op-eq_couette1), (v1), (sigma3).
 
 CouettePDE     state (u = 1−ρ, S); any py-pde solver
 CouetteLogPDE  state (w = ln(1−ρ), S); same discrete model, fast with BDF at small Γ
+MovingPlateBC  the plate z = 0: ρ_z = 0 (a py-pde Neumann condition on u) and the law
+               Ṡ = Γ(W − V(0)) of its stress, V(0) = S∫u dz (Eqs. (v1), (sigma3))
 """
 
 from __future__ import annotations
@@ -13,16 +15,139 @@ import math
 import numba
 import numpy as np
 from pde import CartesianGrid
+from pde.grids.boundaries.local import NeumannBC
 
 from ..closures import couette_delta, couette_stress_rate, op_reaction_deficit
 from ..errors import ParameterError, check_positive, check_range
 from ..numerics.stencils import DERIVATIVE, VALUE, bc_codes, laplace_1d, pad_1d
 from .ode_coupled import ODECoupledPDE
 
-__all__ = ["CouettePDE", "CouetteLogPDE", "couette_grid", "BDF_ATOL", "DEFAULT_BC"]
+__all__ = [
+    "CouettePDE",
+    "CouetteLogPDE",
+    "MovingPlateBC",
+    "couette_grid",
+    "BDF_ATOL",
+    "DEFAULT_BC",
+    "default_bc",
+]
 
-#: boundary conditions of u = 1 − ρ: ρ = 1 at the bottom z = −L, ρ_z = 0 at the plate z = 0
-DEFAULT_BC = {"x-": {"value": 0.0}, "x+": {"derivative": 0.0}}
+
+class MovingPlateBC(NeumannBC):
+    """The moving plate at z = 0 (Sec. V A): ρ_z = 0 on the plate, and its stress S obeys
+    the boundary ODE Ṡ = Γ(W − V(0)), V(0) = S ∫ (1−ρ) dz (Eqs. (v1), (sigma3)).
+
+    On the field u = 1 − ρ this is py-pde's Neumann condition (``value`` = ∂u/∂z at the
+    plate, 0 for the paper's ρ_z = 0): py-pde's operators and the package's stencils
+    apply the ordinary Neumann ghost cell. The class carries the plate law — the pulling
+    speed `W` and the spring stiffness `Gamma` — and evaluates it
+    (:meth:`stress_rate`, through :func:`~pde_granular.closures.couette_stress_rate`);
+    :class:`CouettePDE`'s NumPy rate, compiled rate and reduced right-hand side all take
+    the stress rate from the instance that ``eq.bc`` creates on the grid.
+
+    In a ``bc`` dict: ``{"type": "moving_plate", "W": 5.0, "Gamma": 0.01}`` (optionally
+    ``"value"``); :class:`CouettePDE` fills in W and Γ from its own parameters.
+    """
+
+    names = ["moving_plate"]
+
+    def __init__(
+        self, grid, axis: int, upper: bool, *, rank: int = 0, value=0.0, W: float, Gamma: float
+    ):
+        super().__init__(grid, axis, upper, rank=rank, value=value)
+        self.W = float(W)
+        self.Gamma = float(Gamma)
+
+    @property
+    def law(self) -> tuple[float, float]:
+        """(W, Γ) of the plate law (the constants of the compiled stress rate)."""
+        return self.W, self.Gamma
+
+    def plate_velocity(self, S, deficit):
+        """V(0) = S ∫(1−ρ) dz of the plate (Eq. (v1)); `deficit` = ∫(1−ρ) dz."""
+        return S * deficit
+
+    def stress_rate(self, S, deficit):
+        """Ṡ = Γ(W − S·deficit), Eq. (sigma3) (:func:`~pde_granular.closures.couette_stress_rate`)."""
+        return couette_stress_rate(S, deficit, self.W, self.Gamma)
+
+    def _repr_value(self):
+        return [*super()._repr_value(), f"W={self.W!r}", f"Gamma={self.Gamma!r}"]
+
+    def __str__(self):
+        return (
+            f'{{"type": "moving_plate", "value": {float(np.asarray(self.value))!r}, '
+            f'"W": {self.W!r}, "Gamma": {self.Gamma!r}}}'
+        )
+
+    def __eq__(self, other):
+        if not isinstance(other, self.__class__):
+            return NotImplemented
+        return super().__eq__(other) and self.law == other.law
+
+    def _replaced(self, **changes) -> MovingPlateBC:
+        """A new plate with the same law and the given attributes changed (None: kept)."""
+        kw = dict(
+            grid=self.grid, axis=self.axis, upper=self.upper, rank=self.rank, value=self.value
+        )
+        kw.update({k: v for k, v in changes.items() if v is not None})
+        return self.__class__(**kw, W=self.W, Gamma=self.Gamma)
+
+    def copy(self, upper=None, rank=None, value=None):
+        return self._replaced(upper=upper, rank=rank, value=value)
+
+    def to_subgrid(self, subgrid):
+        return self._replaced(grid=subgrid)
+
+    def get_mathematical_representation(self, field_name: str = "C") -> str:
+        return (
+            f"{super().get_mathematical_representation(field_name)}; "
+            f"d_t S = {self.Gamma:g}*({self.W:g} - S*integral({field_name}))"
+        )
+
+
+def default_bc(W: float, Gamma: float) -> dict:
+    """The default ``bc`` of :class:`CouettePDE` at (W, Γ): u = 1 − ρ = 0 at the bottom
+    z = −L (ρ = 1) and the moving plate at z = 0 (ρ_z = 0, Ṡ = Γ(W − V(0)))."""
+    return {
+        "x-": {"value": 0.0},
+        "x+": {"type": "moving_plate", "value": 0.0, "W": float(W), "Gamma": float(Gamma)},
+    }
+
+
+#: the default boundary conditions of u = 1 − ρ with the plate's W and Γ left to the model
+#: (:func:`default_bc`): ρ = 1 at the bottom z = −L, the moving plate at z = 0
+DEFAULT_BC = {"x-": {"value": 0.0}, "x+": {"type": "moving_plate", "value": 0.0}}
+
+#: a small grid on which __init__ checks that ``bc`` can be applied
+_CHECK_GRID = CartesianGrid([[-1.0, 0.0]], 4)
+
+
+def _with_plate(bc: dict, W: float, Gamma: float) -> dict:
+    """`bc` with W and Γ of the moving plate filled in (ParameterError if the x+ side is
+    not the moving plate or its W, Γ differ from the model's)."""
+    if not isinstance(bc, dict) or "x+" not in bc:
+        raise ParameterError(
+            f"bc={bc!r}: give a dict with the bottom 'x-' and the plate 'x+' "
+            '({"type": "moving_plate"})'
+        )
+    hi = bc["x+"]
+    if isinstance(hi, str) and hi == "moving_plate":
+        hi = {"type": "moving_plate"}
+    if not (isinstance(hi, dict) and hi.get("type") == "moving_plate"):
+        raise ParameterError(
+            f"bc['x+']={hi!r}: the plate z = 0 is the moving plate whose stress obeys "
+            'Ṡ = Γ(W − V(0)): write {"type": "moving_plate", "value": du/dz} (value 0: ρ_z = 0)'
+        )
+    hi = dict(hi)
+    for key, val in (("W", W), ("Gamma", Gamma)):
+        if key in hi and float(hi[key]) != val:
+            raise ParameterError(
+                f"bc['x+'][{key!r}]={hi[key]!r} differs from the model's {key}={val!r}"
+            )
+        hi[key] = float(val)
+    return {**bc, "x+": hi}
+
 
 #: Absolute tolerance for error-controlled solvers: effectively pure relative control.
 #: Each slip is triggered by the exponentially small remnant u = 1−ρ left by the
@@ -112,14 +237,17 @@ class CouettePDE(ODECoupledPDE):
         S0: φ1/√(φ2²−φ1²) (≥ 0)
         Gamma: spring stiffness Γ = γη (> 0)
         eta: background fluidization source η (≥ 0, default 0)
-        bc: boundary conditions of u = 1 − ρ in py-pde's vocabulary (constant values or
-            derivatives); None (default) is :data:`DEFAULT_BC` = ``{"x-": {"value": 0},
-            "x+": {"derivative": 0}}``: ρ = 1 at the bottom z = −L, ρ_z = 0 at the plate
-            z = 0. ``eq.bc`` is what the NumPy (py-pde ``laplace(bc)``) and the compiled
-            right-hand sides apply (the same ghost cells, through
-            :func:`~pde_granular.numerics.stencils.bc_codes`). The plate's stress obeys the
-            boundary ODE Ṡ = Γ(W − V(0)) (:func:`~pde_granular.closures.couette_stress_rate`),
-            carried as the ODE scalar S.
+        bc: boundary conditions of u = 1 − ρ in py-pde's vocabulary; None (default) is
+            :func:`default_bc` (W, Γ) = ``{"x-": {"value": 0}, "x+": {"type":
+            "moving_plate", "value": 0, "W": W, "Gamma": Γ}}``: ρ = 1 at the bottom
+            z = −L and the moving plate at z = 0 (:class:`MovingPlateBC`: ρ_z = 0, a
+            Neumann condition for py-pde, and the plate law Ṡ = Γ(W − V(0)) of its stress
+            S, carried as the ODE scalar). The bottom may be any constant value or
+            derivative; the x+ side must be the moving plate (W and Γ are filled in
+            from the model's). ``eq.bc`` is what the NumPy (py-pde ``laplace(bc)``) and
+            the compiled right-hand sides apply (the same ghost cells, through
+            :func:`~pde_granular.numerics.stencils.bc_codes`), and every right-hand side
+            takes Ṡ from the plate's :meth:`MovingPlateBC.stress_rate`.
     """
 
     field_names = ("u", "S")
@@ -142,13 +270,27 @@ class CouettePDE(ODECoupledPDE):
         self.S0 = check_positive("S0", S0, allow_zero=True)
         self.Gamma = check_positive("Gamma", Gamma)
         self.eta = check_range("eta", eta, 0.0, 1e-3)
-        self.bc = dict(DEFAULT_BC) if bc is None else bc
+        self.bc = _with_plate(DEFAULT_BC if bc is None else bc, self.W, self.Gamma)
+        self.plate(_CHECK_GRID)  # can py-pde apply it? (ParameterError before any work)
         self._store_spec(W=self.W, S0=self.S0, Gamma=self.Gamma, eta=self.eta, bc=bc)
 
-    def _bc_codes(self, grid) -> tuple:
-        """``eq.bc`` on `grid` in the stencil vocabulary (constant values/derivatives)."""
+    def plate(self, grid) -> MovingPlateBC:
+        """The moving plate of ``eq.bc`` on `grid` (py-pde's BC object of the x+ side)."""
         try:
-            codes = bc_codes(grid, self.bc, axis=0)
+            b = grid.get_boundary_conditions(self.bc)[0].high
+        except (ValueError, TypeError, KeyError) as err:
+            raise ParameterError(f"bc={self.bc!r}: {err}") from None
+        if not isinstance(b, MovingPlateBC):  # pragma: no cover - ensured by _with_plate
+            raise ParameterError(f"bc={self.bc!r}: the x+ side is not the moving plate")
+        return b
+
+    def _bc_codes(self, grid) -> tuple:
+        """``eq.bc`` on `grid` in the stencil vocabulary (constant values/derivatives; the
+        moving plate is a derivative condition)."""
+        plate = self.plate(grid)
+        plain = {**self.bc, "x+": {"derivative": float(np.asarray(plate.value))}}
+        try:
+            codes = bc_codes(grid, plain, axis=0)
         except ValueError as err:
             raise ParameterError(f"bc={self.bc!r}: {err}") from None
         if codes[0] not in (VALUE, DERIVATIVE) or codes[2] not in (VALUE, DERIVATIVE):
@@ -325,7 +467,7 @@ class CouettePDE(ODECoupledPDE):
 
     def scalar_rates(self, fields, scalars, t):
         deficit = float(fields[0].grid.integrate(self._kernels()[2](fields[0].data)))
-        return [couette_stress_rate(scalars["S"], deficit, self.W, self.Gamma)]
+        return [self.plate(fields[0].grid).stress_rate(scalars["S"], deficit)]
 
     # ------------------------------------------------------------------ rates (compiled)
     # the field kernel and the deficit ∫u of the state variable (class-level, cached
@@ -349,7 +491,7 @@ class CouettePDE(ODECoupledPDE):
         return field_rates
 
     def make_scalar_rates(self, state, backend):
-        Gamma, W = self.Gamma, self.W
+        W, Gamma = self.plate(state.grid).law  # the plate law, compiled as constants
         integrate = state.grid.make_integrator(backend=backend)  # all-reduced under MPI
         to_u = self._kernels()[2]
 
@@ -368,13 +510,13 @@ class CouettePDE(ODECoupledPDE):
         n = state.grid.shape[0]
         args = self._kernel_args(state.grid)
         dz = args[2]
-        Gamma, W = self.Gamma, self.W
+        stress_rate = self.plate(state.grid).stress_rate
         kernel, deficit, _ = self._kernels()
 
         def f(t, y):
             out = np.empty(n + 1)
             kernel(y[:n], y[n], *args, out[:n])
-            out[n] = couette_stress_rate(y[n], deficit(y[:n], dz), W, Gamma)
+            out[n] = stress_rate(y[n], deficit(y[:n], dz))
             return out
 
         return f
@@ -391,15 +533,28 @@ class CouettePDE(ODECoupledPDE):
         cols = np.concatenate([idx, idx[:-1], idx[1:], np.full(n, n), idx, [n]])
 
         codes = self._bc_codes(state.grid)
+        Gamma = self.plate(state.grid).Gamma
+        # the CSC structure once: each call only fills the values in CSC order (building
+        # the matrix from (row, col) pairs cost 3 ms per call, most of a shooting flow)
+        order = np.lexsort((rows, cols))
+        template = csc_matrix(
+            (np.arange(1, rows.size + 1, dtype=float)[order], (rows[order], cols[order])),
+            shape=(n + 1, n + 1),
+        )
+        template.sort_indices()
+        perm = template.data.astype(np.int64) - 1  # CSC slot k holds entry perm[k]
 
         def jac(t, y):
-            vals = np.concatenate(self._jacobian_values(y[:n], y[n], dz, codes))
-            return csc_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
+            vals = np.concatenate(self._jacobian_values(y[:n], y[n], dz, codes, Gamma))
+            J = template.copy()
+            J.data = vals[perm]
+            return J
 
         return jac
 
-    def _jacobian_values(self, u, S, dz, codes):
-        """(diagonal, lower, upper, ∂/∂S column, S row, ∂Ṡ/∂S) of the reduced Jacobian."""
+    def _jacobian_values(self, u, S, dz, codes, Gamma):
+        """(diagonal, lower, upper, ∂/∂S column, S row, ∂Ṡ/∂S) of the reduced Jacobian
+        (`Gamma`: the plate law's Γ)."""
         delta = S * S - self.S0**2
         inv = 1.0 / (dz * dz)
         d = np.full(u.size, -2.0 * inv)
@@ -413,8 +568,8 @@ class CouettePDE(ODECoupledPDE):
             off,
             off,
             2.0 * S * u * (1.0 - u),
-            np.full(u.size, -self.Gamma * S * dz),
-            [-self.Gamma * u.sum() * dz],
+            np.full(u.size, -Gamma * S * dz),
+            [-Gamma * u.sum() * dz],
         )
 
     def jacobian_sparsity(self, state):
@@ -534,7 +689,7 @@ class CouetteLogPDE(CouettePDE):
             )
         return (self.S0, self.eta, float(grid.discretization[0]))
 
-    def _jacobian_values(self, w, S, dz, codes):
+    def _jacobian_values(self, w, S, dz, codes, Gamma):
         delta = S * S - self.S0**2
         inv = 1.0 / (dz * dz)
         u = np.exp(np.minimum(w, 700.0))
@@ -551,6 +706,6 @@ class CouetteLogPDE(CouettePDE):
             lo,
             up,
             2.0 * S * (1.0 - u),
-            -self.Gamma * S * u * dz,
-            [-self.Gamma * u.sum() * dz],
+            -Gamma * S * u * dz,
+            [-Gamma * u.sum() * dz],
         )

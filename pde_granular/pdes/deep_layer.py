@@ -133,8 +133,9 @@ class DeepLayerPDE(GranularPDE):
             condition of its own: its face flux q = −c ∂x f(z0) uses z0's ghost cell.
             The legacy string ``"neumann"`` means ``{"derivative": 0}``.
         splitting: sub-step scheme of the ``"deep-layer-euler"`` solver, ``"lie"``
-            (first order) or ``"strang"`` (second order); default
-            :data:`DEFAULT_SPLITTING`
+            (first order), ``"strang"`` (second order) or ``"forward-backward"`` (first
+            order, δ flux from the updated z0: sub-steps ∝ dx instead of dx², ~10×
+            fewer at z0 ≈ 10); default :data:`DEFAULT_SPLITTING`
         z0_bound: the largest fluidized depth for which :meth:`stable_dt` (the limit of
             plain explicit Euler, state-independent) is computed (default 10)
 

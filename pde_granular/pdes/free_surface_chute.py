@@ -18,6 +18,7 @@ from ..numerics.free_surface_kernels import (
     OUTLET_FREE,
     OUTLETS_SEAM,
     column_integrals,
+    column_limits,
     column_velocity,
     convection_fields,
     euler_steps,
@@ -28,11 +29,16 @@ from ..numerics.free_surface_kernels import (
 )
 from ..numerics.stencils import DERIVATIVE, PERIODIC, bc_codes
 from .base import GranularPDE
+from .shallow_chute import _vanleer
 
-__all__ = ["FreeSurfaceChutePDE", "OUTLETS", "DEFAULT_SCHEME"]
+__all__ = ["FreeSurfaceChutePDE", "OUTLETS", "DEFAULT_SCHEME", "SCHEMES"]
 
-#: the one scheme so far: second-order central differences in (x, ξ), midpoint column
-#: integrals, donor-cell fluxes of h (first order in dx), explicit Euler in time
+#: the schemes and their order in dx of the h flux: both use second-order central
+#: differences of R in (x, ξ) and midpoint column integrals; "central-donor-cell":
+#: donor-cell faces of the h flux (first order in dx) + forward Euler; "second-order":
+#: MUSCL faces of J (van Leer limiter) + SSP-RK2 (Heun), as the A–h chute's "second-order"
+SCHEMES = {"central-donor-cell": 1, "second-order": 2}
+#: the default scheme (notes/free-surface-chute.md compares the two)
 DEFAULT_SCHEME = "central-donor-cell"
 
 OUTLETS = {"closed": OUTLET_CLOSED, "free": OUTLET_FREE}
@@ -127,7 +133,13 @@ class FreeSurfaceChutePDE(GranularPDE):
     (second order); ∂t h = −(F_{i+½} − F_{i−½})/dx with donor-cell faces F_{i+½} = J_i
     (flux form: Σ h dx changes only by the boundary fluxes, to round-off). At x = 0 the
     face carries the influx `J_in`; at x = L the outlet is ``"closed"`` (F = 0) or
-    ``"free"`` (F = J_{N−1}); a periodic grid wraps.
+    ``"free"`` (F = J_{N−1}); a periodic grid wraps. Forward Euler in time.
+    ``scheme="second-order"``: the face value is the upwind column's J extrapolated with
+    the van Leer limited slope, F_{i+½} = J_i + ½ vanleer(J_i − J_{i−1}, J_{i+1} − J_i)
+    (MUSCL; second order in dx where h is smooth, no new extrema at the steep fronts), and
+    the fused step is SSP-RK2 (Heun); py-pde's solvers integrate that rate with their own
+    stepping. It needs two ghost columns at an MPI seam and is refused under
+    ``explicit_mpi``.
 
     **State layout**: a :class:`~pde.fields.FieldCollection` ``[rho, h]`` of two
     :class:`~pde.fields.ScalarField` on one 2D :class:`~pde.grids.CartesianGrid`
@@ -161,8 +173,11 @@ class FreeSurfaceChutePDE(GranularPDE):
         add −v·∇ρ (Eq. op-eq1a) with v_z from incompressibility, ∂x v_x + ∂ζ v_ζ = 0,
         v_ζ(0) = 0. In ξ it is −V R_x + (Q_x/h) R_ξ with V = v_x and Q = ∫_0^ζ v_x dζ'
         (the metric parts cancel; at the surface Q_x = J_x = −h_t, so with the ∂t|ξ
-        correction no ρ crosses ξ = 1: the kinematic condition). First-order upwind.
-        Default ``DEFAULT_CONVECTION`` (False).
+        correction no ρ crosses ξ = 1: the kinematic condition). First-order upwind
+        (with either scheme). Default ``DEFAULT_CONVECTION`` (False).
+    scheme : {"central-donor-cell", "second-order"}
+        the h flux and time step (``SCHEMES``, Discretisation above); default
+        ``DEFAULT_SCHEME``.
     """
 
     field_names = ("rho", "h")
@@ -180,6 +195,7 @@ class FreeSurfaceChutePDE(GranularPDE):
         h_min: float = 1.0,
         h_max: float = 20.0,
         convection: bool = DEFAULT_CONVECTION,
+        scheme: str = DEFAULT_SCHEME,
     ):
         """Set the parameters (see the class docstring); nothing is compiled here."""
         super().__init__()
@@ -196,9 +212,13 @@ class FreeSurfaceChutePDE(GranularPDE):
         if not isinstance(convection, (bool, np.bool_)):
             raise ParameterError(f"convection must be True or False, got {convection!r}")
         self.convection = bool(convection)
+        if scheme not in SCHEMES:
+            raise ParameterError(f"scheme={scheme!r}; allowed: {', '.join(SCHEMES)}")
+        self.scheme = scheme
+        self.order = SCHEMES[scheme]
         self._store_spec(
             delta0=delta0, beta=beta, mu=mu, J_in=J_in, outlet=outlet, bc=bc, h_min=h_min,
-            h_max=h_max, convection=self.convection,
+            h_max=h_max, convection=self.convection, scheme=scheme,
         )  # fmt: skip
 
     # -- description ---------------------------------------------------------------
@@ -385,21 +405,33 @@ class FreeSurfaceChutePDE(GranularPDE):
 
     def _stable_dt_3d(self, grid, state, safety) -> float:
         """:meth:`stable_dt` on the (x, y, ξ) grid: 2/dy² and h_y join the 2D bound."""
-        dx, dy = grid.discretization[:2]
-        dxi = 1.0 / grid.shape[2]
         if state is None:
             H = np.array([[self.h_min, self.h_max]])
-            g = 1.0
-        else:
-            H = np.asarray(state[1].data[..., 0], float)
-            if not float(H.min()) > 0:
-                return 0.0
+            return self._stable_dt_surface(H, grid, safety, slope=1.0)
+        return self._stable_dt_surface(np.asarray(state[1].data[..., 0], float), grid, safety)
+
+    def _stable_dt_surface(self, H, grid, safety, slope=None) -> float:
+        """The 3D step limit for the column thicknesses `H` (nx, ny): the coefficients
+        c = (1 + |∇h|²)/h² and b = 2|∇h|/h of the mapped operator per column (the
+        Gershgorin bound of a row uses its own column's coefficients; a global max of
+        |∇h| over a global min of h, as before, was ~5× too strict at an avalanche front),
+        or for every layer with h_min ≤ h ≤ h_max and |∇h| ≤ `slope`."""
+        dx, dy = grid.discretization[:2]
+        dxi = 1.0 / grid.shape[2]
+        if not float(H.min()) > 0:
+            return 0.0
+        if slope is None:
             gx = np.gradient(H, dx, axis=0) if H.shape[0] > 1 else 0 * H
             gy = np.gradient(H, dy, axis=1) if H.shape[1] > 1 else 0 * H
-            g = float(np.max(np.hypot(gx, gy)))
-        hmin, hmax = float(H.min()), float(H.max())
-        c = (1.0 + g * g) / hmin**2
-        b = 2.0 * g / hmin
+            g = np.hypot(gx, gy)
+            c = float(np.max((1.0 + g * g) / (H * H)))
+            b = float(np.max(2.0 * g / H))
+            g = float(np.max(g))
+        else:
+            g = slope
+            c = (1.0 + g * g) / float(H.min()) ** 2
+            b = 2.0 * g / float(H.min())
+        hmax = float(H.max())
         delta_max = abs(self.delta0) + self.beta * g
         lim = safety / (
             2.0 / dx**2 + 2.0 / dy**2 + 2.0 * c / dxi**2 + b / (dx * dxi) + b / (dy * dxi)
@@ -410,23 +442,21 @@ class FreeSurfaceChutePDE(GranularPDE):
     def _stable_dt_columns(self, H, dx, dxi, safety, R=None) -> float:
         """:meth:`stable_dt` for the column thicknesses `H`, c and b per column (and, with
         convection, the upwind limit of V and Q_x/h of the ρ columns `R`)."""
-        if not float(H.min()) > 0:
+        if not float(H.min()) > 0:  # (also a NaN)
             return 0.0
+        _, hmax, gmax, c, b = column_limits(np.ascontiguousarray(H, dtype=float), dx)
         adv = 0.0
         if self.convection:
             if R is None:  # v_x ≤ μh²/2 and |Q_x/h| ≤ μh² for |h_x| ≤ 1
-                adv = self.mu * float(np.max(H)) ** 2 * (0.5 / dx + 1.0 / dxi)
+                adv = self.mu * hmax**2 * (0.5 / dx + 1.0 / dxi)
             else:
                 V, Q = convection_fields(R, H, self.mu, np.empty_like(R), np.empty_like(R))
                 qx = np.gradient(Q, dx, axis=0) if H.size > 1 else np.zeros_like(Q)
                 adv = 2.0 * (
                     float(np.max(np.abs(V))) / dx + float(np.max(np.abs(qx) / H[:, None])) / dxi
                 )
-        hx = np.abs(np.gradient(H, dx)) if H.size > 1 else np.zeros(1)
-        speed = self.mu * float(np.max(H)) ** 2  # ∂J/∂h = 3μh²I ≤ μh² (I ≤ 1/3)
-        c = float(np.max((1.0 + hx * hx) / (H * H)))
-        b = float(np.max(2.0 * hx / H))
-        delta_max = abs(self.delta0) + self.beta * float(np.max(hx))
+        speed = self.mu * hmax**2  # ∂J/∂h = 3μh²I ≤ μh² (I ≤ 1/3)
+        delta_max = abs(self.delta0) + self.beta * gmax
         lim = safety / (2.0 / dx**2 + 2.0 * c / dxi**2 + b / (dx * dxi) + 1.0 + delta_max + adv)
         return min(lim, safety * dx / speed)
 
@@ -559,14 +589,7 @@ class FreeSurfaceChutePDE(GranularPDE):
         hx = (hfull[2:] - hfull[:-2]) / (2 * dx)
         hxx = (hfull[2:] - 2 * H + hfull[:-2]) / dx**2
         J = self.mu * H**3 * np.sum((1.0 - R) * (1.0 - xi) ** 2, axis=1) * dxi
-        F = np.empty(nx + 1)
-        F[1:-1] = J[:-1]
-        if grid.periodic[0]:
-            F[0] = F[-1] = J[-1]
-        else:
-            F[0] = self.J_in
-            F[-1] = J[-1] if self.outlet == "free" else 0.0
-        ht = -(F[1:] - F[:-1]) / dx
+        ht = -np.diff(self._faces(J, grid.periodic[0]), axis=0) / dx
         a, b = (hx / H)[:, None], (hxx / H)[:, None]
         delta = (self.delta0 - self.beta * hx)[:, None]
         lap = (
@@ -595,6 +618,24 @@ class FreeSurfaceChutePDE(GranularPDE):
         return FieldCollection(
             [ScalarField(grid, rate_r, label="rho rate"), ScalarField(grid, rate_h, label="h rate")]
         )
+
+    def _faces(self, J, periodic: bool) -> np.ndarray:
+        """NumPy face fluxes F_{i+½}, i = −1 … nx−1, of the column fluxes J (nx[, ny]):
+        donor cell, or MUSCL with the van Leer slope (``scheme="second-order"``)."""
+        F = np.empty((J.shape[0] + 1, *J.shape[1:]))
+        if self.order == 2:
+            ends = (J[-1:], J[:1]) if periodic else (J[:1], J[-1:])
+            Jg = np.concatenate([ends[0], J, ends[1]])
+            F[1:] = J + 0.5 * _vanleer(J - Jg[:-2], Jg[2:] - J)
+        else:
+            F[1:] = J
+        if periodic:
+            F[0] = F[-1]
+        else:
+            F[0] = self.J_in
+            if self.outlet != "free":
+                F[-1] = 0.0
+        return F
 
     def _evolution_rate_3d(self, state: FieldCollection, t: float = 0) -> FieldCollection:
         """NumPy reference on the (x, y, ξ) grid (kernel: ``padded_layer_rate_3d``)."""
@@ -627,14 +668,7 @@ class FreeSurfaceChutePDE(GranularPDE):
         hxx = (hfull[2:, 1:-1] - 2 * H + hfull[:-2, 1:-1]) / dx**2
         hyy = (hfull[1:-1, 2:] - 2 * H + hfull[1:-1, :-2]) / dy**2
         J = self.mu * H**3 * np.sum((1.0 - R) * (1.0 - xi) ** 2, axis=2) * dxi
-        F = np.empty((nx + 1, ny))
-        F[1:-1] = J[:-1]
-        if grid.periodic[0]:
-            F[0] = F[-1] = J[-1]
-        else:
-            F[0] = self.J_in
-            F[-1] = J[-1] if self.outlet == "free" else 0.0
-        ht = -(F[1:] - F[:-1]) / dx
+        ht = -np.diff(self._faces(J, grid.periodic[0]), axis=0) / dx
         a, c = (hx / H)[..., None], (hy / H)[..., None]
         b = ((hxx + hyy) / H)[..., None]
         g2 = a**2 + c**2
@@ -667,6 +701,7 @@ class FreeSurfaceChutePDE(GranularPDE):
             self.J_in,
             OUTLETS[self.outlet],
             1 if self.convection else 0,
+            self.order,
         )
 
     def rate_arrays(self, R, H, grid, mapping: bool = True):
@@ -687,7 +722,7 @@ class FreeSurfaceChutePDE(GranularPDE):
             return padded_layer_rate_3d(
                 Rp, Hp, *grid.discretization[:2], lk, lv, hk, hv, self.delta0, self.beta,
                 self.mu, self.J_in, 0 if px else 1, OUTLETS_SEAM if px else OUTLETS[self.outlet],
-                np.empty_like(R), np.empty_like(H),
+                self.order, np.empty_like(R), np.empty_like(H),
             )  # fmt: skip
         return layer_rate(
             R, H, *self._kernel_args(grid), 1 if mapping else 0, np.empty_like(R), np.empty_like(H)
@@ -729,12 +764,19 @@ class FreeSurfaceChutePDE(GranularPDE):
         set_rho = backend.make_ghost_cell_setter(bcs_rho)
         set_h = backend.make_ghost_cell_setter(bcs_h)
         wrap = bool(grid.periodic[0])
+        sides = [b for ax in range(last) for b in (bcs_rho[ax].low, bcs_rho[ax].high)]
+        if self.order == 2 and any(isinstance(b, _MPIBC) for b in sides):
+            raise ParameterError(
+                "scheme='second-order' under an MPI decomposition: its MUSCL faces need two "
+                "ghost columns at a seam (py-pde exchanges one); use 'central-donor-cell'"
+            )
         inlet = 0 if (wrap or isinstance(bcs_rho[0].low, _MPIBC)) else 1
         outlet = (
             OUTLETS_SEAM if (wrap or isinstance(bcs_rho[0].high, _MPIBC)) else OUTLETS[self.outlet]
         )
         d0, beta, mu, J_in = self.delta0, self.beta, self.mu, self.J_in
         conv = 1 if self.convection else 0
+        order = self.order
         full_shape = tuple(n + 2 for n in grid.shape)
         dx = grid.discretization[0]
 
@@ -753,8 +795,9 @@ class FreeSurfaceChutePDE(GranularPDE):
                 rR = np.empty_like(state_data[0])
                 rH = np.empty(state_data.shape[1])
                 padded_layer_rate(
-                    Rp, Hp, dx, lk, lv, hk, hv, d0, beta, mu, J_in, inlet, outlet, conv, rR, rH
-                )
+                    Rp, Hp, dx, lk, lv, hk, hv, d0, beta, mu, J_in, inlet, outlet, conv, order,
+                    rR, rH,
+                )  # fmt: skip
                 out = np.empty_like(state_data)
                 out[0] = rR
                 for j in range(nz):
@@ -778,7 +821,7 @@ class FreeSurfaceChutePDE(GranularPDE):
             rR = np.empty_like(state_data[0])
             rH = np.empty(state_data.shape[1:3])
             padded_layer_rate_3d(
-                Rp, Hp, dx, dy, lk, lv, hk, hv, d0, beta, mu, J_in, inlet, outlet, rR, rH
+                Rp, Hp, dx, dy, lk, lv, hk, hv, d0, beta, mu, J_in, inlet, outlet, order, rR, rH
             )
             out = np.empty_like(state_data)
             out[0] = rR
@@ -798,8 +841,9 @@ class FreeSurfaceChutePDE(GranularPDE):
         chunks: int = 1,
         safety: float = 0.5,
     ):
-        """Explicit Euler from `state` to `t_end` in one compiled loop per chunk (the
-        fused step :func:`~pde_granular.numerics.free_surface_kernels.euler_steps`),
+        """Explicit steps (forward Euler, or SSP-RK2 with ``scheme="second-order"``) from
+        `state` to `t_end` in one compiled loop per chunk (the fused step
+        :func:`~pde_granular.numerics.free_surface_kernels.euler_steps`),
         `chunks` equal parts of time. The step is `dt` (default: no cap) capped at
         :meth:`stable_dt` (with `safety`) of the current state, re-evaluated every
         ``RECHECK`` steps; the last steps of a chunk are shortened to end on it. The state
@@ -865,10 +909,10 @@ class FreeSurfaceChutePDE(GranularPDE):
         consts = (lk, lv, hk, hv, self.delta0, self.beta, self.mu, self.J_in)
 
         def limit3(R, H):
-            return self._stable_dt_3d(grid, self._state_from(grid, R, H), safety)
+            return self._stable_dt_surface(H, grid, safety)
 
         def advance3(R, H, n, step):
-            euler_steps_3d(R, H, n, step, dx, dy, px, py, *consts, OUTLETS[self.outlet])
+            euler_steps_3d(R, H, n, step, dx, dy, px, py, *consts, OUTLETS[self.outlet], self.order)
 
         return limit3, advance3
 

@@ -18,13 +18,14 @@ import math
 import numba
 import numpy as np
 from pde import CartesianGrid, FieldCollection, ScalarField, VectorField
+from pde.grids.boundaries.axes import BoundariesBase
 
 from ..closures import op_reaction
 from ..errors import ParameterError, check_finite, check_positive
 from ..numerics.stencils import bc_codes, laplace_1d, pad_1d, upwind_difference
 from .base import GranularPDE
 
-__all__ = ["OrderParameterPDE", "front_profile", "FRONT_WIDTH"]
+__all__ = ["OrderParameterPDE", "LayerBoundaries", "LAYER_BC", "front_profile", "FRONT_WIDTH"]
 
 #: width of the exact front ρ = ½(1 + tanh(z/√8)), Eq. (front10)
 FRONT_WIDTH = math.sqrt(8.0)
@@ -62,7 +63,7 @@ def _rhs_1d_const_bc(state, delta, v, has_v, dx, lo_kind, lo_val, hi_kind, hi_va
     return _rhs_1d(full, delta, v, has_v, dx, out)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # releases the GIL: other threads run meanwhile
 def _euler_steps_1d(data, steps, dt, delta, v, has_v, dx, lo_kind, lo_val, hi_kind, hi_val):
     """`steps` explicit Euler steps ρ += dt·rate(ρ) of :func:`_rhs_1d_const_bc` in place:
     py-pde's Euler step, all steps between two tracker interrupts in one call."""
@@ -99,6 +100,63 @@ def _rhs_2d(full, delta, v, has_v, dx, dy, out):
     return out
 
 
+class LayerBoundaries(BoundariesBase):
+    """Boundary conditions of a layer whose last grid axis is the height z, as a py-pde
+    boundaries object: ``bottom`` at the lowest z, ``surface`` at the highest, and the
+    other axes periodic where the grid is, else ``lateral``.
+
+    The vertical axis is called ``x`` on a 1D grid and ``y`` on a 2D one, so one py-pde
+    dict cannot name it for both; py-pde accepts any :class:`~pde.grids.boundaries.axes.
+    BoundariesBase` wherever it takes boundary conditions
+    (``grid.get_boundary_conditions``, ``field.laplace(bc=...)``) and builds the
+    conditions of the grid at hand with :meth:`from_data`, i.e. :meth:`for_grid`.
+    """
+
+    def __init__(self, bottom=None, surface=None, lateral=None):
+        self.bottom = {"value": 1.0} if bottom is None else bottom
+        self.surface = {"derivative": 0.0} if surface is None else surface
+        self.lateral = {"derivative": 0.0} if lateral is None else lateral
+
+    def sides(self) -> dict:
+        """``{"bottom": ..., "surface": ..., "lateral": ...}`` (the constructor's arguments)."""
+        return {"bottom": self.bottom, "surface": self.surface, "lateral": self.lateral}
+
+    def for_grid(self, grid) -> dict:
+        """The conditions on `grid` in py-pde's dict vocabulary."""
+        names = grid.axes
+        bc = {
+            name: "periodic" if grid.periodic[ax] else self.lateral
+            for ax, name in enumerate(names[:-1])
+        }
+        bc[names[-1] + "-"] = self.bottom
+        bc[names[-1] + "+"] = self.surface
+        return bc
+
+    @classmethod
+    def from_data(cls, data, grid, rank: int = 0, **kwargs):
+        """py-pde's constructor hook: the boundaries of `data` (an instance) on `grid`."""
+        return BoundariesBase.from_data(data.for_grid(grid), grid=grid, rank=rank, **kwargs)
+
+    def __eq__(self, other):
+        return isinstance(other, LayerBoundaries) and (
+            (self.bottom, self.surface, self.lateral)
+            == (other.bottom, other.surface, other.lateral)
+        )
+
+    __hash__ = None  # mutable dict attributes
+
+    def __repr__(self) -> str:
+        return (
+            f"LayerBoundaries(bottom={self.bottom!r}, surface={self.surface!r}, "
+            f"lateral={self.lateral!r} where not periodic)"
+        )
+
+
+#: the paper's layer conditions (Sec. III): ρ = 1 at the bottom, ρ_z = 0 at the free
+#: surface, lateral axes periodic if the grid is, else ρ_x = 0
+LAYER_BC = LayerBoundaries()
+
+
 class OrderParameterPDE(GranularPDE):
     r"""Order-parameter equation, Eq. (op-eq1a):
 
@@ -111,8 +169,10 @@ class OrderParameterPDE(GranularPDE):
     (x, z) :class:`~pde.grids.CartesianGrid` (:meth:`make_grid`); in 2D the *second* axis
     is z (vertical).
 
-    **Boundary conditions**: `bc` in py-pde's vocabulary; ``"auto"`` (default) is, on
-    the grid of the state (:meth:`bc_for`),
+    **Boundary conditions**: ``eq.bc`` is what is applied, in py-pde's vocabulary. The
+    default (``bc="auto"``) is :data:`LAYER_BC`, a py-pde boundaries object
+    (:class:`LayerBoundaries`) that py-pde turns into these conditions on the grid of
+    the state (``grid.get_boundary_conditions(eq.bc)``; :meth:`bc_for` gives the dict):
 
     ====  ==========================================  ==============================
     1D    ``{"x-": {"value": 1}, "x+": {"derivative": 0}}``   ρ = 1 at the bottom z = −h,
@@ -121,24 +181,26 @@ class OrderParameterPDE(GranularPDE):
           ``"y-": {"value": 1}, "y+": {"derivative": 0}}``  grid is, else ρ_x = 0
     ====  ==========================================  ==============================
 
-    (Sec. III). ``eq.bc`` is what was given; ``eq.bc_for(grid)`` what is applied on a grid
-    (both right-hand sides use it: the NumPy one through py-pde's ``laplace(bc)``, the
-    compiled one through :func:`~pde_granular.numerics.stencils.bc_codes` — 1D constant
-    values/derivatives/periodic — or py-pde's ghost-cell setter).
+    (Sec. III). Any other py-pde specification given as `bc` is ``eq.bc`` itself. Both
+    right-hand sides apply ``bc_for(grid)``: the NumPy one through py-pde's
+    ``laplace(bc)``, the compiled one through
+    :func:`~pde_granular.numerics.stencils.bc_codes` (1D constant values/derivatives/
+    periodic) or py-pde's ghost-cell setter.
 
     Parameters:
         delta: δ, a number or a ScalarField/array on the grid (Eq. delta00)
         velocity: optional advection velocity v: a VectorField or a sequence of one
             array per grid axis; the term −v·∇ρ is discretised with first-order
             upwinding. Off (None) unless asked.
-        bc: py-pde boundary conditions, or "auto" for the defaults above
+        bc: py-pde boundary conditions, a :class:`LayerBoundaries`, or "auto" (or None)
+            for :data:`LAYER_BC`
         max_dx: finest length scale check: the grid spacing must not exceed this
             (the front has width √8 ≈ 2.8; the default 1.0 keeps ≥ 3 cells in it)
 
     With ``solver="euler"`` and a fixed dt on a 1D grid with constant boundary values or
     derivatives, :meth:`solve` runs py-pde's Euler scheme as one cached compiled loop per
-    tracker interval (:meth:`make_fused_euler_steps`; the same arithmetic, nothing is
-    compiled per solve).
+    tracker interval (:meth:`fused_solver` names ``"chute-fused-euler"``, which runs
+    :meth:`make_fused_euler_steps`; the same arithmetic, nothing is compiled per solve).
     """
 
     field_names = ("rho",)
@@ -155,14 +217,19 @@ class OrderParameterPDE(GranularPDE):
         else:
             self.delta = check_finite("delta", delta)
         self.velocity = velocity
-        self.bc = bc
+        if isinstance(bc, dict) and set(bc) == {"layer"}:  # a stored LayerBoundaries
+            bc = LayerBoundaries(**bc["layer"])
+        self.bc = LAYER_BC if bc is None or (isinstance(bc, str) and bc == "auto") else bc
         self.max_dx = float(max_dx)
+        if isinstance(bc, LayerBoundaries):  # JSON form for the spec
+            bc = "auto" if bc == LAYER_BC else {"layer": bc.sides()}
         self._store_spec(delta=delta, velocity=velocity, bc=bc, max_dx=max_dx)
 
     @property
     def bc_spec(self):
-        """The boundary conditions as given (``"auto"`` or a py-pde specification)."""
-        return self.bc
+        """The boundary conditions as given to the constructor (``"auto"`` for the
+        default)."""
+        return self._spec_kwargs["bc"]
 
     # -- description -------------------------------------------------------------
     @property
@@ -174,15 +241,13 @@ class OrderParameterPDE(GranularPDE):
     # -- set-up helpers ----------------------------------------------------------
     @staticmethod
     def default_bc(grid: CartesianGrid):
-        """Default BCs: ρ = 1 at the bottom, ρ_z = 0 at the free surface (Sec. III)."""
-        if grid.num_axes == 1:
-            return {"x-": {"value": 1.0}, "x+": {"derivative": 0.0}}
-        x_bc = "periodic" if grid.periodic[0] else {"derivative": 0.0}
-        return {"x": x_bc, "y-": {"value": 1.0}, "y+": {"derivative": 0.0}}
+        """Default BCs on `grid`: ρ = 1 at the bottom, ρ_z = 0 at the free surface, x
+        periodic if the grid is, else ρ_x = 0 (Sec. III; what :data:`LAYER_BC` applies)."""
+        return LAYER_BC.for_grid(grid)
 
     def bc_for(self, grid):
-        """The boundary conditions applied on `grid` (py-pde vocabulary)."""
-        return self.default_bc(grid) if isinstance(self.bc, str) and self.bc == "auto" else self.bc
+        """The boundary conditions applied on `grid` (py-pde's dict vocabulary)."""
+        return self.bc.for_grid(grid) if isinstance(self.bc, LayerBoundaries) else self.bc
 
     def make_grid(
         self,
@@ -538,21 +603,12 @@ class OrderParameterPDE(GranularPDE):
 
         return advance
 
-    def solve(
-        self,
-        state,
-        t_range,
-        dt=None,
-        tracker="auto",
-        *,
-        backend="auto",
-        solver="euler",
-        ret_info=False,
-        **kwargs,
-    ):
-        """py-pde ``solve``; for ``solver="euler"`` with a fixed dt on a 1D grid with
-        constant BCs (numba or auto backend) the steps run in the cached fused loop
-        (:meth:`make_fused_euler_steps`, the same scheme), so nothing is compiled."""
+    def fused_solver(self, state, solver, dt, backend, **kwargs) -> str | None:
+        """``"chute-fused-euler"`` (:meth:`make_fused_euler_steps`, the same scheme) for
+        ``solver="euler"`` with a fixed dt on a 1D grid with constant BCs (numba or auto
+        backend), so that nothing is compiled per solve; else None."""
+        from ..numerics.solvers.fused_euler import FusedEulerSolver
+
         if (
             solver == "euler"
             and dt is not None
@@ -561,16 +617,5 @@ class OrderParameterPDE(GranularPDE):
             and isinstance(state, ScalarField)
             and self._fused_args(state.grid) is not None
         ):
-            from ..numerics.solvers.fused_euler import FusedEulerSolver
-
-            solver = FusedEulerSolver
-        return super().solve(
-            state,
-            t_range,
-            dt,
-            tracker,
-            backend=backend,
-            solver=solver,
-            ret_info=ret_info,
-            **kwargs,
-        )
+            return FusedEulerSolver.name
+        return None

@@ -59,8 +59,9 @@ class RotatingDrumPDE(DeepLayerPDE):
         bc: boundary condition of z0 at the walls in py-pde's vocabulary; default
             ``{"value": 0}`` on both walls (z0 = 0, so J = 0: no mass flux). δ has no
             condition of its own (its face flux uses z0's ghost cell)
-        splitting: ``"lie"`` / ``"strang"``, the sub-step scheme of the
-            ``"deep-layer-euler"`` solver (default :data:`DEFAULT_SPLITTING`)
+        splitting: ``"lie"`` / ``"strang"`` / ``"forward-backward"``, the sub-step
+            scheme of the ``"deep-layer-euler"`` solver (default
+            :data:`DEFAULT_SPLITTING`)
         z0_bound: the largest z0 for which :meth:`stable_dt` (plain explicit Euler) is
             computed (default 10)
 

@@ -24,7 +24,6 @@ from ..closures import (
 )
 from ..errors import ParameterError, check_finite, check_positive, check_range
 from ..numerics import chute_kernels as ck
-from ..numerics.solvers import is_explicit_fixed
 from ..numerics.solvers.fused_euler import FusedEulerSolver
 from ..numerics.stencils import DERIVATIVE, bc_codes
 from .base import GranularPDE
@@ -43,7 +42,7 @@ __all__ = [
 #: step): donor cell + forward Euler, or MUSCL (van Leer) + SSP-RK2 (Heun)
 SCHEMES = {"first-order": (1, 1), "second-order": (2, 2)}
 #: the scheme a model gets when `scheme` is not given
-DEFAULT_SCHEME = "first-order"
+DEFAULT_SCHEME = "second-order"
 
 A_TINY = ck.A_TINY
 PRECISIONS = ck.PRECISIONS
@@ -174,6 +173,8 @@ class ShallowChutePDE(GranularPDE):
             to float32 round-off (3e-7…7e-7 relative after 2000–4000 steps, instead of
             1e-16), and changes A, h, front speeds and ψ by ~1/400 of the discretisation
             error (``notes/chute-single-precision.md``; tested). Amplitudes |A| < 1e-30 are set to 0.
+            Only with ``scheme="first-order"`` (a ParameterError otherwise: float32 round-off
+            is as large as the second-order scheme's time error).
         scheme: ``"first-order"`` (donor-cell fluxes, forward Euler fused step) or
             ``"second-order"`` (MUSCL fluxes with the van Leer limiter, two-stage SSP-RK2
             fused step; py-pde's own solvers integrate its second-order rate with their own
@@ -242,6 +243,13 @@ class ShallowChutePDE(GranularPDE):
         scheme = DEFAULT_SCHEME if scheme is None else scheme
         if scheme not in SCHEMES:
             raise ParameterError(f"scheme must be one of {sorted(SCHEMES)}, got {scheme!r}")
+        if precision == "single" and scheme != "first-order":
+            # measured: float32 round-off of a 2D avalanche (t = 40, dt = 0.02) is 2.5e-6 in
+            # A against 8.2e-6 for halving dt with SSP-RK2 — as large as the scheme's error
+            raise ParameterError(
+                f"precision='single' applies only to scheme='first-order' (float32 round-off "
+                f"is as large as the second-order scheme's error); got scheme={scheme!r}"
+            )
         self.scheme = scheme
         self.order, self.stages = SCHEMES[scheme]
         self.mu = mu
@@ -646,24 +654,18 @@ class ShallowChutePDE(GranularPDE):
             cell = bx
         return sp.kron(np.ones((2, 2)), cell, format="csr")
 
-    def solve(
-        self,
-        state,
-        t_range,
-        dt=None,
-        tracker="auto",
-        *,
-        backend="auto",
-        solver="euler",
-        ret_info=False,
-        **kwargs,
-    ):
-        """py-pde ``solve``; checks dt (:meth:`check_dt`) and, for ``solver="euler"``
-        (fused=True) or ``"chute-fused-euler"`` with a fixed dt on the numba backend, runs
-        the fused in-place Euler step (same scheme)."""
+    #: :meth:`solve` checks a fixed dt of an explicit solver with :meth:`check_dt`
+    solve_checks_dt = True
+    #: stored runs written before `scheme` existed ran the first-order scheme
+    spec_defaults_before = {"scheme": "first-order"}
+
+    def fused_solver(self, state, solver, dt, backend, **kwargs) -> str | None:
+        """``"chute-fused-euler"`` (the fused in-place Euler step, same scheme) for
+        ``solver="euler"`` (fused=True) or ``"chute-fused-euler"`` with a fixed dt on
+        the numba or auto backend, else None; refuses ``"chute-fused-euler"`` and
+        ``precision`` other than double where the fused step cannot run (hook of
+        :meth:`~pde_granular.pdes.base.GranularPDE.solve`, which also checks dt)."""
         self._check_grid(state.grid)
-        if dt is not None and (is_explicit_fixed(solver) or solver in ("rk", "explicit_mpi")):
-            dt = self.check_dt(dt, state.grid, solver)
         use_fused = ((self.fused and solver == "euler") or solver == FusedEulerSolver.name) and (
             dt is not None and not kwargs.get("adaptive", False) and backend in ("auto", "numba")
         )
@@ -678,17 +680,4 @@ class ShallowChutePDE(GranularPDE):
                 f"got solver={solver!r}, dt={dt!r}, fused={self.fused}, backend={backend!r}. "
                 f"Use precision='double' for other solvers"
             )
-        if use_fused:
-            solver = FusedEulerSolver.name
-            backend = "numba"
-            kwargs.setdefault("adaptive", False)
-        return super().solve(
-            state,
-            t_range,
-            dt=dt,
-            tracker=tracker,
-            backend=backend,
-            solver=solver,
-            ret_info=ret_info,
-            **kwargs,
-        )
+        return FusedEulerSolver.name if use_fused else None

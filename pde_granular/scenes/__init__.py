@@ -33,6 +33,45 @@ SCENE_MODULES = (
     "free_surface",
 )
 
+#: where each scene is registered, so that running one scene imports one module (checked
+#: against the registry by ``tests/test_cli.py``); a scene missing here still works
+#: through :func:`load_all`
+SCENE_INDEX = {
+    "front": "order_parameter",
+    "stationary-flow": "order_parameter",
+    "work-precision-order-parameter": "order_parameter",
+    "stability-diagram": "stationary_theory",
+    "flux-thickness": "stationary_theory",
+    "velocity-profile": "stationary_theory",
+    "avalanche-1d": "shallow_chute",
+    "velocity-gap": "shallow_chute",
+    "work-precision-chute": "shallow_chute",
+    "chute-flux": "chute_flux",
+    "avalanche-2d": "chute_avalanches_2d",
+    "opening-angle": "chute_avalanches_2d",
+    "transition-line": "chute_transition",
+    "transition-line-fig8": "chute_transition",
+    "deep-avalanche": "deep_layer",
+    "drum": "deep_layer",
+    "drum-hysteresis": "deep_layer",
+    "drum-timeseries": "deep_layer",
+    "drum-profile": "deep_layer",
+    "work-precision-drum": "deep_layer",
+    "couette": "shear",
+    "couette-stress": "shear",
+    "couette-bifurcation": "shear",
+    "shear-3d": "shear",
+    "work-precision-couette": "shear",
+    "chute-branch": "bifurcation",
+    "couette-branch": "bifurcation",
+    "drum-branch": "bifurcation",
+    "free-surface-flow": "free_surface",
+    "free-surface-avalanche-1d": "free_surface",
+    "free-surface-avalanche-3d": "free_surface",
+    "free-surface-transition-line": "free_surface",
+    "work-precision-free-surface": "free_surface",
+}
+
 
 def load_all() -> dict:
     """Import every scene module (registering its scenes) and return the registry."""

@@ -325,7 +325,11 @@ def chute_branch(p, ctx):
             ms=4,
             label=f"fold h={fold.param:.6f} (h_s={hs:.6f})",
         )
-        ax.set(xlabel="J/μ", ylabel="h", title=f"chute branch, δ={delta:g}, n={ns[-1]}")
+        ax.set(
+            xlabel=r"$J/\mu$  ($l^3$)",
+            ylabel="layer thickness h (l)",
+            title=f"chute branch, δ={delta:g}, n={ns[-1]}",
+        )
         ax.legend(fontsize=7)
 
     ctx.save_figure("chute_branch.png", draw)
@@ -477,10 +481,18 @@ def _couette_orbits(p, W_H_coarse, S0, Gamma, L, order_hopf=None):
         orbit_checks=True,
         orbit_period_method_dz=0.2,
     ),
-    quick=dict(orbit_levels=2, orbit_checks=False),
+    # quick: the fold on the orbit grids dz = 1 (continuation from W_H) and 0.5 (at fixed
+    # periods by Newton-Krylov, plain flows only; it agrees with the continuation through
+    # the fold to 2.2e-7), integrated at rtol 1e-7 (the folds move by 1.5e-7 and 2e-9
+    # against rtol 1e-8: 4e4 times below the grid estimate); half the CPU time of
+    # rtol 1e-8 with continuation on both grids
+    quick=dict(orbit_levels=2, orbit_checks=False, orbit_period_method_dz=0.6, orbit_rtol=1e-7),
     figure="Fig. bifurc",
     caption="Sliding branch S(W) with its stability; the Hopf point "
-    "W_H is the lower edge of the bistable range.",
+    "W_H is the lower edge of the bistable range. The periodic (stick-slip) orbits: the "
+    "maximum and minimum of S along each orbit, unstable from W_H to the orbit fold, "
+    "stable past it; the continuation stops a few steps past the fold, so the stable "
+    "branch is drawn only near it (it continues to lower W).",
     paper="subcritical transition; oscillations coexist with sliding for 2.6 < W < 3.6",
     time_dependent=False,
     limits=dict(
@@ -666,19 +678,26 @@ def couette_branch(p, ctx):
         if orb is not None:
             ob = orb["orbit_branch"]
             ost = ob.stable
-            for key_, lab_ in (("S_max", "orbit S max"), ("S_min", "orbit S min")):
+            # the continuation stops a few steps past the orbit fold: the stable
+            # stick-slip branch is drawn only there (it continues to lower W)
+            n_past = int(np.sum(ost))
+            for key_ in ("S_max", "S_min"):
                 v_ = ob.observables[key_]
                 ax.plot(
                     np.where(ost, ob.param, np.nan),
                     np.where(ost, v_, np.nan),
                     "C2-",
-                    label=f"stable {lab_}" if key_ == "S_max" else None,
+                    marker=".",
+                    label=f"stable orbits: S max / min (continued only {n_past} steps "
+                    "past the fold; the branch goes on to lower W)"
+                    if key_ == "S_max"
+                    else None,
                 )
                 ax.plot(
                     np.where(~ost, ob.param, np.nan),
                     np.where(~ost, v_, np.nan),
                     "C1--",
-                    label=f"unstable {lab_}" if key_ == "S_max" else None,
+                    label="unstable orbits: S max / min" if key_ == "S_max" else None,
                 )
             if orb.get("orbit_fold") is not None:
                 ax.axvline(
@@ -695,9 +714,10 @@ def couette_branch(p, ctx):
             ylabel="shear stress S (model units)",
             title=f"Couette S0={S0:g}, Γ={Gamma:g}: sliding state and stick-slip orbits",
         )
-        ax.legend(fontsize=7)
+        # below the axes: inside, the legend hid the orbit branch
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
 
-    ctx.save_figure("couette_branch.png", draw)
+    ctx.save_figure("couette_branch.png", draw, figsize=(7.5, 6.5))
     return result
 
 
@@ -848,6 +868,8 @@ def drum_branch(p, ctx):
     result["branch_file"] = _save_branch(ctx, br, "drum_branch.h5")
 
     def draw(fig, ax):
+        from matplotlib import ticker as mpl_ticker
+
         st = br.stable
         z = br.observables["z0_center"]
         ax.plot(
@@ -874,11 +896,16 @@ def drum_branch(p, ctx):
         )
         ax.axvspan(0.004, 0.005, color="0.85", label="Fig. drum4 rates Ω = 0.004–0.005")
         ax.set(
-            xlabel="rotation rate Ω (model units)",
-            ylabel="layer height z0(s=0) (model units)",
+            xlabel="rotation rate Ω (dimensionless)",
+            ylabel="fluidized depth $z_0(s=0)$ (dimensionless)",
             xscale="log",
             title=f"drum steady flow, s0={p['s0']:g}, ζ0={p['zeta0']:g}",
         )
+        # plain labels at chosen ticks (the log axis' minor labels overlap at 3e-2, 4e-2)
+        lo, hi = ax.get_xlim()
+        ticks = [t for t in (0.002, 0.004, 0.01, 0.02, 0.04, 0.1, 0.2, 0.4, 1.0) if lo <= t <= hi]
+        ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+        ax.xaxis.set_minor_formatter(mpl_ticker.NullFormatter())
         ax.legend(fontsize=7)
 
     ctx.save_figure("drum_branch.png", draw)

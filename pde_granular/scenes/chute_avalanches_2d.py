@@ -53,6 +53,11 @@ PRESETS_2D = {
         t_end=250.0,
         dt=0.025,
         snapshots=(50.0, 200.0, 250.0),
+        # the paper's chute is 400 long, but the downhill front reaches x ≈ 440 at t = 250
+        # (second order, quick grid): 560 (trigger still at x0 = 100) keeps the front and
+        # the track off the outflow end
+        Lx=560.0,
+        x0=100.0,
     ),  # Fig. 4, point A of Fig. stab
     "uphill": dict(
         alpha=0.05,
@@ -62,6 +67,8 @@ PRESETS_2D = {
         t_end=180.0,
         dt=0.0125,
         snapshots=(40.0, 100.0, 180.0),
+        Lx=400.0,
+        x0=100.0,
     ),  # Fig. 5, point B of Fig. stab
 }
 
@@ -80,7 +87,7 @@ def _run_2d(q, *, Nx, Ny, dt, t_end, snapshots=(), storage=None, info=None, quie
         scheme=q.get("scheme"),
     )
     grid = ShallowChutePDE.make_grid(L=q["Lx"], N=Nx, Ly=q["Ly"], Ny=Ny)
-    x0 = q["Lx"] / 4
+    x0 = q.get("x0", q["Lx"] / 4)
     state = eq.initial_state(
         grid,
         h0=q["h0"],
@@ -168,7 +175,7 @@ def _resolve_preset(p):
     check_positive("beta", q["beta"], allow_zero=True)
     check_positive("h0", q["h0"])
     q.update(
-        Lx=p["Lx"],
+        Lx=q["Lx"] if p["Lx"] is None else float(p["Lx"]),
         Ly=p["Ly"],
         bump=p["bump"],
         bump_width=p["bump_width"],
@@ -184,7 +191,7 @@ def _resolve_preset(p):
 
 @scene(
     "avalanche-2d",
-    "2D avalanche on a 400×200 chute: triangular (Fig. 4) or uphill (Fig. 5)",
+    "2D avalanche on a 560×200 (triangular, Fig. 4) or 400×200 chute (uphill, Fig. 5)",
     defaults=dict(
         preset="triangular",
         alpha=None,
@@ -193,10 +200,11 @@ def _resolve_preset(p):
         h0=None,
         t_end=None,
         alpha_bar=0.0,
-        Lx=400.0,
+        Lx=None,
         Ly=200.0,
-        Nx=1200,
-        Ny=600,
+        Nx=None,
+        Ny=None,
+        cells_per_l=3.0,
         dt=None,
         bump=1.0,
         bump_width=5.0,
@@ -205,7 +213,7 @@ def _resolve_preset(p):
         precision="double",
         scheme=DEFAULT_SCHEME,
     ),
-    quick=dict(Nx=300, Ny=150),
+    quick=dict(cells_per_l=0.75),
     limits=dict(
         alpha=Limit(0.0, 10.0, low_inclusive=False),
         beta=Limit(0.0, 100.0),
@@ -217,6 +225,9 @@ def _resolve_preset(p):
         Ly=Limit(1.0, 1e5),
         Nx=Limit(32, 1e5, integer=True, why="the error needs runs at Nx/2 and Nx/4"),
         Ny=Limit(8, 1e5, integer=True, why="the error needs runs at Ny/2 and Ny/4"),
+        cells_per_l=Limit(
+            0.05, 100.0, why="cells per unit length where Nx, Ny are not given (paper: 3)"
+        ),
         dt=Limit(0.0, 10.0, low_inclusive=False),
         bump=Limit(0.0, 10.0, low_inclusive=False),
         bump_width=Limit(0.1, 1e3),
@@ -233,7 +244,9 @@ def _resolve_preset(p):
 )
 def avalanche_2d(p, ctx):
     q = _resolve_preset(p)
-    Nx, Ny = int(p["Nx"]), int(p["Ny"])
+    # Nx, Ny: given, or the domain at cells_per_l (3: the paper's 1200×600 on 400×200)
+    Nx = int(p["Nx"]) if p["Nx"] is not None else int(round(q["Lx"] * p["cells_per_l"]))
+    Ny = int(p["Ny"]) if p["Ny"] is not None else int(round(q["Ly"] * p["cells_per_l"]))
     # dt: given, or the preset's paper-grid step scaled with dx (CFL-limited)
     dt = p["dt"] if p["dt"] is not None else q["dt"] * (q["Lx"] / Nx) / (400.0 / 1200)
     res = _run_2d(
@@ -273,14 +286,13 @@ def avalanche_2d(p, ctx):
     else:
         key = "uphill_front_speed"
         v = [r[key] for r in runs]
+        # no estimate without a measured order (three finite speeds)
         err = (
             refined(v, order=order)["error"]
             if len(v) == 3 and all(map(math.isfinite, v))
-            else richardson_error(v[-2], v[-1], UPWIND_ORDER, safety=RICHARDSON_SAFETY)
-            if len(v) >= 2
             else math.nan
         )
-        of = "uphill_front_speed (Richardson from 1/4, 1/2 and full resolution)"
+        of = "uphill_front_speed (Richardson from 1/4, 1/2 and full resolution, measured order)"
 
     def draw(fig, axs):
         snaps = res["snaps"]

@@ -32,9 +32,9 @@ from ..trackers import RearEdgeTracker
 from ..trackers.front import fit_speed
 from .registry import CoveragePoint, Limit, scene
 from .shallow_chute import (
-    DEFAULT_SCHEME,
     FRONT_FOLD_ORDER,
     FRONT_TRIGGER_WIDTH,
+    THRESHOLD_SCHEME,
     _check_scheme,
     _fold_run,
     _front_kwargs,
@@ -380,7 +380,7 @@ _TL_DEFAULTS = dict(
     window=None,
     accel_tol=1e-6,
     alpha0_check=1,
-    scheme=DEFAULT_SCHEME,
+    scheme=THRESHOLD_SCHEME,
 )
 _TL_QUICK = dict(
     deltas=[1.0, 1.1],

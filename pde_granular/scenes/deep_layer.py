@@ -4,7 +4,9 @@
 All runs use :class:`~pde_granular.numerics.solvers.subcycled_euler.SubcycledEulerSolver` (py-pde name
 ``"deep-layer-euler"``): a fixed outer step ``dt`` (seen by trackers, storage and the
 drum noise) split into state-dependent explicit sub-steps that keep z0 ≥ 0 and δ stable;
-every scene takes ``--set splitting=lie|strang`` (first / second order in the sub-step,
+every scene takes ``--set splitting=lie|strang|forward-backward`` (first / second / first
+order in the sub-step; forward-backward takes the δ flux from the updated z0 and needs
+~10× fewer sub-steps in deep layers,
 default ``pdes.deep_layer.DEFAULT_SPLITTING``). ``work-precision-drum`` measures error
 against wall time for both.
 The drum is slow (Ω ~ 0.01, avalanche periods ~ 10²–10³): the default run lengths are
@@ -44,6 +46,8 @@ from ..theory.drum import (
 from .registry import CoveragePoint, Limit, scene
 
 __all__ = [
+    "front_ripple",
+    "stepper_fixed_point_error",
     "run_drum",
     "drum_state",
     "drum_tracker",
@@ -143,6 +147,30 @@ def _run_deep(p, dx, ctx=None, store=False):
         "wake_final": float(w["delta"][-1]) if w["t"].size else math.nan,
         "clipped": float(np.sum(info.get("solver", {}).get("post_step_data", [0.0]))),
     }
+
+
+def front_ripple(x, z0, level: float = 1.0, width: float = 40.0) -> tuple[float, float]:
+    """Grid-scale ripple of z0 at the uphill (first) and downhill (last) front: over the
+    window from 5 cells outside the front (z0 = `level`) to `width` into the fluidized
+    region, the total variation of z0 that the [1, 2, 1]/4 filter removes (it annihilates
+    the two-cell mode and keeps monotone parts and broad extrema), relative to max z0 in
+    the window. 0 for a resolved front; NaN without a fluidized region."""
+    z = np.asarray(z0, float)
+    dx = float(x[1] - x[0])
+    on = np.nonzero(z > level)[0]
+    if on.size == 0:
+        return math.nan, math.nan
+    m = max(int(round(width / dx)), 4)
+    out = []
+    for a, b in ((on[0] - 5, on[0] + m), (on[-1] - m, on[-1] + 6)):
+        w = z[max(a, 0) : min(b, z.size)]
+        if w.size < 5:
+            out.append(math.nan)
+            continue
+        smooth = 0.25 * (w[:-2] + 2.0 * w[1:-1] + w[2:])
+        tv = np.abs(np.diff(w[1:-1])).sum()
+        out.append(float((tv - np.abs(np.diff(smooth)).sum()) / w.max()))
+    return out[0], out[1]
 
 
 #: changes of δ_w below this over a trend spacing count as a plateau (coarse grids, dx = 2,
@@ -371,6 +399,8 @@ def deep_avalanche(p, ctx):
         "downhill_front_speed_check": r2["v_down"],
         "check_dx": p["dx"] * p["check_dx_factor"],
         "z0_max_final": float(z0.max()),
+        "front_ripple": list(front_ripple(r["x"], z0, p["front_level"])),
+        "front_ripple_check": list(front_ripple(r2["x"], r2["final"][0].data, p["front_level"])),
         "z0_clipped": r["clipped"],
         "front_speed_spread": r["fit_err"],
         "error_estimate": err,
@@ -394,7 +424,7 @@ def _draw_deep(axes, r, p):
         h = eq.surface_height(st, p["delta0"])
         ax2.plot(x, h - h[0], lw=1)
     ax1.set_xlabel("x (along the chute, downhill →; dimensionless)")
-    ax1.set_ylabel("fluidized depth $z_0(x, t)$")
+    ax1.set_ylabel("fluidized depth $z_0(x, t)$ (dimensionless)")
     ax1.set_title(
         f"avalanche from a bump at x = {p['bump_x']:g} (δ0 = {p['delta0']}, μ = {p['mu']}, "
         f"β = {p['beta']})",
@@ -403,8 +433,26 @@ def _draw_deep(axes, r, p):
     top = max(float(np.max(st[0].data)) for _, st in r["frames"]) if r["frames"] else 1.0
     ax1.set_ylim(-0.05 * top, 1.35 * top)  # room for the legend above the profiles
     ax1.legend(fontsize=7, ncol=4, loc="upper center")
+    rip = front_ripple(x, r["final"][0].data, p["front_level"])
+    if max(rip) > 0.01:  # say on the figure what the wiggles at the fronts are
+        ax1.set_ylim(-0.05 * top, 1.55 * top)
+        ax1.text(
+            0.5,
+            0.82,
+            f"wiggles at the fronts: the two-cell ripple of fronts steeper than a cell at "
+            f"dx = {p['dx']:g}\n(front_ripple {rip[0]:.2g} / {rip[1]:.2g} at t_end); it "
+            "vanishes as dx → 0 (< 0.05 at dx = 0.25)",
+            transform=ax1.transAxes,
+            ha="center",
+            va="top",
+            fontsize=7,
+            color="0.3",
+        )
     ax2.set_xlabel("x (along the chute, downhill →; dimensionless)")
-    ax2.set_ylabel("$h(x,t) - h(0,t)$  [$\\partial_x h = -(\\delta-\\delta_0)/\\beta$]")
+    ax2.set_ylabel("surface height $h(x,t) - h(0,t)$ (dimensionless)")
+    ax2.set_title(
+        "surface left behind, from $\\partial_x h = -(\\delta-\\delta_0)/\\beta$", fontsize=9
+    )
     w = r["wake"]
     ax3.plot(w["t"], w["delta"], label="wake slope $\\delta_w(t)$")
     ax3.axhline(0.5, color="k", ls=":", label="½ (paper)")
@@ -599,6 +647,23 @@ def _oscillation_or_avalanches(verdict, tr, t_min):
             f"stops (min {z[second].min():.3g} > {off:g}; peak-to-peak "
             f"{a_prev:.3g} → {a_late:.3g}): continuous, unsteady flow"
         )
+
+
+def stepper_fixed_point_error(eq, steady, splitting: str, dt: float, t_range: float) -> float:
+    """max |run − `steady`| after `t_range` of ``deep-layer-euler`` from the discrete
+    steady state `steady`, one sub-step per outer step dt (safety 1; dt below the
+    sub-step bound): the stepper's own fixed point differs from `steady` by its
+    time-splitting error."""
+    f = eq.solve(
+        steady,
+        t_range=t_range,
+        dt=dt,
+        solver=SOLVER,
+        tracker=None,
+        safety=1.0,
+        splitting=splitting,
+    )
+    return float(np.max(np.abs(f.data - steady.data)))
 
 
 def _steady_growth_rate(eq, dx):
@@ -811,15 +876,17 @@ _REFINE = Limit(
 )
 
 
-def _check_splitting(p):
-    if p["splitting"] not in SPLITTINGS:
+def _check_splitting(p, auto=False):
+    allowed = (*SPLITTINGS, "auto") if auto else SPLITTINGS
+    if p["splitting"] not in allowed:
         raise ParameterError(
-            f"splitting={p['splitting']!r} must be one of {', '.join(SPLITTINGS)} "
-            "(the sub-step scheme: lie first order, strang second order)"
+            f"splitting={p['splitting']!r} must be one of {', '.join(allowed)} "
+            "(the sub-step scheme: lie and forward-backward first order, strang second "
+            "order)"
         )
 
 
-def _validate_common(p, factor_key=None):
+def _validate_common(p, factor_key=None, auto_splitting=False):
     """Checks beyond the per-parameter limits (before any work)."""
     if factor_key is not None and p[factor_key] == 1.0:
         raise ParameterError(f"{factor_key}=1 gives no independent check run; use e.g. 0.5")
@@ -834,7 +901,7 @@ def _validate_common(p, factor_key=None):
         )
     if p["convection"] not in ("G1", "definition", "none"):
         raise ParameterError(f"convection={p['convection']!r} must be 'G1', 'definition' or 'none'")
-    _check_splitting(p)
+    _check_splitting(p, auto_splitting)
     if p.get("init", "theory") not in ("theory", "rest"):
         raise ParameterError(f"init={p['init']!r} must be 'theory' or 'rest'")
 
@@ -852,11 +919,38 @@ def _regime_keys(verdict, info):
     return out
 
 
+#: sub-step scheme of the `drum` scene: "auto" = forward-backward (δ flux from the updated
+#: z0: ~7× fewer sub-steps than Lie at z0(0) ≈ 10, bound ∝ dx instead of dx²) when steady
+#: flow is expected (init = theory, no noise, wall regularization, the discrete steady
+#: state at Ω linearly stable), else Lie; a forward-backward run that does not end steady
+#: is repeated with Lie. Its larger time error (first order, the same constant per unit
+#: sub-step as Lie) is measured against the discrete steady state (Newton) and is part of
+#: the estimate; in avalanches it is not (period 188.6 against Lie's 168.2 at s0 = 50,
+#: Ω = 0.02), hence Lie there. s0 = 100, Ω = 0.05: z0(0) 9.879358 vs BVP 9.880253,
+#: estimate 1.28e-3 (Lie: 9.879398, 1.32e-3), solve 6× faster (notes/drum.md)
+DRUM_SPLITTING = "auto"
+
+
+def _auto_splitting(p) -> str:
+    """The sub-step scheme of ``splitting="auto"`` (see :data:`DRUM_SPLITTING`)."""
+    if p["init"] != "theory" or p["noise"] > 0 or p["regularization"] != "walls":
+        return "lie"
+    g, _ = _steady_growth_rate(_drum_eq(dict(p, splitting="lie"), p["omega"]), p["dx"])
+    return "forward-backward" if math.isfinite(g) and g < 0 else "lie"
+
+
 @scene(
     "drum",
     "Rotating drum, Eqs. (z00),(delta0): regime, avalanche period, steady profile "
     "vs the steady BVP and Eq. (jj)",
-    defaults=dict(DRUM_DEFAULTS, omega=0.05, t_end=8000.0, init="theory", check_dx_factor=0.5),
+    defaults=dict(
+        DRUM_DEFAULTS,
+        omega=0.05,
+        t_end=8000.0,
+        init="theory",
+        check_dx_factor=0.5,
+        splitting=DRUM_SPLITTING,
+    ),
     quick=dict(s0=50.0, omega=0.1, t_end=2500.0),
     figure="Fig. drum4",
     caption="Width of fluidized layer z0 vs s in the stationary flow regime.",
@@ -913,12 +1007,22 @@ def drum(p, ctx):
     resolution sample_interval/(n−1); no reference (checks undetermined, with the growth
     rate of the unstable steady state).
     """
-    _validate_common(p, "check_dx_factor")
+    _validate_common(p, "check_dx_factor", auto_splitting=True)
+    split = p["splitting"]
+    if split == "auto":
+        p = dict(p, splitting=_auto_splitting(p))
     eq = _drum_eq(p, p["omega"])
     state = drum_state(eq, p["dx"], p["init"])
     state = initial_state_or(ctx, state)  # continuation sweeps (pde-granular sweep)
     final, tr = run_drum(eq, state, 0.0, p["t_end"], p, ctx, store=True)
     verdict, info = classify_drum(eq, tr, final)
+    if split == "auto" and p["splitting"] != "lie" and verdict.label != "steady":
+        # not steady after all: the forward-backward time error is measured only against
+        # a steady state, so the run is repeated with Lie sub-steps (and stored again)
+        p = dict(p, splitting="lie")
+        eq = _drum_eq(p, p["omega"])
+        final, tr = run_drum(eq, state, 0.0, p["t_end"], p, ctx, store=True)
+        verdict, info = classify_drum(eq, tr, final)
     t_min = p["t_end"] * p["discard_fraction"]
     s = final.grid.axes_coords[0]
     z0 = np.asarray(final[0].data)
@@ -940,6 +1044,7 @@ def drum(p, ctx):
             cube_root_profile(0.0, p["omega"], p["s0"], p["mu"], p["beta"])
         ),
         "check_dx": p["dx"] * p["check_dx_factor"],
+        "splitting_used": p["splitting"],
     }
     checks = []
     if verdict.label == "steady" and p["regularization"] != "none":
@@ -1112,14 +1217,33 @@ def drum_hysteresis(p, ctx):
     ]
 
     def draw(fig, ax):
-        for r in up:
-            e = np.asarray(r["extrema"])
-            ax.plot(np.full(e.size, r["omega"] - 0.08 * d_om), e, "o", color="k", ms=3)
-        for r in down:
-            e = np.asarray(r["extrema"])
-            ax.plot(np.full(e.size, r["omega"] + 0.08 * d_om), e, "s", mfc="none", color="C3", ms=4)
+        # both sweeps at the true Ω (• up, □ down, as in the paper); the extrema of a run
+        # whose regime is undetermined (a transient that has not settled, e.g. a large
+        # decaying oscillation) are drawn in grey and named in the legend
+        unsettled = []
+        for rs, marker, colour, ms, sweep in (
+            (up, "o", "k", 3, "↑"),
+            (down, "s", "C3", 6, "↓"),
+        ):
+            for r in rs:
+                e = np.asarray(r["extrema"])
+                if r["regime"] == "undetermined":
+                    unsettled.append(f"{r['omega']:g} {sweep}")
+                    ax.plot(np.full(e.size, r["omega"]), e, marker, color="0.7", mfc="none", ms=ms)
+                    continue
+                kw = dict(mfc="none", mew=1.2) if marker == "s" else {}
+                ax.plot(np.full(e.size, r["omega"]), e, marker, color=colour, ms=ms, **kw)
         ax.plot([], [], "o", color="k", ms=3, label="Ω increasing")
-        ax.plot([], [], "s", mfc="none", color="C3", label="Ω decreasing")
+        ax.plot([], [], "s", mfc="none", mew=1.2, color="C3", ms=6, label="Ω decreasing")
+        if unsettled:
+            ax.plot(
+                [],
+                [],
+                "o",
+                color="0.7",
+                mfc="none",
+                label="regime undetermined (transient, not settled): Ω = " + ", ".join(unsettled),
+            )
         if math.isfinite(hopf.get("omega_hopf", math.nan)):
             ax.axvline(
                 hopf["omega_hopf"],
@@ -1129,14 +1253,14 @@ def drum_hysteresis(p, ctx):
                 label=f"Hopf point $\\Omega_c$ = {hopf['omega_hopf']:.3g} (linear stability)",
             )
         ax.set_xlabel("rotation rate Ω (dimensionless)")
-        ax.set_ylabel("$z_0(s=0)$ at $dz_0/dt = 0$ (dimensionless)")
+        ax.set_ylabel("fluidized depth $z_0(s=0)$ at $dz_0/dt = 0$ (dimensionless)")
         fmt = lambda w: "none" if w is None else f"{w:g}"  # noqa: E731
         ax.set_title(
             f"drum s0={p['s0']:g}: to steady at Ω={fmt(om_steady)}, "
             f"to avalanches at Ω={fmt(om_aval)}",
             fontsize=9,
         )
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2)
 
     res = {
         "omega": omegas,
@@ -1172,7 +1296,7 @@ def drum_hysteresis(p, ctx):
             hopf = {"omega_hopf": math.nan, "reason": str(e)}
         res["omega_hopf"] = hopf.get("omega_hopf", math.nan)
         res["omega_hopf_bracket"] = list(hopf.get("bracket", ()))
-    ctx.save_figure("drum2.png", draw, figsize=(6, 4.5))
+    ctx.save_figure("drum2.png", draw, figsize=(6, 5.2))
     return res
 
 
@@ -1237,7 +1361,7 @@ def drum_timeseries(p, ctx):
         axes = np.atleast_1d(axes)
         for ax, r in zip(axes, series):
             ax.semilogy(r["t"], np.maximum(r["z0_center"], 1e-300), lw=0.8)
-            ax.set_ylabel("$z_0(0,t)$ (dimensionless)")
+            ax.set_ylabel("fluidized depth $z_0(0,t)$ (dimensionless)")
             ax.set_title(
                 f"Ω={r['omega']:g} ({r['regime']}): period {r['period']:.4g} "
                 f"± {r['period_std']:.2g}",
@@ -1496,7 +1620,8 @@ def drum_profile(p, ctx):
 
 @scene(
     "work-precision-drum",
-    "Error against wall time of the drum's steady depth z0(0): Lie/Strang sub-steps × "
+    "Error against wall time of the drum's steady depth z0(0): Lie/Strang/forward-backward "
+    "sub-steps × "
     "step size × grid, and SciPy's BDF",
     defaults=dict(
         mu=0.2,
@@ -1609,7 +1734,7 @@ def work_precision_drum(p, ctx):
 
     def draw(fig, ax):
         for i, (scheme, marker) in enumerate(
-            (("lie", "o"), ("strang", "s"), ("method of lines", "^"))
+            (("lie", "o"), ("strang", "s"), ("method of lines", "^"), ("forward-backward", "D"))
         ):
             sel = [r for r in rows if r["scheme"] == scheme and math.isfinite(r["error"])]
             if sel:
@@ -1628,6 +1753,9 @@ def work_precision_drum(p, ctx):
                     color=f"C{i}",
                     label=f"{scheme}: vs discrete steady state",
                 )
+        from matplotlib import ticker as mpl_ticker
+
+        ax.xaxis.set_minor_formatter(mpl_ticker.NullFormatter())  # minor labels overlap
         ax.set_xlabel("wall time of the solve (s)")
         ax.set_ylabel("error of $z_0(0)$ (dimensionless)")
         ax.set_title(

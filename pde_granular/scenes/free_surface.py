@@ -15,6 +15,7 @@ single-mode reduction): :class:`~pde_granular.pdes.free_surface_chute.FreeSurfac
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 
@@ -24,9 +25,10 @@ from ..analysis import attach_checks, check, richardson_three_level
 from ..closures import alpha_from_mu
 from ..errors import ParameterError
 from ..pdes.free_surface_chute import DEFAULT_SCHEME as DEFAULT_FS_SCHEME
+from ..pdes.free_surface_chute import SCHEMES as FS_SCHEMES
 from ..pdes.free_surface_chute import FreeSurfaceChutePDE
 from ..pdes.shallow_chute import ShallowChutePDE
-from ..theory.chute import transition_thickness
+from ..theory.chute import transition_thickness as _transition_thickness
 from ..theory.stationary import existence_thickness, stationary_profiles
 from .registry import CoveragePoint, Limit, scene
 
@@ -239,6 +241,7 @@ def _avalanche(model, kw, n_frames=150):
             h_min=0.05 * kw["h0"],
             h_max=20 * kw["h0"],
             convection=bool(kw.get("convection", 0)),
+            scheme=kw.get("scheme", DEFAULT_FS_SCHEME),
         )
         grid = eq.make_grid(L=L, nx=nx, nz=kw["nz"])
         st = eq.initial_state(
@@ -327,6 +330,7 @@ _AV_DEFAULTS = dict(
     v_min=0.05,
     ah_dt=0.01,
     convection=0,
+    scheme=DEFAULT_FS_SCHEME,
 )
 _AV_LIMITS = dict(
     delta=Limit(0.5, 2.0),
@@ -365,6 +369,7 @@ def _av_kw(p, **over):
         v_min=p["v_min"],
         ah_dt=p["ah_dt"],
         convection=p.get("convection", 0),
+        scheme=p.get("scheme", DEFAULT_FS_SCHEME),
     )
     kw.update(over)
     return kw
@@ -392,6 +397,7 @@ def free_surface_avalanche_1d(p, ctx):
     reference for the fully fluidized avalanche)."""
     if not 0 < p["x0"] < p["L"]:
         raise ParameterError(f"x0={p['x0']:g} must lie on the chute (0, L={p['L']:g})")
+    _check_fs_scheme(p["scheme"])
     full = _avalanche("full", _av_kw(p))
     fine = _avalanche("full", _av_kw(p, dx=p["dx"] / 2, nz=2 * p["nz"]))
     ah = _avalanche("A-h", _av_kw(p, dx=p["dx"] / 2))
@@ -455,44 +461,86 @@ def free_surface_avalanche_1d(p, ctx):
 _AV3_KINDS = {
     # (δ0, h0) of Figs. 4 and 5 (points A and B of Fig. stab); μ = 0.4 for both
     "triangular": ("tri_delta", "tri_h0", 0.25),
-    "uphill": ("up_delta", "up_h0", 0.6),
+    "uphill": ("up_delta", "up_h0", 0.4),
 }
+
+
+def _check_fs_scheme(scheme):
+    if scheme not in FS_SCHEMES:
+        raise ParameterError(f"scheme={scheme!r}; allowed: {', '.join(FS_SCHEMES)}")
+    return scheme
+
+
+def _edges_subcell(x, A, level):
+    """(rear, front): the uphill and downhill crossings of A = level with sub-cell
+    resolution (analysis.fronts.rear_edge_position, and the same on the reversed
+    profile); NaN where A nowhere exceeds `level`."""
+    from ..analysis.fronts import rear_edge_position
+
+    return rear_edge_position(A, x, level), rear_edge_position(A[::-1], x[::-1], level)
+
+
+def _lateral_extent(A, h, dy, h0, level):
+    """Largest width along y (periodic) of the active zone (A > level) or of the
+    depleted track (h < 0.98 h0) over all rows x: what meets the y edges first."""
+    from ..analysis.opening_angle import track_width
+
+    return max(
+        float(track_width(h, dy, 0.98 * h0).max()),
+        float(track_width(A, dy, level, below=False).max()),
+    )
 
 
 def _avalanche_3d(model, q, kind, dx, nz, n_frames=40):
     """One (x, y) avalanche of `model` ("full": FreeSurfaceChutePDE on (x, y, ξ); "A-h":
     ShallowChutePDE on (x, y) with α = α(μ)) from a static layer h0 with a round bump at
-    (x0, Ly/2), y periodic, free outflow. Rear (uphill) and front (downhill) edges of the
-    active zone (mode amplitude A > level, max over y) per frame; the uphill speed is the
-    fit of −x_rear over the last third of the run, the downhill speed over the second
-    half (while the front is 10 from the outlet); kind by analysis.avalanche_kind; the
-    opening angle ψ of the depleted track (analysis.opening_angle) from x0 + 2w to the
-    final rear edge, NaN with the reason when the track is cut by the domain."""
+    (x0, Ly/2), y periodic, free outflow; the uphill case has its own chute and run time
+    (up_Lx, up_Ly, up_t_end). Rear (uphill) and front (downhill) edges of the active zone
+    (mode amplitude A > level, max over y) per frame, placed with sub-cell resolution
+    (locked to the cells, the fitted speeds of two models moving by less than a cell
+    over the window come out equal to 3 digits); the measurement window is the part of
+    the run in which the track is clear of the domain: its lateral extent below
+    TRACK_SIDE_FRACTION of Ly and the downhill front 10 from the outlet. The uphill speed
+    is the fit of −x_rear over the last third of that window, the downhill speed over its
+    second half; kind by analysis.avalanche_kind; the opening angle ψ of the depleted
+    track (analysis.opening_angle) from x0 + 2w to the final rear edge, NaN with the
+    reason when the track is cut by the domain or the avalanche climbs (ψ is defined for
+    a triangular track only)."""
     from ..analysis.avalanche_kind import avalanche_kind
-    from ..analysis.opening_angle import opening_angle, track_saturation
+    from ..analysis.opening_angle import TRACK_SIDE_FRACTION, opening_angle, track_saturation
 
     kd, kh, frac = _AV3_KINDS[kind]
-    delta, h0, t_end = q[kd], q[kh], q["t_end"]
-    Lx, Ly, w = q["Lx"], q["Ly"], q["bump_width"]
+    delta, h0 = q[kd], q[kh]
+    if kind == "uphill":
+        Lx, Ly, t_end = q["up_Lx"], q["up_Ly"], q["up_t_end"]
+    else:
+        Lx, Ly, t_end = q["Lx"], q["Ly"], q["t_end"]
+    w = q["bump_width"]
     nx, ny = int(round(Lx / dx)), int(round(Ly / dx))
     x0 = frac * Lx
     times = np.linspace(0, t_end, n_frames + 1)[1:]
-    rear, front = [], []
+    rear, front, lateral = [], [], []
     t0 = time.perf_counter()
     if model == "full":
         eq = FreeSurfaceChutePDE(
             delta0=delta, beta=q["beta"], mu=q["mu"], outlet="free", h_min=0.05 * h0,
-            h_max=20 * h0,
+            h_max=20 * h0, scheme=q["scheme"],
         )  # fmt: skip
         grid = eq.make_grid(L=Lx, nx=nx, nz=nz, W=Ly, ny=ny)
         st = eq.initial_state(grid, "static", h0=h0, bump=q["bump"], bump_position=x0, bump_width=w)
         x, y = grid.axes_coords[0], grid.axes_coords[1]
+
+        def fields(f):
+            return eq.mode_amplitude(f), f[1].data[..., 0]
+
         _, frames, dt = eq.run_fused(st, t_end, chunks=n_frames)
         for _, f in frames:
-            r, fr = _edges(x, eq.mode_amplitude(f).max(axis=1), q["level"])
+            A_f, h_f = fields(f)
+            r, fr = _edges_subcell(x, A_f.max(axis=1), q["level"])
             rear.append(r), front.append(fr)
-        A_fin = eq.mode_amplitude(frames[-1][1])
-        h_fin = frames[-1][1][1].data[..., 0].copy()
+            lateral.append(_lateral_extent(A_f, h_f, y[1] - y[0], h0, q["level"]))
+        A_fin, h_fin = fields(frames[-1][1])
+        h_fin = h_fin.copy()
     else:
         eq = ShallowChutePDE(
             alpha=float(alpha_from_mu(q["mu"])), beta=q["beta"], delta0=delta, alpha_bar=0.0,
@@ -513,14 +561,20 @@ def _avalanche_3d(model, q, kind, dx, nz, n_frames=40):
             advance(data, per)
             if not np.all(np.isfinite(data)):
                 raise ParameterError(f"the A–h run blew up at dt={dt:g}; lower ah_dt")
-            r, fr = _edges(x, data[0].max(axis=1), q["level"])
+            r, fr = _edges_subcell(x, data[0].max(axis=1), q["level"])
             rear.append(r), front.append(fr)
+            lateral.append(_lateral_extent(data[0], data[1], y[1] - y[0], h0, q["level"]))
         A_fin, h_fin = data[0].copy(), data[1].copy()
     wall = time.perf_counter() - t0
-    rear, front = np.asarray(rear), np.asarray(front)
-    ok = np.isfinite(rear) & (times >= 2.0 / 3.0 * t_end)
+    rear, front, lateral = np.asarray(rear), np.asarray(front), np.asarray(lateral)
+    # the measurement window: from the start while the track is clear of the domain
+    clear = (lateral < TRACK_SIDE_FRACTION * Ly) & ~(np.isfinite(front) & (front >= Lx - 10.0))
+    n_clear = int(np.argmin(clear)) if not clear.all() else clear.size
+    t_win = float(times[n_clear - 1]) if n_clear else 0.0
+    win = np.arange(times.size) < n_clear
+    ok = win & np.isfinite(rear) & (times >= 2.0 / 3.0 * t_win)
     vu, eu = _fit(times[ok], -rear[ok])
-    okd = np.isfinite(front) & (front < Lx - 10.0) & (times >= 0.5 * t_end)
+    okd = win & np.isfinite(front) & (times >= 0.5 * t_win)
     vd, ed = _fit(times[okd], front[okd])
     label = avalanche_kind(h0, delta, A_fin, vu, vd, q["level"])
     xr = float(rear[np.isfinite(rear)][-1]) if np.isfinite(rear).any() else Lx
@@ -529,6 +583,9 @@ def _avalanche_3d(model, q, kind, dx, nz, n_frames=40):
     if label in ("unstable-layer", "none"):
         psi = psi_err = math.nan
         why = f"no avalanche track ({label})"
+    elif label == "uphill":
+        psi = psi_err = math.nan
+        why = "not defined (uphill): the track widens behind a climbing rear edge"
     elif cut:
         psi = psi_err = math.nan
         why = cut
@@ -536,7 +593,8 @@ def _avalanche_3d(model, q, kind, dx, nz, n_frames=40):
         kind=label, delta=delta, h0=h0, opening_angle_deg=psi, opening_angle_fit_error=psi_err,
         opening_angle_reason=why, uphill_front_speed=vu, uphill_fit_error=eu,
         downhill_front_speed=vd, downhill_fit_error=ed, dt=dt, wall_s=wall, x=x, y=y,
-        h=h_fin, A=A_fin, times=times, rear=rear, front=front, x0=x0,
+        h=h_fin, A=A_fin, times=times, rear=rear, front=front, x0=x0, Lx=Lx, Ly=Ly,
+        lateral=lateral, window_end=t_win, clear_to_end=bool(n_clear == times.size),
     )  # fmt: skip
 
 
@@ -552,11 +610,15 @@ _AV3_DEFAULTS = dict(
     dx=1.25,
     nz=6,
     t_end=80.0,
+    up_Lx=150.0,
+    up_Ly=80.0,
+    up_t_end=50.0,
     bump=1.0,
     bump_width=5.0,
     level=0.1,
     ah_dt=0.01,
     refine=1,
+    scheme=DEFAULT_FS_SCHEME,
 )
 _AV3_LIMITS = dict(
     mu=Limit(0.0, 5.0, low_inclusive=False),
@@ -570,6 +632,9 @@ _AV3_LIMITS = dict(
     dx=Limit(0.25, 4.0),
     nz=Limit(4, 64, integer=True),
     t_end=Limit(5.0, 1e4),
+    up_Lx=Limit(40.0, 2000.0, why="chute length of the uphill case"),
+    up_Ly=Limit(20.0, 1000.0, why="periodic width of the uphill case"),
+    up_t_end=Limit(5.0, 1e4, why="run time of the uphill case"),
     bump=Limit(0.0, 1.0, low_inclusive=False),
     bump_width=Limit(0.5, 50.0),
     level=Limit(0.0, 1.0, low_inclusive=False, high_inclusive=False),
@@ -587,22 +652,36 @@ _AV3_LIMITS = dict(
     quick=dict(refine=0),
     limits=_AV3_LIMITS,
     figure="Figs. 4, 5",
-    caption="Avalanches from a localized perturbation of a static layer in the full "
+    caption="Avalanches from a localized perturbation (+) of a static layer in the full "
     "order-parameter model on (x, y, ξ) (μ=0.4, β=0.25; Eq. mass with the x flux only), "
     "beside the A–h system at the same (δ0, h0, β) with α=α(μ)=0.0482: layer thickness "
-    "h(x, y) at the end of the run.",
+    "h(x, y) at the end of the run, which is the end of the measurement window (the track "
+    "clear of the y edges and the outlet; the uphill case runs to t=50 with the bump at "
+    "0.4 Lx). v_up: speed of the rear (uphill) edge of the active zone A > level, placed "
+    "with sub-cell resolution (negative: the rear edge moves downhill). At dx=1.25 the two "
+    "models' rear speeds differ by 5–6 %, about the full model's resolution error "
+    "(2|Δ| to the run at dx/2: 0.018 triangular, 0.024 uphill); read off the cells, as "
+    "before, they came out equal "
+    "to 3 digits because both edges moved by less than a cell apart over the fit window. "
+    "ψ is defined for a triangular track only.",
     paper="Fig. 4 (δ=1.2, h0=3): triangular avalanche with a depleted track of opening "
     "angle ψ; Fig. 5 (δ=1.07, h0=5.5): the avalanche also propagates uphill.",
 )
 def free_surface_avalanche_3d(p, ctx):
-    """Both avalanches (triangular at (tri_delta, tri_h0), uphill at (up_delta, up_h0)) on
-    an Lx × Ly chute, y periodic, free outflow, bump at 0.25 Lx (triangular) or 0.6 Lx
-    (uphill). Full model at (dx, nz); with ``refine=1`` also at (dx/2, 2nz): error of ψ
+    """Both avalanches (triangular at (tri_delta, tri_h0) on an Lx × Ly chute run to
+    t_end, bump at 0.25 Lx; uphill at (up_delta, up_h0) on up_Lx × up_Ly to up_t_end, bump
+    at 0.4 up_Lx), y periodic, free outflow; the speeds are measured while the track is
+    clear of the y edges and the outlet (``<kind>.clear_of_the_edges`` says whether that
+    held to the end). Full model at (dx, nz); with ``refine=1`` also at (dx/2, 2nz): error of ψ
     and of the uphill speed = 2|Δ| (first order: donor-cell h flux) + both fit errors;
     with ``refine=0`` (quick) the error is ``undetermined`` (one resolution cannot give
     it). The A–h run at dx (no verdict: it is the near-onset reduction, not a reference)."""
-    if p["bump_width"] * 4 > p["Ly"]:
-        raise ParameterError(f"bump_width={p['bump_width']:g}: at most Ly/4 = {p['Ly'] / 4:g}")
+    _check_fs_scheme(p["scheme"])
+    Ly_min = min(p["Ly"], p["up_Ly"])
+    if p["bump_width"] * 4 > Ly_min:
+        raise ParameterError(
+            f"bump_width={p['bump_width']:g}: at most min(Ly, up_Ly)/4 = {Ly_min / 4:g}"
+        )
     out, runs = {"alpha": float(alpha_from_mu(p["mu"]))}, {}
     for kind in _AV3_KINDS:
         full = _avalanche_3d("full", p, kind, p["dx"], p["nz"])
@@ -630,8 +709,8 @@ def free_surface_avalanche_3d(p, ctx):
             if fine is None:
                 res[f"{key}_error"] = "undetermined"
                 res[f"{key}_error_reason"] = (
-                    "one resolution (refine=0): the donor-cell h flux is first order in dx "
-                    "and its error is not estimated without the run at (dx/2, 2nz)"
+                    f"one resolution (refine=0): the resolution error of the {p['scheme']} "
+                    "scheme is not estimated without the run at (dx/2, 2nz)"
                 )
             elif fine["kind"] != full["kind"] or not (
                 math.isfinite(v) and math.isfinite(fine[key])
@@ -645,6 +724,10 @@ def free_surface_avalanche_3d(p, ctx):
                 res[f"{key}_error"] = 2.0 * abs(fine[key] - v) + full[fit] + fine[fit]
         res["opening_angle_reason"] = full["opening_angle_reason"]
         res["opening_angle_reason_A_h"] = ah["opening_angle_reason"]
+        res["chute"] = [full["Lx"], full["Ly"]]
+        res["measurement_window_end"] = full["window_end"]
+        res["measurement_window_end_A_h"] = ah["window_end"]
+        res["clear_of_the_edges"] = full["clear_to_end"] and ah["clear_to_end"]
         res["downhill_front_speed"] = full["downhill_front_speed"]
         res["downhill_front_speed_A_h"] = ah["downhill_front_speed"]
         out[kind] = res
@@ -659,9 +742,16 @@ def free_surface_avalanche_3d(p, ctx):
                 ax.set_xlabel("x downhill (grain sizes)")
                 ax.set_ylabel("y across (grain sizes)")
                 psi = res["opening_angle_deg"]
+                if math.isfinite(psi):
+                    psi_text = f"ψ={psi:.1f}°"
+                elif res["kind"] == "uphill":
+                    psi_text = "ψ: not defined (uphill)"
+                else:
+                    psi_text = "ψ: not measured"
+                edge = "" if res["clear_to_end"] else f" (edges reached at t={res['window_end']:g})"
                 ax.set_title(
-                    f"{name}, δ0={res['delta']:g}, h0={res['h0']:g}: {res['kind']}, "
-                    f"ψ={psi:.1f}°, v_up={res['uphill_front_speed']:.2f}",
+                    f"{name}, δ0={res['delta']:g}, h0={res['h0']:g}, t={res['times'][-1]:g}:\n"
+                    f"{res['kind']}, {psi_text}, v_up={res['uphill_front_speed']:.3f}{edge}",
                     fontsize=8,
                 )
                 ax.set_aspect("equal")
@@ -705,6 +795,14 @@ def _uphill(model, p, delta, h, **over):
     return _avalanche(model, kw, n_frames=60)["kind"] == "uphill"
 
 
+@functools.lru_cache(maxsize=256)
+def _h_int6(delta: float) -> float:
+    """The α → 0 transition thickness of Eq. (int6) (theory.chute.transition_thickness,
+    infinite viscosity), cached: each evaluation is two adaptive quadratures inside a root
+    search (~0.4 s), and the scene asks for the same δ several times."""
+    return _transition_thickness(float(delta), "infinite-viscosity")
+
+
 def _bisect(model, p, delta, lo, hi, tol, **over):
     """The transition thickness at δ between `lo` and `hi` (widened by ×1.25 until the
     kind changes across it, within [h_int6/2, min(0.98 h_c, h_max_factor·h_int6)]), then
@@ -712,7 +810,7 @@ def _bisect(model, p, delta, lo, hi, tol, **over):
     n_runs). If the decisions at `lo` and `hi` already differ and (hi − lo)/(hi + lo)
     ≤ tol, that takes two runs."""
     hc = math.pi / (2 * math.sqrt(delta - 1)) if delta > 1 else math.inf
-    iv = transition_thickness(delta, "infinite-viscosity")
+    iv = _h_int6(delta)
     h_top = min(0.98 * hc, p["h_max_factor"] * iv)
     h_bottom = 0.5 * iv
     runs = {}
@@ -808,7 +906,7 @@ def free_surface_transition_line(p, ctx):
     t0 = time.perf_counter()
     full, ah = [], []
     for d in deltas:  # the A–h line first (cheap); the full model starts from its bracket
-        iv = transition_thickness(d, "infinite-viscosity")
+        iv = _h_int6(d)
         ah.append(_bisect("A-h", p, d, iv, 1.25 * iv, p["h_tol"], dx=p["dx"] / 2))
         g = ah[-1]["h"] if ah[-1]["status"] == "bracketed" else 1.1 * iv
         full.append(_bisect("full", p, d, g / (1 + p["h_tol"]), g * (1 + p["h_tol"]), p["h_tol"]))
@@ -820,7 +918,7 @@ def free_surface_transition_line(p, ctx):
         # the same decisions under a change at the ends of the base bracket mean the line
         # moved by less than the bracket; where a decision flips, the bracket is widened
         k = deltas.index(cd) if cd in deltas else None
-        iv = transition_thickness(cd, "infinite-viscosity")
+        iv = _h_int6(cd)
         base = full[k] if k is not None else _bisect("full", p, cd, iv, 1.25 * iv, p["h_tol"])
         if base["status"] == "bracketed":
             hb, rel_tol = base["h"], base["error"] / base["h"]
@@ -844,15 +942,15 @@ def free_surface_transition_line(p, ctx):
     h_full = [r["h"] for r in full]
     h_err = [math.sqrt(r["error"] ** 2 + rel2 * r["h"] ** 2) for r in full]
     h_ah = [r["h"] for r in ah]
-    h_iv = [transition_thickness(d, "infinite-viscosity") for d in deltas]
+    h_iv = [_h_int6(d) for d in deltas]
     h_s = [float(existence_thickness(d)) for d in deltas]
     h_c = [math.pi / (2 * math.sqrt(d - 1)) if d > 1 else math.inf for d in deltas]
 
     def draw(fig, ax):
-        dd = 0.5 + np.geomspace(0.1, 1.0, 20)
+        dd = 0.5 + np.geomspace(0.1, 1.0, 12)  # a smooth line; 0.36 s per point
         ax.plot(
             dd,
-            [transition_thickness(x, "infinite-viscosity") for x in dd],
+            [_h_int6(x) for x in dd],
             ":",
             label="α→0, Eq. (int6)",
         )
@@ -898,27 +996,63 @@ def free_surface_transition_line(p, ctx):
 # work–precision
 
 
+def _wave_run(p, scheme, nx):
+    """The h wave of the work–precision scene: a periodic fluidized layer h = h + a
+    sin(2πx/L) (ρ from the uniform fluid start), run to wave_t_end with `scheme` at nx
+    columns. Returns (final h per column, wall time)."""
+    eq = FreeSurfaceChutePDE(
+        delta0=p["delta"], beta=0.25, mu=p["mu"], h_min=p["h"] / 2, h_max=2 * p["h"],
+        scheme=scheme,
+    )  # fmt: skip
+    L = p["wave_L"]
+    grid = eq.make_grid(L=L, nx=nx, nz=p["wave_nz"], periodic=True)
+    st = eq.initial_state(grid, "fluid", h0=p["h"])
+    x = grid.axes_coords[0]
+    st[1].data[:] = (p["h"] + p["wave_amplitude"] * np.sin(2 * np.pi * x / L))[:, None]
+    t0 = time.perf_counter()
+    fin, _, _ = eq.run_fused(st, p["wave_t_end"])
+    return eq.columns(fin)[1], time.perf_counter() - t0
+
+
+_WP_DEFAULTS = dict(
+    delta=0.8, h=6.0, mu=0.4, nzs=[8, 16, 32, 64], t_end=200.0,
+    wave_nxs=[15, 30, 60, 120], wave_nz=8, wave_L=60.0, wave_amplitude=0.3, wave_t_end=5.0,
+)  # fmt: skip
+
+
 @scene(
     "work-precision-free-surface",
-    "stationary flux J/μ of the free-surface OP layer: error against theory vs wall time, "
-    "per depth resolution nz (fused explicit Euler)",
-    defaults=dict(delta=0.8, h=6.0, mu=0.4, nzs=[8, 16, 32, 64], t_end=200.0),
-    quick=dict(nzs=[8, 16, 32]),
+    "free-surface OP layer: error vs wall time of the stationary flux J/μ against theory "
+    "(per nz) and of a travelling h wave against the finest run (per nx, both h-flux "
+    "schemes)",
+    defaults=_WP_DEFAULTS,
+    quick=dict(nzs=[8, 16, 32], wave_nxs=[15, 30, 60]),
     limits=dict(
         delta=Limit(0.5, 3.0, low_inclusive=False),
         h=Limit(0.0, 40.0, low_inclusive=False),
         mu=Limit(0.0, 10.0, low_inclusive=False),
         nzs=Limit(4, 256, integer=True),
         t_end=Limit(10.0, 1e5),
+        wave_nxs=Limit(4, 2000, integer=True, why="x columns of the h-wave runs"),
+        wave_nz=Limit(4, 64, integer=True, why="ξ cells of the h-wave runs"),
+        wave_L=Limit(10.0, 1000.0, why="periodic length of the h wave"),
+        wave_amplitude=Limit(0.0, 1.0, low_inclusive=False, why="h-wave amplitude"),
+        wave_t_end=Limit(0.5, 50.0, why="h-wave run time (before it steepens)"),
     ),
     figure="(work–precision)",
-    caption="Error of J/μ of the relaxed uniform free-surface layer against "
-    "theory.stationary_profiles vs the wall time of the run, per nz.",
+    caption="Left: error of J/μ of the relaxed uniform free-surface layer against "
+    "theory.stationary_profiles vs the wall time of the run, per nz. Right: error of h "
+    "(mean over the chute) of a travelling kinematic wave h = 6 + 0.3 sin(2πx/60) on a "
+    "fluidized layer (δ0 = 0.8) at t = 5 against the finest run (second-order scheme, "
+    "4× the finest nx), per nx, for the donor-cell + Euler and the MUSCL + SSP-RK2 h flux.",
 )
 def work_precision_free_surface(p, ctx):
-    """Each point one relaxation of a uniform column (fluid start) over t_end with the
-    fused explicit Euler step at its stable limit; error against the lower-branch J/μ of
-    theory.stationary_profiles (a first run at the coarsest nz warms the caches)."""
+    """Points of two kinds. (1) One relaxation of a uniform column (fluid start) over
+    t_end with the fused step at its stable limit, per nz; error against the lower-branch
+    J/μ of theory.stationary_profiles (the h flux plays no part: a uniform layer).
+    (2) The h wave (:func:`_wave_run`) per nx and scheme; error: mean |h − h_ref| with
+    h_ref the run at 4 × max(wave_nxs) columns with the second-order scheme averaged over
+    each coarse cell (finite volumes). A first run of each kind warms the caches."""
     delta, h = p["delta"], p["h"]
     hs = float(existence_thickness(delta))
     if not h > hs:
@@ -938,27 +1072,64 @@ def work_precision_free_surface(p, ctx):
         rows.append(
             {
                 "scheme": DEFAULT_FS_SCHEME,
-                "solver": "fused-euler",
+                "solver": "fused-euler (uniform-layer J/μ)",
                 "resolution": nz,
                 "wall_s": wall,
                 "error": abs(eq.flux(fin)[0] / eq.mu - ref),
                 "reference": "theory.stationary_profiles J/μ (lower branch)",
+                "quantity": "J/μ of the relaxed uniform layer",
             }
         )
+    nxs = sorted(int(n) for n in p["wave_nxs"])
+    n_ref = 4 * nxs[-1]
+    _wave_run(p, "second-order", nxs[0])  # warm-up
+    h_ref, _ = _wave_run(p, "second-order", n_ref)
+    # the solver labels name the quantity too: the report groups points by (scheme, solver)
+    solvers = {
+        "central-donor-cell": "fused-euler (h wave)",
+        "second-order": "fused-ssp-rk2 (h wave)",
+    }
+    for scheme, solver in solvers.items():
+        for nx in nxs:
+            h_nx, wall = _wave_run(p, scheme, nx)
+            block = h_ref.reshape(nx, n_ref // nx).mean(axis=1)
+            rows.append(
+                {
+                    "scheme": scheme,
+                    "solver": solver,
+                    "resolution": nx,
+                    "wall_s": wall,
+                    "error": float(np.mean(np.abs(h_nx - block))),
+                    "reference": f"the finest run (second-order, nx={n_ref}, same nz)",
+                    "quantity": f"h of the travelling wave at t={p['wave_t_end']:g}",
+                }
+            )
 
-    def draw(fig, ax):
-        ax.loglog([r["wall_s"] for r in rows], [r["error"] for r in rows], "o-")
-        for r in rows:
+    def draw(fig, axes):
+        ax = axes[0]
+        flow = [r for r in rows if "J/μ" in r["quantity"]]
+        ax.loglog([r["wall_s"] for r in flow], [r["error"] for r in flow], "o-")
+        for r in flow:
             ax.annotate(f"nz={r['resolution']}", (r["wall_s"], r["error"]), fontsize=7)
         ax.set_xlabel("wall time of the run (s)")
         ax.set_ylabel("|J/μ − theory| (grain sizes³)")
-        ax.set_title(f"free-surface layer δ={delta:g}, h={h:g}", fontsize=9)
+        ax.set_title(f"stationary layer δ={delta:g}, h={h:g}", fontsize=9)
+        ax = axes[1]
+        for scheme, mark in zip(solvers, ("s-", "o-")):
+            pts = [r for r in rows if r["scheme"] == scheme and "wave" in r["quantity"]]
+            ax.loglog([r["wall_s"] for r in pts], [r["error"] for r in pts], mark, label=scheme)
+            for r in pts:
+                ax.annotate(f"nx={r['resolution']}", (r["wall_s"], r["error"]), fontsize=7)
+        ax.set_xlabel("wall time of the run (s)")
+        ax.set_ylabel("mean |h − h_ref| (grain sizes)")
+        ax.set_title(f"h wave, t={p['wave_t_end']:g}, nz={p['wave_nz']}", fontsize=9)
+        ax.legend(fontsize=7)
 
-    ctx.save_figure("work_precision_free_surface.png", draw, figsize=(5.5, 4))
+    ctx.save_figure("work_precision_free_surface.png", draw, ncols=2, figsize=(10, 4))
     return {
         "work_precision": rows,
         "flux_over_mu_theory": ref,
         "error_estimate": 0.0,
-        "error_estimate_of": "the reference J/μ (theory, ~1e-11 relative); the errors are "
-        "measured against it",
+        "error_estimate_of": "the reference J/μ (theory, ~1e-11 relative) of the flow points; "
+        "the wave points are measured against the finest run (self-convergence)",
     }

@@ -906,13 +906,15 @@ def stationary_flow_scene(p, ctx):
     figure="(work–precision)",
     caption="Error of the 1D front speed against the closed form V=(1−2δ)/√2 vs the wall "
     "time of the run, per solver (fixed-step Euler at 0.9·dz²/2, adaptive RKF45 and SciPy "
-    "BDF with tolerance tol·dz²) and grid spacing dz.",
+    "BDF with tolerance tol·dz²) and grid spacing dz; each run in a warm process (one short "
+    "run per solver first: kernel loading and py-pde's compilation, recorded as warmup_s).",
 )
 def work_precision_order_parameter(p, ctx):
     """Each point one front run (:func:`run_front`) at dz with one solver: its fitted
-    speed against the closed form, and the wall time of the run. Euler runs the cached
-    fused loop (a short first run loads it); py-pde compiles its Runge–Kutta stepper and
-    the SciPy right-hand side at every solve, which is part of their wall time."""
+    speed against the closed form, and the wall time of the run in a warm process. A
+    short run per solver before the clock runs loads the fused loop's cached kernel
+    (Euler) or compiles py-pde's stepper and right-hand side (RK, SciPy); its time is
+    each row's ``warmup_s``."""
     for s in p["solvers"]:
         _check_solver(s)
     delta, L, t_end = p["delta"], p["L"], p["t_end"]
@@ -922,8 +924,12 @@ def work_precision_order_parameter(p, ctx):
     dzs = sorted((float(d) for d in p["dzs"]), reverse=True)
     rows = []
     for solver in p["solvers"]:
-        if solver == "euler":  # the fused loop's cached kernel: loaded before the clock runs
-            run_front(delta, L, dzs[0], min(t_end, 2.0), solver=solver)
+        # one short run per solver before the clock runs: it loads the fused loop's cached
+        # kernel (Euler) or compiles py-pde's stepper and the right-hand side (RK, SciPy),
+        # so every point is the cost of a solve in a warm process; the warm-up is recorded
+        t0 = time.perf_counter()
+        run_front(delta, L, dzs[0], min(t_end, 2.0), solver=solver, tol=p["tol"] * dzs[0] ** 2)
+        warmup = time.perf_counter() - t0
         for dz in dzs:
             t0 = time.perf_counter()
             v, fit, _, _ = run_front(delta, L, dz, t_end, solver=solver, tol=p["tol"] * dz**2)
@@ -937,6 +943,7 @@ def work_precision_order_parameter(p, ctx):
                     "error": abs(v - V),
                     "reference": ref,
                     "fit_uncertainty": fit,
+                    "warmup_s": warmup,
                 }
             )
 

@@ -50,6 +50,8 @@ __all__ = [
     "run_scene",
     "run_scene_recorded",
     "parse_assignment",
+    "PARAMETER_GLOSSARY",
+    "parameter_meanings",
 ]
 
 
@@ -165,6 +167,7 @@ class RunContext:
         path = self.figure_path(name)
         if path is None:
             return None
+        _wait_for_prefetch()  # never import matplotlib in two threads at once
         # a pyplot-free Agg figure: no GUI backend, no global figure registry, and no
         # import of pyplot (≈1 s) for scenes whose only figure this is
         from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -201,6 +204,7 @@ class Scene:
     notes: tuple = ()  # items of docs/paper-notes.md (corrections) this scene relies on
     limits: dict = dataclasses.field(default_factory=dict)  # parameter -> Limit
     coverage: tuple = ()  # CoveragePoint records for the coverage check
+    parameter_help: dict = dataclasses.field(default_factory=dict)  # parameter -> meaning
 
     def resolve(self, overrides: dict | None = None, *, quick: bool = False) -> dict:
         """Defaults, then quick settings, then user overrides (validated)."""
@@ -236,6 +240,7 @@ def scene(
     notes: tuple | None = None,
     limits: dict | None = None,
     coverage=(),
+    parameter_help: dict | None = None,
 ):
     """Decorator registering a scene function under `name`.
 
@@ -243,7 +248,8 @@ def scene(
     scene relies on; by default those of :data:`pde_granular.paper_values.SCENE_NOTES`.
     `limits` maps parameter names to :class:`Limit` (or ``(low, high)`` tuples,
     inclusive); `coverage` is a sequence of :class:`CoveragePoint` (or plain parameter
-    dicts).
+    dicts); `parameter_help` maps parameter names to one line of meaning (see
+    :func:`parameter_meanings`).
     """
     lim = {k: (v if isinstance(v, Limit) else Limit(*v)) for k, v in (limits or {}).items()}
     cov = tuple(c if isinstance(c, CoveragePoint) else CoveragePoint(dict(c)) for c in coverage)
@@ -259,6 +265,9 @@ def scene(
         for key in lim:
             if key not in defaults:
                 raise RuntimeError(f"scene {name!r}: limit for unknown parameter {key!r}")
+        for key in parameter_help or {}:
+            if key not in defaults:
+                raise RuntimeError(f"scene {name!r}: help for unknown parameter {key!r}")
         for point in cov:
             for key in point.params:
                 if key not in defaults:
@@ -276,19 +285,120 @@ def scene(
             tuple(notes_for(name) if notes is None else notes),
             lim,
             cov,
+            dict(parameter_help or {}),
         )
         return func
 
     return register
 
 
-def get_scene(name: str) -> Scene:
-    from . import load_all
+#: meanings of parameter names that mean the same in every scene that has them (lengths in
+#: grain sizes l, times in τ: the paper's scaled units); a scene whose parameter means
+#: something else says so in :data:`pde_granular.scenes.parameter_help.SCENE_PARAMETER_HELP`
+PARAMETER_GLOSSARY = {
+    "t_end": "end time of the run (τ)",
+    "dt": "fixed time step (explicit solvers: checked against the model's stability limit)",
+    "dx": "grid spacing along x (grain sizes)",
+    "dz": "grid spacing along z, across the layer (grain sizes)",
+    "L": "length (or depth) of the domain (grain sizes)",
+    "solver": "time stepper (a name of pde_granular.numerics.solvers.SOLVERS)",
+    "scheme": "spatial scheme of the model (first-order / second-order)",
+    "splitting": "sub-step scheme of the deep-layer-euler solver (lie, strang or forward-backward)",
+    "tol": "tolerance of the adaptive solver or of the measurement",
+    "rtol": "relative tolerance of the adaptive solver",
+    "seed": "seed of the random numbers (a run is a function of it)",
+    "workers": "parallel worker processes (0 or 1: in this process)",
+    "scheduler": "address of a dask-distributed scheduler (empty: local)",
+    "refine": "also run at half the resolution to estimate the error",
+    "sample_interval": "time between samples of the trackers (τ)",
+}
 
-    load_all()
+
+def _docstring_arguments(obj) -> dict:
+    """``name: meaning`` lines of the Parameters/Args sections of `obj`'s docstrings."""
+    import inspect
+    import re
+
+    out: dict = {}
+    for doc in (inspect.getdoc(obj), inspect.getdoc(getattr(obj, "__init__", None))):
+        for line in (doc or "").splitlines():
+            m = re.match(r"^\s{2,8}(\w+)(?: \([^)]*\))?: (\S.*)$", line)
+            if m:
+                out.setdefault(m.group(1), m.group(2).strip())
+    return out
+
+
+def parameter_meanings(sc) -> dict:
+    """One line of meaning for each parameter of scene `sc` (None where none is written),
+    from the first source that has one: the scene decorator's ``parameter_help``, the
+    scene's entry of :data:`~pde_granular.scenes.parameter_help.SCENE_PARAMETER_HELP`, a
+    ``name: meaning`` line of the scene function's docstring, :data:`PARAMETER_GLOSSARY`.
+    (The models' docstrings are not used: a scene's ``L`` or ``h`` need not be the
+    model's.)"""
+    from .parameter_help import SCENE_PARAMETER_HELP
+
+    sources = [
+        dict(getattr(sc, "parameter_help", None) or {}),
+        SCENE_PARAMETER_HELP.get(getattr(sc, "name", ""), {}),
+        _docstring_arguments(sc.func),
+        PARAMETER_GLOSSARY,
+    ]
+    return {key: next((src[key] for src in sources if src.get(key)), None) for key in sc.defaults}
+
+
+def get_scene(name: str) -> Scene:
+    """The registered scene `name`. Only the module that registers it is imported
+    (:data:`pde_granular.scenes.SCENE_INDEX`: one scene answers without importing every
+    model); a name not in the index loads all scene modules before it is refused."""
+    if name not in SCENES:
+        from . import SCENE_INDEX
+
+        module = SCENE_INDEX.get(name)
+        if module is not None:
+            import importlib
+
+            importlib.import_module(f"{__package__}.{module}")
+    if name not in SCENES:
+        from . import load_all
+
+        load_all()
     if name not in SCENES:
         raise ParameterError(f"unknown scene {name!r}; available: {', '.join(sorted(SCENES))}")
     return SCENES[name]
+
+
+def _prefetch_figure_modules():
+    """Import matplotlib's figure and Agg canvas in a background thread while the scene
+    computes (compiled loops that release the GIL, file reads), so that
+    :meth:`RunContext.save_figure` finds them loaded. ``save_figure`` and the end of
+    :func:`run_scene` wait for the thread (:func:`_wait_for_prefetch`): matplotlib is never
+    imported by two threads at once, and no thread is left when the process ends.
+    Returns the thread (None if they are loaded already)."""
+    import threading
+
+    if "matplotlib.backends.backend_agg" in sys.modules:
+        return None
+
+    def load():
+        try:
+            import matplotlib.backends.backend_agg  # noqa: F401
+            import matplotlib.figure  # noqa: F401
+        except Exception:  # noqa: BLE001 - save_figure imports (and reports) it again
+            pass
+
+    thread = threading.Thread(target=load, name="prefetch-matplotlib", daemon=True)
+    _PREFETCH.append(thread)
+    thread.start()
+    return thread
+
+
+#: the running prefetch threads (:func:`_prefetch_figure_modules`)
+_PREFETCH: list = []
+
+
+def _wait_for_prefetch() -> None:
+    while _PREFETCH:
+        _PREFETCH.pop().join()
 
 
 def run_scene(
@@ -304,8 +414,13 @@ def run_scene(
     ctx = ctx or RunContext()
     ctx.scene_name = name
     ctx.params = dict(p)
+    prefetch = _prefetch_figure_modules() if ctx.outdir is not None else None
     t0 = time.perf_counter()
-    result = sc.func(p, ctx)
+    try:
+        result = sc.func(p, ctx)
+    finally:
+        if prefetch is not None:
+            _wait_for_prefetch()  # no thread left importing when the process ends
     wall = time.perf_counter() - t0
     if "error_estimate" not in result:
         raise RuntimeError(f"scene {name!r} returned no error_estimate")

@@ -59,6 +59,16 @@ from .registry import CoveragePoint, Limit, scene
 #: `--set scheme=first-order|second-order`
 DEFAULT_SCHEME = getattr(chute_model, "DEFAULT_SCHEME", "first-order")
 SCHEMES = ("first-order", "second-order")
+#: the scheme of the threshold scenes (velocity-gap, transition-line, transition-line-fig8):
+#: their thresholds are bisected with runs decided by the front's fate, and the decision
+#: time diverges at the existence limit of the uphill front. With the second-order scheme
+#: the threshold sits at that limit to ~1e-3, so runs at the bracket are not decided by
+#: t_end (transition-line, δ = 1, paper settings: "not decided by t_end = 4000") and the
+#: three-level Richardson estimate of the threshold is 55× its true error (velocity-gap:
+#: 1.6e-3 against 2.9e-5) — not the ≤ 10× the coverage test asks. Their error estimates
+#: were measured and covered with the first-order scheme (slow coverage points), so they
+#: keep it by default; `--set scheme=second-order` runs the other (notes/shallow-chute.md).
+THRESHOLD_SCHEME = "first-order"
 
 
 def _model_takes_scheme() -> bool:
@@ -483,13 +493,23 @@ def avalanche_1d(p, ctx):
     else:
         key = "downhill_front_speed"
         fine = _front_run_1d(**_front_kwargs(p, dx=p["dx"] / 2, dt=res["dt"] / 2))
+        coarse = _front_run_1d(
+            **_front_kwargs(p, dx=2 * p["dx"], dt=min(2 * res["dt"], 0.9 * 2 * p["dx"] ** 2))
+        )
         value = res[key]
-        err = richardson_error(
-            res[key], fine[key], UPWIND_ORDER, of="coarse", safety=RICHARDSON_SAFETY
+        # the order measured from 2·dx, dx, dx/2 (analysis.fronts.refined: lowered to what
+        # the values allow, capped at the scheme's), then the Richardson error of dx
+        rich = refined([coarse[key], res[key], fine[key]], order=scheme_order(scheme))
+        order_used = rich["order_used"]
+        err = (
+            richardson_error(res[key], fine[key], order_used, of="coarse", safety=RICHARDSON_SAFETY)
+            if math.isfinite(order_used)
+            else math.nan
         )
         of = (
-            "downhill_front_speed at dx (Richardson from dx/2, order 1; no reference: "
-            "the downhill front accelerates, its speed depends on the fit window)"
+            "downhill_front_speed at dx (Richardson from dx/2 with the order measured from "
+            "2·dx, dx, dx/2; no reference: the downhill front accelerates, its speed depends "
+            "on the fit window)"
         )
         rich = {}
 
@@ -667,7 +687,7 @@ _VG_DEFAULTS = dict(
     accel_tol=1e-6,
     workers=0,
     scheduler="",
-    scheme=DEFAULT_SCHEME,
+    scheme=THRESHOLD_SCHEME,
 )
 
 

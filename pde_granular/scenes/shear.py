@@ -470,7 +470,8 @@ _COUETTE_DEFAULTS = dict(
     quick=dict(dz=0.5, t_end=700.0),
     figure="Figs. shear, oscill",
     caption="Fig. shear: profiles ρ(z), V(z) for S0=0.1, Γ=0.01, W=5. Fig. oscill: "
-    "relaxation oscillations of σxz and V(0) for S0=0.1, Γ=0.01, W=2.",
+    "relaxation oscillations of σxz and V(0) for S0=0.1, Γ=0.01, W=2. In the stick-slip "
+    "regime the profiles are a snapshot at t_end (the title says in which phase).",
     paper="stationary near-surface shear flow at large W, equal to Eq. (dip) with "
     "δ=S²−S0²; relaxation (stick-slip) oscillations at small W (W=2)",
     notes=(1,),
@@ -625,6 +626,15 @@ def couette(p, ctx):
     z = grid.axes_coords[0]
     rho, vel = eq.rho(final), eq.velocity_profile(final)
     steady = label == "steady"
+    V_end = float(V[-1]) if len(V) else math.nan
+    if label == "stick-slip":
+        # the profile is a snapshot of an oscillation: say in which phase of it
+        phase = "stick phase" if V_end < p["W"] else "slip"
+        snapshot = f"snapshot at t={p['t_end']:g} in the {phase} (V(0)={V_end:.3g} vs W)"
+    elif steady:
+        snapshot = f"steady sliding (t={p['t_end']:g})"
+    else:
+        snapshot = f"state at t={p['t_end']:g} (regime {label})"
 
     def draw_profiles(fig, ax):
         # 1 − ρ on a log axis: readable both in a sliding state and in the stick phase,
@@ -638,16 +648,17 @@ def couette(p, ctx):
                 "--",
                 label="Eq. (dip)",
             )
-        ax[0].set(xlabel="z (grain sizes l)", ylabel="1 − ρ", xlim=(max(z[0], -40), 0))
-        ax[1].set(xlabel="z (l)", ylabel="V(z)  (l/τ)", xlim=(max(z[0], -40), 0))
+        for a, ylab in ((ax[0], "1 − ρ"), (ax[1], "V(z)  (l/τ)")):
+            a.set(xlabel="z (grain sizes l)", ylabel=ylab, xlim=(max(z[0], -40), 0))
         ax[0].legend()
         fig.suptitle(
-            f"Couette flow, W={p['W']:g}, S0={p['S0']:g}, Γ={p['Gamma']:g} (t={p['t_end']:g})"
+            f"Couette flow, W={p['W']:g}, S0={p['S0']:g}, Γ={p['Gamma']:g}: {snapshot}",
+            fontsize=10,
         )
 
     def draw_series(fig, ax):
         ax[0].plot(t, S)
-        ax[0].set_ylabel("boundary stress S (scaled)")
+        ax[0].set_ylabel(_S_LABEL)
         ax[1].plot(t, V)
         ax[1].set(xlabel="t (τ)", ylabel="V(0, t)  (l/τ)")
         fig.suptitle(f"W={p['W']:g}: {label}")
@@ -658,6 +669,11 @@ def couette(p, ctx):
 
 
 # ----------------------------------------------------------------- sweeps (shared)
+#: the axis label of the boundary stress: the paper's S (Sec. V A), scaled by the normal
+#: stress and the friction parameters
+_S_LABEL = "boundary stress S\n= σxz / (σzz √(φ2² − φ1²))"
+
+
 _SWEEP_CACHE: dict = {}
 _SWEEP_KEYS = (
     "S0",
@@ -920,7 +936,9 @@ def _symlog_velocity_axis(ax, values) -> None:
     figure="Fig. bifurc",
     caption="Bifurcation diagram from stationary shear flow to relaxation oscillations: "
     "extrema of V(t) vs W for S0=0.1, Γ=0.01. Periodic oscillations coexist "
-    "with steady sliding for 2.6<W<3.6.",
+    "with steady sliding for 2.6<W<3.6. Open grey symbols: runs not classified as "
+    "stick-slip or steady (e.g. a decaying transient on the way up just above the "
+    "bistable range): their extrema are those of the transient, not of a limit cycle.",
     paper="subcritical transition with hysteresis; oscillations coexist with sliding for 2.6 < W < 3.6",
     limits=_SWEEP_LIMITS,
     coverage=[
@@ -1019,16 +1037,32 @@ def couette_bifurcation(p, ctx):
     )
 
     def draw(fig, ax):
+        labelled = set()
         for rows, m, c, lab in ((up, "o", "C0", "W increasing"), (down, "x", "C3", "W decreasing")):
-            for i, r in enumerate(rows):
+            for r in rows:
+                # extrema of a sustained cycle (stick-slip) or of a steady run: filled; of a
+                # run not classified as either (a decaying transient, too few cycles):
+                # open grey symbols, not the extrema of a limit cycle
+                cycle = r["regime"] in ("stick-slip", "steady")
+                key = (lab, cycle)
+                if cycle:
+                    style = dict(color=c, ms=4)
+                    text = lab
+                else:
+                    style = dict(color="0.45", mfc="none", ms=5)
+                    text = (
+                        f"{lab}: regime decaying / undetermined (extrema of the recorded "
+                        "transient, not of a limit cycle)"
+                    )
                 ax.plot(
                     [r["W"]] * len(r["V0_extrema"]),
                     r["V0_extrema"],
                     m,
-                    color=c,
-                    ms=4,
-                    label=lab if i == 0 else None,
+                    label=text if key not in labelled and r["V0_extrema"] else None,
+                    **style,
                 )
+                if r["V0_extrema"]:
+                    labelled.add(key)
         if W_hopf == W_hopf:
             ax.axvline(W_hopf, ls=":", color="k", label=f"Hopf point (linear) W_H={W_hopf:.3f}")
         ax.axvspan(2.6, 3.6, color="0.9", label="paper: bistable 2.6–3.6")
@@ -1044,9 +1078,10 @@ def couette_bifurcation(p, ctx):
             )
         _symlog_velocity_axis(ax, [v for r in up + down for v in r["V0_extrema"]])
         ax.set(xlabel="pulling speed W (l/τ)", ylabel="extrema of V(0, t)  (l/τ)")
-        ax.legend(fontsize=7, loc="center left")
+        # below the axes: inside, the legend hid the sweep's points
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1)
 
-    ctx.save_figure("couette_bifurcation.png", draw, figsize=(6, 4), dpi=120)
+    ctx.save_figure("couette_bifurcation.png", draw, figsize=(6, 6), dpi=120)
     return _with_sweep_cost(res, cost, t_start)
 
 
@@ -1148,7 +1183,7 @@ def couette_stress(p, ctx):
         ax.plot(Ws, res["S_up"], "o", mfc="none", label="simulation, W up")
         ax.plot(Ws, res["S_down"], "x", label="simulation, W down")
         ax.axhline(res["S_limit"], color="0.6", lw=0.8)
-        ax.set(xlabel="pulling speed W (l/τ)", ylabel="boundary stress S (time average, scaled)")
+        ax.set(xlabel="pulling speed W (l/τ)", ylabel="time-averaged " + _S_LABEL)
         ax.legend(fontsize=8)
 
     ctx.save_figure("couette_stress.png", draw, figsize=(6, 4), dpi=120)
@@ -1624,7 +1659,7 @@ def work_precision_couette(p, ctx):
         draw_work_precision(
             ax,
             rows,
-            ylabel="|S − S(W)|  (scaled boundary stress)",
+            ylabel="|S − S(W)|\n(S = σxz / (σzz √(φ2² − φ1²)))",
             title=f"Couette steady stress, W={p['W']:g}, S0={p['S0']:g}, Γ={p['Gamma']:g}",
         )
 

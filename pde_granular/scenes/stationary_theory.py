@@ -470,22 +470,16 @@ def flux_thickness(p, ctx):
     attach_checks(result, *recs)
 
     def draw(fig, ax):
-        for c in curves:
-            (line,) = ax.plot(c["lower_flux_over_mu"], c["lower_h"], "-")
+        for c in curves:  # the δ of each curve in the legend (labels on the curves overlap)
+            (line,) = ax.plot(
+                c["lower_flux_over_mu"], c["lower_h"], "-", label=f"δ = {c['delta']:g}"
+            )
             if c["upper_h"] is not None:
                 uh, uj = np.asarray(c["upper_h"]), np.asarray(c["upper_flux_over_mu"])
                 he = c["upper_stable_above_h"] if c["upper_stable_above_h"] is not None else np.inf
                 ax.plot(uj[uh <= he], uh[uh <= he], "--", color=line.get_color())
                 if np.any(uh > he):
                     ax.plot(uj[uh >= he], uh[uh >= he], "-", color=line.get_color())
-            ax.annotate(
-                f"{c['delta']:g}",
-                (c["flux_s"], c["h_s"]),
-                fontsize=7,
-                xytext=(-14, -8),
-                textcoords="offset points",
-                color=line.get_color(),
-            )
         ax.plot(fold_J, fold_h, "k--", lw=2, label=r"$\partial J/\partial h=0$ (fold)")
         if env_h:
             ax.plot(env_J, env_h, "k-", lw=2.5, label=r"envelope $\partial J/\partial\delta=0$")
@@ -496,8 +490,9 @@ def flux_thickness(p, ctx):
             ylim=(0, h_max),
             xlim=(0.1, None),
         )
-        ax.legend(fontsize=8, loc="lower right")
-        ins = ax.inset_axes([0.08, 0.55, 0.38, 0.4])
+        ax.legend(fontsize=7, loc="lower right", ncol=2)
+        # top left, clear of the curves (they rise near J/μ ≈ 20–40 and beyond)
+        ins = ax.inset_axes([0.09, 0.63, 0.27, 0.32])
         lower = inset_delta < dc
         ins.plot(inset_J[~lower], inset_delta[~lower], "k-")
         ins.plot(inset_J[lower], inset_delta[lower], "k:")
@@ -505,10 +500,12 @@ def flux_thickness(p, ctx):
         ins.plot([Jc], [dc], "ko", ms=3)
         ins.set_xscale("log")
         ins.set_xlim(10, 1e4)
-        ins.set_xlabel(r"$J/\mu$", fontsize=7)
+        ins.set_xlabel(r"$J/\mu$  ($l^3$)", fontsize=7)
         ins.set_ylabel(r"$\delta$", fontsize=7)
         ins.tick_params(labelsize=6)
-        ins.text(Jc * 1.1, dc - 0.06, rf"$J_c/\mu$={Jc:.2f}, $\delta_c$={dc:.4f}", fontsize=6)
+        ins.text(
+            Jc * 1.8, dc - 0.08, rf"$J_c/\mu$={Jc:.2f}" "\n" rf"$\delta_c$={dc:.4f}", fontsize=6
+        )
 
     ctx.save_figure("flux_thickness.png", draw, figsize=(6, 4.5), dpi=120)
     return result

@@ -233,7 +233,7 @@ def main_3d(nx=64, ny=32, nz=8, steps=100, repeat=3):
         R, H = R0.copy(), H0.copy()
         euler_steps_3d(
             R, H, steps, dt, dx, dy, False, True, lk, lv, hk, hv, eq.delta0, eq.beta, eq.mu,
-            0.0, OUTLET_CLOSED,
+            0.0, OUTLET_CLOSED, 1,
         )  # fmt: skip
         return R, H
 

@@ -4,9 +4,12 @@ In one run (so that machine load affects all variants alike) it steps
   (a) ShallowChutePDE via the user path eq.solve(state, t_range, dt, solver="euler",
       backend="numba") — which uses the class's fused in-place Euler step — in double
       precision (the default) and, as (s), with precision="single" (the same step in float32),
-  (a2) the same with scheme="second-order" (MUSCL fluxes + two-stage SSP-RK2 step),
+  (a2) the same with scheme="second-order" (the default: MUSCL fluxes + two-stage SSP-RK2
+      step); (a), (a1), (s), (b) use scheme="first-order",
   (r) the fused reference: the same first-order stencil written plainly as one numba
       function (all steps in one call, a prange over rows per step, padded ping-pong),
+  (r2) the same for the second-order stencil (one prange over rows per stage, every cell
+      recomputing the fluxes it needs; the Heun average folded into the second stage),
   (b) the same ShallowChutePDE with fused=False (py-pde's Euler: state += dt*rhs),
   (c) the same equations as py-pde's generic pde.PDE string expressions,
 and prints cell-steps per second, their ratios, and compile time separately
@@ -163,31 +166,101 @@ def reference_steps(PA, PH, QA, QH, steps, dt, dx, dy, alpha, beta, delta0):
     return PA, PH
 
 
-def measure_reference(state, steps, dt, repeat=2):
-    """Wall s per step of `reference_steps` (compiled outside the clock), best of `repeat`;
-    also its largest difference from the package's first-order step (same scheme)."""
+def measure_reference(state, steps, dt, repeat=2, scheme="first-order"):
+    """Wall s per step of the fused reference of `scheme` (`reference_steps` or
+    `reference_steps2`, compiled outside the clock), best of `repeat`; also its largest
+    difference from the package's step of the same scheme."""
+    kernel, label, of = {
+        "first-order": (reference_steps, "(r) fused numba reference", "(a)"),
+        "second-order": (reference_steps2, "(r2) fused numba reference, 2nd order", "(a2)"),
+    }[scheme]
     A, H = state[0].data, state[1].data
     dx, dy = state.grid.discretization
-    kw = dict(alpha=PAR["alpha"], beta=PAR["beta"], delta0=PAR["delta0"])
-    args = (dt, dx, dy, kw["alpha"], kw["beta"], kw["delta0"])
+    args = (dt, dx, dy, PAR["alpha"], PAR["beta"], PAR["delta0"])
     P = [np.ascontiguousarray(x) for x in ck._padded(A, H)]
-    reference_steps(*[x.copy() for x in P], *[x.copy() for x in P], 1, *args)
+    kernel(*[x.copy() for x in P], *[x.copy() for x in P], 1, *args)
     best = np.inf
     for _ in range(repeat):
         PA, PH = (x.copy() for x in P)
         t0 = time.perf_counter()
-        RA, RH = reference_steps(PA, PH, PA.copy(), PH.copy(), steps, *args)
+        RA, RH = kernel(PA, PH, PA.copy(), PH.copy(), steps, *args)
         best = min(best, (time.perf_counter() - t0) / steps)
-    eq = ShallowChutePDE(**PAR, threads=1)
+    eq = ShallowChutePDE(**PAR, threads=1, scheme=scheme)
     pkg = state.copy()
     eq.make_fused_euler_steps(pkg, dt)(pkg.data, steps)
     diff = max(abs(RA[1:-1, 1:-1] - pkg.data[0]).max(), abs(RH[1:-1, 1:-1] - pkg.data[1]).max())
     print(
-        f"{'(r) fused numba reference':<34} {best * 1e3:9.2f} ms/step wall   "
-        f"{state.grid.num_cells / best / 1e6:8.2f} Mcell-steps/s   (same state as (a) to {diff:.1e})",
+        f"{label:<34} {best * 1e3:9.2f} ms/step wall   "
+        f"{state.grid.num_cells / best / 1e6:8.2f} Mcell-steps/s   (same state as {of} to "
+        f"{diff:.1e})",
         flush=True,
     )
     return state.grid.num_cells / best
+
+
+@numba.njit(inline="always", fastmath=True)
+def _ref_slope(qm, q0, qp):
+    """van Leer limited slope of the cell with flux values qm, q0, qp (left, own, right)."""
+    a, b = q0 - qm, qp - q0
+    return 2 * a * b / (a + b) if a * b > 0 else 0.0
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=True)
+def _reference_stage2(PA, PH, BA, BH, QA, QH, w, dt, dx, dy, alpha, beta, delta0):
+    """(QA, QH) = w·(BA, BH) + (1 − w)·((PA, PH) + dt·rate) of the second-order scheme
+    (ᾱ = 0, no influx, free outflow), plainly: one prange over rows, every cell
+    recomputing the q = α h³ A of its five neighbours and the slopes of three."""
+    nx, ny = PA.shape[0] - 2, PA.shape[1] - 2
+    c2 = 8.0 / (3.0 * np.pi)
+    p4 = np.pi**2 / 4
+    for j in range(ny + 2):
+        PA[0, j], PH[0, j] = PA[1, j], PH[1, j]
+        PA[nx + 1, j], PH[nx + 1, j] = PA[nx, j], PH[nx, j]
+    for i in numba.prange(1, nx + 1):
+        im2, ip2 = max(i - 2, 0), min(i + 2, nx + 1)
+        for j in range(1, ny + 1):
+            a, h = PA[i, j], PH[i, j]
+            q = alpha * h**3 * a
+            qm = alpha * PH[i - 1, j] ** 3 * PA[i - 1, j]
+            qp = alpha * PH[i + 1, j] ** 3 * PA[i + 1, j]
+            qmm = alpha * PH[im2, j] ** 3 * PA[im2, j]
+            qpp = alpha * PH[ip2, j] ** 3 * PA[ip2, j]
+            s0 = _ref_slope(qm, q, qp)
+            if i == 1:
+                fl = 0.0
+            elif PA[i - 1, j] + a >= 0:
+                fl = qm + 0.5 * _ref_slope(qmm, qm, q)
+            else:
+                fl = q - 0.5 * s0
+            if i == nx:
+                fr = q if a > 0 else 0.0
+            elif a + PA[i + 1, j] >= 0:
+                fr = q + 0.5 * s0
+            else:
+                fr = qp - 0.5 * _ref_slope(q, qp, qpp)
+            d = delta0 - beta * (PH[i + 1, j] - PH[i - 1, j]) / (2 * dx)
+            lap = (PA[i + 1, j] - 2 * a + PA[i - 1, j]) / dx**2
+            lap += (PA[i, j + 1] - 2 * a + PA[i, j - 1]) / dy**2
+            r = (d - 1 - p4 / (h * h)) * a + lap + c2 * (2 - d) * a * a - 0.75 * a**3
+            QA[i, j] = w * BA[i, j] + (1 - w) * (a + dt * r)
+            QH[i, j] = w * BH[i, j] + (1 - w) * (h - dt * (fr - fl) / dx)
+        QA[i, 0], QA[i, ny + 1] = QA[i, ny], QA[i, 1]
+        QH[i, 0], QH[i, ny + 1] = QH[i, ny], QH[i, 1]
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
+def reference_steps2(PA, PH, QA, QH, steps, dt, dx, dy, alpha, beta, delta0):
+    """The fused reference of the second-order scheme: `steps` SSP-RK2 (Heun) steps
+    u* = u + dt f(u), u' = ½u + ½(u* + dt f(u*)), each stage one `_reference_stage2`
+    (the Heun average folded into the second; (QA, QH) the ping-pong pair, as in
+    `reference_steps`). Returns the final pair."""
+    SA, SH = np.empty_like(PA), np.empty_like(PH)
+    for _ in range(steps):
+        _reference_stage2(PA, PH, PA, PH, SA, SH, 0.0, dt, dx, dy, alpha, beta, delta0)
+        _reference_stage2(SA, SH, PA, PH, QA, QH, 0.5, dt, dx, dy, alpha, beta, delta0)
+        PA, QA = QA, PA
+        PH, QH = QH, PH
+    return PA, PH
 
 
 def measure(name, eq, state, steps, dt):
@@ -241,7 +314,7 @@ def main(argv=None):
     threads = args.threads if args.threads == "auto" else int(args.threads)
 
     grid = ShallowChutePDE.make_grid(L=400.0, N=args.nx, Ly=200.0, Ny=args.ny)
-    eq = ShallowChutePDE(**PAR, threads=threads)
+    eq = ShallowChutePDE(**PAR, threads=threads, scheme="first-order")
     state = eq.initial_state(grid, h0=H0, bump_amplitude=1.0, bump_width=5.0)
     # develop an avalanche first so that all terms are active (A ≠ 0 on part of the grid)
     state = eq.solve(
@@ -260,12 +333,13 @@ def main(argv=None):
     )
     gen_eq = generic_pde()
     n_thr = eq.threads_for(grid)
-    serial_eq = ShallowChutePDE(**PAR, threads=1)
-    single_eq = ShallowChutePDE(**PAR, threads=threads, precision="single")
+    serial_eq = ShallowChutePDE(**PAR, threads=1, scheme="first-order")
+    single_eq = ShallowChutePDE(**PAR, threads=threads, precision="single", scheme="first-order")
     second_eq = ShallowChutePDE(**PAR, threads=threads, scheme="second-order")
-    fused, generic, serial, single, second, refs = [], [], [], [], [], []
+    fused, generic, serial, single, second, refs, refs2 = [], [], [], [], [], [], []
     for _ in range(max(1, args.repeat)):
         refs.append(measure_reference(state, args.steps, args.dt, repeat=1))
+        refs2.append(measure_reference(state, args.steps, args.dt, 1, "second-order"))
         second.append(
             measure(
                 f"(a2) same, scheme='second-order', threads→{n_thr}",
@@ -305,19 +379,25 @@ def main(argv=None):
         )
     unfused, _ = measure(
         "(b) ShallowChutePDE, py-pde Euler",
-        ShallowChutePDE(**PAR, fused=False),
+        ShallowChutePDE(**PAR, fused=False, scheme="first-order"),
         state,
         max(args.steps // 4, 5),
         args.dt,
     )
     f, g, s1, sp = max(fused), max(generic), max(serial), max(single)  # best of the repeats
-    f2, r = max(second), max(refs)
+    f2, r, r2 = max(second), max(refs), max(refs2)
     print(
         f"fraction of the fused reference (r): first order (a) {f / r:.2f}  [each repeat: "
         f"{', '.join(f'{a / b:.2f}' for a, b in zip(fused, refs))}]   second order (a2) "
         f"{f2 / r:.2f}   (a2)/(a) = {f2 / f:.2f} (two stages per step: ≥ 0.5 is the cost of "
         f"the stages alone)   ms/step: (a) {grid.num_cells / f * 1e3:.2f}, (a2) "
         f"{grid.num_cells / f2 * 1e3:.2f}, (r) {grid.num_cells / r * 1e3:.2f}"
+    )
+    print(
+        f"second order against its own fused reference (r2): (a2)/(r2) = {f2 / r2:.2f}  [each "
+        f"repeat: {', '.join(f'{a / b:.2f}' for a, b in zip(second, refs2))}]   ms/step: (a2) "
+        f"{grid.num_cells / f2 * 1e3:.2f}, (r2) {grid.num_cells / r2 * 1e3:.2f}, (a) "
+        f"{grid.num_cells / f * 1e3:.2f} (target (a2)/(r2) >= 0.65)"
     )
     print(
         f"ratio (a)/(c) = {f / g:.1f}×  [each repeat: "

@@ -4,7 +4,7 @@
 Each outer step `dt` (the step that trackers, storage and the drum noise see) is split
 into sub-steps h ≤ the state-dependent bound of
 :func:`~pde_granular.numerics.deep_layer_kernels.stable_substep`, each a first-order
-(``"lie"``) or second-order (``"strang"``) split step
+(``"lie"``, ``"forward-backward"``) or second-order (``"strang"``) split step
 (:mod:`pde_granular.numerics.deep_layer_kernels`): z0 ≥ 0 and stability hold by
 construction, quiescent phases (z0 ~ 1e-20) keep their relative accuracy and run at the
 outer step, avalanches take as many sub-steps as they need.
@@ -37,8 +37,8 @@ class SubcycledEulerSolver(SolverBase):
             :class:`~pde_granular.pdes.rotating_drum.RotatingDrumPDE`
         backend: accepted for py-pde's interface; the loop is always compiled (numba)
         safety: sub-steps are `safety` × the positivity/stability bound, in (0, 1]
-        splitting: ``"lie"`` (first order) or ``"strang"`` (second order); ``None`` takes
-            the model's ``splitting``
+        splitting: ``"lie"``, ``"forward-backward"`` (first order) or ``"strang"``
+            (second order); ``None`` takes the model's ``splitting``
 
     ``info["steps"]`` counts outer steps, ``info["substeps"]`` sub-steps,
     ``info["post_step_data"][0]`` the z0 removed by the safety net (0 in every tested
