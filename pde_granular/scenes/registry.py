@@ -303,7 +303,7 @@ PARAMETER_GLOSSARY = {
     "L": "length (or depth) of the domain (grain sizes)",
     "solver": "time stepper (a name of pde_granular.numerics.solvers.SOLVERS)",
     "scheme": "spatial scheme of the model (first-order / second-order)",
-    "splitting": "sub-step scheme of the deep-layer-euler solver (lie, strang or forward-backward)",
+    "splitting": "sub-step scheme of the deep-layer-euler solver (lie, strang or forward-backward; the drum scene also auto: forward-backward where steady flow is expected, else lie)",
     "tol": "tolerance of the adaptive solver or of the measurement",
     "rtol": "relative tolerance of the adaptive solver",
     "seed": "seed of the random numbers (a run is a function of it)",
