@@ -84,6 +84,12 @@ def ref_of(obj) -> str | None:
     return f"{module}:{qual}" if found is obj else None
 
 
+def _plain_numbers(v: list) -> bool:
+    """True for a list of exact ints and finite floats (what :func:`encode` returns
+    unchanged element by element), so that it is copied in one step."""
+    return all(type(x) is int or (type(x) is float and math.isfinite(x)) for x in v)
+
+
 def encode(v, eq=None, depth: int = 0):
     """JSON form of tracker state (the resume contract of :mod:`pde_granular.runner`, item 4)."""
     from .pdes.base import GranularPDE
@@ -108,6 +114,8 @@ def encode(v, eq=None, depth: int = 0):
             "shape": list(v.shape),
         }
     if isinstance(v, list):
+        if _plain_numbers(v):  # the long sample lists of trackers: same output, no recursion
+            return list(v)
         return [encode(x, eq, depth + 1) for x in v]
     if isinstance(v, tuple):
         return {"__tuple__": [encode(x, eq, depth + 1) for x in v]}
