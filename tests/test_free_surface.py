@@ -223,6 +223,11 @@ def test_avalanche_scene_uphill_and_downhill():
     assert up["uphill_front_speed"] > 3 * up["error_estimate"]
     down = run_scene("free-surface-avalanche-1d", {"delta": 1.02}, RunContext(), quick=True)
     assert down["kind"] == down["kind_refined"] == "downhill"
+    # the downhill front speed has no grid limit (notes/free-surface-chute.md): no
+    # number is promised for it
+    assert up["error_status"] == "estimated"
+    assert down["error_status"] == "undetermined" and "grid limit" in down["error_reason"]
+    assert down["error_estimate"] is None or math.isnan(down["error_estimate"])  # no number
 
 
 @pytest.mark.slow

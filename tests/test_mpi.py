@@ -144,3 +144,38 @@ def test_free_surface_chute_on_two_ranks_matches_serial(ndim):
     assert info["ranks"] == 2 and info["decomposition"][-1] == 1
     assert np.max(np.abs(serial.data - state.data)) > 1e-6  # the run did something
     np.testing.assert_allclose(par.data, serial.data, rtol=0, atol=1e-12)
+
+
+@pytest.mark.slow
+@needs_mpi
+@pytest.mark.parametrize("model", ["order-parameter-2d", "free-surface-3d"])
+def test_faces_larger_than_an_eager_message_do_not_deadlock(model):
+    """A cut whose face is larger than MPICH's eager shared-memory message (8192 bytes)
+    used to hang both ranks in py-pde's blocking send (pde_granular.numerics.halo): the
+    ghost exchange must finish, and give the serial answer."""
+    from pde_granular.pdes.free_surface_chute import FreeSurfaceChutePDE
+
+    if model == "order-parameter-2d":
+        eq = OrderParameterPDE(delta=0.5)
+        # 8 columns of 1100 cells: the face of the cut is one column, 8800 bytes
+        grid = eq.make_grid(h=550.0, dz=0.5, width=4.0, dx=0.5, periodic=False)
+        x, z = grid.cell_coords[..., 0], grid.cell_coords[..., 1]
+        state = ScalarField(grid, 0.5 + 0.3 * np.sin(2 * np.pi * x / 4 + 0.7) * np.cos(z / 50))
+        dt = 0.05
+        face = grid.shape[1]
+    else:
+        eq = FreeSurfaceChutePDE(delta0=1.07, beta=0.25, mu=0.4)
+        # split in x (the smaller cut): the face is ny × nξ = 40 × 30 = 1200 doubles
+        grid = eq.make_grid(L=48.0, nx=48, nz=30, W=40.0, ny=40, periodic_y=True)
+        state = eq.initial_state(
+            grid, kind="static", h0=5.5, bump=0.5, bump_width=4.0, bump_position=24.0
+        )
+        dt = 0.5 * eq.stable_dt(grid)
+        face = grid.shape[1] * grid.shape[2]
+    assert 8 * face > 8192  # larger than one eager message
+    t_range = 10 * dt
+    serial = eq.solve(state, t_range=t_range, dt=dt, solver="euler", backend="numpy", tracker=None)
+    par, info = run_with_mpiexec(eq, state, t_range, dt, n=2, timeout=600)
+    assert info["decomposition"][0] == 2 and info["decomposition"][-1] == 1
+    assert np.max(np.abs(serial.data - state.data)) > 1e-6  # the run did something
+    np.testing.assert_allclose(par.data, serial.data, rtol=0, atol=1e-12)

@@ -27,6 +27,7 @@ from ..numerics.free_surface_kernels import (
     padded_layer_rate,
     padded_layer_rate_3d,
 )
+from ..numerics.halo import make_ghost_cell_setter
 from ..numerics.stencils import DERIVATIVE, PERIODIC, bc_codes
 from .base import GranularPDE
 from .shallow_chute import _vanleer
@@ -761,8 +762,8 @@ class FreeSurfaceChutePDE(GranularPDE):
         if grid.num_axes == 3:
             h_bc["z"] = "derivative"
         bcs_h = grid.get_boundary_conditions(h_bc)
-        set_rho = backend.make_ghost_cell_setter(bcs_rho)
-        set_h = backend.make_ghost_cell_setter(bcs_h)
+        set_rho = make_ghost_cell_setter(backend, bcs_rho)
+        set_h = make_ghost_cell_setter(backend, bcs_h)
         wrap = bool(grid.periodic[0])
         sides = [b for ax in range(last) for b in (bcs_rho[ax].low, bcs_rho[ax].high)]
         if self.order == 2 and any(isinstance(b, _MPIBC) for b in sides):

@@ -22,6 +22,7 @@ from pde.grids.boundaries.axes import BoundariesBase
 
 from ..closures import op_reaction
 from ..errors import ParameterError, check_finite, check_positive
+from ..numerics.halo import make_ghost_cell_setter
 from ..numerics.stencils import bc_codes, laplace_1d, pad_1d, upwind_difference
 from .base import GranularPDE
 
@@ -552,7 +553,7 @@ class OrderParameterPDE(GranularPDE):
                 )
 
             return rhs
-        set_ghosts = backend.make_ghost_cell_setter(bcs)
+        set_ghosts = make_ghost_cell_setter(backend, bcs)
         if grid.num_axes == 1:
             dx = grid.discretization[0]
 

@@ -405,8 +405,21 @@ def free_surface_avalanche_1d(p, ctx):
     err_key = "uphill_fit_error" if key == "uphill_front_speed" else "downhill_fit_error"
     v, vf = full[key], fine[key]
     err = 2.0 * abs(vf - v) + full[err_key] + fine[err_key]
+    reason = None
     if fine["kind"] != full["kind"]:
         err = math.nan
+        reason = f"the refined run gives kind {fine['kind']!r}, the main run {full['kind']!r}"
+    elif key == "downhill_front_speed":
+        # measured (notes/free-surface-chute.md): the downhill front is a kinematic shock
+        # of J ∝ h³ whose slope, and so δ = δ0 − β h_x ahead of it, is set by the grid;
+        # its speed keeps changing down to dx = 1/8 with either scheme (1.114, 1.265,
+        # 1.387, 1.419), so no grid pair bounds its error
+        err = math.nan
+        reason = (
+            "the downhill front speed has no grid limit in this model (a kinematic shock "
+            "of J ∝ h³ steepened to the grid scale, where δ = δ0 − β h_x is evaluated): "
+            "it still changes by 0.03–0.15 per halving of dx down to dx = 1/8"
+        )
 
     def draw(fig, axes):
         import matplotlib
@@ -450,8 +463,12 @@ def free_surface_avalanche_1d(p, ctx):
         "dt": full["dt"],
         "error_estimate": err,
         "error_estimate_of": f"{key} at (dx, nz): 2·|change at (dx/2, 2nz)| (first order in "
-        "dx) + both fit errors; NaN if the refined run gives another kind",
+        "dx) + both fit errors; NaN if the refined run gives another kind or the run is "
+        "downhill (see error_reason)",
+        "error_status": "estimated" if reason is None else "undetermined",
     }
+    if reason is not None:
+        out["error_reason"] = reason
     return out
 
 
