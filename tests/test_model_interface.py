@@ -207,7 +207,13 @@ def _solver_cases():
 
 # the model each solver name is run on (OrderParameterPDE unless it needs another)
 _SOLVER_MODEL = {"deep-layer-euler": "DeepLayerPDE"}
-_COMPILED = ("euler", "chute-fused-euler", "deep-layer-euler")
+_COMPILED = (
+    "euler",
+    "chute-fused-euler",
+    "deep-layer-euler",
+    "fused-runge-kutta",
+    "scipy-kernel",
+)
 
 
 @pytest.mark.parametrize("solver", _solver_cases())

@@ -378,3 +378,69 @@ def test_default_bc_is_what_is_applied(width, periodic):
     closed = OrderParameterPDE(delta=0.4, bc=LayerBoundaries(bottom={"derivative": 0.0}))
     back = GranularPDE.from_spec(json.loads(json.dumps(closed.spec())))
     assert back.bc == closed.bc and back.bc_for(grid)[grid.axes[-1] + "-"] == {"derivative": 0.0}
+
+
+def test_runge_kutta_runs_fused_and_equals_py_pdes_stepper():
+    """``solve(..., solver="runge-kutta", dt=...)`` on a 1D grid with constant BCs runs the
+    cached fused RK4 loop (nothing compiled per solve, tests/test_compile_once.py) and
+    gives py-pde's own RK4 (NumPy backend) to round-off."""
+    from pde import CartesianGrid, ScalarField
+
+    eq = OrderParameterPDE(delta=0.6)
+    grid = CartesianGrid([[0, 10]], 40)
+    x = grid.axes_coords[0]
+    state = ScalarField(grid, 0.6 + 0.3 * np.sin(0.7 * x))
+    kw = dict(t_range=2.0, dt=0.02, solver="runge-kutta", tracker=None)
+    fused, info = eq.solve(state.copy(), ret_info=True, **kw)
+    assert info["solver"]["class"] == "FusedRungeKuttaSolver"
+    assert info["solver"]["steps"] == 100
+    ref = eq.solve(state.copy(), backend="numpy", **kw)
+    assert np.max(np.abs(ref.data - state.data)) > 0.01  # the run did something
+    np.testing.assert_allclose(fused.data, ref.data, rtol=0, atol=1e-13)
+
+
+def test_scipy_runs_on_the_cached_kernel():
+    """``solve(..., solver="scipy")`` on a 1D grid with constant BCs runs py-pde's SciPy
+    solver on the cached kernel (nothing compiled per solve) and ends where py-pde's
+    own (NumPy right-hand side) does, at the same tolerances."""
+    from pde import CartesianGrid, ScalarField
+
+    eq = OrderParameterPDE(delta=0.6)
+    grid = CartesianGrid([[0, 10]], 40)
+    state = ScalarField(grid, 0.6 + 0.3 * np.sin(0.7 * grid.axes_coords[0]))
+    kw = dict(t_range=2.0, solver="scipy", tracker=None, method="BDF", rtol=1e-9, atol=1e-11)
+    got, info = eq.solve(state.copy(), ret_info=True, **kw)
+    assert info["solver"]["class"] == "KernelScipySolver"
+    ref = eq.solve(state.copy(), backend="numpy", **kw)
+    assert np.max(np.abs(ref.data - state.data)) > 0.01
+    np.testing.assert_allclose(got.data, ref.data, rtol=0, atol=1e-9)
+
+
+def test_adaptive_runge_kutta_runs_fused_with_py_pdes_steps():
+    """``solver="runge-kutta", adaptive=True`` runs py-pde's Runge–Kutta–Fehlberg stepping
+    (error estimate, acceptance, adjust_dt) in the cached fused loop: the same number of
+    steps, the same step statistics and the same state as py-pde's own stepper."""
+    from pde import CartesianGrid, ScalarField
+
+    eq = OrderParameterPDE(delta=0.6)
+    grid = CartesianGrid([[0, 10]], 40)
+    state = ScalarField(grid, 0.6 + 0.3 * np.sin(0.7 * grid.axes_coords[0]))
+    kw = dict(
+        t_range=3.0, dt=0.01, solver="runge-kutta", adaptive=True, tolerance=1e-6, ret_info=True
+    )
+    fused, info = eq.solve(
+        state.copy(), tracker=[pde.CallbackTracker(lambda state, t: None, interrupts=0.5)], **kw
+    )
+    assert info["solver"]["class"] == "FusedRungeKuttaSolver"
+    ref, ref_info = eq.solve(
+        state.copy(),
+        tracker=[pde.CallbackTracker(lambda state, t: None, interrupts=0.5)],
+        backend="numpy",
+        **kw,
+    )
+    assert info["solver"]["steps"] == ref_info["solver"]["steps"] > 20
+    for key in ("count", "min", "max", "mean"):
+        assert info["solver"]["dt_statistics"][key] == pytest.approx(
+            ref_info["solver"]["dt_statistics"][key], rel=1e-12
+        )
+    np.testing.assert_allclose(fused.data, ref.data, rtol=0, atol=1e-13)

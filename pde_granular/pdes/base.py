@@ -203,7 +203,8 @@ class GranularPDE(PDEBase):
         if fused is not None:
             solver = fused
             backend = "numba"
-            kwargs.setdefault("adaptive", False)
+            if is_explicit_fixed(fused):
+                kwargs.setdefault("adaptive", False)
         return super().solve(
             state,
             t_range,

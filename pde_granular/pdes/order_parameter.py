@@ -79,6 +79,122 @@ def _euler_steps_1d(data, steps, dt, delta, v, has_v, dx, lo_kind, lo_val, hi_ki
     return data
 
 
+@numba.njit(cache=True, nogil=True)
+def _rk4_steps_1d(data, steps, dt, delta, v, has_v, dx, lo_kind, lo_val, hi_kind, hi_val):
+    """`steps` classical Runge–Kutta steps of :func:`_rhs_1d_const_bc` in place, in py-pde's
+    arithmetic (its fixed-step ``"runge-kutta"``): k_i = dt·rate(ρ + c_i k_{i−1}),
+    ρ += (k1 + 2k2 + 2k3 + k4)/6 (the rate has no explicit t: constant BCs)."""
+    n = data.shape[0]
+    full = np.empty(n + 2)
+    rate = np.empty(n)
+    trial = np.empty(n)
+    k = np.empty((4, n))
+    for _ in range(steps):
+        for stage in range(4):
+            if stage == 0:
+                src = data
+            else:
+                c = 1.0 if stage == 3 else 0.5
+                for i in range(n):
+                    trial[i] = data[i] + c * k[stage - 1, i]
+                src = trial
+            pad_1d(src, lo_kind, lo_val, hi_kind, hi_val, dx, full)
+            _rhs_1d(full, delta, v, has_v, dx, rate)
+            for i in range(n):
+                k[stage, i] = dt * rate[i]
+        for i in range(n):
+            data[i] += (k[0, i] + 2 * k[1, i] + 2 * k[2, i] + k[3, i]) / 6
+    return data
+
+
+# Runge–Kutta–Fehlberg 4(5), formula 2 of Fehlberg's Table III: py-pde's coefficients
+_A = (0.0, 1 / 4, 3 / 8, 12 / 13, 1.0, 1 / 2)
+_B = (
+    (1 / 4, 0.0, 0.0, 0.0, 0.0),
+    (3 / 32, 9 / 32, 0.0, 0.0, 0.0),
+    (1932 / 2197, -7200 / 2197, 7296 / 2197, 0.0, 0.0),
+    (439 / 216, -8.0, 3680 / 513, -845 / 4104, 0.0),
+    (-8 / 27, 2.0, -3544 / 2565, 1859 / 4104, -11 / 40),
+)
+_R = (1 / 360, 0.0, -128 / 4275, -2197 / 75240, 1 / 50, 2 / 55)  # error weights
+_C = (25 / 216, 0.0, 1408 / 2565, 2197 / 4104, -1 / 5, 0.0)  # 4th-order solution
+
+
+@numba.njit(cache=True, nogil=True)
+def _rkf45_steps_1d(
+    data, t_start, t_end, dt_opt, tolerance, dt_min, dt_max, stats,
+    delta, v, has_v, dx, lo_kind, lo_val, hi_kind, hi_val,
+):  # fmt: skip
+    """py-pde's adaptive Runge–Kutta–Fehlberg stepping from `t_start` to `t_end` in place
+    (its ``adaptive_stepper`` with its error estimate and ``adjust_dt``, in its arithmetic),
+    in one compiled call. `stats` = [count, mean, M2, min, max] of the accepted steps
+    (py-pde's OnlineStatistics), updated. Returns (t, next dt, accepted steps, status):
+    status 0 done, 1 the step fell below dt_min, 2 the same with a NaN error."""
+    n = data.shape[0]
+    full = np.empty(n + 2)
+    rate = np.empty(n)
+    trial = np.empty(n)
+    k = np.empty((6, n))
+    t = t_start
+    steps = 0
+    while True:
+        dt = max(min(dt_opt, t_end - t), dt_min)
+        for s in range(6):
+            if s == 0:
+                src = data
+            else:
+                for i in range(n):
+                    acc = data[i]
+                    for j in range(s):
+                        acc = acc + _B[s - 1][j] * k[j, i]
+                    trial[i] = acc
+                src = trial
+            pad_1d(src, lo_kind, lo_val, hi_kind, hi_val, dx, full)
+            _rhs_1d(full, delta, v, has_v, dx, rate)
+            for i in range(n):
+                k[s, i] = dt * rate[i]
+        error = 0.0
+        nan = False
+        for i in range(n):
+            e = _R[0] * k[0, i] + _R[2] * k[2, i] + _R[3] * k[3, i] + _R[4] * k[4, i]
+            e = abs(e + _R[5] * k[5, i])
+            if e != e:
+                nan = True
+            elif e > error:
+                error = e
+        error_rel = math.nan if nan else error / tolerance
+        if error_rel <= 1:
+            for i in range(n):
+                data[i] = (
+                    data[i] + _C[0] * k[0, i] + _C[2] * k[2, i] + _C[3] * k[3, i] + _C[4] * k[4, i]
+                )
+            steps += 1
+            t += dt
+            # py-pde's OnlineStatistics.add(dt)
+            stats[3] = min(stats[3], dt)
+            stats[4] = max(stats[4], dt)
+            d = dt - stats[1]
+            stats[0] += 1
+            stats[1] += d / stats[0]
+            stats[2] += d * (dt - stats[1])
+        if t < t_end:
+            # py-pde's adjust_dt
+            if error_rel < 0.00057665:
+                dt *= 4.0
+            elif error_rel != error_rel:
+                dt *= 0.25
+            else:
+                dt *= max(0.9 * error_rel**-0.2, 0.1)
+            if dt > dt_max:
+                dt = dt_max
+            elif dt < dt_min:
+                return t, dt, steps, 2 if error_rel != error_rel else 1
+            dt_opt = dt
+        else:
+            break
+    return t, dt_opt, steps, 0
+
+
 @numba.njit(cache=True)
 def _rhs_2d(full, delta, v, has_v, dx, dy, out):
     """2D version of :func:`_rhs_1d` (axes x, z)."""
@@ -604,19 +720,88 @@ class OrderParameterPDE(GranularPDE):
 
         return advance
 
+    def make_kernel_rhs(self, state):
+        """``rhs(state_data, t)``: the compiled right-hand side as a Python function calling
+        the cached kernel :func:`_rhs_1d_const_bc` (1D, constant BCs; the protocol of
+        :class:`~pde_granular.numerics.solvers.kernel_scipy.KernelScipySolver`)."""
+        self.validate_grid(state.grid)
+        args = self._fused_args(state.grid)
+        if args is None:
+            raise ParameterError(
+                "the kernel right-hand side needs a 1D grid with constant value/derivative "
+                "or periodic boundary conditions"
+            )
+
+        def rhs(state_data, t=0):
+            return _rhs_1d_const_bc(state_data, *args, np.empty_like(state_data))
+
+        return rhs
+
+    def make_fused_rkf45_stepper(self, state):
+        """``advance(data, t_start, t_end, dt, tolerance, dt_min, dt_max, stats) -> (t,
+        next dt, steps, status)``: py-pde's adaptive Runge–Kutta–Fehlberg stepping in one
+        cached compiled call (1D, constant BCs; the protocol of
+        :class:`~pde_granular.numerics.solvers.fused_runge_kutta.FusedRungeKuttaSolver`
+        with ``adaptive=True``)."""
+        self.validate_grid(state.grid)
+        args = self._fused_args(state.grid)
+        if args is None:
+            raise ParameterError(
+                "the fused Runge–Kutta loop needs a 1D grid with constant value/derivative "
+                "or periodic boundary conditions"
+            )
+
+        def advance(data, t_start, t_end, dt, tolerance, dt_min, dt_max, stats):
+            return _rkf45_steps_1d(
+                data, t_start, t_end, dt, tolerance, dt_min, dt_max, stats, *args
+            )
+
+        return advance
+
+    def make_fused_rk4_steps(self, state, dt: float):
+        """``advance(data, steps)``: `steps` classical Runge–Kutta steps in place, in one
+        cached compiled call (1D, constant BCs; the protocol of
+        :class:`~pde_granular.numerics.solvers.fused_runge_kutta.FusedRungeKuttaSolver`)."""
+        self.validate_grid(state.grid)
+        args = self._fused_args(state.grid)
+        if args is None:
+            raise ParameterError(
+                "the fused Runge–Kutta loop needs a 1D grid with constant value/derivative "
+                "or periodic boundary conditions"
+            )
+        dt = float(dt)
+
+        def advance(data, steps):
+            _rk4_steps_1d(data, int(steps), dt, *args)
+
+        return advance
+
     def fused_solver(self, state, solver, dt, backend, **kwargs) -> str | None:
         """``"chute-fused-euler"`` (:meth:`make_fused_euler_steps`, the same scheme) for
-        ``solver="euler"`` with a fixed dt on a 1D grid with constant BCs (numba or auto
-        backend), so that nothing is compiled per solve; else None."""
+        ``solver="euler"`` and ``"fused-runge-kutta"`` (:meth:`make_fused_rk4_steps`) for
+        ``solver="runge-kutta"``, with a fixed dt, and ``"scipy-kernel"``
+        (:meth:`make_kernel_rhs`) for ``solver="scipy"``, on a 1D grid with constant BCs
+        (numba or auto backend), so that nothing is compiled per solve; else None."""
         from ..numerics.solvers.fused_euler import FusedEulerSolver
+        from ..numerics.solvers.fused_runge_kutta import FusedRungeKuttaSolver
+        from ..numerics.solvers.kernel_scipy import KernelScipySolver
 
+        fused = {"euler": FusedEulerSolver.name, "runge-kutta": FusedRungeKuttaSolver.name}
         if (
-            solver == "euler"
-            and dt is not None
-            and not kwargs.get("adaptive", False)
+            solver == "scipy"
             and backend in ("auto", "numba")
             and isinstance(state, ScalarField)
             and self._fused_args(state.grid) is not None
         ):
-            return FusedEulerSolver.name
+            return KernelScipySolver.name
+        adaptive = bool(kwargs.get("adaptive", False))
+        if (
+            solver in fused
+            and (dt is not None or adaptive)
+            and (not adaptive or solver == "runge-kutta")
+            and backend in ("auto", "numba")
+            and isinstance(state, ScalarField)
+            and self._fused_args(state.grid) is not None
+        ):
+            return fused[solver]
         return None

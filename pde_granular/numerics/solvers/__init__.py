@@ -30,6 +30,14 @@ SOLVERS: dict[str, tuple[str, str]] = {
         "explicit-fixed",
         "fused compiled Euler steps of the shallow-chute model (what its solver='euler' runs)",
     ),
+    "scipy-kernel": (
+        "adaptive",
+        "py-pde's scipy solver on cached kernels (what OrderParameterPDE's solver='scipy' runs in 1D)",
+    ),
+    "fused-runge-kutta": (
+        "explicit-fixed",
+        "fused compiled RK4 steps (what OrderParameterPDE's solver='runge-kutta' runs in 1D)",
+    ),
 }
 
 SCIPY_SOLVERS = frozenset(n for n in SOLVERS if n.startswith("scipy"))
@@ -49,4 +57,10 @@ def register_all() -> None:
 
 
 # module per solver (filled as solvers move here from the model files)
-_MODULES: tuple[str, ...] = ("continuous_scipy", "fused_euler", "subcycled_euler")
+_MODULES: tuple[str, ...] = (
+    "continuous_scipy",
+    "fused_euler",
+    "fused_runge_kutta",
+    "kernel_scipy",
+    "subcycled_euler",
+)

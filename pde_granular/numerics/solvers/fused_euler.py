@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from pde.solvers import EulerSolver
 
-__all__ = ["FusedEulerSolver"]
+__all__ = ["FusedEulerSolver", "fused_stepper"]
 
 
 class FusedEulerSolver(EulerSolver):
@@ -31,27 +31,34 @@ class FusedEulerSolver(EulerSolver):
     name = "chute-fused-euler"
 
     def make_stepper(self, state, dt=None):
-        if dt is None or self.adaptive:
-            raise ValueError(f"solver {self.name!r} needs a fixed dt (adaptive=False)")
-        if self.pde.is_sde or not hasattr(self.pde, "make_fused_euler_steps"):
-            raise ValueError(
-                f"solver {self.name!r} needs a deterministic PDE with make_fused_euler_steps; "
-                f"{type(self.pde).__name__} has none"
-            )
-        dt = float(dt)
-        self.info.update(dt=dt, steps=0, dt_adaptive=False, stochastic=False, post_step_data=None)
-        self._select_backend(state)
-        advance = self.pde.make_fused_euler_steps(state, dt)
-        check_step = getattr(self.pde, "check_step", None)
+        return fused_stepper(self, state, dt, "make_fused_euler_steps")
 
-        def stepper(state, t_start: float, t_end: float) -> float:
-            steps = max(1, round((t_end - t_start) / dt))
-            advance(state.data, steps)
-            self.info["steps"] += steps
-            if check_step is not None:
-                msg = check_step(state, dt)
-                if msg:
-                    raise RuntimeError(f"{msg} (the explicit step size dt={dt:g} is unstable)")
-            return t_start + (steps - 1) * dt + dt  # the same float as py-pde's loop
 
-        return stepper
+def fused_stepper(solver, state, dt, protocol: str):
+    """The stepper of a fused fixed-step solver: the PDE's ``protocol(state, dt)`` gives
+    ``advance(data, steps)``, which runs all the steps between two tracker interrupts in
+    one compiled call; ``check_step`` (optional) is checked after each call."""
+    if dt is None or solver.adaptive:
+        raise ValueError(f"solver {solver.name!r} needs a fixed dt (adaptive=False)")
+    if solver.pde.is_sde or not hasattr(solver.pde, protocol):
+        raise ValueError(
+            f"solver {solver.name!r} needs a deterministic PDE with {protocol}; "
+            f"{type(solver.pde).__name__} has none"
+        )
+    dt = float(dt)
+    solver.info.update(dt=dt, steps=0, dt_adaptive=False, stochastic=False, post_step_data=None)
+    solver._select_backend(state)
+    advance = getattr(solver.pde, protocol)(state, dt)
+    check_step = getattr(solver.pde, "check_step", None)
+
+    def stepper(state, t_start: float, t_end: float) -> float:
+        steps = max(1, round((t_end - t_start) / dt))
+        advance(state.data, steps)
+        solver.info["steps"] += steps
+        if check_step is not None:
+            msg = check_step(state, dt)
+            if msg:
+                raise RuntimeError(f"{msg} (the explicit step size dt={dt:g} is unstable)")
+        return t_start + (steps - 1) * dt + dt  # the same float as py-pde's loop
+
+    return stepper
