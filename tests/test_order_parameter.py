@@ -444,3 +444,27 @@ def test_adaptive_runge_kutta_runs_fused_with_py_pdes_steps():
             ref_info["solver"]["dt_statistics"][key], rel=1e-12
         )
     np.testing.assert_allclose(fused.data, ref.data, rtol=0, atol=1e-13)
+
+
+def test_adaptive_run_is_not_refused_for_its_first_step_and_resumes_exactly(tmp_path):
+    """With ``adaptive=True`` dt is only the first trial step (the error control shortens
+    it), so it is not held to the explicit limit; a fixed dt beyond it still is. A stored
+    adaptive front run (fused RKF45) resumes to the uninterrupted run exactly — formerly
+    ``resume`` refused it, passing the run's last adaptive step as dt."""
+    from pde import CartesianGrid, ScalarField
+
+    from pde_granular.cli import main
+    from pde_granular.runner import check_resume
+
+    eq = OrderParameterPDE(delta=0.6)
+    grid = CartesianGrid([[0, 10]], 40)
+    state = ScalarField(grid, 0.6)
+    big = 3 * eq.stable_dt(grid)
+    eq.solve(state.copy(), t_range=1.0, dt=big, solver="runge-kutta", adaptive=True, tracker=None)
+    with pytest.raises(ParameterError, match="stability limit"):
+        eq.solve(state.copy(), t_range=1.0, dt=big, solver="runge-kutta", tracker=None)
+    path = tmp_path / "front.h5"
+    args = ["run", "front", "--quick", "--set", "solver=runge-kutta", "--out", str(path)]
+    assert main([*args, "--outdir", str(tmp_path), "--quiet"]) == 0
+    r = check_resume(path)
+    assert r["ok"] and r["exact"] and r["max_abs_diff"] == 0.0, r

@@ -188,7 +188,8 @@ class GranularPDE(PDEBase):
         fused path: when :meth:`fused_solver` names a solver, that solver runs (numba
         backend, ``adaptive=False``; the same scheme as `solver`). With
         ``solve_checks_dt`` a fixed dt of an explicit fixed-step solver is checked by
-        :meth:`check_dt` first."""
+        :meth:`check_dt` first (not with ``adaptive=True``: there dt is the first trial
+        step, which the error control shortens)."""
         from ..numerics.solvers import is_explicit_fixed, register_all
 
         if isinstance(solver, str) and solver not in _registered_solver_names():
@@ -197,6 +198,7 @@ class GranularPDE(PDEBase):
         if (
             self.solve_checks_dt
             and dt is not None
+            and not kwargs.get("adaptive", False)  # then dt is only the first step
             and (is_explicit_fixed(solver) or solver in _PYPDE_EXPLICIT_ALIASES)
         ):
             dt = self.check_dt(dt, state.grid, solver)
