@@ -170,10 +170,12 @@ def reference_steps_3d(R, H, n, dt, dx, dy, delta0, beta, mu):
 
 
 def main(nx=400, nz=16, steps=400, repeat=3):
-    eq = FreeSurfaceChutePDE(delta0=1.07, beta=0.25, mu=0.4, outlet="closed")
+    # h_min/h_max bracket the layer (h0 = 5.5 with a bump of 1): the grid-wide step limit
+    # that eq.solve checks (stable_dt without a state) holds for these thicknesses
+    eq = FreeSurfaceChutePDE(delta0=1.07, beta=0.25, mu=0.4, outlet="closed", h_min=4.0, h_max=8.0)
     grid = eq.make_grid(L=float(nx), nx=nx, nz=nz)
     st = eq.initial_state(grid, "static", h0=5.5, bump=1.0, bump_position=nx / 2)
-    dt = 0.5 * eq.stable_dt(grid, st)
+    dt = 0.5 * min(eq.stable_dt(grid, st), eq.stable_dt(grid))
     args = eq._kernel_args(grid)
     R0, H0 = eq.columns(st)
 
@@ -220,10 +222,12 @@ def _compare(runs, cells, repeat, size):
 
 def main_3d(nx=64, ny=32, nz=8, steps=100, repeat=3):
     """The 3D (x, y, ξ) comparison (module docstring); returns the best wall times."""
-    eq = FreeSurfaceChutePDE(delta0=1.07, beta=0.25, mu=0.4, outlet="closed")
+    # h_min/h_max bracket the layer (h0 = 5.5 with a bump of 1): the grid-wide step limit
+    # that eq.solve checks (stable_dt without a state) holds for these thicknesses
+    eq = FreeSurfaceChutePDE(delta0=1.07, beta=0.25, mu=0.4, outlet="closed", h_min=4.0, h_max=8.0)
     grid = eq.make_grid(L=float(nx), nx=nx, nz=nz, W=float(ny), ny=ny)
     st = eq.initial_state(grid, "static", h0=5.5, bump=1.0, bump_position=nx / 2)
-    dt = 0.5 * eq.stable_dt(grid, st)
+    dt = 0.5 * min(eq.stable_dt(grid, st), eq.stable_dt(grid))
     R0, H0 = eq.columns(st)
     dx, dy = grid.discretization[:2]
 
