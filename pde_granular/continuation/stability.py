@@ -46,6 +46,9 @@ def leading_eigenvalues(
         lam = np.linalg.eigvals(A)
         return _sort(lam)[:k]
     k = int(min(k, n - 2))
+    # a fixed start vector: ARPACK's default is random, which made two runs of the same
+    # branch differ at ~1e-9 (drum-branch's Hopf point)
+    v0 = np.ones(n) / np.sqrt(n)
     out = []
     for s in np.atleast_1d(sigma):
         s = complex(s)
@@ -58,6 +61,7 @@ def leading_eigenvalues(
                 sigma=shift if s.imag else shift.real,
                 which="LM",
                 tol=tol,
+                v0=v0,
                 return_eigenvectors=False,
             )
         except (RuntimeError, spla.ArpackNoConvergence):
@@ -68,6 +72,7 @@ def leading_eigenvalues(
                 which="LM",
                 tol=tol * 100,
                 maxiter=50 * n,
+                v0=v0,
                 return_eigenvectors=False,
             )
         out.append(vals)
