@@ -702,17 +702,23 @@ class OrderParameterPDE(GranularPDE):
         v = v if has_v else np.zeros((1, 1))
         return (self._delta_array(grid), v, has_v, float(grid.discretization[0]), *const)
 
-    def make_fused_euler_steps(self, state, dt: float):
-        """``advance(data, steps)``: `steps` explicit Euler steps ``data += dt·rate(data)``
-        in place, in one cached compiled call (1D, constant BCs; the protocol of
-        :class:`~pde_granular.numerics.solvers.fused_euler.FusedEulerSolver`)."""
+    def _kernel_args(self, state, what: str):
+        """:meth:`_fused_args` of `state`'s grid, or a ParameterError naming `what` needs
+        a 1D grid with constant BCs (the cached kernels' precondition)."""
         self.validate_grid(state.grid)
         args = self._fused_args(state.grid)
         if args is None:
             raise ParameterError(
-                "the fused Euler loop needs a 1D grid with constant value/derivative or "
-                "periodic boundary conditions"
+                f"the {what} needs a 1D grid with constant value/derivative or periodic "
+                "boundary conditions"
             )
+        return args
+
+    def make_fused_euler_steps(self, state, dt: float):
+        """``advance(data, steps)``: `steps` explicit Euler steps ``data += dt·rate(data)``
+        in place, in one cached compiled call (1D, constant BCs; the protocol of
+        :class:`~pde_granular.numerics.solvers.fused_euler.FusedEulerSolver`)."""
+        args = self._kernel_args(state, "fused Euler loop")
         dt = float(dt)
 
         def advance(data, steps):
@@ -724,13 +730,7 @@ class OrderParameterPDE(GranularPDE):
         """``rhs(state_data, t)``: the compiled right-hand side as a Python function calling
         the cached kernel :func:`_rhs_1d_const_bc` (1D, constant BCs; the protocol of
         :class:`~pde_granular.numerics.solvers.kernel_scipy.KernelScipySolver`)."""
-        self.validate_grid(state.grid)
-        args = self._fused_args(state.grid)
-        if args is None:
-            raise ParameterError(
-                "the kernel right-hand side needs a 1D grid with constant value/derivative "
-                "or periodic boundary conditions"
-            )
+        args = self._kernel_args(state, "kernel right-hand side")
 
         def rhs(state_data, t=0):
             return _rhs_1d_const_bc(state_data, *args, np.empty_like(state_data))
@@ -743,13 +743,7 @@ class OrderParameterPDE(GranularPDE):
         cached compiled call (1D, constant BCs; the protocol of
         :class:`~pde_granular.numerics.solvers.fused_runge_kutta.FusedRungeKuttaSolver`
         with ``adaptive=True``)."""
-        self.validate_grid(state.grid)
-        args = self._fused_args(state.grid)
-        if args is None:
-            raise ParameterError(
-                "the fused Runge–Kutta loop needs a 1D grid with constant value/derivative "
-                "or periodic boundary conditions"
-            )
+        args = self._kernel_args(state, "fused Runge–Kutta loop")
 
         def advance(data, t_start, t_end, dt, tolerance, dt_min, dt_max, stats):
             return _rkf45_steps_1d(
@@ -762,13 +756,7 @@ class OrderParameterPDE(GranularPDE):
         """``advance(data, steps)``: `steps` classical Runge–Kutta steps in place, in one
         cached compiled call (1D, constant BCs; the protocol of
         :class:`~pde_granular.numerics.solvers.fused_runge_kutta.FusedRungeKuttaSolver`)."""
-        self.validate_grid(state.grid)
-        args = self._fused_args(state.grid)
-        if args is None:
-            raise ParameterError(
-                "the fused Runge–Kutta loop needs a 1D grid with constant value/derivative "
-                "or periodic boundary conditions"
-            )
+        args = self._kernel_args(state, "fused Runge–Kutta loop")
         dt = float(dt)
 
         def advance(data, steps):

@@ -14,7 +14,9 @@ and compiles its stepper and the model's right-hand side afresh for every solve
 
 from __future__ import annotations
 
+import numpy as np
 from pde.solvers import RungeKuttaSolver
+from pde.tools.math import OnlineStatistics
 
 from .fused_euler import fused_stepper
 
@@ -38,9 +40,6 @@ class FusedRungeKuttaSolver(RungeKuttaSolver):
         """py-pde's adaptive Runge–Kutta–Fehlberg stepper (its error estimate, step
         acceptance and ``adjust_dt``; the same steps to round-off), each tracker interval
         one call of the model's ``make_fused_rkf45_stepper(state)``."""
-        import numpy as np
-        from pde.tools.math import OnlineStatistics
-
         make = getattr(self.pde, "make_fused_rkf45_stepper", None)
         if self.pde.is_sde or make is None:
             raise ValueError(
