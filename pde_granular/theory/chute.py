@@ -105,9 +105,10 @@ def _U(rho, delta):
     return 0.5 * rho**4 - 2.0 / 3.0 * (delta + 1.0) * rho**3 + delta * rho**2
 
 
-def _int_h_and_I(rho0: float, delta: float) -> tuple[float, float]:
+def _int_h_and_I(rho0: float, delta: float, parts: str = "hI") -> tuple[float, float]:
     """h(ρ0) = ∫_{ρ0}^1 dρ/√(U−C) (Eq. hmin without the min) and the left side of Eq.
-    (int6), I = ∫ (2U − C − U(1)) dz = ∫_{ρ0}^1 (2U − C − U(1))/√(U−C) dρ, C = U(ρ0).
+    (int6), I = ∫ (2U − C − U(1)) dz = ∫_{ρ0}^1 (2U − C − U(1))/√(U−C) dρ, C = U(ρ0);
+    `parts` "h" or "I" computes only that one (the other is NaN).
 
     Substituting ρ = ρ0 cosh s and factoring U(ρ) − U(ρ0) = (ρ−ρ0) Q(ρ, ρ0) gives the
     smooth integrand √(2ρ0) cosh(s/2)/√Q on [0, arccosh(1/ρ0)], accurate also for the
@@ -132,8 +133,8 @@ def _int_h_and_I(rho0: float, delta: float) -> tuple[float, float]:
         return fh(s) * (2.0 * _U(r, delta) - C - U1)
 
     kw = dict(epsabs=1e-12, epsrel=1e-11, limit=400)
-    h = integrate.quad(fh, 0.0, s_max, **kw)[0]
-    I = integrate.quad(fI, 0.0, s_max, **kw)[0]
+    h = integrate.quad(fh, 0.0, s_max, **kw)[0] if "h" in parts else math.nan
+    I = integrate.quad(fI, 0.0, s_max, **kw)[0] if "I" in parts else math.nan
     return h, I
 
 
@@ -151,20 +152,31 @@ def _transition_int6(delta: float) -> float:
     lo, hi = _rho0_range(delta)
     # the minimum of h(ρ0) (h_s) separates the lower (small ρ0, stable) and upper branches
     res = optimize.minimize_scalar(
-        lambda q: _int_h_and_I(10.0**q, delta)[0],
+        lambda q: _int_h_and_I(10.0**q, delta, "h")[0],
         bounds=(-6.0, math.log10(hi * (1 - 1e-9))),
         method="bounded",
         options={"xatol": 1e-9},
     )
     q_min = float(res.x)
+
+    def I_of(q):
+        return _int_h_and_I(10.0**q, delta, "I")[1]
+
+    # the root of I on the lower branch nearest to h_s: the last sign change on a grid of
+    # 141 points in log10 ρ0 from −280 to q_min, scanned down from q_min (the root is
+    # usually within a few points of it; near δ = ½ it lies at ρ0 ~ 1e-280)
     qs = np.linspace(-280.0, q_min, 141)
-    vals = np.array([_int_h_and_I(10.0**q, delta)[1] for q in qs])
-    idx = np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) <= 0)[0]
-    if idx.size == 0:
+    k, upper = None, I_of(qs[-1])
+    for j in range(len(qs) - 2, -1, -1):
+        lower = I_of(qs[j])
+        if np.sign(lower) * np.sign(upper) <= 0:
+            k = j
+            break
+        upper = lower
+    if k is None:
         raise ParameterError(f"Eq. (int6) has no root on the lower branch for delta={delta:g}")
-    k = idx[-1]
-    q = optimize.brentq(lambda q: _int_h_and_I(10.0**q, delta)[1], qs[k], qs[k + 1], xtol=1e-13)
-    return _int_h_and_I(10.0**q, delta)[0]
+    q = optimize.brentq(I_of, qs[k], qs[k + 1], xtol=1e-13)
+    return _int_h_and_I(10.0**q, delta, "h")[0]
 
 
 INT6_DELTA_MIN = 0.501  # smallest δ for Eq. (int6) here (ρ(0) ~ 1e-280 at h ≈ 700)

@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from scipy import integrate, optimize
 
@@ -56,17 +57,23 @@ class NoFrontFound(ParameterError):
     """No uphill front at the seed layer(s) of :func:`uphill_front_existence_limit`."""
 
 
-def h_behind(A, h0, q):
-    """h(A) from the flux balance h − h0 + q h³ A = 0 (Eq. front2, q = α/V): Newton from
-    h0 (the left side is increasing and convex in h for A >= 0: one root, monotone)."""
-    A = np.asarray(A, float)
-    h = np.full_like(A, float(h0))
-    for _ in range(60):  # converged in ≤ 10 steps; a fixed 60 was 80 % of a BVP's time
-        step = (h - h0 + q * h**3 * A) / (1.0 + 3.0 * q * h**2 * A)
+@numba.vectorize(cache=True)  # lazy: compiled (or loaded from the cache) at first use
+def _h_behind(A, h0, q):
+    h = h0
+    for _ in range(60):  # converges in <= 10 steps
+        step = (h - h0 + q * h * h * h * A) / (1.0 + 3.0 * q * h * h * A)
         h = h - step
-        if not np.any(np.abs(step) > 1e-15 * np.abs(h)):
+        if abs(step) <= 1e-15 * abs(h):
             break
     return h
+
+
+def h_behind(A, h0, q):
+    """h(A) from the flux balance h − h0 + q h³ A = 0 (Eq. front2, q = α/V): Newton from
+    h0, element by element, to a step of 1e-15 h (the left side is increasing and convex
+    in h for A >= 0: one root, monotone convergence). Compiled: in NumPy it was 60 % of
+    the time of a BVP solve."""
+    return _h_behind(np.asarray(A, float), float(h0), float(q))
 
 
 def far_field(delta0, h0, q):
@@ -116,9 +123,17 @@ def front_problem(alpha, beta, a_left, *, V=None, delta0=None, h0=None):
         c = quadratic_coefficient(d)  # 8(2−δ)/(3π), Eq. (A1)
         return np.vstack([Ap, v * Ap - lam * A - c * A * A + 0.75 * A**3])
 
+    memo = {}  # the far field of the last parameter values: solve_bvp's finite-difference
+    # Jacobian of bc perturbs ya and yb at fixed p, and each far_field is a root search
+
     def a_inf(p):
         v, d0, h_up = split(p)
-        return far_field(d0, h_up, alpha / v)[0]
+        key = (v, d0, h_up)
+        if key not in memo:
+            if len(memo) > 8:
+                memo.clear()
+            memo[key] = far_field(d0, h_up, alpha / v)[0]
+        return memo[key]
 
     def bc(ya, yb, p):
         v, d0, h_up = split(p)
@@ -283,13 +298,15 @@ def uphill_front_existence_limit(
     or the smallest δ0 (at fixed `h0`) in which a front travels, and its speed V0 there.
 
     The branch starts from the front (:func:`uphill_front`) in a layer well inside the
-    uphill region: `seed` = h0 (default: the first of 1.3, 1.7, 2.2, 3× the α → 0 lower
-    bound, Eq. int6, capped at 0.98 h_c, where a front is found) or δ0 (default
+    uphill region: `seed` = h0 (default: the first of 3, 2.2, 1.7, 1.3× the α → 0 lower
+    bound, Eq. int6, capped at 0.98 h_c, where a front is found: from the thickest, since
+    an α-continuation that finds no front costs up to 10× one that does) or δ0 (default
     δ*(h0) + 0.1, 0.2, 0.4, Eq. cond0). It is followed in V (along V it is single-valued:
     the fold is in h0 or δ0, not in V) down in geometric steps V → V(1 − `step`) (default
     0.04, halved where the continuation fails) until the unknown has passed its minimum
-    by 2 steps; the minimum is then located by parabolas through 5 points on grids
-    refined twice (×1/5).
+    by 2 steps — or, if the first front is on the slow side of the fold (a `start` can
+    be), up in steps V → V/(1 − `step`); the minimum is then located by parabolas through
+    5 points on grids refined twice (×1/5).
 
     Returns a dict: value (h0 or δ0 at the fold), V0, value_error (the change of the last
     refinement ⊕ the change on a 2× longer BVP domain with 2× the points), V0_error (the
@@ -314,7 +331,7 @@ def uphill_front_existence_limit(
         elif delta0 is not None:  # thicker and thicker layers, below h_c (δ0 > 1)
             iv = transition_thickness(delta0, "infinite-viscosity")
             top = 0.98 * math.pi / (2 * math.sqrt(delta0 - 1)) if delta0 > 1 else math.inf
-            seeds = sorted({min(f * iv, top) for f in (1.3, 1.7, 2.2, 3.0)})
+            seeds = sorted({min(f * iv, top) for f in (1.3, 1.7, 2.2, 3.0)}, reverse=True)
         else:
             ds = transition_delta_single_mode(h0)
             seeds = sorted({min(ds + e, 1.95) for e in (0.1, 0.2, 0.4)})
@@ -337,29 +354,40 @@ def uphill_front_existence_limit(
     f_min = f / 16
     kw = dict(delta0=delta0, h0=h0, X=X, n=n, a_left=a_left, tol=tol)
 
-    # geometric steps V → V(1 − f): the fold speed ranges from O(√α) to O(1)
-    Vs, fronts = [first.V], [first]
-    while True:
-        V = Vs[-1] * (1.0 - f)
-        g = uphill_front_branch(alpha, beta, [V], fronts[-1], **kw)[0]
-        if g is None:  # the continuation lost the branch, or its far field stopped
-            if f / 2 < f_min:  # flowing (the slow branch ends there): smaller steps
-                break
-            f /= 2
-            continue
-        Vs.append(V)
-        fronts.append(g)
-        vals = np.array([getattr(x, key) for x in fronts])
-        if len(vals) >= 4 and vals[-1] > vals[-2] > vals[-3]:
-            break  # passed the minimum by 2 steps
-        if len(Vs) > 400:
-            break
+    def follow(front, down):
+        """The branch from `front` in geometric steps V → V(1 − f) (down) or V/(1 − f)
+        (up; the fold speed ranges from O(√α) to O(1)), halved where the continuation
+        fails, until the unknown has passed a minimum by 2 steps."""
+        g_f = f
+        Vs, fronts = [front.V], [front]
+        while len(Vs) <= 400:
+            V = Vs[-1] * (1.0 - g_f) if down else Vs[-1] / (1.0 - g_f)
+            g = uphill_front_branch(alpha, beta, [V], fronts[-1], **kw)[0]
+            if g is None:  # the continuation lost the branch, or its far field stopped
+                if g_f / 2 < f_min:  # flowing (the slow branch ends there): smaller steps
+                    break
+                g_f /= 2
+                continue
+            Vs.append(V)
+            fronts.append(g)
+            vals = [getattr(x, key) for x in fronts]
+            if len(vals) >= 4 and vals[-1] > vals[-2] > vals[-3]:
+                break  # passed the minimum by 2 steps
+        return Vs, fronts
+
+    Vs, fronts = follow(first, down=True)
+    vals = [getattr(g, key) for g in fronts]
+    if len(vals) > 1 and int(np.argmin(vals)) == 0:
+        # the first front is on the slow side of the fold (e.g. `start`, the fold of a
+        # nearby δ0): the minimum lies at larger V
+        Vu, fu = follow(first, down=False)
+        Vs, fronts = Vu[::-1] + Vs[1:], fu[::-1] + fronts[1:]
     vals = np.array([getattr(g, key) for g in fronts])
     i = int(np.argmin(vals))
     if not 1 <= i <= len(vals) - 2:
         raise ParameterError(
             f"the branch of uphill fronts (alpha={alpha:g}, beta={beta:g}, {key} unknown), "
-            f"followed from V={Vs[0]:.4g} down to {Vs[-1]:.4g}, has no interior minimum: "
+            f"followed between V={Vs[0]:.4g} and {Vs[-1]:.4g}, has no interior minimum: "
             f"the fold is not resolved (try another seed or step)"
         )
     # 5-point parabolas must stay on the computed part of the branch (V >= Vs[-1])
