@@ -117,9 +117,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.add_argument(
         "--jobs",
-        default="1",
+        default="auto",
         help="run the scenes (and coverage points) in this many worker processes, or "
-        "'auto' (the machine's cores, at most 4); numbers do not depend on it (default: 1)",
+        "'auto' (the cores this process may use, at most 4); numbers do not depend on it "
+        "(default: auto)",
     )
     rep.add_argument(
         "--coverage",

@@ -244,12 +244,16 @@ def _run_group(names, outdir, quick, store) -> list[tuple]:
 
 
 def resolve_jobs(jobs) -> int:
-    """``jobs`` as a worker count: an int ≥ 1, or ``"auto"`` (the cores of this machine,
-    at most 4); a clear error otherwise."""
+    """``jobs`` as a worker count: an int ≥ 1, or ``"auto"`` (the cores this process may
+    run on, at most 4); a clear error otherwise."""
     import os
 
     if jobs in (None, "auto"):
-        return max(1, min(4, os.cpu_count() or 1))
+        try:
+            cores = len(os.sched_getaffinity(0))
+        except (AttributeError, OSError):  # not on Linux
+            cores = os.cpu_count() or 1
+        return max(1, min(4, cores))
     try:
         n = int(jobs)
     except (TypeError, ValueError):
