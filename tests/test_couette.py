@@ -127,6 +127,22 @@ def test_rhs_consistency_and_reduced_forms():
     assert np.abs(J - Jfd).max() < 1e-6
 
 
+def test_plate_stress_rate_is_the_closure_to_the_last_bit():
+    """The plate's stress law, called from Python by the SciPy right-hand sides, is the
+    closure couette_stress_rate compiled (not a Python copy): the same value to the last
+    bit on scalars (a Python copy of Γ(W − S·d) differs by an ulp where the compiled
+    closure fuses the multiply-add), and it still broadcasts over arrays."""
+    from pde_granular.closures import couette_stress_rate
+
+    rng = np.random.default_rng(3)
+    for S, d, W, G in rng.uniform(0.01, 10.0, size=(300, 4)):
+        eq = CouettePDE(W=W, S0=0.1, Gamma=G)
+        plate = eq.plate(eq.make_grid(L=10.0, dz=0.5))
+        assert plate.stress_rate(S, d) == couette_stress_rate(S, d, W, G)
+    S = np.array([0.5, 1.0])
+    np.testing.assert_array_equal(plate.stress_rate(S, 2.0), couette_stress_rate(S, 2.0, W, G))
+
+
 def test_steady_state_is_eq_dip():
     """At W=5 the run settles on Eq. (dip) with δ=S²−S0² and the exact S(W).
 

@@ -33,6 +33,14 @@ __all__ = [
 ]
 
 
+@numba.njit(cache=True)
+def _stress_rate_scalar(S, deficit, W, Gamma):
+    """The stress law for calls from Python with scalars (SciPy right-hand sides): the
+    closure itself, compiled; its dispatch costs ~0.6 µs where the ufunc's costs ~7 µs,
+    and the value is the ufunc's to the last bit (tests/test_couette.py)."""
+    return couette_stress_rate(S, deficit, W, Gamma)
+
+
 class MovingPlateBC(NeumannBC):
     """The moving plate at z = 0 (Sec. V A): ρ_z = 0 on the plate, and its stress S obeys
     the boundary ODE Ṡ = Γ(W − V(0)), V(0) = S ∫ (1−ρ) dz (Eqs. (v1), (sigma3)).
@@ -69,7 +77,7 @@ class MovingPlateBC(NeumannBC):
 
     def stress_rate(self, S, deficit):
         """Ṡ = Γ(W − S·deficit), Eq. (sigma3) (:func:`~pde_granular.closures.couette_stress_rate`)."""
-        return couette_stress_rate(S, deficit, self.W, self.Gamma)
+        return _stress_rate_scalar(S, deficit, self.W, self.Gamma)
 
     def _repr_value(self):
         return [*super()._repr_value(), f"W={self.W!r}", f"Gamma={self.Gamma!r}"]

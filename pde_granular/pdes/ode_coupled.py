@@ -33,6 +33,7 @@ compose these into the rates of the whole collection.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import numba
@@ -129,11 +130,13 @@ class ODECoupledPDE(GranularPDE):
             [data[:nf].ravel(), [data[nf + k].flat[0] for k in range(self.n_scalars)]]
         )
 
-    def expand(self, y: np.ndarray, shape) -> np.ndarray:
-        """Inverse of :meth:`compress` (scalars broadcast to uniform fields)."""
+    def expand(self, y: np.ndarray, shape, out: np.ndarray | None = None) -> np.ndarray:
+        """Inverse of :meth:`compress` (scalars broadcast to uniform fields), into `out`
+        (an array of `shape`) if given."""
         nf, ns = self.n_fields, self.n_scalars
-        m = int(np.prod(shape[1:]))
-        out = np.empty(shape)
+        m = math.prod(shape[1:])
+        if out is None:
+            out = np.empty(shape)
         out[:nf] = y[: nf * m].reshape((nf,) + tuple(shape[1:]))
         for k in range(ns):
             out[nf + k] = y[nf * m + k]

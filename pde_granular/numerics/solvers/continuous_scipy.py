@@ -132,7 +132,7 @@ class ContinuousScipySolver(ScipySolver):
 
         if fast is None:
             rhs = backend.make_pde_rhs(eq, state)
-        holder = {"integ": None, "last": None}
+        holder = {"integ": None, "last": None, "dense": None}
         self._holder = holder
         self._lu_inputs = {}
         key = next(_KEYS)
@@ -160,6 +160,7 @@ class ContinuousScipySolver(ScipySolver):
             integ = new_integrator(np.array(saved["y"]), float(saved["t"]), first_step=1.0)
             self._load_state(integ, saved)
             holder["integ"] = integ
+            holder["dense"] = None
             self.info["restarts"] += 1
 
         def stepper(state, t_start, t_end):
@@ -173,6 +174,7 @@ class ContinuousScipySolver(ScipySolver):
                     self._sync(integ)  # fold the old integrator's counts into the totals
                 start(state.data, t_start)
                 integ = holder["integ"]
+                holder["dense"] = None
                 self._base = (
                     self.info["steps"],
                     self.info["nfev"],
@@ -185,9 +187,21 @@ class ContinuousScipySolver(ScipySolver):
                 if integ.status == "failed":
                     raise ScipySolverError(f"{method} failed at t={integ.t:g}: {msg}")
                 self._live_steps += 1
-            y = integ.y if integ.t == t_end else integ.dense_output()(t_end)
-            state.data[:] = eq.expand(y, shape) if reduced else y.reshape(shape)
-            holder["last"] = state.data.copy()
+                holder["dense"] = None
+            if integ.t == t_end:
+                y = integ.y
+            else:  # one interpolant per step, shared by the interrupts inside that step
+                if holder["dense"] is None:
+                    holder["dense"] = integ.dense_output()
+                y = holder["dense"](t_end)
+            if reduced:
+                eq.expand(y, shape, out=state.data)
+            else:
+                state.data[...] = y.reshape(shape)
+            if holder["last"] is None or holder["last"].shape != shape:
+                holder["last"] = state.data.copy()
+            else:
+                np.copyto(holder["last"], state.data)
             self._sync(integ)
             return t_end
 
