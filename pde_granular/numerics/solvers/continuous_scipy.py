@@ -198,7 +198,7 @@ class ContinuousScipySolver(ScipySolver):
                 eq.expand(y, shape, out=state.data)
             else:
                 state.data[...] = y.reshape(shape)
-            if holder["last"] is None or holder["last"].shape != shape:
+            if holder["last"] is None:
                 holder["last"] = state.data.copy()
             else:
                 np.copyto(holder["last"], state.data)
